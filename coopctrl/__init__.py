@@ -1,0 +1,66 @@
+"""coopctrl: decentralized cooperative manipulation with implicit communication, on Pinocchio.
+
+A leader knows where the object must go; followers estimate it from how the object moves under
+their hands (Tsiamis, Verginis, Bechlioulis, Kyriakopoulos, IROS 2015). Equation numbers in the
+docstrings, "(13)", are the paper's.
+"""
+
+from __future__ import annotations
+
+from .control import ImpedanceLaw
+from .errors import (
+    ConfigurationError,
+    CoopCtrlError,
+    DimensionError,
+    EstimatorBoundsError,
+    InfeasibleQPError,
+    NonFiniteInputError,
+    SingularGraspError,
+    UnknownFrameError,
+    UnknownNameError,
+    UnknownRobotError,
+)
+from .estimation import (
+    ExplicitReference,
+    ExponentialPerformance,
+    KosugeBaseline,
+    PerformanceFunction,
+    PrescribedPerformanceEstimator,
+    TrajectoryEstimator,
+)
+from .sharing import impedance_weight, impedance_weights, load_shares
+from .trajectory import ConstantVelocity, Sinusoid, SumTrajectory, Trajectory
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "__version__",
+    # errors
+    "CoopCtrlError",
+    "ConfigurationError",
+    "DimensionError",
+    "NonFiniteInputError",
+    "EstimatorBoundsError",
+    "InfeasibleQPError",
+    "UnknownNameError",
+    "UnknownRobotError",
+    "UnknownFrameError",
+    "SingularGraspError",
+    # estimation
+    "PerformanceFunction",
+    "ExponentialPerformance",
+    "TrajectoryEstimator",
+    "PrescribedPerformanceEstimator",
+    "KosugeBaseline",
+    "ExplicitReference",
+    # control and load sharing
+    "ImpedanceLaw",
+    "load_shares",
+    "impedance_weight",
+    "impedance_weights",
+    # trajectories
+    "Trajectory",
+    "Sinusoid",
+    "ConstantVelocity",
+    "SumTrajectory",
+]

@@ -1,0 +1,71 @@
+"""Input checks shared by the public entry points (private)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import ConfigurationError, DimensionError, NonFiniteInputError
+
+
+def positive(name: str, value: float) -> float:
+    """Return ``value`` as a float if it is finite and > 0, else raise naming ``name``."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"{name} must be a positive number, got {value!r}") from None
+    if not math.isfinite(x) or x <= 0.0:
+        raise ConfigurationError(f"{name} must be a finite number > 0, got {value!r}")
+    return x
+
+
+def nonnegative(name: str, value: float) -> float:
+    """Return ``value`` as a float if it is finite and >= 0, else raise naming ``name``."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"{name} must be a number >= 0, got {value!r}") from None
+    if not math.isfinite(x) or x < 0.0:
+        raise ConfigurationError(f"{name} must be a finite number >= 0, got {value!r}")
+    return x
+
+
+def finite(name: str, value: float) -> float:
+    """Return ``value`` as a float if it is finite, else raise naming ``name``."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"{name} must be a finite number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise NonFiniteInputError(f"{name} must be finite, got {value!r}")
+    return x
+
+
+def positive_vector(name: str, value, size: int | None = None) -> np.ndarray:
+    """Return ``value`` as a float array whose entries are all finite and > 0.
+
+    A scalar is broadcast to ``size`` entries when ``size`` is given.
+    """
+    arr = np.array(value, dtype=float, ndmin=1)
+    if arr.ndim != 1:
+        raise DimensionError(f"{name} must be a scalar or a 1-D array, got shape {arr.shape}")
+    if size is not None:
+        if arr.size == 1:
+            arr = np.full(size, arr[0])
+        elif arr.size != size:
+            raise DimensionError(f"{name} must have {size} entries, got {arr.size}")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+        raise ConfigurationError(f"{name} must have finite entries > 0, got {arr.tolist()}")
+    return arr
+
+
+def finite_vector(name: str, value, size: int | None = None) -> np.ndarray:
+    """Return ``value`` as a 1-D float array of ``size`` finite entries."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim != 1 or (size is not None and arr.shape[0] != size):
+        want = f"({size},)" if size is not None else "1-D"
+        raise DimensionError(f"{name} must have shape {want}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteInputError(f"{name} must be finite, got {arr.tolist()}")
+    return arr

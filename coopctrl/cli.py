@@ -1,0 +1,144 @@
+"""The ``coopctrl`` command line.
+
+Exit status: 0 on success, 2 on bad input (one line on stderr, no traceback), 1 on a failure
+(one line; set ``COOPCTRL_DEBUG=1`` for the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from . import __version__
+from .errors import CoopCtrlError
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line and exit status 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+class _Progress:
+    """A tqdm bar on stderr when it is a terminal and output is not quiet; otherwise nothing."""
+
+    def __init__(self, total: int, desc: str, quiet: bool) -> None:
+        self._bar = None
+        if not quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, desc=desc, unit="run", leave=False, file=sys.stderr)
+
+    def __call__(self, name: str) -> None:
+        if self._bar is not None:
+            self._bar.set_postfix_str(name)
+            self._bar.update(1)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _say(args, text: str) -> None:
+    if not args.quiet:
+        print(text)
+
+
+def _cmd_paper_1d(args) -> int:
+    from .config import load_config
+    from .sim.paper1d import ESTIMATORS, MODELS, Paper1DConfig, run_paper_1d
+
+    cfg = load_config(Paper1DConfig, args.config)  # validated before anything is written
+    progress = _Progress(len(ESTIMATORS) * len(MODELS), "paper-1d", args.quiet)
+    try:
+        study = run_paper_1d(cfg, progress=progress)
+    finally:
+        progress.close()
+    study.write(args.out)
+    _say(args, study.summary_table())
+    _say(args, f"six runs in {study.wall_time_s:.2f} s wall time; results in {args.out}")
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    out = Path(args.out)
+    start = time.perf_counter()
+    args_1d = argparse.Namespace(out=out / "paper-1d", config=None, quiet=args.quiet)
+    _say(args, "== paper-1d: the paper's 1-D comparison (Sec. V, Figs. 5-9)")
+    _cmd_paper_1d(args_1d)
+    _say(args, f"demo done in {time.perf_counter() - start:.1f} s; open {out}/")
+    return 0
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    from .config import describe_config
+    from .sim.paper1d import Paper1DConfig
+
+    parser = _Parser(
+        prog="coopctrl",
+        description="Decentralized cooperative manipulation with implicit communication "
+        "(Tsiamis et al., IROS 2015): simulations, figures and metrics.",
+    )
+    parser.add_argument("--version", action="version", version=f"coopctrl {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    p = sub.add_parser(
+        "paper-1d",
+        help="the paper's 1-D comparison: proposed vs baseline vs explicit, exact vs deviated",
+        description="Run the six runs of the paper's 1-D study (Sec. V) and write "
+        "<estimator>-<model>.csv, metrics.json and fig6-fig9 PNGs into --out.",
+        epilog="Config keys (flat TOML, all optional; default, meaning):\n"
+        + describe_config(Paper1DConfig),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
+    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_paper_1d)
+
+    p = sub.add_parser(
+        "demo",
+        help="run the default demo (every scenario with its defaults) into --out",
+        description="Run every scenario with its default settings, each into a subfolder.",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/demo"),
+        help="output folder (default: results/demo)",
+    )
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``coopctrl`` console script; returns the exit status."""
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "func", None) is None:
+        parser.print_help()
+        return 2
+    try:
+        return args.func(args)
+    except CoopCtrlError as exc:
+        print(f"coopctrl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"coopctrl {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a failure, not bad input
+        if os.environ.get("COOPCTRL_DEBUG"):
+            raise
+        print(f"coopctrl {args.command}: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

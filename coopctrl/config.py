@@ -1,0 +1,114 @@
+"""Flat TOML configurations of the scenarios, validated against a dataclass.
+
+A scenario's configuration is a frozen dataclass whose fields carry their documentation and a
+check in ``metadata``; :func:`load_config` reads a flat TOML file (or a mapping) into it and
+refuses, with a :class:`~coopctrl.errors.ConfigurationError` naming the key, any unknown key, a
+value of the wrong type, NaN or inf, or a value outside the field's range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+from .errors import ConfigurationError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+__all__ = ["option", "load_config", "describe_config"]
+
+T = TypeVar("T")
+
+
+def option(default: Any, doc: str, check: Callable[[Any], bool] | None = None, allowed: str = ""):
+    """A configuration field with its default, its documentation and its range check.
+
+    Args:
+        default: default value; its type is the field's type (an int default accepts ints, a
+            float default accepts ints and floats).
+        doc: one line with the meaning and the unit.
+        check: a predicate a valid value satisfies.
+        allowed: the allowed range in words, for error messages (e.g. "> 0").
+    """
+    return dataclasses.field(
+        default=default, metadata={"doc": doc, "check": check, "allowed": allowed}
+    )
+
+
+def _coerce(cls_name: str, field: dataclasses.Field, value: Any) -> Any:
+    default = field.default
+    name = field.name
+    allowed = field.metadata.get("allowed") or ""
+    want = type(default).__name__
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if ok:
+            value = float(value)
+            if not math.isfinite(value):
+                raise ConfigurationError(f"{name}: must be a finite number {allowed}".rstrip())
+    else:
+        ok = isinstance(value, type(default))
+    if not ok:
+        raise ConfigurationError(
+            f"{name}: expected {want}{' ' + allowed if allowed else ''}, got {value!r}"
+        )
+    check = field.metadata.get("check")
+    if check is not None and not check(value):
+        raise ConfigurationError(f"{name}: must be {allowed}, got {value!r}")
+    return value
+
+
+def load_config(
+    cls: type[T], source: Mapping[str, Any] | str | Path | None = None, **overrides
+) -> T:
+    """Build the configuration ``cls`` from a TOML file or a mapping, plus overrides.
+
+    Args:
+        cls: a dataclass whose fields were made with :func:`option`.
+        source: a path to a flat TOML file, a mapping, or ``None`` for the defaults.
+        **overrides: values that replace the source's (e.g. from the command line).
+
+    Raises:
+        ConfigurationError: the file cannot be read or parsed, a key is unknown, or a value has
+            the wrong type or range. The message names the key.
+    """
+    if source is None:
+        values: dict[str, Any] = {}
+    elif isinstance(source, Mapping):
+        values = dict(source)
+    else:
+        path = Path(source)
+        try:
+            values = tomllib.loads(path.read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise ConfigurationError(f"config: cannot read {path}: {exc.strerror}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigurationError(f"config: {path} is not valid TOML: {exc}") from None
+    values.update(overrides)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(fields))
+    if unknown:
+        raise ConfigurationError(
+            f"{unknown[0]}: unknown key; allowed keys: {', '.join(sorted(fields))}"
+        )
+    kwargs = {name: _coerce(cls.__name__, fields[name], v) for name, v in values.items()}
+    return cls(**kwargs)
+
+
+def describe_config(cls: type) -> str:
+    """A table of the keys of ``cls`` with their defaults and meanings, for ``--help``."""
+    lines = []
+    for f in dataclasses.fields(cls):
+        lines.append(f"  {f.name:<20} {f.default!r:<10} {f.metadata.get('doc', '')}")
+    return "\n".join(lines)

@@ -1,0 +1,109 @@
+"""The impedance law (13)-(17) with load sharing (16), written once for any task-space dimension.
+
+The law of robot ``i`` in end-effector terms (DESIGN.md Sec. 3)::
+
+    xdd_cmd = xdd_d - D (xd_o - xd_d) - K (x_o (-) x_d)                        (17)
+    F_d     = F_int - J_oi^-T c (C_o xd_o + G_o + M_o xdd_cmd)                 (15)
+    V       = xdd_cmd + M_o^-1 J_oi^T (F - F_d)                                (14)
+    U       = -F + Lambda (J_oi V + dJ_oi xd_o) + mu + p                       (13)
+
+Substituting (15) in (14) gives the form evaluated here, with ``f = J_oi^T F`` the wrench the
+robot's hand feels referred to the object's centre of mass and ``b_o = C_o xd_o + G_o``::
+
+    V = (1 + c) xdd_cmd + M_o^-1 (J_oi^T (F - F_int) + c b_o)
+
+In 1-D every matrix is a number (``J_oi = 1``, ``Lambda`` = the robot mass, ``b_o = 0`` on a
+horizontal line) and the law runs on floats; in 6-D on numpy arrays.
+
+``U`` is affine in the measured wrench ``F``: ``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I``
+(:meth:`ImpedanceLaw.wrench_feedthrough`), the gain of the force loop of DESIGN.md Sec. 4.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _algebra as alg
+from ._validation import positive, positive_vector
+from .errors import ConfigurationError
+
+__all__ = ["ImpedanceLaw"]
+
+
+class ImpedanceLaw:
+    """The impedance law (13)-(17) of one robot, with its load share ``c_i``.
+
+    Args:
+        D: damping gain, diagonal of ``D`` > 0 [1/s]: a scalar (1-D, or the same on every
+            axis) or one entry per axis. Equal on all robots (Sec. IV-A).
+        K: stiffness gain, diagonal of ``K`` > 0 [1/s^2], as ``D``.
+        c: this robot's load-sharing coefficient ``c_i`` in (0, 1), (16).
+
+    Raises:
+        ConfigurationError: a gain is not positive definite or ``c`` is outside (0, 1).
+    """
+
+    def __init__(self, D, K, c: float) -> None:
+        d = positive_vector("D", D)
+        k = positive_vector("K", K)
+        if d.size != k.size and 1 not in (d.size, k.size):
+            raise ConfigurationError(f"D and K must have as many axes, got {d.size} and {k.size}")
+        self.D = alg.as_param(d[0] if np.ndim(D) == 0 else d)
+        self.K = alg.as_param(k[0] if np.ndim(K) == 0 else k)
+        self.c = positive("c", c)
+        if self.c >= 1.0:
+            raise ConfigurationError(f"c must be in (0, 1), got {c!r}")
+
+    def commanded_acceleration(self, error, xd_o, xd_d, xdd_d):
+        """(17): ``xdd_cmd = xdd_d - D (xd_o - xd_d) - K error``.
+
+        Args:
+            error: ``x_o (-) x_d`` (position difference; ``log3(R_o R_d^T)`` for orientation).
+            xd_o: object velocity ``[v_o; w_o]`` (world axes) [m/s, rad/s].
+            xd_d: desired velocity, same units.
+            xdd_d: desired acceleration [m/s^2, rad/s^2].
+        """
+        return xdd_d - self.D * (xd_o - xd_d) - self.K * error
+
+    def object_acceleration(self, xdd_cmd, wrench_obj, wrench_int_obj, inv_M_o, bias_o):
+        """(14) with (15) substituted: the object acceleration ``V`` this robot demands.
+
+        ``V = (1 + c) xdd_cmd + M_o^-1 (f - f_int + c b_o)``.
+
+        Args:
+            xdd_cmd: commanded acceleration (17).
+            wrench_obj: ``f = J_oi^T F``, the measured wrench on the end effector referred to
+                the object's centre of mass [N, N m].
+            wrench_int_obj: ``J_oi^T F_int``, the internal-force setpoint referred likewise.
+            inv_M_o: ``M_o^-1`` (matrix; a number in 1-D) [1/kg, 1/(kg m^2)].
+            bias_o: ``b_o = C_o xd_o + G_o`` of (11) [N, N m].
+        """
+        c = self.c
+        return (1.0 + c) * xdd_cmd + alg.apply(inv_M_o, wrench_obj - wrench_int_obj + c * bias_o)
+
+    @staticmethod
+    def task_wrench(V, wrench, Lambda, J_oi, drift_ee, bias_ee):
+        """(13) in end-effector terms: ``U = -F + Lambda (J_oi V + dJ_oi xd_o) + mu + p``.
+
+        Args:
+            V: object acceleration demand (14).
+            wrench: ``F``, the measured wrench the object exerts on the end effector [N, N m].
+            Lambda: task-space inertia ``Lambda_i`` of (8) (a number in 1-D).
+            J_oi: the object-to-end-effector Jacobian (6) (1 in 1-D).
+            drift_ee: ``dJ_oi xd_o`` of (7) [m/s^2, rad/s^2].
+            bias_ee: ``mu_i + p_i`` of (8) [N, N m].
+        """
+        return -wrench + alg.apply(Lambda, alg.apply(J_oi, V) + drift_ee) + bias_ee
+
+    @staticmethod
+    def wrench_feedthrough(Lambda, J_oi, inv_M_o):
+        """``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I``: the force-loop gain of DESIGN.md Sec. 4.
+
+        A robot whose hand looks much heavier than the object has a large gain; with a wrench
+        read one sample late the loop is then unstable, which is why sampled sensing needs a
+        filter chosen from this gain.
+        """
+        if isinstance(Lambda, np.ndarray):
+            gain = Lambda @ J_oi @ inv_M_o @ J_oi.T
+            return gain - np.eye(gain.shape[0])
+        return Lambda * J_oi * inv_M_o * J_oi - 1.0

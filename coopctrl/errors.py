@@ -1,0 +1,64 @@
+"""Exceptions raised by coopctrl.
+
+Every error coopctrl raises on purpose is a :class:`CoopCtrlError`, so a caller can catch the whole
+family at once; the subclasses say what kind of thing went wrong. Messages name the offending
+parameter and what is allowed.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "CoopCtrlError",
+    "ConfigurationError",
+    "DimensionError",
+    "NonFiniteInputError",
+    "EstimatorBoundsError",
+    "InfeasibleQPError",
+    "UnknownNameError",
+    "UnknownRobotError",
+    "UnknownFrameError",
+    "SingularGraspError",
+]
+
+
+class CoopCtrlError(Exception):
+    """Root of every error coopctrl raises on purpose."""
+
+
+class ConfigurationError(CoopCtrlError, ValueError):
+    """A parameter or configuration value is outside what is allowed."""
+
+
+class DimensionError(ConfigurationError):
+    """An array has the wrong shape."""
+
+
+class NonFiniteInputError(CoopCtrlError, ValueError):
+    """An input (a measurement, a state, a parameter) holds NaN or inf."""
+
+
+class EstimatorBoundsError(CoopCtrlError):
+    """The prescribed-performance condition ``|e_j| < rho_j`` does not hold where it must."""
+
+
+class InfeasibleQPError(CoopCtrlError):
+    """The internal-force QP has no solution (bounds incompatible with ``G F = 0``)."""
+
+
+class UnknownNameError(CoopCtrlError, KeyError):
+    """A name (of a robot, a frame, a scenario) is not one coopctrl knows."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class UnknownRobotError(UnknownNameError):
+    """The robot name is not one of the models coopctrl can load."""
+
+
+class UnknownFrameError(UnknownNameError):
+    """The frame name is not in the robot model."""
+
+
+class SingularGraspError(CoopCtrlError):
+    """The grasp geometry makes a matrix that must be invertible singular."""

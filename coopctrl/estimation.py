@@ -1,0 +1,286 @@
+"""Estimators of the leader's desired trajectory, run by a follower on its own measurements.
+
+A follower never learns the leader's desired trajectory ``x_dl(t)``. With an exact model the
+object obeys ``x_o -> sum_i w_i x_di`` (DESIGN.md Sec. 3), so the follower's view of the
+object error ``x_o (-) x_df`` carries ``x_dl - x_df`` scaled by ``1 - w_f``: that is the
+implicit communication the paper exploits.
+
+Every estimator here is a *law*: given the time, the error ``x_o (-) x_hat`` between the
+measured object pose and the current estimate, the measured object velocity and the estimator's
+auxiliary state, it returns the estimate's velocity and acceleration and the rate of the
+auxiliary state. Integrating the estimate is the holder's job (a vector sum in 1-D, the
+exponential map on SO(3) in 6-D), so one law serves both. Laws take floats (1-D) or numpy arrays.
+
+Contents:
+    * :class:`PerformanceFunction`, :class:`ExponentialPerformance`: ``rho(t)`` of (21).
+    * :class:`PrescribedPerformanceEstimator`: the paper's estimator (21)-(23).
+    * :class:`KosugeBaseline`: a *reconstruction* of the baseline of [14] (its equations are not
+      published with the paper), a constant-velocity tracking filter of the object motion.
+    * :class:`ExplicitReference`: the follower is told ``x_dl`` (explicit communication), the
+      best any implicit scheme can do; a reference for comparisons, not a decentralized method.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from . import _algebra as alg
+from ._validation import positive, positive_vector
+from .errors import ConfigurationError, EstimatorBoundsError
+from .sharing import impedance_weight
+from .trajectory import Trajectory
+
+__all__ = [
+    "PerformanceFunction",
+    "ExponentialPerformance",
+    "TrajectoryEstimator",
+    "PrescribedPerformanceEstimator",
+    "KosugeBaseline",
+    "ExplicitReference",
+]
+
+
+class PerformanceFunction(ABC):
+    """A performance function ``rho(t)`` of (1) and (21): smooth, bounded, positive.
+
+    Subclasses return floats for scalar parameters and arrays (one entry per axis) otherwise.
+    """
+
+    @abstractmethod
+    def value(self, t: float):
+        """``rho(t)``, in the unit of the error it bounds."""
+
+    @abstractmethod
+    def rate(self, t: float):
+        """``d rho/dt`` at ``t``, in that unit per second."""
+
+    @property
+    @abstractmethod
+    def final(self):
+        """``rho_inf = lim_{t -> inf} rho(t)`` > 0, the ultimate bound."""
+
+
+class ExponentialPerformance(PerformanceFunction):
+    """The exponential performance function of the paper (Sec. II-A):
+
+    ``rho(t) = (rho_0 - rho_inf) exp(-s t) + rho_inf``.
+
+    Args:
+        rho0: ``rho_0 = rho(0)``, larger than ``|e(0)|``; a scalar or one value per axis.
+        rho_inf: ultimate bound ``rho_inf``, with ``0 < rho_inf < rho_0``; scalar or per axis.
+        s: convergence rate ``s`` > 0 [1/s].
+
+    Raises:
+        ConfigurationError: a value is not finite and positive, or ``rho_inf >= rho0``.
+    """
+
+    def __init__(self, rho0, rho_inf, s: float) -> None:
+        r0 = positive_vector("rho0", rho0)
+        rinf = positive_vector("rho_inf", rho_inf)
+        if r0.size != rinf.size and 1 not in (r0.size, rinf.size):
+            raise ConfigurationError(
+                f"rho0 and rho_inf must have the same number of axes, got {r0.size} and {rinf.size}"
+            )
+        if np.any(rinf >= r0):
+            raise ConfigurationError(
+                f"rho_inf must be smaller than rho0, got rho_inf={rinf.tolist()} rho0={r0.tolist()}"
+            )
+        self.s = positive("s", s)
+        self.rho0 = alg.as_param(r0[0] if np.ndim(rho0) == 0 else r0)
+        self.rho_inf = alg.as_param(rinf[0] if np.ndim(rho_inf) == 0 else rinf)
+        self._span = self.rho0 - self.rho_inf
+
+    def value(self, t: float):
+        """``rho(t)``."""
+        return self._span * alg.exp(-self.s * t) + self.rho_inf
+
+    def rate(self, t: float):
+        """``d rho/dt = -s (rho_0 - rho_inf) exp(-s t)``."""
+        return -self.s * self._span * alg.exp(-self.s * t)
+
+    @property
+    def final(self):
+        """``rho_inf``."""
+        return self.rho_inf
+
+    def __repr__(self) -> str:
+        return f"ExponentialPerformance(rho0={self.rho0!r}, rho_inf={self.rho_inf!r}, s={self.s!r})"
+
+
+class TrajectoryEstimator(ABC):
+    """A follower's law for its estimate ``x_hat`` of the leader's desired trajectory.
+
+    The estimate is a point of the task space (a position on a line, a pose in 6-D) that the
+    holder integrates with the velocity :meth:`rates` returns. An estimator may also carry an
+    auxiliary state (a vector the holder integrates additively).
+    """
+
+    #: Whether the auxiliary state has one entry per task-space axis (``False``: none).
+    has_aux: bool = False
+
+    def initial_estimate(self, t0: float, x_o0):
+        """The estimate at ``t0``. Default: the measured object pose ``x_o(t0)`` (DESIGN.md)."""
+        return x_o0
+
+    def initial_aux(self, xd_o0):
+        """The auxiliary state at the start, or ``None`` for an estimator without one."""
+        return None
+
+    def check_initial(self, t0: float, error0) -> None:  # noqa: B027 - optional hook
+        """Raise :class:`EstimatorBoundsError` if the start breaks the estimator's premise."""
+
+    @abstractmethod
+    def rates(self, t: float, error, xd_o, aux):
+        """Velocity and acceleration of the estimate, and the auxiliary state's rate.
+
+        Args:
+            t: time [s].
+            error: ``x_o (-) x_hat``, the measured object pose minus the estimate (world axes).
+            xd_o: measured object velocity (world axes).
+            aux: the auxiliary state, or ``None``.
+
+        Returns:
+            ``(xd_hat, xdd_hat, aux_rate)``; ``aux_rate`` is ``None`` without auxiliary state.
+        """
+
+
+class PrescribedPerformanceEstimator(TrajectoryEstimator):
+    """The paper's prescribed-performance estimator (21)-(23), on any number of axes.
+
+    With ``w = (1 + c_f)/(N + 1)`` the follower's weight and the normalized error
+    ``e = (x_o (-) x_df)/(1 - w)`` (the paper's ``3 (x_o - x_df)/(c_l + 1)`` for N = 2), each
+    axis ``j`` follows
+
+    * (22): ``xd_df_j = k_j ln((1 + xi_j)/(1 - xi_j))``, ``xi_j = e_j/rho_j(t)`` (24);
+    * (23): ``xdd_df_j = 2 k_j/(1 - xi_j^2) (ed_j rho_j - e_j rhod_j)/rho_j^2``, with
+      ``ed = (xd_o - xd_df)/(1 - w)`` from the measured object velocity.
+
+    Theorem 2: if ``|e_j(0)| < rho_j(0)`` then ``|e_j(t)| < rho_j(t)`` for all t.
+
+    Barrier: the theorem keeps ``|xi_j| < 1``; a sampled implementation, a disturbance or a too
+    tight ``rho_inf`` can reach it. The law then uses ``xi_j`` clipped to ``+-xi_max`` (default
+    0.999, where (22) asks ``7.6 k_j`` and (23) multiplies by 500), so it never returns NaN or
+    inf; :meth:`normalized_error` reports the unclipped value so a caller can count the events.
+
+    Args:
+        performance: ``rho(t)`` per axis.
+        k: gain ``k_j`` > 0 of (22) [unit of x per second]; scalar or per axis.
+        c: this follower's load-sharing coefficient ``c_f`` in (0, 1).
+        n_robots: team size ``N`` >= 2 (the paper: 2).
+        xi_max: clip of ``|xi_j|`` used at the barrier, in (0, 1).
+    """
+
+    def __init__(
+        self,
+        performance: PerformanceFunction,
+        k,
+        c: float,
+        n_robots: int = 2,
+        xi_max: float = 0.999,
+    ) -> None:
+        if not isinstance(performance, PerformanceFunction):
+            raise ConfigurationError(
+                f"performance must be a PerformanceFunction, got {type(performance).__name__}"
+            )
+        self.performance = performance
+        k_arr = positive_vector("k", k)
+        self.k = alg.as_param(k_arr[0] if np.ndim(k) == 0 else k_arr)
+        self.weight = impedance_weight(c, n_robots)
+        self.xi_max = positive("xi_max", xi_max)
+        if self.xi_max >= 1.0:
+            raise ConfigurationError(f"xi_max must be in (0, 1), got {xi_max!r}")
+        self._inv_one_minus_w = 1.0 / (1.0 - self.weight)
+
+    def normalized_error(self, t: float, error):
+        """``xi = e/rho(t)`` (24), with ``e = error/(1 - w)``; not clipped."""
+        return error * self._inv_one_minus_w / self.performance.value(t)
+
+    def check_initial(self, t0: float, error0) -> None:
+        """Refuse a start with ``|e_j(t0)| >= rho_j(t0)`` (Theorem 2 needs it strict)."""
+        xi0 = self.normalized_error(t0, error0)
+        if alg.max_abs(xi0) >= 1.0:
+            raise EstimatorBoundsError(
+                "initial estimation error breaks |e(0)| < rho(0): "
+                f"|e/rho| = {alg.max_abs(xi0):.3g}; raise rho0 or start the estimate closer"
+            )
+
+    def rates(self, t: float, error, xd_o, aux=None):
+        """(22) and (23); see the class docstring. ``aux`` is unused."""
+        perf = self.performance
+        rho = perf.value(t)
+        e = error * self._inv_one_minus_w
+        xi = alg.clip(e / rho, self.xi_max)
+        xd_df = self.k * alg.log((1.0 + xi) / (1.0 - xi))
+        ed = (xd_o - xd_df) * self._inv_one_minus_w
+        xdd_df = 2.0 * self.k / (1.0 - xi * xi) * (ed * rho - e * perf.rate(t)) / (rho * rho)
+        return xd_df, xdd_df, None
+
+
+class KosugeBaseline(TrajectoryEstimator):
+    """RECONSTRUCTION of the baseline estimator of Kosuge et al. [14]; not their published law.
+
+    The paper compares against [14] without giving its equations; it says the follower estimates
+    the leader's desired motion from the object's motion assuming constant velocity. This is a
+    second-order tracking filter of the measured object motion with gains ``a`` (velocity) and
+    ``b`` (position)::
+
+        xd_hat = v_hat,    vd_hat = a (xd_o - v_hat) + b (x_o (-) x_hat)
+
+    The follower then uses ``(x_hat, v_hat, 0)`` as its desired trajectory: zero desired
+    acceleration is the constant-velocity premise of [14]. The alternative, feeding the filter's
+    own ``vd_hat`` into (17), makes the follower passive when ``a = D, b = K`` (its commanded
+    acceleration vanishes identically, DESIGN.md Sec. 3); it is one argument away
+    (``acceleration_feedforward=True``).
+
+    Args:
+        a: velocity gain ``a`` > 0 [1/s] (the paper: 2).
+        b: position gain ``b`` > 0 [1/s^2] (the paper: 1).
+        acceleration_feedforward: use the filter's acceleration instead of zero.
+    """
+
+    has_aux = True
+
+    def __init__(self, a: float, b: float, acceleration_feedforward: bool = False) -> None:
+        self.a = positive("a", a)
+        self.b = positive("b", b)
+        self.acceleration_feedforward = bool(acceleration_feedforward)
+
+    def initial_aux(self, xd_o0):
+        """``v_hat(0) = xd_o(0)``: the filter starts on the measured object velocity."""
+        return xd_o0
+
+    def rates(self, t: float, error, xd_o, aux):
+        """Velocity ``v_hat``, acceleration (0 or ``vd_hat``), and ``vd_hat``."""
+        v_hat = aux
+        vd_hat = self.a * (xd_o - v_hat) + self.b * error
+        return v_hat, (vd_hat if self.acceleration_feedforward else 0.0 * vd_hat), vd_hat
+
+
+class ExplicitReference(TrajectoryEstimator):
+    """Explicit communication: the follower is told the leader's desired trajectory.
+
+    Not an estimator and not decentralized; it bounds what any implicit scheme can reach. The
+    estimate starts on ``x_dl(t0)`` and moves with ``xd_dl``, so it equals ``x_dl`` up to the
+    holder's integration error.
+
+    Args:
+        trajectory: the leader's desired trajectory ``x_dl(t)``.
+    """
+
+    def __init__(self, trajectory: Trajectory) -> None:
+        if not isinstance(trajectory, Trajectory):
+            raise ConfigurationError(
+                f"trajectory must be a Trajectory, got {type(trajectory).__name__}"
+            )
+        self.trajectory = trajectory
+
+    def initial_estimate(self, t0: float, x_o0):
+        """``x_dl(t0)``."""
+        return self.trajectory.evaluate(t0)[0]
+
+    def rates(self, t: float, error, xd_o, aux=None):
+        """``xd_dl(t)`` and ``xdd_dl(t)``, whatever the measurements."""
+        _, xd, xdd = self.trajectory.evaluate(t)
+        return xd, xdd, None

@@ -1,0 +1,266 @@
+"""The paper's 1-D comparison (Sec. V, Figs. 5-9) as a function and its output files.
+
+Six runs: the follower's estimator in {proposed, kosuge, explicit} times the controllers' model in
+{exact, deviated}. ``proposed`` is the prescribed-performance estimator (21)-(23); ``kosuge`` the
+*reconstruction* of the baseline [14] in :class:`~coopctrl.estimation.KosugeBaseline`;
+``explicit`` the explicit-communication reference (the follower is told ``x_dl``).
+
+Deviation pattern (``deviated`` runs), drawn once from ``seed`` and shared by the three
+estimators: every mass a controller believes (each robot's own mass and each robot's object mass)
+is the true one times ``1 + model_deviation * sigma``, and each robot's force reading is the true
+force times ``1 + force_deviation * sigma``, each ``sigma`` an independent random sign (so every
+believed quantity is off by exactly the stated fraction). The ``exact`` runs use true values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import _io
+from ..config import option
+from ..control import ImpedanceLaw
+from ..errors import ConfigurationError
+from ..estimation import (
+    ExplicitReference,
+    ExponentialPerformance,
+    KosugeBaseline,
+    PrescribedPerformanceEstimator,
+)
+from ..trajectory import Sinusoid
+from .line import LineFollower, LineLeader, LinePlant, LineResult
+
+__all__ = ["Paper1DConfig", "Paper1DRun", "Paper1DStudy", "run_paper_1d", "ESTIMATORS", "MODELS"]
+
+ESTIMATORS = ("proposed", "kosuge", "explicit")
+MODELS = ("exact", "deviated")
+
+
+def _pos(x) -> bool:
+    return x > 0
+
+
+@dataclass(frozen=True)
+class Paper1DConfig:
+    """Settings of the 1-D study. Values marked (paper) are the paper's; the others it does not
+    give, and were chosen here (see the README)."""
+
+    duration: float = option(20.0, "simulated time of each run [s]", _pos, "> 0")
+    dt: float = option(1e-3, "sample period and RK4 step [s]", _pos, "> 0")
+    amplitude: float = option(
+        0.5, "x_dl = offset + amplitude sin(omega t): amplitude [m]", lambda x: x >= 0, ">= 0"
+    )
+    omega: float = option(1.0, "angular frequency of x_dl [rad/s]", lambda x: x >= 0, ">= 0")
+    offset: float = option(0.0, "centre of x_dl [m]")
+    m_object: float = option(2.0, "true object mass [kg]", _pos, "> 0")
+    m_leader: float = option(10.0, "true leader mass [kg]", _pos, "> 0")
+    m_follower: float = option(10.0, "true follower mass [kg]", _pos, "> 0")
+    c_leader: float = option(
+        0.5, "leader's load share c_l (paper); c_f = 1 - c_l", lambda x: 0 < x < 1, "in (0, 1)"
+    )
+    D: float = option(2.0, "damping gain D (paper) [1/s]", _pos, "> 0")
+    K: float = option(1.0, "stiffness gain K (paper) [1/s^2]", _pos, "> 0")
+    k: float = option(0.5, "estimator gain k of (22) (paper) [m/s]", _pos, "> 0")
+    rho0: float = option(0.5, "rho(0) = rho0 (paper: 0.49 + 0.01) [m]", _pos, "> 0")
+    rho_inf: float = option(0.01, "ultimate bound rho_inf (paper) [m]", _pos, "> 0 and < rho0")
+    s: float = option(1.0, "convergence rate s of rho(t) (paper) [1/s]", _pos, "> 0")
+    a: float = option(2.0, "baseline velocity gain a (paper) [1/s]", _pos, "> 0")
+    b: float = option(1.0, "baseline position gain b (paper) [1/s^2]", _pos, "> 0")
+    model_deviation: float = option(
+        0.05, "relative error of believed masses (paper: 5 %)", lambda x: 0 <= x < 1, "in [0, 1)"
+    )
+    force_deviation: float = option(
+        0.05, "relative error of force readings (paper: 5 %)", lambda x: 0 <= x < 1, "in [0, 1)"
+    )
+    seed: int = option(0, "seed of the deviation signs", lambda x: x >= 0, ">= 0")
+
+    def __post_init__(self) -> None:
+        if self.rho_inf >= self.rho0:
+            raise ConfigurationError(
+                f"rho_inf: must be > 0 and < rho0 = {self.rho0}, got {self.rho_inf!r}"
+            )
+        if self.dt > self.duration:
+            raise ConfigurationError(f"dt: must be <= duration = {self.duration}, got {self.dt!r}")
+
+    @property
+    def c_follower(self) -> float:
+        """``c_f = 1 - c_l`` (16)."""
+        return 1.0 - self.c_leader
+
+
+@dataclass(frozen=True)
+class Paper1DRun:
+    """One run of the study: its signals and its metrics."""
+
+    estimator: str
+    model: str
+    result: LineResult
+    #: ``e = (x_o - x_df)/(1 - w_f)`` of the proposed estimator, on this run's estimate [m].
+    e: np.ndarray
+    #: ``rho(t)`` of the proposed estimator [m].
+    rho: np.ndarray
+    metrics: dict
+
+    @property
+    def name(self) -> str:
+        """``<estimator>-<model>``."""
+        return f"{self.estimator}-{self.model}"
+
+    def csv_text(self) -> str:
+        """The run as CSV with columns ``t,x_o,x_dl,x_df,e,rho,U_l,U_f,F_l,F_f``."""
+        r = self.result
+        table = np.column_stack(
+            [r.t, r.x_o, r.x_ref[:, 0], r.x_ref[:, 1], self.e, self.rho, r.U, r.F]
+        )
+        header = "t,x_o,x_dl,x_df,e,rho,U_l,U_f,F_l,F_f"
+        lines = [header]
+        lines += [",".join(f"{v:.9g}" for v in row) for row in table]
+        return "\n".join(lines) + "\n"
+
+
+@dataclass(frozen=True)
+class Paper1DStudy:
+    """All six runs, the configuration, and the deviations that were drawn."""
+
+    config: Paper1DConfig
+    runs: dict[str, Paper1DRun]
+    deviations: dict
+    wall_time_s: float
+
+    def metrics(self) -> dict:
+        """``{"runs": {name: metrics}}`` plus the deviations drawn and the wall time."""
+        return {
+            "runs": {name: run.metrics for name, run in self.runs.items()},
+            "deviations": self.deviations,
+            "wall_time_s": self.wall_time_s,
+            "config": dataclasses.asdict(self.config),
+        }
+
+    def write(self, out_dir: str | Path) -> list[Path]:
+        """Write the CSVs, ``metrics.json`` and Figs. 6-9 into ``out_dir`` (atomically)."""
+        from ..viz.figures import close_figure, paper_1d_figures  # matplotlib only here
+
+        out = Path(out_dir)
+        written = [
+            _io.write_text(out / f"{name}.csv", run.csv_text()) for name, run in self.runs.items()
+        ]
+        written.append(_io.write_json(out / "metrics.json", self.metrics()))
+        for filename, fig in paper_1d_figures(self).items():
+            written.append(_io.write_figure(out / filename, fig))
+            close_figure(fig)
+        return written
+
+    def summary_table(self) -> str:
+        """A fixed-width table of the metrics, one row per run."""
+        cols = [
+            ("max_abs_xi", "max|e/rho|", "{:10.3f}"),
+            ("estimation_error_final", "est.err[m]", "{:10.2e}"),
+            ("tracking_error_final", "track.err[m]", "{:12.2e}"),
+            ("peak_control_leader", "max|U_l|[N]", "{:11.2f}"),
+            ("peak_control_follower", "max|U_f|[N]", "{:11.2f}"),
+            ("peak_force_leader", "max|F_l|[N]", "{:11.2f}"),
+            ("peak_force_follower", "max|F_f|[N]", "{:11.2f}"),
+        ]
+        head = f"{'run':<18}" + " ".join(
+            f"{title:>{len(fmt.format(0.0))}}" for _, title, fmt in cols
+        )
+        rows = [head]
+        for name, run in self.runs.items():
+            rows.append(f"{name:<18}" + " ".join(fmt.format(run.metrics[k]) for k, _, fmt in cols))
+        return "\n".join(rows)
+
+
+def _deviations(cfg: Paper1DConfig) -> dict:
+    """Believed-mass factors and force-sensor scales of the deviated runs, from ``seed``."""
+    signs = np.random.default_rng(cfg.seed).choice([-1.0, 1.0], size=6)
+    dm, df = cfg.model_deviation, cfg.force_deviation
+    return {
+        "m_leader_factor": 1.0 + dm * signs[0],
+        "m_object_factor_leader": 1.0 + dm * signs[1],
+        "m_follower_factor": 1.0 + dm * signs[2],
+        "m_object_factor_follower": 1.0 + dm * signs[3],
+        "force_scale_leader": 1.0 + df * signs[4],
+        "force_scale_follower": 1.0 + df * signs[5],
+    }
+
+
+def _final(values: np.ndarray) -> float:
+    """Largest absolute value over the last quarter of a run."""
+    tail = values[3 * len(values) // 4 :]
+    return float(np.max(np.abs(tail)))
+
+
+def _run_one(cfg: Paper1DConfig, estimator: str, model: str, dev: dict) -> Paper1DRun:
+    trajectory = Sinusoid(cfg.offset, cfg.amplitude, cfg.omega)
+    performance = ExponentialPerformance(cfg.rho0, cfg.rho_inf, cfg.s)
+    c_l, c_f = cfg.c_leader, cfg.c_follower
+    if estimator == "proposed":
+        est = PrescribedPerformanceEstimator(performance, cfg.k, c=c_f, n_robots=2)
+    elif estimator == "kosuge":
+        est = KosugeBaseline(cfg.a, cfg.b)
+    else:
+        est = ExplicitReference(trajectory)
+    one = dict.fromkeys(dev, 1.0)
+    f = dev if model == "deviated" else one
+    leader = LineLeader(
+        ImpedanceLaw(cfg.D, cfg.K, c_l),
+        cfg.m_leader * f["m_leader_factor"],
+        cfg.m_object * f["m_object_factor_leader"],
+        trajectory,
+    )
+    follower = LineFollower(
+        ImpedanceLaw(cfg.D, cfg.K, c_f),
+        cfg.m_follower * f["m_follower_factor"],
+        cfg.m_object * f["m_object_factor_follower"],
+        est,
+    )
+    plant = LinePlant(
+        cfg.m_object,
+        [cfg.m_leader, cfg.m_follower],
+        force_scales=[f["force_scale_leader"], f["force_scale_follower"]],
+    )
+    x_o0 = float(trajectory.evaluate(0.0)[0])
+    result = plant.simulate([leader, follower], cfg.duration, cfg.dt, x_o0)
+
+    w_f = (1.0 + c_f) / 3.0
+    x_dl, x_df = result.x_ref[:, 0], result.x_ref[:, 1]
+    e = (result.x_o - x_df) / (1.0 - w_f)
+    rho = performance.value(result.t)
+    metrics = {
+        "max_abs_xi": float(np.max(np.abs(e) / rho)),
+        "estimation_error_final": _final(x_dl - x_df),
+        "tracking_error_final": _final(result.x_o - x_dl),
+        "peak_control_leader": float(np.max(np.abs(result.U[:, 0]))),
+        "peak_control_follower": float(np.max(np.abs(result.U[:, 1]))),
+        "peak_force_leader": float(np.max(np.abs(result.F[:, 0]))),
+        "peak_force_follower": float(np.max(np.abs(result.F[:, 1]))),
+    }
+    return Paper1DRun(estimator, model, result, e, rho, metrics)
+
+
+def run_paper_1d(config: Paper1DConfig | None = None, progress=None) -> Paper1DStudy:
+    """Run the six runs of the 1-D study.
+
+    Args:
+        config: the settings; the defaults reproduce the paper's values where it gives them.
+        progress: optional callable ``progress(name)`` called after each run (for progress bars).
+
+    Returns:
+        The study, whose :meth:`Paper1DStudy.write` writes the files.
+    """
+    cfg = config or Paper1DConfig()
+    dev = _deviations(cfg)
+    start = time.perf_counter()
+    runs = {}
+    for estimator in ESTIMATORS:
+        for model in MODELS:
+            run = _run_one(cfg, estimator, model, dev)
+            runs[run.name] = run
+            if progress is not None:
+                progress(run.name)
+    wall = time.perf_counter() - start
+    return Paper1DStudy(cfg, runs, dev, wall)

@@ -1,0 +1,1 @@
+"""Figures (matplotlib) and, later, meshcat views of the scenarios."""
