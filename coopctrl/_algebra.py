@@ -15,9 +15,9 @@ import numpy as np
 
 def apply(linear_map, x):
     """``A @ x`` for a matrix ``A``; ``A * x`` when ``A`` is a scalar (the 1-D case)."""
-    if isinstance(linear_map, np.ndarray) and linear_map.ndim == 2:
-        return linear_map @ x
-    return linear_map * x
+    if type(linear_map) is float or linear_map.ndim < 2:
+        return linear_map * x
+    return linear_map @ x
 
 
 def log(x):

@@ -223,8 +223,8 @@ class LinePlant:
             raise ConfigurationError(f"duration must be at least one step dt={dt}, got {duration}")
 
         m_o, masses = self.m_object, self.m_robots
-        # Per robot, with U = alpha (s F + bias) + beta: g = 1 + alpha s, and the constant part.
-        gains, bias_terms = [], []
+        # Per robot, with U = alpha (s F + bias) + beta: g = 1 + alpha s, and alpha bias.
+        plan, gains, start = [], [], 2
         for i, ctrl in enumerate(controllers):
             g = 1.0 + ctrl.feedthrough * self.force_scales[i]
             if abs(g) < 1e-9:
@@ -233,26 +233,26 @@ class LinePlant:
                     " undetermined"
                 )
             gains.append(g)
-            bias_terms.append(ctrl.feedthrough * self.force_biases[i])
-        denom = m_o + sum(m / g for m, g in zip(masses, gains))
-        sizes = [c.state_size for c in controllers]
-        slots, start = [], 2
-        for size in sizes:
-            slots.append((start, start + size))
-            start += size
+            stop = start + ctrl.state_size
+            plan.append((ctrl, start, stop, ctrl.feedthrough * self.force_biases[i], 1.0 / g))
+            start = stop
+        inv_denom = 1.0 / (m_o + sum(m / g for m, g in zip(masses, gains)))
 
         def closed_loop(t, y):
-            """State rate, and the sampled signals, of the closed loop at (t, y)."""
+            """State rate of the closed loop at (t, y), with each robot's offset and reference."""
             x_o, xd_o = y[0], y[1]
-            betas, rates, refs = [], [], []
-            for ctrl, (a, b) in zip(controllers, slots):
-                beta, rate, x_ref = ctrl.evaluate(t, y[a:b], x_o, xd_o)
-                betas.append(beta)
-                rates.extend(rate)
+            rate = [xd_o, 0.0]
+            offsets, refs = [], []
+            acc = 0.0
+            for ctrl, a, b, bias_term, inv_g in plan:
+                beta, ctrl_rate, x_ref = ctrl.evaluate(t, y[a:b], x_o, xd_o)
+                offset = beta + bias_term
+                acc += offset * inv_g
+                offsets.append(offset)
                 refs.append(x_ref)
-            offsets = [bt + bs for bt, bs in zip(betas, bias_terms)]
-            acc = sum(o / g for o, g in zip(offsets, gains)) / denom
-            return [xd_o, acc, *rates], betas, refs, acc, offsets
+                rate += ctrl_rate
+            rate[1] = acc * inv_denom
+            return rate, refs, offsets
 
         y = [x_o0, xd_o0]
         for ctrl in controllers:
@@ -262,7 +262,8 @@ class LinePlant:
         sixth = dt / 6.0
         for k in range(steps + 1):
             t = k * dt
-            k1, _, refs, acc, offsets = closed_loop(t, y)
+            k1, refs, offsets = closed_loop(t, y)
+            acc = k1[1]
             forces = [(m * acc - o) / g for m, o, g in zip(masses, offsets, gains)]
             controls = [
                 c.feedthrough * s * f + o
