@@ -7,7 +7,7 @@ docstrings, "(13)", are the paper's.
 
 from __future__ import annotations
 
-from .control import ImpedanceLaw
+from .control import ImpedanceLaw, posture_torque, wrench_to_torque
 from .errors import (
     ConfigurationError,
     CoopCtrlError,
@@ -28,6 +28,8 @@ from .estimation import (
     PrescribedPerformanceEstimator,
     TrajectoryEstimator,
 )
+from .robot import MobileManipulator, TaskSpaceTerms
+from .robots import ROBOT_NAMES, load_robot
 from .sharing import impedance_weight, impedance_weights, load_shares
 from .trajectory import ConstantVelocity, Sinusoid, SumTrajectory, Trajectory
 
@@ -55,9 +57,16 @@ __all__ = [
     "ExplicitReference",
     # control and load sharing
     "ImpedanceLaw",
+    "wrench_to_torque",
+    "posture_torque",
     "load_shares",
     "impedance_weight",
     "impedance_weights",
+    # robots
+    "MobileManipulator",
+    "TaskSpaceTerms",
+    "ROBOT_NAMES",
+    "load_robot",
     # trajectories
     "Trajectory",
     "Sinusoid",

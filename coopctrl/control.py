@@ -21,13 +21,22 @@ horizontal line) and the law runs on floats; in 6-D on numpy arrays.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+import pinocchio as pin
 
 from . import _algebra as alg
 from ._validation import positive, positive_vector
 from .errors import ConfigurationError
 
-__all__ = ["ImpedanceLaw"]
+if TYPE_CHECKING:
+    from .robot import MobileManipulator, TaskSpaceTerms
+
+__all__ = ["ImpedanceLaw", "wrench_to_torque", "posture_torque", "DEFAULT_NULL_DAMPING"]
+
+#: Damping [1/s] of the default null-space torque of :func:`wrench_to_torque`.
+DEFAULT_NULL_DAMPING = 10.0
 
 
 class ImpedanceLaw:
@@ -107,3 +116,49 @@ class ImpedanceLaw:
             gain = Lambda @ J_oi @ inv_M_o @ J_oi.T
             return gain - np.eye(gain.shape[0])
         return Lambda * J_oi * inv_M_o * J_oi - 1.0
+
+
+def wrench_to_torque(terms: TaskSpaceTerms, U: np.ndarray, tau_in: np.ndarray | None = None):
+    """(9) in Khatib's form: ``tau = J^T U + N^T tau_in``, ``N = I - Jbar J``.
+
+    The paper prints ``tau = Jbar^T U + (I - J^T Jbar^-T) tau_in``, which is dimensionally
+    inconsistent; this is the operational-space mapping the paper cites. ``N^T tau_in`` produces
+    no grasp-frame acceleration (``J M^-1 N^T = 0``), so ``tau_in`` shapes self-motion only.
+    It is applied as ``tau_in - J^T (Jbar^T tau_in)``, without forming ``N``.
+
+    Args:
+        terms: the robot's task-space terms at the current state.
+        U: task-space wrench (6,) [N, N m], e.g. from (13).
+        tau_in: null-space torque (nv,) [N, N m]. Default ``h - d M v`` with
+            ``d = DEFAULT_NULL_DAMPING``: compensates the nonlinear effects the task-space terms
+            leave in the null space and damps self-motion, so it stays still. For a posture
+            that also holds position use :func:`posture_torque`.
+
+    Returns:
+        Joint torques (nv,) [N, N m].
+    """
+    if tau_in is None:
+        tau_in = terms.h - DEFAULT_NULL_DAMPING * (terms.M @ terms.v)
+    JT = terms.J.T
+    return JT @ (U - terms.JbarT @ tau_in) + tau_in
+
+
+def posture_torque(robot: MobileManipulator, q_ref: np.ndarray, kp: float, kd: float):
+    """A null-space torque that holds a posture: ``tau_in = h + M (kp (q_ref (-) q) - kd v)``.
+
+    Gains act per unit of inertia (they are scaled by ``M``), so one pair serves the heavy base
+    and the light wrist joints alike (DESIGN.md Sec. 4: a posture on the arm joints alone does
+    not hold a mobile manipulator's self-motion; the same gain on every joint does).
+
+    Args:
+        robot: the robot, already updated at the current state.
+        q_ref: reference configuration (nq,).
+        kp: stiffness > 0 [1/s^2].
+        kd: damping > 0 [1/s].
+
+    Returns:
+        ``tau_in`` (nv,) [N, N m], for :func:`wrench_to_torque`.
+    """
+    t = robot.terms
+    error = pin.difference(robot.model, t.q, q_ref)
+    return t.h + t.M @ (kp * error - kd * t.v)

@@ -66,7 +66,7 @@ def test_1d_law_on_floats():
     law = ImpedanceLaw(2.0, 1.0, 0.5)
     V = law.object_acceleration(0.3, 1.0, 0.0, 0.5, 0.0)
     assert isinstance(V, float)
-    assert V == pytest.approx(1.5 * 0.3 + 0.5)
+    assert pytest.approx(1.5 * 0.3 + 0.5) == V
     assert law.wrench_feedthrough(10.0, 1.0, 0.5) == pytest.approx(4.0)
 
 

@@ -72,7 +72,7 @@ def test_outputs(tmp_path, study):
         assert keys <= set(run)
     with open(tmp_path / "proposed-exact.csv") as handle:
         rows = list(csv.reader(handle))
-    assert rows[0] == "t,x_o,x_dl,x_df,e,rho,U_l,U_f,F_l,F_f".split(",")
+    assert rows[0] == ["t", "x_o", "x_dl", "x_df", "e", "rho", "U_l", "U_f", "F_l", "F_f"]
     table = np.array(rows[1:], dtype=float)
     assert table.shape == (20001, 10)
     assert np.max(np.abs(table[:, 4]) / table[:, 5]) == pytest.approx(

@@ -1,0 +1,201 @@
+"""Loaders of the mobile manipulators coopctrl knows: ``load_robot(name, prefix="")``.
+
+* ``youbot``: the KUKA youBot of ``robots/youbot/youbot.urdf`` (written for coopctrl from the
+  datasheet and public descriptions; ``robots/README.md`` gives every number's source).
+* ``panda``, ``ur5``, ``kinova``: arms of example-robot-data (mesh-free dynamics model) on a
+  generic holonomic base (:data:`ARM_BASE`). The panda's two finger joints are locked.
+
+Every robot has the base joints ``base_x``, ``base_y`` (prismatic, world axes) and ``base_yaw``
+(revolute about z), so ``q[:3] = (x, y, yaw)`` of the base and the base Jacobian columns are
+constant; and a frame named ``grasp`` at the tool point. ``prefix`` is prepended to every joint
+and frame name so that several robots can be appended into one Pinocchio model.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import UnknownRobotError
+from .robot import MobileManipulator
+
+__all__ = ["ROBOT_NAMES", "ARM_BASE", "BaseSpec", "load_robot", "robots_dir"]
+
+ROBOT_NAMES = ("youbot", "panda", "ur5", "kinova")
+
+
+@dataclass(frozen=True)
+class BaseSpec:
+    """A holonomic base drawn as a box, carried by PX, PY, RZ joints.
+
+    Attributes:
+        mass: base mass [kg].
+        size: box size (x, y, z) [m]; the inertia is that of a uniform box.
+        height: height of the box centre above the ground [m].
+        mount: arm mount point in the base frame [m].
+        effort: effort limits of (base_x, base_y, base_yaw) [N, N, N m].
+        velocity: velocity limits [m/s, m/s, rad/s].
+        travel: position limits +- [m] of base_x/base_y (finite, so that random configurations
+            are finite).
+    """
+
+    mass: float
+    size: tuple[float, float, float]
+    height: float
+    mount: tuple[float, float, float]
+    effort: tuple[float, float, float] = (400.0, 400.0, 200.0)
+    velocity: tuple[float, float, float] = (1.0, 1.0, 2.0)
+    travel: float = 20.0
+
+
+#: The base under the example-robot-data arms: a generic omnidirectional platform, 60 kg,
+#: 0.7 x 0.5 x 0.3 m, its centre 0.25 m above the ground, the arm on top 0.2 m ahead of centre.
+ARM_BASE = BaseSpec(mass=60.0, size=(0.7, 0.5, 0.3), height=0.25, mount=(0.2, 0.0, 0.15))
+
+# arm: (loader class in example_robot_data, tool frame, joints to lock, home posture of the arm)
+_ARMS = {
+    "panda": (
+        "PandaLoader",
+        "panda_hand_tcp",
+        ("panda_finger_joint1", "panda_finger_joint2"),
+        (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785),
+    ),
+    "ur5": ("UR5Loader", "tool0", (), (0.0, -1.3, 1.6, -1.9, -1.57, 0.0)),
+    "kinova": ("KinovaLoader", "j2s6s200_end_effector", (), None),
+}
+
+
+def robots_dir() -> Path:
+    """The folder of robot descriptions: ``robots/`` of the source tree, or ``COOPCTRL_ROBOTS``."""
+    env = os.environ.get("COOPCTRL_ROBOTS")
+    return Path(env) if env else Path(__file__).resolve().parent.parent / "robots"
+
+
+def _box_inertia(mass: float, size) -> pin.Inertia:
+    a, b, c = size
+    diag = np.diag([b * b + c * c, a * a + c * c, a * a + b * b]) * mass / 12.0
+    return pin.Inertia(mass, np.zeros(3), diag)
+
+
+def _base_model(spec: BaseSpec) -> tuple[pin.Model, pin.GeometryModel]:
+    """PX, PY, RZ joints from the world and a box body; the frame ``arm_mount`` on top."""
+    model = pin.Model()
+    model.name = "base"
+    lim = spec.travel
+    jx = model.addJoint(0, pin.JointModelPX(), pin.SE3.Identity(), "base_x",
+                        np.array([spec.effort[0]]), np.array([spec.velocity[0]]),
+                        np.array([-lim]), np.array([lim]))  # fmt: skip
+    jy = model.addJoint(jx, pin.JointModelPY(), pin.SE3.Identity(), "base_y",
+                        np.array([spec.effort[1]]), np.array([spec.velocity[1]]),
+                        np.array([-lim]), np.array([lim]))  # fmt: skip
+    lift = pin.SE3(np.eye(3), np.array([0.0, 0.0, spec.height]))
+    jz = model.addJoint(jy, pin.JointModelRZ(), lift, "base_yaw",
+                        np.array([spec.effort[2]]), np.array([spec.velocity[2]]),
+                        np.array([-2 * np.pi]), np.array([2 * np.pi]))  # fmt: skip
+    frame = 0
+    for joint in (jx, jy, jz):
+        frame = model.addJointFrame(joint, frame)
+    model.appendBodyToJoint(jz, _box_inertia(spec.mass, spec.size), pin.SE3.Identity())
+    body = model.addBodyFrame("mobile_base", jz, pin.SE3.Identity(), frame)
+    model.addFrame(
+        pin.Frame(
+            "arm_mount", jz, body, pin.SE3(np.eye(3), np.array(spec.mount)), pin.FrameType.OP_FRAME
+        )  # fmt: skip
+    )
+    geom = pin.GeometryModel()
+    box = pin.GeometryObject(
+        "mobile_base_box", jz, body, pin.SE3.Identity(), _hppfcl_box(spec.size)
+    )
+    box.meshColor = np.array([0.35, 0.35, 0.38, 1.0])
+    geom.addGeometryObject(box)
+    return model, geom
+
+
+def _hppfcl_box(size):
+    import coal  # Pinocchio's collision library (hpp-fcl's successor), shipped with pin
+
+    return coal.Box(*size)
+
+
+def _example_robot_urdf(loader_name: str) -> Path:
+    from example_robot_data import robots_loader
+
+    loader = getattr(robots_loader, loader_name)
+    sub = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
+    return Path(robots_loader.getModelPath(sub)) / sub
+
+
+def _rename(model: pin.Model, prefix: str) -> None:
+    if not prefix:
+        return
+    for i in range(1, model.njoints):
+        model.names[i] = prefix + model.names[i]
+    for frame in model.frames:
+        if frame.name != "universe":
+            frame.name = prefix + frame.name
+
+
+def _rename_geometry(geom: pin.GeometryModel, prefix: str) -> None:
+    if prefix:
+        for obj in geom.geometryObjects:
+            obj.name = prefix + obj.name
+
+
+def _load_youbot() -> tuple[pin.Model, pin.GeometryModel, np.ndarray]:
+    urdf = robots_dir() / "youbot" / "youbot.urdf"
+    model = pin.buildModelFromUrdf(str(urdf))
+    geom = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL)
+    q_home = np.zeros(model.nq)
+    q_home[3:] = (0.0, 0.6, 1.0, 1.2, 0.0)  # reaching forward, gripper pointing down-forward
+    return model, geom, q_home
+
+
+def _load_arm_on_base(name: str) -> tuple[pin.Model, pin.GeometryModel, np.ndarray]:
+    loader, tool, locked, home = _ARMS[name]
+    arm = pin.buildModelFromUrdf(str(_example_robot_urdf(loader)))
+    if locked:
+        ids = [arm.getJointId(j) for j in locked]
+        arm = pin.buildReducedModel(arm, ids, pin.neutral(arm))
+    arm.addFrame(
+        pin.Frame(
+            "grasp",
+            arm.frames[arm.getFrameId(tool)].parentJoint,
+            arm.getFrameId(tool),
+            arm.frames[arm.getFrameId(tool)].placement,
+            pin.FrameType.OP_FRAME,
+        )  # fmt: skip
+    )
+    base, base_geom = _base_model(ARM_BASE)
+    model, geom = pin.appendModel(
+        base, arm, base_geom, pin.GeometryModel(), base.getFrameId("arm_mount"), pin.SE3.Identity()
+    )
+    q_home = pin.neutral(model)
+    if home is not None:
+        q_home[3:] = home
+    return model, geom, q_home
+
+
+def load_robot(name: str, prefix: str = "") -> MobileManipulator:
+    """Load one of the mobile manipulators of :data:`ROBOT_NAMES`.
+
+    Args:
+        name: ``"youbot"``, ``"panda"``, ``"ur5"`` or ``"kinova"``.
+        prefix: prepended to every joint, frame and geometry name (e.g. ``"leader/"``).
+
+    Returns:
+        The robot with its ``grasp`` frame (``prefix + "grasp"``) and a home configuration.
+
+    Raises:
+        UnknownRobotError: ``name`` is not one of :data:`ROBOT_NAMES` (the message lists them).
+    """
+    if name not in ROBOT_NAMES:
+        raise UnknownRobotError(f"unknown robot {name!r}; known robots: {', '.join(ROBOT_NAMES)}")
+    model, geom, q_home = _load_youbot() if name == "youbot" else _load_arm_on_base(name)
+    model.name = prefix + name
+    _rename(model, prefix)
+    _rename_geometry(geom, prefix)
+    return MobileManipulator(model, prefix + "grasp", name=name, visual_model=geom, q_home=q_home)

@@ -1,0 +1,209 @@
+"""Robot models and task-space terms (8)-(9), each against an independent computation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coopctrl import (
+    DimensionError,
+    MobileManipulator,
+    NonFiniteInputError,
+    UnknownFrameError,
+    UnknownRobotError,
+    load_robot,
+    posture_torque,
+    wrench_to_torque,
+)
+from coopctrl.robots import ROBOT_NAMES
+
+ROBOTS = {name: load_robot(name) for name in ROBOT_NAMES}
+
+
+def _state(robot, seed):
+    rng = np.random.default_rng(seed)
+    model = robot.model
+    lo = np.maximum(model.lowerPositionLimit, -3.0)
+    hi = np.minimum(model.upperPositionLimit, 3.0)
+    q = pin.randomConfiguration(model, lo, hi)
+    v = rng.uniform(-1.0, 1.0, model.nv)
+    return q, v
+
+
+def _pose(robot, q):
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    return pin.SE3(data.oMf[robot.grasp_frame])
+
+
+robot_names = st.sampled_from(ROBOT_NAMES)
+seeds = st.integers(0, 2**31 - 1)
+
+
+@settings(max_examples=12)
+@given(name=robot_names, seed=seeds)
+def test_jacobian_is_the_derivative_of_the_grasp_pose(name, seed):
+    robot = ROBOTS[name]
+    q, v = _state(robot, seed)
+    J = robot.update(q, v).J.copy()
+    eps = 1e-6
+    fd = np.empty_like(J)
+    for j in range(robot.nv):
+        dq = np.zeros(robot.nv)
+        dq[j] = eps
+        plus = _pose(robot, pin.integrate(robot.model, q, dq))
+        minus = _pose(robot, pin.integrate(robot.model, q, -dq))
+        fd[:3, j] = (plus.translation - minus.translation) / (2 * eps)
+        fd[3:, j] = pin.log3(plus.rotation @ minus.rotation.T) / (2 * eps)
+    assert np.allclose(J, fd, atol=1e-6)
+
+
+@settings(max_examples=12)
+@given(name=robot_names, seed=seeds)
+def test_drift_is_the_time_derivative_of_J_v(name, seed):
+    robot = ROBOTS[name]
+    q, v = _state(robot, seed)
+    dJv = robot.update(q, v).dJv.copy()
+    eps = 1e-6
+    Jv = []
+    for sign in (1, -1):
+        robot.update(pin.integrate(robot.model, q, sign * eps * v), v)
+        Jv.append(robot.terms.J @ v)
+    assert np.allclose(dJv, (Jv[0] - Jv[1]) / (2 * eps), atol=1e-6)
+
+
+@settings(max_examples=12)
+@given(name=robot_names, seed=seeds)
+def test_operational_space_identities(name, seed):
+    robot = ROBOTS[name]
+    q, v = _state(robot, seed)
+    t = robot.update(q, v)
+    M = pin.crba(robot.model, robot.model.createData(), q)
+    M = np.triu(M) + np.triu(M, 1).T
+    assert np.allclose(t.M, M, atol=1e-12)  # computeAllTerms against crba
+    Minv = pin.computeMinverse(robot.model, robot.model.createData(), q)
+    assert np.allclose(Minv @ M, np.eye(robot.nv), atol=1e-9)
+    assert np.allclose(t.Lambda @ (t.J @ np.linalg.solve(M, t.J.T)), np.eye(6), atol=1e-8)
+    assert np.allclose(t.Lambda, t.Lambda.T, atol=1e-9)
+    assert np.allclose(t.J @ t.Jbar, np.eye(6), atol=1e-9)  # Jbar is a right inverse of J
+    assert np.allclose(t.Jbar, np.linalg.solve(M, t.J.T) @ t.Lambda, atol=1e-9)
+    assert np.allclose(t.J @ np.linalg.solve(M, t.N.T), 0.0, atol=1e-9)  # J M^-1 N^T = 0
+    assert np.allclose(t.N @ t.N, t.N, atol=1e-9)  # a projector
+    g = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), q)
+    h = pin.rnea(robot.model, robot.model.createData(), q, v, np.zeros(robot.nv))
+    assert np.allclose(t.g, g) and np.allclose(t.h, h)
+    assert np.allclose(t.p, t.JbarT @ g)
+    assert np.allclose(t.mu, t.JbarT @ (h - g) - t.Lambda @ t.dJv, atol=1e-9)
+    assert np.allclose(t.twist, t.J @ v)
+
+
+def _wrench_as_joint_forces(robot, data, wrench_world):
+    """The wrench [f; tau about the grasp origin] (world axes) as aba's per-joint fext."""
+    frame = robot.model.frames[robot.grasp_frame]
+    p = data.oMf[robot.grasp_frame].translation
+    f_world = pin.SE3(np.eye(3), p).act(pin.Force(wrench_world))
+    fext = pin.StdVec_Force()
+    for i in range(robot.model.njoints):
+        fext.append(pin.Force.Zero())
+    fext[frame.parentJoint] = data.oMi[frame.parentJoint].actInv(f_world)
+    return fext
+
+
+@settings(max_examples=12)
+@given(name=robot_names, seed=seeds)
+def test_task_space_dynamics_8_reproduced_by_aba_with_torques_9(name, seed):
+    """aba(q, v, tau(9), F at the grasp) gives Lambda xdd + mu + p = U + F, whatever tau_in."""
+    robot = ROBOTS[name]
+    rng = np.random.default_rng(seed)
+    q, v = _state(robot, seed)
+    t = robot.update(q, v)
+    U, F = rng.normal(size=6) * 5, rng.normal(size=6) * 5
+    tau_in = rng.normal(size=robot.nv) * 5
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    fext = _wrench_as_joint_forces(robot, data, F)
+    xdd = []
+    for tin in (tau_in, None):
+        tau = wrench_to_torque(t, U, tin)
+        qdd = pin.aba(robot.model, data, q, v, tau, fext).copy()
+        # the external-force conversion agrees with M qdd + h = tau + J^T F
+        assert np.allclose(t.M @ qdd + t.h, tau + t.J.T @ F, atol=1e-8)
+        xdd.append(t.J @ qdd + t.dJv)
+        assert np.allclose(t.Lambda @ xdd[-1] + t.mu + t.p, U + F, atol=1e-7)
+    assert np.allclose(xdd[0], xdd[1], atol=1e-8)  # null-space torque does not move the grasp
+
+
+@pytest.mark.parametrize("name", ROBOT_NAMES)
+def test_jacobian_has_rank_6_at_random_configurations(name):
+    robot = ROBOTS[name]
+    for seed in range(20):
+        q, v = _state(robot, seed)
+        s = np.linalg.svd(robot.update(q, v).J, compute_uv=False)
+        assert s[-1] > 1e-3, (seed, s)
+
+
+def test_youbot_masses_and_limits_are_the_datasheets():
+    model = ROBOTS["youbot"].model
+    masses = {model.names[i]: model.inertias[i].mass for i in range(1, model.njoints)}
+    assert masses["base_yaw"] == pytest.approx(20.0 + 0.961)  # base + arm link 0 (fixed)
+    for joint, mass in zip(
+        [f"arm_joint_{k}" for k in range(1, 6)], [1.390, 1.318, 0.821, 0.769, 0.687]
+    ):
+        assert masses[joint] == pytest.approx(mass)
+    deg = math.pi / 180
+    assert model.effortLimit[3:] == pytest.approx([9.5, 9.5, 6.0, 2.0, 1.0])
+    assert model.lowerPositionLimit[3:] == pytest.approx(
+        [-169 * deg, -65 * deg, -151 * deg, -102 * deg, -167 * deg], abs=1e-5
+    )
+    assert model.upperPositionLimit[3:] == pytest.approx(
+        [169 * deg, 90 * deg, 146 * deg, 102 * deg, 167 * deg], abs=1e-5
+    )
+    # the tool point is 217.5 mm beyond joint 4 (datasheet)
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    j4 = data.oMi[model.getJointId("arm_joint_4")].translation
+    tool = data.oMf[model.getFrameId("grasp")].translation
+    assert np.linalg.norm(tool - j4) == pytest.approx(0.2175, abs=1e-3)
+
+
+def test_prefix_renames_joints_and_frames():
+    robot = load_robot("panda", prefix="left/")
+    names = [robot.model.names[i] for i in range(1, robot.model.njoints)]
+    assert all(n.startswith("left/") for n in names)
+    assert all(f.name.startswith("left/") for f in robot.model.frames[1:])
+    assert robot.model.frames[robot.grasp_frame].name == "left/grasp"
+    assert names[:3] == ["left/base_x", "left/base_y", "left/base_yaw"]
+    assert robot.nv == 10  # 3 base + 7 arm, fingers locked
+
+
+def test_posture_torque_holds_a_still_robot_at_its_reference():
+    robot = ROBOTS["kinova"]  # nq != nv: exercises the configuration difference
+    q = robot.q_home.copy()
+    v = np.zeros(robot.nv)
+    robot.update(q, v)
+    tau_in = posture_torque(robot, q, kp=100.0, kd=20.0)
+    assert np.allclose(tau_in, robot.terms.g)  # at the reference, only gravity remains
+
+
+def test_bad_input():
+    with pytest.raises(UnknownRobotError, match="known robots: youbot, panda, ur5, kinova"):
+        load_robot("r2d2")
+    robot = ROBOTS["youbot"]
+    with pytest.raises(UnknownFrameError, match="frames: universe"):
+        MobileManipulator(robot.model, "hand")
+    q, v = robot.q_home.copy(), np.zeros(robot.nv)
+    with pytest.raises(DimensionError, match=r"q must have shape \(8,\)"):
+        robot.update(q[:5], v)
+    with pytest.raises(DimensionError):
+        robot.update(q, np.zeros(3))
+    bad = q.copy()
+    bad[4] = np.nan
+    with pytest.raises(NonFiniteInputError):
+        robot.update(bad, v)
+    with pytest.raises(NonFiniteInputError):
+        robot.update(q, np.full(robot.nv, np.inf))
