@@ -86,16 +86,37 @@ def _base_model(spec: BaseSpec) -> tuple[pin.Model, pin.GeometryModel]:
     model = pin.Model()
     model.name = "base"
     lim = spec.travel
-    jx = model.addJoint(0, pin.JointModelPX(), pin.SE3.Identity(), "base_x",
-                        np.array([spec.effort[0]]), np.array([spec.velocity[0]]),
-                        np.array([-lim]), np.array([lim]))  # fmt: skip
-    jy = model.addJoint(jx, pin.JointModelPY(), pin.SE3.Identity(), "base_y",
-                        np.array([spec.effort[1]]), np.array([spec.velocity[1]]),
-                        np.array([-lim]), np.array([lim]))  # fmt: skip
+    jx = model.addJoint(
+        0,
+        pin.JointModelPX(),
+        pin.SE3.Identity(),
+        "base_x",
+        np.array([spec.effort[0]]),
+        np.array([spec.velocity[0]]),
+        np.array([-lim]),
+        np.array([lim]),
+    )
+    jy = model.addJoint(
+        jx,
+        pin.JointModelPY(),
+        pin.SE3.Identity(),
+        "base_y",
+        np.array([spec.effort[1]]),
+        np.array([spec.velocity[1]]),
+        np.array([-lim]),
+        np.array([lim]),
+    )
     lift = pin.SE3(np.eye(3), np.array([0.0, 0.0, spec.height]))
-    jz = model.addJoint(jy, pin.JointModelRZ(), lift, "base_yaw",
-                        np.array([spec.effort[2]]), np.array([spec.velocity[2]]),
-                        np.array([-2 * np.pi]), np.array([2 * np.pi]))  # fmt: skip
+    jz = model.addJoint(
+        jy,
+        pin.JointModelRZ(),
+        lift,
+        "base_yaw",
+        np.array([spec.effort[2]]),
+        np.array([spec.velocity[2]]),
+        np.array([-2 * np.pi]),
+        np.array([2 * np.pi]),
+    )
     frame = 0
     for joint in (jx, jy, jz):
         frame = model.addJointFrame(joint, frame)
@@ -104,7 +125,7 @@ def _base_model(spec: BaseSpec) -> tuple[pin.Model, pin.GeometryModel]:
     model.addFrame(
         pin.Frame(
             "arm_mount", jz, body, pin.SE3(np.eye(3), np.array(spec.mount)), pin.FrameType.OP_FRAME
-        )  # fmt: skip
+        )
     )
     geom = pin.GeometryModel()
     box = pin.GeometryObject(
@@ -167,7 +188,7 @@ def _load_arm_on_base(name: str) -> tuple[pin.Model, pin.GeometryModel, np.ndarr
             arm.getFrameId(tool),
             arm.frames[arm.getFrameId(tool)].placement,
             pin.FrameType.OP_FRAME,
-        )  # fmt: skip
+        )
     )
     base, base_geom = _base_model(ARM_BASE)
     model, geom = pin.appendModel(

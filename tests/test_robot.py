@@ -108,7 +108,7 @@ def _wrench_as_joint_forces(robot, data, wrench_world):
     p = data.oMf[robot.grasp_frame].translation
     f_world = pin.SE3(np.eye(3), p).act(pin.Force(wrench_world))
     fext = pin.StdVec_Force()
-    for i in range(robot.model.njoints):
+    for _ in range(robot.model.njoints):
         fext.append(pin.Force.Zero())
     fext[frame.parentJoint] = data.oMi[frame.parentJoint].actInv(f_world)
     return fext
