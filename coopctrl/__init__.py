@@ -8,6 +8,15 @@ docstrings, "(13)", are the paper's.
 from __future__ import annotations
 
 from .control import ImpedanceLaw, posture_torque, wrench_to_torque
+from .controllers import (
+    CooperativeController,
+    DampedNullSpace,
+    FollowerController,
+    LeaderController,
+    NullSpaceTask,
+    ObjectFollowingPosture,
+    TeamConstants,
+)
 from .errors import (
     ConfigurationError,
     CoopCtrlError,
@@ -28,10 +37,20 @@ from .estimation import (
     PrescribedPerformanceEstimator,
     TrajectoryEstimator,
 )
+from .grasp import InternalForceQP, grasp_matrix, internal_force_projector, internal_forces
+from .object import RigidObject, grasp_drift, grasp_jacobian
 from .robot import MobileManipulator, TaskSpaceTerms
-from .robots import ROBOT_NAMES, load_robot
+from .robots import ROBOT_NAMES, free_flying_hand, load_robot
 from .sharing import impedance_weight, impedance_weights, load_shares
-from .trajectory import ConstantVelocity, Sinusoid, SumTrajectory, Trajectory
+from .trajectory import (
+    ConstantVelocity,
+    MinimumJerkSE3,
+    SE3Sinusoid,
+    SE3Trajectory,
+    Sinusoid,
+    SumTrajectory,
+    Trajectory,
+)
 
 __version__ = "0.1.0"
 
@@ -67,9 +86,29 @@ __all__ = [
     "TaskSpaceTerms",
     "ROBOT_NAMES",
     "load_robot",
+    "free_flying_hand",
+    # object and grasp
+    "RigidObject",
+    "grasp_jacobian",
+    "grasp_drift",
+    "grasp_matrix",
+    "internal_force_projector",
+    "internal_forces",
+    "InternalForceQP",
+    # controllers
+    "TeamConstants",
+    "CooperativeController",
+    "LeaderController",
+    "FollowerController",
+    "NullSpaceTask",
+    "DampedNullSpace",
+    "ObjectFollowingPosture",
     # trajectories
     "Trajectory",
     "Sinusoid",
     "ConstantVelocity",
     "SumTrajectory",
+    "SE3Trajectory",
+    "SE3Sinusoid",
+    "MinimumJerkSE3",
 ]

@@ -119,6 +119,9 @@ class TrajectoryEstimator(ABC):
 
     #: Whether the auxiliary state has one entry per task-space axis (``False``: none).
     has_aux: bool = False
+    #: Whether the estimator is told the leader's trajectory (explicit communication).
+    #: Followers refuse such an estimator unless asked to allow it.
+    uses_communication: bool = False
 
     def initial_estimate(self, t0: float, x_o0):
         """The estimate at ``t0``. Default: the measured object pose ``x_o(t0)`` (DESIGN.md)."""
@@ -268,6 +271,8 @@ class ExplicitReference(TrajectoryEstimator):
     Args:
         trajectory: the leader's desired trajectory ``x_dl(t)``.
     """
+
+    uses_communication = True
 
     def __init__(self, trajectory: Trajectory) -> None:
         if not isinstance(trajectory, Trajectory):

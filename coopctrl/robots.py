@@ -23,7 +23,7 @@ import pinocchio as pin
 from .errors import UnknownRobotError
 from .robot import MobileManipulator
 
-__all__ = ["ROBOT_NAMES", "ARM_BASE", "BaseSpec", "load_robot", "robots_dir"]
+__all__ = ["ROBOT_NAMES", "ARM_BASE", "BaseSpec", "load_robot", "free_flying_hand", "robots_dir"]
 
 ROBOT_NAMES = ("youbot", "panda", "ur5", "kinova")
 
@@ -220,3 +220,33 @@ def load_robot(name: str, prefix: str = "") -> MobileManipulator:
     _rename(model, prefix)
     _rename_geometry(geom, prefix)
     return MobileManipulator(model, prefix + "grasp", name=name, visual_model=geom, q_home=q_home)
+
+
+def free_flying_hand(mass: float, inertia, prefix: str = "") -> MobileManipulator:
+    """A free-flying rigid body whose frame ``grasp`` is its centre of mass.
+
+    The "perfect task-space robot" of an ideal plant: its task-space inertia ``Lambda`` is its
+    spatial inertia in world axes and its Jacobian (world-aligned) ``blkdiag(R, R)`` is never
+    singular, so (8)-(9) hold with nothing hidden in a null space.
+
+    Args:
+        mass: mass [kg] > 0.
+        inertia: principal moments (3,) about the centre of mass [kg m^2].
+        prefix: prepended to joint and frame names.
+    """
+    from ._validation import positive, positive_vector
+
+    model = pin.Model()
+    model.name = prefix + "hand"
+    joint = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), prefix + "hand")
+    inertia = positive_vector("inertia", inertia, 3)
+    model.appendBodyToJoint(
+        joint,
+        pin.Inertia(positive("mass", mass), np.zeros(3), np.diag(inertia)),
+        pin.SE3.Identity(),
+    )
+    frame = model.addJointFrame(joint, 0)
+    model.addFrame(
+        pin.Frame(prefix + "grasp", joint, frame, pin.SE3.Identity(), pin.FrameType.OP_FRAME)
+    )
+    return MobileManipulator(model, prefix + "grasp", name="hand")

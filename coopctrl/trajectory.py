@@ -1,18 +1,32 @@
 """Smooth bounded desired trajectories with their first and second time derivatives.
 
-A trajectory is evaluated as ``x, xd, xdd = traj.evaluate(t)``. Vector trajectories (this module's
-:class:`Sinusoid`, :class:`ConstantVelocity`, sums of them) return floats when their parameters
-are scalars, which is what the 1-D study uses, and numpy arrays (one entry per axis) otherwise.
+Vector trajectories (:class:`Sinusoid`, :class:`ConstantVelocity`, sums of them) are evaluated
+as ``x, xd, xdd = traj.evaluate(t)`` and return floats when their parameters are scalars (the
+1-D study) and numpy arrays (one entry per axis) otherwise. Pose trajectories
+(:class:`SE3Sinusoid`, :class:`MinimumJerkSE3`) return ``p, R, twist, acceleration`` with the
+twist ``[v; w]`` and acceleration ``[a; alpha]`` in world axes.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 
-from . import _algebra as alg
-from ._validation import finite, nonnegative
+import numpy as np
+import pinocchio as pin
 
-__all__ = ["Trajectory", "Sinusoid", "ConstantVelocity", "SumTrajectory"]
+from . import _algebra as alg
+from ._validation import finite, nonnegative, positive
+from .errors import ConfigurationError, DimensionError, NonFiniteInputError
+
+__all__ = [
+    "Trajectory",
+    "Sinusoid",
+    "ConstantVelocity",
+    "SumTrajectory",
+    "SE3Trajectory",
+    "SE3Sinusoid",
+    "MinimumJerkSE3",
+]
 
 
 class Trajectory(ABC):
@@ -97,3 +111,176 @@ class SumTrajectory(Trajectory):
         x1, v1, a1 = self.first.evaluate(t)
         x2, v2, a2 = self.second.evaluate(t)
         return x1 + x2, v1 + v2, a1 + a2
+
+
+# --------------------------------------------------------------------------------------------
+# SE(3) trajectories
+# --------------------------------------------------------------------------------------------
+
+
+class SE3Trajectory(ABC):
+    """A desired pose trajectory ``T_d(t)`` with its twist and acceleration, world axes.
+
+    ``evaluate(t)`` returns ``(position (3,), rotation (3, 3), twist (6,), acceleration (6,))``:
+    the twist is ``[v; w]`` (linear velocity of the origin and angular velocity, world axes)
+    and the acceleration ``[a; alpha]`` its time derivative (classical).
+    """
+
+    @abstractmethod
+    def evaluate(self, t: float):
+        """``(p_d, R_d, xd_d, xdd_d)`` at time ``t`` [s]."""
+
+    def pose(self, t: float) -> pin.SE3:
+        """The desired pose at ``t`` as a ``pin.SE3``."""
+        p, R, _, _ = self.evaluate(t)
+        return pin.SE3(R, p)
+
+
+_AXES = np.eye(3)
+
+
+class SE3Sinusoid(SE3Trajectory):
+    """Sinusoids per axis about a centre pose.
+
+    Position: ``p(t) = p_c + a_p * sin(omega_p t + phi_p)`` per world axis. Orientation:
+    ``R(t) = Rz(th_z) Ry(th_y) Rx(th_x) R_c``, rotations about the world z axis, then the once
+    rotated y axis and the twice rotated x axis, each angle ``th_k = a_k sin(omega_k t + phi_k)``.
+    The twist and acceleration are exact (products of exponentials, not a small-angle
+    approximation).
+
+    Args:
+        center: centre pose (``pin.SE3``), the pose at zero phase.
+        amplitude_position: (3,) [m].
+        omega_position: (3,) [rad/s].
+        amplitude_rotation: (3,) angles about (x, y, z) [rad].
+        omega_rotation: (3,) [rad/s].
+        phase_position: (3,) [rad]. phase_rotation: (3,) [rad].
+    """
+
+    def __init__(
+        self,
+        center: pin.SE3,
+        amplitude_position=(0.0, 0.0, 0.0),
+        omega_position=(0.0, 0.0, 0.0),
+        amplitude_rotation=(0.0, 0.0, 0.0),
+        omega_rotation=(0.0, 0.0, 0.0),
+        phase_position=(0.0, 0.0, 0.0),
+        phase_rotation=(0.0, 0.0, 0.0),
+    ) -> None:
+        self.center = pin.SE3(center)
+        self.position = Sinusoid(
+            self.center.translation.copy(),
+            _vec3("amplitude_position", amplitude_position),
+            _vec3("omega_position", omega_position),
+            _vec3("phase_position", phase_position),
+        )
+        self.angles = Sinusoid(
+            np.zeros(3),
+            _vec3("amplitude_rotation", amplitude_rotation),
+            _vec3("omega_rotation", omega_rotation),
+            _vec3("phase_rotation", phase_rotation),
+        )
+
+    def evaluate(self, t: float):
+        """Pose, twist and acceleration at ``t``."""
+        p, v, a = self.position.evaluate(t)
+        th, thd, thdd = self.angles.evaluate(t)
+        # R = Rz Ry Rx Rc: axes in world of each factor and the angular velocity so far
+        Rz = pin.exp3(th[2] * _AXES[2])
+        Rzy = Rz @ pin.exp3(th[1] * _AXES[1])
+        R = Rzy @ pin.exp3(th[0] * _AXES[0]) @ self.center.rotation
+        az, ay, ax = _AXES[2], Rz @ _AXES[1], Rzy @ _AXES[0]
+        w_z = az * thd[2]
+        w_zy = w_z + ay * thd[1]
+        w = w_zy + ax * thd[0]
+        # d/dt (a_k thd_k) = a_k thdd_k + (w_prev x a_k) thd_k, with a_z fixed
+        alpha = (
+            az * thdd[2]
+            + ay * thdd[1]
+            + _cross(w_z, ay) * thd[1]
+            + ax * thdd[0]
+            + _cross(w_zy, ax) * thd[0]
+        )
+        return p, R, np.concatenate([v, w]), np.concatenate([a, alpha])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` for 3-vectors (``np.cross`` costs ~20 us on small arrays)."""
+    return pin.skew(a) @ b
+
+
+def _vec3(name: str, value) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (3,):
+        raise DimensionError(f"{name} must have 3 entries, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteInputError(f"{name} must be finite, got {arr.tolist()}")
+    return arr
+
+
+def _min_jerk(tau: float) -> tuple[float, float, float]:
+    """``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5`` and its derivatives in ``tau``."""
+    t2 = tau * tau
+    s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+    ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
+    dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
+    return s, ds, dds
+
+
+class MinimumJerkSE3(SE3Trajectory):
+    """Minimum-jerk motion through pose waypoints, at rest at each waypoint.
+
+    Between waypoints ``T_a`` and ``T_b`` over duration ``T``, with ``s = s(t/T)`` the quintic
+    ``10 tau^3 - 15 tau^4 + 6 tau^5``: ``p = p_a + s (p_b - p_a)`` and
+    ``R = exp3(s r) R_a`` with ``r = log3(R_b R_a^T)`` (the world-frame geodesic). Velocity and
+    acceleration vanish at every waypoint, so the motion is smooth (C2) throughout. Before the
+    first time it holds the first pose, after the last the last pose.
+
+    Args:
+        waypoints: at least two poses (``pin.SE3``).
+        durations: the duration of each segment, ``len(waypoints) - 1`` values > 0 [s].
+        start_time: when the first segment starts [s].
+    """
+
+    def __init__(self, waypoints, durations, start_time: float = 0.0) -> None:
+        poses = [pin.SE3(w) for w in waypoints]
+        if len(poses) < 2:
+            raise ConfigurationError(f"waypoints must hold at least two poses, got {len(poses)}")
+        durations = [float(d) for d in durations]
+        if len(durations) != len(poses) - 1:
+            raise ConfigurationError(
+                f"durations must have one entry per segment ({len(poses) - 1}), got {len(durations)}"
+            )
+        for i, d in enumerate(durations):
+            positive(f"durations[{i}]", d)
+        self.waypoints = poses
+        self.durations = durations
+        self.start_time = finite("start_time", start_time)
+        self._starts = self.start_time + np.concatenate([[0.0], np.cumsum(durations)])
+        self._dp = [b.translation - a.translation for a, b in zip(poses, poses[1:])]
+        self._dr = [pin.log3(b.rotation @ a.rotation.T) for a, b in zip(poses, poses[1:])]
+
+    @property
+    def end_time(self) -> float:
+        """When the last waypoint is reached [s]."""
+        return float(self._starts[-1])
+
+    def evaluate(self, t: float):
+        """Pose, twist and acceleration at ``t``."""
+        zero = np.zeros(6)
+        if t <= self._starts[0]:
+            first = self.waypoints[0]
+            return first.translation.copy(), first.rotation.copy(), zero, zero.copy()
+        if t >= self._starts[-1]:
+            last = self.waypoints[-1]
+            return last.translation.copy(), last.rotation.copy(), zero, zero.copy()
+        i = int(np.searchsorted(self._starts, t, side="right")) - 1
+        T = self.durations[i]
+        s, ds, dds = _min_jerk((t - self._starts[i]) / T)
+        a = self.waypoints[i]
+        dp, dr = self._dp[i], self._dr[i]
+        p = a.translation + s * dp
+        R = pin.exp3(s * dr) @ a.rotation
+        twist = np.concatenate([dp, dr]) * (ds / T)
+        acc = np.concatenate([dp, dr]) * (dds / (T * T))
+        return p, R, twist, acc

@@ -111,14 +111,29 @@ class LineLeader(LineController):
 class LineFollower(LineController):
     """A follower: (13)-(17) on its own estimate ``x_df`` of the leader's desired trajectory.
 
-    Its state is ``[x_df]`` plus the estimator's auxiliary state, if any.
+    Its state is ``[x_df]`` plus the estimator's auxiliary state, if any. An estimator that is
+    told the leader's trajectory (:class:`~coopctrl.estimation.ExplicitReference`) is refused
+    unless ``allow_communication=True``: it is a comparison, not a decentralized follower.
     """
 
-    def __init__(self, law, m_robot, m_object, estimator: TrajectoryEstimator, f_int: float = 0.0):
+    def __init__(
+        self,
+        law,
+        m_robot,
+        m_object,
+        estimator: TrajectoryEstimator,
+        f_int: float = 0.0,
+        allow_communication: bool = False,
+    ):
         super().__init__(law, m_robot, m_object, f_int)
         if not isinstance(estimator, TrajectoryEstimator):
             raise ConfigurationError(
                 f"estimator must be a TrajectoryEstimator, got {type(estimator).__name__}"
+            )
+        if estimator.uses_communication and not allow_communication:
+            raise ConfigurationError(
+                "estimator is told the leader's trajectory (explicit communication); pass"
+                " allow_communication=True to use it as a reference"
             )
         self.estimator = estimator
         self.state_size = 2 if estimator.has_aux else 1

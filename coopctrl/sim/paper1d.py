@@ -217,6 +217,7 @@ def _run_one(cfg: Paper1DConfig, estimator: str, model: str, dev: dict) -> Paper
         cfg.m_follower * f["m_follower_factor"],
         cfg.m_object * f["m_object_factor_follower"],
         est,
+        allow_communication=estimator == "explicit",
     )
     plant = LinePlant(
         cfg.m_object,

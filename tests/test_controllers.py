@@ -1,0 +1,225 @@
+"""The decentralized 6-D leader and follower: closed-loop properties on the ideal plant,
+the follower's independence from the leader, and bad input."""
+
+from __future__ import annotations
+
+import inspect
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from coopctrl import (
+    ConfigurationError,
+    CoopCtrlError,
+    DimensionError,
+    EstimatorBoundsError,
+    ExplicitReference,
+    ExponentialPerformance,
+    FollowerController,
+    LeaderController,
+    MinimumJerkSE3,
+    NonFiniteInputError,
+    PrescribedPerformanceEstimator,
+    RigidObject,
+    SE3Sinusoid,
+    SingularGraspError,
+    Sinusoid,
+    TeamConstants,
+    Trajectory,
+    free_flying_hand,
+    grasp_matrix,
+    load_robot,
+)
+from coopctrl.object import GRAVITY
+from coopctrl.sim.ideal import IdealPlant
+from coopctrl.trajectory import SE3Trajectory
+
+OBJ = RigidObject.box(0.8, (0.3, 0.2, 0.1))
+POSE0 = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.8]))
+
+
+def _grasps(n):
+    """n grasps around the box, each with its own orientation."""
+    out = []
+    for i in range(n):
+        yaw = 2 * np.pi * i / n
+        R = pin.exp3(np.array([0.0, 0.0, yaw])) @ pin.exp3(np.array([0.0, np.pi / 2, 0.0]))
+        out.append(pin.SE3(R, 0.15 * np.array([np.cos(yaw), np.sin(yaw), 0.1 * i])))
+    return out
+
+
+def _hands(n, prefix="", scale=1.0):
+    return [
+        free_flying_hand(scale * (2.0 + i), scale * np.array([0.01, 0.012, 0.015]), f"{prefix}{i}/")
+        for i in range(n)
+    ]
+
+
+def _perf():
+    return ExponentialPerformance([0.5] * 6, [0.01] * 3 + [0.02] * 3, 1.0)
+
+
+def _team_run(c, traj, duration, dt, F_hat=None, estimator_k=2.0):
+    n = len(c)
+    grasps = _grasps(n)
+    team = TeamConstants(OBJ, grasps, D=20.0, K=100.0, c=c, internal_wrench=F_hat)
+    hands = _hands(n)
+    ctrls = [LeaderController(hands[0], team, 0, traj)]
+    for i in range(1, n):
+        est = PrescribedPerformanceEstimator(_perf(), estimator_k, c=c[i], n_robots=n)
+        ctrls.append(FollowerController(hands[i], team, i, est))
+    plant = IdealPlant(OBJ, _hands(n, "plant"), grasps)
+    return plant.simulate(ctrls, duration, dt, POSE0), ctrls
+
+
+MOVING = SE3Sinusoid(POSE0, (0.2, 0.1, 0.05), (1.0, 1.5, 2.0), (0.2, 0.1, 0.3), (0.8, 1.1, 0.7))
+
+
+@pytest.mark.parametrize("c", [[0.6, 0.4], [0.2, 0.3, 0.5]])
+def test_object_follows_the_weighted_references_at_first_order_in_dt(c):
+    """sum_i w_i (x_o (-) x_di) -> 0 in 6-D (DESIGN.md Sec. 3), the sampled error O(dt)."""
+    w = (1 + np.array(c)) / (len(c) + 1)
+    worst = {}
+    for dt in (2e-3, 1e-3):
+        r, ctrls = _team_run(c, MOVING, 4.0, dt)
+        mean_error = np.einsum("i,kij->kj", w, r.errors)
+        worst[dt] = np.max(np.abs(mean_error[len(r.t) // 2 :]))
+        for f in ctrls[1:]:
+            assert np.max(np.abs(f.normalized_error())) < 1.0
+    assert worst[1e-3] < 1.5e-3
+    assert worst[2e-3] / worst[1e-3] == pytest.approx(2.0, rel=0.35)  # first order
+
+
+def test_constant_desired_pose_is_reached_and_estimated():
+    target = pin.SE3(pin.exp3(np.array([0.1, -0.2, 0.3])), np.array([0.1, 0.05, 0.9]))
+    traj = MinimumJerkSE3([POSE0, target], [1.5])
+    r, ctrls = _team_run([0.5, 0.5], traj, 6.0, 1e-3)
+    assert np.allclose(r.p_o[-1], target.translation, atol=1e-5)
+    assert np.allclose(pin.log3(r.R_o[-1] @ target.rotation.T), 0.0, atol=1e-5)
+    p_df, R_df = ctrls[1].estimate
+    assert np.allclose(p_df, target.translation, atol=1e-5)
+    assert np.allclose(r.errors[-1], 0.0, atol=1e-5)
+
+
+def test_load_sharing_at_a_still_hold():
+    """Holding still, robot i carries c_i of the object's weight (16)."""
+    c = [0.2, 0.3, 0.5]
+    traj = MinimumJerkSE3([POSE0, POSE0], [1.0])
+    r, _ = _team_run(c, traj, 0.5, 1e-3)
+    weight = OBJ.mass * GRAVITY  # the hands hold it: they feel -c_i m g... as F_i = c_i m g
+    for i, ci in enumerate(c):
+        assert np.allclose(r.wrenches[-1, i, :3], ci * weight, atol=1e-9)
+    assert np.allclose(r.xd_o[-1], 0.0, atol=1e-12)
+
+
+def test_internal_forces_squeeze_without_moving_the_object():
+    n = 2
+    F_hat = np.zeros(12)
+    F_hat[0], F_hat[6] = -5.0, 5.0  # squeeze along the object's x axis
+    F_hat[4] = 0.7  # and some torque, partly not internal: it is projected
+    base, _ = _team_run([0.5, 0.5], MOVING, 1.0, 1e-3)
+    squeezed, ctrls = _team_run([0.5, 0.5], MOVING, 1.0, 1e-3, F_hat=F_hat)
+    assert np.allclose(base.p_o, squeezed.p_o, atol=1e-9)
+    assert np.allclose(base.xd_o, squeezed.xd_o, atol=1e-8)
+    # the squeeze shows in the wrenches, and it is internal: G F_int = 0
+    diff = squeezed.wrenches - base.wrenches
+    assert np.max(np.abs(diff)) > 1.0
+    team = TeamConstants(OBJ, _grasps(n), 20.0, 100.0, [0.5, 0.5], internal_wrench=F_hat)
+    G = grasp_matrix([g.translation for g in _grasps(n)])
+    assert np.allclose(G @ team.internal_wrench_object_frame(), 0.0, atol=1e-12)
+
+
+def _contains(obj, kind, seen=None) -> bool:
+    seen = set() if seen is None else seen
+    if id(obj) in seen:
+        return False
+    seen.add(id(obj))
+    if isinstance(obj, kind):
+        return True
+    children = []
+    if isinstance(obj, dict):
+        children = list(obj.values())
+    elif isinstance(obj, (list, tuple)):
+        children = list(obj)
+    elif hasattr(obj, "__dict__") and type(obj).__module__.startswith("coopctrl"):
+        children = list(vars(obj).values())
+    return any(_contains(ch, kind, seen) for ch in children)
+
+
+def test_follower_holds_nothing_of_the_leaders_trajectory():
+    r, ctrls = _team_run([0.5, 0.5], MOVING, 0.2, 1e-3)
+    follower = ctrls[1]
+    assert not _contains(follower, (Trajectory, SE3Trajectory))
+    assert _contains(ctrls[0], SE3Trajectory)
+    params = inspect.signature(FollowerController).parameters
+    assert "trajectory" not in params
+    assert list(inspect.signature(follower.step).parameters) == ["t", "q", "v", "wrench"]
+    # an estimator that is told x_dl is refused unless asked for
+    team = TeamConstants(OBJ, _grasps(2), 20.0, 100.0, [0.5, 0.5])
+    told = ExplicitReference(Sinusoid(np.zeros(6), np.zeros(6), np.zeros(6)))
+    with pytest.raises(ConfigurationError, match="allow_communication"):
+        FollowerController(_hands(2)[1], team, 1, told)
+
+
+def test_on_a_youbot_the_step_is_finite_and_affine_in_the_wrench():
+    robot = load_robot("youbot")
+    grasp = pin.SE3(np.eye(3), np.array([0.0, 0.1, 0.0]))
+    team = TeamConstants(OBJ, [grasp, grasp.inverse()], 20.0, 100.0, [0.5, 0.5])
+    leader = LeaderController(robot, team, 0, MOVING)
+    q = robot.q_home.copy()
+    v = np.zeros(robot.nv)
+    rng = np.random.default_rng(0)
+    F = rng.normal(size=6)
+    leader.prepare(0.0, q, v)
+    tau = leader.torque(F)
+    T = leader.torque_feedthrough()
+    assert tau.shape == (robot.nv,) and np.all(np.isfinite(tau))
+    dF = rng.normal(size=6)
+    assert np.allclose(leader.torque(F + dF) - tau, T @ dF, atol=1e-9)
+    # force-loop gain of a youBot hand holding a 0.8 kg box: large (DESIGN.md Sec. 4)
+    assert np.max(np.abs(np.linalg.eigvals(leader.wrench_feedthrough()))) > 5.0
+
+
+def test_sensor_dropout_holds_the_last_reading():
+    robot = free_flying_hand(2.0, [0.01, 0.01, 0.01])
+    team = TeamConstants(OBJ, _grasps(2), 20.0, 100.0, [0.5, 0.5])
+    leader = LeaderController(robot, team, 0, MOVING)
+    q, v = pin.neutral(robot.model), np.zeros(6)
+    with pytest.raises(NonFiniteInputError, match="no earlier finite reading"):
+        leader.step(0.0, q, v, np.full(6, np.nan))
+    good = np.arange(6.0)
+    tau_good = leader.step(0.0, q, v, good)
+    tau_held = leader.step(0.0, q, v, np.array([np.nan, 0, 0, 0, 0, np.inf]))
+    assert leader.sensor_faults == 1
+    assert np.allclose(tau_good, tau_held)
+
+
+def test_bad_input():
+    hands = _hands(2)
+    with pytest.raises(ConfigurationError, match="D must"):
+        TeamConstants(OBJ, _grasps(2), D=[20.0] * 5 + [0.0], K=100.0, c=[0.5, 0.5])
+    with pytest.raises(ConfigurationError, match="K must"):
+        TeamConstants(OBJ, _grasps(2), D=20.0, K=-1.0, c=[0.5, 0.5])
+    with pytest.raises(ConfigurationError, match="sum to 1"):
+        TeamConstants(OBJ, _grasps(2), D=20.0, K=100.0, c=[0.5, 0.6])
+    bad = pin.SE3.Identity()
+    bad.rotation = np.diag([1.0, 1.0, -1.0])  # a reflection, not a rotation
+    with pytest.raises(SingularGraspError, match="grasps"):
+        TeamConstants(OBJ, [bad, pin.SE3.Identity()], D=20.0, K=100.0, c=[0.5, 0.5])
+    team = TeamConstants(OBJ, _grasps(2), D=20.0, K=100.0, c=[0.5, 0.5])
+    leader = LeaderController(hands[0], team, 0, MOVING)
+    q, v = pin.neutral(hands[0].model), np.zeros(6)
+    with pytest.raises(DimensionError):
+        leader.step(0.0, q[:6], v, np.zeros(6))
+    with pytest.raises(NonFiniteInputError):
+        leader.step(0.0, q, np.full(6, np.nan), np.zeros(6))
+    with pytest.raises(ConfigurationError, match="index"):
+        LeaderController(hands[0], team, 2, MOVING)
+    # |e(0)| >= rho(0) at the first step
+    far = pin.SE3(np.eye(3), np.array([2.0, 0.0, 0.0]))
+    est = PrescribedPerformanceEstimator(_perf(), 2.0, c=0.5)
+    follower = FollowerController(hands[1], team, 1, est, initial_estimate=far)
+    with pytest.raises(EstimatorBoundsError):
+        follower.step(0.0, q, v, np.zeros(6))
+    assert issubclass(EstimatorBoundsError, CoopCtrlError)
