@@ -9,6 +9,7 @@ twist ``[v; w]`` and acceleration ``[a; alpha]`` in world axes.
 
 from __future__ import annotations
 
+import itertools
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -249,7 +250,8 @@ class MinimumJerkSE3(SE3Trajectory):
         durations = [float(d) for d in durations]
         if len(durations) != len(poses) - 1:
             raise ConfigurationError(
-                f"durations must have one entry per segment ({len(poses) - 1}), got {len(durations)}"
+                f"durations must have one entry per segment ({len(poses) - 1}),"
+                f" got {len(durations)}"
             )
         for i, d in enumerate(durations):
             positive(f"durations[{i}]", d)
@@ -257,8 +259,8 @@ class MinimumJerkSE3(SE3Trajectory):
         self.durations = durations
         self.start_time = finite("start_time", start_time)
         self._starts = self.start_time + np.concatenate([[0.0], np.cumsum(durations)])
-        self._dp = [b.translation - a.translation for a, b in zip(poses, poses[1:])]
-        self._dr = [pin.log3(b.rotation @ a.rotation.T) for a, b in zip(poses, poses[1:])]
+        self._dp = [b.translation - a.translation for a, b in itertools.pairwise(poses)]
+        self._dr = [pin.log3(b.rotation @ a.rotation.T) for a, b in itertools.pairwise(poses)]
 
     @property
     def end_time(self) -> float:

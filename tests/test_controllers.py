@@ -97,7 +97,7 @@ def test_constant_desired_pose_is_reached_and_estimated():
     r, ctrls = _team_run([0.5, 0.5], traj, 6.0, 1e-3)
     assert np.allclose(r.p_o[-1], target.translation, atol=1e-5)
     assert np.allclose(pin.log3(r.R_o[-1] @ target.rotation.T), 0.0, atol=1e-5)
-    p_df, R_df = ctrls[1].estimate
+    p_df, _R_df = ctrls[1].estimate
     assert np.allclose(p_df, target.translation, atol=1e-5)
     assert np.allclose(r.errors[-1], 0.0, atol=1e-5)
 
@@ -119,7 +119,7 @@ def test_internal_forces_squeeze_without_moving_the_object():
     F_hat[0], F_hat[6] = -5.0, 5.0  # squeeze along the object's x axis
     F_hat[4] = 0.7  # and some torque, partly not internal: it is projected
     base, _ = _team_run([0.5, 0.5], MOVING, 1.0, 1e-3)
-    squeezed, ctrls = _team_run([0.5, 0.5], MOVING, 1.0, 1e-3, F_hat=F_hat)
+    squeezed, _ctrls = _team_run([0.5, 0.5], MOVING, 1.0, 1e-3, F_hat=F_hat)
     assert np.allclose(base.p_o, squeezed.p_o, atol=1e-9)
     assert np.allclose(base.xd_o, squeezed.xd_o, atol=1e-8)
     # the squeeze shows in the wrenches, and it is internal: G F_int = 0
@@ -148,7 +148,7 @@ def _contains(obj, kind, seen=None) -> bool:
 
 
 def test_follower_holds_nothing_of_the_leaders_trajectory():
-    r, ctrls = _team_run([0.5, 0.5], MOVING, 0.2, 1e-3)
+    _r, ctrls = _team_run([0.5, 0.5], MOVING, 0.2, 1e-3)
     follower = ctrls[1]
     assert not _contains(follower, (Trajectory, SE3Trajectory))
     assert _contains(ctrls[0], SE3Trajectory)

@@ -34,7 +34,7 @@ def test_vector_sinusoid_and_sum_derivatives(t, seed):
     traj = Sinusoid(rng.normal(size=3), rng.uniform(0, 1, 3), rng.uniform(0, 3, 3)) + (
         ConstantVelocity(rng.normal(size=3), rng.normal(size=3))
     )
-    x, v, a = traj.evaluate(t)
+    _x, v, a = traj.evaluate(t)
     x1, v1, _ = traj.evaluate(t + H)
     x0, v0, _ = traj.evaluate(t - H)
     assert np.allclose(v, (x1 - x0) / (2 * H), atol=1e-6)
