@@ -113,15 +113,23 @@ class NullSpaceTask(ABC):
     """What a robot does with its redundancy: the torque ``tau_in`` of (9)."""
 
     @abstractmethod
-    def torque(self, robot: MobileManipulator, object_pose: pin.SE3) -> np.ndarray | None:
+    def torque(
+        self, robot: MobileManipulator, object_pose: pin.SE3, object_twist: np.ndarray
+    ) -> np.ndarray | None:
         """``tau_in`` (nv,) at the robot's current terms, or ``None`` for the default of
-        :func:`~coopctrl.control.wrench_to_torque`."""
+        :func:`~coopctrl.control.wrench_to_torque`.
+
+        Args:
+            robot: the robot, updated at the current state.
+            object_pose: the object's pose as this robot measures it.
+            object_twist: the object's twist ``[v; w]`` (6,) as this robot measures it.
+        """
 
 
 class DampedNullSpace(NullSpaceTask):
     """Compensate the nonlinear effects in the null space and damp self-motion (the default)."""
 
-    def torque(self, robot, object_pose):
+    def torque(self, robot, object_pose, object_twist):
         """``None``: :func:`~coopctrl.control.wrench_to_torque`'s ``h - d M v``."""
         return None
 
@@ -131,8 +139,9 @@ class ObjectFollowingPosture(NullSpaceTask):
 
     At the first call the posture is the current configuration and the base pose (x, y, yaw)
     is recorded relative to the object's planar pose (its position and heading). Afterwards
-    ``q_ref`` keeps the arm joints and moves the base with the object, and
-    ``tau_in = h + M (kp (q_ref (-) q) - kd v)`` with the same gains on every joint.
+    ``q_ref`` keeps the arm joints and moves the base with the object, ``v_ref`` is the base
+    velocity that motion implies (the object's planar twist carried to the base), and
+    ``tau_in = h + M (kp (q_ref (-) q) + kd (v_ref - v))`` with the same gains on every joint.
 
     Args:
         kp: stiffness [1/s^2] (per unit inertia).
@@ -150,7 +159,7 @@ class ObjectFollowingPosture(NullSpaceTask):
         R = pose.rotation
         return np.array([pose.translation[0], pose.translation[1], math.atan2(R[1, 0], R[0, 0])])
 
-    def torque(self, robot, object_pose):
+    def torque(self, robot, object_pose, object_twist):
         """The posture torque; see the class docstring."""
         t = robot.terms
         obj = self._planar(object_pose)
@@ -168,7 +177,13 @@ class ObjectFollowingPosture(NullSpaceTask):
         yaw = obj[2] + b[2]
         q_ref[2] = t.q[2] + math.remainder(yaw - t.q[2], 2 * math.pi)  # nearest equivalent
         error = pin.difference(robot.model, t.q, q_ref)
-        return t.h + t.M @ (self.kp * error - self.kd * t.v)
+        # base reference velocity: v_o + w_z x (p_base_ref - p_o), yaw rate w_z
+        w_z = object_twist[5]
+        v_error = -t.v
+        v_error[0] += object_twist[0] - w_z * (q_ref[1] - obj[1])
+        v_error[1] += object_twist[1] + w_z * (q_ref[0] - obj[0])
+        v_error[2] += w_z
+        return t.h + t.M @ (self.kp * error + self.kd * v_error)
 
 
 class CooperativeController(ABC):
@@ -200,12 +215,16 @@ class CooperativeController(ABC):
         self.law = ImpedanceLaw(team.D, team.K, float(team.c[index]))
         self.null_space = null_space or DampedNullSpace()
         grasp = team.grasps[index]
+        self._team_grasps = team.grasps  # every grasp: offline constants (Remark 3)
         self._R_oi_T = grasp.rotation.T.copy()  # object axes in grasp axes
         self._l_body = grasp.translation.copy()  # grasp origin from the CoM, object axes
         self._f_int_body = team.internal_wrench_object_frame()[6 * index : 6 * index + 6]
         self._wrench_held: np.ndarray | None = None
         #: Number of non-finite wrench readings replaced by the last finite one.
         self.sensor_faults = 0
+        #: Optional filter of the reading (:class:`~coopctrl.sensing.WrenchFilter`), for
+        #: sampled sensing; ``None`` uses the reading as it is (the paper's assumption).
+        self.wrench_filter = None
         self._inv_M_o = np.zeros((6, 6))
         self._pending = None
 
@@ -261,7 +280,7 @@ class CooperativeController(ABC):
         drift = grasp_drift(l, xd_o[3:])
         U0 = law.task_wrench(V0, np.zeros(6), terms.Lambda, J_oi, drift, terms.mu + terms.p)
         T_o = pin.SE3(R_o, p_o)
-        tau_in = self.null_space.torque(self.robot, T_o)
+        tau_in = self.null_space.torque(self.robot, T_o, xd_o)
         self._pending = (t, terms, J_oi, inv_M_o, U0, tau_in, error)
 
     def wrench_feedthrough(self) -> np.ndarray:
@@ -270,15 +289,44 @@ class CooperativeController(ABC):
         _, terms, J_oi, inv_M_o, *_ = self._pending
         return self.law.wrench_feedthrough(terms.Lambda, J_oi, inv_M_o)
 
-    def torque_feedthrough(self) -> np.ndarray:
-        """``dtau/dF = J^T (dU/dF)`` (nv, 6) at the prepared state (tau is affine in F)."""
-        return self._pending[1].J.T @ self.wrench_feedthrough()
+    def estimated_loop_matrix(self) -> np.ndarray:
+        """This robot's estimate of the sampled force loop ``K`` (:mod:`coopctrl.sensing`) at
+        the prepared state, from its own model and the offline constants only.
+
+        The other robots' task-space inertias are taken to be this robot's own ``Lambda_i``
+        carried to their grasps: ``Lambda_j = X Lambda_i X^T`` with ``X = blkdiag(Q, Q)``,
+        ``Q = R_o R_oj R_oi^T R_o^T`` the relative rotation of the grasps (exact for a team of
+        identical robots holding the object symmetrically).
+        """
+        from .sensing import loop_matrix
+
+        _, terms, _, inv_M_o, *_ = self._pending
+        R_o = terms.pose.rotation @ self._R_oi_T
+        own = self._team_grasps[self.index].rotation
+        Lambdas, J_ois = [], []
+        for grasp in self._team_grasps:
+            Q = R_o @ grasp.rotation @ own.T @ R_o.T
+            X = np.zeros((6, 6))
+            X[:3, :3] = X[3:, 3:] = Q
+            Lambdas.append(X @ terms.Lambda @ X.T)
+            J_ois.append(grasp_jacobian(R_o @ grasp.translation))
+        return loop_matrix(Lambdas, J_ois, inv_M_o)
+
+    def torque_affine(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(tau0, T)`` with ``tau = tau0 + T F`` at the prepared state, for a plant that
+        solves the algebraic force loop exactly (the paper's instantaneous sensing).
+
+        ``tau0`` (nv,) is the torque for a zero reading, ``T = J^T dU/dF`` (nv, 6).
+        """
+        _, terms, _, _, U0, tau_in, _ = self._pending
+        return wrench_to_torque(terms, U0, tau_in), terms.J.T @ self.wrench_feedthrough()
 
     def torque(self, wrench: np.ndarray) -> np.ndarray:
         """Joint torques (nv,) for the wrench reading at the prepared state.
 
         A reading with NaN or inf (a sensor dropout) is replaced by the last finite one and
-        counted in :attr:`sensor_faults`; with no finite reading yet it is refused.
+        counted in :attr:`sensor_faults`; with no finite reading yet it is refused. With a
+        :attr:`wrench_filter` (sampled sensing) the law sees the filtered reading.
 
         Args:
             wrench: ``F_i``, the wrench the object exerts on this end effector, ``[force;
@@ -297,7 +345,10 @@ class CooperativeController(ABC):
         else:
             self._wrench_held = F.copy()
         _, terms, J_oi, inv_M_o, U0, tau_in, _ = self._pending
-        U = U0 + self.law.wrench_feedthrough(terms.Lambda, J_oi, inv_M_o) @ F
+        feedthrough = self.law.wrench_feedthrough(terms.Lambda, J_oi, inv_M_o)
+        if self.wrench_filter is not None:
+            F = self.wrench_filter(F, feedthrough)
+        U = U0 + feedthrough @ F
         return wrench_to_torque(terms, U, tau_in)
 
     def commit(self) -> None:

@@ -126,8 +126,8 @@ class IdealPlant:
             for i, (ctrl, hand) in enumerate(zip(controllers, self.hands)):
                 q, v = self.hand_state(i, T_o, xd_o)
                 ctrl.prepare(t, q, v)
-                T = ctrl.torque_feedthrough()
-                tau0.append(ctrl.torque(np.zeros(6)))
+                tau_zero, T = ctrl.torque_affine()
+                tau0.append(tau_zero)
                 terms = hand.update(q, v)  # the plant's true hand
                 l = R_o @ self.grasps[i].translation
                 J_oi = grasp_jacobian(l)

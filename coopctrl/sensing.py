@@ -1,0 +1,156 @@
+"""Sampled wrist-wrench sensing: the force loop and the low-pass filter that makes it stable.
+
+The law (13)-(14) feeds the wrist reading back through ``alpha_i = dU_i/dF_i = Lambda_i J_oi
+M_o^-1 J_oi^T - I`` (:meth:`~coopctrl.controllers.CooperativeController.wrench_feedthrough`).
+In a rigid chain, a change ``dU_j`` of robot j's task wrench changes robot i's grasp wrench by::
+
+    dF_i = Lambda_i J_oi M_tot^-1 J_oj^T dU_j - delta_ij dU_j,
+    M_tot = M_o + sum_k J_ok^T Lambda_k J_ok
+
+(every hand moves with the object; the object and the hands share the effort), so with readings
+used one sample late the wrenches obey ``F_k = a + K F_{k-1}`` with the loop matrix
+``K_ij = (Lambda_i J_oi M_tot^-1 J_oj^T - delta_ij) alpha_j`` (:func:`loop_matrix`). When the
+hands look much heavier than the object, ``K`` has eigenvalues far below -1 and the loop
+diverges at any rate (DESIGN.md Sec. 4.1; about -24 for two youBots holding a 0.8 kg box).
+
+A first-order low-pass ``F_f += a (F_read - F_f)`` turns each eigenvalue ``lambda`` of ``K`` into
+``1 - a (1 - lambda)``: stable if and only if ``a < 2 Re(1 - lambda)/|1 - lambda|^2`` for every
+``lambda``, which for real ``lambda = -g`` is the window ``a < 2/(1 + g)``
+(:func:`stable_filter_bound`). A robot knows its own ``Lambda_i``, the object and every grasp
+(offline constants) but not the other robots' inertias: it estimates ``K`` assuming each other
+robot holds the object as it does (its own ``Lambda_i`` carried to their grasps by the relative
+grasp rotations), which is exact for a team of identical robots placed symmetrically
+(:meth:`~coopctrl.controllers.CooperativeController.estimated_loop_matrix`). A very small ``a``
+is stable for the force loop but slows the wrench the impedance law sees; it is warned about.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from .errors import ConfigurationError
+
+__all__ = [
+    "loop_matrix",
+    "loop_gain",
+    "stable_filter_bound",
+    "WrenchFilter",
+    "WrenchLowPass",
+]
+
+
+def loop_matrix(Lambdas, J_ois, inv_M_o) -> np.ndarray:
+    """The sampled force loop ``K`` (6N, 6N) of a rigid chain: ``F_k = a + K F_{k-1}``.
+
+    Args:
+        Lambdas: each hand's task-space inertia (6, 6), world axes.
+        J_ois: each grasp's ``J_oi`` (6, 6).
+        inv_M_o: the object's ``M_o^-1`` (6, 6).
+    """
+    n = len(Lambdas)
+    M_tot = np.linalg.inv(inv_M_o)
+    alphas = []
+    for Lam, J in zip(Lambdas, J_ois):
+        M_tot = M_tot + J.T @ Lam @ J
+        alphas.append(Lam @ J @ inv_M_o @ J.T - np.eye(6))
+    inv_M_tot = np.linalg.inv(M_tot)
+    K = np.zeros((6 * n, 6 * n))
+    for i, (Lam_i, J_i) in enumerate(zip(Lambdas, J_ois)):
+        for j, (J_j, a_j) in enumerate(zip(J_ois, alphas)):
+            block = Lam_i @ J_i @ inv_M_tot @ J_j.T
+            if i == j:
+                block = block - np.eye(6)
+            K[6 * i : 6 * i + 6, 6 * j : 6 * j + 6] = block @ a_j
+    return K
+
+
+def stable_filter_bound(K: np.ndarray) -> float:
+    """The largest stable low-pass coefficient for the loop ``K``: the minimum over its
+    eigenvalues of ``2 Re(1 - lambda)/|1 - lambda|^2``, clipped to 1 (1 means no filter needed).
+
+    Raises:
+        ConfigurationError: an eigenvalue with ``Re(lambda) >= 1`` (no low-pass stabilises it).
+    """
+    eig = np.linalg.eigvals(np.asarray(K, dtype=float))
+    d = 1.0 - eig
+    if np.any(d.real <= 0.0):
+        raise ConfigurationError("the force loop has an eigenvalue with Re >= 1: no filter helps")
+    return float(min(1.0, np.min(2.0 * d.real / np.abs(d) ** 2)))
+
+
+def loop_gain(K: np.ndarray) -> float:
+    """The loop gain ``g`` with ``stable_filter_bound(K) = 2/(1 + g)``: about the magnitude of
+    the most negative eigenvalue of ``K`` (0 when the loop is stable unfiltered)."""
+    return max(0.0, 2.0 / stable_filter_bound(K) - 1.0)
+
+
+class WrenchFilter:
+    """A filter of the wrist reading run by a controller at each step.
+
+    ``__call__(wrench, feedthrough)`` filters one finite reading; ``feedthrough`` is the
+    controller's ``dU/dF`` at the current state (some filters use it).
+    """
+
+    _state: np.ndarray | None = None
+
+    def reset(self, wrench: np.ndarray) -> None:
+        """Start the filter at ``wrench``."""
+        self._state = np.array(wrench, dtype=float)
+
+    def __call__(self, wrench: np.ndarray, feedthrough: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+
+class WrenchLowPass(WrenchFilter):
+    """First-order low-pass of a wrench reading: ``F_f += alpha (F_read - F_f)``.
+
+    Args:
+        alpha: coefficient in (0, 1]; 1 passes the reading through.
+        gain: the robot's force-loop gain ``g``; if given, ``alpha`` must lie inside the stable
+            window ``alpha < 2/(1 + g)``.
+
+    Raises:
+        ConfigurationError: ``alpha`` outside (0, 1] or outside the stable window.
+    """
+
+    def __init__(self, alpha: float, gain: float | None = None) -> None:
+        alpha = float(alpha)
+        if not (math.isfinite(alpha) and 0.0 < alpha <= 1.0):
+            raise ConfigurationError(f"alpha must be in (0, 1], got {alpha!r}")
+        self.gain = None if gain is None else float(gain)
+        if self.gain is not None:
+            bound = min(1.0, 2.0 / (1.0 + self.gain))
+            if alpha >= bound:
+                raise ConfigurationError(
+                    f"alpha = {alpha:.4g} is outside the stable window alpha < 2/(1 + g) ="
+                    f" {bound:.4g} for the force-loop gain g = {self.gain:.3g}"
+                )
+            if alpha < 0.1 * bound:
+                warnings.warn(
+                    f"alpha = {alpha:.3g} is far inside the stable window ({bound:.3g}): the"
+                    " filtered wrench lags, which can destabilise the impedance loop",
+                    stacklevel=2,
+                )
+        self.alpha = alpha
+        self._state: np.ndarray | None = None
+
+    @classmethod
+    def design(cls, gain: float, margin: float = 0.8) -> WrenchLowPass:
+        """The filter with ``alpha = margin * 2/(1 + g)``, ``margin`` in (0, 1)."""
+        if not 0.0 < margin < 1.0:
+            raise ConfigurationError(f"margin must be in (0, 1), got {margin!r}")
+        return cls(margin * min(1.0, 2.0 / (1.0 + gain)), gain)
+
+    def __call__(self, wrench: np.ndarray, feedthrough: np.ndarray | None = None) -> np.ndarray:
+        """Filter one (finite) reading and return the filtered wrench."""
+        if self._state is None:
+            self._state = np.array(wrench, dtype=float)
+        else:
+            self._state += self.alpha * (wrench - self._state)
+        return self._state
+
+    def __repr__(self) -> str:
+        return f"WrenchLowPass(alpha={self.alpha:.4g}, gain={self.gain})"
