@@ -66,12 +66,53 @@ def _cmd_paper_1d(args) -> int:
     return 0
 
 
+def _cmd_youbots_3d(args) -> int:
+    from .config import load_config
+    from .sim.youbots3d import RUNS, Youbots3DConfig, run_youbots_3d
+
+    overrides = {} if args.duration is None else {"duration": args.duration}
+    cfg = load_config(Youbots3DConfig, args.config, **overrides)
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(RUNS) * 100, desc="youbots-3d", unit="%", leave=False)
+    done = {}
+
+    def progress(name: str, fraction: float) -> None:
+        if bar is not None:
+            step = int(fraction * 100) - done.get(name, 0)
+            done[name] = done.get(name, 0) + step
+            bar.set_postfix_str(name)
+            bar.update(step)
+
+    try:
+        study = run_youbots_3d(cfg, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    study.write(args.out, animation=not args.viz)
+    _say(args, study.summary_table())
+    _say(args, f"{len(study.runs)} runs in {study.wall_time_s:.1f} s; results in {args.out}")
+    if args.viz:
+        from .viz.meshcat_view import replay_live
+
+        run = study.runs["exact"]
+        replay_live(run.plant.model, run.plant.visual_model, run.log.t, run.log.q)
+    return 0
+
+
 def _cmd_demo(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
     args_1d = argparse.Namespace(out=out / "paper-1d", config=None, quiet=args.quiet)
     _say(args, "== paper-1d: the paper's 1-D comparison (Sec. V, Figs. 5-9)")
     _cmd_paper_1d(args_1d)
+    _say(args, "== youbots-3d: two youBots carry a box in 3-D (Fig. 10)")
+    args_3d = argparse.Namespace(
+        out=out / "youbots-3d", config=None, duration=None, viz=False, quiet=args.quiet
+    )
+    _cmd_youbots_3d(args_3d)
     _say(args, f"demo done in {time.perf_counter() - start:.1f} s; open {out}/")
     return 0
 
@@ -101,6 +142,28 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_paper_1d)
+
+    from .sim.youbots3d import Youbots3DConfig
+
+    p = sub.add_parser(
+        "youbots-3d",
+        help="two youBots carry a box along a 3-D trajectory on the closed-chain plant",
+        description="Run the two-youBot scenario (exact, deviated and ideal-sensing runs) and "
+        "write metrics.json, figures and animation.html (a standalone meshcat page) into --out.",
+        epilog="Config keys (flat TOML, all optional; default, meaning):\n"
+        + describe_config(Youbots3DConfig),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default 20)")
+    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
+    p.add_argument(
+        "--viz",
+        action="store_true",
+        help="replay the exact run live in the meshcat viewer instead of animation.html",
+    )
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_youbots_3d)
 
     p = sub.add_parser(
         "demo",

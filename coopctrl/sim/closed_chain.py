@@ -58,7 +58,7 @@ def perturbed(robot: MobileManipulator, deviation: float, rng: np.random.Generat
 
 
 def perturbed_object(obj: RigidObject, deviation: float, rng: np.random.Generator) -> RigidObject:
-    """A copy of ``obj`` with its mass and inertia scaled by random factors in ``1 +- deviation``."""
+    """A copy of ``obj``, its mass and inertia scaled by random factors in ``1 +- deviation``."""
     fm, fi = 1.0 + rng.uniform(-deviation, deviation, 2)
     return RigidObject(fm * obj.mass, fi * obj.inertia_body, obj.com, obj.box_size)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -13,7 +14,7 @@ from matplotlib.figure import Figure
 if TYPE_CHECKING:
     from ..sim.paper1d import Paper1DStudy
 
-__all__ = ["paper_1d_figures", "close_figure"]
+__all__ = ["paper_1d_figures", "youbots_3d_figures", "close_figure"]
 
 _STYLE = {
     "proposed": {"color": "tab:blue", "lw": 1.6, "label": "proposed (22)-(23)"},
@@ -130,4 +131,101 @@ def paper_1d_figures(study: Paper1DStudy) -> dict[str, Figure]:
         for ax in axes[-1]:
             ax.set_xlabel("t [s]")
         figs[filename] = fig
+    return figs
+
+
+_AXIS_NAMES = ("x [m]", "y [m]", "z [m]", "rot x [rad]", "rot y [rad]", "rot z [rad]")
+_RUN_STYLE = {
+    "exact": {"color": "tab:blue", "lw": 1.4, "label": "exact model, sampled sensing"},
+    "deviated": {"color": "tab:red", "lw": 1.2, "label": "5 % plant errors + F/T noise"},
+    "ideal": {"color": "0.4", "lw": 1.0, "ls": "--", "label": "ideal (instantaneous) sensing"},
+}
+
+
+def youbots_3d_figures(study) -> dict[str, Figure]:
+    """Figures of the two-youBot scenario: estimation errors with bounds on all six axes,
+    tracking errors, grasp wrenches and joint efforts.
+
+    Returns:
+        ``{filename: figure}``.
+    """
+    cfg = study.config
+    runs = study.runs
+    figs: dict[str, Figure] = {}
+    w_f = (1.0 + cfg.c_follower) / 3.0
+
+    fig, axes = plt.subplots(2, 3, figsize=(15, 6.5), sharex=True, constrained_layout=True)
+    fig.suptitle("Follower's estimation error e = (x_o (-) x_df)/(1 - w_f) and bounds +-rho(t)")
+    for name, run in runs.items():
+        e = run.log.errors[:, 1] / (1.0 - w_f)
+        for j, ax in enumerate(axes.ravel()):
+            ax.plot(run.log.t, e[:, j], **_RUN_STYLE[name])
+    some = next(iter(runs.values()))
+    t = some.log.t
+    rho_p = (cfg.rho0_position - cfg.rho_inf_position) * np.exp(-cfg.s * t) + cfg.rho_inf_position
+    rho_r = (cfg.rho0_orientation - cfg.rho_inf_orientation) * np.exp(-cfg.s * t)
+    rho_r = rho_r + cfg.rho_inf_orientation
+    for j, ax in enumerate(axes.ravel()):
+        rho = rho_p if j < 3 else rho_r
+        ax.plot(t, rho, "k--", lw=0.9, label="+-rho(t)")
+        ax.plot(t, -rho, "k--", lw=0.9)
+        ax.set_ylim(-2.5 * rho[-1], 2.5 * rho[-1])
+        ax.set_title(_AXIS_NAMES[j].split(" [")[0])
+        ax.set_ylabel("e " + _AXIS_NAMES[j].split(" ", 1)[-1])
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    axes[0][0].legend(fontsize=8, loc="lower right")
+    figs["estimation_errors.png"] = fig
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), constrained_layout=True)
+    fig.suptitle("Object tracking error ||x_o (-) x_dl||")
+    for name, run in runs.items():
+        err = run.tracking_errors()
+        axes[0].semilogy(run.log.t, np.linalg.norm(err[:, :3], axis=1) + 1e-12, **_RUN_STYLE[name])
+        axes[1].semilogy(run.log.t, np.linalg.norm(err[:, 3:], axis=1) + 1e-12, **_RUN_STYLE[name])
+    bound = (cfg.c_follower + 1) / 3 * cfg.rho_inf_position
+    axes[0].axhline(bound, color="k", ls=":", lw=1.0, label="(c_f+1)/3 rho_inf (Cor. 2)")
+    axes[0].set_ylabel("position [m]")
+    axes[1].set_ylabel("orientation [rad]")
+    for ax in axes:
+        ax.set_xlabel("t [s]")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=8)
+    figs["tracking_errors.png"] = fig
+
+    fig, axes = plt.subplots(2, 2, figsize=(12, 6), sharex=True, constrained_layout=True)
+    fig.suptitle("Wrenches the box exerts on each hand (true), world axes")
+    labels = ("x", "y", "z")
+    for row, who in enumerate(("leader", "follower")):
+        run = runs.get("exact") or some
+        W = run.log.wrench_true[:, row]
+        for j in range(3):
+            axes[row][0].plot(run.log.t, W[:, j], lw=1.0, label=f"F_{labels[j]}")
+            axes[row][1].plot(run.log.t, W[:, 3 + j], lw=1.0, label=f"tau_{labels[j]}")
+        axes[row][0].set_ylabel(f"{who} force [N]")
+        axes[row][1].set_ylabel(f"{who} torque [N m]")
+        for ax in axes[row]:
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8, ncol=3)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    figs["wrenches.png"] = fig
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), sharey=True, constrained_layout=True)
+    fig.suptitle("Joint efforts relative to the youBot's limits, |tau_j| / limit_j")
+    run = runs.get("exact") or some
+    for i, ax in enumerate(axes):
+        robot = run.plant.robots[i]
+        names = [robot.model.names[j].split("/")[-1] for j in range(1, robot.model.njoints)]
+        ratio = np.abs(run.log.tau[i]) / robot.effort_limit
+        for j in range(ratio.shape[1]):
+            ax.plot(run.log.t, ratio[:, j], lw=1.0, label=names[j])
+        ax.axhline(1.0, color="k", ls="--", lw=1.0)
+        ax.set_title(("leader", "follower")[i])
+        ax.set_xlabel("t [s]")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("|tau| / limit")
+    axes[1].legend(fontsize=7, ncol=2)
+    figs["joint_efforts.png"] = fig
     return figs

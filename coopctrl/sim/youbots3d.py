@@ -1,0 +1,349 @@
+"""Two KUKA youBots carry a box in 3-D (the paper's Fig. 10), on the closed-chain plant.
+
+The robots face each other across the box and hold it by its top edges, grippers tilted 0.4 rad
+from vertical towards the box (pointing straight down makes the youBot's grasp Jacobian lose
+rank: every joint axis is then vertical or parallel to the pitch axis). The leader knows the
+trajectory: a hold while the follower's performance bound tightens, then minimum-jerk motion
+through waypoints that move the bases by metres and turn the box by tens of degrees, then a
+hold. The follower estimates it.
+
+Runs: ``exact`` (sampled sensing, plant = controllers' model, exact sensors), ``deviated``
+(sampled sensing, every plant link and the box off by up to ``deviation`` in mass and inertia,
+noisy sensors), ``ideal`` (the paper's instantaneous sensing, exact model).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .. import _io
+from ..config import option
+from ..controllers import (
+    FollowerController,
+    LeaderController,
+    ObjectFollowingPosture,
+    TeamConstants,
+)
+from ..errors import ConfigurationError
+from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
+from ..object import RigidObject
+from ..robots import load_robot
+from ..trajectory import MinimumJerkSE3
+from .closed_chain import ClosedChainPlant, WristSensor, perturbed, perturbed_object
+from .runner import ClosedChainLog, run_closed_chain
+
+__all__ = ["Youbots3DConfig", "Youbots3DRun", "Youbots3DStudy", "run_youbots_3d", "RUNS"]
+
+RUNS = ("exact", "deviated", "ideal")
+
+
+def _pos(x) -> bool:
+    return x > 0
+
+
+@dataclass(frozen=True)
+class Youbots3DConfig:
+    """Settings of the two-youBot scenario (none are given by the paper; see the README)."""
+
+    duration: float = option(20.0, "simulated time of each run [s]", _pos, "> 0")
+    dt: float = option(1e-3, "plant step and control period [s]", _pos, "> 0")
+    box_mass: float = option(0.8, "box mass [kg] (youBot payload 0.5 kg per arm)", _pos, "> 0")
+    box_x: float = option(0.3, "box length between the grippers [m]", _pos, "> 0")
+    box_y: float = option(0.15, "box width [m]", _pos, "> 0")
+    box_z: float = option(0.1, "box height [m]", _pos, "> 0")
+    c_leader: float = option(0.5, "leader's load share c_l; c_f = 1 - c_l",
+                             lambda x: 0 < x < 1, "in (0, 1)")  # fmt: skip
+    D_position: float = option(20.0, "damping of the position axes [1/s]", _pos, "> 0")
+    K_position: float = option(100.0, "stiffness of the position axes [1/s^2]", _pos, "> 0")
+    D_orientation: float = option(40.0, "damping of the orientation axes [1/s]", _pos, "> 0")
+    K_orientation: float = option(400.0, "stiffness of the orientation axes [1/s^2]", _pos, "> 0")
+    k: float = option(2.0, "estimator gain k of (22) on every axis", _pos, "> 0")
+    rho0_position: float = option(0.5, "rho(0) of the position axes [m]", _pos, "> 0")
+    rho_inf_position: float = option(0.01, "rho_inf of the position axes [m]", _pos, "> 0")
+    rho0_orientation: float = option(0.5, "rho(0) of the orientation axes [rad]", _pos, "> 0")
+    rho_inf_orientation: float = option(0.02, "rho_inf of the orientation axes [rad]", _pos, "> 0")
+    s: float = option(1.0, "convergence rate of rho(t) [1/s]", _pos, "> 0")
+    hold: float = option(3.0, "time the box is held still before it moves [s]",
+                         lambda x: x >= 0, ">= 0")  # fmt: skip
+    travel_x: float = option(2.0, "final base/box displacement along x [m]")
+    travel_y: float = option(0.6, "largest displacement along y [m]")
+    turn: float = option(0.5, "largest yaw of the box [rad]")
+    lift: float = option(0.04, "lift of the box at the middle waypoint [m]")
+    segment: float = option(7.0, "duration of each of the two motion segments [s]", _pos, "> 0")
+    deviation: float = option(0.05, "deviated run: plant-vs-controller inertial error",
+                              lambda x: 0 <= x < 1, "in [0, 1)")  # fmt: skip
+    force_noise: float = option(0.05, "deviated run: F/T force noise std [N]",
+                                lambda x: x >= 0, ">= 0")  # fmt: skip
+    torque_noise: float = option(0.005, "deviated run: F/T torque noise std [N m]",
+                                 lambda x: x >= 0, ">= 0")  # fmt: skip
+    filter_margin: float = option(0.8, "sampled sensing: filter at this fraction of 2/(1+g)",
+                                  lambda x: 0 < x < 1, "in (0, 1)")  # fmt: skip
+    posture_kp: float = option(25.0, "null-space posture stiffness [1/s^2]", _pos, "> 0")
+    posture_kd: float = option(10.0, "null-space posture damping [1/s]", _pos, "> 0")
+    seed: int = option(0, "seed of the plant deviations and sensor noise", lambda x: x >= 0, ">= 0")
+
+    def __post_init__(self) -> None:
+        for axis in ("position", "orientation"):
+            if getattr(self, f"rho_inf_{axis}") >= getattr(self, f"rho0_{axis}"):
+                raise ConfigurationError(
+                    f"rho_inf_{axis}: must be < rho0_{axis} = {getattr(self, f'rho0_{axis}')}"
+                )
+        if self.dt > self.duration:
+            raise ConfigurationError(f"dt: must be <= duration = {self.duration}, got {self.dt}")
+
+    @property
+    def c_follower(self) -> float:
+        """``c_f = 1 - c_l``."""
+        return 1.0 - self.c_leader
+
+
+GRIPPER_TILT = 0.4  # rad from vertical, towards the box
+#: arm joints 1-5 at the start: pitch sum pi - GRIPPER_TILT, joint 4 well inside its +-1.78 rad
+ARM_POSTURE = (0.0, 0.45, 1.25, 1.04, 0.0)
+
+
+def _arm_reach() -> tuple[float, float]:
+    """Where the youBot's grasp point is at ARM_POSTURE: (ahead of the base centre, height) [m]."""
+    robot = load_robot("youbot")
+    q = np.zeros(robot.nq)
+    q[3:] = ARM_POSTURE
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    x, _, z = data.oMf[robot.grasp_frame].translation
+    return float(x), float(z)
+
+
+def scenario_geometry(cfg: Youbots3DConfig):
+    """The box, the grasps ``T_oi``, the robots' start guesses and the leader's trajectory."""
+    box = RigidObject.box(cfg.box_mass, (cfg.box_x, cfg.box_y, cfg.box_z))
+    down = pin.exp3(np.array([0.0, np.pi - GRIPPER_TILT, 0.0]))
+    edge = 0.5 * cfg.box_x - 0.03
+    top = 0.5 * cfg.box_z
+    grasp_leader = pin.SE3(down, np.array([-edge, 0.0, top]))
+    grasp_follower = pin.SE3(pin.exp3(np.array([0.0, 0.0, np.pi])) @ down, np.array([edge, 0, top]))
+    # place the box and each base so that ARM_POSTURE reaches the grasps (the IK barely moves)
+    reach, grasp_height = _arm_reach()
+    height = grasp_height - top  # of the box centre
+    start = pin.SE3(np.eye(3), np.array([0.0, 0.0, height]))
+    guess_leader = np.array([-edge - reach, 0.0, 0.0, *ARM_POSTURE])
+    guess_follower = np.array([edge + reach, 0.0, np.pi, *ARM_POSTURE])
+    middle = pin.SE3(
+        pin.exp3(np.array([0.0, 0.0, cfg.turn])),
+        np.array([0.5 * cfg.travel_x, cfg.travel_y, height + cfg.lift]),
+    )
+    end = pin.SE3(
+        pin.exp3(np.array([0.0, 0.0, -0.5 * cfg.turn])),
+        np.array([cfg.travel_x, 0.0, height]),
+    )
+    trajectory = MinimumJerkSE3([start, middle, end], [cfg.segment, cfg.segment], cfg.hold)
+    return box, [grasp_leader, grasp_follower], [guess_leader, guess_follower], trajectory
+
+
+@dataclass
+class Youbots3DRun:
+    """One run: its log, the plant it ran on, the leader's trajectory and its metrics."""
+
+    name: str
+    log: ClosedChainLog
+    plant: ClosedChainPlant
+    trajectory: MinimumJerkSE3
+    metrics: dict
+
+    def estimation_errors(self):
+        """``x_dl (-) x_df`` (K, 6): position [m] and rotation vector [rad], world axes."""
+        return _leader_minus(self, self.log.errors[:, 1])
+
+    def tracking_errors(self):
+        """``x_o (-) x_dl`` (K, 6)."""
+        return self.log.errors[:, 0]
+
+
+def _leader_minus(run: Youbots3DRun, follower_error: np.ndarray) -> np.ndarray:
+    """``x_dl (-) x_df`` from the follower's error ``x_o (-) x_df`` and the trajectory."""
+    log = run.log
+    out = np.empty((log.t.size, 6))
+    for k, t in enumerate(log.t):
+        p_dl, R_dl, _, _ = run.trajectory.evaluate(t)
+        R_o = log.R_o[k]
+        p_df = log.p_o[k] - follower_error[k, :3]
+        R_df = pin.exp3(follower_error[k, 3:]).T @ R_o
+        out[k, :3] = p_dl - p_df
+        out[k, 3:] = pin.log3(R_dl @ R_df.T)
+    return out
+
+
+def _final(values: np.ndarray) -> float:
+    """Largest norm over the last quarter of the run."""
+    tail = values[3 * len(values) // 4 :]
+    return float(np.max(np.linalg.norm(tail, axis=1)))
+
+
+def _metrics(cfg: Youbots3DConfig, run: Youbots3DRun, sensing: str) -> dict:
+    log, plant = run.log, run.plant
+    est = run.estimation_errors()
+    track = run.tracking_errors()
+    lo, hi = plant.model.lowerPositionLimit, plant.model.upperPositionLimit
+    robots_q = log.q[:, : sum(r.nq for r in plant.robots)]
+    n_q = robots_q.shape[1]
+    outside = (robots_q < lo[:n_q] - 1e-9) | (robots_q > hi[:n_q] + 1e-9)
+    return {
+        "max_abs_xi": float(np.nanmax(np.abs(log.xi[:, 1]))),
+        "estimation_error_final_position": _final(est[:, :3]),
+        "estimation_error_final_orientation": _final(est[:, 3:]),
+        "tracking_error_final_position": _final(track[:, :3]),
+        "tracking_error_final_orientation": _final(track[:, 3:]),
+        "tracking_bound_position": (cfg.c_follower + 1.0) / 3.0 * cfg.rho_inf_position,
+        "constraint_error_max": float(np.nanmax(log.constraint_error)),
+        "peak_wrench_leader": float(np.max(np.linalg.norm(log.wrench_true[:, 0, :3], axis=1))),
+        "peak_wrench_follower": float(np.max(np.linalg.norm(log.wrench_true[:, 1, :3], axis=1))),
+        "peak_effort_ratio": plant.peak_effort_ratio,
+        "saturated_samples": plant.saturated,
+        "joint_limit_samples": int(np.count_nonzero(outside)),
+        "sensor_faults": 0,
+        "sensing": {
+            "mode": sensing,
+            "loop_gain": [float(g) for g in log.loop_gains],
+            "filters": [repr(f) for f in log.filters],
+            "filter_alpha": [getattr(f, "alpha", None) for f in log.filters],
+        },
+        "realtime_factor": cfg.duration / log.wall_time_s,
+        "wall_time_s": log.wall_time_s,
+    }
+
+
+def run_one(cfg: Youbots3DConfig, name: str, progress=None) -> Youbots3DRun:
+    """Run one of :data:`RUNS`."""
+    if name not in RUNS:
+        raise ConfigurationError(f"run must be one of {RUNS}, got {name!r}")
+    box, grasps, guesses, trajectory = scenario_geometry(cfg)
+    rng = np.random.default_rng(cfg.seed)
+    believed = [load_robot("youbot", "leader/"), load_robot("youbot", "follower/")]
+    if name == "deviated":
+        plant_robots = [perturbed(r, cfg.deviation, rng) for r in believed]
+        plant_box = perturbed_object(box, cfg.deviation, rng)
+        noise = (cfg.force_noise,) * 3 + (cfg.torque_noise,) * 3
+        sensors = [WristSensor(noise_std=noise, seed=cfg.seed + 1 + i) for i in range(2)]
+    else:
+        plant_robots = [load_robot("youbot", "leader/"), load_robot("youbot", "follower/")]
+        plant_box = box
+        sensors = [WristSensor(), WristSensor()]
+    plant = ClosedChainPlant(plant_robots, plant_box, grasps, dt=cfg.dt)
+    plant.initial_state(trajectory.pose(0.0), guesses)
+
+    D = [cfg.D_position] * 3 + [cfg.D_orientation] * 3
+    K = [cfg.K_position] * 3 + [cfg.K_orientation] * 3
+    team = TeamConstants(box, grasps, D=D, K=K, c=[cfg.c_leader, cfg.c_follower])
+    perf = ExponentialPerformance(
+        [cfg.rho0_position] * 3 + [cfg.rho0_orientation] * 3,
+        [cfg.rho_inf_position] * 3 + [cfg.rho_inf_orientation] * 3,
+        cfg.s,
+    )
+    estimator = PrescribedPerformanceEstimator(perf, cfg.k, c=cfg.c_follower, n_robots=2)
+    controllers = [
+        LeaderController(
+            believed[0], team, 0, trajectory, ObjectFollowingPosture(cfg.posture_kp, cfg.posture_kd)
+        ),
+        FollowerController(
+            believed[1], team, 1, estimator, ObjectFollowingPosture(cfg.posture_kp, cfg.posture_kd)
+        ),
+    ]
+    sensing = "ideal" if name == "ideal" else "sampled"
+    log = run_closed_chain(
+        plant,
+        controllers,
+        cfg.duration,
+        sensors,
+        sensing=sensing,
+        filter_margin=cfg.filter_margin,
+        progress=progress,
+    )
+    run = Youbots3DRun(name, log, plant, trajectory, {})
+    run.metrics = _metrics(cfg, run, sensing)
+    run.metrics["sensor_faults"] = int(sum(c.sensor_faults for c in controllers))
+    return run
+
+
+@dataclass
+class Youbots3DStudy:
+    """The runs of the scenario and its configuration."""
+
+    config: Youbots3DConfig
+    runs: dict[str, Youbots3DRun]
+    wall_time_s: float
+
+    def metrics(self) -> dict:
+        """``{"runs": {name: metrics}, "config": ...}``."""
+        return {
+            "runs": {name: run.metrics for name, run in self.runs.items()},
+            "config": dataclasses.asdict(self.config),
+            "wall_time_s": self.wall_time_s,
+        }
+
+    def write(self, out_dir: str | Path, animation: bool = True) -> list[Path]:
+        """Write ``metrics.json``, the figures and (from the ``exact`` run, or the first)
+        ``animation.html`` into ``out_dir``."""
+        from ..viz.figures import close_figure, youbots_3d_figures
+
+        out = Path(out_dir)
+        written = [_io.write_json(out / "metrics.json", self.metrics())]
+        for filename, fig in youbots_3d_figures(self).items():
+            written.append(_io.write_figure(out / filename, fig))
+            close_figure(fig)
+        if animation:
+            from ..viz.meshcat_view import write_animation_html
+
+            run = self.runs.get("exact") or next(iter(self.runs.values()))
+            written.append(
+                write_animation_html(
+                    out / "animation.html",
+                    run.plant.model,
+                    run.plant.visual_model,
+                    run.log.t,
+                    run.log.q,
+                )
+            )
+        return written
+
+    def summary_table(self) -> str:
+        """One row per run."""
+        cols = [
+            ("max_abs_xi", "max|e/rho|", "{:10.3f}"),
+            ("estimation_error_final_position", "est.pos[m]", "{:10.2e}"),
+            ("estimation_error_final_orientation", "est.rot[rad]", "{:12.2e}"),
+            ("tracking_error_final_position", "track.pos[m]", "{:12.2e}"),
+            ("constraint_error_max", "grasp.err[m]", "{:12.2e}"),
+            ("peak_effort_ratio", "effort", "{:6.2f}"),
+            ("realtime_factor", "x realtime", "{:10.2f}"),
+        ]
+        head = f"{'run':<10}" + " ".join(
+            f"{title:>{len(fmt.format(0.0))}}" for _, title, fmt in cols
+        )
+        rows = [head]
+        for name, run in self.runs.items():
+            rows.append(f"{name:<10}" + " ".join(fmt.format(run.metrics[k]) for k, _, fmt in cols))
+        return "\n".join(rows)
+
+
+def run_youbots_3d(
+    config: Youbots3DConfig | None = None, runs=RUNS, progress=None
+) -> Youbots3DStudy:
+    """Run the scenario.
+
+    Args:
+        config: the settings (defaults when ``None``).
+        runs: which of :data:`RUNS` to run.
+        progress: optional ``progress(run_name, fraction)``.
+    """
+    cfg = config or Youbots3DConfig()
+    start = time.perf_counter()
+    out = {}
+    for name in runs:
+        cb = None if progress is None else (lambda f, n=name: progress(n, f))
+        out[name] = run_one(cfg, name, cb)
+    return Youbots3DStudy(cfg, out, time.perf_counter() - start)
