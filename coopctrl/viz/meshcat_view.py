@@ -7,6 +7,7 @@ animation and writes the page meshcat returns (three.js inlined), which opens of
 
 from __future__ import annotations
 
+import contextlib
 import time
 from pathlib import Path
 
@@ -83,10 +84,8 @@ def replay_live(
     """Replay the motion in the meshcat browser viewer (prints its URL), in real time."""
     vis, viz = _viewer(model, visual_model)
     print(f"meshcat viewer: {vis.url()}")
-    try:
+    with contextlib.suppress(EOFError):
         input("open the URL, then press Enter to play ")
-    except EOFError:
-        pass
     try:
         for k in _frames(t, fps):
             viz.display(q[k])
