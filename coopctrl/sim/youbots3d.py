@@ -38,7 +38,16 @@ from ..trajectory import MinimumJerkSE3
 from .closed_chain import ClosedChainPlant, WristSensor, perturbed, perturbed_object
 from .runner import ClosedChainLog, run_closed_chain
 
-__all__ = ["Youbots3DConfig", "Youbots3DRun", "Youbots3DStudy", "run_youbots_3d", "RUNS"]
+__all__ = [
+    "RUNS",
+    "Youbots3DConfig",
+    "Youbots3DSetup",
+    "Youbots3DRun",
+    "Youbots3DStudy",
+    "build",
+    "run_one",
+    "run_youbots_3d",
+]
 
 RUNS = ("exact", "deviated", "ideal")
 
@@ -217,8 +226,20 @@ def _metrics(cfg: Youbots3DConfig, run: Youbots3DRun, sensing: str) -> dict:
     }
 
 
-def run_one(cfg: Youbots3DConfig, name: str, progress=None) -> Youbots3DRun:
-    """Run one of :data:`RUNS`."""
+@dataclass
+class Youbots3DSetup:
+    """Everything a run needs, before it runs: the plant in its initial state, the two
+    controllers (on the robot models they believe), the wrist sensors and the sensing mode."""
+
+    plant: ClosedChainPlant
+    controllers: list
+    sensors: list[WristSensor]
+    trajectory: MinimumJerkSE3
+    sensing: str
+
+
+def build(cfg: Youbots3DConfig, name: str) -> Youbots3DSetup:
+    """Build the plant, controllers and sensors of one of :data:`RUNS`."""
     if name not in RUNS:
         raise ConfigurationError(f"run must be one of {RUNS}, got {name!r}")
     box, grasps, guesses, trajectory = scenario_geometry(cfg)
@@ -254,18 +275,24 @@ def run_one(cfg: Youbots3DConfig, name: str, progress=None) -> Youbots3DRun:
         ),
     ]
     sensing = "ideal" if name == "ideal" else "sampled"
+    return Youbots3DSetup(plant, controllers, sensors, trajectory, sensing)
+
+
+def run_one(cfg: Youbots3DConfig, name: str, progress=None) -> Youbots3DRun:
+    """Build and run one of :data:`RUNS`."""
+    setup = build(cfg, name)
     log = run_closed_chain(
-        plant,
-        controllers,
+        setup.plant,
+        setup.controllers,
         cfg.duration,
-        sensors,
-        sensing=sensing,
+        setup.sensors,
+        sensing=setup.sensing,
         filter_margin=cfg.filter_margin,
         progress=progress,
     )
-    run = Youbots3DRun(name, log, plant, trajectory, {})
-    run.metrics = _metrics(cfg, run, sensing)
-    run.metrics["sensor_faults"] = int(sum(c.sensor_faults for c in controllers))
+    run = Youbots3DRun(name, log, setup.plant, setup.trajectory, {})
+    run.metrics = _metrics(cfg, run, setup.sensing)
+    run.metrics["sensor_faults"] = int(sum(c.sensor_faults for c in setup.controllers))
     return run
 
 
