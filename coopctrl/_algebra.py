@@ -44,7 +44,7 @@ def clip(x, bound: float):
     """Clip a float or an array to ``[-bound, bound]``."""
     if type(x) is float:
         return bound if x > bound else (-bound if x < -bound else x)
-    return np.clip(x, -bound, bound)
+    return np.minimum(np.maximum(x, -bound), bound)  # np.clip costs ~5 us on small arrays
 
 
 def max_abs(x) -> float:

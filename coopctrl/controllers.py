@@ -114,22 +114,23 @@ class NullSpaceTask(ABC):
 
     @abstractmethod
     def torque(
-        self, robot: MobileManipulator, object_pose: pin.SE3, object_twist: np.ndarray
+        self, robot: MobileManipulator, p_o: np.ndarray, R_o: np.ndarray, xd_o: np.ndarray
     ) -> np.ndarray | None:
         """``tau_in`` (nv,) at the robot's current terms, or ``None`` for the default of
         :func:`~coopctrl.control.wrench_to_torque`.
 
         Args:
             robot: the robot, updated at the current state.
-            object_pose: the object's pose as this robot measures it.
-            object_twist: the object's twist ``[v; w]`` (6,) as this robot measures it.
+            p_o, R_o: the object's CoM position (3,) and rotation (3, 3), as this robot
+                measures them.
+            xd_o: the object's twist ``[v; w]`` (6,), as this robot measures it.
         """
 
 
 class DampedNullSpace(NullSpaceTask):
     """Compensate the nonlinear effects in the null space and damp self-motion (the default)."""
 
-    def torque(self, robot, object_pose, object_twist):
+    def torque(self, robot, p_o, R_o, xd_o):
         """``None``: :func:`~coopctrl.control.wrench_to_torque`'s ``h - d M v``."""
         return None
 
@@ -154,19 +155,14 @@ class ObjectFollowingPosture(NullSpaceTask):
         self._q_ref: np.ndarray | None = None
         self._base_in_object: np.ndarray | None = None
 
-    @staticmethod
-    def _planar(pose: pin.SE3) -> np.ndarray:
-        R = pose.rotation
-        return np.array([pose.translation[0], pose.translation[1], math.atan2(R[1, 0], R[0, 0])])
-
-    def torque(self, robot, object_pose, object_twist):
+    def torque(self, robot, p_o, R_o, xd_o):
         """The posture torque; see the class docstring."""
         t = robot.terms
-        obj = self._planar(object_pose)
+        obj = (p_o[0], p_o[1], math.atan2(R_o[1, 0], R_o[0, 0]))  # planar pose of the object
         c, s = math.cos(obj[2]), math.sin(obj[2])
         if self._q_ref is None:
             self._q_ref = np.array(t.q, dtype=float)
-            d = t.q[:2] - obj[:2]
+            d = t.q[:2] - p_o[:2]
             self._base_in_object = np.array(
                 [c * d[0] + s * d[1], -s * d[0] + c * d[1], t.q[2] - obj[2]]
             )
@@ -178,10 +174,10 @@ class ObjectFollowingPosture(NullSpaceTask):
         q_ref[2] = t.q[2] + math.remainder(yaw - t.q[2], 2 * math.pi)  # nearest equivalent
         error = pin.difference(robot.model, t.q, q_ref)
         # base reference velocity: v_o + w_z x (p_base_ref - p_o), yaw rate w_z
-        w_z = object_twist[5]
+        w_z = xd_o[5]
         v_error = -t.v
-        v_error[0] += object_twist[0] - w_z * (q_ref[1] - obj[1])
-        v_error[1] += object_twist[1] + w_z * (q_ref[0] - obj[0])
+        v_error[0] += xd_o[0] - w_z * (q_ref[1] - obj[1])
+        v_error[1] += xd_o[1] + w_z * (q_ref[0] - obj[0])
         v_error[2] += w_z
         return t.h + t.M @ (self.kp * error + self.kd * v_error)
 
@@ -218,7 +214,11 @@ class CooperativeController(ABC):
         self._team_grasps = team.grasps  # every grasp: offline constants (Remark 3)
         self._R_oi_T = grasp.rotation.T.copy()  # object axes in grasp axes
         self._l_body = grasp.translation.copy()  # grasp origin from the CoM, object axes
-        self._f_int_body = team.internal_wrench_object_frame()[6 * index : 6 * index + 6]
+        # J_oi^T F_int is constant in object axes: [f; tau + l_b x f] of the object-frame block
+        f_int = team.internal_wrench_object_frame()[6 * index : 6 * index + 6]
+        self._f_int_obj_body = grasp_jacobian(self._l_body).T @ f_int
+        self._J_oi = np.eye(6)
+        self._zero6 = np.zeros(6)
         self._wrench_held: np.ndarray | None = None
         #: Number of non-finite wrench readings replaced by the last finite one.
         self.sensor_faults = 0
@@ -241,9 +241,8 @@ class CooperativeController(ABC):
         l = R_o @ self._l_body
         p_o = pose.translation - l
         twist = terms.twist
-        w = twist[3:]
         xd_o = twist.copy()
-        xd_o[:3] -= pin.skew(w) @ l
+        xd_o[:3] -= pin.skew(twist[3:]) @ l
         return p_o, R_o, xd_o, l
 
     @abstractmethod
@@ -267,27 +266,31 @@ class CooperativeController(ABC):
         terms = self.robot.update(q, v)
         p_o, R_o, xd_o, l = self.object_state(terms)
         p_d, R_d, xd_d, xdd_d = self._reference(t, p_o, R_o, xd_o)
-        error = np.concatenate([p_o - p_d, pin.log3(R_o @ R_d.T)])
-        law = self.law
+        error = np.empty(6)
+        error[:3] = p_o - p_d
+        error[3:] = pin.log3(R_o @ R_d.T)
+        law, obj = self.law, self.object
         xdd_cmd = law.commanded_acceleration(error, xd_o, xd_d, xdd_d)
-        J_oi = grasp_jacobian(l)
-        inv_M_o = self.object.inverse_inertia_world(R_o, out=self._inv_M_o)
-        bias_o = self.object.bias(R_o, xd_o[3:])
-        f_int = self._f_int_body
-        F_int = np.concatenate([R_o @ f_int[:3], R_o @ f_int[3:]])
-        # V and U with a zero reading; U is affine in the reading (feedthrough below)
-        V0 = law.object_acceleration(xdd_cmd, np.zeros(6), J_oi.T @ F_int, inv_M_o, bias_o)
-        drift = grasp_drift(l, xd_o[3:])
-        U0 = law.task_wrench(V0, np.zeros(6), terms.Lambda, J_oi, drift, terms.mu + terms.p)
-        T_o = pin.SE3(R_o, p_o)
-        tau_in = self.null_space.torque(self.robot, T_o, xd_o)
-        self._pending = (t, terms, J_oi, inv_M_o, U0, tau_in, error)
+        J_oi = self._J_oi
+        J_oi[:3, 3:] = -pin.skew(l)
+        inv_M_o = obj.inverse_inertia_world(R_o, out=self._inv_M_o)
+        w = xd_o[3:]
+        bias_o = obj.bias(R_o, w)
+        f_int_obj = np.empty(6)
+        f_int_obj[:3] = R_o @ self._f_int_obj_body[:3]
+        f_int_obj[3:] = R_o @ self._f_int_obj_body[3:]
+        # V and U with a zero reading; U is affine in the reading, dU/dF = alpha
+        V0 = law.object_acceleration(xdd_cmd, self._zero6, f_int_obj, inv_M_o, bias_o)
+        drift = grasp_drift(l, w)
+        U0 = law.task_wrench(V0, self._zero6, terms.Lambda, J_oi, drift, terms.mu + terms.p)
+        alpha = law.wrench_feedthrough(terms.Lambda, J_oi, inv_M_o)
+        tau_in = self.null_space.torque(self.robot, p_o, R_o, xd_o)
+        self._pending = (t, terms, J_oi, inv_M_o, U0, tau_in, error, alpha)
 
     def wrench_feedthrough(self) -> np.ndarray:
         """``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I`` (6, 6) at the prepared state: the
         force-loop gain of DESIGN.md Sec. 4."""
-        _, terms, J_oi, inv_M_o, *_ = self._pending
-        return self.law.wrench_feedthrough(terms.Lambda, J_oi, inv_M_o)
+        return self._pending[7]
 
     def estimated_loop_matrix(self) -> np.ndarray:
         """This robot's estimate of the sampled force loop ``K`` (:mod:`coopctrl.sensing`) at
@@ -300,7 +303,7 @@ class CooperativeController(ABC):
         """
         from .sensing import loop_matrix
 
-        _, terms, _, inv_M_o, *_ = self._pending
+        terms, inv_M_o = self._pending[1], self._pending[3]
         R_o = terms.pose.rotation @ self._R_oi_T
         own = self._team_grasps[self.index].rotation
         Lambdas, J_ois = [], []
@@ -318,8 +321,8 @@ class CooperativeController(ABC):
 
         ``tau0`` (nv,) is the torque for a zero reading, ``T = J^T dU/dF`` (nv, 6).
         """
-        _, terms, _, _, U0, tau_in, _ = self._pending
-        return wrench_to_torque(terms, U0, tau_in), terms.J.T @ self.wrench_feedthrough()
+        _, terms, _, _, U0, tau_in, _, alpha = self._pending
+        return wrench_to_torque(terms, U0, tau_in), terms.J.T @ alpha
 
     def torque(self, wrench: np.ndarray) -> np.ndarray:
         """Joint torques (nv,) for the wrench reading at the prepared state.
@@ -344,11 +347,10 @@ class CooperativeController(ABC):
             F = self._wrench_held
         else:
             self._wrench_held = F.copy()
-        _, terms, J_oi, inv_M_o, U0, tau_in, _ = self._pending
-        feedthrough = self.law.wrench_feedthrough(terms.Lambda, J_oi, inv_M_o)
+        _, terms, _, _, U0, tau_in, _, alpha = self._pending
         if self.wrench_filter is not None:
-            F = self.wrench_filter(F, feedthrough)
-        U = U0 + feedthrough @ F
+            F = self.wrench_filter(F, alpha)
+        U = U0 + alpha @ F
         return wrench_to_torque(terms, U, tau_in)
 
     def commit(self) -> None:

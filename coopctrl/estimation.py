@@ -61,6 +61,10 @@ class PerformanceFunction(ABC):
     def final(self):
         """``rho_inf = lim_{t -> inf} rho(t)`` > 0, the ultimate bound."""
 
+    def value_and_rate(self, t: float):
+        """``(rho(t), d rho/dt)`` together (subclasses may share work)."""
+        return self.value(t), self.rate(t)
+
 
 class ExponentialPerformance(PerformanceFunction):
     """The exponential performance function of the paper (Sec. II-A):
@@ -104,6 +108,11 @@ class ExponentialPerformance(PerformanceFunction):
     def final(self):
         """``rho_inf``."""
         return self.rho_inf
+
+    def value_and_rate(self, t: float):
+        """``rho(t)`` and its rate from one exponential."""
+        decay = self._span * alg.exp(-self.s * t)
+        return decay + self.rho_inf, -self.s * decay
 
     def __repr__(self) -> str:
         return f"ExponentialPerformance(rho0={self.rho0!r}, rho_inf={self.rho_inf!r}, s={self.s!r})"
@@ -211,13 +220,12 @@ class PrescribedPerformanceEstimator(TrajectoryEstimator):
 
     def rates(self, t: float, error, xd_o, aux=None):
         """(22) and (23); see the class docstring. ``aux`` is unused."""
-        perf = self.performance
-        rho = perf.value(t)
+        rho, rho_rate = self.performance.value_and_rate(t)
         e = error * self._inv_one_minus_w
         xi = alg.clip(e / rho, self.xi_max)
         xd_df = self.k * alg.log((1.0 + xi) / (1.0 - xi))
         ed = (xd_o - xd_df) * self._inv_one_minus_w
-        xdd_df = 2.0 * self.k / (1.0 - xi * xi) * (ed * rho - e * perf.rate(t)) / (rho * rho)
+        xdd_df = (2.0 * self.k) * (ed * rho - e * rho_rate) / ((1.0 - xi * xi) * (rho * rho))
         return xd_df, xdd_df, None
 
 

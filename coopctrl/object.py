@@ -44,7 +44,9 @@ def grasp_drift(l_world: np.ndarray, w_o: np.ndarray) -> np.ndarray:
         w_o: object angular velocity (3,) in world axes [rad/s].
     """
     S = pin.skew(w_o)
-    return np.concatenate([S @ (S @ l_world), np.zeros(3)])
+    out = np.zeros(6)
+    out[:3] = S @ (S @ l_world)
+    return out
 
 
 def check_grasp_transform(name: str, transform: pin.SE3) -> pin.SE3:
@@ -106,16 +108,20 @@ class RigidObject:
         return M
 
     def inverse_inertia_world(self, R: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """``M_o^-1 = blkdiag(I/m, R I_b^-1 R^T)``, (6, 6); written into ``out`` if given."""
-        M = np.zeros((6, 6)) if out is None else out
-        M[:3, :3] = np.eye(3) / self.mass
-        M[3:, 3:] = R @ self.inertia_body_inv @ R.T
-        return M
+        """``M_o^-1 = blkdiag(I/m, R I_b^-1 R^T)``, (6, 6); written into ``out`` if given
+        (its linear block and the zero blocks are then assumed set by an earlier call)."""
+        if out is None or out[0, 0] != 1.0 / self.mass:
+            out = np.zeros((6, 6)) if out is None else out
+            out[:3, :3] = np.eye(3) / self.mass
+        out[3:, 3:] = R @ self.inertia_body_inv @ R.T
+        return out
 
     def bias(self, R: np.ndarray, w: np.ndarray) -> np.ndarray:
         """``b_o = C_o xd_o + G_o = [-m g; w x (I_w w)]`` (11) [N, N m]."""
-        Iw_w = R @ (self.inertia_body @ (R.T @ w))
-        return np.concatenate([self._weight, pin.skew(w) @ Iw_w])
+        out = np.empty(6)
+        out[:3] = self._weight
+        out[3:] = pin.skew(w) @ (R @ (self.inertia_body @ (R.T @ w)))
+        return out
 
     def weight(self) -> np.ndarray:
         """``-m g`` (3,) [N]: the force that holds the object against gravity."""
