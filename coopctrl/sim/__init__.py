@@ -1,9 +1,13 @@
-"""Plants and scenarios: the 1-D line of Fig. 5 and the paper's 1-D study."""
+"""Plants and scenarios: the 1-D line of Fig. 5, an ideal 6-D plant, the Pinocchio closed chain,
+and the scenarios built on them."""
 
 from __future__ import annotations
 
+from .closed_chain import ClosedChainPlant, WristSensor, perturbed, perturbed_object, solve_grasp_ik
+from .ideal import IdealPlant, IdealResult
 from .line import LineController, LineFollower, LineLeader, LinePlant, LineResult
 from .paper1d import Paper1DConfig, Paper1DRun, Paper1DStudy, run_paper_1d
+from .runner import ClosedChainLog, run_closed_chain
 
 __all__ = [
     "LineController",
@@ -11,6 +15,15 @@ __all__ = [
     "LineFollower",
     "LinePlant",
     "LineResult",
+    "IdealPlant",
+    "IdealResult",
+    "ClosedChainPlant",
+    "WristSensor",
+    "perturbed",
+    "perturbed_object",
+    "solve_grasp_ik",
+    "ClosedChainLog",
+    "run_closed_chain",
     "Paper1DConfig",
     "Paper1DRun",
     "Paper1DStudy",

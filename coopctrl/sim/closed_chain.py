@@ -78,7 +78,10 @@ def solve_grasp_ik(
         CoopCtrlError: no configuration within ``tolerance`` (target out of reach).
     """
     model, data, fid = robot.model, robot.model.createData(), robot.grasp_frame
-    q = np.array(q_guess, dtype=float)
+    q_guess = np.array(q_guess, dtype=float)
+    if q_guess.shape != (model.nq,):
+        raise DimensionError(f"q_guess must have shape ({model.nq},), got {q_guess.shape}")
+    q = q_guess.copy()
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
     err = np.inf
     for _ in range(iterations):

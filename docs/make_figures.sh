@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Regenerate the README's figures from the demo: `make figures`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+out=results/demo
+.venv/bin/coopctrl demo --out "$out" --quiet
+cp "$out/paper-1d/fig6_estimation_error.png" docs/figures/paper1d_fig6_estimation_error.png
+cp "$out/paper-1d/fig7_tracking_error.png" docs/figures/paper1d_fig7_tracking_error.png
+cp "$out/paper-1d/fig8_control_inputs.png" docs/figures/paper1d_fig8_control_inputs.png
+cp "$out/youbots-3d/estimation_errors.png" docs/figures/youbots3d_estimation_errors.png
+cp "$out/youbots-3d/tracking_errors.png" docs/figures/youbots3d_tracking_errors.png
+if command -v chromium >/dev/null 2>&1; then
+    profile=$(mktemp -d)
+    chromium --headless --no-sandbox --disable-gpu --use-gl=swiftshader --enable-unsafe-swiftshader \
+        --disable-background-networking --disable-component-update --disable-sync --no-first-run \
+        --user-data-dir="$profile" --window-size=1000,600 --virtual-time-budget=9000 \
+        --screenshot=docs/figures/youbots3d_animation.png "file://$PWD/$out/youbots-3d/animation.html" \
+        >/dev/null 2>&1
+    rm -rf "$profile"
+fi
+echo "figures in docs/figures/"
