@@ -33,5 +33,6 @@ arm = [0.0, 0.45, 1.25, 1.04, 0.0]  # a posture that reaches the grasp; IK finis
 plant.initial_state(start, [[-0.6, 0.0, 0.0, *arm], [0.6, 0.0, np.pi, *arm]])
 log = run_closed_chain(plant, [leader, follower], duration=10.0)
 
-print(f"box at {log.p_o[-1].round(4)} (goal {goal.translation}), max |e/rho| = "
-      f"{np.nanmax(np.abs(log.xi)):.3f}, grasp error <= {log.constraint_error.max():.1e} m")  # fmt: skip
+xi = np.nanmax(np.abs(log.xi))
+print(f"box at {log.p_o[-1].round(4)} (goal {goal.translation}), max |e/rho| = {xi:.3f}")
+print(f"largest grasp error {log.constraint_error.max():.1e} m")
