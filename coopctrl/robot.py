@@ -111,9 +111,10 @@ class MobileManipulator:
         self.name = name
         self.visual_model = visual_model
         self.grasp_frame = model.getFrameId(grasp_frame)
-        self.q_home = pin.neutral(model) if q_home is None else np.array(q_home, dtype=float)
-        if self.q_home.shape != (model.nq,):
-            raise DimensionError(f"q_home must have shape ({model.nq},), got {self.q_home.shape}")
+        q_home = pin.neutral(model) if q_home is None else np.array(q_home, dtype=float)
+        if q_home.shape != (model.nq,):
+            raise DimensionError(f"q_home must have shape ({model.nq},), got {q_home.shape}")
+        self.q_home = pin.normalize(model, q_home)  # unit (cos, sin) of continuous joints
         self.terms = TaskSpaceTerms()
         self._llt_M = eigenpy.LLT(model.nv)  # Cholesky of M
         self._llt = eigenpy.LLT(6)  # Cholesky of J M^-1 J^T

@@ -65,7 +65,13 @@ _ARMS = {
         (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785),
     ),
     "ur5": ("UR5Loader", "tool0", (), (0.0, -1.3, 1.6, -1.9, -1.57, 0.0)),
-    "kinova": ("KinovaLoader", "j2s6s200_end_effector", (), None),
+    # the SRDF's "arm_up" with joint 3 wrapped by 2 pi into its range [0.33, 5.95] rad
+    "kinova": (
+        "KinovaLoader",
+        "j2s6s200_end_effector",
+        (),
+        (9.63e-05, 1.0, 2.618, 4.7124, -1.0, 9.27e-05, 2.618, 1.0, 0.0),
+    ),
 }
 
 

@@ -68,11 +68,12 @@ def solve_grasp_ik(
     target: pin.SE3,
     q_guess: np.ndarray,
     posture_weight: float = 0.1,
-    iterations: int = 200,
+    iterations: int = 500,
     tolerance: float = 1e-9,
 ) -> np.ndarray:
     """A configuration whose grasp frame is at ``target``: Gauss-Newton from ``q_guess``,
-    pulled towards ``q_guess`` in the null space of the task and kept inside the joint limits.
+    pulled towards ``q_guess`` in the null space of the task (a pull that fades over the
+    iterations) and kept inside the joint limits.
 
     Raises:
         CoopCtrlError: no configuration within ``tolerance`` (target out of reach).
@@ -84,7 +85,7 @@ def solve_grasp_ik(
     q = q_guess.copy()
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
     err = np.inf
-    for _ in range(iterations):
+    for iteration in range(iterations):
         pin.framesForwardKinematics(model, data, q)
         current = data.oMf[fid]
         e = np.concatenate(
@@ -98,11 +99,15 @@ def solve_grasp_ik(
             return q
         pin.computeJointJacobians(model, data, q)
         J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-        J_pinv = J.T @ np.linalg.inv(J @ J.T + 1e-9 * np.eye(6))
-        toward_guess = posture_weight * pin.difference(model, q, q_guess)
+        damping = 1e-9 if err < 1e-3 else 1e-4  # damped far from the target, exact near it
+        J_pinv = J.T @ np.linalg.inv(J @ J.T + damping * np.eye(6))
+        weight = posture_weight * 0.95**iteration  # fades so it never stalls the task
+        toward_guess = weight * pin.difference(model, q, q_guess)
         dq = J_pinv @ e + toward_guess - J_pinv @ (J @ toward_guess)  # posture in the null space
-        q = pin.integrate(model, q, dq)
-        q = np.clip(q, lo, hi) if model.nq == model.nv else q
+        norm = float(np.linalg.norm(dq))
+        if norm > 0.3:  # keep Gauss-Newton steps small far from the solution
+            dq *= 0.3 / norm
+        q = np.clip(pin.integrate(model, q, dq), lo, hi)
     raise CoopCtrlError(f"grasp IK did not converge for {robot.name}: residual {err:.3g}")
 
 
