@@ -102,6 +102,48 @@ def _cmd_youbots_3d(args) -> int:
     return 0
 
 
+def _run_team_command(args, run_fn, label: str) -> int:
+    from .config import load_config
+    from .sim.teams import TeamConfig
+
+    overrides = {} if args.duration is None else {"duration": args.duration}
+    cfg = load_config(TeamConfig, args.config, **overrides)
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=100, desc=label, unit="%", leave=False)
+    last = [0]
+
+    def progress(fraction: float) -> None:
+        if bar is not None:
+            step = int(fraction * 100) - last[0]
+            last[0] += step
+            bar.update(step)
+
+    try:
+        run = run_fn(cfg, progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    run.write(args.out)
+    _say(args, run.summary_table())
+    _say(args, f"results in {args.out}")
+    return 0
+
+
+def _cmd_heterogeneous(args) -> int:
+    from .sim.teams import run_heterogeneous
+
+    return _run_team_command(args, run_heterogeneous, "heterogeneous")
+
+
+def _cmd_team(args) -> int:
+    from .sim.teams import run_team
+
+    return _run_team_command(args, lambda cfg, p: run_team(args.robots, cfg, p), "team")
+
+
 def _cmd_demo(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
@@ -164,6 +206,40 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_youbots_3d)
+
+    from .sim.teams import TeamConfig
+
+    team_epilog = "Config keys (flat TOML, all optional; default, meaning):\n" + describe_config(
+        TeamConfig
+    )
+    p = sub.add_parser(
+        "heterogeneous",
+        help="a panda on a base and a youBot share a box by their payloads (c_l != c_f)",
+        description="A panda (leader) and a youBot (follower) carry a box; the load shares follow "
+        "their payloads. Writes metrics.json, load_sharing.png, errors.png, animation.html.",
+        epilog=team_epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default 12)")
+    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_heterogeneous)
+
+    p = sub.add_parser(
+        "team",
+        help="N = 2..6 mixed arms on bases around a box: one leader, N - 1 followers",
+        description="N robots (panda, ur5, kinova in turn) carry a box; beyond the paper, which "
+        "proves N = 2 only. Writes metrics.json, figures and animation.html.",
+        epilog=team_epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--robots", type=int, required=True, help="team size N, 2 to 6")
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default 12)")
+    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_team)
 
     p = sub.add_parser(
         "demo",

@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 if TYPE_CHECKING:
     from ..sim.paper1d import Paper1DStudy
 
-__all__ = ["paper_1d_figures", "youbots_3d_figures", "close_figure"]
+__all__ = ["paper_1d_figures", "youbots_3d_figures", "team_figures", "close_figure"]
 
 _STYLE = {
     "proposed": {"color": "tab:blue", "lw": 1.6, "label": "proposed (22)-(23)"},
@@ -228,4 +228,56 @@ def youbots_3d_figures(study) -> dict[str, Figure]:
     axes[0].set_ylabel("|tau| / limit")
     axes[1].legend(fontsize=7, ncol=2)
     figs["joint_efforts.png"] = fig
+    return figs
+
+
+def team_figures(run) -> dict[str, Figure]:
+    """Figures of a team run: the measured load split against ``c_i``, the followers'
+    estimation errors with their bounds, the leader's tracking error.
+
+    Returns:
+        ``{filename: figure}``.
+    """
+    log, cfg = run.log, run.config
+    figs: dict[str, Figure] = {}
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    labels = [
+        f"{'leader' if i == run.leader else 'follower'} {i} ({kind})"
+        for i, kind in enumerate(run.kinds)
+    ]
+
+    fig, ax = plt.subplots(figsize=(8, 4), constrained_layout=True)
+    Fz = log.wrench_true[1:, :, 2]
+    share = Fz / Fz.sum(axis=1, keepdims=True)
+    for i in range(len(run.kinds)):
+        color = colors[i % len(colors)]
+        ax.plot(log.t[1:], share[:, i], color=color, lw=1.3, label=f"{labels[i]}: measured")
+        ax.axhline(run.c[i], color=color, ls="--", lw=1.0, label=f"c_{i} = {run.c[i]:.3f}")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("share of the vertical load F_iz / sum F_z")
+    ax.set_title("Load sharing (16): each robot's share of the box's vertical load")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    figs["load_sharing.png"] = fig
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), constrained_layout=True)
+    rho = (cfg.rho0 - cfg.rho_inf_position) * np.exp(-log.t) + cfg.rho_inf_position
+    for i in range(len(run.kinds)):
+        if i == run.leader:
+            continue
+        w = (1 + run.c[i]) / (len(run.kinds) + 1)
+        e = np.abs(log.errors[:, i, :3] / (1 - w)).max(axis=1)
+        axes[0].semilogy(log.t, e + 1e-12, color=colors[i % len(colors)], label=labels[i])
+    axes[0].semilogy(log.t, rho, "k--", lw=1.0, label="rho(t) (position)")
+    axes[0].set_title("followers: max_j |e_j| on position axes")
+    axes[0].set_ylabel("[m]")
+    axes[1].semilogy(log.t, np.linalg.norm(log.errors[:, run.leader, :3], axis=1) + 1e-12,
+                     color="k", label="||p_o - p_dl||")  # fmt: skip
+    axes[1].set_title("object tracking error (position)")
+    axes[1].set_ylabel("[m]")
+    for ax in axes:
+        ax.set_xlabel("t [s]")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    figs["errors.png"] = fig
     return figs

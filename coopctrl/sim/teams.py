@@ -1,0 +1,335 @@
+"""Beyond the paper: heterogeneous robots and teams of N around one object, with load sharing.
+
+The paper proves the two-robot case only; for N > 2 coopctrl shows numerical evidence. Every
+robot knows N and every ``c_i`` (offline constants); the follower normalisation is
+``1/(1 - w_i)``, ``w_i = (1 + c_i)/(N + 1)`` (DESIGN.md Sec. 3).
+
+Robots stand on a ring around the object, each facing its centre, and hold it by the top face at
+a point of a circle, the gripper pointing at the centre and tilted down. The load shares follow
+the robots' payloads (:data:`PAYLOAD`), so a stronger robot carries more.
+
+* :func:`run_heterogeneous`: a youBot and a panda on a holonomic base, ``c`` from their payloads.
+* :func:`run_team`: N = 2..6 mixed arms (panda, ur5, kinova, in turn) around a larger box.
+
+Sensing: ``TeamConfig.sensing`` is ``"ideal"`` by default (the paper's instantaneous readings,
+solved exactly). With ``"sampled"`` readings and the designed low-pass, teams of two and three
+are stable here; teams of four to six show a slowly growing oscillation (period about 0.7 s,
+measured) that the filter's lag causes in the impedance loop: an open problem, see the README.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .. import _io
+from ..config import option
+from ..controllers import (
+    FollowerController,
+    LeaderController,
+    ObjectFollowingPosture,
+    TeamConstants,
+)
+from ..errors import ConfigurationError
+from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
+from ..object import RigidObject
+from ..robots import ROBOT_NAMES, load_robot
+from ..trajectory import MinimumJerkSE3
+from .closed_chain import ClosedChainPlant
+from .runner import ClosedChainLog, run_closed_chain
+
+__all__ = [
+    "PAYLOAD",
+    "TeamConfig",
+    "TeamRun",
+    "ring_grasp",
+    "build_team",
+    "run_team",
+    "run_heterogeneous",
+    "HETEROGENEOUS_KINDS",
+    "team_kinds",
+]
+
+#: Rated payloads [kg]: the youBot arm's datasheet; panda, UR5 and Kinova Jaco2 manufacturers'.
+PAYLOAD = {"youbot": 0.5, "panda": 3.0, "ur5": 5.0, "kinova": 2.6}
+
+HETEROGENEOUS_KINDS = ("panda", "youbot")
+
+
+def team_kinds(n: int) -> tuple[str, ...]:
+    """``n`` arms on bases, panda, ur5 and kinova in turn."""
+    return tuple(("panda", "ur5", "kinova")[i % 3] for i in range(n))
+
+
+def _pos(x) -> bool:
+    return x > 0
+
+
+@dataclass(frozen=True)
+class TeamConfig:
+    """Settings of the team scenarios (none come from the paper)."""
+
+    duration: float = option(12.0, "simulated time [s]", _pos, "> 0")
+    dt: float = option(1e-3, "plant step [s]", _pos, "> 0")
+    box_mass: float = option(2.0, "box mass [kg]", _pos, "> 0")
+    box_size: float = option(0.6, "side of the square box top [m]", _pos, "> 0")
+    box_height: float = option(0.1, "box height [m]", _pos, "> 0")
+    height: float = option(0.55, "height of the box centre at the start [m]", _pos, "> 0")
+    tilt: float = option(1.2, "gripper tilt below horizontal [rad]", lambda x: 0 <= x < 1.6,
+                         "in [0, 1.6)")  # fmt: skip
+    hold: float = option(2.0, "time held still before moving [s]", lambda x: x >= 0, ">= 0")
+    segment: float = option(6.0, "duration of the motion [s]", _pos, "> 0")
+    travel_x: float = option(0.8, "displacement along x [m]")
+    travel_y: float = option(0.4, "displacement along y [m]")
+    lift: float = option(0.05, "lift [m]")
+    turn: float = option(0.4, "yaw of the box at the goal [rad]")
+    k: float = option(2.0, "estimator gain k", _pos, "> 0")
+    rho0: float = option(0.5, "rho(0) on every axis", _pos, "> 0")
+    rho_inf_position: float = option(0.01, "rho_inf of position [m]", _pos, "> 0")
+    rho_inf_orientation: float = option(0.02, "rho_inf of orientation [rad]", _pos, "> 0")
+    filter_margin: float = option(0.85, "sampled sensing: filter at this fraction of 2/(1+g)",
+                                  lambda x: 0 < x < 1, "in (0, 1)")  # fmt: skip
+    sensing: str = option("ideal", "'ideal' (instantaneous, the paper's) or 'sampled' wrist "
+                          "readings; sampled is stable for N <= 3 here (see the README)",
+                          lambda x: x in ("ideal", "sampled"), "'ideal' or 'sampled'")  # fmt: skip
+
+    def __post_init__(self) -> None:
+        for name in ("rho_inf_position", "rho_inf_orientation"):
+            if getattr(self, name) >= self.rho0:
+                raise ConfigurationError(f"{name}: must be < rho0 = {self.rho0}")
+
+
+def ring_grasp(theta: float, radius: float, top: float, tilt: float) -> pin.SE3:
+    """A grasp on the object's top at angle ``theta`` on a circle of ``radius`` [m], the
+    gripper's approach axis (z) pointing at the centre and tilted ``tilt`` [rad] down."""
+    inward = -np.array([math.cos(theta), math.sin(theta), 0.0])
+    z = inward * math.cos(tilt) - np.array([0.0, 0.0, 1.0]) * math.sin(tilt)
+    y = np.array([math.sin(theta), -math.cos(theta), 0.0])  # as a youBot wrist holds it
+    R = np.column_stack([np.cross(y, z), y, z])
+    return pin.SE3(R, np.array([radius * math.cos(theta), radius * math.sin(theta), top]))
+
+
+def _youbot_guess(theta: float, grasp_world: pin.SE3) -> np.ndarray:
+    from .youbots3d import ARM_POSTURE, _arm_reach
+
+    reach, _ = _arm_reach()
+    p = grasp_world.translation
+    yaw = math.atan2(-math.sin(theta), -math.cos(theta))
+    return np.array([p[0] - reach * math.cos(yaw), p[1] - reach * math.sin(yaw), yaw, *ARM_POSTURE])
+
+
+def build_team(kinds, cfg: TeamConfig, leader: int = 0):
+    """The plant, controllers and trajectory of a ring team.
+
+    Args:
+        kinds: robot kinds, one per robot (see :data:`~coopctrl.robots.ROBOT_NAMES`).
+        cfg: the settings.
+        leader: index of the leader.
+
+    Returns:
+        ``(plant, controllers, trajectory, c)``.
+    """
+    kinds = tuple(kinds)
+    n = len(kinds)
+    if n < 2:
+        raise ConfigurationError(f"a team needs at least two robots, got {n}")
+    for kind in kinds:
+        if kind not in ROBOT_NAMES:
+            raise ConfigurationError(f"unknown robot {kind!r}; known: {', '.join(ROBOT_NAMES)}")
+    has_youbot = "youbot" in kinds
+    side = cfg.box_size
+    box = RigidObject.box(cfg.box_mass, (side, 0.5 * side if n == 2 else side, cfg.box_height))
+    radius = 0.5 * side - 0.04
+    top = 0.5 * cfg.box_height
+    from .youbots3d import GRIPPER_TILT, _arm_reach
+
+    if has_youbot:  # the youBot reaches low: the box goes where its arm posture holds it
+        height = _arm_reach()[1] - top
+    else:
+        height = cfg.height
+    start = pin.SE3(np.eye(3), np.array([0.0, 0.0, height]))
+    grasps, guesses, plant_robots, believed = [], [], [], []
+    for i, kind in enumerate(kinds):
+        theta = math.pi + 2 * math.pi * i / n
+        tilt = (math.pi / 2 - GRIPPER_TILT) if kind == "youbot" else cfg.tilt
+        grasp = ring_grasp(theta, radius, top, tilt)
+        grasps.append(grasp)
+        believed.append(load_robot(kind, f"r{i}_{kind}/"))
+        plant_robots.append(load_robot(kind, f"r{i}_{kind}/"))
+        if kind == "youbot":
+            guesses.append(_youbot_guess(theta, start * grasp))
+        else:
+            guess = believed[-1].q_home.copy()
+            dist = radius + 0.75
+            guess[:3] = (dist * math.cos(theta), dist * math.sin(theta),
+                         math.atan2(-math.sin(theta), -math.cos(theta)))  # fmt: skip
+            guesses.append(guess)
+    payload = np.array([PAYLOAD[k] for k in kinds])
+    c = payload / payload.sum()
+    plant = ClosedChainPlant(plant_robots, box, grasps, dt=cfg.dt)
+    plant.initial_state(start, guesses)
+    goal = pin.SE3(
+        pin.exp3(np.array([0.0, 0.0, cfg.turn])),
+        np.array([cfg.travel_x, cfg.travel_y, height + cfg.lift]),
+    )
+    trajectory = MinimumJerkSE3([start, goal], [cfg.segment], cfg.hold)
+    team = TeamConstants(box, grasps, D=[20.0] * 3 + [40.0] * 3, K=[100.0] * 3 + [400.0] * 3, c=c)
+    perf = ExponentialPerformance(
+        cfg.rho0, [cfg.rho_inf_position] * 3 + [cfg.rho_inf_orientation] * 3, 1.0
+    )
+    controllers = []
+    for i in range(n):
+        posture = ObjectFollowingPosture()
+        if i == leader:
+            controllers.append(LeaderController(believed[i], team, i, trajectory, posture))
+        else:
+            est = PrescribedPerformanceEstimator(perf, cfg.k, c=float(c[i]), n_robots=n)
+            controllers.append(FollowerController(believed[i], team, i, est, posture))
+    return plant, controllers, trajectory, c
+
+
+@dataclass
+class TeamRun:
+    """A team run: the robots, the load shares, the log, the plant, the metrics."""
+
+    kinds: tuple
+    c: np.ndarray
+    log: ClosedChainLog
+    plant: ClosedChainPlant
+    trajectory: MinimumJerkSE3
+    leader: int
+    metrics: dict
+    config: TeamConfig
+
+    def write(self, out_dir: str | Path, animation: bool = True) -> list[Path]:
+        """Write ``metrics.json``, the figures and ``animation.html``."""
+        from ..viz.figures import close_figure, team_figures
+
+        out = Path(out_dir)
+        written = [_io.write_json(out / "metrics.json", self.metrics)]
+        for filename, fig in team_figures(self).items():
+            written.append(_io.write_figure(out / filename, fig))
+            close_figure(fig)
+        if animation:
+            from ..viz.meshcat_view import write_animation_html
+
+            written.append(
+                write_animation_html(
+                    out / "animation.html",
+                    self.plant.model,
+                    self.plant.visual_model,
+                    self.log.t,
+                    self.log.q,
+                )
+            )
+        return written
+
+    def load_shares_measured(self, window: slice | None = None) -> np.ndarray:
+        """Each robot's share of the vertical load, ``F_iz / sum_j F_jz``, averaged over the
+        samples of ``window`` (default: the still hold before the motion)."""
+        log = self.log
+        if window is None:
+            end = max(2, int(0.9 * self.config.hold / self.config.dt))
+            window = slice(1, end)
+        Fz = log.wrench_true[window, :, 2]
+        return (Fz / Fz.sum(axis=1, keepdims=True)).mean(axis=0)
+
+    def summary_table(self) -> str:
+        """One row per follower, then the team's figures."""
+        rows = [f"{'robot':<16}{'c':>7}{'load share':>12}{'max|e/rho|':>12}{'est.pos[m]':>12}"]
+        shares = self.metrics["load_share_measured"]
+        for i, kind in enumerate(self.kinds):
+            role = "leader" if i == self.leader else "follower"
+            f = next((f for f in self.metrics["followers"] if f["index"] == i), None)
+            xi = f"{f['max_abs_xi']:12.3f}" if f else f"{'-':>12}"
+            est = f"{f['estimation_error_final_position']:12.2e}" if f else f"{'-':>12}"
+            rows.append(f"{role + ' ' + kind:<16}{self.c[i]:7.3f}{shares[i]:12.3f}{xi}{est}")
+        m = self.metrics
+        rows.append(
+            f"tracking error final {m['tracking_error_final_position']:.2e} m; grasp error max "
+            f"{m['constraint_error_max']:.1e} m; peak effort {m['peak_effort_ratio']:.2f}; "
+            f"{m['realtime_factor']:.2f} x real time"
+        )
+        return "\n".join(rows)
+
+
+def _final(values: np.ndarray) -> float:
+    tail = values[3 * len(values) // 4 :]
+    return float(np.max(np.linalg.norm(tail, axis=1)))
+
+
+def _run(kinds, cfg: TeamConfig, leader: int = 0, progress=None) -> TeamRun:
+    plant, controllers, trajectory, c = build_team(kinds, cfg, leader)
+    log = run_closed_chain(
+        plant,
+        controllers,
+        cfg.duration,
+        sensing=cfg.sensing,
+        filter_margin=cfg.filter_margin,
+        progress=progress,
+    )
+    followers = []
+    for i, ctrl in enumerate(controllers):
+        if i == leader:
+            continue
+        est = _estimation_error(log, trajectory, i)
+        followers.append(
+            {
+                "index": i,
+                "name": f"follower {i}",
+                "robot": kinds[i],
+                "c": float(c[i]),
+                "max_abs_xi": float(np.nanmax(np.abs(log.xi[:, i]))),
+                "estimation_error_final_position": _final(est),
+                "sensor_faults": ctrl.sensor_faults,
+            }
+        )
+    run = TeamRun(tuple(kinds), c, log, plant, trajectory, leader, {}, cfg)
+    shares = run.load_shares_measured()
+    run.metrics = {
+        "robots": list(kinds),
+        "leader": {"index": leader, "robot": kinds[leader], "c": float(c[leader])},
+        "followers": followers,
+        "c": [float(x) for x in c],
+        "load_share_measured": [float(x) for x in shares],
+        "tracking_error_final_position": _final(log.errors[:, leader, :3]),
+        "tracking_error_final_orientation": _final(log.errors[:, leader, 3:]),
+        "constraint_error_max": float(np.nanmax(log.constraint_error)),
+        "peak_effort_ratio": plant.peak_effort_ratio,
+        "saturated_samples": plant.saturated,
+        "sensing": cfg.sensing,
+        "loop_gain": [float(g) for g in log.loop_gains],
+        "realtime_factor": cfg.duration / log.wall_time_s,
+        "config": dataclasses.asdict(cfg),
+    }
+    return run
+
+
+def _estimation_error(log: ClosedChainLog, trajectory, i: int) -> np.ndarray:
+    """Position part of ``x_dl - x_df`` for follower ``i`` (K, 3)."""
+    p_dl = np.array([trajectory.evaluate(t)[0] for t in log.t])
+    p_df = log.p_o - log.errors[:, i, :3]
+    return p_dl - p_df
+
+
+def run_heterogeneous(cfg: TeamConfig | None = None, progress=None) -> TeamRun:
+    """A panda on a base (leader, ``c`` from its 3 kg payload) and a youBot (follower, 0.5 kg)
+    carry a box together."""
+    cfg = cfg or TeamConfig(box_mass=1.0, box_size=0.5, lift=0.02, sensing="sampled")
+    return _run(HETEROGENEOUS_KINDS, cfg, 0, progress)
+
+
+def run_team(n_robots: int, cfg: TeamConfig | None = None, progress=None) -> TeamRun:
+    """``n_robots`` (2..6) mixed arms on bases around a box, one leader, the rest followers."""
+    if isinstance(n_robots, bool) or int(n_robots) != n_robots or not 2 <= n_robots <= 6:
+        raise ConfigurationError(f"robots must be an integer in [2, 6], got {n_robots!r}")
+    start = time.perf_counter()
+    run = _run(team_kinds(int(n_robots)), cfg or TeamConfig(), 0, progress)
+    run.metrics["wall_time_s"] = time.perf_counter() - start
+    return run
