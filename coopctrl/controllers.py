@@ -20,6 +20,7 @@ One step of robot ``i`` (DESIGN.md Sec. 3, in world axes):
 from __future__ import annotations
 
 import math
+import warnings
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
@@ -450,6 +451,9 @@ class FollowerController(CooperativeController):
         self._aux = None
         self._rates = None  # (t, xd_df, aux_rate) of the last committed step
         self._proposed = None
+        #: Steps at which the estimator met its barrier (``|e_j/rho_j| >= xi_max``, clipped).
+        self.barrier_events = 0
+        self._xi_max = getattr(estimator, "xi_max", None)
 
     @property
     def estimate(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -475,6 +479,18 @@ class FollowerController(CooperativeController):
         else:
             p_df, R_df, aux = self._p_df, self._R_df, self._aux
         error = np.concatenate([p_o - p_df, pin.log3(R_o @ R_df.T)])
+        if self._xi_max is not None:
+            xi = est.normalized_error(t - self._t0, error)
+            if np.max(np.abs(xi)) >= self._xi_max:
+                if self.barrier_events == 0:
+                    warnings.warn(
+                        f"follower {self.index}: estimation error at its barrier (|e/rho| = "
+                        f"{np.max(np.abs(xi)):.3g} at t = {t:.3f} s); the estimator saturates"
+                        f" at |e/rho| = {self._xi_max} until it recovers (counted in"
+                        " barrier_events)",
+                        stacklevel=4,
+                    )
+                self.barrier_events += 1
         xd_df, xdd_df, aux_rate = est.rates(t - self._t0, error, xd_o, aux)
         self._proposed = (t, p_df, R_df, aux, xd_df, aux_rate)
         return p_df, R_df, xd_df, xdd_df

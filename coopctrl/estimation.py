@@ -172,9 +172,11 @@ class PrescribedPerformanceEstimator(TrajectoryEstimator):
     Theorem 2: if ``|e_j(0)| < rho_j(0)`` then ``|e_j(t)| < rho_j(t)`` for all t.
 
     Barrier: the theorem keeps ``|xi_j| < 1``; a sampled implementation, a disturbance or a too
-    tight ``rho_inf`` can reach it. The law then uses ``xi_j`` clipped to ``+-xi_max`` (default
-    0.999, where (22) asks ``7.6 k_j`` and (23) multiplies by 500), so it never returns NaN or
-    inf; :meth:`normalized_error` reports the unclipped value so a caller can count the events.
+    tight ``rho_inf`` can reach it. On an axis with ``|xi_j| >= xi_max`` (default 0.999) the law
+    saturates: (22) uses ``xi_j`` clipped to ``+-xi_max`` (a velocity of ``7.6 k_j``) and (23),
+    the derivative of the saturated law, is zero. It never returns NaN or inf and recovers once
+    the error is back inside; :meth:`normalized_error` reports the unclipped value so that a
+    caller can count the events.
 
     Args:
         performance: ``rho(t)`` per axis.
@@ -222,10 +224,17 @@ class PrescribedPerformanceEstimator(TrajectoryEstimator):
         """(22) and (23); see the class docstring. ``aux`` is unused."""
         rho, rho_rate = self.performance.value_and_rate(t)
         e = error * self._inv_one_minus_w
-        xi = alg.clip(e / rho, self.xi_max)
+        xi_raw = e / rho
+        xi = alg.clip(xi_raw, self.xi_max)
         xd_df = self.k * alg.log((1.0 + xi) / (1.0 - xi))
         ed = (xd_o - xd_df) * self._inv_one_minus_w
         xdd_df = (2.0 * self.k) * (ed * rho - e * rho_rate) / ((1.0 - xi * xi) * (rho * rho))
+        # at the barrier the law is saturated: its velocity is constant, its acceleration zero
+        if type(xi_raw) is float:
+            if abs(xi_raw) >= self.xi_max:
+                xdd_df = 0.0
+        elif alg.max_abs(xi_raw) >= self.xi_max:
+            xdd_df = np.where(np.abs(xi_raw) >= self.xi_max, 0.0, xdd_df)
         return xd_df, xdd_df, None
 
 

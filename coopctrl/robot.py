@@ -23,6 +23,7 @@ from .errors import DimensionError, NonFiniteInputError, UnknownFrameError
 __all__ = ["MobileManipulator", "TaskSpaceTerms"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_LLT_OK = eigenpy.ComputationInfo.Success
 
 
 class TaskSpaceTerms:
@@ -46,6 +47,8 @@ class TaskSpaceTerms:
         p: ``Jbar^T g`` (6,) [N, N m], (8).
         pose: the grasp frame in the world (``pin.SE3``).
         twist: grasp-frame velocity ``[v; w]`` (6,) [m/s, rad/s], world axes.
+        singular: whether ``Lambda`` was damped at this state (see
+            :attr:`MobileManipulator.singular_rcond`).
     """
 
     __slots__ = (
@@ -60,6 +63,7 @@ class TaskSpaceTerms:
         "p",
         "pose",
         "q",
+        "singular",
         "twist",
         "v",
     )
@@ -116,6 +120,13 @@ class MobileManipulator:
             raise DimensionError(f"q_home must have shape ({model.nq},), got {q_home.shape}")
         self.q_home = pin.normalize(model, q_home)  # unit (cos, sin) of continuous joints
         self.terms = TaskSpaceTerms()
+        #: ``J M^-1 J^T`` is near singular when its Cholesky factorisation fails or its
+        #: reciprocal condition estimate falls below this: ``Lambda`` is then
+        #: ``(J M^-1 J^T + d tr/6 I)^-1`` with ``d = damping`` (a damped least-squares
+        #: inverse), ``terms.singular`` is set and the state counted in ``singular_steps``.
+        self.singular_rcond = 1e-7
+        self.damping = 1e-4
+        self.singular_steps = 0
         self._llt_M = eigenpy.LLT(model.nv)  # Cholesky of M
         self._llt = eigenpy.LLT(6)  # Cholesky of J M^-1 J^T
         self._eye6 = np.eye(6)
@@ -175,7 +186,15 @@ class MobileManipulator:
         self._llt_M.compute(data.M)
         MinvJT = self._llt_M.solve(J.T)
         llt = self._llt
-        llt.compute(J @ MinvJT)
+        A = J @ MinvJT
+        llt.compute(A)
+        if llt.info() != _LLT_OK or llt.rcond() < self.singular_rcond:  # near singular: damp
+            A = A + self.damping * np.trace(A) / 6.0 * self._eye6
+            llt.compute(A)
+            self.singular_steps += 1
+            t_singular = True
+        else:
+            t_singular = False
         Lam = llt.solve(self._eye6)
         JbarT = llt.solve(MinvJT.T)
         g = data.g
@@ -185,6 +204,7 @@ class MobileManipulator:
         t.J, t.dJv, t.Lambda, t.JbarT, t.p = J, dJv, Lam, JbarT, p
         t.mu = JbarT @ data.nle - p - Lam @ dJv
         t.pose = data.oMf[fid]
+        t.singular = t_singular
         t.twist = pin.getFrameVelocity(model, data, fid, _LWA).vector
         return t
 

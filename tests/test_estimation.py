@@ -115,6 +115,7 @@ def test_barrier_never_gives_nan_or_inf(xi):
     v, a, _ = est.rates(2.0, err, 0.3)
     assert math.isfinite(v) and math.isfinite(a)
     assert abs(v) == pytest.approx(0.5 * math.log(1.999 / 0.001), rel=1e-9)
+    assert a == 0.0  # the saturated law's derivative
 
 
 def test_kosuge_filter_tracks_a_ramp_and_uses_zero_acceleration():

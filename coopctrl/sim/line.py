@@ -167,6 +167,7 @@ class LineResult:
             the estimate ``x_df`` for a follower.
         U: control forces [N], (K, N).
         F: interaction forces on each robot (true, not the readings) [N], (K, N).
+        sensor_faults: per robot, the samples whose reading was lost and held, (N,).
     """
 
     t: np.ndarray
@@ -175,6 +176,7 @@ class LineResult:
     x_ref: np.ndarray
     U: np.ndarray
     F: np.ndarray
+    sensor_faults: np.ndarray
 
 
 class LinePlant:
@@ -185,9 +187,21 @@ class LinePlant:
         m_robots: true robot masses [kg], leader first.
         force_scales: each robot's force-sensor scale ``s_i`` (1 is exact); default all 1.
         force_biases: each robot's force-sensor bias [N]; default all 0.
+        dropout_rate: the fraction of samples in which each robot's reading is lost (NaN), in
+            [0, 1); the controller then holds its last finite reading over the sample (counted
+            in :attr:`LineResult.sensor_faults`).
+        seed: seed of the dropouts.
     """
 
-    def __init__(self, m_object: float, m_robots, force_scales=None, force_biases=None) -> None:
+    def __init__(
+        self,
+        m_object: float,
+        m_robots,
+        force_scales=None,
+        force_biases=None,
+        dropout_rate: float = 0.0,
+        seed: int = 0,
+    ) -> None:
         self.m_object = positive("m_object", m_object)
         self.m_robots = [positive(f"m_robots[{i}]", m) for i, m in enumerate(m_robots)]
         n = len(self.m_robots)
@@ -201,6 +215,10 @@ class LinePlant:
             )
         self.force_scales = [positive(f"force_scales[{i}]", s) for i, s in enumerate(scales)]
         self.force_biases = [finite(f"force_biases[{i}]", b) for i, b in enumerate(biases)]
+        self.dropout_rate = finite("dropout_rate", dropout_rate)
+        if not 0.0 <= self.dropout_rate < 1.0:
+            raise ConfigurationError(f"dropout_rate must be in [0, 1), got {dropout_rate!r}")
+        self.seed = int(seed)
 
     def simulate(
         self,
@@ -238,8 +256,9 @@ class LinePlant:
             raise ConfigurationError(f"duration must be at least one step dt={dt}, got {duration}")
 
         m_o, masses = self.m_object, self.m_robots
-        # Per robot, with U = alpha (s F + bias) + beta: g = 1 + alpha s, and alpha bias.
-        plan, gains, start = [], [], 2
+        # Per robot, with a live reading U = alpha (s F + bias) + beta: g = 1 + alpha s. With a
+        # held reading F_h (a dropout), U = alpha F_h + beta: g = 1.
+        gains, slots, start = [], [], 2
         for i, ctrl in enumerate(controllers):
             g = 1.0 + ctrl.feedthrough * self.force_scales[i]
             if abs(g) < 1e-9:
@@ -248,20 +267,33 @@ class LinePlant:
                     " undetermined"
                 )
             gains.append(g)
-            stop = start + ctrl.state_size
-            plan.append((ctrl, start, stop, ctrl.feedthrough * self.force_biases[i], 1.0 / g))
-            start = stop
-        inv_denom = 1.0 / (m_o + sum(m / g for m, g in zip(masses, gains)))
+            slots.append((start, start + ctrl.state_size))
+            start += ctrl.state_size
+        rng = np.random.default_rng(self.seed)
+        held = [None] * n  # the last finite reading of each robot
+        faults = np.zeros(n, dtype=int)
 
-        def closed_loop(t, y):
+        def loop_plan(dropped):
+            """Per robot (ctrl, slot, constant term, 1/g) and 1/denominator for this sample."""
+            plan, denom = [], m_o
+            for i, ctrl in enumerate(controllers):
+                if dropped[i]:
+                    const, inv_g = ctrl.feedthrough * held[i], 1.0
+                else:
+                    const, inv_g = ctrl.feedthrough * self.force_biases[i], 1.0 / gains[i]
+                plan.append((ctrl, *slots[i], const, inv_g))
+                denom += masses[i] * inv_g
+            return plan, 1.0 / denom
+
+        def closed_loop(t, y, plan, inv_denom):
             """State rate of the closed loop at (t, y), with each robot's offset and reference."""
             x_o, xd_o = y[0], y[1]
             rate = [xd_o, 0.0]
             offsets, refs = [], []
             acc = 0.0
-            for ctrl, a, b, bias_term, inv_g in plan:
+            for ctrl, a, b, const, inv_g in plan:
                 beta, ctrl_rate, x_ref = ctrl.evaluate(t, y[a:b], x_o, xd_o)
-                offset = beta + bias_term
+                offset = beta + const
                 acc += offset * inv_g
                 offsets.append(offset)
                 refs.append(x_ref)
@@ -275,21 +307,35 @@ class LinePlant:
         rows = []
         half = 0.5 * dt
         sixth = dt / 6.0
+        none_dropped = [False] * n
+        plan, inv_denom = loop_plan(none_dropped)
         for k in range(steps + 1):
             t = k * dt
-            k1, refs, offsets = closed_loop(t, y)
+            if self.dropout_rate:
+                dropped = [k > 0 and held[i] is not None and rng.random() < self.dropout_rate
+                           for i in range(n)]  # fmt: skip
+                faults += dropped
+                plan, inv_denom = loop_plan(dropped)
+            else:
+                dropped = none_dropped
+            k1, refs, offsets = closed_loop(t, y, plan, inv_denom)
             acc = k1[1]
-            forces = [(m * acc - o) / g for m, o, g in zip(masses, offsets, gains)]
-            controls = [
-                c.feedthrough * s * f + o
-                for c, s, f, o in zip(controllers, self.force_scales, forces, offsets)
-            ]
+            forces, controls = [], []
+            for i, (ctrl, *_, inv_g) in enumerate(plan):
+                force = (masses[i] * acc - offsets[i]) * inv_g
+                if dropped[i]:
+                    controls.append(offsets[i])
+                else:
+                    reading = self.force_scales[i] * force + self.force_biases[i]
+                    held[i] = reading
+                    controls.append(ctrl.feedthrough * self.force_scales[i] * force + offsets[i])
+                forces.append(force)
             rows.append((t, y[0], y[1], *refs, *controls, *forces))
             if k == steps:
                 break
-            k2 = closed_loop(t + half, [a + half * b for a, b in zip(y, k1)])[0]
-            k3 = closed_loop(t + half, [a + half * b for a, b in zip(y, k2)])[0]
-            k4 = closed_loop(t + dt, [a + dt * b for a, b in zip(y, k3)])[0]
+            k2 = closed_loop(t + half, [a + half * b for a, b in zip(y, k1)], plan, inv_denom)[0]
+            k3 = closed_loop(t + half, [a + half * b for a, b in zip(y, k2)], plan, inv_denom)[0]
+            k4 = closed_loop(t + dt, [a + dt * b for a, b in zip(y, k3)], plan, inv_denom)[0]
             y = [
                 a + sixth * (b1 + 2.0 * (b2 + b3) + b4)
                 for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)
@@ -302,4 +348,5 @@ class LinePlant:
             x_ref=data[:, 3 : 3 + n],
             U=data[:, 3 + n : 3 + 2 * n],
             F=data[:, 3 + 2 * n : 3 + 3 * n],
+            sensor_faults=faults,
         )

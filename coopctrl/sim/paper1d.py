@@ -76,7 +76,10 @@ class Paper1DConfig:
     force_deviation: float = option(
         0.05, "relative error of force readings (paper: 5 %)", lambda x: 0 <= x < 1, "in [0, 1)"
     )
-    seed: int = option(0, "seed of the deviation signs", lambda x: x >= 0, ">= 0")
+    force_dropout_rate: float = option(0.0, "fraction of samples whose force reading is lost "
+                                       "(NaN; the last finite one is held)",
+                                       lambda x: 0 <= x < 1, "in [0, 1)")  # fmt: skip
+    seed: int = option(0, "seed of the deviation signs and dropouts", lambda x: x >= 0, ">= 0")
 
     def __post_init__(self) -> None:
         if self.rho_inf >= self.rho0:
@@ -223,6 +226,8 @@ def _run_one(cfg: Paper1DConfig, estimator: str, model: str, dev: dict) -> Paper
         cfg.m_object,
         [cfg.m_leader, cfg.m_follower],
         force_scales=[f["force_scale_leader"], f["force_scale_follower"]],
+        dropout_rate=cfg.force_dropout_rate,
+        seed=cfg.seed,
     )
     x_o0 = float(trajectory.evaluate(0.0)[0])
     result = plant.simulate([leader, follower], cfg.duration, cfg.dt, x_o0)
@@ -239,6 +244,7 @@ def _run_one(cfg: Paper1DConfig, estimator: str, model: str, dev: dict) -> Paper
         "peak_control_follower": float(np.max(np.abs(result.U[:, 1]))),
         "peak_force_leader": float(np.max(np.abs(result.F[:, 0]))),
         "peak_force_follower": float(np.max(np.abs(result.F[:, 1]))),
+        "sensor_faults": int(result.sensor_faults.sum()),
     }
     return Paper1DRun(estimator, model, result, e, rho, metrics)
 

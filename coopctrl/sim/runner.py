@@ -41,7 +41,8 @@ class ClosedChainLog:
         q: whole configuration (K, nq).
         p_o: object CoM position (K, 3) [m]; R_o: rotation (K, 3, 3).
         xd_o: object twist (K, 6), world axes.
-        wrench_true: true grasp wrenches ``F_i`` (K, N, 6) [N, N m], world axes.
+        wrench_true: true grasp wrenches ``F_i`` (K, N, 6) [N, N m], world axes, of the step
+            before each row (what the sensors read at that row; at row 0 the exact solution).
         wrench_read: the readings the controllers got (K, N, 6) (NaN for a dropout).
         tau: applied joint torques, per robot a (K, nv_i) array [N, N m].
         errors: each controller's pose error ``x_o (-) x_di`` (K, N, 6).
@@ -101,6 +102,7 @@ def run_closed_chain(
     filter_margin: float = 0.8,
     dividers: list[int] | None = None,
     progress=None,
+    record_every: int = 1,
 ) -> ClosedChainLog:
     """Run the controllers on the plant from its current state for ``duration`` seconds.
 
@@ -118,6 +120,7 @@ def run_closed_chain(
         filter_margin: fraction of the stable bound ``2/(1 + g)`` used when designing.
         dividers: each controller runs every ``dividers[i]`` plant steps (default 1).
         progress: optional callable ``progress(fraction)``, called about a hundred times.
+        record_every: keep one row of the log every this many steps (long runs).
 
     Returns:
         The log of the run.
@@ -135,8 +138,11 @@ def run_closed_chain(
         raise ConfigurationError(f"sensors and dividers must have one entry per robot ({n})")
     if any(int(d) != d or d < 1 for d in dividers):
         raise ConfigurationError(f"dividers must be integers >= 1, got {dividers}")
+    if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
+        raise ConfigurationError(f"record_every must be an integer >= 1, got {record_every!r}")
     dt = plant.dt
     steps = round(duration / dt)
+    check_every = max(10, int(record_every))
     start = time.perf_counter()
 
     # Step 0: every controller prepares on its own state; the loop is solved once exactly so
@@ -180,38 +186,39 @@ def run_closed_chain(
             for i, ctrl in enumerate(controllers):
                 if k % dividers[i]:
                     continue
-                reads[i] = sensors[i].read(F_prev[i])
-                if k == 0:
+                if k == 0:  # the start: the exact, consistent reading (as the filters start)
+                    reads[i] = sensors[i].scale * F_prev[i] + sensors[i].bias
                     taus[i] = ctrl.torque(reads[i])
                     ctrl.commit()
-                else:
-                    taus[i] = ctrl.step(t, *plant.robot_state(i), reads[i])
-        rec["t"].append(t)
-        rec["q"].append(plant.q.copy())
-        T_o = plant.object_pose()
-        rec["p"].append(T_o.translation)
-        rec["R"].append(T_o.rotation)
-        rec["xd"].append(plant.object_twist())
-        rec["Fr"].append(reads)
-        rec["err"].append(np.array([c.last_error for c in controllers]))
-        rec["xi"].append(
-            np.array(
-                [
-                    c.normalized_error()
-                    if isinstance(c, FollowerController)
-                    else np.full(6, np.nan)
-                    for c in controllers
-                ]
+                    continue
+                reads[i] = sensors[i].read(F_prev[i])
+                taus[i] = ctrl.step(t, *plant.robot_state(i), reads[i])
+        if k % record_every == 0 or k == steps:
+            rec["t"].append(t)
+            rec["q"].append(plant.q.copy())
+            T_o = plant.object_pose()
+            rec["p"].append(T_o.translation)
+            rec["R"].append(T_o.rotation)
+            rec["xd"].append(plant.object_twist())
+            rec["Fr"].append(reads)
+            rec["Ft"].append(F_prev)  # the wrench of the last step (read at this one)
+            rec["err"].append(np.array([c.last_error for c in controllers]))
+            rec["xi"].append(
+                np.array(
+                    [
+                        c.normalized_error()
+                        if isinstance(c, FollowerController)
+                        else np.full(6, np.nan)
+                        for c in controllers
+                    ]
+                )
             )
-        )
-        rec["cerr"].append(plant.constraint_error() if k % 10 == 0 else np.nan)
-        for i in range(n):
-            rec_tau[i].append(taus[i])
+            rec["cerr"].append(plant.constraint_error() if k % check_every == 0 else np.nan)
+            for i in range(n):
+                rec_tau[i].append(taus[i])
         if k == steps:
-            rec["Ft"].append(F_prev)
             break
         F_prev = plant.step(taus)
-        rec["Ft"].append(F_prev)  # the wrench during step k (read at step k + 1)
         if progress is not None and k % report == 0:
             progress(k / steps)
     cerr = np.array(rec["cerr"])

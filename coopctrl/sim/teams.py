@@ -149,10 +149,8 @@ def build_team(kinds, cfg: TeamConfig, leader: int = 0):
     top = 0.5 * cfg.box_height
     from .youbots3d import GRIPPER_TILT, _arm_reach
 
-    if has_youbot:  # the youBot reaches low: the box goes where its arm posture holds it
-        height = _arm_reach()[1] - top
-    else:
-        height = cfg.height
+    # the youBot reaches low: the box then goes where its arm posture holds it
+    height = _arm_reach()[1] - top if has_youbot else cfg.height
     start = pin.SE3(np.eye(3), np.array([0.0, 0.0, height]))
     grasps, guesses, plant_robots, believed = [], [], [], []
     for i, kind in enumerate(kinds):
