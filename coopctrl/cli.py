@@ -144,6 +144,28 @@ def _cmd_team(args) -> int:
     return _run_team_command(args, lambda cfg, p: run_team(args.robots, cfg, p), "team")
 
 
+def _cmd_sweep(args) -> int:
+    from .sweep import run_sweep
+
+    summary = run_sweep(
+        args.scenario,
+        args.runs,
+        args.deviation,
+        args.out,
+        scheduler=args.scheduler,
+        duration=args.duration,
+        workers=args.workers,
+        progress=not args.quiet and sys.stderr.isatty(),
+    )
+    _say(
+        args,
+        f"{summary['scenario']}: {summary['runs']} runs, bounds held in {summary['bounds_held']},"
+        f" failed {summary['failed']}; max |e/rho| over the runs "
+        f"{(summary['max_abs_xi'] or {}).get('max', float('nan')):.3f}; results in {args.out}",
+    )
+    return 0
+
+
 def _cmd_demo(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
@@ -240,6 +262,30 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_team)
+
+    p = sub.add_parser(
+        "sweep",
+        help="Monte-Carlo sweep of seeded runs with random deviations, on Dask",
+        description="Run N seeded runs of a scenario, each with random relative deviations up "
+        "to D of every parameter the controllers believe and of the sensor scales, on Dask (an "
+        "in-process LocalCluster, or the cluster at --scheduler). Writes sweep.csv (one row per "
+        "run), summary.json and histogram.png; rerunning into the same --out skips done seeds.",
+    )
+    p.add_argument("scenario", choices=("paper-1d", "youbots-3d"), help="the scenario to sweep")
+    p.add_argument("--runs", type=int, required=True, help="number of seeded runs")
+    p.add_argument("--deviation", type=float, required=True,
+                   help="largest relative deviation D, e.g. 0.05")  # fmt: skip
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a Dask scheduler (tcp://host:port); default in-process",
+    )
+    p.add_argument("--workers", type=int, default=2, help="LocalCluster workers (default 2)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated seconds per run (default: the scenario's)")  # fmt: skip
+    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser(
         "demo",

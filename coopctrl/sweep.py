@@ -1,0 +1,314 @@
+"""Monte-Carlo robustness sweeps on Dask: many seeded runs with random parameter deviations.
+
+Each run ``seed`` draws, with ``numpy.random.default_rng(seed)``, a relative deviation uniform in
+``[-D, D]`` of every parameter the controllers believe and of every sensor scale, runs the
+scenario with the proposed estimator, and reports one row. A run that fails records its error in
+its row; the sweep goes on. Rows are appended to ``DIR/sweep.csv``, rewritten atomically after
+every finished run, so an interrupted sweep loses nothing and a rerun into the same folder skips
+the seeds already done.
+
+The runs go to Dask: an in-process ``distributed.LocalCluster`` by default, or an existing cluster
+(``dask scheduler`` + ``dask worker`` processes, the workers with coopctrl installed) at a
+scheduler address, with no change to the code.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from . import _io
+from .errors import ConfigurationError
+
+__all__ = ["SCENARIOS", "columns", "sweep_run", "run_sweep", "read_rows"]
+
+SCENARIOS = ("paper-1d", "youbots-3d")
+
+_DEVIATIONS = {
+    "paper-1d": (
+        "dev_m_leader",
+        "dev_m_follower",
+        "dev_m_object_leader",
+        "dev_m_object_follower",
+        "dev_force_scale_leader",
+        "dev_force_scale_follower",
+    ),
+    "youbots-3d": ("dev_plant_inertia_max", "dev_force_scale_leader", "dev_force_scale_follower"),
+}
+_RESULTS = (
+    "max_abs_xi",
+    "estimation_error_final",
+    "tracking_error_final",
+    "peak_force_leader",
+    "peak_force_follower",
+    "ok",
+    "error",
+)
+
+
+def columns(scenario: str) -> tuple[str, ...]:
+    """The CSV columns of a sweep of ``scenario``."""
+    return ("seed", *_DEVIATIONS[scenario], *_RESULTS)
+
+
+def _paper_1d_run(seed: int, deviation: float, duration: float | None) -> dict:
+    from .control import ImpedanceLaw
+    from .estimation import ExponentialPerformance, PrescribedPerformanceEstimator
+    from .sim.line import LineFollower, LineLeader, LinePlant
+    from .sim.paper1d import Paper1DConfig
+    from .trajectory import Sinusoid
+
+    cfg = Paper1DConfig() if duration is None else Paper1DConfig(duration=duration)
+    rng = np.random.default_rng(seed)
+    d = dict(zip(_DEVIATIONS["paper-1d"], rng.uniform(-deviation, deviation, 6)))
+    traj = Sinusoid(cfg.offset, cfg.amplitude, cfg.omega)
+    perf = ExponentialPerformance(cfg.rho0, cfg.rho_inf, cfg.s)
+    c_l, c_f = cfg.c_leader, cfg.c_follower
+    leader = LineLeader(
+        ImpedanceLaw(cfg.D, cfg.K, c_l),
+        cfg.m_leader * (1 + d["dev_m_leader"]),
+        cfg.m_object * (1 + d["dev_m_object_leader"]),
+        traj,
+    )
+    follower = LineFollower(
+        ImpedanceLaw(cfg.D, cfg.K, c_f),
+        cfg.m_follower * (1 + d["dev_m_follower"]),
+        cfg.m_object * (1 + d["dev_m_object_follower"]),
+        PrescribedPerformanceEstimator(perf, cfg.k, c=c_f),
+    )
+    plant = LinePlant(
+        cfg.m_object,
+        [cfg.m_leader, cfg.m_follower],
+        force_scales=[1 + d["dev_force_scale_leader"], 1 + d["dev_force_scale_follower"]],
+    )
+    r = plant.simulate([leader, follower], cfg.duration, cfg.dt, traj.evaluate(0.0)[0])
+    w_f = (1 + c_f) / 3
+    e = (r.x_o - r.x_ref[:, 1]) / (1 - w_f)
+    tail = slice(3 * r.t.size // 4, None)
+    return {
+        **d,
+        "max_abs_xi": float(np.max(np.abs(e) / perf.value(r.t))),
+        "estimation_error_final": float(np.max(np.abs(r.x_ref[tail, 0] - r.x_ref[tail, 1]))),
+        "tracking_error_final": float(np.max(np.abs(r.x_o[tail] - r.x_ref[tail, 0]))),
+        "peak_force_leader": float(np.max(np.abs(r.F[:, 0]))),
+        "peak_force_follower": float(np.max(np.abs(r.F[:, 1]))),
+    }
+
+
+def _youbots_3d_run(seed: int, deviation: float, duration: float | None) -> dict:
+    from .sim.closed_chain import WristSensor
+    from .sim.runner import run_closed_chain
+    from .sim.youbots3d import Youbots3DConfig, Youbots3DRun, _metrics, build
+
+    cfg = Youbots3DConfig(seed=seed, deviation=deviation, duration=duration or 20.0)
+    rng = np.random.default_rng(10_000 + seed)
+    scales = 1 + rng.uniform(-deviation, deviation, 2)
+    setup = build(cfg, "deviated")
+    noise = (cfg.force_noise,) * 3 + (cfg.torque_noise,) * 3
+    sensors = [WristSensor(scale=scales[i], noise_std=noise, seed=seed + 1 + i) for i in range(2)]
+    log = run_closed_chain(setup.plant, setup.controllers, cfg.duration, sensors)
+    run = Youbots3DRun("deviated", log, setup.plant, setup.trajectory, {})
+    m = _metrics(cfg, run, "sampled")
+    return {
+        "dev_plant_inertia_max": deviation,
+        "dev_force_scale_leader": float(scales[0] - 1),
+        "dev_force_scale_follower": float(scales[1] - 1),
+        "max_abs_xi": m["max_abs_xi"],
+        "estimation_error_final": m["estimation_error_final_position"],
+        "tracking_error_final": m["tracking_error_final_position"],
+        "peak_force_leader": m["peak_wrench_leader"],
+        "peak_force_follower": m["peak_wrench_follower"],
+    }
+
+
+def sweep_run(scenario: str, seed: int, deviation: float, duration: float | None = None) -> dict:
+    """One run of a sweep: a row of :func:`columns`. Never raises: a failure is in the row.
+
+    Args:
+        scenario: one of :data:`SCENARIOS`.
+        seed: the run's seed (deviations drawn from it).
+        deviation: largest relative deviation ``D``.
+        duration: simulated time [s]; default the scenario's.
+    """
+    row = dict.fromkeys(columns(scenario), "")
+    row["seed"] = int(seed)
+    try:
+        out = (_paper_1d_run if scenario == "paper-1d" else _youbots_3d_run)(
+            int(seed), float(deviation), duration
+        )
+        row.update(out)
+        finite = all(math.isfinite(float(out[k])) for k in _RESULTS[:5])
+        row["ok"] = bool(finite and out["max_abs_xi"] < 1.0)
+        row["error"] = "" if finite else "non-finite result"
+    except Exception as exc:  # a failed run is recorded, not raised
+        row["ok"] = False
+        row["error"] = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:500]
+        row["traceback"] = traceback.format_exc(limit=3)
+    row.pop("traceback", None)
+    return row
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of an existing ``sweep.csv`` (an unreadable last line is dropped)."""
+    if not path.exists():
+        return []
+    with open(path, newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return [
+        r for r in rows if r.get("seed", "").strip().isdigit() and r.get("ok") in ("True", "False")
+    ]
+
+
+def _write_csv(path: Path, columns, rows) -> None:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(columns), extrasaction="ignore")
+    writer.writeheader()
+    for row in sorted(rows, key=lambda r: int(r["seed"])):
+        writer.writerow(row)
+    _io.write_text(path, buffer.getvalue())
+
+
+def _summary(scenario, rows, deviation, wall) -> dict:
+    ok = [r for r in rows if str(r["ok"]) == "True"]
+    failed = [r for r in rows if str(r["error"])]
+
+    def stats(key):
+        vals = np.array([float(r[key]) for r in rows if str(r["error"]) == ""], dtype=float)
+        if vals.size == 0:
+            return None
+        return {
+            "min": float(vals.min()),
+            "median": float(np.median(vals)),
+            "p95": float(np.percentile(vals, 95)),
+            "max": float(vals.max()),
+        }
+
+    return {
+        "scenario": scenario,
+        "deviation": deviation,
+        "runs": len(rows),
+        "bounds_held": len(ok),
+        "failed": len(failed),
+        "errors": sorted({str(r["error"]) for r in failed})[:10],
+        "max_abs_xi": stats("max_abs_xi"),
+        "estimation_error_final": stats("estimation_error_final"),
+        "tracking_error_final": stats("tracking_error_final"),
+        "wall_time_s": wall,
+    }
+
+
+def _histogram(path: Path, scenario, rows, deviation) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    good = [r for r in rows if str(r["error"]) == ""]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), constrained_layout=True)
+    fig.suptitle(f"{scenario}: {len(rows)} runs, deviations up to {100 * deviation:g} %")
+    for ax, key, unit in zip(
+        axes,
+        ("max_abs_xi", "estimation_error_final", "tracking_error_final"),
+        ("", " [m]", " [m]"),
+    ):
+        vals = [float(r[key]) for r in good]
+        ax.hist(vals, bins=20, color="tab:blue", alpha=0.8)
+        ax.set_xlabel(key + unit)
+        ax.set_ylabel("runs")
+        ax.grid(alpha=0.3)
+    axes[0].axvline(1.0, color="k", ls="--", lw=1.0, label="bound |e/rho| = 1")
+    axes[0].legend(fontsize=8)
+    _io.write_figure(path, fig)
+    plt.close(fig)
+
+
+def run_sweep(
+    scenario: str,
+    runs: int,
+    deviation: float,
+    out_dir: str | Path,
+    scheduler: str | None = None,
+    duration: float | None = None,
+    workers: int = 2,
+    progress: bool = False,
+) -> dict:
+    """Run (or resume) a sweep into ``out_dir`` and return its summary.
+
+    Args:
+        scenario: one of :data:`SCENARIOS`.
+        runs: number of seeds, ``0 .. runs - 1``.
+        deviation: largest relative deviation ``D`` in [0, 1).
+        out_dir: where ``sweep.csv``, ``summary.json`` and ``histogram.png`` go.
+        scheduler: address of an existing Dask scheduler (``tcp://host:port``); default an
+            in-process ``LocalCluster`` of ``workers`` processes.
+        duration: simulated time of each run [s]; default the scenario's.
+        progress: show a progress bar.
+
+    Raises:
+        ConfigurationError: bad arguments.
+    """
+    if scenario not in SCENARIOS:
+        raise ConfigurationError(
+            f"scenario must be one of {', '.join(SCENARIOS)}, got {scenario!r}"
+        )
+    if isinstance(runs, bool) or int(runs) != runs or runs < 1:
+        raise ConfigurationError(f"runs must be an integer >= 1, got {runs!r}")
+    if not (isinstance(deviation, (int, float)) and 0.0 <= deviation < 1.0):
+        raise ConfigurationError(f"deviation must be in [0, 1), got {deviation!r}")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise ConfigurationError(f"duration must be > 0, got {duration!r}")
+    out = Path(out_dir)
+    csv_path = out / "sweep.csv"
+    header = columns(scenario)
+    rows = read_rows(csv_path)
+    if rows and set(rows[0]) != set(header):
+        raise ConfigurationError(f"{csv_path} holds another scenario's sweep; use another --out")
+    done = {int(r["seed"]) for r in rows}
+    todo = [s for s in range(int(runs)) if s not in done]
+    start = time.perf_counter()
+    if todo:
+        from distributed import Client, LocalCluster, as_completed
+
+        cluster = None
+        if scheduler is None:
+            cluster = LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+            )
+            client = Client(cluster)
+        else:
+            client = Client(scheduler, timeout="20s")
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(todo), desc=f"sweep {scenario}", unit="run")
+        try:
+            futures = client.map(
+                sweep_run, [scenario] * len(todo), todo, [deviation] * len(todo),
+                [duration] * len(todo), pure=False,
+            )  # fmt: skip
+            for future in as_completed(futures):
+                rows.append(future.result())
+                _write_csv(csv_path, header, rows)
+                if bar is not None:
+                    bar.update(1)
+        finally:
+            if bar is not None:
+                bar.close()
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    elif not csv_path.exists():
+        _write_csv(csv_path, header, rows)
+    rows = [r for r in rows if int(r["seed"]) < runs]
+    summary = _summary(scenario, rows, deviation, time.perf_counter() - start)
+    _io.write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    _histogram(out / "histogram.png", scenario, rows, deviation)
+    return summary

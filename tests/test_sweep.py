@@ -1,0 +1,118 @@
+"""Monte-Carlo sweeps on Dask: a real scheduler and worker, resume, failures kept in rows."""
+
+from __future__ import annotations
+
+import csv
+import json
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from coopctrl import ConfigurationError
+from coopctrl.cli import main
+from coopctrl.sweep import columns, read_rows, run_sweep, sweep_run
+
+BIN = Path(sys.executable).parent
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """A `dask scheduler` and a `dask worker` on 127.0.0.1, shut down after the test."""
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    logs = open(tmp_path / "dask.log", "w")  # noqa: SIM115 - closed below
+    scheduler = subprocess.Popen(
+        [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+         "--no-dashboard"],
+        stdout=logs, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    worker = subprocess.Popen(
+        [str(BIN / "dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
+         "--no-dashboard", "--host", "127.0.0.1"],
+        stdout=logs, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.2)
+        yield address
+    finally:
+        for proc in (worker, scheduler):
+            proc.terminate()
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        logs.close()
+
+
+def test_sweep_on_a_real_dask_scheduler_and_worker(tmp_path, dask_cluster):
+    out = tmp_path / "sweep"
+    summary = run_sweep("paper-1d", 4, 0.05, out, scheduler=dask_cluster, duration=4.0)
+    assert summary["runs"] == 4 and summary["failed"] == 0 and summary["bounds_held"] == 4
+    rows = read_rows(out / "sweep.csv")
+    assert sorted(int(r["seed"]) for r in rows) == [0, 1, 2, 3]
+    assert list(rows[0]) == list(columns("paper-1d"))
+    for r in rows:
+        for key in ("dev_m_leader", "dev_force_scale_follower"):
+            assert abs(float(r[key])) <= 0.05
+    assert (out / "histogram.png").stat().st_size > 1000
+    assert json.loads((out / "summary.json").read_text())["runs"] == 4
+
+
+def test_resume_after_an_interrupted_sweep(tmp_path):
+    out = tmp_path / "sweep"
+    out.mkdir()
+    # an interrupted sweep: two finished rows, then a torn last line and a stale temp file
+    header = columns("paper-1d")
+    with open(out / "sweep.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=header)
+        writer.writeheader()
+        for seed in (0, 2):
+            writer.writerow(sweep_run("paper-1d", seed, 0.05, duration=2.0))
+        handle.write("3,0.01,0.0")
+    (out / ".sweep.csv.abc.tmp").write_text("garbage")
+    before = {int(r["seed"]): r for r in read_rows(out / "sweep.csv")}
+    assert set(before) == {0, 2}
+    summary = run_sweep("paper-1d", 4, 0.05, out, duration=2.0, workers=1)
+    rows = {int(r["seed"]): r for r in read_rows(out / "sweep.csv")}
+    assert set(rows) == {0, 1, 2, 3} and summary["runs"] == 4
+    assert rows[0] == before[0] and rows[2] == before[2]  # done seeds were skipped, not redone
+    again = run_sweep("paper-1d", 4, 0.05, out, duration=2.0)  # nothing left: no cluster
+    assert again["runs"] == 4
+
+
+def test_a_failing_run_is_recorded_not_raised():
+    row = sweep_run("paper-1d", 0, 0.05, duration=-1.0)
+    assert row["ok"] is False and "duration" in row["error"]
+    assert set(row) == set(columns("paper-1d"))
+
+
+def test_youbots_3d_sweep_run_row():
+    row = sweep_run("youbots-3d", 3, 0.05, duration=1.0)
+    assert row["error"] == "" and row["ok"] is True
+    assert abs(row["dev_force_scale_leader"]) <= 0.05
+
+
+def test_bad_sweep_input(tmp_path):
+    with pytest.raises(ConfigurationError, match="scenario"):
+        run_sweep("nope", 2, 0.05, tmp_path)
+    with pytest.raises(ConfigurationError, match="runs"):
+        run_sweep("paper-1d", 0, 0.05, tmp_path)
+    with pytest.raises(ConfigurationError, match="deviation"):
+        run_sweep("paper-1d", 2, 1.5, tmp_path)
+    assert main(["sweep", "paper-1d", "--runs", "2", "--deviation", "-1", "--out",
+                 str(tmp_path / "x"), "--quiet"]) == 2  # fmt: skip
