@@ -1,0 +1,184 @@
+"""Control-rate timing of coopctrl, with the Pinocchio floor measured in the same run.
+
+Times, per call after warm-up (median, p95, p99, max in microseconds): the task-space terms
+(``MobileManipulator.update``), the estimator law, the internal forces (closed form, proxsuite QP
+cold and warm), a full leader and a full follower step; the Pinocchio floor for the same robot and
+state (``computeAllTerms`` + ``Lambda`` from Pinocchio's constraint Cholesky); the closed-chain
+plant step and the real-time factor of the two-youBot 3-D simulation with both controllers at
+1 kHz; the wall time of the whole ``paper-1d`` study.
+
+    .venv/bin/python benchmarks/bench_control.py [--quick] [--robot youbot] [--json PATH]
+    .venv/bin/python benchmarks/bench_control.py --compare A.json B.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _timing import machine, time_calls, write_json
+from bench_terms import pinocchio_floor
+
+import coopctrl as cc
+from coopctrl.grasp import InternalForceQP, grasp_matrix, internal_forces
+
+
+def _team_for(robot_name: str):
+    """Two robots of one kind holding a box (for timing the steps; not simulated)."""
+    box = cc.RigidObject.box(0.8, (0.3, 0.15, 0.1))
+    down = pin.exp3(np.array([0.0, np.pi - 0.4, 0.0]))
+    grasps = [
+        pin.SE3(down, np.array([-0.12, 0.0, 0.05])),
+        pin.SE3(pin.exp3(np.array([0.0, 0.0, np.pi])) @ down, np.array([0.12, 0.0, 0.05])),
+    ]
+    team = cc.TeamConstants(box, grasps, D=20.0, K=100.0, c=[0.5, 0.5])
+    start = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.12]))
+    goal = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.4])), np.array([1.0, 0.3, 0.12]))
+    path = cc.MinimumJerkSE3([start, goal], [6.0], 2.0)
+    rho = cc.ExponentialPerformance(0.5, [0.01] * 3 + [0.02] * 3, 1.0)
+    leader = cc.LeaderController(
+        cc.load_robot(robot_name, "l/"), team, 0, path, cc.ObjectFollowingPosture()
+    )
+    follower = cc.FollowerController(
+        cc.load_robot(robot_name, "f/"),
+        team,
+        1,
+        cc.PrescribedPerformanceEstimator(rho, 2.0, c=0.5),
+        cc.ObjectFollowingPosture(),
+    )
+    return leader, follower
+
+
+def _step_timer(ctrl, q, v, wrench):
+    clock = [3.0]
+
+    def step():
+        clock[0] += 1e-3
+        ctrl.step(clock[0], q, v, wrench)
+
+    return step
+
+
+def bench(robot_name: str, quick: bool) -> dict:
+    n = 2000 if quick else 20000
+    robot = cc.load_robot(robot_name)
+    q = robot.q_home.copy()
+    v = np.random.default_rng(0).uniform(-0.3, 0.3, robot.nv)
+    result = {"robot": robot_name, **machine(), "quick": quick}
+    result["floor_us"] = time_calls(pinocchio_floor(robot, q, v), n)
+    result["terms_us"] = time_calls(lambda: robot.update(q, v), n)
+
+    perf = cc.ExponentialPerformance(0.5, [0.01] * 3 + [0.02] * 3, 1.0)
+    est = cc.PrescribedPerformanceEstimator(perf, 2.0, c=0.5)
+    err, xd = np.full(6, 0.002), np.full(6, 0.05)
+    result["estimator_us"] = time_calls(lambda: est.rates(2.0, err, xd, None), n)
+
+    G = grasp_matrix([[0.12, 0.0, 0.05], [-0.12, 0.0, 0.05]])
+    F_hat = np.random.default_rng(1).normal(size=12)
+    qp = InternalForceQP(2)
+    qp.solve(G, F_hat, -5.0, 5.0)
+    result["internal_forces_us"] = {
+        "closed_form": time_calls(lambda: internal_forces(G, F_hat), n),
+        "qp_cold": time_calls(
+            lambda: InternalForceQP(2).solve(G, F_hat, -5.0, 5.0), max(200, n // 20)
+        ),
+        "qp_warm": time_calls(lambda: qp.solve(G, F_hat, -5.0, 5.0), max(500, n // 5)),
+    }
+
+    leader, follower = _team_for(robot_name)
+    wrench = np.array([0.0, 0.0, -3.9, 0.0, 0.4, 0.0])
+    q_l, v_l = leader.robot.q_home.copy(), v.copy()
+    result["controller_step_us"] = {
+        "leader": time_calls(_step_timer(leader, q_l, v_l, wrench), n),
+        "follower": time_calls(_step_timer(follower, q_l, v_l, wrench), n),
+    }
+    for role in ("leader", "follower"):
+        result[f"{role}_over_floor"] = (
+            result["controller_step_us"][role]["median"] / result["floor_us"]["median"]
+        )
+
+    # the two-youBot closed loop at 1 kHz (always the youBots: it is the paper's Fig. 10)
+    from coopctrl.sim.runner import run_closed_chain
+    from coopctrl.sim.youbots3d import Youbots3DConfig, build
+
+    duration = 2.0 if quick else 10.0
+    setup = build(Youbots3DConfig(duration=duration), "exact")
+    plant = setup.plant
+    log = run_closed_chain(plant, setup.controllers, duration, setup.sensors)
+    result["realtime_factor"] = duration / log.wall_time_s
+    state = (plant.q.copy(), plant.v.copy())
+    zero = [np.zeros(r.nv) for r in plant.robots]
+
+    def plant_step():
+        plant.set_state(*state)
+        plant.step(zero)
+
+    result["sim_step_us"] = time_calls(plant_step, max(500, n // 10))
+
+    from coopctrl.sim.paper1d import Paper1DConfig, run_paper_1d
+
+    start = time.perf_counter()
+    run_paper_1d(Paper1DConfig(duration=5.0) if quick else Paper1DConfig())
+    result["paper_1d_s"] = time.perf_counter() - start
+    result["paper_1d_duration_s"] = 5.0 if quick else 20.0
+    return result
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            out[key] = float(v)
+    return out
+
+
+def compare(a_path: Path, b_path: Path) -> int:
+    """Print B/A for every number the two runs share."""
+    a = _flatten(json.loads(a_path.read_text()))
+    b = _flatten(json.loads(b_path.read_text()))
+    print(f"{'quantity':<44}{'A':>12}{'B':>12}{'B/A':>8}")
+    for key in sorted(set(a) & set(b)):
+        if key.endswith(".n") or a[key] == 0:
+            continue
+        print(f"{key:<44}{a[key]:12.4g}{b[key]:12.4g}{b[key] / a[key]:8.2f}")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robot", choices=cc.ROBOT_NAMES, default="youbot")
+    parser.add_argument("--quick", action="store_true", help="fewer calls: under a minute")
+    parser.add_argument("--json", type=Path, default=None, help="write the results here")
+    parser.add_argument("--compare", nargs=2, type=Path, metavar=("A", "B"),
+                        help="print the ratios of two saved runs and exit")  # fmt: skip
+    args = parser.parse_args(argv)
+    if args.compare:
+        return compare(*args.compare)
+    result = bench(args.robot, args.quick)
+    for key in ("floor_us", "terms_us", "estimator_us", "sim_step_us"):
+        s = result[key]
+        print(f"{key:<22} median {s['median']:8.2f} us  p95 {s['p95']:8.2f}  p99 {s['p99']:8.2f}")
+    for key, s in result["internal_forces_us"].items():
+        print(f"internal forces {key:<6} median {s['median']:8.2f} us  p95 {s['p95']:8.2f}")
+    for key, s in result["controller_step_us"].items():
+        print(f"{key} step{'':<13} median {s['median']:8.2f} us  p95 {s['p95']:8.2f}"
+              f"  ({result[key + '_over_floor']:.2f} x floor)")  # fmt: skip
+    print(f"realtime factor (two youBots, 1 kHz) {result['realtime_factor']:.2f}")
+    print(f"paper-1d ({result['paper_1d_duration_s']:g} s runs) {result['paper_1d_s']:.2f} s")
+    if args.json:
+        write_json(args.json, result)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
