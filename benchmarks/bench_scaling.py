@@ -30,9 +30,8 @@ def bench(arms, sizes, n_calls: int) -> dict:
             wrenches = np.zeros((n, 6))
             for i, ctrl in enumerate(controllers):
                 q, v = plant.robot_state(i)
-                clock = [3.0]
 
-                def step(ctrl=ctrl, q=q, v=v, F=wrenches[i]):
+                def step(ctrl=ctrl, q=q, v=v, F=wrenches[i], clock=[3.0]):  # noqa: B006
                     clock[0] += 1e-3
                     ctrl.step(clock[0], q, v, F)
 

@@ -102,12 +102,12 @@ def _cmd_youbots_3d(args) -> int:
     return 0
 
 
-def _run_team_command(args, run_fn, label: str) -> int:
+def _run_team_command(args, run_fn, label: str, defaults=None) -> int:
     from .config import load_config
     from .sim.teams import TeamConfig
 
     overrides = {} if args.duration is None else {"duration": args.duration}
-    cfg = load_config(TeamConfig, args.config, **overrides)
+    cfg = load_config(TeamConfig, args.config, defaults=defaults, **overrides)
     bar = None
     if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm
@@ -133,9 +133,9 @@ def _run_team_command(args, run_fn, label: str) -> int:
 
 
 def _cmd_heterogeneous(args) -> int:
-    from .sim.teams import run_heterogeneous
+    from .sim.teams import HETEROGENEOUS_DEFAULTS, run_heterogeneous
 
-    return _run_team_command(args, run_heterogeneous, "heterogeneous")
+    return _run_team_command(args, run_heterogeneous, "heterogeneous", HETEROGENEOUS_DEFAULTS)
 
 
 def _cmd_team(args) -> int:
@@ -177,6 +177,16 @@ def _cmd_demo(args) -> int:
         out=out / "youbots-3d", config=None, duration=None, viz=False, quiet=args.quiet
     )
     _cmd_youbots_3d(args_3d)
+    _say(args, "== heterogeneous: a panda and a youBot share a box by their payloads")
+    args_het = argparse.Namespace(
+        out=out / "heterogeneous", config=None, duration=None, quiet=args.quiet
+    )
+    _cmd_heterogeneous(args_het)
+    _say(args, "== team: three mixed arms carry a box (beyond the paper)")
+    args_team = argparse.Namespace(
+        out=out / "team-3", config=None, duration=None, quiet=args.quiet, robots=3
+    )
+    _cmd_team(args_team)
     _say(args, f"demo done in {time.perf_counter() - start:.1f} s; open {out}/")
     return 0
 
@@ -236,7 +246,9 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p = sub.add_parser(
         "heterogeneous",
-        help="a panda on a base and a youBot share a box by their payloads (c_l != c_f)",
+        help="a panda on a base and a youBot share a box by their payloads (c_l != c_f); "
+        "its defaults differ from the table below: box_mass 1.0, box_size 0.5, lift 0.02, "
+        "sensing sampled",
         description="A panda (leader) and a youBot (follower) carry a box; the load shares follow "
         "their payloads. Writes metrics.json, load_sharing.png, errors.png, animation.html.",
         epilog=team_epilog,

@@ -70,13 +70,18 @@ def _coerce(cls_name: str, field: dataclasses.Field, value: Any) -> Any:
 
 
 def load_config(
-    cls: type[T], source: Mapping[str, Any] | str | Path | None = None, **overrides
+    cls: type[T],
+    source: Mapping[str, Any] | str | Path | None = None,
+    defaults: Mapping[str, Any] | None = None,
+    **overrides,
 ) -> T:
     """Build the configuration ``cls`` from a TOML file or a mapping, plus overrides.
 
     Args:
         cls: a dataclass whose fields were made with :func:`option`.
         source: a path to a flat TOML file, a mapping, or ``None`` for the defaults.
+        defaults: values that replace the dataclass defaults, below the source's (a command's
+            own defaults).
         **overrides: values that replace the source's (e.g. from the command line).
 
     Raises:
@@ -95,7 +100,7 @@ def load_config(
             raise ConfigurationError(f"config: cannot read {path}: {exc.strerror}") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigurationError(f"config: {path} is not valid TOML: {exc}") from None
-    values.update(overrides)
+    values = {**(defaults or {}), **values, **overrides}
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(fields))
     if unknown:

@@ -53,6 +53,7 @@ __all__ = [
     "run_team",
     "run_heterogeneous",
     "HETEROGENEOUS_KINDS",
+    "HETEROGENEOUS_DEFAULTS",
     "team_kinds",
 ]
 
@@ -60,6 +61,8 @@ __all__ = [
 PAYLOAD = {"youbot": 0.5, "panda": 3.0, "ur5": 5.0, "kinova": 2.6}
 
 HETEROGENEOUS_KINDS = ("panda", "youbot")
+#: The heterogeneous scenario's own defaults (a lighter, smaller box; sampled sensing).
+HETEROGENEOUS_DEFAULTS = {"box_mass": 1.0, "box_size": 0.5, "lift": 0.02, "sensing": "sampled"}
 
 
 def team_kinds(n: int) -> tuple[str, ...]:
@@ -319,7 +322,7 @@ def _estimation_error(log: ClosedChainLog, trajectory, i: int) -> np.ndarray:
 def run_heterogeneous(cfg: TeamConfig | None = None, progress=None) -> TeamRun:
     """A panda on a base (leader, ``c`` from its 3 kg payload) and a youBot (follower, 0.5 kg)
     carry a box together."""
-    cfg = cfg or TeamConfig(box_mass=1.0, box_size=0.5, lift=0.02, sensing="sampled")
+    cfg = cfg or TeamConfig(**HETEROGENEOUS_DEFAULTS)
     return _run(HETEROGENEOUS_KINDS, cfg, 0, progress)
 
 
