@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench figures clean
+.PHONY: demo test lint bench figures docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -20,6 +20,9 @@ test: $(STAMP)
 
 figures: $(STAMP)
 	bash docs/make_figures.sh
+
+docs: $(STAMP)
+	$(PY) docs/make_api.py
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_control.py --json results/bench_control.json

@@ -39,6 +39,7 @@ from .trajectory import SE3Trajectory
 
 __all__ = [
     "TeamConstants",
+    "grasp_frame_inertia",
     "NullSpaceTask",
     "DampedNullSpace",
     "ObjectFollowingPosture",
@@ -63,6 +64,10 @@ class TeamConstants:
             ``[force; torque]`` in *object* axes [N, N m]; default zero (the paper). Its
             projection ``(I - G^# G) F_hat`` is constant in the object frame, so each robot
             computes it once.
+        task_inertias: optional, each robot's nominal task-space inertia ``Lambda_j`` (6, 6) at
+            the start, in its grasp frame's axes (:func:`grasp_frame_inertia`). With them every
+            robot computes the sampled force loop of the whole team exactly and so designs its
+            wrench filter for it; without them each robot assumes the others are like itself.
     """
 
     object: RigidObject
@@ -71,6 +76,7 @@ class TeamConstants:
     K: np.ndarray
     c: np.ndarray
     internal_wrench: np.ndarray = field(default=None)
+    task_inertias: tuple | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.object, RigidObject):
@@ -96,6 +102,16 @@ class TeamConstants:
         object.__setattr__(self, "D", positive_vector("D", self.D, 6))
         object.__setattr__(self, "K", positive_vector("K", self.K, 6))
         object.__setattr__(self, "internal_wrench", F_hat)
+        if self.task_inertias is not None:
+            inertias = tuple(np.array(L, dtype=float) for L in self.task_inertias)
+            if len(inertias) != n or any(L.shape != (6, 6) for L in inertias):
+                raise DimensionError(f"task_inertias must hold {n} arrays of shape (6, 6)")
+            for j, L in enumerate(inertias):
+                if not np.all(np.isfinite(L)) or np.linalg.eigvalsh(0.5 * (L + L.T)).min() <= 0:
+                    raise ConfigurationError(
+                        f"task_inertias[{j}] must be finite, symmetric positive definite"
+                    )
+            object.__setattr__(self, "task_inertias", inertias)
 
     @property
     def n_robots(self) -> int:
@@ -108,6 +124,15 @@ class TeamConstants:
 
         G = grasp_matrix([g.translation for g in self.grasps])
         return internal_force_projector(G) @ self.internal_wrench
+
+
+def grasp_frame_inertia(robot: MobileManipulator, q: np.ndarray) -> np.ndarray:
+    """A robot's task-space inertia ``Lambda`` (6, 6) at ``q`` in its grasp frame's axes: the
+    value to share as :attr:`TeamConstants.task_inertias` before the task."""
+    terms = robot.update(q, np.zeros(robot.nv))
+    X = np.zeros((6, 6))
+    X[:3, :3] = X[3:, 3:] = terms.pose.rotation
+    return X.T @ terms.Lambda @ X
 
 
 class NullSpaceTask(ABC):
@@ -213,6 +238,7 @@ class CooperativeController(ABC):
         self.null_space = null_space or DampedNullSpace()
         grasp = team.grasps[index]
         self._team_grasps = team.grasps  # every grasp: offline constants (Remark 3)
+        self._team_inertias = team.task_inertias
         self._R_oi_T = grasp.rotation.T.copy()  # object axes in grasp axes
         self._l_body = grasp.translation.copy()  # grasp origin from the CoM, object axes
         # J_oi^T F_int is constant in object axes: [f; tau + l_b x f] of the object-frame block
@@ -297,22 +323,27 @@ class CooperativeController(ABC):
         """This robot's estimate of the sampled force loop ``K`` (:mod:`coopctrl.sensing`) at
         the prepared state, from its own model and the offline constants only.
 
-        The other robots' task-space inertias are taken to be this robot's own ``Lambda_i``
-        carried to their grasps: ``Lambda_j = X Lambda_i X^T`` with ``X = blkdiag(Q, Q)``,
-        ``Q = R_o R_oj R_oi^T R_o^T`` the relative rotation of the grasps (exact for a team of
-        identical robots holding the object symmetrically).
+        Each robot's task-space inertia is taken in its grasp frame's axes and carried to world
+        axes with the grasp's rotation ``R_o R_oj`` (``R_o`` as this robot measures it): the
+        shared :attr:`TeamConstants.task_inertias` when the team agreed on them, else this
+        robot's own ``Lambda_i`` for every robot (exact for identical robots holding the object
+        alike).
         """
         from .sensing import loop_matrix
 
         terms, inv_M_o = self._pending[1], self._pending[3]
         R_o = terms.pose.rotation @ self._R_oi_T
-        own = self._team_grasps[self.index].rotation
-        Lambdas, J_ois = [], []
-        for grasp in self._team_grasps:
-            Q = R_o @ grasp.rotation @ own.T @ R_o.T
+        if self._team_inertias is None:
             X = np.zeros((6, 6))
-            X[:3, :3] = X[3:, 3:] = Q
-            Lambdas.append(X @ terms.Lambda @ X.T)
+            X[:3, :3] = X[3:, 3:] = terms.pose.rotation
+            inertias = [X.T @ terms.Lambda @ X] * len(self._team_grasps)
+        else:
+            inertias = self._team_inertias
+        Lambdas, J_ois = [], []
+        for grasp, Lam_grasp in zip(self._team_grasps, inertias):
+            X = np.zeros((6, 6))
+            X[:3, :3] = X[3:, 3:] = R_o @ grasp.rotation
+            Lambdas.append(X @ Lam_grasp @ X.T)
             J_ois.append(grasp_jacobian(R_o @ grasp.translation))
         return loop_matrix(Lambdas, J_ois, inv_M_o)
 

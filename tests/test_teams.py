@@ -58,7 +58,7 @@ def test_ideal_plant_weighted_mean_for_n_robots(n):
         assert np.max(np.abs(f.normalized_error())) < 1.0
 
 
-@pytest.mark.parametrize(("n", "sensing"), [(3, "sampled"), (3, "ideal"), (4, "ideal")])
+@pytest.mark.parametrize(("n", "sensing"), [(3, "sampled"), (4, "sampled"), (4, "ideal")])
 def test_closed_chain_team_bounds_and_load_split(n, sensing):
     cfg = TeamConfig(
         duration=4.0, hold=1.0, segment=2.5, travel_x=0.3, travel_y=0.1, sensing=sensing
@@ -105,3 +105,26 @@ def test_team_commands(tmp_path):
     assert not (tmp_path / "bad").exists()
     with pytest.raises(ConfigurationError, match="robots"):
         run_team(1)
+
+
+def test_shared_inertias_give_each_robot_the_plants_force_loop():
+    """With the team's nominal task-space inertias shared offline, every robot's estimate of the
+    sampled force loop equals the plant's (finite differences of the constraint dynamics)."""
+    from coopctrl.sim.teams import build_team
+
+    plant, ctrls, _, _ = build_team(team_kinds(3), TeamConfig())
+    for i, c in enumerate(ctrls):
+        c.prepare(0.0, *plant.robot_state(i))
+    affine = [c.torque_affine() for c in ctrls]
+    tau0 = plant._full_torque([a[0] for a in affine])
+    plant.accelerations(tau0)
+    F0 = plant.wrenches().reshape(-1)
+    K = np.empty((18, 18))
+    for i, (_, T) in enumerate(affine):
+        for j in range(6):
+            tau = tau0.copy()
+            tau[plant._v_slices[i]] += T[:, j]
+            plant.accelerations(tau)
+            K[:, 6 * i + j] = plant.wrenches().reshape(-1) - F0
+    for c in ctrls:
+        assert np.allclose(c.estimated_loop_matrix(), K, atol=1e-6 * np.abs(K).max())

@@ -35,6 +35,7 @@ from ..controllers import (
     LeaderController,
     ObjectFollowingPosture,
     TeamConstants,
+    grasp_frame_inertia,
 )
 from ..errors import ConfigurationError
 from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
@@ -61,8 +62,8 @@ __all__ = [
 PAYLOAD = {"youbot": 0.5, "panda": 3.0, "ur5": 5.0, "kinova": 2.6}
 
 HETEROGENEOUS_KINDS = ("panda", "youbot")
-#: The heterogeneous scenario's own defaults (a lighter, smaller box; sampled sensing).
-HETEROGENEOUS_DEFAULTS = {"box_mass": 1.0, "box_size": 0.5, "lift": 0.02, "sensing": "sampled"}
+#: The heterogeneous scenario's own defaults (a lighter, smaller box).
+HETEROGENEOUS_DEFAULTS = {"box_mass": 1.0, "box_size": 0.5, "lift": 0.02}
 
 
 def team_kinds(n: int) -> tuple[str, ...]:
@@ -98,9 +99,14 @@ class TeamConfig:
     rho_inf_orientation: float = option(0.02, "rho_inf of orientation [rad]", _pos, "> 0")
     filter_margin: float = option(0.85, "sampled sensing: filter at this fraction of 2/(1+g)",
                                   lambda x: 0 < x < 1, "in (0, 1)")  # fmt: skip
-    sensing: str = option("ideal", "'ideal' (instantaneous, the paper's) or 'sampled' wrist "
-                          "readings; sampled is stable for N <= 3 here (see the README)",
+    sensing: str = option("sampled", "'sampled' wrist readings (one sample late, filtered) or "
+                          "'ideal' (instantaneous, the paper's assumption)",
                           lambda x: x in ("ideal", "sampled"), "'ideal' or 'sampled'")  # fmt: skip
+    share_inertias: bool = option(
+        True,
+        "robots share their nominal task-space inertias "
+        "offline, so each computes the team's force loop exactly",
+    )
 
     def __post_init__(self) -> None:
         for name in ("rho_inf_position", "rho_inf_orientation"):
@@ -180,7 +186,19 @@ def build_team(kinds, cfg: TeamConfig, leader: int = 0):
         np.array([cfg.travel_x, cfg.travel_y, height + cfg.lift]),
     )
     trajectory = MinimumJerkSE3([start, goal], [cfg.segment], cfg.hold)
-    team = TeamConstants(box, grasps, D=[20.0] * 3 + [40.0] * 3, K=[100.0] * 3 + [400.0] * 3, c=c)
+    # each robot shares its nominal task-space inertia at the start (an offline constant), so
+    # that every robot can compute the team's sampled force loop exactly
+    inertias = [
+        grasp_frame_inertia(robot, plant.robot_state(i)[0]) for i, robot in enumerate(believed)
+    ]
+    team = TeamConstants(
+        box,
+        grasps,
+        D=[20.0] * 3 + [40.0] * 3,
+        K=[100.0] * 3 + [400.0] * 3,
+        c=c,
+        task_inertias=inertias if cfg.share_inertias else None,
+    )
     perf = ExponentialPerformance(
         cfg.rho0, [cfg.rho_inf_position] * 3 + [cfg.rho_inf_orientation] * 3, 1.0
     )
