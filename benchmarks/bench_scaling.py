@@ -49,17 +49,22 @@ def bench(arms, sizes, n_calls: int) -> dict:
                     "arm": arm,
                     "robots": n,
                     "controller_step_us_per_robot": float(np.mean(costs)),
-                    "controller_step_us_max": float(np.max(costs)),
+                    "leader_step_us": float(costs[0]),
+                    "follower_step_us": float(np.mean(costs[1:])),
                     "plant_step_us": time_calls(plant_step, n_calls, warmup=100)["median"],
                 }
             )
-            print(f"{arm:<7} N={n}  controller {rows[-1]['controller_step_us_per_robot']:7.1f} us"
-                  f"/robot  plant {rows[-1]['plant_step_us']:7.1f} us")  # fmt: skip
+            r = rows[-1]
+            print(f"{arm:<7} N={n}  leader {r['leader_step_us']:6.1f} us  follower "
+                  f"{r['follower_step_us']:6.1f} us (mean of {n - 1})  plant "
+                  f"{r['plant_step_us']:7.1f} us")  # fmt: skip
     growth = {}
     for arm in arms:
-        per = [r["controller_step_us_per_robot"] for r in rows if r["arm"] == arm]
+        per = [r["follower_step_us"] for r in rows if r["arm"] == arm]
         growth[arm] = per[-1] / per[0] - 1.0
-    return {**machine(), "rows": rows, "controller_growth_first_to_last": growth}
+    # the mean over the robots grows with N only because followers (which also run the
+    # estimator) outnumber the leader more and more: compare role by role
+    return {**machine(), "rows": rows, "follower_growth_first_to_last": growth}
 
 
 def main(argv=None) -> int:

@@ -43,11 +43,15 @@ def table(control: dict, scaling: dict | None) -> str:
         f"({control.get('paper_1d_duration_s', 20):g} s runs): {control['paper_1d_s']:.2f} s.",
     ]
     if scaling:
-        rows += ["", "| arm | robots | controller step per robot [us] | plant step [us] |",
-                 "|---|---|---|---|"]  # fmt: skip
+        rows += ["", "Per-robot cost against the team size (`benchmarks/bench_scaling.py`):", "",
+                 "| arm | robots | leader step [us] | follower step [us] | plant step [us] |",
+                 "|---|---|---|---|---|"]  # fmt: skip
         for r in scaling["rows"]:
-            rows.append(f"| {r['arm']} | {r['robots']} | {r['controller_step_us_per_robot']:.1f} |"
-                        f" {r['plant_step_us']:.1f} |")  # fmt: skip
+            rows.append(f"| {r['arm']} | {r['robots']} | {r['leader_step_us']:.1f} |"
+                        f" {r['follower_step_us']:.1f} | {r['plant_step_us']:.1f} |")  # fmt: skip
+        growth = scaling["follower_growth_first_to_last"]
+        growth = ", ".join(f"{arm} {100 * g:+.1f} %" for arm, g in growth.items())
+        rows += ["", f"Follower step from the smallest to the largest team: {growth}."]
     return "\n".join(rows)
 
 

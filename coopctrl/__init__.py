@@ -16,6 +16,7 @@ from .controllers import (
     NullSpaceTask,
     ObjectFollowingPosture,
     TeamConstants,
+    grasp_frame_inertia,
 )
 from .errors import (
     ConfigurationError,
@@ -97,6 +98,7 @@ __all__ = [
     "InternalForceQP",
     # controllers
     "TeamConstants",
+    "grasp_frame_inertia",
     "CooperativeController",
     "LeaderController",
     "FollowerController",

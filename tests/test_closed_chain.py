@@ -15,7 +15,7 @@ from coopctrl import ConfigurationError, CoopCtrlError, load_robot
 from coopctrl.object import GRAVITY
 from coopctrl.sensing import WrenchLowPass, loop_gain, stable_filter_bound
 from coopctrl.sim.closed_chain import ClosedChainPlant, WristSensor, perturbed
-from coopctrl.sim.runner import _solve_loop, run_closed_chain
+from coopctrl.sim.runner import _solve_loop, force_loop_matrix, run_closed_chain
 from coopctrl.sim.youbots3d import Youbots3DConfig, build, run_one, scenario_geometry
 
 HOLD = Youbots3DConfig(duration=1.0, hold=100.0)  # the box is held still throughout
@@ -23,21 +23,9 @@ HOLD = Youbots3DConfig(duration=1.0, hold=100.0)  # the box is held still throug
 
 def _plant_matrix(setup):
     """The plant's own sampled loop matrix, by finite differences of the constraint dynamics."""
-    plant, ctrls = setup.plant, setup.controllers
-    for i, c in enumerate(ctrls):
-        c.prepare(0.0, *plant.robot_state(i))
-    affine = [c.torque_affine() for c in ctrls]
-    tau0 = plant._full_torque([a[0] for a in affine])
-    plant.accelerations(tau0)
-    F0 = plant.wrenches().reshape(-1)
-    K = np.empty((12, 12))
-    for i, (_, T) in enumerate(affine):
-        for j in range(6):
-            tau = tau0.copy()
-            tau[plant._v_slices[i]] += T[:, j]
-            plant.accelerations(tau)
-            K[:, 6 * i + j] = plant.wrenches().reshape(-1) - F0
-    return K
+    for i, c in enumerate(setup.controllers):
+        c.prepare(0.0, *setup.plant.robot_state(i))
+    return force_loop_matrix(setup.plant, setup.controllers)[1]
 
 
 def test_static_hold_wrenches_balance_the_weight():
@@ -90,11 +78,11 @@ def test_constraint_wrench_matches_robot_alone_inverse_dynamics():
     rng = np.random.default_rng(1)
     torques = [rng.normal(size=r.nv) for r in plant.robots]
     plant.set_state(plant.q, np.zeros(plant.model.nv) + 0.01)
-    a = plant.accelerations(plant._full_torque(torques))
+    a = plant.accelerations(plant.full_torque(torques))
     F = plant.wrenches()
     for i, robot in enumerate(plant.robots):
         q_i, v_i = plant.robot_state(i)
-        a_i = a[plant._v_slices[i]]
+        a_i = a[plant.velocity_slice(i)]
         data = robot.model.createData()
         rhs = pin.rnea(robot.model, data, q_i, v_i, a_i) - torques[i]
         pin.computeJointJacobians(robot.model, data, q_i)

@@ -22,6 +22,7 @@ from coopctrl import (
 )
 from coopctrl.cli import main
 from coopctrl.sim.ideal import IdealPlant
+from coopctrl.sim.runner import force_loop_matrix
 from coopctrl.sim.teams import TeamConfig, _run, run_heterogeneous, run_team, team_kinds
 
 
@@ -115,16 +116,6 @@ def test_shared_inertias_give_each_robot_the_plants_force_loop():
     plant, ctrls, _, _ = build_team(team_kinds(3), TeamConfig())
     for i, c in enumerate(ctrls):
         c.prepare(0.0, *plant.robot_state(i))
-    affine = [c.torque_affine() for c in ctrls]
-    tau0 = plant._full_torque([a[0] for a in affine])
-    plant.accelerations(tau0)
-    F0 = plant.wrenches().reshape(-1)
-    K = np.empty((18, 18))
-    for i, (_, T) in enumerate(affine):
-        for j in range(6):
-            tau = tau0.copy()
-            tau[plant._v_slices[i]] += T[:, j]
-            plant.accelerations(tau)
-            K[:, 6 * i + j] = plant.wrenches().reshape(-1) - F0
+    _, K = force_loop_matrix(plant, ctrls)
     for c in ctrls:
         assert np.allclose(c.estimated_loop_matrix(), K, atol=1e-6 * np.abs(K).max())

@@ -314,6 +314,10 @@ class ClosedChainPlant:
         self.set_state(q)
         return self.q
 
+    def velocity_slice(self, i: int) -> slice:
+        """Where robot ``i``'s velocities (and torques) sit in the whole model's (nv,)."""
+        return self._v_slices[i]
+
     def robot_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Robot ``i``'s own joint state ``(q_i, v_i)`` (copies): what its encoders give."""
         return self.q[self._q_slices[i]].copy(), self.v[self._v_slices[i]].copy()
@@ -330,7 +334,8 @@ class ClosedChainPlant:
         return np.concatenate([R @ v[:3], R @ v[3:]])
 
     # -- dynamics ----------------------------------------------------------------------------
-    def _full_torque(self, torques) -> np.ndarray:
+    def full_torque(self, torques) -> np.ndarray:
+        """The whole model's torque vector (nv,) from each robot's torques (zero on the object)."""
         tau = np.zeros(self.model.nv)
         for i, t in enumerate(torques):
             tau[self._v_slices[i]] = t
@@ -383,7 +388,7 @@ class ClosedChainPlant:
         Returns:
             The true grasp wrenches ``F_i`` (N, 6) of this step.
         """
-        tau = self._apply_limits(self._full_torque(torques))
+        tau = self._apply_limits(self.full_torque(torques))
         self.tau = tau
         a = self.accelerations(tau)
         F = self.wrenches()

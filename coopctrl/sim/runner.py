@@ -27,7 +27,7 @@ from ..errors import ConfigurationError
 from ..sensing import WrenchFilter, WrenchLowPass, loop_gain
 from .closed_chain import ClosedChainPlant, WristSensor
 
-__all__ = ["ClosedChainLog", "run_closed_chain", "SENSING_MODES"]
+__all__ = ["ClosedChainLog", "run_closed_chain", "force_loop_matrix", "SENSING_MODES"]
 
 SENSING_MODES = ("sampled", "ideal")
 
@@ -70,23 +70,39 @@ class ClosedChainLog:
     wall_time_s: float = 0.0
 
 
-def _solve_loop(plant: ClosedChainPlant, controllers, sensors) -> np.ndarray:
-    """True wrenches (N, 6) with instantaneous readings ``s F + b``, the loop solved exactly."""
+def force_loop_matrix(plant: ClosedChainPlant, controllers) -> tuple[np.ndarray, np.ndarray]:
+    """The plant's true wrenches as an affine function of the readings, ``F = F0 + K F_read``,
+    at the controllers' prepared states (6N + 1 evaluations of the constraint dynamics).
+
+    ``tau`` is affine in the reading (:meth:`~coopctrl.controllers.CooperativeController.
+    torque_affine`) and the constraint wrench affine in ``tau``, so finite differences with unit
+    steps are exact. ``K`` is also the loop matrix of sampled sensing (:mod:`coopctrl.sensing`).
+
+    Returns:
+        ``(F0, K)``: (6N,) and (6N, 6N).
+    """
     n = plant.n_robots
     affine = [c.torque_affine() for c in controllers]
-    scale = np.concatenate([s.scale for s in sensors])
-    bias = np.concatenate([s.bias for s in sensors])
-    tau0 = plant._full_torque([a[0] for a in affine])
+    tau0 = plant.full_torque([a[0] for a in affine])
     plant.accelerations(tau0)
     F0 = plant.wrenches().reshape(-1)
     K = np.empty((6 * n, 6 * n))
     for i, (_, T) in enumerate(affine):
-        sl = plant._v_slices[i]
+        sl = plant.velocity_slice(i)
         for j in range(6):
             tau = tau0.copy()
             tau[sl] += T[:, j]
             plant.accelerations(tau)
             K[:, 6 * i + j] = plant.wrenches().reshape(-1) - F0
+    return F0, K
+
+
+def _solve_loop(plant: ClosedChainPlant, controllers, sensors) -> np.ndarray:
+    """True wrenches (N, 6) with instantaneous readings ``s F + b``, the loop solved exactly."""
+    n = plant.n_robots
+    scale = np.concatenate([s.scale for s in sensors])
+    bias = np.concatenate([s.bias for s in sensors])
+    F0, K = force_loop_matrix(plant, controllers)
     # F = F0 + K (S F + b)
     F = np.linalg.solve(np.eye(6 * n) - K * scale, F0 + K @ bias)
     return F.reshape(n, 6)
