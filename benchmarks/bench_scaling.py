@@ -74,10 +74,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     sizes = (2, 4, 8) if args.quick else (2, 3, 4, 5, 6, 7, 8)
     result = bench(("ur5", "panda", "youbot"), sizes, 300 if args.quick else 2000)
-    for arm, g in result["controller_growth_first_to_last"].items():
-        print(
-            f"{arm}: per-robot controller cost from N = {sizes[0]} to {sizes[-1]}: {100 * g:+.1f} %"
-        )
+    for arm, g in result["follower_growth_first_to_last"].items():
+        print(f"{arm}: follower step cost from N = {sizes[0]} to {sizes[-1]}: {100 * g:+.1f} %")
     if args.json:
         write_json(args.json, result)
     return 0
