@@ -45,6 +45,30 @@ class _Progress:
             self._bar.close()
 
 
+class _PercentBar:
+    """A tqdm bar in percent, fed fractions in [0, 1] per named part (terminal only)."""
+
+    def __init__(self, parts: int, desc: str, quiet: bool) -> None:
+        self._bar = None
+        self._done: dict[str, int] = {}
+        if not quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=100 * parts, desc=desc, unit="%", leave=False, file=sys.stderr)
+
+    def __call__(self, fraction: float, part: str = "") -> None:
+        if self._bar is not None:
+            step = int(fraction * 100) - self._done.get(part, 0)
+            self._done[part] = self._done.get(part, 0) + step
+            if part:
+                self._bar.set_postfix_str(part)
+            self._bar.update(step)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
 def _say(args, text: str) -> None:
     if not args.quiet:
         print(text)
@@ -72,25 +96,11 @@ def _cmd_youbots_3d(args) -> int:
 
     overrides = {} if args.duration is None else {"duration": args.duration}
     cfg = load_config(Youbots3DConfig, args.config, **overrides)
-    bar = None
-    if not args.quiet and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(RUNS) * 100, desc="youbots-3d", unit="%", leave=False)
-    done = {}
-
-    def progress(name: str, fraction: float) -> None:
-        if bar is not None:
-            step = int(fraction * 100) - done.get(name, 0)
-            done[name] = done.get(name, 0) + step
-            bar.set_postfix_str(name)
-            bar.update(step)
-
+    bar = _PercentBar(len(RUNS), "youbots-3d", args.quiet)
     try:
-        study = run_youbots_3d(cfg, progress=progress)
+        study = run_youbots_3d(cfg, progress=lambda name, fraction: bar(fraction, name))
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
     study.write(args.out, animation=not args.viz)
     _say(args, study.summary_table())
     _say(args, f"{len(study.runs)} runs in {study.wall_time_s:.1f} s; results in {args.out}")
@@ -108,24 +118,11 @@ def _run_team_command(args, run_fn, label: str, defaults=None) -> int:
 
     overrides = {} if args.duration is None else {"duration": args.duration}
     cfg = load_config(TeamConfig, args.config, defaults=defaults, **overrides)
-    bar = None
-    if not args.quiet and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(total=100, desc=label, unit="%", leave=False)
-    last = [0]
-
-    def progress(fraction: float) -> None:
-        if bar is not None:
-            step = int(fraction * 100) - last[0]
-            last[0] += step
-            bar.update(step)
-
+    bar = _PercentBar(1, label, args.quiet)
     try:
-        run = run_fn(cfg, progress)
+        run = run_fn(cfg, bar)
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
     run.write(args.out)
     _say(args, run.summary_table())
     _say(args, f"results in {args.out}")
@@ -191,6 +188,14 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _add_run_options(p: argparse.ArgumentParser, duration_default: float) -> None:
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
+    p.add_argument("--duration", type=float, default=None,
+                   help=f"simulated seconds (default {duration_default:g})")  # fmt: skip
+    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+
+
 def _build_parser() -> argparse.ArgumentParser:
     from .config import describe_config
     from .sim.paper1d import Paper1DConfig
@@ -228,15 +233,12 @@ def _build_parser() -> argparse.ArgumentParser:
         + describe_config(Youbots3DConfig),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default 20)")
-    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
+    _add_run_options(p, duration_default=20.0)
     p.add_argument(
         "--viz",
         action="store_true",
         help="replay the exact run live in the meshcat viewer instead of animation.html",
     )
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_youbots_3d)
 
     from .sim.teams import TeamConfig
@@ -247,17 +249,13 @@ def _build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "heterogeneous",
         help="a panda on a base and a youBot share a box by their payloads (c_l != c_f); "
-        "its defaults differ from the table below: box_mass 1.0, box_size 0.5, lift 0.02, "
-        "sensing sampled",
+        "its defaults differ from the table below: box_mass 1.0, box_size 0.5, lift 0.02",
         description="A panda (leader) and a youBot (follower) carry a box; the load shares follow "
         "their payloads. Writes metrics.json, load_sharing.png, errors.png, animation.html.",
         epilog=team_epilog,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default 12)")
-    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    _add_run_options(p, duration_default=12.0)
     p.set_defaults(func=_cmd_heterogeneous)
 
     p = sub.add_parser(
@@ -269,10 +267,7 @@ def _build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--robots", type=int, required=True, help="team size N, 2 to 6")
-    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds (default 12)")
-    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    _add_run_options(p, duration_default=12.0)
     p.set_defaults(func=_cmd_team)
 
     p = sub.add_parser(

@@ -30,7 +30,7 @@ import pinocchio as pin
 from ._validation import positive, positive_vector
 from .control import ImpedanceLaw, wrench_to_torque
 from .errors import ConfigurationError, DimensionError, NonFiniteInputError
-from .estimation import TrajectoryEstimator
+from .estimation import TrajectoryEstimator, check_follower_estimator
 from .grasp import internal_force_projector
 from .object import RigidObject, check_grasp_transform, grasp_drift, grasp_jacobian
 from .robot import MobileManipulator
@@ -466,16 +466,7 @@ class FollowerController(CooperativeController):
     ) -> None:
         super().__init__(robot, team, index, null_space)
         self._initial = None if initial_estimate is None else pin.SE3(initial_estimate)
-        if not isinstance(estimator, TrajectoryEstimator):
-            raise ConfigurationError(
-                f"estimator must be a TrajectoryEstimator, got {type(estimator).__name__}"
-            )
-        if estimator.uses_communication and not allow_communication:
-            raise ConfigurationError(
-                "estimator is told the leader's trajectory (explicit communication); pass"
-                " allow_communication=True to use it as a reference"
-            )
-        self.estimator = estimator
+        self.estimator = check_follower_estimator(estimator, allow_communication)
         self._t0: float | None = None
         self._p_df: np.ndarray | None = None
         self._R_df: np.ndarray | None = None

@@ -39,6 +39,7 @@ __all__ = [
     "PrescribedPerformanceEstimator",
     "KosugeBaseline",
     "ExplicitReference",
+    "check_follower_estimator",
 ]
 
 
@@ -156,6 +157,25 @@ class TrajectoryEstimator(ABC):
         Returns:
             ``(xd_hat, xdd_hat, aux_rate)``; ``aux_rate`` is ``None`` without auxiliary state.
         """
+
+
+def check_follower_estimator(estimator, allow_communication: bool) -> TrajectoryEstimator:
+    """What a follower accepts as its estimator: a :class:`TrajectoryEstimator` that is not told
+    the leader's trajectory, unless ``allow_communication`` (a comparison, not a method).
+
+    Raises:
+        ConfigurationError: not an estimator, or an explicit-communication one not allowed.
+    """
+    if not isinstance(estimator, TrajectoryEstimator):
+        raise ConfigurationError(
+            f"estimator must be a TrajectoryEstimator, got {type(estimator).__name__}"
+        )
+    if estimator.uses_communication and not allow_communication:
+        raise ConfigurationError(
+            "estimator is told the leader's trajectory (explicit communication); pass"
+            " allow_communication=True to use it as a reference"
+        )
+    return estimator
 
 
 class PrescribedPerformanceEstimator(TrajectoryEstimator):

@@ -30,7 +30,7 @@ import numpy as np
 from .._validation import finite, positive
 from ..control import ImpedanceLaw
 from ..errors import ConfigurationError
-from ..estimation import TrajectoryEstimator
+from ..estimation import TrajectoryEstimator, check_follower_estimator
 from ..trajectory import Trajectory
 
 __all__ = [
@@ -126,16 +126,7 @@ class LineFollower(LineController):
         allow_communication: bool = False,
     ):
         super().__init__(law, m_robot, m_object, f_int)
-        if not isinstance(estimator, TrajectoryEstimator):
-            raise ConfigurationError(
-                f"estimator must be a TrajectoryEstimator, got {type(estimator).__name__}"
-            )
-        if estimator.uses_communication and not allow_communication:
-            raise ConfigurationError(
-                "estimator is told the leader's trajectory (explicit communication); pass"
-                " allow_communication=True to use it as a reference"
-            )
-        self.estimator = estimator
+        self.estimator = check_follower_estimator(estimator, allow_communication)
         self.state_size = 2 if estimator.has_aux else 1
 
     def initial_state(self, t0, x_o0, xd_o0):

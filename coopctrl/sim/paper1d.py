@@ -32,6 +32,7 @@ from ..estimation import (
     PrescribedPerformanceEstimator,
 )
 from ..trajectory import Sinusoid
+from ._report import metrics_table
 from .line import LineFollower, LineLeader, LinePlant, LineResult
 
 __all__ = ["Paper1DConfig", "Paper1DRun", "Paper1DStudy", "run_paper_1d", "ESTIMATORS", "MODELS"]
@@ -168,13 +169,7 @@ class Paper1DStudy:
             ("peak_force_leader", "max|F_l|[N]", "{:11.2f}"),
             ("peak_force_follower", "max|F_f|[N]", "{:11.2f}"),
         ]
-        head = f"{'run':<18}" + " ".join(
-            f"{title:>{len(fmt.format(0.0))}}" for _, title, fmt in cols
-        )
-        rows = [head]
-        for name, run in self.runs.items():
-            rows.append(f"{name:<18}" + " ".join(fmt.format(run.metrics[k]) for k, _, fmt in cols))
-        return "\n".join(rows)
+        return metrics_table({n: r.metrics for n, r in self.runs.items()}, cols, 18)
 
 
 def _deviations(cfg: Paper1DConfig) -> dict:

@@ -35,6 +35,7 @@ from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
 from ..object import RigidObject
 from ..robots import load_robot
 from ..trajectory import MinimumJerkSE3
+from ._report import metrics_table
 from .closed_chain import ClosedChainPlant, WristSensor, perturbed, perturbed_object
 from .runner import ClosedChainLog, run_closed_chain
 
@@ -348,13 +349,7 @@ class Youbots3DStudy:
             ("peak_effort_ratio", "effort", "{:6.2f}"),
             ("realtime_factor", "x realtime", "{:10.2f}"),
         ]
-        head = f"{'run':<10}" + " ".join(
-            f"{title:>{len(fmt.format(0.0))}}" for _, title, fmt in cols
-        )
-        rows = [head]
-        for name, run in self.runs.items():
-            rows.append(f"{name:<10}" + " ".join(fmt.format(run.metrics[k]) for k, _, fmt in cols))
-        return "\n".join(rows)
+        return metrics_table({n: r.metrics for n, r in self.runs.items()}, cols, 10)
 
 
 def run_youbots_3d(
