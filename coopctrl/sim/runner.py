@@ -134,7 +134,9 @@ def run_closed_chain(
             robot's own loop gain (refused outside the stable window); default a
             :class:`~coopctrl.sensing.WrenchLowPass` designed with ``filter_margin``.
         filter_margin: fraction of the stable bound ``2/(1 + g)`` used when designing.
-        dividers: each controller runs every ``dividers[i]`` plant steps (default 1).
+        dividers: sampled sensing: each controller runs every ``dividers[i]`` plant steps
+            (default 1), its torques held in between; ideal sensing runs every controller at
+            every step (the loop is solved at the plant rate).
         progress: optional callable ``progress(fraction)``, called about a hundred times.
         record_every: keep one row of the log every this many steps (long runs).
 
