@@ -9,6 +9,7 @@ twist ``[v; w]`` and acceleration ``[a; alpha]`` in world axes.
 
 from __future__ import annotations
 
+import bisect
 import itertools
 from abc import ABC, abstractmethod
 
@@ -258,31 +259,33 @@ class MinimumJerkSE3(SE3Trajectory):
         self.waypoints = poses
         self.durations = durations
         self.start_time = finite("start_time", start_time)
-        self._starts = self.start_time + np.concatenate([[0.0], np.cumsum(durations)])
-        self._dp = [b.translation - a.translation for a, b in itertools.pairwise(poses)]
-        self._dr = [pin.log3(b.rotation @ a.rotation.T) for a, b in itertools.pairwise(poses)]
+        self._starts = [self.start_time]
+        for d in durations:
+            self._starts.append(self._starts[-1] + d)
+        self._p = [w.translation.copy() for w in poses]
+        self._R = [w.rotation.copy() for w in poses]
+        # per segment the 6-vector [p_b - p_a; log3(R_b R_a^T)] the motion runs along
+        self._d = [
+            np.concatenate([b.translation - a.translation, pin.log3(b.rotation @ a.rotation.T)])
+            for a, b in itertools.pairwise(poses)
+        ]
 
     @property
     def end_time(self) -> float:
         """When the last waypoint is reached [s]."""
-        return float(self._starts[-1])
+        return self._starts[-1]
 
     def evaluate(self, t: float):
         """Pose, twist and acceleration at ``t``."""
-        zero = np.zeros(6)
-        if t <= self._starts[0]:
-            first = self.waypoints[0]
-            return first.translation.copy(), first.rotation.copy(), zero, zero.copy()
-        if t >= self._starts[-1]:
-            last = self.waypoints[-1]
-            return last.translation.copy(), last.rotation.copy(), zero, zero.copy()
-        i = int(np.searchsorted(self._starts, t, side="right")) - 1
+        starts = self._starts
+        if t <= starts[0]:
+            return self._p[0].copy(), self._R[0].copy(), np.zeros(6), np.zeros(6)
+        if t >= starts[-1]:
+            return self._p[-1].copy(), self._R[-1].copy(), np.zeros(6), np.zeros(6)
+        i = bisect.bisect_right(starts, t) - 1
         T = self.durations[i]
-        s, ds, dds = _min_jerk((t - self._starts[i]) / T)
-        a = self.waypoints[i]
-        dp, dr = self._dp[i], self._dr[i]
-        p = a.translation + s * dp
-        R = pin.exp3(s * dr) @ a.rotation
-        twist = np.concatenate([dp, dr]) * (ds / T)
-        acc = np.concatenate([dp, dr]) * (dds / (T * T))
-        return p, R, twist, acc
+        s, ds, dds = _min_jerk((t - starts[i]) / T)
+        d = self._d[i]
+        p = self._p[i] + s * d[:3]
+        R = pin.exp3(s * d[3:]) @ self._R[i]
+        return p, R, d * (ds / T), d * (dds / (T * T))

@@ -142,7 +142,7 @@ def test_scenario_keeps_bounds_grasps_limits(runs):
     w = np.array([1 + cfg.c_leader, 1 + cfg.c_follower]) / 3
     mean_error = np.einsum("i,kij->kj", w, ideal.errors)
     assert np.max(np.abs(mean_error[:, :3])) < 3e-3
-    assert np.max(np.abs(mean_error[-500:])) < 1e-5  # and settles once the motion ends
+    assert np.max(np.abs(mean_error[ideal.t > cfg.duration - 0.5])) < 1e-5  # settles at the end
     # the self-motion stays put: once the box stops, the arms are back in their posture
     exact = out["exact"].log
     assert np.max(np.abs(exact.q[-1, 3:8] - exact.q[0, 3:8])) < 1e-2

@@ -15,7 +15,10 @@ believed quantity is off by exactly the stated fraction). The ``exact`` runs use
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -244,25 +247,42 @@ def _run_one(cfg: Paper1DConfig, estimator: str, model: str, dev: dict) -> Paper
     return Paper1DRun(estimator, model, result, e, rho, metrics)
 
 
-def run_paper_1d(config: Paper1DConfig | None = None, progress=None) -> Paper1DStudy:
+def run_paper_1d(
+    config: Paper1DConfig | None = None, progress=None, workers: int | None = None
+) -> Paper1DStudy:
     """Run the six runs of the 1-D study.
+
+    The runs are independent; they are spread over ``workers`` processes (default: the CPU
+    count, at most six; 1 runs them in this process).
 
     Args:
         config: the settings; the defaults reproduce the paper's values where it gives them.
         progress: optional callable ``progress(name)`` called after each run (for progress bars).
+        workers: number of processes.
 
     Returns:
         The study, whose :meth:`Paper1DStudy.write` writes the files.
     """
     cfg = config or Paper1DConfig()
     dev = _deviations(cfg)
+    jobs = [(estimator, model) for estimator in ESTIMATORS for model in MODELS]
+    workers = min(len(jobs), os.cpu_count() or 1) if workers is None else int(workers)
     start = time.perf_counter()
     runs = {}
-    for estimator in ESTIMATORS:
-        for model in MODELS:
+    if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        for estimator, model in jobs:
             run = _run_one(cfg, estimator, model, dev)
             runs[run.name] = run
             if progress is not None:
                 progress(run.name)
+    else:
+        context = multiprocessing.get_context("fork")  # the runs share nothing but cfg
+        with ProcessPoolExecutor(workers, mp_context=context) as pool:
+            futures = [pool.submit(_run_one, cfg, e, m, dev) for e, m in jobs]
+            for future in futures:
+                run = future.result()
+                runs[run.name] = run
+                if progress is not None:
+                    progress(run.name)
     wall = time.perf_counter() - start
     return Paper1DStudy(cfg, runs, dev, wall)

@@ -96,6 +96,8 @@ class Youbots3DConfig:
                                   lambda x: 0 < x < 1, "in (0, 1)")  # fmt: skip
     posture_kp: float = option(25.0, "null-space posture stiffness [1/s^2]", _pos, "> 0")
     posture_kd: float = option(10.0, "null-space posture damping [1/s]", _pos, "> 0")
+    log_every: int = option(10, "keep one log row every this many steps (10: 100 Hz)",
+                            lambda x: x >= 1, ">= 1")  # fmt: skip
     seed: int = option(0, "seed of the plant deviations and sensor noise", lambda x: x >= 0, ">= 0")
 
     def __post_init__(self) -> None:
@@ -290,6 +292,7 @@ def run_one(cfg: Youbots3DConfig, name: str, progress=None) -> Youbots3DRun:
         sensing=setup.sensing,
         filter_margin=cfg.filter_margin,
         progress=progress,
+        record_every=cfg.log_every,
     )
     run = Youbots3DRun(name, log, setup.plant, setup.trajectory, {})
     run.metrics = _metrics(cfg, run, setup.sensing)
