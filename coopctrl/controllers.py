@@ -169,6 +169,7 @@ class ObjectFollowingPosture(NullSpaceTask):
     ``q_ref`` keeps the arm joints and moves the base with the object, ``v_ref`` is the base
     velocity that motion implies (the object's planar twist carried to the base), and
     ``tau_in = h + M (kp (q_ref (-) q) + kd (v_ref - v))`` with the same gains on every joint.
+    It records its posture at the first call: give each controller its own instance.
 
     Args:
         kp: stiffness [1/s^2] (per unit inertia).

@@ -18,3 +18,18 @@ def test_example_runs(path):
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip(), "an example says what it did"
+
+
+def test_readme_api_example_runs():
+    """The README's dozen-line example builds a team whose controllers step."""
+    import numpy as np
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    code = readme.split("## A team in a dozen lines", 1)[1].split("```python\n", 1)[1]
+    code = code.split("```", 1)[0]
+    namespace: dict = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    for ctrl in (namespace["leader"], namespace["follower"]):
+        q, v = ctrl.robot.q_home.copy(), np.zeros(ctrl.robot.nv)
+        tau = ctrl.step(0.0, q, v, np.array([0.0, 0.0, -3.9, 0.0, 0.0, 0.0]))
+        assert tau.shape == (ctrl.robot.nv,) and np.all(np.isfinite(tau))
