@@ -25,6 +25,7 @@ from .errors import (
     EstimatorBoundsError,
     InfeasibleQPError,
     NonFiniteInputError,
+    SimulationDivergedError,
     SingularGraspError,
     UnknownFrameError,
     UnknownNameError,
@@ -68,6 +69,7 @@ __all__ = [
     "UnknownRobotError",
     "UnknownFrameError",
     "SingularGraspError",
+    "SimulationDivergedError",
     # estimation
     "PerformanceFunction",
     "ExponentialPerformance",

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .errors import CoopCtrlError
+from .errors import CoopCtrlError, SimulationDivergedError
 
 __all__ = ["main"]
 
@@ -319,6 +319,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.func(args)
+    except SimulationDivergedError as exc:  # a failure of the run, not bad input
+        print(f"coopctrl {args.command}: failed: {exc}", file=sys.stderr)
+        return 1
     except CoopCtrlError as exc:
         print(f"coopctrl {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -18,6 +18,7 @@ __all__ = [
     "UnknownRobotError",
     "UnknownFrameError",
     "SingularGraspError",
+    "SimulationDivergedError",
 ]
 
 
@@ -62,3 +63,7 @@ class UnknownFrameError(UnknownNameError):
 
 class SingularGraspError(CoopCtrlError):
     """The grasp geometry makes a matrix that must be invertible singular."""
+
+
+class SimulationDivergedError(CoopCtrlError):
+    """A simulation produced non-finite states: a failure of the run, not bad input."""

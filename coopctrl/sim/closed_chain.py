@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._validation import nonnegative, positive
-from ..errors import ConfigurationError, CoopCtrlError, DimensionError
+from ..errors import ConfigurationError, DimensionError, SimulationDivergedError
 from ..object import RigidObject, check_grasp_transform
 from ..robot import MobileManipulator
 
@@ -76,7 +76,7 @@ def solve_grasp_ik(
     iterations) and kept inside the joint limits.
 
     Raises:
-        CoopCtrlError: no configuration within ``tolerance`` (target out of reach).
+        ConfigurationError: no configuration within ``tolerance`` (target out of reach).
     """
     model, data, fid = robot.model, robot.model.createData(), robot.grasp_frame
     q_guess = np.array(q_guess, dtype=float)
@@ -108,7 +108,9 @@ def solve_grasp_ik(
         if norm > 0.3:  # keep Gauss-Newton steps small far from the solution
             dq *= 0.3 / norm
         q = np.clip(pin.integrate(model, q, dq), lo, hi)
-    raise CoopCtrlError(f"grasp IK did not converge for {robot.name}: residual {err:.3g}")
+    raise ConfigurationError(
+        f"grasp IK did not converge for {robot.name} (target out of reach?): residual {err:.3g}"
+    )
 
 
 @dataclass
@@ -393,7 +395,7 @@ class ClosedChainPlant:
         a = self.accelerations(tau)
         F = self.wrenches()
         if not np.all(np.isfinite(a)):
-            raise CoopCtrlError("the closed chain diverged (non-finite accelerations)")
+            raise SimulationDivergedError("the closed chain diverged (non-finite accelerations)")
         self.v = self.v + self.dt * a
         self.q = pin.integrate(self.model, self.q, self.dt * self.v)
         return F
