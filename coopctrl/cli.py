@@ -25,28 +25,9 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
-class _Progress:
-    """A tqdm bar on stderr when it is a terminal and output is not quiet; otherwise nothing."""
-
-    def __init__(self, total: int, desc: str, quiet: bool) -> None:
-        self._bar = None
-        if not quiet and sys.stderr.isatty():
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=total, desc=desc, unit="run", leave=False, file=sys.stderr)
-
-    def __call__(self, name: str) -> None:
-        if self._bar is not None:
-            self._bar.set_postfix_str(name)
-            self._bar.update(1)
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-
-
 class _PercentBar:
-    """A tqdm bar in percent, fed fractions in [0, 1] per named part (terminal only)."""
+    """A tqdm bar on stderr (terminal only, not with --quiet), in percent, fed the fraction in
+    [0, 1] done of each named part (a run, say)."""
 
     def __init__(self, parts: int, desc: str, quiet: bool) -> None:
         self._bar = None
@@ -79,11 +60,11 @@ def _cmd_paper_1d(args) -> int:
     from .sim.paper1d import ESTIMATORS, MODELS, Paper1DConfig, run_paper_1d
 
     cfg = load_config(Paper1DConfig, args.config)  # validated before anything is written
-    progress = _Progress(len(ESTIMATORS) * len(MODELS), "paper-1d", args.quiet)
+    bar = _PercentBar(len(ESTIMATORS) * len(MODELS), "paper-1d", args.quiet)
     try:
-        study = run_paper_1d(cfg, progress=progress)
+        study = run_paper_1d(cfg, progress=lambda name: bar(1.0, name))
     finally:
-        progress.close()
+        bar.close()
     study.write(args.out)
     _say(args, study.summary_table())
     _say(args, f"six runs in {study.wall_time_s:.2f} s wall time; results in {args.out}")
