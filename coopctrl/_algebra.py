@@ -25,6 +25,11 @@ def log(x):
     return math.log(x) if type(x) is float else np.log(x)
 
 
+def atanh(x):
+    """Inverse hyperbolic tangent of a float or, elementwise, of an array."""
+    return math.atanh(x) if type(x) is float else np.arctanh(x)
+
+
 def exp(x):
     """Exponential of a float or, elementwise, of an array."""
     return math.exp(x) if type(x) is float else np.exp(x)

@@ -114,7 +114,8 @@ class ImpedanceLaw:
         """
         if isinstance(Lambda, np.ndarray):
             gain = Lambda @ J_oi @ inv_M_o @ J_oi.T
-            return gain - np.eye(gain.shape[0])
+            gain.flat[:: gain.shape[0] + 1] -= 1.0  # minus the identity, in place
+            return gain
         return Lambda * J_oi * inv_M_o * J_oi - 1.0
 
 

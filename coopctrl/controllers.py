@@ -245,6 +245,7 @@ class CooperativeController(ABC):
         # J_oi^T F_int is constant in object axes: [f; tau + l_b x f] of the object-frame block
         f_int = team.internal_wrench_object_frame()[6 * index : 6 * index + 6]
         self._f_int_obj_body = grasp_jacobian(self._l_body).T @ f_int
+        self._has_f_int = bool(np.any(self._f_int_obj_body))
         self._J_oi = np.eye(6)
         self._zero6 = np.zeros(6)
         self._wrench_held: np.ndarray | None = None
@@ -304,9 +305,12 @@ class CooperativeController(ABC):
         inv_M_o = obj.inverse_inertia_world(R_o, out=self._inv_M_o)
         w = xd_o[3:]
         bias_o = obj.bias(R_o, w)
-        f_int_obj = np.empty(6)
-        f_int_obj[:3] = R_o @ self._f_int_obj_body[:3]
-        f_int_obj[3:] = R_o @ self._f_int_obj_body[3:]
+        if self._has_f_int:
+            f_int_obj = np.empty(6)
+            f_int_obj[:3] = R_o @ self._f_int_obj_body[:3]
+            f_int_obj[3:] = R_o @ self._f_int_obj_body[3:]
+        else:
+            f_int_obj = self._zero6
         # V and U with a zero reading; U is affine in the reading, dU/dF = alpha
         V0 = law.object_acceleration(xdd_cmd, self._zero6, f_int_obj, inv_M_o, bias_o)
         drift = grasp_drift(l, w)
@@ -476,7 +480,7 @@ class FollowerController(CooperativeController):
         self._proposed = None
         #: Steps at which the estimator met its barrier (``|e_j/rho_j| >= xi_max``, clipped).
         self.barrier_events = 0
-        self._xi_max = getattr(estimator, "xi_max", None)
+        self._xi_max = getattr(estimator, "xi_max", None)  # prescribed-performance estimators
 
     @property
     def estimate(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -501,20 +505,20 @@ class FollowerController(CooperativeController):
             aux = None if aux_rate is None else self._aux + dt * aux_rate
         else:
             p_df, R_df, aux = self._p_df, self._R_df, self._aux
-        error = np.concatenate([p_o - p_df, pin.log3(R_o @ R_df.T)])
-        if self._xi_max is not None:
-            xi = est.normalized_error(t - self._t0, error)
-            if np.max(np.abs(xi)) >= self._xi_max:
-                if self.barrier_events == 0:
-                    warnings.warn(
-                        f"follower {self.index}: estimation error at its barrier (|e/rho| = "
-                        f"{np.max(np.abs(xi)):.3g} at t = {t:.3f} s); the estimator saturates"
-                        f" at |e/rho| = {self._xi_max} until it recovers (counted in"
-                        " barrier_events)",
-                        stacklevel=4,
-                    )
-                self.barrier_events += 1
+        error = np.empty(6)
+        error[:3] = p_o - p_df
+        error[3:] = pin.log3(R_o @ R_df.T)
         xd_df, xdd_df, aux_rate = est.rates(t - self._t0, error, xd_o, aux)
+        if self._xi_max is not None and est.last_max_abs_xi >= self._xi_max:
+            if self.barrier_events == 0:
+                warnings.warn(
+                    f"follower {self.index}: estimation error at its barrier (|e/rho| = "
+                    f"{est.last_max_abs_xi:.3g} at t = {t:.3f} s); the estimator saturates"
+                    f" at |e/rho| = {self._xi_max} until it recovers (counted in"
+                    " barrier_events)",
+                    stacklevel=4,
+                )
+            self.barrier_events += 1
         self._proposed = (t, p_df, R_df, aux, xd_df, aux_rate)
         return p_df, R_df, xd_df, xdd_df
 

@@ -226,6 +226,8 @@ class PrescribedPerformanceEstimator(TrajectoryEstimator):
         if self.xi_max >= 1.0:
             raise ConfigurationError(f"xi_max must be in (0, 1), got {xi_max!r}")
         self._inv_one_minus_w = 1.0 / (1.0 - self.weight)
+        #: ``max_j |e_j/rho_j|`` (unclipped) at the last :meth:`rates` call: a diagnostic.
+        self.last_max_abs_xi = 0.0
 
     def normalized_error(self, t: float, error):
         """``xi = e/rho(t)`` (24), with ``e = error/(1 - w)``; not clipped."""
@@ -243,18 +245,20 @@ class PrescribedPerformanceEstimator(TrajectoryEstimator):
     def rates(self, t: float, error, xd_o, aux=None):
         """(22) and (23); see the class docstring. ``aux`` is unused."""
         rho, rho_rate = self.performance.value_and_rate(t)
-        e = error * self._inv_one_minus_w
-        xi_raw = e / rho
+        xi_raw = error * self._inv_one_minus_w / rho
         xi = alg.clip(xi_raw, self.xi_max)
-        xd_df = self.k * alg.log((1.0 + xi) / (1.0 - xi))
+        two_k = 2.0 * self.k
+        xd_df = two_k * alg.atanh(xi)  # = k ln((1 + xi)/(1 - xi)), (22)
         ed = (xd_o - xd_df) * self._inv_one_minus_w
-        xdd_df = (2.0 * self.k) * (ed * rho - e * rho_rate) / ((1.0 - xi * xi) * (rho * rho))
+        # (23) = 2k/(1 - xi^2) (ed rho - e rhod)/rho^2, written with xi = e/rho
+        xdd_df = two_k * (ed - xi * rho_rate) / (rho * (1.0 - xi * xi))
         # at the barrier the law is saturated: its velocity is constant, its acceleration zero
-        if type(xi_raw) is float:
-            if abs(xi_raw) >= self.xi_max:
+        self.last_max_abs_xi = peak = alg.max_abs(xi_raw)
+        if peak >= self.xi_max:
+            if type(xi_raw) is float:
                 xdd_df = 0.0
-        elif alg.max_abs(xi_raw) >= self.xi_max:
-            xdd_df = np.where(np.abs(xi_raw) >= self.xi_max, 0.0, xdd_df)
+            else:
+                xdd_df = np.where(np.abs(xi_raw) >= self.xi_max, 0.0, xdd_df)
         return xd_df, xdd_df, None
 
 

@@ -267,6 +267,10 @@ class ClosedChainPlant:
             )
             self.constraint_models.append(cm)
             self._grasp_frames.append(frame)
+        self._grasp_frame_joints = [
+            (model.frames[f].parentJoint, model.frames[f].placement.rotation.copy())
+            for f in self._grasp_frames
+        ]  # pinocchio copies a Frame at every model.frames[f]: keep what the step needs
         self.constraint_datas = pin.StdVec_RigidConstraintData()
         for cm in self.constraint_models:
             self.constraint_datas.append(cm.createData())
@@ -373,16 +377,17 @@ class ClosedChainPlant:
         """``F_i`` (N, 6): the wrench the object exerts on each end effector at the last
         evaluation, ``[force; torque about the grasp origin]``, world axes."""
         out = np.empty((self.n_robots, 6))
-        for i, frame in enumerate(self._grasp_frames):
-            R = self._frame_rotation(frame)
+        for i in range(self.n_robots):
+            R = self._frame_rotation(i)
             lam = self._lambda[6 * i : 6 * i + 6]
             out[i, :3] = R @ lam[:3]
             out[i, 3:] = R @ lam[3:]
         return out
 
-    def _frame_rotation(self, frame: int) -> np.ndarray:
-        joint = self.model.frames[frame].parentJoint
-        return self.data.oMi[joint].rotation @ self.model.frames[frame].placement.rotation
+    def _frame_rotation(self, i: int) -> np.ndarray:
+        """Rotation of robot ``i``'s grasp frame at the last kinematics update."""
+        joint, R_in_joint = self._grasp_frame_joints[i]
+        return self.data.oMi[joint].rotation @ R_in_joint
 
     def step(self, torques: list[np.ndarray]) -> np.ndarray:
         """Advance one ``dt`` with each robot's torques (held over the step).
