@@ -185,27 +185,25 @@ class ObjectFollowingPosture(NullSpaceTask):
     def torque(self, robot, p_o, R_o, xd_o):
         """The posture torque; see the class docstring."""
         t = robot.terms
-        obj = (p_o[0], p_o[1], math.atan2(R_o[1, 0], R_o[0, 0]))  # planar pose of the object
-        c, s = math.cos(obj[2]), math.sin(obj[2])
+        ox, oy, _ = p_o.tolist()  # the object's planar pose (x, y, heading)
+        heading = math.atan2(R_o[1, 0], R_o[0, 0])
+        c, s = math.cos(heading), math.sin(heading)
+        bx, by, byaw = t.q[:3].tolist()
         if self._q_ref is None:
             self._q_ref = np.array(t.q, dtype=float)
-            d = t.q[:2] - p_o[:2]
-            self._base_in_object = np.array(
-                [c * d[0] + s * d[1], -s * d[0] + c * d[1], t.q[2] - obj[2]]
-            )
-        b = self._base_in_object
+            dx, dy = bx - ox, by - oy
+            self._base_in_object = (c * dx + s * dy, -s * dx + c * dy, byaw - heading)
+        rx, ry, ryaw = self._base_in_object
+        ref_x = ox + c * rx - s * ry
+        ref_y = oy + s * rx + c * ry
+        ref_yaw = byaw + math.remainder(heading + ryaw - byaw, 2 * math.pi)  # nearest equivalent
         q_ref = self._q_ref
-        q_ref[0] = obj[0] + c * b[0] - s * b[1]
-        q_ref[1] = obj[1] + s * b[0] + c * b[1]
-        yaw = obj[2] + b[2]
-        q_ref[2] = t.q[2] + math.remainder(yaw - t.q[2], 2 * math.pi)  # nearest equivalent
+        q_ref[:3] = (ref_x, ref_y, ref_yaw)
         error = pin.difference(robot.model, t.q, q_ref)
         # base reference velocity: v_o + w_z x (p_base_ref - p_o), yaw rate w_z
-        w_z = xd_o[5]
+        vx, vy, _, _, _, w_z = xd_o.tolist()
         v_error = -t.v
-        v_error[0] += xd_o[0] - w_z * (q_ref[1] - obj[1])
-        v_error[1] += xd_o[1] + w_z * (q_ref[0] - obj[0])
-        v_error[2] += w_z
+        v_error[:3] += (vx - w_z * (ref_y - oy), vy + w_z * (ref_x - ox), w_z)
         return t.h + t.M @ (self.kp * error + self.kd * v_error)
 
 
