@@ -109,9 +109,12 @@ def bench(robot_name: str, quick: bool) -> dict:
     from coopctrl.sim.youbots3d import Youbots3DConfig, build
 
     duration = 2.0 if quick else 10.0
-    setup = build(Youbots3DConfig(duration=duration), "exact")
+    cfg = Youbots3DConfig(duration=duration)
+    setup = build(cfg, "exact")
     plant = setup.plant
-    log = run_closed_chain(plant, setup.controllers, duration, setup.sensors)
+    log = run_closed_chain(
+        plant, setup.controllers, duration, setup.sensors, record_every=cfg.log_every
+    )
     result["realtime_factor"] = duration / log.wall_time_s
     state = (plant.q.copy(), plant.v.copy())
     zero = [np.zeros(r.nv) for r in plant.robots]
