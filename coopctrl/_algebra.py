@@ -20,11 +20,6 @@ def apply(linear_map, x):
     return linear_map @ x
 
 
-def log(x):
-    """Natural logarithm of a float or, elementwise, of an array."""
-    return math.log(x) if type(x) is float else np.log(x)
-
-
 def atanh(x):
     """Inverse hyperbolic tangent of a float or, elementwise, of an array."""
     return math.atanh(x) if type(x) is float else np.arctanh(x)
