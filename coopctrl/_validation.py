@@ -58,14 +58,3 @@ def positive_vector(name: str, value, size: int | None = None) -> np.ndarray:
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
         raise ConfigurationError(f"{name} must have finite entries > 0, got {arr.tolist()}")
     return arr
-
-
-def finite_vector(name: str, value, size: int | None = None) -> np.ndarray:
-    """Return ``value`` as a 1-D float array of ``size`` finite entries."""
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim != 1 or (size is not None and arr.shape[0] != size):
-        want = f"({size},)" if size is not None else "1-D"
-        raise DimensionError(f"{name} must have shape {want}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise NonFiniteInputError(f"{name} must be finite, got {arr.tolist()}")
-    return arr

@@ -135,14 +135,14 @@ def _base_model(spec: BaseSpec) -> tuple[pin.Model, pin.GeometryModel]:
     )
     geom = pin.GeometryModel()
     box = pin.GeometryObject(
-        "mobile_base_box", jz, body, pin.SE3.Identity(), _hppfcl_box(spec.size)
+        "mobile_base_box", jz, body, pin.SE3.Identity(), _coal_box(spec.size)
     )
     box.meshColor = np.array([0.35, 0.35, 0.38, 1.0])
     geom.addGeometryObject(box)
     return model, geom
 
 
-def _hppfcl_box(size):
+def _coal_box(size):
     import coal  # Pinocchio's collision library (hpp-fcl's successor), shipped with pin
 
     return coal.Box(*size)

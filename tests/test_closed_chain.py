@@ -148,6 +148,16 @@ def test_scenario_keeps_bounds_grasps_limits(runs):
     assert np.max(np.abs(exact.q[-1, 3:8] - exact.q[0, 3:8])) < 1e-2
 
 
+def test_bad_run_arguments():
+    setup = build(HOLD, "exact")
+    with pytest.raises(ConfigurationError, match="duration"):
+        run_closed_chain(setup.plant, setup.controllers, -1.0)
+    with pytest.raises(ConfigurationError, match="sensing"):
+        run_closed_chain(setup.plant, setup.controllers, 0.1, sensing="psychic")
+    with pytest.raises(ConfigurationError, match="record_every"):
+        run_closed_chain(setup.plant, setup.controllers, 0.1, record_every=0)
+
+
 def test_wrist_sensor_model():
     s = WristSensor(scale=1.1, bias=np.arange(6.0), noise_std=0.0, saturation=5.0, seed=3)
     F = np.array([1.0, -2.0, 10.0, 0.0, 0.0, 0.0])

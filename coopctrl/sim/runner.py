@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..controllers import CooperativeController, FollowerController
+from .._validation import positive
 from ..errors import ConfigurationError
 from ..sensing import WrenchFilter, WrenchLowPass, loop_gain
 from .closed_chain import ClosedChainPlant, WristSensor
@@ -145,6 +146,7 @@ def run_closed_chain(
     """
     import time
 
+    duration = positive("duration", duration)
     if sensing not in SENSING_MODES:
         raise ConfigurationError(f"sensing must be one of {SENSING_MODES}, got {sensing!r}")
     n = plant.n_robots

@@ -196,7 +196,7 @@ def _final(values: np.ndarray) -> float:
     return float(np.max(np.linalg.norm(tail, axis=1)))
 
 
-def _metrics(cfg: Youbots3DConfig, run: Youbots3DRun, sensing: str) -> dict:
+def _metrics(cfg: Youbots3DConfig, run: Youbots3DRun, sensing: str, controllers) -> dict:
     log, plant = run.log, run.plant
     est = run.estimation_errors()
     track = run.tracking_errors()
@@ -217,7 +217,7 @@ def _metrics(cfg: Youbots3DConfig, run: Youbots3DRun, sensing: str) -> dict:
         "peak_effort_ratio": plant.peak_effort_ratio,
         "saturated_samples": plant.saturated,
         "joint_limit_samples": int(np.count_nonzero(outside)),
-        "sensor_faults": 0,
+        "sensor_faults": int(sum(c.sensor_faults for c in controllers)),
         "sensing": {
             "mode": sensing,
             "loop_gain": [float(g) for g in log.loop_gains],
@@ -295,8 +295,7 @@ def run_one(cfg: Youbots3DConfig, name: str, progress=None) -> Youbots3DRun:
         record_every=cfg.log_every,
     )
     run = Youbots3DRun(name, log, setup.plant, setup.trajectory, {})
-    run.metrics = _metrics(cfg, run, setup.sensing)
-    run.metrics["sensor_faults"] = int(sum(c.sensor_faults for c in setup.controllers))
+    run.metrics = _metrics(cfg, run, setup.sensing, setup.controllers)
     return run
 
 
