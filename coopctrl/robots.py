@@ -134,9 +134,7 @@ def _base_model(spec: BaseSpec) -> tuple[pin.Model, pin.GeometryModel]:
         )
     )
     geom = pin.GeometryModel()
-    box = pin.GeometryObject(
-        "mobile_base_box", jz, body, pin.SE3.Identity(), _coal_box(spec.size)
-    )
+    box = pin.GeometryObject("mobile_base_box", jz, body, pin.SE3.Identity(), _coal_box(spec.size))
     box.meshColor = np.array([0.35, 0.35, 0.38, 1.0])
     geom.addGeometryObject(box)
     return model, geom

@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..controllers import CooperativeController, FollowerController
 from .._validation import positive
+from ..controllers import CooperativeController, FollowerController
 from ..errors import ConfigurationError
 from ..sensing import WrenchFilter, WrenchLowPass, loop_gain
 from .closed_chain import ClosedChainPlant, WristSensor
