@@ -13,7 +13,8 @@ robot's hand feels referred to the object's centre of mass and ``b_o = C_o xd_o 
     V = (1 + c) xdd_cmd + M_o^-1 (J_oi^T (F - F_int) + c b_o)
 
 In 1-D every matrix is a number (``J_oi = 1``, ``Lambda`` = the robot mass, ``b_o = 0`` on a
-horizontal line) and the law runs on floats; in 6-D on numpy arrays.
+horizontal line) and the law runs on floats; in 6-D on numpy arrays. The equations are written
+once, in :mod:`coopctrl._kernels`, which numba compiles for either.
 
 ``U`` is affine in the measured wrench ``F``: ``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I``
 (:meth:`ImpedanceLaw.wrench_feedthrough`), the gain of the force loop of DESIGN.md Sec. 4.
@@ -27,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import _algebra as alg
+from . import _kernels as kern
 from ._validation import positive, positive_vector
 from .errors import ConfigurationError
 
@@ -72,7 +74,7 @@ class ImpedanceLaw:
             xd_d: desired velocity, same units.
             xdd_d: desired acceleration [m/s^2, rad/s^2].
         """
-        return xdd_d - self.D * (xd_o - xd_d) - self.K * error
+        return kern.commanded_acceleration(error, xd_o, xd_d, xdd_d, self.D, self.K)
 
     def object_acceleration(self, xdd_cmd, wrench_obj, wrench_int_obj, inv_M_o, bias_o):
         """(14) with (15) substituted: the object acceleration ``V`` this robot demands.
@@ -87,8 +89,9 @@ class ImpedanceLaw:
             inv_M_o: ``M_o^-1`` (matrix; a number in 1-D) [1/kg, 1/(kg m^2)].
             bias_o: ``b_o = C_o xd_o + G_o`` of (11) [N, N m].
         """
-        c = self.c
-        return (1.0 + c) * xdd_cmd + alg.apply(inv_M_o, wrench_obj - wrench_int_obj + c * bias_o)
+        return kern.object_acceleration(
+            xdd_cmd, wrench_obj, wrench_int_obj, inv_M_o, bias_o, self.c
+        )
 
     @staticmethod
     def task_wrench(V, wrench, Lambda, J_oi, drift_ee, bias_ee):
@@ -102,7 +105,7 @@ class ImpedanceLaw:
             drift_ee: ``dJ_oi xd_o`` of (7) [m/s^2, rad/s^2].
             bias_ee: ``mu_i + p_i`` of (8) [N, N m].
         """
-        return -wrench + alg.apply(Lambda, alg.apply(J_oi, V) + drift_ee) + bias_ee
+        return kern.task_wrench(V, wrench, Lambda, J_oi, drift_ee, bias_ee)
 
     @staticmethod
     def wrench_feedthrough(Lambda, J_oi, inv_M_o):
@@ -112,11 +115,7 @@ class ImpedanceLaw:
         read one sample late the loop is then unstable, which is why sampled sensing needs a
         filter chosen from this gain.
         """
-        if isinstance(Lambda, np.ndarray):
-            gain = Lambda @ J_oi @ inv_M_o @ J_oi.T
-            gain.flat[:: gain.shape[0] + 1] -= 1.0  # minus the identity, in place
-            return gain
-        return Lambda * J_oi * inv_M_o * J_oi - 1.0
+        return kern.wrench_feedthrough(Lambda, J_oi, inv_M_o)
 
 
 def wrench_to_torque(terms: TaskSpaceTerms, U: np.ndarray, tau_in: np.ndarray | None = None):
@@ -139,9 +138,18 @@ def wrench_to_torque(terms: TaskSpaceTerms, U: np.ndarray, tau_in: np.ndarray | 
         Joint torques (nv,) [N, N m].
     """
     if tau_in is None:
-        tau_in = terms.h - DEFAULT_NULL_DAMPING * (terms.M @ terms.v)
-    JT = terms.J.T
-    return JT @ (U - terms.JbarT @ tau_in) + tau_in
+        tau_in = _default_null_space_torque(terms)
+    tau = np.empty(terms.J.shape[1])
+    kern.joint_torque(terms.J, terms.JbarT, U, tau_in, tau)
+    return tau
+
+
+def _default_null_space_torque(terms: TaskSpaceTerms) -> np.ndarray:
+    """``h - d M v`` with ``d = DEFAULT_NULL_DAMPING`` (nv,) [N, N m]: the default ``tau_in``."""
+    zero = np.zeros(terms.v.shape[0])
+    tau_in = np.empty(terms.v.shape[0])
+    kern.null_space_torque(terms.h, terms.M, terms.v, zero, zero, 0.0, DEFAULT_NULL_DAMPING, tau_in)
+    return tau_in
 
 
 def posture_torque(robot: MobileManipulator, q_ref: np.ndarray, kp: float, kd: float):
@@ -162,4 +170,6 @@ def posture_torque(robot: MobileManipulator, q_ref: np.ndarray, kp: float, kd: f
     """
     t = robot.terms
     error = pin.difference(robot.model, t.q, q_ref)
-    return t.h + t.M @ (kp * error - kd * t.v)
+    tau_in = np.empty(robot.nv)
+    kern.null_space_torque(t.h, t.M, t.v, error, np.zeros(robot.nv), kp, kd, tau_in)
+    return tau_in

@@ -27,12 +27,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from . import _kernels as kern
 from ._validation import positive, positive_vector
-from .control import ImpedanceLaw, wrench_to_torque
+from .control import ImpedanceLaw, _default_null_space_torque, wrench_to_torque
 from .errors import ConfigurationError, DimensionError, NonFiniteInputError
 from .estimation import TrajectoryEstimator, check_follower_estimator
 from .grasp import internal_force_projector
-from .object import RigidObject, check_grasp_transform, grasp_drift, grasp_jacobian
+from .object import RigidObject, check_grasp_transform, grasp_jacobian
 from .robot import MobileManipulator
 from .sharing import load_shares
 from .trajectory import SE3Trajectory
@@ -202,9 +203,11 @@ class ObjectFollowingPosture(NullSpaceTask):
         error = pin.difference(robot.model, t.q, q_ref)
         # base reference velocity: v_o + w_z x (p_base_ref - p_o), yaw rate w_z
         vx, vy, _, _, _, w_z = xd_o.tolist()
-        v_error = -t.v
-        v_error[:3] += (vx - w_z * (ref_y - oy), vy + w_z * (ref_x - ox), w_z)
-        return t.h + t.M @ (self.kp * error + self.kd * v_error)
+        v_ref = np.zeros(robot.nv)
+        v_ref[:3] = (vx - w_z * (ref_y - oy), vy + w_z * (ref_x - ox), w_z)
+        tau_in = np.empty(robot.nv)
+        kern.null_space_torque(t.h, t.M, t.v, error, v_ref, self.kp, self.kd, tau_in)
+        return tau_in
 
 
 class CooperativeController(ABC):
@@ -244,15 +247,20 @@ class CooperativeController(ABC):
         f_int = team.internal_wrench_object_frame()[6 * index : 6 * index + 6]
         self._f_int_obj_body = grasp_jacobian(self._l_body).T @ f_int
         self._has_f_int = bool(np.any(self._f_int_obj_body))
-        self._J_oi = np.eye(6)
-        self._zero6 = np.zeros(6)
+        self._inv_mass = 1.0 / team.object.mass
+        self._weight = team.object.weight()
+        # per-step arrays, overwritten at every prepare
+        self._R_o, self._p_o, self._xd_o, self._l = (
+            np.empty((3, 3)), np.empty(3), np.empty(6), np.empty(3)
+        )
+        self._J_oi, self._inv_M_o = np.empty((6, 6)), np.empty((6, 6))
+        self._U0, self._alpha = np.empty(6), np.empty((6, 6))
         self._wrench_held: np.ndarray | None = None
         #: Number of non-finite wrench readings replaced by the last finite one.
         self.sensor_faults = 0
         #: Optional filter of the reading (:class:`~coopctrl.sensing.WrenchFilter`), for
         #: sampled sensing; ``None`` uses the reading as it is (the paper's assumption).
         self.wrench_filter = None
-        self._inv_M_o = np.zeros((6, 6))
         self._pending = None
 
     # -- object state from this robot's own grasp ------------------------------------------
@@ -261,15 +269,15 @@ class CooperativeController(ABC):
 
         Returns:
             ``(p_o, R_o, xd_o, l)``: CoM position (3,), rotation (3, 3), twist ``[v_o; w_o]``
-            (6,) in world axes, and the grasp offset ``l = p_i - p_o`` (3,) in world axes.
+            (6,) in world axes, and the grasp offset ``l = p_i - p_o`` (3,) in world axes;
+            arrays of the controller, overwritten at the next call (copy what you keep).
         """
         pose = terms.pose
-        R_o = pose.rotation @ self._R_oi_T
-        l = R_o @ self._l_body
-        p_o = pose.translation - l
-        twist = terms.twist
-        xd_o = twist.copy()
-        xd_o[:3] -= pin.skew(twist[3:]) @ l
+        p_o, R_o, xd_o, l = self._p_o, self._R_o, self._xd_o, self._l
+        kern.object_state(
+            pose.rotation, pose.translation, terms.twist, self._R_oi_T, self._l_body,
+            R_o, p_o, xd_o, l,
+        )  # fmt: skip
         return p_o, R_o, xd_o, l
 
     @abstractmethod
@@ -293,28 +301,18 @@ class CooperativeController(ABC):
         terms = self.robot.update(q, v)
         p_o, R_o, xd_o, l = self.object_state(terms)
         p_d, R_d, xd_d, xdd_d = self._reference(t, p_o, R_o, xd_o)
+        law, J_oi, inv_M_o, U0, alpha = self.law, self._J_oi, self._inv_M_o, self._U0, self._alpha
         error = np.empty(6)
-        error[:3] = p_o - p_d
-        error[3:] = pin.log3(R_o @ R_d.T)
-        law, obj = self.law, self.object
-        xdd_cmd = law.commanded_acceleration(error, xd_o, xd_d, xdd_d)
-        J_oi = self._J_oi
-        J_oi[:3, 3:] = -pin.skew(l)
-        inv_M_o = obj.inverse_inertia_world(R_o, out=self._inv_M_o)
-        w = xd_o[3:]
-        bias_o = obj.bias(R_o, w)
-        if self._has_f_int:
-            f_int_obj = np.empty(6)
-            f_int_obj[:3] = R_o @ self._f_int_obj_body[:3]
-            f_int_obj[3:] = R_o @ self._f_int_obj_body[3:]
-        else:
-            f_int_obj = self._zero6
-        # V and U with a zero reading; U is affine in the reading, dU/dF = alpha
-        V0 = law.object_acceleration(xdd_cmd, self._zero6, f_int_obj, inv_M_o, bias_o)
-        drift = grasp_drift(l, w)
-        U0 = law.task_wrench(V0, self._zero6, terms.Lambda, J_oi, drift, terms.mu + terms.p)
-        alpha = law.wrench_feedthrough(terms.Lambda, J_oi, inv_M_o)
+        kern.cooperative_wrench(
+            p_o, R_o, xd_o, l, p_d, R_d, xd_d, xdd_d,
+            law.D, law.K, law.c, self._inv_mass, self.object.inertia_body,
+            self.object.inertia_body_inv, self._weight, self._f_int_obj_body, self._has_f_int,
+            terms.Lambda, terms.mu, terms.p,
+            error, J_oi, inv_M_o, U0, alpha,
+        )  # fmt: skip
         tau_in = self.null_space.torque(self.robot, p_o, R_o, xd_o)
+        if tau_in is None:
+            tau_in = _default_null_space_torque(terms)
         self._pending = (t, terms, J_oi, inv_M_o, U0, tau_in, error, alpha)
 
     def wrench_feedthrough(self) -> np.ndarray:
@@ -385,8 +383,9 @@ class CooperativeController(ABC):
         _, terms, _, _, U0, tau_in, _, alpha = self._pending
         if self.wrench_filter is not None:
             F = self.wrench_filter(F, alpha)
-        U = U0 + alpha @ F
-        return wrench_to_torque(terms, U, tau_in)
+        tau = np.empty(terms.J.shape[1])
+        kern.reading_torque(terms.J, terms.JbarT, U0, alpha, F, tau_in, tau)
+        return tau
 
     def commit(self) -> None:
         """Accept the prepared step (the follower's estimate advances from it)."""
@@ -498,14 +497,13 @@ class FollowerController(CooperativeController):
         elif self._rates is not None:  # advance from the last committed step
             t_prev, xd_df, aux_rate = self._rates
             dt = t - t_prev
-            p_df = self._p_df + dt * xd_df[:3]
-            R_df = pin.exp3(dt * xd_df[3:]) @ self._R_df
+            p_df, R_df = np.empty(3), np.empty((3, 3))
+            kern.se3_euler_step(self._p_df, self._R_df, xd_df, dt, p_df, R_df)
             aux = None if aux_rate is None else self._aux + dt * aux_rate
         else:
             p_df, R_df, aux = self._p_df, self._R_df, self._aux
         error = np.empty(6)
-        error[:3] = p_o - p_df
-        error[3:] = pin.log3(R_o @ R_df.T)
+        kern.pose_error(p_o, R_o, p_df, R_df, error)
         xd_df, xdd_df, aux_rate = est.rates(t - self._t0, error, xd_o, aux)
         if self._xi_max is not None and est.last_max_abs_xi >= self._xi_max:
             if self.barrier_events == 0:

@@ -27,6 +27,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from . import _algebra as alg
+from . import _kernels as kern
 from ._validation import positive, positive_vector
 from .errors import ConfigurationError, EstimatorBoundsError
 from .sharing import impedance_weight
@@ -245,20 +246,9 @@ class PrescribedPerformanceEstimator(TrajectoryEstimator):
     def rates(self, t: float, error, xd_o, aux=None):
         """(22) and (23); see the class docstring. ``aux`` is unused."""
         rho, rho_rate = self.performance.value_and_rate(t)
-        xi_raw = error * self._inv_one_minus_w / rho
-        xi = alg.clip(xi_raw, self.xi_max)
-        two_k = 2.0 * self.k
-        xd_df = two_k * alg.atanh(xi)  # = k ln((1 + xi)/(1 - xi)), (22)
-        ed = (xd_o - xd_df) * self._inv_one_minus_w
-        # (23) = 2k/(1 - xi^2) (ed rho - e rhod)/rho^2, written with xi = e/rho
-        xdd_df = two_k * (ed - xi * rho_rate) / (rho * (1.0 - xi * xi))
-        # at the barrier the law is saturated: its velocity is constant, its acceleration zero
-        self.last_max_abs_xi = peak = alg.max_abs(xi_raw)
-        if peak >= self.xi_max:
-            if type(xi_raw) is float:
-                xdd_df = 0.0
-            else:
-                xdd_df = np.where(np.abs(xi_raw) >= self.xi_max, 0.0, xdd_df)
+        xd_df, xdd_df, self.last_max_abs_xi = kern.prescribed_performance_rates(
+            error, xd_o, rho, rho_rate, self.k, self._inv_one_minus_w, self.xi_max
+        )
         return xd_df, xdd_df, None
 
 

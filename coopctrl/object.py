@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from . import _kernels as kern
 from ._validation import positive
 from .errors import ConfigurationError, DimensionError, NonFiniteInputError, SingularGraspError
 
@@ -31,8 +32,8 @@ def grasp_jacobian(l_world: np.ndarray) -> np.ndarray:
     Args:
         l_world: grasp offset ``l_i = p_i - p_o`` (3,) in world axes [m].
     """
-    J = np.eye(6)
-    J[:3, 3:] = -pin.skew(l_world)
+    J = np.empty((6, 6))
+    kern.grasp_jacobian(np.asarray(l_world, dtype=float), J)
     return J
 
 
@@ -43,9 +44,8 @@ def grasp_drift(l_world: np.ndarray, w_o: np.ndarray) -> np.ndarray:
         l_world: grasp offset (3,) in world axes [m].
         w_o: object angular velocity (3,) in world axes [rad/s].
     """
-    S = pin.skew(w_o)
-    out = np.zeros(6)
-    out[:3] = S @ (S @ l_world)
+    out = np.empty(6)
+    kern.grasp_drift(np.asarray(l_world, dtype=float), np.asarray(w_o, dtype=float), out)
     return out
 
 
@@ -108,19 +108,15 @@ class RigidObject:
         return M
 
     def inverse_inertia_world(self, R: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """``M_o^-1 = blkdiag(I/m, R I_b^-1 R^T)``, (6, 6); written into ``out`` if given
-        (its linear block and the zero blocks are then assumed set by an earlier call)."""
-        if out is None or out[0, 0] != 1.0 / self.mass:
-            out = np.zeros((6, 6)) if out is None else out
-            out[:3, :3] = np.eye(3) / self.mass
-        out[3:, 3:] = R @ self.inertia_body_inv @ R.T
+        """``M_o^-1 = blkdiag(I/m, R I_b^-1 R^T)``, (6, 6); written into ``out`` if given."""
+        out = np.empty((6, 6)) if out is None else out
+        kern.object_inverse_inertia(R, 1.0 / self.mass, self.inertia_body_inv, out)
         return out
 
     def bias(self, R: np.ndarray, w: np.ndarray) -> np.ndarray:
         """``b_o = C_o xd_o + G_o = [-m g; w x (I_w w)]`` (11) [N, N m]."""
         out = np.empty(6)
-        out[:3] = self._weight
-        out[3:] = pin.skew(w) @ (R @ (self.inertia_body @ (R.T @ w)))
+        kern.object_bias(R, w, self.inertia_body, self._weight, out)
         return out
 
     def weight(self) -> np.ndarray:

@@ -14,16 +14,15 @@ from __future__ import annotations
 
 import math
 
-import eigenpy
 import numpy as np
 import pinocchio as pin
 
+from . import _kernels as kern
 from .errors import DimensionError, NonFiniteInputError, UnknownFrameError
 
 __all__ = ["MobileManipulator", "TaskSpaceTerms"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-_LLT_OK = eigenpy.ComputationInfo.Success
 
 
 class TaskSpaceTerms:
@@ -121,15 +120,16 @@ class MobileManipulator:
         self.q_home = pin.normalize(model, q_home)  # unit (cos, sin) of continuous joints
         self.terms = TaskSpaceTerms()
         #: ``J M^-1 J^T`` is near singular when its Cholesky factorisation fails or its
-        #: reciprocal condition estimate falls below this: ``Lambda`` is then
+        #: reciprocal 1-norm condition number falls below this: ``Lambda`` is then
         #: ``(J M^-1 J^T + d tr/6 I)^-1`` with ``d = damping`` (a damped least-squares
         #: inverse), ``terms.singular`` is set and the state counted in ``singular_steps``.
         self.singular_rcond = 1e-7
         self.damping = 1e-4
         self.singular_steps = 0
-        self._llt_M = eigenpy.LLT(model.nv)  # Cholesky of M
-        self._llt = eigenpy.LLT(6)  # Cholesky of J M^-1 J^T
-        self._eye6 = np.eye(6)
+        self._work = kern.task_space_work(model.nv)
+        t = self.terms
+        t.Lambda, t.JbarT = np.zeros((6, 6)), np.zeros((6, model.nv))
+        t.mu, t.p = np.zeros(6), np.zeros(6)
 
     @property
     def nq(self) -> int:
@@ -160,8 +160,9 @@ class MobileManipulator:
         """Compute the task-space terms (8) at the grasp frame for the state ``(q, v)``.
 
         One ``computeAllTerms`` (M, h, g, joint Jacobians, and the zero-acceleration kinematics
-        whose frame acceleration is the classical drift ``dJ v``), a Cholesky factorisation of
-        ``M`` (for ``M^-1 J^T``) and one of the 6 x 6 ``J M^-1 J^T``; no explicit inverse.
+        whose frame acceleration is the classical drift ``dJ v``), then one compiled call: a
+        Cholesky factorisation of ``M`` (for ``M^-1 J^T``) and one of the 6 x 6 ``J M^-1 J^T``
+        (:func:`coopctrl._kernels.task_space_terms`); no explicit inverse of ``M``.
 
         Args:
             q: configuration (nq,).
@@ -181,31 +182,22 @@ class MobileManipulator:
             self.check_state(np.asarray(q, dtype=float), np.asarray(v, dtype=float))
         model, data, fid = self.model, self.data, self.grasp_frame
         pin.computeAllTerms(model, data, q, v)
-        J = pin.getFrameJacobian(model, data, fid, _LWA)  # also places data.oMf[fid]
-        dJv = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector
-        self._llt_M.compute(data.M)
-        MinvJT = self._llt_M.solve(J.T)
-        llt = self._llt
-        A = J @ MinvJT
-        llt.compute(A)
-        if llt.info() != _LLT_OK or llt.rcond() < self.singular_rcond:  # near singular: damp
-            A = A + self.damping * np.trace(A) / 6.0 * self._eye6
-            llt.compute(A)
-            self.singular_steps += 1
-            t_singular = True
-        else:
-            t_singular = False
-        Lam = llt.solve(self._eye6)
-        JbarT = llt.solve(MinvJT.T)
-        g = data.g
-        p = JbarT @ g
         t = self.terms
-        t.q, t.v, t.M, t.h, t.g = q, v, data.M, data.nle, g
-        t.J, t.dJv, t.Lambda, t.JbarT, t.p = J, dJv, Lam, JbarT, p
-        t.mu = JbarT @ data.nle - p - Lam @ dJv
-        t.pose = data.oMf[fid]
-        t.singular = t_singular
+        t.q, t.v, t.M, t.h, t.g = q, v, data.M, data.nle, data.g
+        t.J = pin.getFrameJacobian(model, data, fid, _LWA)  # also places data.oMf[fid]
+        t.dJv = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector
         t.twist = pin.getFrameVelocity(model, data, fid, _LWA).vector
+        t.pose = data.oMf[fid]
+        status = kern.task_space_terms(
+            t.M, t.J, t.h, t.g, t.dJv, self.singular_rcond, self.damping, self._work,
+            t.Lambda, t.JbarT, t.mu, t.p,
+        )  # fmt: skip
+        if status < 0:
+            raise NonFiniteInputError(
+                f"the joint-space inertia of {self.name!r} is not positive definite at this q"
+            )
+        t.singular = status == 1
+        self.singular_steps += status
         return t
 
     def __repr__(self) -> str:

@@ -1,0 +1,600 @@
+"""The small dense algebra of a control step, compiled by numba (private).
+
+Every equation of the control step that is not a Pinocchio algorithm is written here once:
+the impedance law (13)-(17), the estimator (22)-(23), the task-space terms (8) from ``M`` and
+``J``, the object's dynamics (11) and grasp kinematics (5)-(7), SO(3) logarithm and exponential,
+and the joint-torque map (9). The public classes (:class:`~coopctrl.control.ImpedanceLaw`,
+:class:`~coopctrl.estimation.PrescribedPerformanceEstimator`, :class:`~coopctrl.robot.
+MobileManipulator`, :class:`~coopctrl.object.RigidObject`, the controllers) validate their
+parameters and call these functions.
+
+The laws are generic: numba compiles one specialization for Python floats (the 1-D study) and
+one for numpy arrays (6-D). The helpers ``_apply``, ``_matmul``, ``_matmul_bt``,
+``_minus_identity``, ``_max_abs`` and ``_zero_where_saturated`` resolve at compile time to the
+scalar or the matrix operation. Matrix products are written as loops: the matrices are at most
+6 x nv, where a loop beats a BLAS call, and numba's ``@`` would need scipy.
+
+Compiled code is cached on disk (``cache=True``, in ``__pycache__``): the first use on a machine
+compiles (a few seconds), later processes load it. numba keys its cache on the file a function
+is defined in, so every compiled function of coopctrl lives in this one file and an edit here
+invalidates them all together; none depends on compiled code elsewhere.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numba import types
+from numba.extending import overload
+
+_jit = nb.njit(cache=True)
+
+# -- generic helpers: the scalar (1-D) or the matrix (6-D) operation -----------------------------
+
+
+def _apply(A, x):
+    """``A @ x``, or ``A * x`` for a scalar ``A`` (compiled code only)."""
+    raise NotImplementedError("compiled code only")
+
+
+def _matmul(A, B):
+    """``A @ B``, or ``A * B`` for scalars (compiled code only)."""
+    raise NotImplementedError("compiled code only")
+
+
+def _matmul_bt(A, B):
+    """``A @ B.T``, or ``A * B`` for scalars (compiled code only)."""
+    raise NotImplementedError("compiled code only")
+
+
+def _minus_identity(A):
+    """``A - I`` in place (returns ``A``), or ``A - 1`` for a scalar (compiled code only)."""
+    raise NotImplementedError("compiled code only")
+
+
+def _max_abs(x):
+    """Largest absolute entry (compiled code only)."""
+    raise NotImplementedError("compiled code only")
+
+
+def _zero_where_saturated(x, xi, xi_max):
+    """``x`` with zeros where ``|xi| >= xi_max`` (compiled code only)."""
+    raise NotImplementedError("compiled code only")
+
+
+def _is_scalar(t) -> bool:
+    return isinstance(t, (types.Float, types.Integer))
+
+
+@overload(_apply)
+def _apply_impl(A, x):
+    if _is_scalar(A):
+        return lambda A, x: A * x
+
+    def impl(A, x):
+        n, m = A.shape
+        out = np.empty(n)
+        for i in range(n):
+            s = 0.0
+            for j in range(m):
+                s += A[i, j] * x[j]
+            out[i] = s
+        return out
+
+    return impl
+
+
+@overload(_matmul)
+def _matmul_impl(A, B):
+    if _is_scalar(A):
+        return lambda A, B: A * B
+
+    def impl(A, B):
+        n, k = A.shape
+        m = B.shape[1]
+        out = np.zeros((n, m))
+        for i in range(n):
+            for r in range(k):
+                a = A[i, r]
+                if a != 0.0:
+                    for j in range(m):
+                        out[i, j] += a * B[r, j]
+        return out
+
+    return impl
+
+
+@overload(_matmul_bt)
+def _matmul_bt_impl(A, B):
+    if _is_scalar(A):
+        return lambda A, B: A * B
+
+    def impl(A, B):
+        n, k = A.shape
+        m = B.shape[0]
+        out = np.empty((n, m))
+        for i in range(n):
+            for j in range(m):
+                s = 0.0
+                for r in range(k):
+                    s += A[i, r] * B[j, r]
+                out[i, j] = s
+        return out
+
+    return impl
+
+
+@overload(_minus_identity)
+def _minus_identity_impl(A):
+    if _is_scalar(A):
+        return lambda A: A - 1.0
+
+    def impl(A):
+        for i in range(A.shape[0]):
+            A[i, i] -= 1.0
+        return A
+
+    return impl
+
+
+@overload(_max_abs)
+def _max_abs_impl(x):
+    if _is_scalar(x):
+        return lambda x: abs(x)
+    return lambda x: np.max(np.abs(x))
+
+
+@overload(_zero_where_saturated)
+def _zero_where_saturated_impl(x, xi, xi_max):
+    if _is_scalar(x):
+        return lambda x, xi, xi_max: 0.0 if abs(xi) >= xi_max else x
+
+    def impl(x, xi, xi_max):
+        out = x.copy()
+        for j in range(out.size):
+            if abs(xi[j]) >= xi_max:
+                out[j] = 0.0
+        return out
+
+    return impl
+
+
+# -- the impedance law (13)-(17) and the estimator (22)-(23): any dimension ----------------------
+
+
+@_jit
+def commanded_acceleration(error, xd_o, xd_d, xdd_d, D, K):
+    """(17): ``xdd_cmd = xdd_d - D (xd_o - xd_d) - K error``."""
+    return xdd_d - D * (xd_o - xd_d) - K * error
+
+
+@_jit
+def object_acceleration(xdd_cmd, wrench_obj, wrench_int_obj, inv_M_o, bias_o, c):
+    """(14) with (15): ``V = (1 + c) xdd_cmd + M_o^-1 (f - f_int + c b_o)``."""
+    return (1.0 + c) * xdd_cmd + _apply(inv_M_o, wrench_obj - wrench_int_obj + c * bias_o)
+
+
+@_jit
+def task_wrench(V, wrench, Lambda, J_oi, drift_ee, bias_ee):
+    """(13): ``U = -F + Lambda (J_oi V + dJ_oi xd_o) + mu + p``."""
+    return -wrench + _apply(Lambda, _apply(J_oi, V) + drift_ee) + bias_ee
+
+
+@_jit
+def wrench_feedthrough(Lambda, J_oi, inv_M_o):
+    """``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I``."""
+    return _minus_identity(_matmul_bt(_matmul(_matmul(Lambda, J_oi), inv_M_o), J_oi))
+
+
+@_jit
+def prescribed_performance_rates(error, xd_o, rho, rho_rate, k, inv_one_minus_w, xi_max):
+    """(22)-(23) per axis with the barrier saturation; returns ``(xd, xdd, max |xi|)``.
+
+    ``xi = e/rho`` with ``e = error/(1 - w)``; (22) ``xd = 2k artanh(xi) = k ln((1+xi)/(1-xi))``;
+    (23) ``xdd = 2k (ed - xi rhod)/(rho (1 - xi^2))`` with ``ed = (xd_o - xd)/(1 - w)``; on an
+    axis with ``|xi| >= xi_max`` the law uses ``xi`` clipped and its acceleration is zero.
+    """
+    xi_raw = error * inv_one_minus_w / rho
+    xi = np.minimum(np.maximum(xi_raw, -xi_max), xi_max)
+    two_k = 2.0 * k
+    xd = two_k * np.arctanh(xi)
+    ed = (xd_o - xd) * inv_one_minus_w
+    xdd = two_k * (ed - xi * rho_rate) / (rho * (1.0 - xi * xi))
+    peak = _max_abs(xi_raw)
+    if peak >= xi_max:
+        xdd = _zero_where_saturated(xdd, xi_raw, xi_max)
+    return xd, xdd, peak
+
+
+# -- SO(3) ----------------------------------------------------------------------------------------
+
+
+@_jit
+def log3_of_product_bt(A, B, out, offset):
+    """``out[offset:offset+3] = log3(A B^T)`` for rotations ``A, B`` (3, 3): the rotation vector
+    ``theta a`` with ``theta`` in [0, pi], as ``pin.log3``."""
+    R = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = A[i, 0] * B[j, 0] + A[i, 1] * B[j, 1] + A[i, 2] * B[j, 2]
+    vx = R[2, 1] - R[1, 2]  # vee(R - R^T) = 2 sin(theta) a
+    vy = R[0, 2] - R[2, 0]
+    vz = R[1, 0] - R[0, 1]
+    cos_t = min(1.0, max(-1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
+    sin_t = 0.5 * math.sqrt(vx * vx + vy * vy + vz * vz)
+    theta = math.atan2(sin_t, cos_t)
+    if cos_t > -0.9:  # away from pi: theta/(2 sin theta) vee(R - R^T), series near zero
+        t2 = theta * theta
+        scale = 0.5 + t2 / 12.0 + 7.0 * t2 * t2 / 720.0 if theta < 1e-3 else theta / (2.0 * sin_t)
+        out[offset], out[offset + 1], out[offset + 2] = scale * vx, scale * vy, scale * vz
+        return
+    # near pi: (R + R^T)/2 = cos(theta) I + (1 - cos(theta)) a a^T; the largest diagonal entry
+    # gives the best-conditioned axis component, vee(R - R^T) the sign
+    one_c = 1.0 - cos_t
+    d0, d1, d2 = R[0, 0] - cos_t, R[1, 1] - cos_t, R[2, 2] - cos_t
+    if d0 >= d1 and d0 >= d2:
+        a0 = math.sqrt(max(d0, 0.0) / one_c)
+        a0 = a0 if vx >= 0.0 else -a0
+        a1 = (R[0, 1] + R[1, 0]) / (2.0 * one_c * a0)
+        a2 = (R[0, 2] + R[2, 0]) / (2.0 * one_c * a0)
+    elif d1 >= d2:
+        a1 = math.sqrt(max(d1, 0.0) / one_c)
+        a1 = a1 if vy >= 0.0 else -a1
+        a0 = (R[0, 1] + R[1, 0]) / (2.0 * one_c * a1)
+        a2 = (R[1, 2] + R[2, 1]) / (2.0 * one_c * a1)
+    else:
+        a2 = math.sqrt(max(d2, 0.0) / one_c)
+        a2 = a2 if vz >= 0.0 else -a2
+        a0 = (R[0, 2] + R[2, 0]) / (2.0 * one_c * a2)
+        a1 = (R[1, 2] + R[2, 1]) / (2.0 * one_c * a2)
+    norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    s = theta / norm
+    out[offset], out[offset + 1], out[offset + 2] = s * a0, s * a1, s * a2
+
+
+@_jit
+def exp3_times(w, R, out):
+    """``out = exp3(w) R`` (Rodrigues) for a rotation vector ``w`` (3,) and a rotation ``R``."""
+    theta2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+    if theta2 < 1e-8:  # series: sin(t)/t = 1 - t^2/6, (1 - cos t)/t^2 = 1/2 - t^2/24
+        a, b = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0
+    else:
+        theta = math.sqrt(theta2)
+        a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta2
+    E = np.empty((3, 3))
+    x, y, z = w[0], w[1], w[2]
+    E[0, 0] = 1.0 - b * (y * y + z * z)
+    E[1, 1] = 1.0 - b * (x * x + z * z)
+    E[2, 2] = 1.0 - b * (x * x + y * y)
+    E[0, 1], E[1, 0] = b * x * y - a * z, b * x * y + a * z
+    E[0, 2], E[2, 0] = b * x * z + a * y, b * x * z - a * y
+    E[1, 2], E[2, 1] = b * y * z - a * x, b * y * z + a * x
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = E[i, 0] * R[0, j] + E[i, 1] * R[1, j] + E[i, 2] * R[2, j]
+
+
+@_jit
+def pose_error(p_o, R_o, p_d, R_d, out):
+    """``out = [p_o - p_d; log3(R_o R_d^T)]`` (6,): the pose error in world axes."""
+    for i in range(3):
+        out[i] = p_o[i] - p_d[i]
+    log3_of_product_bt(R_o, R_d, out, 3)
+
+
+# -- the object (11) and the grasp (5)-(7) -------------------------------------------------------
+
+
+@_jit
+def grasp_jacobian(l, out):
+    """``out = J_oi = [[I, -[l]x], [0, I]]`` (6), (6, 6)."""
+    out[:] = 0.0
+    for i in range(6):
+        out[i, i] = 1.0
+    out[0, 4], out[0, 5] = l[2], -l[1]
+    out[1, 3], out[1, 5] = -l[2], l[0]
+    out[2, 3], out[2, 4] = l[1], -l[0]
+
+
+@_jit
+def grasp_drift(l, w, out):
+    """``out = dJ_oi xd_o = [w x (w x l); 0]`` (7), (6,)."""
+    cx = w[1] * l[2] - w[2] * l[1]
+    cy = w[2] * l[0] - w[0] * l[2]
+    cz = w[0] * l[1] - w[1] * l[0]
+    out[0] = w[1] * cz - w[2] * cy
+    out[1] = w[2] * cx - w[0] * cz
+    out[2] = w[0] * cy - w[1] * cx
+    out[3] = out[4] = out[5] = 0.0
+
+
+@_jit
+def rotate_inertia(R, I_body, out):
+    """``out[3:, 3:] = R I_body R^T`` (a block of a (6, 6) array)."""
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for a in range(3):
+                ra = R[i, a]
+                for b in range(3):
+                    s += ra * I_body[a, b] * R[j, b]
+            out[3 + i, 3 + j] = s
+
+
+@_jit
+def object_inverse_inertia(R, inv_mass, inertia_body_inv, out):
+    """``out = M_o^-1 = blkdiag(I/m, R I_b^-1 R^T)`` (11), (6, 6)."""
+    out[:] = 0.0
+    out[0, 0] = out[1, 1] = out[2, 2] = inv_mass
+    rotate_inertia(R, inertia_body_inv, out)
+
+
+@_jit
+def object_bias(R, w, inertia_body, weight, out):
+    """``out = b_o = C_o xd_o + G_o = [-m g; w x (R I_b R^T w)]`` (11), (6,)."""
+    Iw = np.empty(3)
+    for i in range(3):  # R I_b R^T w
+        s = 0.0
+        for a in range(3):
+            t = 0.0
+            for b in range(3):
+                t += inertia_body[a, b] * (R[0, b] * w[0] + R[1, b] * w[1] + R[2, b] * w[2])
+            s += R[i, a] * t
+        Iw[i] = s
+    out[0], out[1], out[2] = weight[0], weight[1], weight[2]
+    out[3] = w[1] * Iw[2] - w[2] * Iw[1]
+    out[4] = w[2] * Iw[0] - w[0] * Iw[2]
+    out[5] = w[0] * Iw[1] - w[1] * Iw[0]
+
+
+@_jit
+def object_state(R_i, p_i, twist_i, R_oi_T, l_body, R_o, p_o, xd_o, l):
+    """(5)-(6) from one grasp: ``R_o = R_i R_oi^T``, ``l = R_o l_b``, ``p_o = p_i - l``,
+    ``xd_o = [v_i - w x l; w]``; written into ``R_o, p_o, xd_o, l``."""
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += R_i[i, k] * R_oi_T[k, j]
+            R_o[i, j] = s
+    for i in range(3):
+        l[i] = R_o[i, 0] * l_body[0] + R_o[i, 1] * l_body[1] + R_o[i, 2] * l_body[2]
+        p_o[i] = p_i[i] - l[i]
+    wx, wy, wz = twist_i[3], twist_i[4], twist_i[5]
+    xd_o[0] = twist_i[0] - (wy * l[2] - wz * l[1])
+    xd_o[1] = twist_i[1] - (wz * l[0] - wx * l[2])
+    xd_o[2] = twist_i[2] - (wx * l[1] - wy * l[0])
+    xd_o[3], xd_o[4], xd_o[5] = wx, wy, wz
+
+
+# -- task-space terms (8) and the torque map (9) ---------------------------------------------------
+
+
+@_jit
+def _cholesky(A, L):
+    """Lower Cholesky factor of ``A`` into ``L``; ``False`` if ``A`` is not positive definite."""
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:  # also catches NaN
+            return False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / d
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@_jit
+def _forward_substitute(L, B):
+    """``B = L^-1 B`` in place, ``L`` lower triangular."""
+    n, m = B.shape
+    for c in range(m):
+        for i in range(n):
+            s = B[i, c]
+            for k in range(i):
+                s -= L[i, k] * B[k, c]
+            B[i, c] = s / L[i, i]
+
+
+@_jit
+def _back_substitute_t(L, B):
+    """``B = L^-T B`` in place, ``L`` lower triangular."""
+    n, m = B.shape
+    for c in range(m):
+        for i in range(n - 1, -1, -1):
+            s = B[i, c]
+            for k in range(i + 1, n):
+                s -= L[k, i] * B[k, c]
+            B[i, c] = s / L[i, i]
+
+
+@_jit
+def _spd_inverse(A, L, out):
+    """``out = A^-1`` from the Cholesky factor ``L`` of ``A``."""
+    n = A.shape[0]
+    out[:] = 0.0
+    for i in range(n):
+        out[i, i] = 1.0
+    _forward_substitute(L, out)
+    _back_substitute_t(L, out)
+
+
+@_jit
+def _norm1(A):
+    """Induced 1-norm (largest absolute column sum)."""
+    best = 0.0
+    for j in range(A.shape[1]):
+        s = 0.0
+        for i in range(A.shape[0]):
+            s += abs(A[i, j])
+        best = max(best, s)
+    return best
+
+
+@_jit
+def task_space_terms(M, J, nle, g, dJv, rcond_min, damping, work, Lambda, JbarT, mu, p):
+    """(8) from ``M, J, h, g, dJv``: ``Lambda, Jbar^T, mu, p`` written in place.
+
+    ``M = L L^T`` (Cholesky), ``Y = L^-1 J^T``, ``A = J M^-1 J^T = Y^T Y``, ``Lambda = A^-1``
+    by Cholesky; ``Jbar^T = Lambda J M^-1 = Lambda (L^-T Y)^T``. When ``A`` is not positive
+    definite or its reciprocal 1-norm condition number ``1/(|A|_1 |A^-1|_1)`` is below
+    ``rcond_min``, ``A + damping tr(A)/6 I`` is inverted instead.
+
+    Args:
+        work: scratch of shape (nv + 6 + 6, max(nv, 6)) (see :func:`task_space_work`).
+
+    Returns:
+        0 for a regular state, 1 when ``Lambda`` was damped, -1 when ``M`` is not positive
+        definite (the outputs are then not set).
+    """
+    nv = M.shape[0]
+    L_M = work[:nv, :nv]
+    if not _cholesky(M, L_M):
+        return -1
+    MinvJT = work[nv : 2 * nv, :6]  # Y, then L^-T Y = M^-1 J^T
+    for i in range(nv):
+        for c in range(6):
+            MinvJT[i, c] = J[c, i]
+    _forward_substitute(L_M, MinvJT)
+    A = work[2 * nv : 2 * nv + 6, :6]
+    for i in range(6):
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(nv):
+                s += MinvJT[k, i] * MinvJT[k, j]
+            A[i, j] = A[j, i] = s
+    _back_substitute_t(L_M, MinvJT)
+    L_A = work[2 * nv + 6 : 2 * nv + 12, :6]
+    status = 0
+    if _cholesky(A, L_A):
+        _spd_inverse(A, L_A, Lambda)
+        if 1.0 / (_norm1(A) * _norm1(Lambda)) < rcond_min:
+            status = 1
+    else:
+        status = 1
+    if status == 1:
+        shift = damping * (A[0, 0] + A[1, 1] + A[2, 2] + A[3, 3] + A[4, 4] + A[5, 5]) / 6.0
+        for i in range(6):
+            A[i, i] += shift
+        if not _cholesky(A, L_A):
+            return -1
+        _spd_inverse(A, L_A, Lambda)
+    for i in range(6):
+        for k in range(nv):
+            s = 0.0
+            for j in range(6):
+                s += Lambda[i, j] * MinvJT[k, j]
+            JbarT[i, k] = s
+    for i in range(6):
+        sp = 0.0
+        sh = 0.0
+        for k in range(nv):
+            sp += JbarT[i, k] * g[k]
+            sh += JbarT[i, k] * nle[k]
+        sd = 0.0
+        for j in range(6):
+            sd += Lambda[i, j] * dJv[j]
+        p[i] = sp
+        mu[i] = sh - sp - sd
+    return status
+
+
+def task_space_work(nv: int) -> np.ndarray:
+    """Scratch for :func:`task_space_terms` at ``nv`` degrees of freedom."""
+    return np.zeros((2 * nv + 12, max(nv, 6)))
+
+
+@_jit
+def null_space_torque(h, M, v, q_error, v_ref, kp, kd, out):
+    """``out = h + M (kp q_error + kd (v_ref - v))``: a posture torque per unit inertia."""
+    n = h.shape[0]
+    for i in range(n):
+        s = h[i]
+        for j in range(n):
+            s += M[i, j] * (kp * q_error[j] + kd * (v_ref[j] - v[j]))
+        out[i] = s
+
+
+@_jit
+def joint_torque(J, JbarT, U, tau_in, out):
+    """(9) in Khatib's form: ``out = J^T (U - Jbar^T tau_in) + tau_in = J^T U + N^T tau_in``."""
+    nv = J.shape[1]
+    r = np.empty(6)
+    for i in range(6):
+        s = U[i]
+        for k in range(nv):
+            s -= JbarT[i, k] * tau_in[k]
+        r[i] = s
+    for k in range(nv):
+        s = tau_in[k]
+        for i in range(6):
+            s += J[i, k] * r[i]
+        out[k] = s
+
+
+@_jit
+def reading_torque(J, JbarT, U0, alpha, F, tau_in, out):
+    """``U = U0 + alpha F`` (the law is affine in the reading), then (9) into ``out``."""
+    U = np.empty(6)
+    for i in range(6):
+        s = U0[i]
+        for j in range(6):
+            s += alpha[i, j] * F[j]
+        U[i] = s
+    joint_torque(J, JbarT, U, tau_in, out)
+
+
+# -- one cooperative step in 6-D (DESIGN.md Sec. 3) ------------------------------------------------
+
+
+@_jit
+def cooperative_wrench(
+    p_o, R_o, xd_o, l, p_d, R_d, xd_d, xdd_d,  # object state and reference
+    D, K, c, inv_mass, inertia_body, inertia_body_inv, weight, f_int_body, has_f_int,  # constants
+    Lambda, mu, p,  # this robot's task-space terms (8)
+    error, J_oi, inv_M_o, U0, alpha,  # outputs
+):  # fmt: skip
+    """(13)-(17) in 6-D with a zero reading: the pose error, ``J_oi``, ``M_o^-1``, the task
+    wrench ``U0`` and the feedthrough ``alpha = dU/dF``, written into the output arrays.
+
+    The internal-force setpoint ``J_oi^T F_int`` is constant in object axes (``f_int_body``);
+    it is rotated to world axes here.
+    """
+    pose_error(p_o, R_o, p_d, R_d, error)
+    xdd_cmd = commanded_acceleration(error, xd_o, xd_d, xdd_d, D, K)
+    grasp_jacobian(l, J_oi)
+    object_inverse_inertia(R_o, inv_mass, inertia_body_inv, inv_M_o)
+    w = xd_o[3:]
+    bias_o = np.empty(6)
+    object_bias(R_o, w, inertia_body, weight, bias_o)
+    f_int = np.zeros(6)
+    if has_f_int:
+        f_int[:3] = _apply(R_o, f_int_body[:3])
+        f_int[3:] = _apply(R_o, f_int_body[3:])
+    V0 = object_acceleration(xdd_cmd, np.zeros(6), f_int, inv_M_o, bias_o, c)
+    drift = np.empty(6)
+    grasp_drift(l, w, drift)
+    U0[:] = task_wrench(V0, np.zeros(6), Lambda, J_oi, drift, mu + p)
+    alpha[:] = wrench_feedthrough(Lambda, J_oi, inv_M_o)
+
+
+@_jit
+def se3_euler_step(p, R, twist, dt, p_out, R_out):
+    """One explicit Euler step on SE(3) with a world-axes twist ``[v; w]``:
+    ``p_out = p + dt v``, ``R_out = exp3(dt w) R``."""
+    for i in range(3):
+        p_out[i] = p[i] + dt * twist[i]
+    w = np.empty(3)
+    for i in range(3):
+        w[i] = dt * twist[3 + i]
+    exp3_times(w, R, R_out)
