@@ -442,8 +442,18 @@ def _norm1(A):
 
 
 @_jit
-def task_space_terms(M, J, nle, g, dJv, rcond_min, damping, work, Lambda, JbarT, mu, p):
-    """(8) from ``M, J, h, g, dJv``: ``Lambda, Jbar^T, mu, p`` written in place.
+def _all_finite(x):
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return False
+    return True
+
+
+@_jit
+def task_space_terms(
+    q, v, M, J, nle, g, dJv, rcond_min, damping, work, Lambda, JbarT, mu, p, twist
+):
+    """(8) from ``M, J, h, g, dJv``: ``Lambda, Jbar^T, mu, p`` and the twist ``J v`` in place.
 
     ``M = L L^T`` (Cholesky), ``Y = L^-1 J^T``, ``A = J M^-1 J^T = Y^T Y``, ``Lambda = A^-1``
     by Cholesky; ``Jbar^T = Lambda J M^-1 = Lambda (L^-T Y)^T``. When ``A`` is not positive
@@ -455,9 +465,16 @@ def task_space_terms(M, J, nle, g, dJv, rcond_min, damping, work, Lambda, JbarT,
 
     Returns:
         0 for a regular state, 1 when ``Lambda`` was damped, -1 when ``M`` is not positive
-        definite (the outputs are then not set).
+        definite, -2 when ``q`` or ``v`` holds NaN or inf (the outputs are then not set).
     """
+    if not (_all_finite(q) and _all_finite(v)):
+        return -2
     nv = M.shape[0]
+    for i in range(6):
+        s = 0.0
+        for k in range(nv):
+            s += J[i, k] * v[k]
+        twist[i] = s
     L_M = work[:nv, :nv]
     if not _cholesky(M, L_M):
         return -1
@@ -598,3 +615,39 @@ def se3_euler_step(p, R, twist, dt, p_out, R_out):
     for i in range(3):
         w[i] = dt * twist[3 + i]
     exp3_times(w, R, R_out)
+
+
+# -- the closed-chain plant (coopctrl.sim) ---------------------------------------------------------
+
+
+@_jit
+def grasp_wrench(R_joint, R_in_joint, lam, out):
+    """``out = [R f; R tau]`` with ``R = R_joint R_in_joint``: a constraint wrench ``lam``
+    (6,), in the grasp frame's axes, carried to world axes."""
+    for i in range(3):
+        f = 0.0
+        m = 0.0
+        for j in range(3):
+            r = R_joint[i, 0] * R_in_joint[0, j]
+            r += R_joint[i, 1] * R_in_joint[1, j]
+            r += R_joint[i, 2] * R_in_joint[2, j]
+            f += r * lam[j]
+            m += r * lam[3 + j]
+        out[i] = f
+        out[3 + i] = m
+
+
+@_jit
+def effort_limits(tau, limit, clip):
+    """``max_j |tau_j|/limit_j`` over the first ``limit.size`` entries, and how many exceed
+    one; with ``clip`` those are clipped to ``+-limit_j`` in place."""
+    peak = 0.0
+    over = 0
+    for j in range(limit.shape[0]):
+        ratio = abs(tau[j]) / limit[j]
+        peak = max(peak, ratio)
+        if ratio > 1.0:
+            over += 1
+            if clip:
+                tau[j] = limit[j] if tau[j] > 0.0 else -limit[j]
+    return peak, over

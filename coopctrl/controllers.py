@@ -251,7 +251,10 @@ class CooperativeController(ABC):
         self._weight = team.object.weight()
         # per-step arrays, overwritten at every prepare
         self._R_o, self._p_o, self._xd_o, self._l = (
-            np.empty((3, 3)), np.empty(3), np.empty(6), np.empty(3)
+            np.empty((3, 3)),
+            np.empty(3),
+            np.empty(6),
+            np.empty(3),
         )
         self._J_oi, self._inv_M_o = np.empty((6, 6)), np.empty((6, 6))
         self._U0, self._alpha = np.empty(6), np.empty((6, 6))
@@ -272,10 +275,9 @@ class CooperativeController(ABC):
             (6,) in world axes, and the grasp offset ``l = p_i - p_o`` (3,) in world axes;
             arrays of the controller, overwritten at the next call (copy what you keep).
         """
-        pose = terms.pose
         p_o, R_o, xd_o, l = self._p_o, self._R_o, self._xd_o, self._l
         kern.object_state(
-            pose.rotation, pose.translation, terms.twist, self._R_oi_T, self._l_body,
+            terms.rotation, terms.translation, terms.twist, self._R_oi_T, self._l_body,
             R_o, p_o, xd_o, l,
         )  # fmt: skip
         return p_o, R_o, xd_o, l

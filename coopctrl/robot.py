@@ -12,8 +12,6 @@ with ``h`` the nonlinear effects (Coriolis, centrifugal, gravity) and ``g`` the 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pinocchio as pin
 
@@ -45,6 +43,8 @@ class TaskSpaceTerms:
         mu: ``Jbar^T (h - g) - Lambda dJv`` (6,) [N, N m], (8).
         p: ``Jbar^T g`` (6,) [N, N m], (8).
         pose: the grasp frame in the world (``pin.SE3``).
+        rotation: ``pose.rotation`` (3, 3), a view kept for the hot path.
+        translation: ``pose.translation`` (3,) [m], likewise.
         twist: grasp-frame velocity ``[v; w]`` (6,) [m/s, rad/s], world axes.
         singular: whether ``Lambda`` was damped at this state (see
             :attr:`MobileManipulator.singular_rcond`).
@@ -62,7 +62,9 @@ class TaskSpaceTerms:
         "p",
         "pose",
         "q",
+        "rotation",
         "singular",
+        "translation",
         "twist",
         "v",
     )
@@ -128,8 +130,12 @@ class MobileManipulator:
         self.singular_steps = 0
         self._work = kern.task_space_work(model.nv)
         t = self.terms
+        # views of Pinocchio's data (its storage never moves) and arrays filled at each update
+        t.M, t.h, t.g = self.data.M, self.data.nle, self.data.g
+        t.pose = self.data.oMf[self.grasp_frame]
+        t.rotation, t.translation = t.pose.rotation, t.pose.translation
         t.Lambda, t.JbarT = np.zeros((6, 6)), np.zeros((6, model.nv))
-        t.mu, t.p = np.zeros(6), np.zeros(6)
+        t.mu, t.p, t.twist = np.zeros(6), np.zeros(6), np.zeros(6)
 
     @property
     def nq(self) -> int:
@@ -174,25 +180,22 @@ class MobileManipulator:
         Raises:
             DimensionError: wrong sizes. NonFiniteInputError: NaN or inf in ``q`` or ``v``.
         """
+        model, data, fid, t = self.model, self.data, self.grasp_frame, self.terms
         try:
-            finite = math.isfinite(q.dot(q) + v.dot(v))  # one cheap check for NaN and inf
-        except (AttributeError, ValueError):
-            finite = False
-        if not finite or q.shape != (self.model.nq,) or v.shape != (self.model.nv,):
+            pin.computeAllTerms(model, data, q, v)
+        except (TypeError, ValueError):  # wrong type or size: say which
             self.check_state(np.asarray(q, dtype=float), np.asarray(v, dtype=float))
-        model, data, fid = self.model, self.data, self.grasp_frame
-        pin.computeAllTerms(model, data, q, v)
-        t = self.terms
-        t.q, t.v, t.M, t.h, t.g = q, v, data.M, data.nle, data.g
+            raise
+        t.q, t.v = q, v
         t.J = pin.getFrameJacobian(model, data, fid, _LWA)  # also places data.oMf[fid]
         t.dJv = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector
-        t.twist = pin.getFrameVelocity(model, data, fid, _LWA).vector
-        t.pose = data.oMf[fid]
         status = kern.task_space_terms(
-            t.M, t.J, t.h, t.g, t.dJv, self.singular_rcond, self.damping, self._work,
-            t.Lambda, t.JbarT, t.mu, t.p,
+            q, v, t.M, t.J, t.h, t.g, t.dJv, self.singular_rcond, self.damping, self._work,
+            t.Lambda, t.JbarT, t.mu, t.p, t.twist,
         )  # fmt: skip
         if status < 0:
+            if status == -2:
+                raise NonFiniteInputError("q and v must be finite")
             raise NonFiniteInputError(
                 f"the joint-space inertia of {self.name!r} is not positive definite at this q"
             )

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .. import _kernels as kern
 from .._validation import nonnegative, positive
 from ..errors import ConfigurationError, DimensionError, SimulationDivergedError
 from ..object import RigidObject, check_grasp_transform
@@ -267,17 +268,19 @@ class ClosedChainPlant:
             )
             self.constraint_models.append(cm)
             self._grasp_frames.append(frame)
-        self._grasp_frame_joints = [
-            (model.frames[f].parentJoint, model.frames[f].placement.rotation.copy())
+        # pinocchio copies a Frame at every model.frames[f]: keep what the step needs, the
+        # parent joint's world rotation (a view of the data, updated by every evaluation) and
+        # the frame's rotation in that joint
+        self._grasp_frame_rotations = [
+            (self.data.oMi[model.frames[f].parentJoint].rotation,
+             model.frames[f].placement.rotation.copy())
             for f in self._grasp_frames
-        ]  # pinocchio copies a Frame at every model.frames[f]: keep what the step needs
+        ]  # fmt: skip
         self.constraint_datas = pin.StdVec_RigidConstraintData()
         for cm in self.constraint_models:
             self.constraint_datas.append(cm.createData())
         pin.initConstraintDynamics(model, self.data, self.constraint_models, self.constraint_datas)
         self._prox = pin.ProximalSettings(1e-12, 1e-12, 1e-8, 20)
-        self._lo = np.concatenate([-r.effort_limit for r in robots] + [np.zeros(6)])
-        self._hi = -self._lo
         self.q = pin.neutral(model)
         self.v = np.zeros(model.nv)
         self.tau = np.zeros(model.nv)
@@ -348,13 +351,11 @@ class ClosedChainPlant:
         return tau
 
     def _apply_limits(self, tau: np.ndarray) -> np.ndarray:
-        ratio = np.abs(tau[: self._limit.size]) / self._limit
-        self.peak_effort_ratio = max(self.peak_effort_ratio, float(ratio.max()))
+        """Record the peak effort ratio; clip at the limits (in place) when asked."""
+        peak, over = kern.effort_limits(tau, self._limit, self.clip_efforts)
+        self.peak_effort_ratio = max(self.peak_effort_ratio, peak)
         if self.clip_efforts:
-            over = int(np.count_nonzero(ratio > 1.0))
-            if over:
-                self.saturated += over
-                tau = np.clip(tau, self._lo, self._hi)
+            self.saturated += over
         return tau
 
     def accelerations(self, tau_full: np.ndarray) -> np.ndarray:
@@ -377,17 +378,10 @@ class ClosedChainPlant:
         """``F_i`` (N, 6): the wrench the object exerts on each end effector at the last
         evaluation, ``[force; torque about the grasp origin]``, world axes."""
         out = np.empty((self.n_robots, 6))
-        for i in range(self.n_robots):
-            R = self._frame_rotation(i)
-            lam = self._lambda[6 * i : 6 * i + 6]
-            out[i, :3] = R @ lam[:3]
-            out[i, 3:] = R @ lam[3:]
+        lam = self._lambda
+        for i, (R_joint, R_in_joint) in enumerate(self._grasp_frame_rotations):
+            kern.grasp_wrench(R_joint, R_in_joint, lam[6 * i : 6 * i + 6], out[i])
         return out
-
-    def _frame_rotation(self, i: int) -> np.ndarray:
-        """Rotation of robot ``i``'s grasp frame at the last kinematics update."""
-        joint, R_in_joint = self._grasp_frame_joints[i]
-        return self.data.oMi[joint].rotation @ R_in_joint
 
     def step(self, torques: list[np.ndarray]) -> np.ndarray:
         """Advance one ``dt`` with each robot's torques (held over the step).
@@ -399,7 +393,7 @@ class ClosedChainPlant:
         self.tau = tau
         a = self.accelerations(tau)
         F = self.wrenches()
-        if not np.all(np.isfinite(a)):
+        if not math.isfinite(a.dot(a)):
             raise SimulationDivergedError("the closed chain diverged (non-finite accelerations)")
         self.v = self.v + self.dt * a
         self.q = pin.integrate(self.model, self.q, self.dt * self.v)
