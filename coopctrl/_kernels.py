@@ -183,6 +183,18 @@ def task_wrench(V, wrench, Lambda, J_oi, drift_ee, bias_ee):
 
 
 @_jit
+def task_wrench_offset(
+    error, xd_o, xd_d, xdd_d, D, K, c, wrench_int_obj, inv_M_o, bias_o, Lambda, J_oi, drift_ee,
+    bias_ee,
+):  # fmt: skip
+    """``U0 = U(F = 0)``: (17), then (14)-(15) and (13) with a zero reading."""
+    xdd_cmd = commanded_acceleration(error, xd_o, xd_d, xdd_d, D, K)
+    zero = 0.0 * wrench_int_obj
+    V0 = object_acceleration(xdd_cmd, zero, wrench_int_obj, inv_M_o, bias_o, c)
+    return task_wrench(V0, zero, Lambda, J_oi, drift_ee, bias_ee)
+
+
+@_jit
 def wrench_feedthrough(Lambda, J_oi, inv_M_o):
     """``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I``."""
     return _minus_identity(_matmul_bt(_matmul(_matmul(Lambda, J_oi), inv_M_o), J_oi))
@@ -588,7 +600,6 @@ def cooperative_wrench(
     it is rotated to world axes here.
     """
     pose_error(p_o, R_o, p_d, R_d, error)
-    xdd_cmd = commanded_acceleration(error, xd_o, xd_d, xdd_d, D, K)
     grasp_jacobian(l, J_oi)
     object_inverse_inertia(R_o, inv_mass, inertia_body_inv, inv_M_o)
     w = xd_o[3:]
@@ -598,10 +609,11 @@ def cooperative_wrench(
     if has_f_int:
         f_int[:3] = _apply(R_o, f_int_body[:3])
         f_int[3:] = _apply(R_o, f_int_body[3:])
-    V0 = object_acceleration(xdd_cmd, np.zeros(6), f_int, inv_M_o, bias_o, c)
     drift = np.empty(6)
     grasp_drift(l, w, drift)
-    U0[:] = task_wrench(V0, np.zeros(6), Lambda, J_oi, drift, mu + p)
+    U0[:] = task_wrench_offset(
+        error, xd_o, xd_d, xdd_d, D, K, c, f_int, inv_M_o, bias_o, Lambda, J_oi, drift, mu + p
+    )
     alpha[:] = wrench_feedthrough(Lambda, J_oi, inv_M_o)
 
 

@@ -107,6 +107,21 @@ class ImpedanceLaw:
         """
         return kern.task_wrench(V, wrench, Lambda, J_oi, drift_ee, bias_ee)
 
+    def task_wrench_offset(
+        self, error, xd_o, xd_d, xdd_d, wrench_int_obj, inv_M_o, bias_o, Lambda, J_oi, drift_ee,
+        bias_ee,
+    ):  # fmt: skip
+        """``U0 = U(F = 0)``: (17), (14)-(15) and (13) in one call, with a zero reading.
+
+        ``U`` is affine in the reading, ``U = U0 + dU/dF F`` (:meth:`wrench_feedthrough`).
+        Arguments as :meth:`commanded_acceleration`, :meth:`object_acceleration` and
+        :meth:`task_wrench`.
+        """
+        return kern.task_wrench_offset(
+            error, xd_o, xd_d, xdd_d, self.D, self.K, self.c, wrench_int_obj, inv_M_o, bias_o,
+            Lambda, J_oi, drift_ee, bias_ee,
+        )  # fmt: skip
+
     @staticmethod
     def wrench_feedthrough(Lambda, J_oi, inv_M_o):
         """``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I``: the force-loop gain of DESIGN.md Sec. 4.

@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import _algebra as alg
+from . import _kernels as kern
 from ._validation import finite, nonnegative, positive
 from .errors import ConfigurationError, DimensionError, NonFiniteInputError
 
@@ -287,5 +288,6 @@ class MinimumJerkSE3(SE3Trajectory):
         s, ds, dds = _min_jerk((t - starts[i]) / T)
         d = self._d[i]
         p = self._p[i] + s * d[:3]
-        R = pin.exp3(s * d[3:]) @ self._R[i]
+        R = np.empty((3, 3))
+        kern.exp3_times(s * d[3:], self._R[i], R)
         return p, R, d * (ds / T), d * (dds / (T * T))

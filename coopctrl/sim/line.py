@@ -76,10 +76,10 @@ class LineController(ABC):
 
     def _offset(self, x_o: float, xd_o: float, x_d: float, xd_d: float, xdd_d: float) -> float:
         """``beta = U(F_meas = 0)`` for the reference ``(x_d, xd_d, xdd_d)``."""
-        law = self.law
-        xdd_cmd = law.commanded_acceleration(x_o - x_d, xd_o, xd_d, xdd_d)
-        V0 = law.object_acceleration(xdd_cmd, 0.0, self.f_int, self._inv_m_object, 0.0)
-        return law.task_wrench(V0, 0.0, self.m_robot, 1.0, 0.0, 0.0)
+        return self.law.task_wrench_offset(
+            x_o - x_d, xd_o, xd_d, xdd_d, self.f_int, self._inv_m_object, 0.0, self.m_robot,
+            1.0, 0.0, 0.0,
+        )  # fmt: skip
 
     @abstractmethod
     def evaluate(self, t: float, state, x_o: float, xd_o: float):
