@@ -99,7 +99,10 @@ def test_operational_space_identities(name, seed):
     assert np.allclose(t.g, g) and np.allclose(t.h, h)
     assert np.allclose(t.p, t.JbarT @ g)
     assert np.allclose(t.mu, t.JbarT @ (h - g) - t.Lambda @ t.dJv, atol=1e-9)
-    assert np.allclose(t.twist, t.J @ v)
+    data = robot.model.createData()  # the twist (J v, compiled) against Pinocchio's frame velocity
+    pin.forwardKinematics(robot.model, data, q, v)
+    twist = pin.getFrameVelocity(robot.model, data, robot.grasp_frame, pin.LOCAL_WORLD_ALIGNED)
+    assert np.allclose(t.twist, twist.vector, atol=1e-12)
 
 
 def _wrench_as_joint_forces(robot, data, wrench_world):

@@ -1,0 +1,216 @@
+"""The compiled kernels of coopctrl._kernels against independent references: Pinocchio's SO(3)
+maps, numpy's linear algebra, the law on floats against the same law on arrays."""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+
+import numba
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
+
+import coopctrl
+from coopctrl import _kernels as kern
+from coopctrl import load_robot
+
+seeds = st.integers(0, 100_000)
+
+
+def _rotation(rng, angle=None):
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    angle = rng.uniform(0.0, np.pi) if angle is None else angle
+    return pin.exp3(angle * axis)
+
+
+@given(
+    seed=seeds,
+    angle=st.one_of(
+        st.floats(0.0, np.pi),
+        st.floats(0.0, 1e-4),  # the series branch near the identity
+        st.floats(np.pi - 1e-3, np.pi),  # the diagonal branch near pi
+        st.just(np.pi),
+    ),
+)
+def test_log3_of_product_is_pinocchios_log3(seed, angle):
+    rng = np.random.default_rng(seed)
+    B = _rotation(rng)
+    R = _rotation(rng, angle)
+    A = R @ B
+    out = np.full(6, np.nan)
+    kern.log3_of_product_bt(A, B, out, 3)
+    w = out[3:]
+    assert np.all(np.isnan(out[:3]))  # only its slot is written
+    assert np.linalg.norm(w) <= np.pi + 1e-9
+    assert np.allclose(pin.exp3(w), A @ B.T, atol=1e-9)  # a logarithm of A B^T
+    if angle < np.pi - 1e-6:  # away from the antipodal ambiguity it is *the* logarithm
+        assert np.allclose(w, pin.log3(A @ B.T), atol=1e-8)
+
+
+@given(seed=seeds, scale=st.sampled_from([0.0, 1e-9, 1e-5, 0.3, 2.0, 3.1]))
+def test_exp3_times_and_the_se3_euler_step(seed, scale):
+    rng = np.random.default_rng(seed)
+    w = scale * rng.normal(size=3)
+    R = _rotation(rng)
+    out = np.empty((3, 3))
+    kern.exp3_times(w, R, out)
+    assert np.allclose(out, pin.exp3(w) @ R, atol=1e-12)
+    p, twist, dt = rng.normal(size=3), rng.normal(size=6), 1e-3
+    p_out, R_out = np.empty(3), np.empty((3, 3))
+    kern.se3_euler_step(p, R, twist, dt, p_out, R_out)
+    assert np.allclose(p_out, p + dt * twist[:3])
+    assert np.allclose(R_out, pin.exp3(dt * twist[3:]) @ R, atol=1e-12)
+
+
+@given(seed=seeds)
+def test_object_and_grasp_kernels_against_their_definitions(seed):
+    rng = np.random.default_rng(seed)
+    R, l, w = _rotation(rng), rng.normal(size=3), rng.normal(size=3)
+    A = rng.normal(size=(3, 3))
+    I_b = A @ A.T + np.eye(3)
+    J = np.empty((6, 6))
+    kern.grasp_jacobian(l, J)
+    assert np.allclose(J[:3, 3:], -pin.skew(l)) and np.allclose(J[3:, :3], 0.0)
+    assert np.allclose(J[:3, :3], np.eye(3)) and np.allclose(J[3:, 3:], np.eye(3))
+    drift = np.empty(6)
+    kern.grasp_drift(l, w, drift)
+    assert np.allclose(drift[:3], np.cross(w, np.cross(w, l))) and not drift[3:].any()
+    inv_M = np.empty((6, 6))
+    kern.object_inverse_inertia(R, 0.5, np.linalg.inv(I_b), inv_M)
+    M = np.zeros((6, 6))
+    M[:3, :3], M[3:, 3:] = 2.0 * np.eye(3), R @ I_b @ R.T
+    assert np.allclose(inv_M @ M, np.eye(6), atol=1e-10)
+    bias = np.empty(6)
+    weight = rng.normal(size=3)
+    kern.object_bias(R, w, I_b, weight, bias)
+    assert np.allclose(bias, np.concatenate([weight, np.cross(w, R @ I_b @ R.T @ w)]))
+    # object state from a grasp: the CoM recovered, and the grasp point moves rigidly
+    R_oi, l_b, twist = _rotation(rng), rng.normal(size=3), rng.normal(size=6)
+    R_o, p_o, xd_o, l_w = np.empty((3, 3)), np.empty(3), np.empty(6), np.empty(3)
+    p_i = rng.normal(size=3)
+    kern.object_state(R @ R_oi, p_i, twist, R_oi.T.copy(), l_b, R_o, p_o, xd_o, l_w)
+    assert np.allclose(R_o, R) and np.allclose(p_o + R @ l_b, p_i) and np.allclose(l_w, R @ l_b)
+    assert np.allclose(_J(l_w) @ xd_o, twist)  # (6): the grasp twist is J_oi xd_o
+
+
+def _J(l):
+    J = np.eye(6)
+    J[:3, 3:] = -pin.skew(l)
+    return J
+
+
+@given(seed=seeds)
+def test_grasp_wrench_and_effort_limits(seed):
+    rng = np.random.default_rng(seed)
+    R_a, R_b, lam = _rotation(rng), _rotation(rng), rng.normal(size=6)
+    out = np.empty(6)
+    kern.grasp_wrench(R_a, R_b, lam, out)
+    R = R_a @ R_b
+    assert np.allclose(out, np.concatenate([R @ lam[:3], R @ lam[3:]]))
+    tau, limit = rng.normal(size=9), rng.uniform(0.3, 2.0, 8)
+    ratio = np.abs(tau[:8]) / limit
+    expected = np.concatenate([np.clip(tau[:8], -limit, limit), tau[8:]])
+    peak, over = kern.effort_limits(tau, limit, True)
+    assert peak == pytest.approx(ratio.max()) and over == np.count_nonzero(ratio > 1.0)
+    assert np.allclose(tau, expected)
+
+
+@given(seed=seeds, c=st.floats(0.05, 0.95))
+def test_the_law_on_floats_is_one_axis_of_the_law_on_arrays(seed, c):
+    """The 1-D law (floats) and the 6-D law (arrays) are one compiled source: with diagonal
+    matrices, every axis of the array result is the float result on that axis."""
+    rng = np.random.default_rng(seed)
+    D, K = rng.uniform(1, 5, 6), rng.uniform(1, 50, 6)
+    e, xo, xd, xdd, f_int, b, drift, bias = (rng.normal(size=6) for _ in range(8))
+    lam, inv_m = rng.uniform(0.5, 5, 6), rng.uniform(0.1, 2, 6)
+    U = kern.task_wrench_offset(
+        e, xo, xd, xdd, D, K, c, f_int, np.diag(inv_m), b, np.diag(lam), np.eye(6), drift, bias
+    )
+    G = kern.wrench_feedthrough(np.diag(lam), np.eye(6), np.diag(inv_m))
+    for j in range(6):
+        args = (e[j], xo[j], xd[j], xdd[j], D[j], K[j], c, f_int[j], inv_m[j], b[j], lam[j])
+        u = kern.task_wrench_offset(*args, 1.0, drift[j], bias[j])
+        assert isinstance(u, float) and u == pytest.approx(U[j], rel=1e-12, abs=1e-12)
+        assert kern.wrench_feedthrough(lam[j], 1.0, inv_m[j]) == pytest.approx(G[j, j])
+    assert np.allclose(G - np.diag(np.diag(G)), 0.0)
+    xd_a, xdd_a, peak_a = kern.prescribed_performance_rates(0.1 * e, xo, 0.5, -0.2, 2.0, 1.4, 0.999)
+    for j in range(6):
+        xd_f, xdd_f, _ = kern.prescribed_performance_rates(0.1 * e[j], xo[j], 0.5, -0.2, 2.0, 1.4,
+                                                           0.999)  # fmt: skip
+        assert xd_f == pytest.approx(xd_a[j], rel=1e-12) and xdd_f == pytest.approx(xdd_a[j])
+    assert peak_a == pytest.approx(np.max(np.abs(0.1 * e * 1.4 / 0.5)))
+
+
+def test_the_estimator_saturates_per_axis_at_its_barrier():
+    error = np.array([0.0, 0.1, -0.1, 0.49, -0.6, 0.2])  # rho = 0.5, 1/(1 - w) = 1
+    xd, xdd, peak = kern.prescribed_performance_rates(error, np.zeros(6), 0.5, 0.0, 1.0, 1.0, 0.99)
+    assert peak == pytest.approx(1.2)
+    assert xdd[4] == 0.0 and np.all(xdd[[1, 2, 3, 5]] != 0.0)  # only the axis at the barrier
+    assert xd[4] == pytest.approx(-2.0 * np.arctanh(0.99))  # (22) at the clipped xi
+
+
+@settings(max_examples=30)
+@given(seed=seeds, shrink=st.floats(1e-12, 1.0))
+@example(seed=0, shrink=1e-12)  # damped
+@example(seed=0, shrink=1.0)  # regular
+def test_task_space_terms_condition_check_is_numpys(seed, shrink):
+    """Damped exactly when the reciprocal 1-norm condition number of ``J M^-1 J^T`` is below
+    the threshold; otherwise ``Lambda`` is its inverse."""
+    rng = np.random.default_rng(seed)
+    nv = 8
+    A = rng.normal(size=(nv, nv))
+    M = A @ A.T + nv * np.eye(nv)
+    J = rng.normal(size=(6, nv))
+    J[5] = J[4] + shrink * J[5]  # nearly dependent rows as shrink -> 0
+    nle, g, dJv = rng.normal(size=nv), rng.normal(size=nv), rng.normal(size=6)
+    Lam, JbarT, mu, p, twist = np.empty((6, 6)), np.empty((6, nv)), *np.empty((3, 6))
+    v = rng.normal(size=nv)
+    args = (M, J, nle, g, dJv, 1e-7, 1e-4, kern.task_space_work(nv), Lam, JbarT, mu, p, twist)
+    status = kern.task_space_terms(np.zeros(nv), v, *args)
+    A6 = J @ np.linalg.solve(M, J.T)
+    rcond = 1.0 / np.linalg.cond(A6, 1)
+    if abs(np.log10(max(rcond, 1e-300) / 1e-7)) > 0.01:  # away from the threshold: numpy's call
+        assert status == (1 if rcond < 1e-7 else 0)
+    if status == 0:
+        assert np.allclose(Lam @ A6, np.eye(6), atol=1e-6 * np.linalg.cond(A6))
+    else:
+        damped = A6 + 1e-4 * np.trace(A6) / 6 * np.eye(6)
+        assert np.allclose(Lam, np.linalg.inv(damped), rtol=1e-6, atol=1e-9 * np.abs(Lam).max())
+    assert np.allclose(JbarT, Lam @ J @ np.linalg.inv(M), atol=1e-8 * max(1.0, np.abs(Lam).max()))
+    assert np.allclose(twist, J @ v)
+
+
+def test_task_space_terms_refuses_nan_state_and_indefinite_inertia():
+    nv = 3
+    args = lambda M: (  # noqa: E731
+        M, np.eye(6, nv), np.zeros(nv), np.zeros(nv), np.zeros(6), 1e-7, 1e-4,
+        kern.task_space_work(nv), np.empty((6, 6)), np.empty((6, nv)), *np.empty((3, 6)),
+    )  # fmt: skip
+    assert kern.task_space_terms(np.zeros(nv), np.array([0, np.nan, 0]), *args(np.eye(nv))) == -2
+    assert kern.task_space_terms(np.zeros(nv), np.zeros(nv), *args(-np.eye(nv))) == -1
+
+
+def test_robot_update_reports_nan_and_indefinite_inertia_clearly():
+    robot = load_robot("youbot")
+    q = robot.q_home.copy()
+    q[4] = np.inf
+    with pytest.raises(coopctrl.NonFiniteInputError, match="finite"):
+        robot.update(q, np.zeros(robot.nv))
+
+
+def test_every_compiled_function_lives_in_kernels():
+    """numba keys its on-disk cache on the file a function is defined in: compiled code in
+    another module could call a stale copy of a kernel. Keep all of it in coopctrl._kernels."""
+    found = []
+    for info in pkgutil.walk_packages(coopctrl.__path__, "coopctrl."):
+        module = importlib.import_module(info.name)
+        for name, obj in vars(module).items():
+            if isinstance(obj, numba.core.registry.CPUDispatcher):
+                home = obj.py_func.__module__
+                if home != "coopctrl._kernels":
+                    found.append(f"{info.name}.{name} (defined in {home})")
+    assert not found, found
