@@ -5,7 +5,8 @@ Times, per call after warm-up (median, p95, p99, max in microseconds): the task-
 cold and warm), a full leader and a full follower step; the Pinocchio floor for the same robot and
 state (``computeAllTerms`` + ``Lambda`` from Pinocchio's constraint Cholesky); the closed-chain
 plant step and the real-time factor of the two-youBot 3-D simulation with both controllers at
-1 kHz; the wall time of the whole ``paper-1d`` study.
+1 kHz; the wall time of the whole ``paper-1d`` study; what a new process pays before its first
+step (import, and loading or compiling the numba kernels).
 
     .venv/bin/python benchmarks/bench_control.py [--quick] [--robot youbot] [--json PATH]
     .venv/bin/python benchmarks/bench_control.py --compare A.json B.json
@@ -41,7 +42,7 @@ def _team_for(robot_name: str):
     team = cc.TeamConstants(box, grasps, D=20.0, K=100.0, c=[0.5, 0.5])
     start = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.12]))
     goal = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.4])), np.array([1.0, 0.3, 0.12]))
-    path = cc.MinimumJerkSE3([start, goal], [6.0], 2.0)
+    path = cc.MinimumJerkSE3([start, goal], [40.0], 2.0)  # in motion over all timed steps
     rho = cc.ExponentialPerformance(0.5, [0.01] * 3 + [0.02] * 3, 1.0)
     leader = cc.LeaderController(
         cc.load_robot(robot_name, "l/"), team, 0, path, cc.ObjectFollowingPosture()
@@ -64,6 +65,50 @@ def _step_timer(ctrl, q, v, wrench):
         ctrl.step(clock[0], q, v, wrench)
 
     return step
+
+
+_FIRST_STEP = """
+import json, sys, time
+t0 = time.perf_counter()
+import numpy as np
+import coopctrl
+t1 = time.perf_counter()
+sys.path.insert(0, {here!r})
+from bench_control import _team_for
+leader, follower = _team_for({robot!r})
+q, v, wrench = leader.robot.q_home.copy(), np.zeros(leader.robot.nv), np.zeros(6)
+t2 = time.perf_counter()
+leader.step(0.0, q, v, wrench)
+follower.step(0.0, q, v, wrench)
+t3 = time.perf_counter()
+print(json.dumps({{"import_s": t1 - t0, "first_steps_s": t3 - t2}}))
+"""
+
+
+def startup(robot_name: str) -> dict:
+    """What a new process pays before its first step: importing coopctrl, and the first leader
+    and follower steps, which load the compiled kernels from numba's cache (``cached``) or
+    compile them (``cold``: an empty cache directory)."""
+    import os
+    import subprocess
+    import tempfile
+
+    code = _FIRST_STEP.format(here=str(Path(__file__).resolve().parent), robot=robot_name)
+
+    def run(env=None):
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             check=True, env=env)  # fmt: skip
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    run()  # make sure the regular cache is filled
+    cached = [run() for _ in range(3)]
+    with tempfile.TemporaryDirectory() as cache:
+        cold = run({**os.environ, "NUMBA_CACHE_DIR": cache})
+    return {
+        "import_s": float(np.median([c["import_s"] for c in cached])),
+        "first_steps_cached_s": float(np.median([c["first_steps_s"] for c in cached])),
+        "first_steps_cold_s": cold["first_steps_s"],
+    }
 
 
 def bench(robot_name: str, quick: bool) -> dict:
@@ -95,9 +140,11 @@ def bench(robot_name: str, quick: bool) -> dict:
     leader, follower = _team_for(robot_name)
     wrench = np.array([0.0, 0.0, -3.9, 0.0, 0.4, 0.0])
     q_l, v_l = leader.robot.q_home.copy(), v.copy()
+    # the follower still: with a moving object frozen in place its estimate would run off to
+    # the barrier (the cost is the same, the warning is not)
     result["controller_step_us"] = {
         "leader": time_calls(_step_timer(leader, q_l, v_l, wrench), n),
-        "follower": time_calls(_step_timer(follower, q_l, v_l, wrench), n),
+        "follower": time_calls(_step_timer(follower, q_l, np.zeros_like(v_l), wrench), n),
     }
     for role in ("leader", "follower"):
         result[f"{role}_over_floor"] = (
@@ -131,6 +178,7 @@ def bench(robot_name: str, quick: bool) -> dict:
     run_paper_1d(Paper1DConfig(duration=5.0) if quick else Paper1DConfig())
     result["paper_1d_s"] = time.perf_counter() - start
     result["paper_1d_duration_s"] = 5.0 if quick else 20.0
+    result["startup"] = startup(robot_name)
     return result
 
 
@@ -178,6 +226,10 @@ def main(argv=None) -> int:
               f"  ({result[key + '_over_floor']:.2f} x floor)")  # fmt: skip
     print(f"realtime factor (two youBots, 1 kHz) {result['realtime_factor']:.2f}")
     print(f"paper-1d ({result['paper_1d_duration_s']:g} s runs) {result['paper_1d_s']:.2f} s")
+    s = result["startup"]
+    print(f"new process: import {s['import_s']:.2f} s, first leader + follower steps"
+          f" {s['first_steps_cached_s']:.2f} s (compiled code cached),"
+          f" {s['first_steps_cold_s']:.2f} s (compiling)")  # fmt: skip
     if args.json:
         write_json(args.json, result)
     return 0

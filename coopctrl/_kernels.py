@@ -289,6 +289,21 @@ def exp3_times(w, R, out):
 
 
 @_jit
+def geodesic_point(p_a, R_a, d, s, ds, dds, p, R, xd, xdd):
+    """A point of the geodesic ``p = p_a + s d_p``, ``R = exp3(s d_w) R_a`` (``d = [d_p; d_w]``,
+    world axes) at path parameter ``s`` with rates ``ds, dds``: ``xd = ds d``, ``xdd = dds d``;
+    written into ``p, R, xd, xdd``."""
+    w = np.empty(3)
+    for i in range(3):
+        p[i] = p_a[i] + s * d[i]
+        w[i] = s * d[3 + i]
+    exp3_times(w, R_a, R)
+    for i in range(6):
+        xd[i] = ds * d[i]
+        xdd[i] = dds * d[i]
+
+
+@_jit
 def pose_error(p_o, R_o, p_d, R_d, out):
     """``out = [p_o - p_d; log3(R_o R_d^T)]`` (6,): the pose error in world axes."""
     for i in range(3):
@@ -552,6 +567,28 @@ def null_space_torque(h, M, v, q_error, v_ref, kp, kd, out):
         for j in range(n):
             s += M[i, j] * (kp * q_error[j] + kd * (v_ref[j] - v[j]))
         out[i] = s
+
+
+@_jit
+def planar_base_reference(p_o, R_o, xd_o, q, base_in_object, q_ref, v_ref):
+    """A base that follows the object in the plane (:class:`~coopctrl.controllers.
+    ObjectFollowingPosture`): ``q_ref[:3]`` = the base pose ``base_in_object`` (x, y, yaw in the
+    object's planar frame: its CoM and heading) carried to the world, the yaw the equivalent
+    nearest ``q[2]``; ``v_ref[:3] = (v_o + w_z x (p_ref - p_o), w_z)``, the rest of ``v_ref`` 0.
+    """
+    heading = math.atan2(R_o[1, 0], R_o[0, 0])
+    c, s = math.cos(heading), math.sin(heading)
+    rx, ry, ryaw = base_in_object[0], base_in_object[1], base_in_object[2]
+    ref_x = p_o[0] + c * rx - s * ry
+    ref_y = p_o[1] + s * rx + c * ry
+    turn = heading + ryaw - q[2]
+    turn -= 2.0 * math.pi * math.floor(turn / (2.0 * math.pi) + 0.5)  # into [-pi, pi)
+    q_ref[0], q_ref[1], q_ref[2] = ref_x, ref_y, q[2] + turn
+    w_z = xd_o[5]
+    v_ref[:] = 0.0
+    v_ref[0] = xd_o[0] - w_z * (ref_y - p_o[1])
+    v_ref[1] = xd_o[1] + w_z * (ref_x - p_o[0])
+    v_ref[2] = w_z
 
 
 @_jit

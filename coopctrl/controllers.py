@@ -181,30 +181,24 @@ class ObjectFollowingPosture(NullSpaceTask):
         self.kp = positive("kp", kp)
         self.kd = positive("kd", kd)
         self._q_ref: np.ndarray | None = None
+        self._v_ref: np.ndarray | None = None
         self._base_in_object: np.ndarray | None = None
 
     def torque(self, robot, p_o, R_o, xd_o):
         """The posture torque; see the class docstring."""
         t = robot.terms
-        ox, oy, _ = p_o.tolist()  # the object's planar pose (x, y, heading)
-        heading = math.atan2(R_o[1, 0], R_o[0, 0])
-        c, s = math.cos(heading), math.sin(heading)
-        bx, by, byaw = t.q[:3].tolist()
-        if self._q_ref is None:
+        if self._q_ref is None:  # the base pose (x, y, yaw) in the object's planar frame
+            heading = math.atan2(R_o[1, 0], R_o[0, 0])
+            c, s = math.cos(heading), math.sin(heading)
+            dx, dy = t.q[0] - p_o[0], t.q[1] - p_o[1]
             self._q_ref = np.array(t.q, dtype=float)
-            dx, dy = bx - ox, by - oy
-            self._base_in_object = (c * dx + s * dy, -s * dx + c * dy, byaw - heading)
-        rx, ry, ryaw = self._base_in_object
-        ref_x = ox + c * rx - s * ry
-        ref_y = oy + s * rx + c * ry
-        ref_yaw = byaw + math.remainder(heading + ryaw - byaw, 2 * math.pi)  # nearest equivalent
-        q_ref = self._q_ref
-        q_ref[:3] = (ref_x, ref_y, ref_yaw)
+            self._v_ref = np.zeros(robot.nv)
+            self._base_in_object = np.array(
+                [c * dx + s * dy, -s * dx + c * dy, t.q[2] - heading], dtype=float
+            )
+        q_ref, v_ref = self._q_ref, self._v_ref
+        kern.planar_base_reference(p_o, R_o, xd_o, t.q, self._base_in_object, q_ref, v_ref)
         error = pin.difference(robot.model, t.q, q_ref)
-        # base reference velocity: v_o + w_z x (p_base_ref - p_o), yaw rate w_z
-        vx, vy, _, _, _, w_z = xd_o.tolist()
-        v_ref = np.zeros(robot.nv)
-        v_ref[:3] = (vx - w_z * (ref_y - oy), vy + w_z * (ref_x - ox), w_z)
         tau_in = np.empty(robot.nv)
         kern.null_space_torque(t.h, t.M, t.v, error, v_ref, self.kp, self.kd, tau_in)
         return tau_in

@@ -286,8 +286,7 @@ class MinimumJerkSE3(SE3Trajectory):
         i = bisect.bisect_right(starts, t) - 1
         T = self.durations[i]
         s, ds, dds = _min_jerk((t - starts[i]) / T)
-        d = self._d[i]
-        p = self._p[i] + s * d[:3]
-        R = np.empty((3, 3))
-        kern.exp3_times(s * d[3:], self._R[i], R)
-        return p, R, d * (ds / T), d * (dds / (T * T))
+        p, R, xd, xdd = np.empty(3), np.empty((3, 3)), np.empty(6), np.empty(6)
+        kern.geodesic_point(self._p[i], self._R[i], self._d[i], s, ds / T, dds / (T * T), p, R,
+                            xd, xdd)  # fmt: skip
+        return p, R, xd, xdd
