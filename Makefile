@@ -30,5 +30,6 @@ bench: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check . && $(VENV)/bin/ruff format --check .
 
-clean:
+clean:  # results, build files, and numba's cache of compiled kernels
 	rm -rf results build *.egg-info
+	find coopctrl -name '*.nbi' -delete -o -name '*.nbc' -delete

@@ -77,18 +77,18 @@ sys.path.insert(0, {here!r})
 from bench_control import _team_for
 leader, follower = _team_for({robot!r})
 q, v, wrench = leader.robot.q_home.copy(), np.zeros(leader.robot.nv), np.zeros(6)
-t2 = time.perf_counter()
 leader.step(0.0, q, v, wrench)
 follower.step(0.0, q, v, wrench)
-t3 = time.perf_counter()
-print(json.dumps({{"import_s": t1 - t0, "first_steps_s": t3 - t2}}))
+t2 = time.perf_counter()
+print(json.dumps({{"import_s": t1 - t0, "first_steps_s": t2 - t1}}))
 """
 
 
 def startup(robot_name: str) -> dict:
-    """What a new process pays before its first step: importing coopctrl, and the first leader
-    and follower steps, which load the compiled kernels from numba's cache (``cached``) or
-    compile them (``cold``: an empty cache directory)."""
+    """What a new process pays before its first step: importing coopctrl, then building a leader
+    and a follower and stepping each once, which loads the compiled kernels from numba's cache
+    (``cached``; numba initialises itself at the first compiled call) or compiles them
+    (``cold``: an empty cache directory)."""
     import os
     import subprocess
     import tempfile
@@ -227,7 +227,7 @@ def main(argv=None) -> int:
     print(f"realtime factor (two youBots, 1 kHz) {result['realtime_factor']:.2f}")
     print(f"paper-1d ({result['paper_1d_duration_s']:g} s runs) {result['paper_1d_s']:.2f} s")
     s = result["startup"]
-    print(f"new process: import {s['import_s']:.2f} s, first leader + follower steps"
+    print(f"new process: import {s['import_s']:.2f} s, building + stepping a leader and a follower"
           f" {s['first_steps_cached_s']:.2f} s (compiled code cached),"
           f" {s['first_steps_cold_s']:.2f} s (compiling)")  # fmt: skip
     if args.json:

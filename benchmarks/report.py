@@ -42,6 +42,16 @@ def table(control: dict, scaling: dict | None) -> str:
         f"**{control['realtime_factor']:.1f} x real time**. The `paper-1d` study "
         f"({control.get('paper_1d_duration_s', 20):g} s runs): {control['paper_1d_s']:.2f} s.",
     ]
+    if "startup" in control:
+        s = control["startup"]
+        rows += [
+            "",
+            f"A new process: `import coopctrl` {s['import_s']:.2f} s; building a leader and a"
+            f" follower and stepping each once {s['first_steps_cached_s']:.2f} s with the"
+            " compiled kernels in numba's cache (numba initialises itself at the first compiled"
+            f" call), {s['first_steps_cold_s']:.1f} s when it compiles them (the first run on a"
+            " machine).",
+        ]
     if scaling:
         rows += ["", "Per-robot cost against the team size (`benchmarks/bench_scaling.py`):", "",
                  "| arm | robots | leader step [us] | follower step [us] | plant step [us] |",

@@ -13,6 +13,11 @@ import math
 import numpy as np
 
 
+def exp(x):
+    """Exponential of a float or, elementwise, of an array."""
+    return math.exp(x) if type(x) is float else np.exp(x)
+
+
 def sin(x):
     """Sine of a float or, elementwise, of an array."""
     return math.sin(x) if type(x) is float else np.sin(x)

@@ -22,7 +22,6 @@ Contents:
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -101,11 +100,11 @@ class ExponentialPerformance(PerformanceFunction):
 
     def value(self, t: float):
         """``rho(t)``."""
-        return self._span * math.exp(-self.s * t) + self.rho_inf
+        return self._span * alg.exp(-self.s * t) + self.rho_inf
 
     def rate(self, t: float):
         """``d rho/dt = -s (rho_0 - rho_inf) exp(-s t)``."""
-        return -self.s * self._span * math.exp(-self.s * t)
+        return -self.s * self._span * alg.exp(-self.s * t)
 
     @property
     def final(self):
@@ -114,7 +113,7 @@ class ExponentialPerformance(PerformanceFunction):
 
     def value_and_rate(self, t: float):
         """``rho(t)`` and its rate from one exponential."""
-        decay = self._span * math.exp(-self.s * t)
+        decay = self._span * alg.exp(-self.s * t)
         return decay + self.rho_inf, -self.s * decay
 
     def __repr__(self) -> str:
