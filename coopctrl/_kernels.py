@@ -15,7 +15,8 @@ scalar or the matrix operation. Matrix products are written as loops: the matric
 6 x nv, where a loop beats a BLAS call, and numba's ``@`` would need scipy.
 
 Compiled code is cached on disk (``cache=True``, in ``__pycache__``): the first use on a machine
-compiles (a few seconds), later processes load it. numba keys its cache on the file a function
+compiles (about 11 s for what a 6-D step uses), later processes load it (numba initialises itself
+in about 0.3 s at the first compiled call of a process). numba keys its cache on the file a function
 is defined in, so every compiled function of coopctrl lives in this one file and an edit here
 invalidates them all together; none depends on compiled code elsewhere.
 """
@@ -488,7 +489,7 @@ def task_space_terms(
     ``rcond_min``, ``A + damping tr(A)/6 I`` is inverted instead.
 
     Args:
-        work: scratch of shape (nv + 6 + 6, max(nv, 6)) (see :func:`task_space_work`).
+        work: scratch of shape (2 nv + 12, max(nv, 6)) (:func:`task_space_work`).
 
     Returns:
         0 for a regular state, 1 when ``Lambda`` was damped, -1 when ``M`` is not positive

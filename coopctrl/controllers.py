@@ -244,12 +244,8 @@ class CooperativeController(ABC):
         self._inv_mass = 1.0 / team.object.mass
         self._weight = team.object.weight()
         # per-step arrays, overwritten at every prepare
-        self._R_o, self._p_o, self._xd_o, self._l = (
-            np.empty((3, 3)),
-            np.empty(3),
-            np.empty(6),
-            np.empty(3),
-        )
+        self._R_o, self._p_o, self._l = np.empty((3, 3)), np.empty(3), np.empty(3)
+        self._xd_o = np.empty(6)
         self._J_oi, self._inv_M_o = np.empty((6, 6)), np.empty((6, 6))
         self._U0, self._alpha = np.empty(6), np.empty((6, 6))
         self._wrench_held: np.ndarray | None = None
