@@ -23,13 +23,38 @@ def time_calls(fn: Callable[[], object], n: int = 5000, warmup: int = 500) -> di
         start = clock()
         fn()
         samples[i] = clock() - start
-    samples /= 1e3
+    return _stats(samples / 1e3)
+
+
+def time_interleaved(
+    fns: dict[str, Callable[[], object]], n: int = 5000, rounds: int = 10, warmup: int = 500
+) -> dict[str, dict[str, float]]:
+    """:func:`time_calls` statistics for several callables timed in alternating rounds of
+    ``n / rounds`` calls, so that a slow drift of the machine (clock frequency, other load)
+    falls on all of them alike and their ratios stay meaningful."""
+    for fn in fns.values():
+        for _ in range(warmup):
+            fn()
+    per_round = max(1, n // rounds)
+    samples = {name: np.empty(per_round * rounds) for name in fns}
+    clock = time.perf_counter_ns
+    for r in range(rounds):
+        for name, fn in fns.items():
+            out = samples[name]
+            for i in range(r * per_round, (r + 1) * per_round):
+                start = clock()
+                fn()
+                out[i] = clock() - start
+    return {name: _stats(x / 1e3) for name, x in samples.items()}
+
+
+def _stats(samples_us: np.ndarray) -> dict[str, float]:
     return {
-        "median": float(np.median(samples)),
-        "p95": float(np.percentile(samples, 95)),
-        "p99": float(np.percentile(samples, 99)),
-        "max": float(samples.max()),
-        "n": n,
+        "median": float(np.median(samples_us)),
+        "p95": float(np.percentile(samples_us, 95)),
+        "p99": float(np.percentile(samples_us, 99)),
+        "max": float(samples_us.max()),
+        "n": int(samples_us.size),
     }
 
 

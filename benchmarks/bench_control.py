@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import machine, time_calls, write_json
+from _timing import machine, time_calls, time_interleaved, write_json
 from bench_terms import pinocchio_floor
 
 import coopctrl as cc
@@ -117,8 +117,6 @@ def bench(robot_name: str, quick: bool) -> dict:
     q = robot.q_home.copy()
     v = np.random.default_rng(0).uniform(-0.3, 0.3, robot.nv)
     result = {"robot": robot_name, **machine(), "quick": quick}
-    result["floor_us"] = time_calls(pinocchio_floor(robot, q, v), n)
-    result["terms_us"] = time_calls(lambda: robot.update(q, v), n)
 
     perf = cc.ExponentialPerformance(0.5, [0.01] * 3 + [0.02] * 3, 1.0)
     est = cc.PrescribedPerformanceEstimator(perf, 2.0, c=0.5)
@@ -137,15 +135,23 @@ def bench(robot_name: str, quick: bool) -> dict:
         "qp_warm": time_calls(lambda: qp.solve(G, F_hat, -5.0, 5.0), max(500, n // 5)),
     }
 
+    # the floor, the terms and the steps in alternating rounds: their ratios are the targets
     leader, follower = _team_for(robot_name)
     wrench = np.array([0.0, 0.0, -3.9, 0.0, 0.4, 0.0])
     q_l, v_l = leader.robot.q_home.copy(), v.copy()
     # the follower still: with a moving object frozen in place its estimate would run off to
     # the barrier (the cost is the same, the warning is not)
-    result["controller_step_us"] = {
-        "leader": time_calls(_step_timer(leader, q_l, v_l, wrench), n),
-        "follower": time_calls(_step_timer(follower, q_l, np.zeros_like(v_l), wrench), n),
-    }
+    timed = time_interleaved(
+        {
+            "floor": pinocchio_floor(robot, q, v),
+            "terms": lambda: robot.update(q, v),
+            "leader": _step_timer(leader, q_l, v_l, wrench),
+            "follower": _step_timer(follower, q_l, np.zeros_like(v_l), wrench),
+        },
+        n,
+    )
+    result["floor_us"], result["terms_us"] = timed["floor"], timed["terms"]
+    result["controller_step_us"] = {"leader": timed["leader"], "follower": timed["follower"]}
     for role in ("leader", "follower"):
         result[f"{role}_over_floor"] = (
             result["controller_step_us"][role]["median"] / result["floor_us"]["median"]
@@ -157,6 +163,8 @@ def bench(robot_name: str, quick: bool) -> dict:
 
     duration = 2.0 if quick else 10.0
     cfg = Youbots3DConfig(duration=duration)
+    warm = build(cfg, "exact")  # first calls load compiled code: that is in "startup"
+    run_closed_chain(warm.plant, warm.controllers, 0.2, warm.sensors)
     setup = build(cfg, "exact")
     plant = setup.plant
     log = run_closed_chain(
