@@ -1,0 +1,63 @@
+"""The benchmark scripts run and write the JSON the README table is made from (no timing is
+asserted: the numbers go into the notes, not into tests)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
+
+
+def _run(script: str, *args: str) -> str:
+    out = subprocess.run(
+        [sys.executable, str(BENCH / script), *args], capture_output=True, text=True, check=True
+    )
+    return out.stdout
+
+
+def _stats(d: dict) -> None:
+    assert {"median", "p95", "p99", "max"} <= set(d)
+    assert 0 < d["median"] <= d["p95"] <= d["p99"] <= d["max"]
+
+
+@pytest.mark.slow
+def test_bench_control_quick_writes_every_key_and_compares(tmp_path):
+    path = tmp_path / "a.json"
+    _run("bench_control.py", "--quick", "--json", str(path))
+    r = json.loads(path.read_text())
+    assert r["robot"] == "youbot" and r["cpu"] and r["versions"]["pin"]
+    for key in ("floor_us", "terms_us", "estimator_us", "sim_step_us"):
+        _stats(r[key])
+    for key in ("closed_form", "qp_cold", "qp_warm"):
+        _stats(r["internal_forces_us"][key])
+    for role in ("leader", "follower"):
+        _stats(r["controller_step_us"][role])
+        assert r[f"{role}_over_floor"] > 0
+    assert r["realtime_factor"] > 0 and r["paper_1d_s"] > 0
+    assert set(r["startup"]) == {"import_s", "first_steps_cached_s", "first_steps_cold_s"}
+    compared = _run("bench_control.py", "--compare", str(path), str(path))
+    assert "controller_step_us.leader.median" in compared and "1.00" in compared
+
+    sys.path.insert(0, str(BENCH))
+    try:
+        import report
+    finally:
+        sys.path.remove(str(BENCH))
+    table = report.table(r, None)
+    assert "| leader step |" in table and "x real time" in table
+
+
+def test_bench_scaling_quick_rows(tmp_path):
+    path = tmp_path / "s.json"
+    _run("bench_scaling.py", "--quick", "--json", str(path))
+    r = json.loads(path.read_text())
+    assert {(row["arm"], row["robots"]) for row in r["rows"]} == {
+        (arm, n) for arm in ("ur5", "panda", "youbot") for n in (2, 4, 8)
+    }
+    assert all(row["follower_step_us"] > 0 and row["plant_step_us"] > 0 for row in r["rows"])
+    assert set(r["follower_growth_first_to_last"]) == {"ur5", "panda", "youbot"}
