@@ -629,15 +629,16 @@ def cooperative_wrench(
     p_o, R_o, xd_o, l, p_d, R_d, xd_d, xdd_d,  # object state and reference
     D, K, c, inv_mass, inertia_body, inertia_body_inv, weight, f_int_body, has_f_int,  # constants
     Lambda, mu, p,  # this robot's task-space terms (8)
-    error, J_oi, inv_M_o, U0, alpha,  # outputs
+    error, inv_M_o, U0, alpha,  # outputs
 ):  # fmt: skip
-    """(13)-(17) in 6-D with a zero reading: the pose error, ``J_oi``, ``M_o^-1``, the task
-    wrench ``U0`` and the feedthrough ``alpha = dU/dF``, written into the output arrays.
+    """(13)-(17) in 6-D with a zero reading: the pose error, ``M_o^-1``, the task wrench ``U0``
+    and the feedthrough ``alpha = dU/dF``, written into the output arrays.
 
     The internal-force setpoint ``J_oi^T F_int`` is constant in object axes (``f_int_body``);
     it is rotated to world axes here.
     """
     pose_error(p_o, R_o, p_d, R_d, error)
+    J_oi = np.empty((6, 6))
     grasp_jacobian(l, J_oi)
     object_inverse_inertia(R_o, inv_mass, inertia_body_inv, inv_M_o)
     w = xd_o[3:]

@@ -246,8 +246,7 @@ class CooperativeController(ABC):
         # per-step arrays, overwritten at every prepare
         self._R_o, self._p_o, self._l = np.empty((3, 3)), np.empty(3), np.empty(3)
         self._xd_o = np.empty(6)
-        self._J_oi, self._inv_M_o = np.empty((6, 6)), np.empty((6, 6))
-        self._U0, self._alpha = np.empty(6), np.empty((6, 6))
+        self._inv_M_o, self._U0, self._alpha = np.empty((6, 6)), np.empty(6), np.empty((6, 6))
         self._wrench_held: np.ndarray | None = None
         #: Number of non-finite wrench readings replaced by the last finite one.
         self.sensor_faults = 0
@@ -293,24 +292,25 @@ class CooperativeController(ABC):
         terms = self.robot.update(q, v)
         p_o, R_o, xd_o, l = self.object_state(terms)
         p_d, R_d, xd_d, xdd_d = self._reference(t, p_o, R_o, xd_o)
-        law, J_oi, inv_M_o, U0, alpha = self.law, self._J_oi, self._inv_M_o, self._U0, self._alpha
+        law, inv_M_o, U0, alpha = self.law, self._inv_M_o, self._U0, self._alpha
         error = np.empty(6)
         kern.cooperative_wrench(
             p_o, R_o, xd_o, l, p_d, R_d, xd_d, xdd_d,
             law.D, law.K, law.c, self._inv_mass, self.object.inertia_body,
             self.object.inertia_body_inv, self._weight, self._f_int_obj_body, self._has_f_int,
             terms.Lambda, terms.mu, terms.p,
-            error, J_oi, inv_M_o, U0, alpha,
+            error, inv_M_o, U0, alpha,
         )  # fmt: skip
         tau_in = self.null_space.torque(self.robot, p_o, R_o, xd_o)
         if tau_in is None:
             tau_in = _default_null_space_torque(terms)
-        self._pending = (t, terms, J_oi, inv_M_o, U0, tau_in, error, alpha)
+        # the prepared step: (t, terms, M_o^-1, U0, tau_in, error, alpha = dU/dF)
+        self._pending = (t, terms, inv_M_o, U0, tau_in, error, alpha)
 
     def wrench_feedthrough(self) -> np.ndarray:
         """``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I`` (6, 6) at the prepared state: the
         force-loop gain of DESIGN.md Sec. 4."""
-        return self._pending[7]
+        return self._pending[6]
 
     def estimated_loop_matrix(self) -> np.ndarray:
         """This robot's estimate of the sampled force loop ``K`` (:mod:`coopctrl.sensing`) at
@@ -324,7 +324,7 @@ class CooperativeController(ABC):
         """
         from .sensing import loop_matrix
 
-        terms, inv_M_o = self._pending[1], self._pending[3]
+        terms, inv_M_o = self._pending[1], self._pending[2]
         R_o = terms.pose.rotation @ self._R_oi_T
         if self._team_inertias is None:
             X = np.zeros((6, 6))
@@ -346,7 +346,7 @@ class CooperativeController(ABC):
 
         ``tau0`` (nv,) is the torque for a zero reading, ``T = J^T dU/dF`` (nv, 6).
         """
-        _, terms, _, _, U0, tau_in, _, alpha = self._pending
+        _, terms, _, U0, tau_in, _, alpha = self._pending
         return wrench_to_torque(terms, U0, tau_in), terms.J.T @ alpha
 
     def torque(self, wrench: np.ndarray) -> np.ndarray:
@@ -372,7 +372,7 @@ class CooperativeController(ABC):
             F = self._wrench_held
         else:
             self._wrench_held = F.copy()
-        _, terms, _, _, U0, tau_in, _, alpha = self._pending
+        _, terms, _, U0, tau_in, _, alpha = self._pending
         if self.wrench_filter is not None:
             F = self.wrench_filter(F, alpha)
         tau = np.empty(terms.J.shape[1])
@@ -402,7 +402,7 @@ class CooperativeController(ABC):
     @property
     def last_error(self) -> np.ndarray:
         """Pose error ``x_o (-) x_d`` (6,) of the last prepared step."""
-        return self._pending[6]
+        return self._pending[5]
 
 
 class LeaderController(CooperativeController):

@@ -183,9 +183,11 @@ class MobileManipulator:
         model, data, fid, t = self.model, self.data, self.grasp_frame, self.terms
         try:
             pin.computeAllTerms(model, data, q, v)
-        except (TypeError, ValueError):  # wrong type or size: say which
+        except (TypeError, ValueError) as err:  # wrong type or size: say which
             self.check_state(np.asarray(q, dtype=float), np.asarray(v, dtype=float))
-            raise
+            raise DimensionError(
+                f"q and v must be numpy float arrays, got {type(q).__name__} and {type(v).__name__}"
+            ) from err
         t.q, t.v = q, v
         t.J = pin.getFrameJacobian(model, data, fid, _LWA)  # also places data.oMf[fid]
         t.dJv = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector

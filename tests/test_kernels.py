@@ -194,12 +194,43 @@ def test_task_space_terms_refuses_nan_state_and_indefinite_inertia():
     assert kern.task_space_terms(np.zeros(nv), np.zeros(nv), *args(-np.eye(nv))) == -1
 
 
-def test_robot_update_reports_nan_and_indefinite_inertia_clearly():
+def test_robot_update_names_a_bad_state():
     robot = load_robot("youbot")
     q = robot.q_home.copy()
     q[4] = np.inf
     with pytest.raises(coopctrl.NonFiniteInputError, match="finite"):
         robot.update(q, np.zeros(robot.nv))
+    with pytest.raises(coopctrl.DimensionError, match="numpy float arrays, got list"):
+        robot.update(robot.q_home.tolist(), np.zeros(robot.nv))
+    with pytest.raises(coopctrl.DimensionError, match=r"shape \(8,\)"):
+        robot.update(robot.q_home[:5], np.zeros(robot.nv))
+
+
+@given(seed=seeds, turns=st.integers(-3, 3))
+def test_planar_base_reference_follows_the_object(seed, turns):
+    """The reference base pose, seen from the object's planar frame, is the recorded one; its
+    yaw is the equivalent nearest the current yaw; its velocity is the rigid motion's."""
+    rng = np.random.default_rng(seed)
+    heading = rng.uniform(-np.pi, np.pi)
+    R_o = pin.exp3(np.array([0.0, 0.0, heading])) @ pin.exp3(0.2 * rng.normal(size=3) * [1, 1, 0])
+    heading = np.arctan2(R_o[1, 0], R_o[0, 0])
+    p_o, xd_o = rng.normal(size=3), rng.normal(size=6)
+    base_in_object = rng.normal(size=3)
+    q = rng.normal(size=8)
+    q[2] += 2 * np.pi * turns
+    q_ref, v_ref = q.copy(), np.full(8, np.nan)
+    kern.planar_base_reference(p_o, R_o, xd_o, q, base_in_object, q_ref, v_ref)
+    c, s = np.cos(heading), np.sin(heading)
+    d = q_ref[:2] - p_o[:2]
+    assert np.allclose([c * d[0] + s * d[1], -s * d[0] + c * d[1]], base_in_object[:2])
+    turn = q_ref[2] - q[2]
+    assert -np.pi - 1e-12 <= turn <= np.pi + 1e-12
+    assert np.isclose(np.cos(q_ref[2] - heading), np.cos(base_in_object[2]))
+    assert np.isclose(np.sin(q_ref[2] - heading), np.sin(base_in_object[2]))
+    w = np.array([0.0, 0.0, xd_o[5]])
+    v_rigid = xd_o[:3] + np.cross(w, np.append(d, 0.0))
+    assert np.allclose(v_ref[:3], [v_rigid[0], v_rigid[1], xd_o[5]])
+    assert np.all(v_ref[3:] == 0.0) and np.all(q_ref[3:] == q[3:])
 
 
 def test_every_compiled_function_lives_in_kernels():
