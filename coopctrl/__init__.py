@@ -19,12 +19,14 @@ from .controllers import (
     grasp_frame_inertia,
 )
 from .errors import (
+    ClockError,
     ConfigurationError,
     CoopCtrlError,
     DimensionError,
     EstimatorBoundsError,
     InfeasibleQPError,
     NonFiniteInputError,
+    SensorFaultError,
     SimulationDivergedError,
     SingularGraspError,
     UnknownFrameError,
@@ -38,11 +40,14 @@ from .estimation import (
     PerformanceFunction,
     PrescribedPerformanceEstimator,
     TrajectoryEstimator,
+    largest_stable_gain,
 )
 from .grasp import InternalForceQP, grasp_matrix, internal_force_projector, internal_forces
 from .object import RigidObject, grasp_drift, grasp_jacobian
 from .robot import MobileManipulator, TaskSpaceTerms
 from .robots import ROBOT_NAMES, free_flying_hand, load_robot
+from .safety import Faults, SafetyLimits
+from .sensing import WrenchFilter, WrenchLowPass
 from .sharing import impedance_weight, impedance_weights, load_shares
 from .trajectory import (
     ConstantVelocity,
@@ -70,6 +75,8 @@ __all__ = [
     "UnknownFrameError",
     "SingularGraspError",
     "SimulationDivergedError",
+    "ClockError",
+    "SensorFaultError",
     # estimation
     "PerformanceFunction",
     "ExponentialPerformance",
@@ -77,6 +84,7 @@ __all__ = [
     "PrescribedPerformanceEstimator",
     "KosugeBaseline",
     "ExplicitReference",
+    "largest_stable_gain",
     # control and load sharing
     "ImpedanceLaw",
     "wrench_to_torque",
@@ -107,6 +115,11 @@ __all__ = [
     "NullSpaceTask",
     "DampedNullSpace",
     "ObjectFollowingPosture",
+    # safety and sensing
+    "SafetyLimits",
+    "Faults",
+    "WrenchFilter",
+    "WrenchLowPass",
     # trajectories
     "Trajectory",
     "Sinusoid",

@@ -702,3 +702,71 @@ def effort_limits(tau, limit, clip):
             if clip:
                 tau[j] = limit[j] if tau[j] > 0.0 else -limit[j]
     return peak, over
+
+
+# -- a controller's guards (coopctrl.safety) -------------------------------------------------------
+
+READING_OK = 0
+READING_UNCHANGED = 1  # plausible, within the tolerance of the previous one, while moving
+READING_NONFINITE = 2
+READING_IMPLAUSIBLE = 3
+
+
+@_jit
+def check_reading(
+    F, previous, J, g, limit, l, weight, factor, bound, tolerance, xd_o, moving_speed
+):  # fmt: skip
+    """Classify a wrist reading ``F`` (6,): one of the ``READING_*`` codes.
+
+    Implausible: some joint would need ``|(J^T F)_j| > factor (limit_j + |g_j| + |(J^T W)_j|)``
+    to balance it, ``W = [weight; l x weight]`` the whole object's weight at the grasp, or some
+    axis exceeds ``bound`` (6,). Unchanged: ``max |F - previous| <= tolerance`` while the object
+    moves (``|v_o|`` or ``|w_o|`` above ``moving_speed``).
+    """
+    for i in range(6):
+        if not math.isfinite(F[i]):
+            return READING_NONFINITE
+        if abs(F[i]) > bound[i]:
+            return READING_IMPLAUSIBLE
+    W = np.empty(6)
+    W[0], W[1], W[2] = weight[0], weight[1], weight[2]
+    W[3] = l[1] * weight[2] - l[2] * weight[1]
+    W[4] = l[2] * weight[0] - l[0] * weight[2]
+    W[5] = l[0] * weight[1] - l[1] * weight[0]
+    for k in range(J.shape[1]):
+        tF = 0.0
+        tW = 0.0
+        for i in range(6):
+            tF += J[i, k] * F[i]
+            tW += J[i, k] * W[i]
+        if abs(tF) > factor * (limit[k] + abs(g[k]) + abs(tW)):
+            return READING_IMPLAUSIBLE
+    change = 0.0
+    for i in range(6):
+        change = max(change, abs(F[i] - previous[i]))
+    if change > tolerance:
+        return READING_OK
+    v2 = xd_o[0] * xd_o[0] + xd_o[1] * xd_o[1] + xd_o[2] * xd_o[2]
+    w2 = xd_o[3] * xd_o[3] + xd_o[4] * xd_o[4] + xd_o[5] * xd_o[5]
+    s2 = moving_speed * moving_speed
+    return READING_UNCHANGED if (v2 > s2 or w2 > s2) else READING_OK
+
+
+@_jit
+def hold_torque(J, M, g, v, l, f_o, brake, out):
+    """The safe-mode torque: ``out = g - J^T F_hold - brake M v`` with ``F_hold = [f; t - l x f]``
+    for ``f_o = [f; t]`` (6,), the wrench the hand's share of the still object needs at the
+    object's centre of mass: the robot holds its share and brakes its own motion."""
+    F = np.empty(6)
+    F[0], F[1], F[2] = f_o[0], f_o[1], f_o[2]
+    F[3] = f_o[3] - (l[1] * f_o[2] - l[2] * f_o[1])
+    F[4] = f_o[4] - (l[2] * f_o[0] - l[0] * f_o[2])
+    F[5] = f_o[5] - (l[0] * f_o[1] - l[1] * f_o[0])
+    nv = J.shape[1]
+    for k in range(nv):
+        s = g[k]
+        for i in range(6):
+            s -= J[i, k] * F[i]
+        for j in range(nv):
+            s -= brake * M[k, j] * v[j]
+        out[k] = s

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .errors import CoopCtrlError, SimulationDivergedError
+from .errors import CoopCtrlError, SensorFaultError, SimulationDivergedError
 
 __all__ = ["main"]
 
@@ -300,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.func(args)
-    except SimulationDivergedError as exc:  # a failure of the run, not bad input
+    except (SimulationDivergedError, SensorFaultError) as exc:  # a failure of the run
         print(f"coopctrl {args.command}: failed: {exc}", file=sys.stderr)
         return 1
     except CoopCtrlError as exc:

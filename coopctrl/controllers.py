@@ -30,11 +30,13 @@ import pinocchio as pin
 from . import _kernels as kern
 from ._validation import positive, positive_vector
 from .control import ImpedanceLaw, _default_null_space_torque, wrench_to_torque
-from .errors import ConfigurationError, DimensionError, NonFiniteInputError
+from .errors import ClockError, ConfigurationError, DimensionError, NonFiniteInputError
 from .estimation import TrajectoryEstimator, check_follower_estimator
 from .grasp import internal_force_projector
 from .object import RigidObject, check_grasp_transform, grasp_jacobian
 from .robot import MobileManipulator
+from .safety import Faults, SafetyLimits, WristMonitor
+from .sensing import WrenchFilter, WrenchLowPass, loop_gain, loop_matrix
 from .sharing import load_shares
 from .trajectory import SE3Trajectory
 
@@ -44,6 +46,7 @@ __all__ = [
     "NullSpaceTask",
     "DampedNullSpace",
     "ObjectFollowingPosture",
+    "SENSING_MODES",
     "CooperativeController",
     "LeaderController",
     "FollowerController",
@@ -204,14 +207,43 @@ class ObjectFollowingPosture(NullSpaceTask):
         return tau_in
 
 
+SENSING_MODES = ("sampled", "instantaneous")
+
+
 class CooperativeController(ABC):
-    """The part of (13)-(17) that leader and follower share.
+    """The part of (13)-(17) that leader and follower share, with the guards that make a
+    controller safe in any loop (:mod:`coopctrl.safety`).
+
+    A controller is complete on its own: give it the robot's own clock, joint state and wrist
+    reading at every control step (:meth:`step`) and it returns joint torques. It needs nothing
+    from a simulator or a runner:
+
+    * **sampled sensing** (the default): the reading of a real loop is at least one sample old,
+      and through the force loop (13)-(14) an old reading is unstable when the hand looks much
+      heavier than the object (:mod:`coopctrl.sensing`). At its first step the controller
+      computes its own loop gain from its model and the offline constants
+      (:meth:`estimated_loop_matrix`) and designs a :class:`~coopctrl.sensing.WrenchLowPass` at
+      ``filter_margin`` of the stable window; the first reading starts the filter.
+      :meth:`design_wrench_filter` designs it again (after a large change of posture, a new
+      rate or a new margin).
+    * ``sensing="instantaneous"``: the paper's law on the reading as it is, for plants that solve
+      the algebraic loop of readings and torques exactly (the ideal runs).
+    * **clock, sensor and output guards** (:class:`~coopctrl.safety.SafetyLimits`): a refused
+      call raises and leaves the controller as it was; sensor faults are ridden through or end
+      in the safe mode; a returned torque is always finite.
 
     Args:
         robot: this robot's model (its controller believes these parameters).
         team: the offline constants.
         index: this robot's index in ``team.grasps`` (0 is the leader by convention).
         null_space: the self-motion task; default :class:`DampedNullSpace`.
+        sensing: ``"sampled"`` or ``"instantaneous"`` (above).
+        period: the nominal control period [s]; ``None`` learns it from the first two steps.
+        wrench_filter: sampled sensing: a :class:`~coopctrl.sensing.WrenchFilter` to use as it
+            is, or a float ``alpha`` for a :class:`~coopctrl.sensing.WrenchLowPass` checked
+            against the loop gain at the first step; ``None`` designs one.
+        filter_margin: fraction of the stable bound ``2/(1 + g)`` used when designing, in (0, 1).
+        safety: the guards' limits; default :class:`~coopctrl.safety.SafetyLimits()`.
     """
 
     def __init__(
@@ -220,6 +252,12 @@ class CooperativeController(ABC):
         team: TeamConstants,
         index: int,
         null_space: NullSpaceTask | None = None,
+        *,
+        sensing: str = "sampled",
+        period: float | None = None,
+        wrench_filter: WrenchFilter | float | None = None,
+        filter_margin: float = 0.8,
+        safety: SafetyLimits | None = None,
     ) -> None:
         if not isinstance(robot, MobileManipulator):
             raise ConfigurationError(f"robot must be a MobileManipulator, got {type(robot)}")
@@ -227,11 +265,28 @@ class CooperativeController(ABC):
             raise ConfigurationError(f"team must be TeamConstants, got {type(team).__name__}")
         if not (isinstance(index, int) and 0 <= index < team.n_robots):
             raise ConfigurationError(f"index must be in [0, {team.n_robots}), got {index!r}")
+        if sensing not in SENSING_MODES:
+            raise ConfigurationError(f"sensing must be one of {SENSING_MODES}, got {sensing!r}")
+        if not 0.0 < filter_margin < 1.0:
+            raise ConfigurationError(f"filter_margin must be in (0, 1), got {filter_margin!r}")
+        if not (wrench_filter is None or isinstance(wrench_filter, (WrenchFilter, float, int))):
+            raise ConfigurationError(
+                "wrench_filter must be a WrenchFilter, a float alpha or None, got"
+                f" {type(wrench_filter).__name__}"
+            )
+        if sensing == "instantaneous" and wrench_filter is not None:
+            raise ConfigurationError("wrench_filter applies to sampled sensing only")
+        safety = SafetyLimits() if safety is None else safety
+        if not isinstance(safety, SafetyLimits):
+            raise ConfigurationError(f"safety must be SafetyLimits, got {type(safety).__name__}")
         self.robot = robot
         self.object = team.object
         self.index = index
         self.law = ImpedanceLaw(team.D, team.K, float(team.c[index]))
         self.null_space = null_space or DampedNullSpace()
+        self.sensing = sensing
+        self.safety = safety
+        self.filter_margin = float(filter_margin)
         grasp = team.grasps[index]
         self._team_grasps = team.grasps  # every grasp: offline constants (Remark 3)
         self._team_inertias = team.task_inertias
@@ -247,13 +302,95 @@ class CooperativeController(ABC):
         self._R_o, self._p_o, self._l = np.empty((3, 3)), np.empty(3), np.empty(3)
         self._xd_o = np.empty(6)
         self._inv_M_o, self._U0, self._alpha = np.empty((6, 6)), np.empty(6), np.empty((6, 6))
-        self._wrench_held: np.ndarray | None = None
-        #: Number of non-finite wrench readings replaced by the last finite one.
-        self.sensor_faults = 0
-        #: Optional filter of the reading (:class:`~coopctrl.sensing.WrenchFilter`), for
-        #: sampled sensing; ``None`` uses the reading as it is (the paper's assumption).
-        self.wrench_filter = None
         self._pending = None
+        self._tau = None
+        #: What the guards have seen (:class:`~coopctrl.safety.Faults`).
+        self.faults = Faults()
+        self._monitor = WristMonitor(safety, robot.effort_limit, self._weight)
+        #: Sampled sensing: the filter of the reading (designed at the first step unless given);
+        #: ``None`` for instantaneous sensing.
+        self.wrench_filter: WrenchFilter | None = (
+            wrench_filter if isinstance(wrench_filter, WrenchFilter) else None
+        )
+        self._alpha_asked = None if isinstance(wrench_filter, WrenchFilter) else wrench_filter
+        self._filter_proposed: WrenchFilter | None = None
+        #: Sampled sensing: the force-loop gain ``g`` the filter was designed for.
+        self.loop_gain: float | None = None
+        # the clock: last accepted time (the controller's own), nominal period, offset of
+        # resume(); a period given here is checked like a learned one
+        self._t_last: float | None = None
+        self._period: float | None = None
+        self._clock_offset = 0.0
+        if period is not None:
+            self._set_period(positive("period", period))
+
+    # -- the clock ------------------------------------------------------------------------------
+    @property
+    def period(self) -> float | None:
+        """The nominal control period [s] (given, or learned from the first two steps)."""
+        return self._period
+
+    def _set_period(self, period: float) -> None:
+        if period > self.safety.max_period:
+            raise ClockError(
+                f"t: the period {period:.6g} s is longer than max_period ="
+                f" {self.safety.max_period:g} s (SafetyLimits)"
+            )
+        self._check_period(period)
+        self._period = period
+        self._monitor.period_known(period)
+
+    def _check_period(self, period: float) -> None:  # noqa: B027 - optional hook
+        """Refuse a period at which this controller's own discretisation is unstable."""
+
+    def _check_time(self, t) -> float:
+        """``t`` as the controller's own time, or :class:`ClockError`; changes nothing but the
+        count of refused times."""
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            self.faults.clock += 1
+            raise ClockError(f"t must be a real number [s], got {t!r}") from None
+        last = self._t_last
+        if last is None:
+            if not math.isfinite(t):
+                self.faults.clock += 1
+                raise ClockError(f"t must be finite, got {t!r}")
+            return t - self._clock_offset
+        dt = t - self._clock_offset - last
+        longest = None if self._period is None else self.safety.max_step_ratio * self._period
+        if not (math.isfinite(t) and dt > 0.0 and (longest is None or dt <= longest)):
+            self.faults.clock += 1
+            now = last + self._clock_offset
+            upper = (
+                f"{now + longest:.9g} ({self.safety.max_step_ratio:g} periods of"
+                f" {self._period:.6g} s)"
+                if longest is not None
+                else f"{now + self.safety.max_period:.9g} (max_period)"
+            )
+            raise ClockError(
+                f"t = {t!r} s is refused: the last step was at {now:.9g} s, allowed is"
+                f" {now:.9g} < t <= {upper}; the controller is unchanged (retry with a good"
+                " time, or call resume(t) after a real jump of the clock)"
+            )
+        if self._period is None:
+            self._set_period(dt)
+        return t - self._clock_offset
+
+    def resume(self, t: float) -> None:
+        """Declare that the clock jumped to ``t`` [s]: the next step comes one period after ``t``
+        and the task resumes where it stopped (the leader's trajectory and a follower's
+        performance bound are paused over the gap; the estimate is kept).
+
+        Raises:
+            ClockError: ``t`` is not finite, or no step has been accepted yet.
+        """
+        if self._t_last is None:
+            raise ClockError("resume(t) needs an accepted step first")
+        t = float(t)
+        if not math.isfinite(t):
+            raise ClockError(f"t must be finite, got {t!r}")
+        self._clock_offset = t - self._t_last
 
     # -- object state from this robot's own grasp ------------------------------------------
     def object_state(self, terms):
@@ -273,7 +410,7 @@ class CooperativeController(ABC):
 
     @abstractmethod
     def _reference(self, t: float, p_o, R_o, xd_o):
-        """``(p_d, R_d, xd_d, xdd_d)`` this controller tracks at ``t``."""
+        """``(p_d, R_d, xd_d, xdd_d)`` this controller tracks at its time ``t``."""
 
     def _commit_reference(self) -> None:  # noqa: B027 - optional hook
         """Accept the reference computed by the last :meth:`prepare` (followers advance)."""
@@ -283,15 +420,18 @@ class CooperativeController(ABC):
         """Everything of the step that does not depend on the wrench reading.
 
         Args:
-            t: time [s].
-            q: this robot's configuration (nq,).
-            v: this robot's velocity (nv,).
+            t: time [s], on the controller's clock (see :class:`~coopctrl.safety.SafetyLimits`).
+            q: this robot's configuration (nq,), a float64 numpy array.
+            v: this robot's velocity (nv,), likewise.
+
+        Raises:
+            ClockError, DimensionError, NonFiniteInputError: the call is refused and changes
+                nothing.
         """
-        if not math.isfinite(t):
-            raise NonFiniteInputError(f"t must be finite, got {t!r}")
+        t_own = self._check_time(t)
         terms = self.robot.update(q, v)
         p_o, R_o, xd_o, l = self.object_state(terms)
-        p_d, R_d, xd_d, xdd_d = self._reference(t, p_o, R_o, xd_o)
+        p_d, R_d, xd_d, xdd_d = self._reference(t_own, p_o, R_o, xd_o)
         law, inv_M_o, U0, alpha = self.law, self._inv_M_o, self._U0, self._alpha
         error = np.empty(6)
         kern.cooperative_wrench(
@@ -304,12 +444,13 @@ class CooperativeController(ABC):
         tau_in = self.null_space.torque(self.robot, p_o, R_o, xd_o)
         if tau_in is None:
             tau_in = _default_null_space_torque(terms)
-        # the prepared step: (t, terms, M_o^-1, U0, tau_in, error, alpha = dU/dF)
-        self._pending = (t, terms, inv_M_o, U0, tau_in, error, alpha)
+        # the prepared step: (time, terms, M_o^-1, U0, tau_in, error, alpha = dU/dF)
+        self._pending = (t_own, terms, inv_M_o, U0, tau_in, error, alpha)
+        self._tau = None
 
     def wrench_feedthrough(self) -> np.ndarray:
         """``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I`` (6, 6) at the prepared state: the
-        force-loop gain of DESIGN.md Sec. 4."""
+        force-loop gain of :mod:`coopctrl.sensing`."""
         return self._pending[6]
 
     def estimated_loop_matrix(self) -> np.ndarray:
@@ -322,9 +463,7 @@ class CooperativeController(ABC):
         robot's own ``Lambda_i`` for every robot (exact for identical robots holding the object
         alike).
         """
-        from .sensing import loop_matrix
-
-        terms, inv_M_o = self._pending[1], self._pending[2]
+        terms, inv_M_o = self._prepared()[1], self._pending[2]
         R_o = terms.pose.rotation @ self._R_oi_T
         if self._team_inertias is None:
             X = np.zeros((6, 6))
@@ -340,69 +479,142 @@ class CooperativeController(ABC):
             J_ois.append(grasp_jacobian(R_o @ grasp.translation))
         return loop_matrix(Lambdas, J_ois, inv_M_o)
 
+    def design_wrench_filter(self, margin: float | None = None) -> WrenchLowPass:
+        """Design the sampled-sensing filter at the prepared state and use it from the next
+        reading on: a :class:`~coopctrl.sensing.WrenchLowPass` at ``margin`` (default
+        :attr:`filter_margin`) of the stable window ``2/(1 + g)`` of this robot's loop gain
+        ``g`` (:func:`~coopctrl.sensing.loop_gain` of :meth:`estimated_loop_matrix`). The filter
+        keeps the filtered wrench it had, so the step after a re-design is smooth.
+
+        Raises:
+            ConfigurationError: instantaneous sensing, no prepared step, or a bad margin.
+        """
+        if self.sensing != "sampled":
+            raise ConfigurationError("design_wrench_filter: the controller senses instantaneously")
+        margin = self.filter_margin if margin is None else margin
+        flt = self._design_filter(margin, None)
+        if self.wrench_filter is not None and self.wrench_filter.state is not None:
+            flt.reset(self.wrench_filter.state)
+        self.wrench_filter, self.filter_margin = flt, float(margin)
+        return flt
+
+    def _design_filter(self, margin: float, alpha) -> WrenchLowPass:
+        gain = loop_gain(self.estimated_loop_matrix())
+        flt = WrenchLowPass.design(gain, margin) if alpha is None else WrenchLowPass(alpha, gain)
+        self.loop_gain = gain
+        return flt
+
+    def _prepared(self):
+        if self._pending is None:
+            raise ConfigurationError("call prepare(t, q, v) before this")
+        return self._pending
+
     def torque_affine(self) -> tuple[np.ndarray, np.ndarray]:
         """``(tau0, T)`` with ``tau = tau0 + T F`` at the prepared state, for a plant that
         solves the algebraic force loop exactly (the paper's instantaneous sensing).
 
         ``tau0`` (nv,) is the torque for a zero reading, ``T = J^T dU/dF`` (nv, 6).
         """
-        _, terms, _, U0, tau_in, _, alpha = self._pending
+        _, terms, _, U0, tau_in, _, alpha = self._prepared()
         return wrench_to_torque(terms, U0, tau_in), terms.J.T @ alpha
 
     def torque(self, wrench: np.ndarray) -> np.ndarray:
         """Joint torques (nv,) for the wrench reading at the prepared state.
 
-        A reading with NaN or inf (a sensor dropout) is replaced by the last finite one and
-        counted in :attr:`sensor_faults`; with no finite reading yet it is refused. With a
-        :attr:`wrench_filter` (sampled sensing) the law sees the filtered reading.
+        The reading goes through the sensor checks (:mod:`coopctrl.safety`: a non-finite or
+        implausible reading is replaced by the last good one; a persistent fault switches to
+        the safe mode's hold torque) and, with sampled sensing, the filter.
 
         Args:
             wrench: ``F_i``, the wrench the object exerts on this end effector, ``[force;
                 torque about the grasp origin]`` in world axes (6,) [N, N m].
+
+        Raises:
+            DimensionError: the reading is not a float array of shape (6,).
+            SensorFaultError: a bad first reading (no good one to hold).
+            NonFiniteInputError: the torque would not be finite (a state or reading too large).
         """
-        if self._pending is None:
-            raise ConfigurationError("call prepare(t, q, v) before torque(wrench)")
-        F = np.asarray(wrench, dtype=float)
-        if F.shape != (6,):
-            raise DimensionError(f"wrench must have shape (6,), got {F.shape}")
-        if not math.isfinite(F.dot(F)):
-            if self._wrench_held is None:
-                raise NonFiniteInputError("wrench must be finite (no earlier finite reading)")
-            self.sensor_faults += 1
-            F = self._wrench_held
-        else:
-            self._wrench_held = F.copy()
-        _, terms, _, U0, tau_in, _, alpha = self._pending
-        if self.wrench_filter is not None:
-            F = self.wrench_filter(F, alpha)
+        t, terms, _, U0, tau_in, _, alpha = self._prepared()
+        F, reason = self._monitor.check(wrench, terms, self._l, self._xd_o, t)
+        flt = None
+        if self.sensing == "sampled":
+            flt = self.wrench_filter
+            if flt is None:  # the first step: design from this robot's own loop
+                flt = self._design_filter(self.filter_margin, self._alpha_asked)
+            F = flt.propose(F, alpha)
         tau = np.empty(terms.J.shape[1])
-        kern.reading_torque(terms.J, terms.JbarT, U0, alpha, F, tau_in, tau)
+        if self.faults.safe_mode or reason:
+            self._hold_torque(terms, tau)
+        else:
+            kern.reading_torque(terms.J, terms.JbarT, U0, alpha, F, tau_in, tau)
+        if not math.isfinite(tau.dot(tau)):
+            self.faults.nonfinite += 1
+            raise NonFiniteInputError(
+                f"the torque at t = {t:.6g} s would not be finite (q, v or the reading too large:"
+                f" max |v| = {np.max(np.abs(terms.v)):.3g}); the step is refused"
+            )
+        self._filter_proposed, self._tau = flt, tau
         return tau
 
+    def _hold_torque(self, terms, out: np.ndarray) -> None:
+        """The safe mode's torque (:mod:`coopctrl.safety`): hold this robot's share of the
+        still object, from (15) at rest, ``J_oi^T F_hold = F_int - c G_o``, and brake."""
+        f_o = np.empty(6)
+        kern.object_bias(self._R_o, np.zeros(3), self.object.inertia_body, self._weight, f_o)
+        f_o *= -self.law.c
+        if self._has_f_int:
+            f_o[:3] += self._R_o @ self._f_int_obj_body[:3]
+            f_o[3:] += self._R_o @ self._f_int_obj_body[3:]
+        kern.hold_torque(
+            terms.J, terms.M, terms.g, terms.v, self._l, f_o, self.safety.brake_rate, out
+        )
+
     def commit(self) -> None:
-        """Accept the prepared step (the follower's estimate advances from it)."""
+        """Accept the prepared step: the clock, the sensor checks, the filter and (followers)
+        the estimate advance from it.
+
+        Raises:
+            ConfigurationError: no torque was computed for the prepared step.
+        """
+        if self._tau is None:
+            raise ConfigurationError("call prepare(t, q, v) and torque(wrench) before commit()")
+        self._t_last = self._pending[0]
+        self._monitor.commit(self.faults)
+        if self._filter_proposed is not None:
+            self._filter_proposed.commit()
+            self.wrench_filter = self._filter_proposed
         self._commit_reference()
+        self._tau = None
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, wrench: np.ndarray) -> np.ndarray:
         """One control step on this robot's own measurements.
 
         Args:
-            t: time [s].
-            q: configuration (nq,); v: velocity (nv,).
+            t: time [s]: finite, after the last step, by at most ``max_step_ratio`` periods.
+            q: configuration (nq,); v: velocity (nv,): float64 numpy arrays.
             wrench: wrist reading ``F_i`` (6,) [N, N m], world axes, about the grasp origin.
 
         Returns:
-            Joint torques (nv,) [N, N m].
+            Joint torques (nv,) [N, N m], always finite.
+
+        Raises:
+            ClockError, DimensionError, NonFiniteInputError, SensorFaultError: the step is
+                refused and the controller is left as it was before the call.
         """
         self.prepare(t, q, v)
         tau = self.torque(wrench)
         self.commit()
         return tau
 
+    def clear_faults(self) -> None:
+        """Leave the safe mode (once its cause is mended); the counts are kept."""
+        self.faults.safe_mode, self.faults.reason = False, ""
+        self._monitor.clear()
+
     @property
     def last_error(self) -> np.ndarray:
         """Pose error ``x_o (-) x_d`` (6,) of the last prepared step."""
-        return self._pending[5]
+        return self._prepared()[5]
 
 
 class LeaderController(CooperativeController):
@@ -412,10 +624,14 @@ class LeaderController(CooperativeController):
         robot, team, index, null_space: as :class:`CooperativeController`.
         trajectory: the desired object pose ``x_dl(t)`` (an :class:`~coopctrl.trajectory.
             SE3Trajectory`).
+        **options: the keyword options of :class:`CooperativeController` (``sensing``,
+            ``period``, ``wrench_filter``, ``filter_margin``, ``safety``).
     """
 
-    def __init__(self, robot, team, index, trajectory: SE3Trajectory, null_space=None) -> None:
-        super().__init__(robot, team, index, null_space)
+    def __init__(
+        self, robot, team, index, trajectory: SE3Trajectory, null_space=None, **options
+    ) -> None:
+        super().__init__(robot, team, index, null_space, **options)
         if not isinstance(trajectory, SE3Trajectory):
             raise ConfigurationError(
                 f"trajectory must be an SE3Trajectory, got {type(trajectory).__name__}"
@@ -433,8 +649,10 @@ class FollowerController(CooperativeController):
     its own measurements. The estimate starts at the object's pose at the first step
     (``x_df(0) = x_o(0)``) and advances by explicit Euler on SE(3) between steps:
     ``p_df += dt v_df``, ``R_df = exp3(dt w_df) R_df``; (23) gives ``xdd_df`` analytically from
-    the measured object velocity (DESIGN.md Sec. 4.2). The orientation error rate is taken as
-    ``w_o - w_df``, exact to first order in the error.
+    the measured object velocity (docs/design.md). The orientation error rate is taken as
+    ``w_o - w_df``, exact to first order in the error. Once the period is known (given, or at
+    the second step) the estimator checks that this explicit update is stable
+    (:meth:`~coopctrl.estimation.TrajectoryEstimator.check_period`).
 
     Args:
         robot, team, index, null_space: as :class:`CooperativeController`.
@@ -446,6 +664,10 @@ class FollowerController(CooperativeController):
         initial_estimate: where the estimate starts (default: the object's pose at the first
             step, the paper's choice, which makes ``e(0) = 0``). A start with
             ``|e_j(0)| >= rho_j(0)`` is refused at the first step (Theorem 2 needs it strict).
+        **options: the keyword options of :class:`CooperativeController`.
+
+    Raises:
+        ConfigurationError: also when the estimator's update is unstable at the given period.
     """
 
     def __init__(
@@ -457,10 +679,11 @@ class FollowerController(CooperativeController):
         null_space=None,
         allow_communication: bool = False,
         initial_estimate: pin.SE3 | None = None,
+        **options,
     ) -> None:
-        super().__init__(robot, team, index, null_space)
-        self._initial = None if initial_estimate is None else pin.SE3(initial_estimate)
         self.estimator = check_follower_estimator(estimator, allow_communication)
+        super().__init__(robot, team, index, null_space, **options)
+        self._initial = None if initial_estimate is None else pin.SE3(initial_estimate)
         self._t0: float | None = None
         self._p_df: np.ndarray | None = None
         self._R_df: np.ndarray | None = None
@@ -470,6 +693,9 @@ class FollowerController(CooperativeController):
         #: Steps at which the estimator met its barrier (``|e_j/rho_j| >= xi_max``, clipped).
         self.barrier_events = 0
         self._xi_max = getattr(estimator, "xi_max", None)  # prescribed-performance estimators
+
+    def _check_period(self, period: float) -> None:
+        self.estimator.check_period(period, self.law.D, self.law.K)
 
     @property
     def estimate(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -482,42 +708,40 @@ class FollowerController(CooperativeController):
             start = pin.SE3(R_o, p_o) if self._initial is None else self._initial
             error0 = np.concatenate([p_o - start.translation, pin.log3(R_o @ start.rotation.T)])
             est.check_initial(0.0, error0)
-            self._t0 = t
-            self._p_df, self._R_df = start.translation.copy(), start.rotation.copy()
-            self._aux = est.initial_aux(xd_o.copy()) if est.has_aux else None
-            p_df, R_df, aux = self._p_df, self._R_df, self._aux
-        elif self._rates is not None:  # advance from the last committed step
+            t0 = t
+            p_df, R_df = start.translation.copy(), start.rotation.copy()
+            aux = est.initial_aux(xd_o.copy()) if est.has_aux else None
+        else:  # advance from the last committed step
+            t0 = self._t0
             t_prev, xd_df, aux_rate = self._rates
             dt = t - t_prev
             p_df, R_df = np.empty(3), np.empty((3, 3))
             kern.se3_euler_step(self._p_df, self._R_df, xd_df, dt, p_df, R_df)
             aux = None if aux_rate is None else self._aux + dt * aux_rate
-        else:
-            p_df, R_df, aux = self._p_df, self._R_df, self._aux
         error = np.empty(6)
         kern.pose_error(p_o, R_o, p_df, R_df, error)
-        xd_df, xdd_df, aux_rate = est.rates(t - self._t0, error, xd_o, aux)
-        if self._xi_max is not None and est.last_max_abs_xi >= self._xi_max:
-            if self.barrier_events == 0:
-                warnings.warn(
-                    f"follower {self.index}: estimation error at its barrier (|e/rho| = "
-                    f"{est.last_max_abs_xi:.3g} at t = {t:.3f} s); the estimator saturates"
-                    f" at |e/rho| = {self._xi_max} until it recovers (counted in"
-                    " barrier_events)",
-                    stacklevel=4,
-                )
-            self.barrier_events += 1
-        self._proposed = (t, p_df, R_df, aux, xd_df, aux_rate)
+        xd_df, xdd_df, aux_rate = est.rates(t - t0, error, xd_o, aux)
+        barrier = self._xi_max is not None and est.last_max_abs_xi >= self._xi_max
+        self._proposed = (t, t0, p_df, R_df, aux, xd_df, aux_rate, barrier, est.last_max_abs_xi)
         return p_df, R_df, xd_df, xdd_df
 
     def _commit_reference(self) -> None:
-        t, p_df, R_df, aux, xd_df, aux_rate = self._proposed
-        self._p_df, self._R_df, self._aux = p_df, R_df, aux
+        t, t0, p_df, R_df, aux, xd_df, aux_rate, barrier, peak = self._proposed
+        if barrier:
+            if self.barrier_events == 0:
+                warnings.warn(
+                    f"follower {self.index}: estimation error at its barrier (|e/rho| = "
+                    f"{peak:.3g} at t = {t:.3f} s); the estimator saturates at |e/rho| ="
+                    f" {self._xi_max} until it recovers (counted in barrier_events)",
+                    stacklevel=4,
+                )
+            self.barrier_events += 1
+        self._t0, self._p_df, self._R_df, self._aux = t0, p_df, R_df, aux
         self._rates = (t, xd_df, aux_rate)
 
     def normalized_error(self) -> np.ndarray | None:
         """``xi = e/rho`` (6,) of the last prepared step (prescribed-performance estimators)."""
-        t = self._proposed[0] if self._proposed else None
-        if t is None or not hasattr(self.estimator, "normalized_error"):
+        if self._proposed is None or not hasattr(self.estimator, "normalized_error"):
             return None
-        return self.estimator.normalized_error(t - self._t0, self.last_error)
+        t, t0 = self._proposed[:2]
+        return self.estimator.normalized_error(t - t0, self.last_error)

@@ -19,6 +19,8 @@ __all__ = [
     "UnknownFrameError",
     "SingularGraspError",
     "SimulationDivergedError",
+    "ClockError",
+    "SensorFaultError",
 ]
 
 
@@ -67,3 +69,13 @@ class SingularGraspError(CoopCtrlError):
 
 class SimulationDivergedError(CoopCtrlError):
     """A simulation produced non-finite states: a failure of the run, not bad input."""
+
+
+class ClockError(CoopCtrlError, ValueError):
+    """A controller refused a timestamp: not finite, not after the last step, or a step longer
+    than the controller accepts. The controller is left as it was before the call."""
+
+
+class SensorFaultError(CoopCtrlError):
+    """A wrist sensor failed in a way the controller cannot ride through (a fault that
+    persisted, or no good reading to start from): a failure of the run, not bad input."""

@@ -41,7 +41,62 @@ __all__ = [
     "KosugeBaseline",
     "ExplicitReference",
     "check_follower_estimator",
+    "estimator_loop_radius",
+    "largest_stable_gain",
+    "STABLE_GAIN_MARGIN",
 ]
+
+#: A follower refuses an estimator gain above this fraction of :func:`largest_stable_gain`: the
+#: linearised loop leaves out the wrench filter of sampled sensing, whose lag moved the measured
+#: edge of the two-youBot scenario from the predicted k = 3.91 to between 3.7 and 3.85.
+STABLE_GAIN_MARGIN = 0.9
+
+
+def estimator_loop_radius(k: float, rho_inf: float, weight: float, D: float, K: float,
+                          dt: float) -> float:  # fmt: skip
+    """Spectral radius of one axis of the sampled follower loop, linearised at steady state.
+
+    The follower's estimate advances by explicit Euler, ``x_df += dt xd_df``, with (22)-(23)
+    linearised at ``xi = 0, rho = rho_inf``: ``xd_df = gamma (x_o - x_df)`` and ``xdd_df = gamma
+    (xd_o - xd_df)``, ``gamma = 2 k/((1 - w) rho_inf)``. The object obeys ``xdd_o = sum_i w_i
+    xdd_cmd_i`` (exact model, (19)) with the follower's (17) on its estimate and the other
+    robots' on fixed references, and is integrated semi-implicitly at the same ``dt`` (as the
+    plants here do). The loop is stable when the radius is below one.
+
+    Args:
+        k: the estimator gain of (22) on this axis [unit/s].
+        rho_inf: the ultimate bound of this axis [unit].
+        weight: the follower's weight ``w = (1 + c_f)/(N + 1)``.
+        D, K: the impedance gains of this axis [1/s], [1/s^2].
+        dt: the control period [s].
+    """
+    gamma = 2.0 * k / ((1.0 - weight) * rho_inf)
+    # state (x_o, xd_o, x_df); each row: a linear function of the state
+    xd_df = np.array([gamma, 0.0, -gamma])
+    xdd_df = gamma * (np.array([0.0, 1.0, 0.0]) - xd_df)
+    a_follower = xdd_df - D * (np.array([0.0, 1.0, 0.0]) - xd_df) - K * np.array([1.0, 0.0, -1.0])
+    a_others = np.array([-K, -D, 0.0])
+    xdd_o = weight * a_follower + (1.0 - weight) * a_others
+    A = np.empty((3, 3))
+    A[1] = np.array([0.0, 1.0, 0.0]) + dt * xdd_o
+    A[0] = np.array([1.0, 0.0, 0.0]) + dt * A[1]
+    A[2] = np.array([0.0, 0.0, 1.0]) + dt * xd_df
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+def largest_stable_gain(rho_inf: float, weight: float, D: float, K: float, dt: float) -> float:
+    """The largest ``k`` for which :func:`estimator_loop_radius` stays below one (bisection to
+    0.1 %): the edge of the explicit estimator update for this axis and period."""
+    lo, hi = 0.0, rho_inf * (1.0 - weight) / dt  # gamma dt = 2 at hi: Euler alone at its edge
+    while estimator_loop_radius(hi, rho_inf, weight, D, K, dt) < 1.0:
+        lo, hi = hi, 2.0 * hi
+    while hi - lo > 1e-3 * hi:
+        mid = 0.5 * (lo + hi)
+        if estimator_loop_radius(mid, rho_inf, weight, D, K, dt) < 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 class PerformanceFunction(ABC):
@@ -145,6 +200,10 @@ class TrajectoryEstimator(ABC):
     def check_initial(self, t0: float, error0) -> None:  # noqa: B027 - optional hook
         """Raise :class:`EstimatorBoundsError` if the start breaks the estimator's premise."""
 
+    def check_period(self, period: float, D, K) -> None:  # noqa: B027 - optional hook
+        """Raise :class:`~coopctrl.errors.ConfigurationError` if the holder's explicit update at
+        ``period`` [s] is unstable with the impedance gains ``D``, ``K`` (per axis)."""
+
     @abstractmethod
     def rates(self, t: float, error, xd_o, aux):
         """Velocity and acceleration of the estimate, and the auxiliary state's rate.
@@ -242,6 +301,35 @@ class PrescribedPerformanceEstimator(TrajectoryEstimator):
                 "initial estimation error breaks |e(0)| < rho(0): "
                 f"|e/rho| = {alg.max_abs(xi0):.3g}; raise rho0 or start the estimate closer"
             )
+
+    def check_period(self, period: float, D, K) -> None:
+        """Refuse a gain ``k_j`` above :data:`STABLE_GAIN_MARGIN` times the
+        :func:`largest_stable_gain` of its axis at ``period``.
+
+        The holder integrates the estimate by explicit Euler; near steady state the estimator's
+        gain is ``2 k/((1 - w) rho_inf)`` (hundreds per second for the paper's values), so the
+        period bounds ``k``. The simple Euler bound ``k < (1 - w) rho_inf/dt`` is not
+        conservative: the object follows the estimate through (17) and (23), which moves the
+        edge (measured on the two-youBot scenario, dt = 1 ms, rho_inf = 0.01 m, w = 0.5,
+        D = 20, K = 100: predicted 3.91, simulated between 3.7 and 3.85; the Euler bound says 5).
+
+        Raises:
+            ConfigurationError: naming the axis, ``k`` and the largest gain accepted.
+        """
+        D = np.atleast_1d(np.asarray(D, dtype=float))
+        K = np.broadcast_to(np.asarray(K, dtype=float), D.shape)
+        k = np.broadcast_to(np.asarray(self.k, dtype=float), D.shape)
+        rho_inf = np.broadcast_to(np.asarray(self.performance.final, dtype=float), D.shape)
+        for j in range(D.size):
+            k_max = largest_stable_gain(rho_inf[j], self.weight, D[j], K[j], period)
+            if k[j] > STABLE_GAIN_MARGIN * k_max:
+                raise ConfigurationError(
+                    f"k = {k[j]:.4g} on axis {j} makes the estimate's explicit update unstable at"
+                    f" the period {period:.4g} s (rho_inf = {rho_inf[j]:.4g}, w = "
+                    f"{self.weight:.3g}, D = {D[j]:.4g}, K = {K[j]:.4g}): the edge is k ="
+                    f" {k_max:.4g}; use k <= {STABLE_GAIN_MARGIN * k_max:.4g}"
+                    f" ({STABLE_GAIN_MARGIN:g} of it), a larger rho_inf or a shorter period"
+                )
 
     def rates(self, t: float, error, xd_o, aux=None):
         """(22) and (23); see the class docstring. ``aux`` is unused."""

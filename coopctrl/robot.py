@@ -21,6 +21,7 @@ from .errors import DimensionError, NonFiniteInputError, UnknownFrameError
 __all__ = ["MobileManipulator", "TaskSpaceTerms"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_FLOAT = np.dtype(np.float64)
 
 
 class TaskSpaceTerms:
@@ -129,6 +130,7 @@ class MobileManipulator:
         self.damping = 1e-4
         self.singular_steps = 0
         self._work = kern.task_space_work(model.nv)
+        self._q_shape, self._v_shape = (model.nq,), (model.nv,)
         t = self.terms
         # views of Pinocchio's data (its storage never moves) and arrays filled at each update
         t.M, t.h, t.g = self.data.M, self.data.nle, self.data.g
@@ -153,12 +155,16 @@ class MobileManipulator:
         return self.model.effortLimit
 
     def check_state(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Raise if ``q``/``v`` have the wrong shape or hold NaN/inf."""
-        if q.shape != (self.model.nq,) or v.shape != (self.model.nv,):
-            raise DimensionError(
-                f"q must have shape ({self.model.nq},) and v ({self.model.nv},);"
-                f" got {q.shape} and {v.shape}"
-            )
+        """Raise if ``q``/``v`` are not float64 numpy arrays of shapes (nq,), (nv,) or hold
+        NaN/inf."""
+        for name, x, n in (("q", q, self.model.nq), ("v", v, self.model.nv)):
+            if not (isinstance(x, np.ndarray) and x.shape == (n,) and x.dtype == np.float64):
+                got = type(x).__name__
+                if isinstance(x, np.ndarray):
+                    got += f" of shape {x.shape} and dtype {x.dtype}"
+                raise DimensionError(
+                    f"{name} must be a float64 numpy array of shape ({n},), got {got}"
+                )
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             raise NonFiniteInputError("q and v must be finite")
 
@@ -181,13 +187,16 @@ class MobileManipulator:
             DimensionError: wrong sizes. NonFiniteInputError: NaN or inf in ``q`` or ``v``.
         """
         model, data, fid, t = self.model, self.data, self.grasp_frame, self.terms
-        try:
-            pin.computeAllTerms(model, data, q, v)
-        except (TypeError, ValueError) as err:  # wrong type or size: say which
-            self.check_state(np.asarray(q, dtype=float), np.asarray(v, dtype=float))
-            raise DimensionError(
-                f"q and v must be numpy float arrays, got {type(q).__name__} and {type(v).__name__}"
-            ) from err
+        if not (
+            q.__class__ is np.ndarray
+            and v.__class__ is np.ndarray
+            and q.shape == self._q_shape
+            and v.shape == self._v_shape
+            and q.dtype == _FLOAT
+            and v.dtype == _FLOAT
+        ):
+            self.check_state(q, v)  # raises the DimensionError that says which
+        pin.computeAllTerms(model, data, q, v)
         t.q, t.v = q, v
         t.J = pin.getFrameJacobian(model, data, fid, _LWA)  # also places data.oMf[fid]
         t.dJv = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector

@@ -90,18 +90,40 @@ def loop_gain(K: np.ndarray) -> float:
 class WrenchFilter:
     """A filter of the wrist reading run by a controller at each step.
 
-    ``__call__(wrench, feedthrough)`` filters one finite reading; ``feedthrough`` is the
-    controller's ``dU/dF`` at the current state (some filters use it).
+    A controller calls :meth:`propose` with each accepted reading and :meth:`commit` once its
+    step has succeeded, so that a step it refuses leaves the filter as it was. The first
+    reading a filter sees (or :meth:`reset`) sets its state.
     """
 
-    _state: np.ndarray | None = None
+    def __init__(self) -> None:
+        self._state: np.ndarray | None = None
+        self._proposed: np.ndarray | None = None  # output of the last propose
+        self._spare: np.ndarray | None = None  # a buffer for the next output
+
+    @property
+    def state(self) -> np.ndarray | None:
+        """The filtered wrench of the last committed step (6,), or ``None`` before the first."""
+        return self._state
 
     def reset(self, wrench: np.ndarray) -> None:
-        """Start the filter at ``wrench``."""
+        """Start the filter at ``wrench`` (6,)."""
         self._state = np.array(wrench, dtype=float)
+        self._proposed = self._spare = None
 
-    def __call__(self, wrench: np.ndarray, feedthrough: np.ndarray) -> np.ndarray:
+    def propose(self, wrench: np.ndarray, feedthrough: np.ndarray) -> np.ndarray:
+        """The filtered wrench for this (finite) reading, without changing the state.
+
+        Args:
+            wrench: the reading (6,) [N, N m].
+            feedthrough: the controller's ``dU/dF`` (6, 6) at the current state (some filters
+                use it).
+        """
         raise NotImplementedError
+
+    def commit(self) -> None:
+        """Make the last proposed output the filter's state."""
+        if self._proposed is not None:
+            self._spare, self._state, self._proposed = self._state, self._proposed, None
 
 
 class WrenchLowPass(WrenchFilter):
@@ -117,6 +139,7 @@ class WrenchLowPass(WrenchFilter):
     """
 
     def __init__(self, alpha: float, gain: float | None = None) -> None:
+        super().__init__()
         alpha = float(alpha)
         if not (math.isfinite(alpha) and 0.0 < alpha <= 1.0):
             raise ConfigurationError(f"alpha must be in (0, 1], got {alpha!r}")
@@ -135,7 +158,6 @@ class WrenchLowPass(WrenchFilter):
                     stacklevel=2,
                 )
         self.alpha = alpha
-        self._state: np.ndarray | None = None
 
     @classmethod
     def design(cls, gain: float, margin: float = 0.8) -> WrenchLowPass:
@@ -144,13 +166,25 @@ class WrenchLowPass(WrenchFilter):
             raise ConfigurationError(f"margin must be in (0, 1), got {margin!r}")
         return cls(margin * min(1.0, 2.0 / (1.0 + gain)), gain)
 
-    def __call__(self, wrench: np.ndarray, feedthrough: np.ndarray | None = None) -> np.ndarray:
-        """Filter one (finite) reading and return the filtered wrench."""
+    def propose(self, wrench: np.ndarray, feedthrough: np.ndarray | None = None) -> np.ndarray:
+        """``F_f + alpha (F_read - F_f)`` (the reading itself before the first step)."""
         if self._state is None:
-            self._state = np.array(wrench, dtype=float)
+            out = np.array(wrench, dtype=float)
         else:
-            self._state += self.alpha * (wrench - self._state)
-        return self._state
+            out = self._proposed if self._proposed is not None else self._spare
+            if out is None:
+                out = np.empty(6)
+            np.subtract(wrench, self._state, out=out)
+            out *= self.alpha
+            out += self._state
+        self._proposed = out
+        return out
+
+    def __call__(self, wrench: np.ndarray, feedthrough: np.ndarray | None = None) -> np.ndarray:
+        """Filter one (finite) reading and commit it: ``propose`` then ``commit``."""
+        out = self.propose(wrench, feedthrough)
+        self.commit()
+        return out
 
     def __repr__(self) -> str:
         return f"WrenchLowPass(alpha={self.alpha:.4g}, gain={self.gain})"

@@ -26,6 +26,7 @@ from .._validation import nonnegative, positive
 from ..errors import ConfigurationError, DimensionError, SimulationDivergedError
 from ..object import RigidObject, check_grasp_transform
 from ..robot import MobileManipulator
+from ..sharing import load_shares
 
 __all__ = ["ClosedChainPlant", "WristSensor", "perturbed", "perturbed_object", "solve_grasp_ik"]
 
@@ -281,8 +282,6 @@ class ClosedChainPlant:
             self.constraint_datas.append(cm.createData())
         pin.initConstraintDynamics(model, self.data, self.constraint_models, self.constraint_datas)
         self._prox = pin.ProximalSettings(1e-12, 1e-12, 1e-8, 20)
-        self.q = pin.neutral(model)
-        self.v = np.zeros(model.nv)
         self.tau = np.zeros(model.nv)
         self._lambda = np.zeros(6 * len(robots))
         #: number of (step, joint) pairs whose torque was clipped at its effort limit
@@ -290,6 +289,10 @@ class ClosedChainPlant:
         #: largest |tau_j| / limit_j requested so far (before clipping)
         self.peak_effort_ratio = 0.0
         self._limit = np.concatenate([r.effort_limit for r in robots])
+        #: The true grasp wrenches ``F_i`` (N, 6) of the last step, world axes: what the wrist
+        #: sensors read next; at a new state, :meth:`hold_wrenches`.
+        self.last_wrenches: np.ndarray
+        self.set_state(pin.neutral(model))
 
     # -- state -------------------------------------------------------------------------------
     @property
@@ -298,18 +301,50 @@ class ClosedChainPlant:
         return len(self.robots)
 
     def set_state(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
-        """Set the whole state (nq,), (nv,)."""
+        """Set the whole state (nq,), (nv,); :attr:`last_wrenches` become the still hold's
+        (:meth:`hold_wrenches`)."""
         if q.shape != (self.model.nq,):
             raise DimensionError(f"q must have shape ({self.model.nq},), got {q.shape}")
         self.q = np.array(q, dtype=float)
         self.v = np.zeros(self.model.nv) if v is None else np.array(v, dtype=float)
+        self.last_wrenches = self.hold_wrenches()
 
-    def initial_state(self, object_pose: pin.SE3, q_guesses: list[np.ndarray]) -> np.ndarray:
-        """Place the object at ``object_pose`` and solve each robot's grasp IK; at rest.
+    def hold_wrenches(self, shares=None) -> np.ndarray:
+        """The grasp wrenches ``F_i`` (N, 6) that hold the object still at the current pose,
+        each hand carrying the share ``s_i`` of the weight as if at the centre of mass:
+        ``F_i = -J_oi^-T s_i G_o`` (so ``sum_i J_oi^T F_i = -G_o``, (11) at rest; with
+        ``s_i = c_i`` this is (15) at rest with no internal force).
+
+        They are what the wrist sensors read before the first step (as if the robots had been
+        holding the object): the first readings of a run.
+
+        Args:
+            shares: ``s_i`` (N,), positive, summing to one; default equal shares.
+        """
+        n = self.n_robots
+        s = np.full(n, 1.0 / n) if shares is None else load_shares(shares)
+        if s.size != n:
+            raise ConfigurationError(f"shares must have one entry per robot ({n}), got {s.size}")
+        T_o = self.object_pose()
+        f = -self.object.weight()  # -G_o, linear part: the share pulls the hand down
+        out = np.empty((n, 6))
+        for i, grasp in enumerate(self.grasps):
+            l = T_o.rotation @ grasp.translation
+            out[i, :3] = s[i] * f
+            out[i, 3:] = -np.cross(l, s[i] * f)  # J_oi^-T [f; 0] = [f; -l x f]
+        return out
+
+    def initial_state(
+        self, object_pose: pin.SE3, q_guesses: list[np.ndarray], shares=None
+    ) -> np.ndarray:
+        """Place the object at ``object_pose`` and solve each robot's grasp IK; at rest, the
+        object held with ``shares`` of its weight (:meth:`hold_wrenches`).
 
         Args:
             object_pose: the object's CoM pose.
-            q_guesses: one start configuration per robot (base placement and arm posture).
+            q_guesses: one start configuration per robot (base placement and arm posture): the
+                IK starts there and stays near it, so they choose where the bases stand.
+            shares: the weight shares of the hold before the start (default equal).
 
         Returns:
             The whole configuration (also set as the plant's state).
@@ -321,6 +356,7 @@ class ClosedChainPlant:
             [object_pose.translation, pin.Quaternion(object_pose.rotation).coeffs()]
         )
         self.set_state(q)
+        self.last_wrenches = self.hold_wrenches(shares)
         return self.q
 
     def velocity_slice(self, i: int) -> slice:
@@ -387,7 +423,8 @@ class ClosedChainPlant:
         """Advance one ``dt`` with each robot's torques (held over the step).
 
         Returns:
-            The true grasp wrenches ``F_i`` (N, 6) of this step.
+            The true grasp wrenches ``F_i`` (N, 6) of this step (also :attr:`last_wrenches`:
+            what the wrist sensors read at the next control step).
         """
         tau = self._apply_limits(self.full_torque(torques))
         self.tau = tau
@@ -397,6 +434,7 @@ class ClosedChainPlant:
             raise SimulationDivergedError("the closed chain diverged (non-finite accelerations)")
         self.v = self.v + self.dt * a
         self.q = pin.integrate(self.model, self.q, self.dt * self.v)
+        self.last_wrenches = F
         return F
 
     def constraint_error(self) -> float:

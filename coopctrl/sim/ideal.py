@@ -109,6 +109,11 @@ class IdealPlant:
         n = len(self.hands)
         if len(controllers) != n:
             raise ConfigurationError(f"controllers must have one entry per robot ({n})")
+        if any(c.sensing != "instantaneous" for c in controllers):
+            raise ConfigurationError(
+                "the ideal plant solves the loop of readings exactly: build the controllers with"
+                ' sensing="instantaneous"'
+            )
         steps = round(duration / dt)
         obj = self.object
         T_o = pin.SE3(pose0)

@@ -6,10 +6,12 @@ between).
 
 Sensing modes:
 
-* ``"sampled"`` (realistic): at step k a controller reads the true wrench of step k-1 through its
-  :class:`~coopctrl.sim.closed_chain.WristSensor`; its controller low-pass filters the reading
-  with a filter designed from its own force-loop gain (:mod:`coopctrl.sensing`).
-* ``"ideal"`` (the paper's assumption, a test oracle): the reading is instantaneous; the
+* ``"sampled"`` (realistic; controllers built with ``sensing="sampled"``, the default): at step
+  k a controller reads the true wrench of step k-1 through its
+  :class:`~coopctrl.sim.closed_chain.WristSensor`; the controller filters the reading itself
+  (:mod:`coopctrl.sensing`): the runner only steps controllers and plant.
+* ``"ideal"`` (the paper's assumption, a test oracle; controllers built with
+  ``sensing="instantaneous"``): the reading is instantaneous; the
   algebraic loop ``F = lambda(tau(F))`` is solved exactly at every step. ``tau`` is affine in the
   reading and the constraint wrench affine in ``tau``, so ``6N + 1`` evaluations of the
   constraint dynamics give the loop's matrix and one linear solve its answer. Only the sensors'
@@ -18,19 +20,17 @@ Sensing modes:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .._validation import positive
 from ..controllers import CooperativeController, FollowerController
-from ..errors import ConfigurationError
-from ..sensing import WrenchFilter, WrenchLowPass, loop_gain
+from ..errors import ConfigurationError, SensorFaultError, SimulationDivergedError
 from .closed_chain import ClosedChainPlant, WristSensor
 
-__all__ = ["ClosedChainLog", "run_closed_chain", "force_loop_matrix", "SENSING_MODES"]
-
-SENSING_MODES = ("sampled", "ideal")
+__all__ = ["ClosedChainLog", "DivergenceLimits", "run_closed_chain", "force_loop_matrix"]
 
 
 @dataclass
@@ -50,8 +50,9 @@ class ClosedChainLog:
         xi: the followers' normalized estimation errors ``e/rho`` (K, N, 6) (NaN for the
             leader).
         constraint_error: largest grasp position error (K,) [m].
-        loop_gains: each robot's estimate of the force-loop gain at the start
-            (:func:`~coopctrl.sensing.loop_gain`); filters: the filters used.
+        loop_gains: each controller's force-loop gain its filter was designed for
+            (:func:`~coopctrl.sensing.loop_gain`; ``None`` for instantaneous sensing); filters:
+            the controllers' wrench filters at the end of the run.
         wall_time_s: wall time of the run [s].
     """
 
@@ -109,55 +110,117 @@ def _solve_loop(plant: ClosedChainPlant, controllers, sensors) -> np.ndarray:
     return F.reshape(n, 6)
 
 
+@dataclass(frozen=True)
+class DivergenceLimits:
+    """When a run counts as diverged (:class:`~coopctrl.errors.SimulationDivergedError`).
+
+    Attributes:
+        grasp_error: largest grasp position error [m] (the plants hold grasps to micrometres;
+            a broken grasp shows up as millimetres).
+        pose_error: largest distance [m] between the object and where any robot's reference
+            puts it, ``|p_o - p_di|``.
+    """
+
+    grasp_error: float = 5e-3
+    pose_error: float = 0.5
+
+    def __post_init__(self) -> None:
+        positive("grasp_error", self.grasp_error)
+        positive("pose_error", self.pose_error)
+
+
+def _sensing_of(controllers) -> str:
+    modes = {c.sensing for c in controllers}
+    if len(modes) != 1:
+        raise ConfigurationError(
+            "the controllers must all sense the same way (sampled or instantaneous), got"
+            f" {sorted(modes)}"
+        )
+    return "ideal" if modes == {"instantaneous"} else "sampled"
+
+
+def _check_faults(controllers, t: float) -> None:
+    """Raise if a controller is in its safe mode."""
+    for i, ctrl in enumerate(controllers):
+        if ctrl.faults.safe_mode:
+            raise SensorFaultError(
+                f"robot {i} stopped the run at t = {t:.3f} s: {ctrl.faults.reason}; its"
+                " controller is in its safe mode (holding and braking)"
+            )
+
+
+def _check_divergence(controllers, t: float, limits: DivergenceLimits, grasp_error: float):
+    """Raise if the run left the limits."""
+    if not grasp_error <= limits.grasp_error:
+        raise SimulationDivergedError(
+            f"the grasps broke at t = {t:.3f} s: grasp error {grasp_error:.3g} m >"
+            f" {limits.grasp_error:g} m"
+        )
+    for i, ctrl in enumerate(controllers):
+        e = ctrl.last_error[:3]
+        if not math.sqrt(e @ e) <= limits.pose_error:
+            raise SimulationDivergedError(
+                f"the object is {math.sqrt(e @ e):.3g} m from robot {i}'s reference at"
+                f" t = {t:.3f} s (limit {limits.pose_error:g} m)"
+            )
+
+
 def run_closed_chain(
     plant: ClosedChainPlant,
     controllers: list[CooperativeController],
     duration: float,
     sensors: list[WristSensor] | None = None,
-    sensing: str = "sampled",
-    filters: list | None = None,
-    filter_margin: float = 0.8,
     dividers: list[int] | None = None,
     progress=None,
     record_every: int = 1,
+    limits: DivergenceLimits | None = None,
 ) -> ClosedChainLog:
     """Run the controllers on the plant from its current state for ``duration`` seconds.
+
+    The sensing follows the controllers' own (:class:`~coopctrl.controllers.
+    CooperativeController` ``sensing``): sampled controllers get at step k the reading of the
+    plant's wrenches of step k-1 (at step 0 the plant's initial wrenches,
+    :attr:`~coopctrl.sim.closed_chain.ClosedChainPlant.last_wrenches`) through their sensors;
+    instantaneous controllers get the exact solution of the algebraic loop.
 
     Args:
         plant: the closed chain, in its initial state (e.g. after
             :meth:`~coopctrl.sim.closed_chain.ClosedChainPlant.initial_state`).
-        controllers: one per robot, each built on the robot model its robot believes.
+        controllers: one per robot, each built on the robot model its robot believes, all
+            sampled or all instantaneous.
         duration: simulated time [s].
         sensors: one wrist sensor per robot; default exact sensors.
-        sensing: ``"sampled"`` or ``"ideal"`` (see the module docstring).
-        filters: sampled sensing: each controller's :class:`~coopctrl.sensing.WrenchFilter`, or
-            a float ``alpha`` for a :class:`~coopctrl.sensing.WrenchLowPass` checked against the
-            robot's own loop gain (refused outside the stable window); default a
-            :class:`~coopctrl.sensing.WrenchLowPass` designed with ``filter_margin``.
-        filter_margin: fraction of the stable bound ``2/(1 + g)`` used when designing.
         dividers: sampled sensing: each controller runs every ``dividers[i]`` plant steps
-            (default 1), its torques held in between; ideal sensing runs every controller at
-            every step (the loop is solved at the plant rate).
+            (default 1), its torques held in between; instantaneous sensing runs every
+            controller at every step (the loop is solved at the plant rate).
         progress: optional callable ``progress(fraction)``, called about a hundred times.
         record_every: keep one row of the log every this many steps (long runs).
+        limits: when the run counts as diverged; default :class:`DivergenceLimits()`.
 
     Returns:
         The log of the run.
+
+    Raises:
+        SimulationDivergedError: non-finite states, broken grasps, or the object far from the
+            robots' references (checked every ``max(10, record_every)`` steps).
+        SensorFaultError: a controller entered its safe mode (a persistent sensor fault).
     """
     import time
 
     duration = positive("duration", duration)
-    if sensing not in SENSING_MODES:
-        raise ConfigurationError(f"sensing must be one of {SENSING_MODES}, got {sensing!r}")
     n = plant.n_robots
     if len(controllers) != n:
         raise ConfigurationError(f"controllers must have one entry per robot ({n})")
+    sensing = _sensing_of(controllers)
     sensors = sensors or [WristSensor(seed=i) for i in range(n)]
     dividers = dividers or [1] * n
+    limits = limits or DivergenceLimits()
     if len(sensors) != n or len(dividers) != n:
         raise ConfigurationError(f"sensors and dividers must have one entry per robot ({n})")
     if any(int(d) != d or d < 1 for d in dividers):
         raise ConfigurationError(f"dividers must be integers >= 1, got {dividers}")
+    if sensing == "ideal" and any(d != 1 for d in dividers):
+        raise ConfigurationError("dividers apply to sampled sensing only")
     if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
         raise ConfigurationError(f"record_every must be an integer >= 1, got {record_every!r}")
     dt = plant.dt
@@ -165,27 +228,7 @@ def run_closed_chain(
     check_every = max(10, int(record_every))
     start = time.perf_counter()
 
-    # Step 0: every controller prepares on its own state; the loop is solved once exactly so
-    # that the first readings (and the filters) start consistent.
-    for i, ctrl in enumerate(controllers):
-        ctrl.prepare(0.0, *plant.robot_state(i))
-    F_prev = _solve_loop(plant, controllers, sensors)
-    gains = [loop_gain(c.estimated_loop_matrix()) for c in controllers]
-    used = []
-    if sensing == "sampled":
-        for i, ctrl in enumerate(controllers):
-            flt = None if filters is None else filters[i]
-            if flt is None:
-                flt = WrenchLowPass.design(gains[i], filter_margin)
-            elif not isinstance(flt, WrenchFilter):
-                flt = WrenchLowPass(flt, gains[i])
-            flt.reset(sensors[i].scale * F_prev[i] + sensors[i].bias)
-            ctrl.wrench_filter = flt
-            used.append(flt)
-    else:
-        for ctrl in controllers:
-            ctrl.wrench_filter = None
-
+    F_prev = plant.last_wrenches.copy()
     taus = [None] * n
     rec = {k: [] for k in ("t", "q", "p", "R", "xd", "Ft", "Fr", "err", "xi", "cerr")}
     rec_tau = [[] for _ in range(n)]
@@ -195,24 +238,21 @@ def run_closed_chain(
         reads = np.full((n, 6), np.nan)
         if sensing == "ideal":
             for i, ctrl in enumerate(controllers):
-                if k > 0:
-                    ctrl.prepare(t, *plant.robot_state(i))
-            F_now = _solve_loop(plant, controllers, sensors) if k > 0 else F_prev
+                ctrl.prepare(t, *plant.robot_state(i))
+            F_prev = _solve_loop(plant, controllers, sensors)
             for i, ctrl in enumerate(controllers):
-                reads[i] = sensors[i].scale * F_now[i] + sensors[i].bias
+                reads[i] = sensors[i].scale * F_prev[i] + sensors[i].bias
                 taus[i] = ctrl.torque(reads[i])
                 ctrl.commit()
         else:
             for i, ctrl in enumerate(controllers):
-                if k % dividers[i]:
-                    continue
-                if k == 0:  # the start: the exact, consistent reading (as the filters start)
-                    reads[i] = sensors[i].scale * F_prev[i] + sensors[i].bias
-                    taus[i] = ctrl.torque(reads[i])
-                    ctrl.commit()
-                    continue
-                reads[i] = sensors[i].read(F_prev[i])
-                taus[i] = ctrl.step(t, *plant.robot_state(i), reads[i])
+                if k % dividers[i] == 0:
+                    reads[i] = sensors[i].read(F_prev[i])
+                    taus[i] = ctrl.step(t, *plant.robot_state(i), reads[i])
+        _check_faults(controllers, t)
+        grasp_error = plant.constraint_error() if k % check_every == 0 else np.nan
+        if k % check_every == 0:
+            _check_divergence(controllers, t, limits, grasp_error)
         if k % record_every == 0 or k == steps:
             rec["t"].append(t)
             rec["q"].append(plant.q.copy())
@@ -221,7 +261,7 @@ def run_closed_chain(
             rec["R"].append(T_o.rotation)
             rec["xd"].append(plant.object_twist())
             rec["Fr"].append(reads)
-            rec["Ft"].append(F_prev)  # the wrench of the last step (read at this one)
+            rec["Ft"].append(F_prev)  # the wrench read at this row (sampled: of the last step)
             rec["err"].append(np.array([c.last_error for c in controllers]))
             rec["xi"].append(
                 np.array(
@@ -233,7 +273,7 @@ def run_closed_chain(
                     ]
                 )
             )
-            rec["cerr"].append(plant.constraint_error() if k % check_every == 0 else np.nan)
+            rec["cerr"].append(grasp_error)
             for i in range(n):
                 rec_tau[i].append(taus[i])
         if k == steps:
@@ -241,6 +281,7 @@ def run_closed_chain(
         F_prev = plant.step(taus)
         if progress is not None and k % report == 0:
             progress(k / steps)
+    _check_divergence(controllers, steps * dt, limits, plant.constraint_error())
     cerr = np.array(rec["cerr"])
     # fill the constraint error between evaluations with the previous value
     idx = np.where(np.isfinite(cerr), np.arange(cerr.size), 0)
@@ -257,7 +298,7 @@ def run_closed_chain(
         errors=np.array(rec["err"]),
         xi=np.array(rec["xi"]),
         constraint_error=cerr,
-        loop_gains=gains,
-        filters=used,
+        loop_gains=[c.loop_gain for c in controllers],
+        filters=[c.wrench_filter for c in controllers],
         wall_time_s=time.perf_counter() - start,
     )

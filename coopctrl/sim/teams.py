@@ -180,7 +180,7 @@ def build_team(kinds, cfg: TeamConfig, leader: int = 0):
     payload = np.array([PAYLOAD[k] for k in kinds])
     c = payload / payload.sum()
     plant = ClosedChainPlant(plant_robots, box, grasps, dt=cfg.dt)
-    plant.initial_state(start, guesses)
+    plant.initial_state(start, guesses, shares=c)
     goal = pin.SE3(
         pin.exp3(np.array([0.0, 0.0, cfg.turn])),
         np.array([cfg.travel_x, cfg.travel_y, height + cfg.lift]),
@@ -202,14 +202,20 @@ def build_team(kinds, cfg: TeamConfig, leader: int = 0):
     perf = ExponentialPerformance(
         cfg.rho0, [cfg.rho_inf_position] * 3 + [cfg.rho_inf_orientation] * 3, 1.0
     )
+    options = {"period": cfg.dt}
+    if cfg.sensing == "ideal":
+        options["sensing"] = "instantaneous"
+    else:
+        options["filter_margin"] = cfg.filter_margin
     controllers = []
     for i in range(n):
         posture = ObjectFollowingPosture()
         if i == leader:
-            controllers.append(LeaderController(believed[i], team, i, trajectory, posture))
+            ctrl = LeaderController(believed[i], team, i, trajectory, posture, **options)
         else:
             est = PrescribedPerformanceEstimator(perf, cfg.k, c=float(c[i]), n_robots=n)
-            controllers.append(FollowerController(believed[i], team, i, est, posture))
+            ctrl = FollowerController(believed[i], team, i, est, posture, **options)
+        controllers.append(ctrl)
     return plant, controllers, trajectory, c
 
 
@@ -285,14 +291,7 @@ def _final(values: np.ndarray) -> float:
 
 def _run(kinds, cfg: TeamConfig, leader: int = 0, progress=None) -> TeamRun:
     plant, controllers, trajectory, c = build_team(kinds, cfg, leader)
-    log = run_closed_chain(
-        plant,
-        controllers,
-        cfg.duration,
-        sensing=cfg.sensing,
-        filter_margin=cfg.filter_margin,
-        progress=progress,
-    )
+    log = run_closed_chain(plant, controllers, cfg.duration, progress=progress)
     followers = []
     for i, ctrl in enumerate(controllers):
         if i == leader:
@@ -306,7 +305,7 @@ def _run(kinds, cfg: TeamConfig, leader: int = 0, progress=None) -> TeamRun:
                 "c": float(c[i]),
                 "max_abs_xi": float(np.nanmax(np.abs(log.xi[:, i]))),
                 "estimation_error_final_position": _final(est),
-                "sensor_faults": ctrl.sensor_faults,
+                "sensor_faults": ctrl.faults.replaced,
             }
         )
     run = TeamRun(tuple(kinds), c, log, plant, trajectory, leader, {}, cfg)
@@ -323,7 +322,7 @@ def _run(kinds, cfg: TeamConfig, leader: int = 0, progress=None) -> TeamRun:
         "peak_effort_ratio": plant.peak_effort_ratio,
         "saturated_samples": plant.saturated,
         "sensing": cfg.sensing,
-        "loop_gain": [float(g) for g in log.loop_gains],
+        "loop_gain": [None if g is None else float(g) for g in log.loop_gains],
         "realtime_factor": cfg.duration / log.wall_time_s,
         "config": dataclasses.asdict(cfg),
     }

@@ -217,10 +217,10 @@ def _metrics(cfg: Youbots3DConfig, run: Youbots3DRun, sensing: str, controllers)
         "peak_effort_ratio": plant.peak_effort_ratio,
         "saturated_samples": plant.saturated,
         "joint_limit_samples": int(np.count_nonzero(outside)),
-        "sensor_faults": int(sum(c.sensor_faults for c in controllers)),
+        "sensor_faults": int(sum(c.faults.replaced for c in controllers)),
         "sensing": {
             "mode": sensing,
-            "loop_gain": [float(g) for g in log.loop_gains],
+            "loop_gain": [None if g is None else float(g) for g in log.loop_gains],
             "filters": [repr(f) for f in log.filters],
             "filter_alpha": [getattr(f, "alpha", None) for f in log.filters],
         },
@@ -258,7 +258,7 @@ def build(cfg: Youbots3DConfig, name: str) -> Youbots3DSetup:
         plant_box = box
         sensors = [WristSensor(), WristSensor()]
     plant = ClosedChainPlant(plant_robots, plant_box, grasps, dt=cfg.dt)
-    plant.initial_state(trajectory.pose(0.0), guesses)
+    plant.initial_state(trajectory.pose(0.0), guesses, shares=[cfg.c_leader, cfg.c_follower])
 
     D = [cfg.D_position] * 3 + [cfg.D_orientation] * 3
     K = [cfg.K_position] * 3 + [cfg.K_orientation] * 3
@@ -269,15 +269,17 @@ def build(cfg: Youbots3DConfig, name: str) -> Youbots3DSetup:
         cfg.s,
     )
     estimator = PrescribedPerformanceEstimator(perf, cfg.k, c=cfg.c_follower, n_robots=2)
-    controllers = [
-        LeaderController(
-            believed[0], team, 0, trajectory, ObjectFollowingPosture(cfg.posture_kp, cfg.posture_kd)
-        ),
-        FollowerController(
-            believed[1], team, 1, estimator, ObjectFollowingPosture(cfg.posture_kp, cfg.posture_kd)
-        ),
-    ]
     sensing = "ideal" if name == "ideal" else "sampled"
+    options = {"period": cfg.dt}
+    if sensing == "ideal":
+        options["sensing"] = "instantaneous"
+    else:
+        options["filter_margin"] = cfg.filter_margin
+    postures = [ObjectFollowingPosture(cfg.posture_kp, cfg.posture_kd) for _ in range(2)]
+    controllers = [
+        LeaderController(believed[0], team, 0, trajectory, postures[0], **options),
+        FollowerController(believed[1], team, 1, estimator, postures[1], **options),
+    ]
     return Youbots3DSetup(plant, controllers, sensors, trajectory, sensing)
 
 
@@ -289,8 +291,6 @@ def run_one(cfg: Youbots3DConfig, name: str, progress=None) -> Youbots3DRun:
         setup.controllers,
         cfg.duration,
         setup.sensors,
-        sensing=setup.sensing,
-        filter_margin=cfg.filter_margin,
         progress=progress,
         record_every=cfg.log_every,
     )

@@ -1,0 +1,239 @@
+"""What keeps a controller correct on its own: its clock, its wrist-sensor checks, its fault state.
+
+A :class:`~coopctrl.controllers.CooperativeController` runs in a user's loop, another simulator
+or a robot driver, where nothing checks its inputs for it. It therefore owns:
+
+* **its clock** (:class:`SafetyLimits` ``max_step_ratio``, ``max_period``): a step time must be
+  finite and later than the last accepted one, by at most ``max_step_ratio`` nominal periods.
+  The period is given to the controller or learned from its first two steps. A refused time
+  raises :class:`~coopctrl.errors.ClockError` and changes nothing.
+* **its sensor checks** (:class:`WristMonitor`), from its own readings and model only:
+
+  - a *non-finite* reading (a dropout) or an *implausible* one (a spike: a wrench that some
+    joint could not balance with ``spike_factor`` times its effort limit plus its gravity torque
+    plus the whole object's weight, or beyond an explicit ``wrench_bound``) is replaced by the
+    last good reading;
+  - a reading that has not changed by more than ``stuck_tolerance`` for ``stuck_time`` while the
+    object moves is *stuck* (a frozen or dead sensor: a live sensor is never that still);
+  - bad readings in a row for longer than ``hold_time``, or a stuck sensor, put the controller in
+    its **safe mode**: from then on it ignores the sensor and returns the hold torque
+    ``tau = g - J^T F_hold - b M v``, which holds its share ``c_i`` of the still object's weight
+    (``F_hold``, from (15) at rest) and brakes the robot's own motion at rate ``b`` =
+    ``brake_rate``. The mode latches until
+    :meth:`~coopctrl.controllers.CooperativeController.clear_faults`.
+
+Every event is counted in :class:`Faults` (``controller.faults``); runners stop a run with
+:class:`~coopctrl.errors.SensorFaultError` once a controller is in its safe mode.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _kernels as kern
+from ._validation import nonnegative, positive
+from .errors import ConfigurationError, DimensionError
+
+__all__ = ["SafetyLimits", "Faults", "WristMonitor"]
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """The limits a controller enforces on its own inputs (see the module docstring).
+
+    Attributes:
+        max_step_ratio: largest accepted time step, in nominal periods (> 1).
+        max_period: largest nominal period a controller learns from its first steps [s].
+        spike_factor: a reading is implausible when some joint ``j`` would need more than
+            ``spike_factor (tau_max_j + |g_j| + |(J^T W)_j|)`` to balance it (> 0).
+        wrench_bound: optional per-axis bound on ``|F|`` (6,) or a scalar [N, N m], checked in
+            addition.
+        hold_time: how long bad readings in a row are replaced by the last good one before the
+            safe mode [s].
+        stuck_time: how long a reading may stay within ``stuck_tolerance`` of the previous one
+            while the object moves before the sensor counts as stuck [s].
+        stuck_tolerance: the change [N, N m] below which consecutive readings count as equal;
+            set it below your sensor's noise (a real sensor's readings always differ).
+        moving_speed: the object moves when its speed exceeds this [m/s] or its rate this
+            [rad/s].
+        brake_rate: damping of the safe mode, per unit inertia [1/s].
+    """
+
+    max_step_ratio: float = 5.0
+    max_period: float = 0.1
+    spike_factor: float = 3.0
+    wrench_bound: float | np.ndarray | None = None
+    hold_time: float = 0.05
+    stuck_time: float = 0.25
+    stuck_tolerance: float = 1e-9
+    moving_speed: float = 0.01
+    brake_rate: float = 10.0
+
+    def __post_init__(self) -> None:
+        if positive("max_step_ratio", self.max_step_ratio) <= 1.0:
+            raise ConfigurationError(f"max_step_ratio must be > 1, got {self.max_step_ratio!r}")
+        for name in ("max_period", "spike_factor", "hold_time", "stuck_time", "brake_rate"):
+            object.__setattr__(self, name, positive(name, getattr(self, name)))
+        for name in ("stuck_tolerance", "moving_speed"):
+            object.__setattr__(self, name, nonnegative(name, getattr(self, name)))
+        object.__setattr__(self, "max_step_ratio", float(self.max_step_ratio))
+        if self.wrench_bound is None:
+            bound = np.full(6, np.inf)
+        else:
+            bound = np.broadcast_to(np.asarray(self.wrench_bound, dtype=float), (6,)).copy()
+            if np.any(~(bound > 0)):
+                raise ConfigurationError(f"wrench_bound must be > 0, got {self.wrench_bound!r}")
+        object.__setattr__(self, "wrench_bound", bound)
+
+
+@dataclass
+class Faults:
+    """What a controller's guards have seen (``controller.faults``).
+
+    Attributes:
+        dropouts: non-finite readings, replaced by the last good one.
+        spikes: implausible readings, replaced by the last good one.
+        stuck: times the sensor was found stuck.
+        clock: step times refused (:class:`~coopctrl.errors.ClockError`).
+        nonfinite: steps refused because their torque would not be finite.
+        safe_mode: whether the controller is in its safe mode (it then ignores its sensor).
+        reason: why it entered the safe mode, with the time; ``""`` otherwise.
+    """
+
+    dropouts: int = 0
+    spikes: int = 0
+    stuck: int = 0
+    clock: int = 0
+    nonfinite: int = 0
+    safe_mode: bool = False
+    reason: str = ""
+
+    @property
+    def replaced(self) -> int:
+        """Readings replaced by the last good one (dropouts and spikes)."""
+        return self.dropouts + self.spikes
+
+
+@dataclass
+class _MonitorState:
+    good: np.ndarray | None = None  # last good reading
+    previous: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))  # last raw reading
+    bad_run: int = 0  # bad readings in a row
+    unchanged_run: int = 0  # unchanged readings in a row while moving
+
+
+class WristMonitor:
+    """The wrist-sensor checks of one controller (module docstring), two-phase like its step:
+    :meth:`check` proposes, :meth:`commit` accepts.
+
+    Args:
+        limits: the thresholds.
+        effort_limit: the robot's joint effort limits (nv,) [N, N m].
+        weight: the object's holding force ``-m g`` (3,) [N].
+    """
+
+    def __init__(self, limits: SafetyLimits, effort_limit: np.ndarray, weight: np.ndarray) -> None:
+        self.limits = limits
+        self._limit = np.array(effort_limit, dtype=float)
+        self._weight = np.array(weight, dtype=float)
+        self._state = _MonitorState()
+        self._proposal: tuple | None = None
+        self._hold_samples = 1
+        self._stuck_samples = 1
+        self.period_known(None)
+
+    def period_known(self, period: float | None) -> None:
+        """Convert the time windows to samples of ``period`` [s] (before it is known, the
+        windows count one sample each)."""
+        if period is None:
+            self._hold_samples = self._stuck_samples = 1 << 30
+            return
+        self._hold_samples = max(1, math.floor(self.limits.hold_time / period + 1e-9))
+        self._stuck_samples = max(2, math.ceil(self.limits.stuck_time / period - 1e-9))
+
+    @property
+    def last_good(self) -> np.ndarray | None:
+        """The last accepted good reading (6,), or ``None``."""
+        return self._state.good
+
+    def check(self, wrench, terms, l: np.ndarray, xd_o: np.ndarray, t: float):
+        """The reading the law should use, and the safe-mode reason if the sensor has failed.
+
+        Args:
+            wrench: the raw reading ``F_i`` (6,) [N, N m], world axes.
+            terms: the robot's task-space terms at this step (``J``, ``g``).
+            l: grasp offset ``p_i - p_o`` (3,) [m], world axes.
+            xd_o: the object's twist (6,) as this robot measures it.
+            t: the step time [s], for the reason's text.
+
+        Returns:
+            ``(reading, reason)``: the reading to use (6,) and ``""`` or why the sensor failed.
+
+        Raises:
+            DimensionError: ``wrench`` is not a float array of shape (6,).
+            SensorFaultError: a bad first reading (there is no good one to hold).
+        """
+        from .errors import SensorFaultError
+
+        if not (isinstance(wrench, np.ndarray) and wrench.shape == (6,)):
+            shape = getattr(wrench, "shape", None)
+            raise DimensionError(
+                f"wrench must be a numpy array of shape (6,), got {type(wrench).__name__}"
+                + ("" if shape is None else f" of shape {shape}")
+            )
+        F = wrench if wrench.dtype == np.float64 else wrench.astype(float)
+        s, lim = self._state, self.limits
+        code = kern.check_reading(
+            F, s.previous, terms.J, terms.g, self._limit, l, self._weight, lim.spike_factor,
+            lim.wrench_bound, lim.stuck_tolerance, xd_o, lim.moving_speed,
+        )  # fmt: skip
+        bad = code >= kern.READING_NONFINITE
+        if bad and s.good is None:
+            kind = "non-finite" if code == kern.READING_NONFINITE else "implausible"
+            raise SensorFaultError(
+                f"wrench: the first reading is {kind} ({F.tolist()}); there is no good reading"
+                " to hold in its place"
+            )
+        reason = ""
+        bad_run = s.bad_run + 1 if bad else 0
+        unchanged_run = s.unchanged_run + 1 if code == kern.READING_UNCHANGED else 0
+        if bad_run > self._hold_samples:
+            kind = "no finite reading" if code == kern.READING_NONFINITE else "implausible readings"
+            reason = f"wrist sensor: {kind} for {bad_run} samples in a row (at t = {t:.4f} s)"
+        elif unchanged_run >= self._stuck_samples:
+            reason = (
+                f"wrist sensor stuck: the reading did not change by more than"
+                f" {lim.stuck_tolerance:g} over {unchanged_run} samples while the object moved"
+                f" (at t = {t:.4f} s)"
+            )
+        self._proposal = (F, code, bad_run, unchanged_run, reason)
+        return (s.good if bad else F), reason
+
+    def commit(self, faults: Faults) -> None:
+        """Accept the last checked reading and count what it was."""
+        if self._proposal is None:
+            return
+        F, code, bad_run, unchanged_run, reason = self._proposal
+        s = self._state
+        if code == kern.READING_NONFINITE:
+            faults.dropouts += 1
+        elif code == kern.READING_IMPLAUSIBLE:
+            faults.spikes += 1
+        elif s.good is None:
+            s.good = F.copy()
+        else:
+            np.copyto(s.good, F)
+        if code != kern.READING_NONFINITE:
+            np.copyto(s.previous, F)
+        s.bad_run, s.unchanged_run = bad_run, unchanged_run
+        if reason and not faults.safe_mode:
+            faults.safe_mode, faults.reason = True, reason
+            faults.stuck += reason.startswith("wrist sensor stuck")
+        self._proposal = None
+
+    def clear(self) -> None:
+        """Forget the runs of bad and unchanged readings (after the safe mode is cleared)."""
+        self._state.bad_run = self._state.unchanged_run = 0
