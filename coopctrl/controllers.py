@@ -522,8 +522,9 @@ class CooperativeController(ABC):
         """Joint torques (nv,) for the wrench reading at the prepared state.
 
         The reading goes through the sensor checks (:mod:`coopctrl.safety`: a non-finite or
-        implausible reading is replaced by the last good one; a persistent fault switches to
-        the safe mode's hold torque) and, with sampled sensing, the filter.
+        implausible reading is replaced by the last good one, or before any good one gives the
+        safe mode's hold torque for this step; a persistent fault switches to the safe mode)
+        and, with sampled sensing, the filter.
 
         Args:
             wrench: ``F_i``, the wrench the object exerts on this end effector, ``[force;
@@ -531,19 +532,18 @@ class CooperativeController(ABC):
 
         Raises:
             DimensionError: the reading is not a float array of shape (6,).
-            SensorFaultError: a bad first reading (no good one to hold).
             NonFiniteInputError: the torque would not be finite (a state or reading too large).
         """
         t, terms, _, U0, tau_in, _, alpha = self._prepared()
         F, reason = self._monitor.check(wrench, terms, self._l, self._xd_o, t)
         flt = None
-        if self.sensing == "sampled":
+        if self.sensing == "sampled" and F is not None:
             flt = self.wrench_filter
             if flt is None:  # the first step: design from this robot's own loop
                 flt = self._design_filter(self.filter_margin, self._alpha_asked)
             F = flt.propose(F, alpha)
         tau = np.empty(terms.J.shape[1])
-        if self.faults.safe_mode or reason:
+        if F is None or self.faults.safe_mode or reason:
             self._hold_torque(terms, tau)
         else:
             kern.reading_torque(terms.J, terms.JbarT, U0, alpha, F, tau_in, tau)
@@ -598,8 +598,8 @@ class CooperativeController(ABC):
             Joint torques (nv,) [N, N m], always finite.
 
         Raises:
-            ClockError, DimensionError, NonFiniteInputError, SensorFaultError: the step is
-                refused and the controller is left as it was before the call.
+            ClockError, DimensionError, NonFiniteInputError: the step is refused and the
+                controller is left as it was before the call.
         """
         self.prepare(t, q, v)
         tau = self.torque(wrench)

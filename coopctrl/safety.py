@@ -12,7 +12,7 @@ or a robot driver, where nothing checks its inputs for it. It therefore owns:
   - a *non-finite* reading (a dropout) or an *implausible* one (a spike: a wrench that some
     joint could not balance with ``spike_factor`` times its effort limit plus its gravity torque
     plus the whole object's weight, or beyond an explicit ``wrench_bound``) is replaced by the
-    last good reading;
+    last good reading (before the first good one, the step returns the hold torque below);
   - a reading that has not changed by more than ``stuck_tolerance`` for ``stuck_time`` while the
     object moves is *stuck* (a frozen or dead sensor: a live sensor is never that still);
   - bad readings in a row for longer than ``hold_time``, or a stuck sensor, put the controller in
@@ -170,14 +170,13 @@ class WristMonitor:
             t: the step time [s], for the reason's text.
 
         Returns:
-            ``(reading, reason)``: the reading to use (6,) and ``""`` or why the sensor failed.
+            ``(reading, reason)``: the reading to use (6,), or ``None`` for a bad reading before
+            any good one (the controller then holds without it), and ``""`` or why the sensor
+            failed.
 
         Raises:
             DimensionError: ``wrench`` is not a float array of shape (6,).
-            SensorFaultError: a bad first reading (there is no good one to hold).
         """
-        from .errors import SensorFaultError
-
         if not (isinstance(wrench, np.ndarray) and wrench.shape == (6,)):
             shape = getattr(wrench, "shape", None)
             raise DimensionError(
@@ -191,12 +190,6 @@ class WristMonitor:
             lim.wrench_bound, lim.stuck_tolerance, xd_o, lim.moving_speed,
         )  # fmt: skip
         bad = code >= kern.READING_NONFINITE
-        if bad and s.good is None:
-            kind = "non-finite" if code == kern.READING_NONFINITE else "implausible"
-            raise SensorFaultError(
-                f"wrench: the first reading is {kind} ({F.tolist()}); there is no good reading"
-                " to hold in its place"
-            )
         reason = ""
         bad_run = s.bad_run + 1 if bad else 0
         unchanged_run = s.unchanged_run + 1 if code == kern.READING_UNCHANGED else 0

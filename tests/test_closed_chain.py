@@ -38,7 +38,9 @@ def test_static_hold_wrenches_balance_the_weight():
     assert np.allclose(F[:, :3].sum(axis=0), weight, atol=1e-6)
     assert np.allclose(F[:, :3], 0.5 * weight, atol=1e-6)  # c = 0.5 each, (16)
     # the same balance at every step of a still hold under sampled sensing
-    log = run_closed_chain(plant, ctrls, 0.5, setup.sensors, sensing="sampled")
+    setup = build(HOLD, "exact")
+    plant, ctrls = setup.plant, setup.controllers
+    log = run_closed_chain(plant, ctrls, 0.5, setup.sensors)
     assert np.allclose(log.wrench_true[-1, :, :3].sum(axis=0), weight, atol=1e-6)
     assert np.max(np.abs(log.xd_o)) < 1e-6
 
@@ -108,9 +110,10 @@ def test_filter_window_edge_agrees_with_the_simulation(fraction, stable):
     for i, c in enumerate(ctrls):
         c.prepare(0.0, *plant.robot_state(i))
     bound = stable_filter_bound(ctrls[0].estimated_loop_matrix())
-    filters = [WrenchLowPass(fraction * bound) for _ in ctrls]  # unchecked on purpose
+    for c in ctrls:
+        c.wrench_filter = WrenchLowPass(fraction * bound)  # unchecked on purpose
     try:
-        log = run_closed_chain(plant, ctrls, 0.4, setup.sensors, "sampled", filters=filters)
+        log = run_closed_chain(plant, ctrls, 0.4, setup.sensors)
         spread = np.max(np.abs(log.wrench_true[-50:] - log.wrench_true[-1]))
     except CoopCtrlError:
         spread = np.inf
@@ -152,8 +155,9 @@ def test_bad_run_arguments():
     setup = build(HOLD, "exact")
     with pytest.raises(ConfigurationError, match="duration"):
         run_closed_chain(setup.plant, setup.controllers, -1.0)
-    with pytest.raises(ConfigurationError, match="sensing"):
-        run_closed_chain(setup.plant, setup.controllers, 0.1, sensing="psychic")
+    mixed = [setup.controllers[0], build(HOLD, "ideal").controllers[1]]
+    with pytest.raises(ConfigurationError, match="sense the same way"):
+        run_closed_chain(setup.plant, mixed, 0.1)
     with pytest.raises(ConfigurationError, match="record_every"):
         run_closed_chain(setup.plant, setup.controllers, 0.1, record_every=0)
 

@@ -65,10 +65,10 @@ def _team_run(c, traj, duration, dt, F_hat=None, estimator_k=2.0):
     grasps = _grasps(n)
     team = TeamConstants(OBJ, grasps, D=20.0, K=100.0, c=c, internal_wrench=F_hat)
     hands = _hands(n)
-    ctrls = [LeaderController(hands[0], team, 0, traj)]
+    ctrls = [LeaderController(hands[0], team, 0, traj, sensing="instantaneous")]
     for i in range(1, n):
         est = PrescribedPerformanceEstimator(_perf(), estimator_k, c=c[i], n_robots=n)
-        ctrls.append(FollowerController(hands[i], team, i, est))
+        ctrls.append(FollowerController(hands[i], team, i, est, sensing="instantaneous"))
     plant = IdealPlant(OBJ, _hands(n, "plant"), grasps)
     return plant.simulate(ctrls, duration, dt, POSE0), ctrls
 
@@ -81,8 +81,8 @@ def test_object_follows_the_weighted_references_at_first_order_in_dt(c):
     """sum_i w_i (x_o (-) x_di) -> 0 in 6-D (DESIGN.md Sec. 3), the sampled error O(dt)."""
     w = (1 + np.array(c)) / (len(c) + 1)
     worst = {}
-    for dt in (2e-3, 1e-3):
-        r, ctrls = _team_run(c, MOVING, 4.0, dt)
+    for dt in (2e-3, 1e-3):  # k = 1.5: k = 2 is refused at 2 ms (edge 2.1, estimation.py)
+        r, ctrls = _team_run(c, MOVING, 4.0, dt, estimator_k=1.5)
         mean_error = np.einsum("i,kij->kj", w, r.errors)
         worst[dt] = np.max(np.abs(mean_error[len(r.t) // 2 :]))
         for f in ctrls[1:]:
@@ -171,6 +171,7 @@ def test_on_a_youbot_the_step_is_finite_and_affine_in_the_wrench():
     v = np.zeros(robot.nv)
     rng = np.random.default_rng(0)
     F = rng.normal(size=6)
+    leader = LeaderController(robot, team, 0, MOVING, sensing="instantaneous")
     leader.prepare(0.0, q, v)
     tau = leader.torque(F)
     tau0, T = leader.torque_affine()
@@ -185,15 +186,22 @@ def test_on_a_youbot_the_step_is_finite_and_affine_in_the_wrench():
 def test_sensor_dropout_holds_the_last_reading():
     robot = free_flying_hand(2.0, [0.01, 0.01, 0.01])
     team = TeamConstants(OBJ, _grasps(2), 20.0, 100.0, [0.5, 0.5])
-    leader = LeaderController(robot, team, 0, MOVING)
+    leader = LeaderController(robot, team, 0, MOVING, sensing="instantaneous")
     q, v = pin.neutral(robot.model), np.zeros(6)
-    with pytest.raises(NonFiniteInputError, match="no earlier finite reading"):
-        leader.step(0.0, q, v, np.full(6, np.nan))
+    # no good reading yet: the hold torque of the safe mode for this step, not an error
+    hold = leader.step(0.0, q, v, np.full(6, np.nan))
+    assert np.all(np.isfinite(hold)) and leader.faults.dropouts == 1
     good = np.arange(6.0)
-    tau_good = leader.step(0.0, q, v, good)
-    tau_held = leader.step(0.0, q, v, np.array([np.nan, 0, 0, 0, 0, np.inf]))
-    assert leader.sensor_faults == 1
-    assert np.allclose(tau_good, tau_held)
+    leader.prepare(0.5e-3, q, v)
+    tau_good = leader.torque(good)
+    leader.commit()
+    leader.prepare(1e-3, q, v)
+    tau_expected = leader.torque(good).copy()
+    tau_held = leader.torque(np.array([np.nan, 0, 0, 0, 0, np.inf]))  # the last one counts
+    assert np.allclose(tau_held, tau_expected)  # the held reading is the good one
+    leader.commit()
+    assert leader.faults.dropouts == 2 and not leader.faults.safe_mode
+    assert np.all(np.isfinite(tau_good))
 
 
 def test_bad_input():

@@ -200,7 +200,9 @@ def test_robot_update_names_a_bad_state():
     q[4] = np.inf
     with pytest.raises(coopctrl.NonFiniteInputError, match="finite"):
         robot.update(q, np.zeros(robot.nv))
-    with pytest.raises(coopctrl.DimensionError, match="numpy float arrays, got list"):
+    with pytest.raises(
+        coopctrl.DimensionError, match="q must be a float64 numpy array of shape \\(8,\\), got list"
+    ):
         robot.update(robot.q_home.tolist(), np.zeros(robot.nv))
     with pytest.raises(coopctrl.DimensionError, match=r"shape \(8,\)"):
         robot.update(robot.q_home[:5], np.zeros(robot.nv))

@@ -47,7 +47,7 @@ def test_3d_nan_readings_dropouts_bias_and_spikes_never_give_nan_torques():
     ]
     log = run_closed_chain(setup.plant, setup.controllers, cfg.duration, sensors)
     assert sensors[0].dropouts > 200 and sensors[1].dropouts > 200
-    assert sum(c.sensor_faults for c in setup.controllers) == sum(s.dropouts for s in sensors)
+    assert sum(c.faults.dropouts for c in setup.controllers) == sum(s.dropouts for s in sensors)
     assert np.isnan(log.wrench_read).any()  # the controllers did get NaN readings
     assert all(np.all(np.isfinite(t)) for t in log.tau)
     assert np.nanmax(np.abs(log.xi)) < 1.0
@@ -67,9 +67,9 @@ def test_estimator_at_its_barrier_saturates_warns_once_and_recovers():
     jump = MinimumJerkSE3([pose0, pose0 * pin.SE3(np.eye(3), np.array([0.2, 0, 0]))], [0.2], 1.0)
     perf = ExponentialPerformance(0.5, 0.002, 5.0)  # a tight bound, reached fast
     hands = [free_flying_hand(2.0, [0.01] * 3, f"{i}/") for i in range(2)]
-    leader = LeaderController(hands[0], team, 0, jump)
+    leader = LeaderController(hands[0], team, 0, jump, sensing="instantaneous")
     follower = FollowerController(
-        hands[1], team, 1, PrescribedPerformanceEstimator(perf, 0.05, 0.5)
+        hands[1], team, 1, PrescribedPerformanceEstimator(perf, 0.05, 0.5), sensing="instantaneous"
     )
     plant = IdealPlant(box, [free_flying_hand(2.0, [0.01] * 3, f"p{i}/") for i in range(2)], grasps)
     with warnings.catch_warnings(record=True) as caught:

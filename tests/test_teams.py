@@ -47,8 +47,11 @@ def test_ideal_plant_weighted_mean_for_n_robots(n):
         return [free_flying_hand(2.0 + i, [0.01, 0.012, 0.014], f"{prefix}{i}/") for i in range(n)]
 
     h = hands("c")
-    ctrls = [LeaderController(h[0], team, 0, traj)] + [
-        FollowerController(h[i], team, i, PrescribedPerformanceEstimator(perf, 2.0, c[i], n))
+    ideal = {"sensing": "instantaneous"}
+    ctrls = [LeaderController(h[0], team, 0, traj, **ideal)] + [
+        FollowerController(
+            h[i], team, i, PrescribedPerformanceEstimator(perf, 2.0, c[i], n), **ideal
+        )
         for i in range(1, n)
     ]
     r = IdealPlant(box, hands("p"), grasps).simulate(ctrls, 3.0, 1e-3, pose0)
