@@ -34,6 +34,7 @@ from ..errors import ConfigurationError
 from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
 from ..object import RigidObject
 from ..robots import load_robot
+from ..safety import SafetyLimits
 from ..trajectory import MinimumJerkSE3
 from ._report import metrics_table
 from .closed_chain import ClosedChainPlant, WristSensor, perturbed, perturbed_object
@@ -241,8 +242,9 @@ class Youbots3DSetup:
     sensing: str
 
 
-def build(cfg: Youbots3DConfig, name: str) -> Youbots3DSetup:
-    """Build the plant, controllers and sensors of one of :data:`RUNS`."""
+def build(cfg: Youbots3DConfig, name: str, safety: SafetyLimits | None = None) -> Youbots3DSetup:
+    """Build the plant, controllers and sensors of one of :data:`RUNS`; ``safety``: the
+    controllers' limits (default :class:`~coopctrl.safety.SafetyLimits()`)."""
     if name not in RUNS:
         raise ConfigurationError(f"run must be one of {RUNS}, got {name!r}")
     box, grasps, guesses, trajectory = scenario_geometry(cfg)
@@ -270,7 +272,7 @@ def build(cfg: Youbots3DConfig, name: str) -> Youbots3DSetup:
     )
     estimator = PrescribedPerformanceEstimator(perf, cfg.k, c=cfg.c_follower, n_robots=2)
     sensing = "ideal" if name == "ideal" else "sampled"
-    options = {"period": cfg.dt}
+    options = {"period": cfg.dt, "safety": safety}
     if sensing == "ideal":
         options["sensing"] = "instantaneous"
     else:

@@ -1,0 +1,417 @@
+"""A controller is safe on its own: its clock, its input checks, its sensor-fault detection and
+safe mode, its estimator's stability check, and the runner's divergence detection."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from coopctrl import (
+    ClockError,
+    ConfigurationError,
+    CoopCtrlError,
+    DimensionError,
+    ExponentialPerformance,
+    FollowerController,
+    LeaderController,
+    NonFiniteInputError,
+    PrescribedPerformanceEstimator,
+    SafetyLimits,
+    SensorFaultError,
+    SimulationDivergedError,
+    TeamConstants,
+    free_flying_hand,
+    largest_stable_gain,
+)
+from coopctrl.estimation import STABLE_GAIN_MARGIN, estimator_loop_radius
+from coopctrl.sim.closed_chain import WristSensor
+from coopctrl.sim.ideal import IdealPlant
+from coopctrl.sim.runner import DivergenceLimits, run_closed_chain
+from coopctrl.sim.youbots3d import Youbots3DConfig, build
+
+MOVING = Youbots3DConfig(duration=2.5, hold=0.3, segment=2.0, travel_x=0.4, travel_y=0.1)
+HOLD = Youbots3DConfig(duration=1.0, hold=100.0)
+
+
+def _twin_steps(n=30, cfg=MOVING):
+    """Two fresh two-youBot setups and the states, readings and times of the first n steps of a
+    third (sampled sensing): the calls to replay on the first and its twin."""
+    setup, twin = build(cfg, "exact"), build(cfg, "exact").controllers
+    recorder = build(cfg, "exact")
+    plant, ctrls = recorder.plant, recorder.controllers
+    calls = []
+    F = plant.last_wrenches
+    for k in range(n):
+        t = k * plant.dt
+        states = [plant.robot_state(i) for i in range(2)]
+        calls.append((t, states, F.copy()))
+        F = plant.step([c.step(t, *s, F[i]) for i, (c, s) in enumerate(zip(ctrls, states))])
+    return setup, twin, calls
+
+
+def _same_future(a, b, calls):
+    """Both controller pairs give identical torques on the same calls."""
+    for t, states, F in calls:
+        for i in range(2):
+            ta = a[i].step(t, *states[i], F[i])
+            tb = b[i].step(t, *states[i], F[i])
+            assert np.array_equal(ta, tb), (t, i)
+
+
+# -- the clock ------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "bad_t", [np.nan, np.inf, 1e300, 1e6, -1e6, "soon", 0.004, 0.005 - 1e-12, 0.0049]
+)
+def test_a_refused_time_changes_nothing(bad_t):
+    """Non-finite, repeated, backwards, too large (over 5 periods) or not a number: refused
+    with a ClockError naming t and the allowed range; later steps as if it never came."""
+    setup, twin, calls = _twin_steps(12)
+    ctrls = setup.controllers
+    # replay the first 6 calls on both, then a bad time on one of them only
+    _same_future(ctrls, twin, calls[:6])
+    t_last = calls[5][0]
+    t = bad_t if isinstance(bad_t, str) or not 0.004 <= bad_t < 0.005 else t_last - (0.005 - bad_t)
+    for ctrl in ctrls:
+        _, states, F = calls[6]
+        with pytest.raises(ClockError, match="t"):
+            ctrl.step(t, *states[ctrl.index], F[ctrl.index])
+        assert ctrl.faults.clock == 1
+    _same_future(ctrls, twin, calls[6:])
+
+
+def test_clock_allows_up_to_the_ratio_and_learns_its_period():
+    setup, _, calls = _twin_steps(3)
+    leader = setup.controllers[0]
+    assert leader.period == pytest.approx(1e-3)  # given by the scenario
+    t, states, F = calls[-1]
+    leader.step(t + 5e-3, *states[0], F[0])  # 5 periods: allowed
+    with pytest.raises(ClockError, match=r"allowed is .* < t <= "):
+        leader.step(t + 5e-3 + 5.001e-3, *states[0], F[0])
+    # a controller told no period learns it from its first two steps, within max_period
+    hand = free_flying_hand(2.0, [0.01] * 3)
+    team = setup.controllers[0]._team_grasps  # the scenario's grasps
+    box = setup.plant.object
+    ctrl = LeaderController(
+        hand, TeamConstants(box, team, 20.0, 100.0, [0.5, 0.5]), 0, setup.trajectory
+    )
+    q, v = pin.neutral(hand.model), np.zeros(6)
+    F = np.array([0, 0, -3.9, 0, 0, 0.0])
+    ctrl.step(10.0, q, v, F)
+    with pytest.raises(ClockError, match="max_period"):
+        ctrl.step(10.5, q, v, F)
+    ctrl.step(10.002, q, v, F)
+    assert ctrl.period == pytest.approx(2e-3)
+    with pytest.raises(ConfigurationError, match="max_step_ratio"):
+        SafetyLimits(max_step_ratio=1.0)
+
+
+def test_resume_after_a_real_jump_pauses_the_task():
+    """After resume(t) the controller continues as if the gap had not happened."""
+    setup, twin, calls = _twin_steps(10)
+    ctrls = setup.controllers
+    _same_future(ctrls, twin, calls[:5])
+    gap = 1000.0
+    shifted = [(t + gap, s, F) for t, s, F in calls[5:]]
+    for c in ctrls:
+        c.resume(calls[4][0] + gap)
+    for (t, states, F), (ts, _, _) in zip(calls[5:], shifted):
+        for i in range(2):  # equal to the rounding of t + 1000 s
+            a, b = ctrls[i].step(ts, *states[i], F[i]), twin[i].step(t, *states[i], F[i])
+            assert np.allclose(a, b, rtol=1e-9, atol=1e-9)
+    fresh = build(HOLD, "exact").controllers[0]
+    with pytest.raises(ClockError, match="accepted step"):
+        fresh.resume(1.0)
+
+
+# -- inputs ---------------------------------------------------------------------------------------
+def test_bad_shapes_types_and_magnitudes_name_the_argument():
+    setup, twin, calls = _twin_steps(8)
+    leader = setup.controllers[0]
+    _same_future(setup.controllers, twin, calls[:4])
+    t, states, F = calls[4]
+    q, v = states[0]
+    cases = [
+        ((t, q.reshape(-1, 1), v, F[0]), DimensionError, r"q must be .* shape \(8,\)"),
+        ((t, q.tolist(), v, F[0]), DimensionError, "q must be .* got list"),
+        ((t, q, v.reshape(-1, 1), F[0]), DimensionError, r"v must be .* shape \(8,\)"),
+        ((t, q, v.astype(np.float32), F[0]), DimensionError, "v must be .* dtype float32"),
+        ((t, q, v, F[0].reshape(6, 1)), DimensionError, r"wrench must be .* shape \(6,\)"),
+        ((t, q, v, list(F[0])), DimensionError, "wrench must be .* got list"),
+        ((t, q, np.full(8, 1e160), F[0]), NonFiniteInputError, "not be finite"),
+        ((t, q, v, np.full(6, 1e300)), None, None),  # a spike: held, not an error
+    ]
+    for args, error, match in cases:
+        if error is None:
+            assert np.all(np.isfinite(leader.step(*args)))
+            twin[0].step(*args)
+            continue
+        with pytest.raises(error, match=match):
+            leader.step(*args)
+    assert leader.faults.nonfinite == 1 and leader.faults.spikes == 1
+    _same_future(setup.controllers, twin, calls[5:])
+
+
+_garbage_float = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0.0, 1e-300, 1e160, -1e160, 1e300]),
+)
+
+
+@st.composite
+def _garbage_call(draw, nq, nv):
+    def vector(n):
+        kind = draw(st.sampled_from(["good", "scaled", "garbage", "shape", "list"]))
+        if kind == "good":
+            return None
+        if kind == "scaled":
+            return draw(st.sampled_from([1e3, 1e80, 1e160, -1e200]))
+        if kind == "garbage":
+            return np.array(draw(st.lists(_garbage_float, min_size=n, max_size=n)))
+        if kind == "shape":
+            return np.zeros((n, 1))
+        return [0.0] * n
+
+    dt = draw(st.one_of(st.sampled_from([1e-3, 0.0, -1e-3, 1e6]), _garbage_float))
+    return dt, vector(nq), vector(nv), vector(6)
+
+
+@given(calls=st.lists(_garbage_call(8, 8), min_size=1, max_size=6))
+def test_garbage_never_gives_a_nan_torque_nor_corrupts_later_steps(calls):
+    """Random garbage in every argument: each call returns a finite torque or raises a
+    CoopCtrlError, and a twin that saw only the accepted calls gives the same later torques."""
+    setup, twin, good = _twin_steps(12)
+    ctrls = setup.controllers
+    _same_future(ctrls, twin, good[:4])
+    t_prev = good[3][0]
+    for dt, dq, dv, dF in calls:
+        _, states, F = good[4]
+        for i, ctrl in enumerate(ctrls):
+            q, v = states[i]
+            args = [
+                t_prev + dt,
+                q if dq is None else (q * dq if isinstance(dq, float) else dq),
+                v if dv is None else (v * dv if isinstance(dv, float) else dv),
+                F[i] if dF is None else (F[i] * dF if isinstance(dF, float) else dF),
+            ]
+            try:
+                tau = ctrl.step(*args)
+            except CoopCtrlError:
+                continue
+            assert np.all(np.isfinite(tau))
+            twin[i].step(*args)  # accepted: the twin sees it too
+        t_prev = max(ctrls[0]._t_last, ctrls[1]._t_last)
+    future = [(t_prev + 1e-3 * (k + 1), s, F) for k, (_, s, F) in enumerate(good[4:8])]
+    for t, states, F in future:
+        for i in range(2):
+            try:
+                ta = ctrls[i].step(t, *states[i], F[i])
+            except ClockError:  # the two robots' clocks may differ after garbage: skip
+                continue
+            tb = twin[i].step(t, *states[i], F[i])
+            assert np.array_equal(ta, tb)
+
+
+# -- sensor faults on the two-youBot closed chain -------------------------------------------------
+class FaultySensor(WristSensor):
+    """An exact sensor that, from read number ``start`` on, misbehaves as told."""
+
+    def __init__(self, fault: str, start: int, value=None, **kw):
+        super().__init__(**kw)
+        self.fault, self.start, self.value, self.count = fault, start, value, 0
+        self._frozen = None
+
+    def read(self, wrench):
+        F = super().read(wrench)
+        self.count += 1
+        if self.count <= self.start:
+            self._frozen = F.copy()
+            return F
+        if self.fault == "spike":
+            return self.value if self.count == self.start + 1 else F
+        if self.fault == "zero":
+            return np.zeros(6)
+        if self.fault == "frozen":
+            return self._frozen.copy()
+        return np.full(6, np.nan)  # "nan": permanently lost
+
+
+@pytest.mark.parametrize("robot", [0, 1])
+@pytest.mark.parametrize("axis", [2, 4])
+def test_a_single_huge_spike_keeps_the_grasp(robot, axis):
+    """One 1e6 N (or N m) sample: rejected as implausible, held, counted; the run is the
+    same as a clean one to the micrometre."""
+    clean = build(MOVING, "exact")
+    log_clean = run_closed_chain(clean.plant, clean.controllers, MOVING.duration)
+    setup = build(MOVING, "exact")
+    spike = np.zeros(6)
+    spike[axis] = 1e6
+    sensors = [WristSensor(), WristSensor()]
+    sensors[robot] = FaultySensor("spike", 1200, spike)  # at t = 1.2 s, in motion
+    log = run_closed_chain(setup.plant, setup.controllers, MOVING.duration, sensors)
+    assert setup.controllers[robot].faults.spikes == 1
+    assert np.nanmax(log.constraint_error) < 1e-3
+    assert np.max(np.abs(log.p_o - log_clean.p_o)) < 1e-4  # tracking never left the clean run
+
+
+@pytest.mark.parametrize("robot", [0, 1])
+@pytest.mark.parametrize("fault", ["zero", "frozen", "nan"])
+def test_a_dead_sensor_is_detected_and_stops_the_run(robot, fault):
+    """Stuck at zero, frozen at its last value or permanently NaN, on either robot: the robot's
+    own checks find it, its controller holds and brakes, and the runner stops the run."""
+    setup = build(MOVING, "exact")
+    sensors = [WristSensor(), WristSensor()]
+    sensors[robot] = FaultySensor(fault, 800)  # at t = 0.8 s, in motion
+    with pytest.raises(SensorFaultError, match=f"robot {robot} stopped the run") as info:
+        run_closed_chain(setup.plant, setup.controllers, MOVING.duration, sensors)
+    ctrl = setup.controllers[robot]
+    kind = {"zero": "stuck", "frozen": "stuck", "nan": "no finite reading"}[fault]
+    assert kind in str(info.value) and ctrl.faults.safe_mode
+    if fault == "nan":
+        assert ctrl.faults.dropouts == 51  # hold_time = 50 ms at 1 kHz, then the safe mode
+    else:
+        assert ctrl.faults.stuck == 1
+    # the run stopped before anything broke
+    assert setup.plant.constraint_error() < 1e-3
+    other = setup.controllers[1 - robot]
+    assert not other.faults.safe_mode and other.faults.replaced == 0
+
+
+def test_safe_mode_torque_holds_the_still_share_and_brakes():
+    """At a still hold the safe-mode torque equals the law's torque on the exact reading
+    (both hold the share c of the weight), and moving joints are braked."""
+    setup = build(HOLD, "ideal")
+    plant, ctrls = setup.plant, setup.controllers
+    from coopctrl.sim.runner import _solve_loop
+
+    for i, c in enumerate(ctrls):
+        c.prepare(0.0, *plant.robot_state(i))
+    F = _solve_loop(plant, ctrls, setup.sensors)
+    for i, c in enumerate(ctrls):
+        law = c.torque(F[i]).copy()
+        hold = np.empty_like(law)
+        c._hold_torque(c.robot.terms, hold)
+        assert np.allclose(hold, law, rtol=1e-9, atol=1e-8)
+        q, v = plant.robot_state(i)
+        v = v + 0.1
+        c.prepare(0.0, q, v)
+        moving = np.empty_like(law)
+        c._hold_torque(c.robot.terms, moving)
+        terms = c.robot.terms
+        assert np.allclose(moving - hold, -c.safety.brake_rate * terms.M @ v, atol=1e-8)
+    ctrl = ctrls[0]
+    ctrl.faults.safe_mode, ctrl.faults.reason = True, "test"
+    ctrl.clear_faults()
+    assert not ctrl.faults.safe_mode and ctrl.faults.reason == ""
+
+
+def test_dropouts_within_the_hold_window_are_ridden_through():
+    setup = build(MOVING, "exact")
+    sensors = [WristSensor(dropout_rate=0.2, seed=3), WristSensor(dropout_rate=0.2, seed=4)]
+    log = run_closed_chain(setup.plant, setup.controllers, MOVING.duration, sensors)
+    assert all(not c.faults.safe_mode for c in setup.controllers)
+    assert sum(c.faults.dropouts for c in setup.controllers) == sum(s.dropouts for s in sensors)
+    assert np.nanmax(log.constraint_error) < 1e-4
+
+
+# -- the estimator's discretisation ---------------------------------------------------------------
+def test_largest_stable_gain_is_the_edge_of_the_radius_and_tighter_than_euler():
+    k_max = largest_stable_gain(0.01, 0.5, 20.0, 100.0, 1e-3)
+    assert estimator_loop_radius(0.99 * k_max, 0.01, 0.5, 20.0, 100.0, 1e-3) < 1.0
+    assert estimator_loop_radius(1.01 * k_max, 0.01, 0.5, 20.0, 100.0, 1e-3) > 1.0
+    assert k_max < (1 - 0.5) * 0.01 / 1e-3  # the Euler-alone bound k < (1-w) rho_inf/dt = 5
+    # halving the period about doubles it (the fast mode is gamma dt)
+    assert largest_stable_gain(0.01, 0.5, 20.0, 100.0, 0.5e-3) == pytest.approx(2 * k_max, 0.05)
+
+
+class _Unchecked(PrescribedPerformanceEstimator):
+    """The same estimator without the period check: to show what the check prevents."""
+
+    def check_period(self, period, D, K):
+        pass
+
+
+def _ideal_pair(k, estimator_cls, dt=1e-3):
+    box_grasps = [
+        pin.SE3(np.eye(3), np.array([0.15, 0.0, 0.0])),
+        pin.SE3(np.eye(3), np.array([-0.15, 0.0, 0.0])),
+    ]
+    from coopctrl import MinimumJerkSE3, RigidObject
+
+    box = RigidObject.box(0.8, (0.3, 0.2, 0.1))
+    team = TeamConstants(box, box_grasps, 20.0, 100.0, [0.5, 0.5])
+    pose0 = pin.SE3(np.eye(3), np.array([0.0, 0.0, 1.0]))
+    step = MinimumJerkSE3([pose0, pose0 * pin.SE3(np.eye(3), np.array([1e-3, 0, 0]))], [0.1])
+    perf = ExponentialPerformance(0.5, 0.01, 20.0)  # at rho_inf after a fraction of a second
+    hands = [free_flying_hand(2.0, [0.01] * 3, f"{i}/") for i in range(2)]
+    ideal = {"sensing": "instantaneous", "period": dt}
+    est = estimator_cls(perf, k, c=0.5)
+    leader = LeaderController(hands[0], team, 0, step, **ideal)
+    follower = FollowerController(hands[1], team, 1, est, **ideal)
+    plant = IdealPlant(box, [free_flying_hand(2.0, [0.01] * 3, f"p{i}/") for i in range(2)],
+                       box_grasps)  # fmt: skip
+    return plant, [leader, follower], pose0
+
+
+@pytest.mark.filterwarnings("ignore:follower 1. estimation error at its barrier")
+@pytest.mark.parametrize(("fraction", "stable"), [(0.95, True), (1.05, False)])
+def test_estimator_edge_on_the_ideal_plant(fraction, stable):
+    """The ideal plant is the linearised loop's premise (exact model, instantaneous
+    readings, semi-implicit object): stable just inside the edge, growing just outside."""
+    k_max = largest_stable_gain(0.01, 0.5, 20.0, 100.0, 1e-3)
+    plant, ctrls, pose0 = _ideal_pair(fraction * k_max, _Unchecked)
+    r = plant.simulate(ctrls, 1.5, 1e-3, pose0)
+    late = np.abs(r.errors[-200:, 1, 0]).max()
+    early = np.abs(r.errors[700:900, 1, 0]).max()
+    assert (late < early) == stable, (early, late)
+    if fraction > STABLE_GAIN_MARGIN:  # and the checked estimator refuses it
+        with pytest.raises(ConfigurationError, match="the edge is k ="):
+            _ideal_pair(fraction * k_max, PrescribedPerformanceEstimator)
+
+
+@pytest.mark.filterwarnings("ignore:follower 1. estimation error at its barrier")
+@pytest.mark.parametrize(("fraction", "stable"), [(0.85, True), (1.05, False)])
+def test_estimator_edge_on_the_two_youbots(fraction, stable):
+    """Both sides on the closed chain with sampled sensing: accepted and stable inside the
+    margin; outside the edge the follower refuses the gain, and without the check the run
+    diverges (measured: 0.95 of the edge stable, 1.0 diverges; the filter's lag, not in the
+    model, costs those few per cent). The motion starts once rho is at rho_inf."""
+    k_max = largest_stable_gain(0.01, 0.5, 20.0, 100.0, 1e-3)
+    cfg = Youbots3DConfig(
+        duration=5.0, hold=2.0, segment=2.0, travel_x=0.3, travel_y=0.1, s=3.0, k=fraction * k_max
+    )
+    if not stable:
+        with pytest.raises(ConfigurationError, match=r"k = .* axis 0 .* the edge is k = 3\.9"):
+            build(cfg, "exact")
+    from coopctrl.sim import youbots3d
+
+    original = youbots3d.PrescribedPerformanceEstimator
+    youbots3d.PrescribedPerformanceEstimator = _Unchecked
+    try:
+        setup = build(cfg, "exact")
+    finally:
+        youbots3d.PrescribedPerformanceEstimator = original
+    if stable:
+        log = run_closed_chain(setup.plant, setup.controllers, cfg.duration)
+        assert np.nanmax(np.abs(log.xi)) < 0.2
+    else:
+        with pytest.raises(SimulationDivergedError):
+            run_closed_chain(setup.plant, setup.controllers, cfg.duration)
+
+
+# -- divergence detection -------------------------------------------------------------------------
+def test_a_run_that_breaks_its_grasps_ends_with_an_error():
+    """The reading used unfiltered, one sample late (what a controller without its own filter
+    design did): the run stops with SimulationDivergedError, never a log with metres of
+    error; the limits are the run's to set."""
+    from coopctrl.sensing import WrenchLowPass
+
+    setup = build(HOLD, "exact")
+    for c in setup.controllers:
+        c.wrench_filter = WrenchLowPass(1.0)  # unchecked on purpose: no filter
+    with pytest.raises(SimulationDivergedError, match=r"grasps broke at t = 0\.6"):
+        run_closed_chain(setup.plant, setup.controllers, 1.0)
+    with pytest.raises(ConfigurationError, match="grasp_error"):
+        DivergenceLimits(grasp_error=0.0)
