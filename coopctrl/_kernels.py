@@ -770,3 +770,38 @@ def hold_torque(J, M, g, v, l, f_o, brake, out):
         for j in range(nv):
             s -= brake * M[k, j] * v[j]
         out[k] = s
+
+
+# -- the MuJoCo plant (coopctrl.sim.mujoco_plant) --------------------------------------------------
+
+
+@_jit
+def weld_wrenches(efc_J, efc_force, obj_dof, R, offsets_body, out):
+    """``F_i`` (N, 6) from N welds' constraint rows (the first 6N rows of ``efc``, in order).
+
+    Weld i's generalized force on the object's free joint is ``g = J_e^T f_e`` restricted to
+    its six dofs: ``[force (world); torque (body axes, about the CoM)]``, applied by the hand. The
+    hand feels the opposite: ``f_i = -g_f``, ``t_i = -R g_t - l_i x f_i`` about the grasp point,
+    ``l_i = R offset_i``.
+    """
+    n = out.shape[0]
+    for i in range(n):
+        g = np.zeros(6)
+        for r in range(6 * i, 6 * i + 6):
+            f = efc_force[r]
+            for k in range(6):
+                g[k] += efc_J[r, obj_dof + k] * f
+        l = np.empty(3)
+        for a in range(3):
+            l[a] = (
+                R[a, 0] * offsets_body[i, 0]
+                + R[a, 1] * offsets_body[i, 1]
+                + R[a, 2] * offsets_body[i, 2]
+            )
+        fx, fy, fz = -g[0], -g[1], -g[2]
+        out[i, 0], out[i, 1], out[i, 2] = fx, fy, fz
+        for a in range(3):
+            out[i, 3 + a] = -(R[a, 0] * g[3] + R[a, 1] * g[4] + R[a, 2] * g[5])
+        out[i, 3] -= l[1] * fz - l[2] * fy
+        out[i, 4] -= l[2] * fx - l[0] * fz
+        out[i, 5] -= l[0] * fy - l[1] * fx

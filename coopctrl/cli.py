@@ -89,7 +89,7 @@ def _cmd_youbots_3d(args) -> int:
         from .viz.meshcat_view import replay_live
 
         run = study.runs["exact"]
-        replay_live(run.plant.model, run.plant.visual_model, run.log.t, run.log.q)
+        replay_live(*run.plant.scene(), run.log.t, run.log.q)
     return 0
 
 

@@ -115,7 +115,7 @@ def _youbots_3d_run(seed: int, deviation: float, duration: float | None) -> dict
     sensors = [WristSensor(scale=scales[i], noise_std=noise, seed=seed + 1 + i) for i in range(2)]
     log = run_closed_chain(setup.plant, setup.controllers, cfg.duration, sensors)
     run = Youbots3DRun("deviated", log, setup.plant, setup.trajectory, {})
-    m = _metrics(cfg, run, "sampled", setup.controllers)
+    m = _metrics(cfg, run, "sampled")
     return {
         "dev_plant_inertia_max": deviation,
         "dev_force_scale_leader": float(scales[0] - 1),

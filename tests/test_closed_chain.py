@@ -70,7 +70,7 @@ def test_passive_chain_conserves_kinetic_energy():
     for _ in range(2000):  # 0.2 s
         plant.step(zero)
     assert abs(energy() - e0) / e0 < 2e-3
-    assert plant.constraint_error() < 1e-5
+    assert plant.grasp_error() < 1e-5
 
 
 def test_constraint_wrench_matches_robot_alone_inverse_dynamics():

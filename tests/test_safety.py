@@ -274,7 +274,7 @@ def test_a_dead_sensor_is_detected_and_stops_the_run(robot, fault):
     else:
         assert ctrl.faults.stuck == 1
     # the run stopped before anything broke
-    assert setup.plant.constraint_error() < 1e-3
+    assert setup.plant.grasp_error() < 1e-3
     other = setup.controllers[1 - robot]
     assert not other.faults.safe_mode and other.faults.replaced == 0
 

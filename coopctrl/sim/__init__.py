@@ -3,11 +3,13 @@ and the scenarios built on them."""
 
 from __future__ import annotations
 
-from .closed_chain import ClosedChainPlant, WristSensor, perturbed, perturbed_object, solve_grasp_ik
+from .closed_chain import ClosedChainPlant, WristSensor, perturbed, perturbed_object
 from .ideal import IdealPlant, IdealResult
 from .line import LineController, LineFollower, LineLeader, LinePlant, LineResult
+from .metrics import run_metrics
 from .paper1d import Paper1DConfig, Paper1DRun, Paper1DStudy, run_paper_1d
-from .runner import ClosedChainLog, run_closed_chain
+from .plant import Plant, scene_configuration, scene_model, solve_grasp_ik
+from .runner import ClosedChainLog, DivergenceLimits, run_closed_chain
 
 __all__ = [
     "LineController",
@@ -17,6 +19,9 @@ __all__ = [
     "LineResult",
     "IdealPlant",
     "IdealResult",
+    "Plant",
+    "scene_model",
+    "scene_configuration",
     "ClosedChainPlant",
     "WristSensor",
     "perturbed",
@@ -24,6 +29,8 @@ __all__ = [
     "solve_grasp_ik",
     "ClosedChainLog",
     "run_closed_chain",
+    "DivergenceLimits",
+    "run_metrics",
     "Paper1DConfig",
     "Paper1DRun",
     "Paper1DStudy",

@@ -22,13 +22,13 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _kernels as kern
-from .._validation import nonnegative, positive
+from .._validation import nonnegative
 from ..errors import ConfigurationError, DimensionError, SimulationDivergedError
-from ..object import RigidObject, check_grasp_transform
+from ..object import RigidObject
 from ..robot import MobileManipulator
-from ..sharing import load_shares
+from .plant import Plant, scene_configuration
 
-__all__ = ["ClosedChainPlant", "WristSensor", "perturbed", "perturbed_object", "solve_grasp_ik"]
+__all__ = ["ClosedChainPlant", "WristSensor", "perturbed", "perturbed_object"]
 
 
 def perturbed(robot: MobileManipulator, deviation: float, rng: np.random.Generator):
@@ -63,56 +63,6 @@ def perturbed_object(obj: RigidObject, deviation: float, rng: np.random.Generato
     """A copy of ``obj``, its mass and inertia scaled by random factors in ``1 +- deviation``."""
     fm, fi = 1.0 + rng.uniform(-deviation, deviation, 2)
     return RigidObject(fm * obj.mass, fi * obj.inertia_body, obj.com, obj.box_size)
-
-
-def solve_grasp_ik(
-    robot: MobileManipulator,
-    target: pin.SE3,
-    q_guess: np.ndarray,
-    posture_weight: float = 0.1,
-    iterations: int = 500,
-    tolerance: float = 1e-9,
-) -> np.ndarray:
-    """A configuration whose grasp frame is at ``target``: Gauss-Newton from ``q_guess``,
-    pulled towards ``q_guess`` in the null space of the task (a pull that fades over the
-    iterations) and kept inside the joint limits.
-
-    Raises:
-        ConfigurationError: no configuration within ``tolerance`` (target out of reach).
-    """
-    model, data, fid = robot.model, robot.model.createData(), robot.grasp_frame
-    q_guess = np.array(q_guess, dtype=float)
-    if q_guess.shape != (model.nq,):
-        raise DimensionError(f"q_guess must have shape ({model.nq},), got {q_guess.shape}")
-    q = q_guess.copy()
-    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
-    err = np.inf
-    for iteration in range(iterations):
-        pin.framesForwardKinematics(model, data, q)
-        current = data.oMf[fid]
-        e = np.concatenate(
-            [
-                target.translation - current.translation,
-                pin.log3(target.rotation @ current.rotation.T),
-            ]
-        )
-        err = float(np.linalg.norm(e))
-        if err < tolerance:
-            return q
-        pin.computeJointJacobians(model, data, q)
-        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-        damping = 1e-9 if err < 1e-3 else 1e-4  # damped far from the target, exact near it
-        J_pinv = J.T @ np.linalg.inv(J @ J.T + damping * np.eye(6))
-        weight = posture_weight * 0.95**iteration  # fades so it never stalls the task
-        toward_guess = weight * pin.difference(model, q, q_guess)
-        dq = J_pinv @ e + toward_guess - J_pinv @ (J @ toward_guess)  # posture in the null space
-        norm = float(np.linalg.norm(dq))
-        if norm > 0.3:  # keep Gauss-Newton steps small far from the solution
-            dq *= 0.3 / norm
-        q = np.clip(pin.integrate(model, q, dq), lo, hi)
-    raise ConfigurationError(
-        f"grasp IK did not converge for {robot.name} (target out of reach?): residual {err:.3g}"
-    )
 
 
 @dataclass
@@ -183,8 +133,12 @@ class WristSensor:
         )
 
 
-class ClosedChainPlant:
-    """Robots and a free-flying object joined by rigid 6-D grasp constraints.
+class ClosedChainPlant(Plant):
+    """Robots and a free-flying object joined by rigid 6-D grasp constraints (Pinocchio).
+
+    One model (:func:`~coopctrl.sim.plant.scene_model`) holds every robot and the object; each
+    grasp is a 6-D ``RigidConstraintModel`` with Baumgarte stabilisation, the forward dynamics
+    ``pin.constraintDynamics``, integrated semi-implicitly.
 
     Args:
         robots: the plant's robots (each a :class:`MobileManipulator` with a unique prefix).
@@ -195,6 +149,8 @@ class ClosedChainPlant:
         clip_efforts: clip each robot's torques at its effort limits (and count it).
     """
 
+    engine = "pinocchio"
+
     def __init__(
         self,
         robots: list[MobileManipulator],
@@ -204,55 +160,23 @@ class ClosedChainPlant:
         baumgarte: tuple[float, float] = (100.0, 20.0),
         clip_efforts: bool = True,
     ) -> None:
-        if len(robots) != len(grasps) or len(robots) < 2:
-            raise ConfigurationError("robots and grasps must have one entry per robot (>= 2)")
-        self.dt = positive("dt", dt)
-        self.robots = list(robots)
-        self.object = object
-        self.grasps = [check_grasp_transform(f"grasps[{i}]", g) for i, g in enumerate(grasps)]
-        self.clip_efforts = bool(clip_efforts)
-
-        model, geom = pin.Model(robots[0].model), pin.GeometryModel(robots[0].visual_model)
-        for robot in robots[1:]:
-            model, geom = pin.appendModel(
-                model, robot.model, geom, robot.visual_model, 0, pin.SE3.Identity()
-            )
-        obj_joint = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "object")
-        model.appendBodyToJoint(
-            obj_joint,
-            pin.Inertia(object.mass, np.zeros(3), object.inertia_body),
-            pin.SE3.Identity(),
-        )
-        obj_frame = model.addJointFrame(obj_joint, 0)
-        if object.box_size is not None:
-            import coal
-
-            box = pin.GeometryObject(
-                "object_box",
-                obj_joint,
-                obj_frame,
-                pin.SE3(np.eye(3), -object.com),
-                coal.Box(*object.box_size),
-            )
-            box.meshColor = np.array([0.2, 0.5, 0.9, 1.0])
-            geom.addGeometryObject(box)
+        super().__init__(robots, object, grasps, dt, clip_efforts)
+        model, geom = self.scene()
         self.model, self.visual_model = model, geom
         self.data = model.createData()
-        self.object_joint = obj_joint
+        obj_joint = self.object_joint = model.njoints - 1
 
-        # each robot's slices of q and v in the whole model (appended in order, contiguous)
-        self._q_slices, self._v_slices = [], []
-        q0, v0 = 0, 0
-        for robot in robots:
+        # each robot's slice of q in the whole model (appended in order, contiguous)
+        self._q_slices, q0 = [], 0
+        for robot in self.robots:
             self._q_slices.append(slice(q0, q0 + robot.nq))
-            self._v_slices.append(slice(v0, v0 + robot.nv))
-            q0, v0 = q0 + robot.nq, v0 + robot.nv
+            q0 += robot.nq
         self._q_obj = slice(q0, q0 + 7)
-        self._v_obj = slice(v0, v0 + 6)
+        self._v_obj = slice(self._limit.size, self._limit.size + 6)
 
         self.constraint_models = pin.StdVec_RigidConstraintModel()
         self._grasp_frames = []
-        for robot, grasp in zip(robots, self.grasps):
+        for robot, grasp in zip(self.robots, self.grasps):
             frame = model.getFrameId(robot.model.frames[robot.grasp_frame].name)
             parent = model.frames[frame].parentJoint
             cm = pin.RigidConstraintModel(
@@ -283,81 +207,22 @@ class ClosedChainPlant:
         pin.initConstraintDynamics(model, self.data, self.constraint_models, self.constraint_datas)
         self._prox = pin.ProximalSettings(1e-12, 1e-12, 1e-8, 20)
         self.tau = np.zeros(model.nv)
-        self._lambda = np.zeros(6 * len(robots))
-        #: number of (step, joint) pairs whose torque was clipped at its effort limit
-        self.saturated = 0
-        #: largest |tau_j| / limit_j requested so far (before clipping)
-        self.peak_effort_ratio = 0.0
-        self._limit = np.concatenate([r.effort_limit for r in robots])
-        #: The true grasp wrenches ``F_i`` (N, 6) of the last step, world axes: what the wrist
-        #: sensors read next; at a new state, :meth:`hold_wrenches`.
-        self.last_wrenches: np.ndarray
+        self._lambda = np.zeros(6 * self.n_robots)
         self.set_state(pin.neutral(model))
 
     # -- state -------------------------------------------------------------------------------
-    @property
-    def n_robots(self) -> int:
-        """Number of robots."""
-        return len(self.robots)
-
     def set_state(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
-        """Set the whole state (nq,), (nv,); :attr:`last_wrenches` become the still hold's
-        (:meth:`hold_wrenches`)."""
+        """Set the whole state (nq,), (nv,) of :attr:`model`; :attr:`last_wrenches` become the
+        still hold's (:meth:`hold_wrenches`)."""
         if q.shape != (self.model.nq,):
             raise DimensionError(f"q must have shape ({self.model.nq},), got {q.shape}")
         self.q = np.array(q, dtype=float)
         self.v = np.zeros(self.model.nv) if v is None else np.array(v, dtype=float)
         self.last_wrenches = self.hold_wrenches()
 
-    def hold_wrenches(self, shares=None) -> np.ndarray:
-        """The grasp wrenches ``F_i`` (N, 6) that hold the object still at the current pose,
-        each hand carrying the share ``s_i`` of the weight as if at the centre of mass:
-        ``F_i = -J_oi^-T s_i G_o`` (so ``sum_i J_oi^T F_i = -G_o``, (11) at rest; with
-        ``s_i = c_i`` this is (15) at rest with no internal force).
-
-        They are what the wrist sensors read before the first step (as if the robots had been
-        holding the object): the first readings of a run.
-
-        Args:
-            shares: ``s_i`` (N,), positive, summing to one; default equal shares.
-        """
-        n = self.n_robots
-        s = np.full(n, 1.0 / n) if shares is None else load_shares(shares)
-        if s.size != n:
-            raise ConfigurationError(f"shares must have one entry per robot ({n}), got {s.size}")
-        T_o = self.object_pose()
-        f = -self.object.weight()  # -G_o, linear part: the share pulls the hand down
-        out = np.empty((n, 6))
-        for i, grasp in enumerate(self.grasps):
-            l = T_o.rotation @ grasp.translation
-            out[i, :3] = s[i] * f
-            out[i, 3:] = -np.cross(l, s[i] * f)  # J_oi^-T [f; 0] = [f; -l x f]
-        return out
-
-    def initial_state(
-        self, object_pose: pin.SE3, q_guesses: list[np.ndarray], shares=None
-    ) -> np.ndarray:
-        """Place the object at ``object_pose`` and solve each robot's grasp IK; at rest, the
-        object held with ``shares`` of its weight (:meth:`hold_wrenches`).
-
-        Args:
-            object_pose: the object's CoM pose.
-            q_guesses: one start configuration per robot (base placement and arm posture): the
-                IK starts there and stays near it, so they choose where the bases stand.
-            shares: the weight shares of the hold before the start (default equal).
-
-        Returns:
-            The whole configuration (also set as the plant's state).
-        """
-        q = pin.neutral(self.model)
-        for i, (robot, guess) in enumerate(zip(self.robots, q_guesses)):
-            q[self._q_slices[i]] = solve_grasp_ik(robot, object_pose * self.grasps[i], guess)
-        q[self._q_obj] = np.concatenate(
-            [object_pose.translation, pin.Quaternion(object_pose.rotation).coeffs()]
-        )
-        self.set_state(q)
-        self.last_wrenches = self.hold_wrenches(shares)
-        return self.q
+    def set_configuration(self, q_robots, object_pose: pin.SE3) -> None:
+        """Every robot's ``q_i`` and the object's pose, at rest."""
+        self.set_state(scene_configuration(q_robots, object_pose))
 
     def velocity_slice(self, i: int) -> slice:
         """Where robot ``i``'s velocities (and torques) sit in the whole model's (nv,)."""
@@ -378,20 +243,15 @@ class ClosedChainPlant:
         v = self.v[self._v_obj]
         return np.concatenate([R @ v[:3], R @ v[3:]])
 
+    def scene_configuration(self) -> np.ndarray:
+        """The current configuration of :meth:`scene` (this plant's own ``q``)."""
+        return self.q.copy()
+
     # -- dynamics ----------------------------------------------------------------------------
     def full_torque(self, torques) -> np.ndarray:
         """The whole model's torque vector (nv,) from each robot's torques (zero on the object)."""
         tau = np.zeros(self.model.nv)
-        for i, t in enumerate(torques):
-            tau[self._v_slices[i]] = t
-        return tau
-
-    def _apply_limits(self, tau: np.ndarray) -> np.ndarray:
-        """Record the peak effort ratio; clip at the limits (in place) when asked."""
-        peak, over = kern.effort_limits(tau, self._limit, self.clip_efforts)
-        self.peak_effort_ratio = max(self.peak_effort_ratio, peak)
-        if self.clip_efforts:
-            self.saturated += over
+        tau[: self._limit.size] = super().full_torque(torques)
         return tau
 
     def accelerations(self, tau_full: np.ndarray) -> np.ndarray:
@@ -419,14 +279,12 @@ class ClosedChainPlant:
             kern.grasp_wrench(R_joint, R_in_joint, lam[6 * i : 6 * i + 6], out[i])
         return out
 
-    def step(self, torques: list[np.ndarray]) -> np.ndarray:
-        """Advance one ``dt`` with each robot's torques (held over the step).
+    def wrenches_for(self, torques) -> np.ndarray:
+        """``F_i`` (N, 6) at the current state with these torques, without stepping."""
+        self.accelerations(self.full_torque(torques))
+        return self.wrenches()
 
-        Returns:
-            The true grasp wrenches ``F_i`` (N, 6) of this step (also :attr:`last_wrenches`:
-            what the wrist sensors read at the next control step).
-        """
-        tau = self._apply_limits(self.full_torque(torques))
+    def _advance(self, tau: np.ndarray) -> np.ndarray:
         self.tau = tau
         a = self.accelerations(tau)
         F = self.wrenches()
@@ -434,10 +292,9 @@ class ClosedChainPlant:
             raise SimulationDivergedError("the closed chain diverged (non-finite accelerations)")
         self.v = self.v + self.dt * a
         self.q = pin.integrate(self.model, self.q, self.dt * self.v)
-        self.last_wrenches = F
         return F
 
-    def constraint_error(self) -> float:
+    def grasp_error(self) -> float:
         """Largest grasp position error [m] at the current configuration."""
         pin.framesForwardKinematics(self.model, self.data, self.q)
         T_o = self.object_pose()

@@ -1,4 +1,5 @@
-"""Run decentralized controllers on the closed-chain plant, with sampled or ideal sensing.
+"""Run decentralized controllers on a plant (:class:`~coopctrl.sim.plant.Plant`: Pinocchio's
+closed chain, MuJoCo), with sampled or ideal sensing.
 
 Each controller receives only its own robot's ``q, v`` (copies of the plant's state) and its own
 wrist reading, and may run at its own rate (a divider of the plant rate; torques are held in
@@ -20,6 +21,7 @@ Sensing modes:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -28,7 +30,8 @@ import numpy as np
 from .._validation import positive
 from ..controllers import CooperativeController, FollowerController
 from ..errors import ConfigurationError, SensorFaultError, SimulationDivergedError
-from .closed_chain import ClosedChainPlant, WristSensor
+from .closed_chain import WristSensor
+from .plant import Plant
 
 __all__ = ["ClosedChainLog", "DivergenceLimits", "run_closed_chain", "force_loop_matrix"]
 
@@ -39,7 +42,8 @@ class ClosedChainLog:
 
     Attributes:
         t: times (K,) [s].
-        q: whole configuration (K, nq).
+        q: the scene's configuration (K, nq): every robot's ``q_i`` then the object's position
+            and quaternion (:func:`~coopctrl.sim.plant.scene_configuration`).
         p_o: object CoM position (K, 3) [m]; R_o: rotation (K, 3, 3).
         xd_o: object twist (K, 6), world axes.
         wrench_true: true grasp wrenches ``F_i`` (K, N, 6) [N, N m], world axes, of the step
@@ -54,6 +58,14 @@ class ClosedChainLog:
             (:func:`~coopctrl.sensing.loop_gain`; ``None`` for instantaneous sensing); filters:
             the controllers' wrench filters at the end of the run.
         wall_time_s: wall time of the run [s].
+        engine: the plant's engine (``"pinocchio"``, ``"mujoco"``).
+        nq_robots: each robot's nq (its ``q_i`` is the next block of ``q``).
+        joint_limits: the robots' position limits ``(lower, upper)``, in the layout of the
+            robots' part of ``q``.
+        effort_limits: each robot's effort limits (nv_i,) [N, N m].
+        peak_effort_ratio: the largest ``|tau_j|/limit_j`` the controllers asked for.
+        saturated: (step, joint) pairs clipped at their effort limit.
+        faults: each controller's :class:`~coopctrl.safety.Faults` at the end, as a dict.
     """
 
     t: np.ndarray
@@ -70,36 +82,42 @@ class ClosedChainLog:
     loop_gains: list = field(default_factory=list)
     filters: list = field(default_factory=list)
     wall_time_s: float = 0.0
+    engine: str = ""
+    nq_robots: list = field(default_factory=list)
+    joint_limits: tuple = ()
+    effort_limits: list = field(default_factory=list)
+    peak_effort_ratio: float = 0.0
+    saturated: int = 0
+    faults: list = field(default_factory=list)
 
 
-def force_loop_matrix(plant: ClosedChainPlant, controllers) -> tuple[np.ndarray, np.ndarray]:
+def force_loop_matrix(plant: Plant, controllers) -> tuple[np.ndarray, np.ndarray]:
     """The plant's true wrenches as an affine function of the readings, ``F = F0 + K F_read``,
-    at the controllers' prepared states (6N + 1 evaluations of the constraint dynamics).
+    at the controllers' prepared states (6N + 1 evaluations of
+    :meth:`~coopctrl.sim.plant.Plant.wrenches_for`).
 
     ``tau`` is affine in the reading (:meth:`~coopctrl.controllers.CooperativeController.
-    torque_affine`) and the constraint wrench affine in ``tau``, so finite differences with unit
-    steps are exact. ``K`` is also the loop matrix of sampled sensing (:mod:`coopctrl.sensing`).
+    torque_affine`) and a rigid chain's constraint wrench affine in ``tau``, so finite
+    differences with unit steps are exact. ``K`` is also the loop matrix of sampled sensing
+    (:mod:`coopctrl.sensing`).
 
     Returns:
         ``(F0, K)``: (6N,) and (6N, 6N).
     """
     n = plant.n_robots
     affine = [c.torque_affine() for c in controllers]
-    tau0 = plant.full_torque([a[0] for a in affine])
-    plant.accelerations(tau0)
-    F0 = plant.wrenches().reshape(-1)
+    tau0 = [a[0] for a in affine]
+    F0 = plant.wrenches_for(tau0).reshape(-1)
     K = np.empty((6 * n, 6 * n))
     for i, (_, T) in enumerate(affine):
-        sl = plant.velocity_slice(i)
         for j in range(6):
-            tau = tau0.copy()
-            tau[sl] += T[:, j]
-            plant.accelerations(tau)
-            K[:, 6 * i + j] = plant.wrenches().reshape(-1) - F0
+            taus = list(tau0)
+            taus[i] = tau0[i] + T[:, j]
+            K[:, 6 * i + j] = plant.wrenches_for(taus).reshape(-1) - F0
     return F0, K
 
 
-def _solve_loop(plant: ClosedChainPlant, controllers, sensors) -> np.ndarray:
+def _solve_loop(plant: Plant, controllers, sensors) -> np.ndarray:
     """True wrenches (N, 6) with instantaneous readings ``s F + b``, the loop solved exactly."""
     n = plant.n_robots
     scale = np.concatenate([s.scale for s in sensors])
@@ -166,7 +184,7 @@ def _check_divergence(controllers, t: float, limits: DivergenceLimits, grasp_err
 
 
 def run_closed_chain(
-    plant: ClosedChainPlant,
+    plant: Plant,
     controllers: list[CooperativeController],
     duration: float,
     sensors: list[WristSensor] | None = None,
@@ -250,12 +268,12 @@ def run_closed_chain(
                     reads[i] = sensors[i].read(F_prev[i])
                     taus[i] = ctrl.step(t, *plant.robot_state(i), reads[i])
         _check_faults(controllers, t)
-        grasp_error = plant.constraint_error() if k % check_every == 0 else np.nan
+        grasp_error = plant.grasp_error() if k % check_every == 0 else np.nan
         if k % check_every == 0:
             _check_divergence(controllers, t, limits, grasp_error)
         if k % record_every == 0 or k == steps:
             rec["t"].append(t)
-            rec["q"].append(plant.q.copy())
+            rec["q"].append(plant.scene_configuration())
             T_o = plant.object_pose()
             rec["p"].append(T_o.translation)
             rec["R"].append(T_o.rotation)
@@ -281,7 +299,7 @@ def run_closed_chain(
         F_prev = plant.step(taus)
         if progress is not None and k % report == 0:
             progress(k / steps)
-    _check_divergence(controllers, steps * dt, limits, plant.constraint_error())
+    _check_divergence(controllers, steps * dt, limits, plant.grasp_error())
     cerr = np.array(rec["cerr"])
     # fill the constraint error between evaluations with the previous value
     idx = np.where(np.isfinite(cerr), np.arange(cerr.size), 0)
@@ -301,4 +319,11 @@ def run_closed_chain(
         loop_gains=[c.loop_gain for c in controllers],
         filters=[c.wrench_filter for c in controllers],
         wall_time_s=time.perf_counter() - start,
+        engine=plant.engine,
+        nq_robots=[r.nq for r in plant.robots],
+        joint_limits=plant.joint_limits(),
+        effort_limits=[r.effort_limit.copy() for r in plant.robots],
+        peak_effort_ratio=plant.peak_effort_ratio,
+        saturated=plant.saturated,
+        faults=[dataclasses.asdict(c.faults) for c in controllers],
     )

@@ -43,6 +43,8 @@ from ..object import RigidObject
 from ..robots import ROBOT_NAMES, load_robot
 from ..trajectory import MinimumJerkSE3
 from .closed_chain import ClosedChainPlant
+from .metrics import run_metrics
+from .plant import Plant
 from .runner import ClosedChainLog, run_closed_chain
 
 __all__ = [
@@ -226,7 +228,7 @@ class TeamRun:
     kinds: tuple
     c: np.ndarray
     log: ClosedChainLog
-    plant: ClosedChainPlant
+    plant: Plant
     trajectory: MinimumJerkSE3
     leader: int
     metrics: dict
@@ -244,13 +246,10 @@ class TeamRun:
         if animation:
             from ..viz.meshcat_view import write_animation_html
 
+            model, visual_model = self.plant.scene()
             written.append(
                 write_animation_html(
-                    out / "animation.html",
-                    self.plant.model,
-                    self.plant.visual_model,
-                    self.log.t,
-                    self.log.q,
+                    out / "animation.html", model, visual_model, self.log.t, self.log.q
                 )
             )
         return written
@@ -284,56 +283,41 @@ class TeamRun:
         return "\n".join(rows)
 
 
-def _final(values: np.ndarray) -> float:
-    tail = values[3 * len(values) // 4 :]
-    return float(np.max(np.linalg.norm(tail, axis=1)))
-
-
 def _run(kinds, cfg: TeamConfig, leader: int = 0, progress=None) -> TeamRun:
     plant, controllers, trajectory, c = build_team(kinds, cfg, leader)
     log = run_closed_chain(plant, controllers, cfg.duration, progress=progress)
-    followers = []
-    for i, ctrl in enumerate(controllers):
-        if i == leader:
-            continue
-        est = _estimation_error(log, trajectory, i)
-        followers.append(
-            {
-                "index": i,
-                "name": f"follower {i}",
-                "robot": kinds[i],
-                "c": float(c[i]),
-                "max_abs_xi": float(np.nanmax(np.abs(log.xi[:, i]))),
-                "estimation_error_final_position": _final(est),
-                "sensor_faults": ctrl.faults.replaced,
-            }
-        )
+    m = run_metrics(log, trajectory, leader)
+    for f, fault in zip(m["followers"], (log.faults[f["index"]] for f in m["followers"])):
+        i = f["index"]
+        f.update(name=f"follower {i}", robot=kinds[i], c=float(c[i]))
+        f["sensor_faults"] = fault["dropouts"] + fault["spikes"]
     run = TeamRun(tuple(kinds), c, log, plant, trajectory, leader, {}, cfg)
     shares = run.load_shares_measured()
     run.metrics = {
         "robots": list(kinds),
         "leader": {"index": leader, "robot": kinds[leader], "c": float(c[leader])},
-        "followers": followers,
+        "followers": m["followers"],
         "c": [float(x) for x in c],
         "load_share_measured": [float(x) for x in shares],
-        "tracking_error_final_position": _final(log.errors[:, leader, :3]),
-        "tracking_error_final_orientation": _final(log.errors[:, leader, 3:]),
-        "constraint_error_max": float(np.nanmax(log.constraint_error)),
-        "peak_effort_ratio": plant.peak_effort_ratio,
-        "saturated_samples": plant.saturated,
+        **{
+            key: m[key]
+            for key in (
+                "engine",
+                "tracking_error_final_position",
+                "tracking_error_final_orientation",
+                "constraint_error_max",
+                "peak_effort_ratio",
+                "saturated_samples",
+                "joint_limit_samples",
+                "sensor_faults",
+                "realtime_factor",
+            )
+        },
         "sensing": cfg.sensing,
         "loop_gain": [None if g is None else float(g) for g in log.loop_gains],
-        "realtime_factor": cfg.duration / log.wall_time_s,
         "config": dataclasses.asdict(cfg),
     }
     return run
-
-
-def _estimation_error(log: ClosedChainLog, trajectory, i: int) -> np.ndarray:
-    """Position part of ``x_dl - x_df`` for follower ``i`` (K, 3)."""
-    p_dl = np.array([trajectory.evaluate(t)[0] for t in log.t])
-    p_df = log.p_o - log.errors[:, i, :3]
-    return p_dl - p_df
 
 
 def run_heterogeneous(cfg: TeamConfig | None = None, progress=None) -> TeamRun:

@@ -37,7 +37,9 @@ from ..robots import load_robot
 from ..safety import SafetyLimits
 from ..trajectory import MinimumJerkSE3
 from ._report import metrics_table
-from .closed_chain import ClosedChainPlant, WristSensor, perturbed, perturbed_object
+from .closed_chain import WristSensor, perturbed, perturbed_object
+from .metrics import estimation_errors, run_metrics
+from .plant import Plant, make_plant
 from .runner import ClosedChainLog, run_closed_chain
 
 __all__ = [
@@ -164,70 +166,38 @@ class Youbots3DRun:
 
     name: str
     log: ClosedChainLog
-    plant: ClosedChainPlant
+    plant: Plant
     trajectory: MinimumJerkSE3
     metrics: dict
 
     def estimation_errors(self):
         """``x_dl (-) x_df`` (K, 6): position [m] and rotation vector [rad], world axes."""
-        return _leader_minus(self, self.log.errors[:, 1])
+        return estimation_errors(self.log, self.trajectory, 1)
 
     def tracking_errors(self):
         """``x_o (-) x_dl`` (K, 6)."""
         return self.log.errors[:, 0]
 
 
-def _leader_minus(run: Youbots3DRun, follower_error: np.ndarray) -> np.ndarray:
-    """``x_dl (-) x_df`` from the follower's error ``x_o (-) x_df`` and the trajectory."""
+def _metrics(cfg: Youbots3DConfig, run: Youbots3DRun, sensing: str) -> dict:
     log = run.log
-    out = np.empty((log.t.size, 6))
-    for k, t in enumerate(log.t):
-        p_dl, R_dl, _, _ = run.trajectory.evaluate(t)
-        R_o = log.R_o[k]
-        p_df = log.p_o[k] - follower_error[k, :3]
-        R_df = pin.exp3(follower_error[k, 3:]).T @ R_o
-        out[k, :3] = p_dl - p_df
-        out[k, 3:] = pin.log3(R_dl @ R_df.T)
-    return out
-
-
-def _final(values: np.ndarray) -> float:
-    """Largest norm over the last quarter of the run."""
-    tail = values[3 * len(values) // 4 :]
-    return float(np.max(np.linalg.norm(tail, axis=1)))
-
-
-def _metrics(cfg: Youbots3DConfig, run: Youbots3DRun, sensing: str, controllers) -> dict:
-    log, plant = run.log, run.plant
-    est = run.estimation_errors()
-    track = run.tracking_errors()
-    lo, hi = plant.model.lowerPositionLimit, plant.model.upperPositionLimit
-    robots_q = log.q[:, : sum(r.nq for r in plant.robots)]
-    n_q = robots_q.shape[1]
-    outside = (robots_q < lo[:n_q] - 1e-9) | (robots_q > hi[:n_q] + 1e-9)
-    return {
-        "max_abs_xi": float(np.nanmax(np.abs(log.xi[:, 1]))),
-        "estimation_error_final_position": _final(est[:, :3]),
-        "estimation_error_final_orientation": _final(est[:, 3:]),
-        "tracking_error_final_position": _final(track[:, :3]),
-        "tracking_error_final_orientation": _final(track[:, 3:]),
-        "tracking_bound_position": (cfg.c_follower + 1.0) / 3.0 * cfg.rho_inf_position,
-        "constraint_error_max": float(np.nanmax(log.constraint_error)),
-        "peak_wrench_leader": float(np.max(np.linalg.norm(log.wrench_true[:, 0, :3], axis=1))),
-        "peak_wrench_follower": float(np.max(np.linalg.norm(log.wrench_true[:, 1, :3], axis=1))),
-        "peak_effort_ratio": plant.peak_effort_ratio,
-        "saturated_samples": plant.saturated,
-        "joint_limit_samples": int(np.count_nonzero(outside)),
-        "sensor_faults": int(sum(c.faults.replaced for c in controllers)),
-        "sensing": {
-            "mode": sensing,
-            "loop_gain": [None if g is None else float(g) for g in log.loop_gains],
-            "filters": [repr(f) for f in log.filters],
-            "filter_alpha": [getattr(f, "alpha", None) for f in log.filters],
-        },
-        "realtime_factor": cfg.duration / log.wall_time_s,
-        "wall_time_s": log.wall_time_s,
-    }
+    m = run_metrics(log, run.trajectory, leader=0)
+    del m["followers"]  # one follower: its figures are the top-level ones
+    peak = m.pop("peak_wrench")
+    m.update(
+        {
+            "tracking_bound_position": (cfg.c_follower + 1.0) / 3.0 * cfg.rho_inf_position,
+            "peak_wrench_leader": peak[0],
+            "peak_wrench_follower": peak[1],
+            "sensing": {
+                "mode": sensing,
+                "loop_gain": [None if g is None else float(g) for g in log.loop_gains],
+                "filters": [repr(f) for f in log.filters],
+                "filter_alpha": [getattr(f, "alpha", None) for f in log.filters],
+            },
+        }
+    )
+    return m
 
 
 @dataclass
@@ -235,16 +205,28 @@ class Youbots3DSetup:
     """Everything a run needs, before it runs: the plant in its initial state, the two
     controllers (on the robot models they believe), the wrist sensors and the sensing mode."""
 
-    plant: ClosedChainPlant
+    plant: Plant
     controllers: list
     sensors: list[WristSensor]
     trajectory: MinimumJerkSE3
     sensing: str
 
 
-def build(cfg: Youbots3DConfig, name: str, safety: SafetyLimits | None = None) -> Youbots3DSetup:
-    """Build the plant, controllers and sensors of one of :data:`RUNS`; ``safety``: the
-    controllers' limits (default :class:`~coopctrl.safety.SafetyLimits()`)."""
+def build(
+    cfg: Youbots3DConfig,
+    name: str,
+    safety: SafetyLimits | None = None,
+    plant: str = "pinocchio",
+    **plant_options,
+) -> Youbots3DSetup:
+    """Build the plant, controllers and sensors of one of :data:`RUNS`.
+
+    Args:
+        cfg: the settings. name: the run.
+        safety: the controllers' limits (default :class:`~coopctrl.safety.SafetyLimits()`).
+        plant: the engine (:data:`~coopctrl.sim.plant.ENGINES`).
+        plant_options: the engine's own options (e.g. ``compliance`` for MuJoCo).
+    """
     if name not in RUNS:
         raise ConfigurationError(f"run must be one of {RUNS}, got {name!r}")
     box, grasps, guesses, trajectory = scenario_geometry(cfg)
@@ -259,7 +241,8 @@ def build(cfg: Youbots3DConfig, name: str, safety: SafetyLimits | None = None) -
         plant_robots = [load_robot("youbot", "leader/"), load_robot("youbot", "follower/")]
         plant_box = box
         sensors = [WristSensor(), WristSensor()]
-    plant = ClosedChainPlant(plant_robots, plant_box, grasps, dt=cfg.dt)
+    engine = plant
+    plant = make_plant(engine, plant_robots, plant_box, grasps, cfg.dt, **plant_options)
     plant.initial_state(trajectory.pose(0.0), guesses, shares=[cfg.c_leader, cfg.c_follower])
 
     D = [cfg.D_position] * 3 + [cfg.D_orientation] * 3
@@ -285,9 +268,11 @@ def build(cfg: Youbots3DConfig, name: str, safety: SafetyLimits | None = None) -
     return Youbots3DSetup(plant, controllers, sensors, trajectory, sensing)
 
 
-def run_one(cfg: Youbots3DConfig, name: str, progress=None) -> Youbots3DRun:
-    """Build and run one of :data:`RUNS`."""
-    setup = build(cfg, name)
+def run_one(
+    cfg: Youbots3DConfig, name: str, progress=None, plant: str = "pinocchio", **plant_options
+) -> Youbots3DRun:
+    """Build and run one of :data:`RUNS` on the engine ``plant``."""
+    setup = build(cfg, name, plant=plant, **plant_options)
     log = run_closed_chain(
         setup.plant,
         setup.controllers,
@@ -297,7 +282,7 @@ def run_one(cfg: Youbots3DConfig, name: str, progress=None) -> Youbots3DRun:
         record_every=cfg.log_every,
     )
     run = Youbots3DRun(name, log, setup.plant, setup.trajectory, {})
-    run.metrics = _metrics(cfg, run, setup.sensing, setup.controllers)
+    run.metrics = _metrics(cfg, run, setup.sensing)
     return run
 
 
@@ -331,13 +316,10 @@ class Youbots3DStudy:
             from ..viz.meshcat_view import write_animation_html
 
             run = self.runs.get("exact") or next(iter(self.runs.values()))
+            model, visual_model = run.plant.scene()
             written.append(
                 write_animation_html(
-                    out / "animation.html",
-                    run.plant.model,
-                    run.plant.visual_model,
-                    run.log.t,
-                    run.log.q,
+                    out / "animation.html", model, visual_model, run.log.t, run.log.q
                 )
             )
         return written
@@ -357,7 +339,11 @@ class Youbots3DStudy:
 
 
 def run_youbots_3d(
-    config: Youbots3DConfig | None = None, runs=RUNS, progress=None
+    config: Youbots3DConfig | None = None,
+    runs=RUNS,
+    progress=None,
+    plant: str = "pinocchio",
+    **plant_options,
 ) -> Youbots3DStudy:
     """Run the scenario.
 
@@ -365,11 +351,12 @@ def run_youbots_3d(
         config: the settings (defaults when ``None``).
         runs: which of :data:`RUNS` to run.
         progress: optional ``progress(run_name, fraction)``.
+        plant: the engine (:data:`~coopctrl.sim.plant.ENGINES`); plant_options its options.
     """
     cfg = config or Youbots3DConfig()
     start = time.perf_counter()
     out = {}
     for name in runs:
         cb = None if progress is None else (lambda f, n=name: progress(n, f))
-        out[name] = run_one(cfg, name, cb)
+        out[name] = run_one(cfg, name, cb, plant, **plant_options)
     return Youbots3DStudy(cfg, out, time.perf_counter() - start)

@@ -1,0 +1,345 @@
+"""The same robots and object in MuJoCo: a second engine behind the :class:`~coopctrl.sim.plant.
+Plant` protocol (``pip install coopctrl[mujoco]``).
+
+**Model.** Each robot's MuJoCo bodies are written with ``mujoco.MjSpec`` from the plant's own
+robot model (:class:`~coopctrl.robot.MobileManipulator`, i.e. from the same URDF or
+example-robot-data description, with any seeded inertia deviation of
+:func:`~coopctrl.sim.closed_chain.perturbed`): one body per moving link with the link's mass,
+centre of mass and full inertia; prismatic joints as slides, revolute ones as hinges (a
+continuous joint, ``(cos, sin)`` in Pinocchio's ``q``, is an unlimited hinge); a massless link
+(the planar base's x and y links) gets :data:`MASSLESS` mass and inertia, since MuJoCo refuses a
+massless moving body. A site marks the grasp frame. The object is a free body at its centre of mass.
+Joint order and velocity layout are the robot model's, so ``v_i`` and torques map one to one.
+Tests check ``mj_fullM``, the bias forces and the site Jacobian against
+:meth:`~coopctrl.robot.MobileManipulator.update` for every robot kind.
+
+**Grasps.** One weld equality per grasp between the robot's grasp site and a site on the object
+at ``T_oi``. A weld in MuJoCo is a soft constraint, a spring-damper of time constant
+``timeconst`` and damping ratio ``dampratio`` (``solref``) whose impedance ramps to ``impedance``
+(``solimp``): :class:`GraspCompliance`. The default is as rigid as MuJoCo allows (``solref =
+(0.002, 1)``, ``solimp`` 0.9999: grasp drift in nanometres); :meth:`GraspCompliance.mujoco_default`
+is MuJoCo's own weld (``(0.02, 1)``, 0.9/0.95, compliant: sub-millimetre and tens of mrad).
+
+**Solver** (``MujocoPlant`` arguments, fixed): semi-implicit Euler (``mjINT_EULER``) at ``dt``
+like the Pinocchio plant; Newton solver, tolerance 1e-12, 100 iterations; dense constraint
+Jacobian; ``diagexact`` (the exact diagonal of the constraint inertia in the regulariser: the
+default approximation gave a 1.4 % wrench error on the light box); contacts, joint limits,
+friction loss and passive springs off (the Pinocchio plant has none).
+
+**Wrenches.** ``F_i`` comes from the weld's constraint force: its six ``efc`` rows ``J_e``,
+``f_e`` give the generalized force ``J_e^T f_e`` the weld applies on the object's free joint
+(force in world axes, torque in body axes about the CoM); negated, rotated to world axes and moved
+to the grasp point it is ``F_i`` (compiled, :func:`coopctrl._kernels.weld_wrench`). A test checks
+it from the robot side (``J_i^T F_i`` is the weld's generalized force on robot i).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .. import _kernels as kern
+from .._validation import positive
+from ..errors import ConfigurationError, SimulationDivergedError
+from ..object import RigidObject
+from ..robot import MobileManipulator
+from .plant import Plant
+
+__all__ = ["GraspCompliance", "MujocoPlant", "import_mujoco", "robot_spec"]
+
+
+def import_mujoco():
+    """The ``mujoco`` module, or a one-line :class:`~coopctrl.errors.ConfigurationError` naming
+    the extra to install."""
+    try:
+        import mujoco
+    except ImportError:
+        raise ConfigurationError(
+            "the MuJoCo plant needs the mujoco package: pip install 'coopctrl[mujoco]'"
+        ) from None
+    return mujoco
+
+
+@dataclass(frozen=True)
+class GraspCompliance:
+    """The weld of a grasp in MuJoCo's soft-constraint terms.
+
+    Attributes:
+        timeconst: time constant of the weld's spring-damper [s] (``solref[0]``); MuJoCo keeps
+            it at least twice the step.
+        dampratio: its damping ratio (``solref[1]``), 1 is critical.
+        impedance: the constraint impedance ``d`` in (0, 1) (``solimp``, flat): how much of the
+            constraint force the weld keeps; 0.9999 is MuJoCo's most rigid.
+    """
+
+    timeconst: float = 0.002
+    dampratio: float = 1.0
+    impedance: float = 0.9999
+
+    def __post_init__(self) -> None:
+        positive("timeconst", self.timeconst)
+        positive("dampratio", self.dampratio)
+        if not 0.0 < self.impedance < 1.0:
+            raise ConfigurationError(f"impedance must be in (0, 1), got {self.impedance!r}")
+
+    @classmethod
+    def mujoco_default(cls) -> GraspCompliance:
+        """MuJoCo's default weld: ``solref (0.02, 1)``, ``solimp (0.9, 0.95, ...)``: compliant."""
+        return cls(0.02, 1.0, 0.95)
+
+    def stiffness(self, mass: float) -> float:
+        """The weld's translational stiffness [N/m] for an effective ``mass`` [kg]: a
+        spring-damper of time constant ``timeconst`` and damping ratio ``dampratio`` has
+        ``k = m / (timeconst^2 dampratio^2)`` (MuJoCo's ``solref`` convention), scaled by the
+        impedance."""
+        return self.impedance * mass / (self.timeconst * self.dampratio) ** 2
+
+    def solref(self) -> list[float]:
+        return [self.timeconst, self.dampratio]
+
+    def solimp(self) -> list[float]:
+        return [self.impedance, self.impedance, 0.001, 0.5, 2.0]
+
+
+def _quat_wxyz(R: np.ndarray) -> list[float]:
+    x, y, z, w = pin.Quaternion(R).coeffs()
+    return [w, x, y, z]
+
+
+#: Mass [kg] and principal inertia [kg m^2] given to a massless link (MuJoCo needs them > 0):
+#: it changes the joint-space inertia by about this much.
+MASSLESS = 1e-12
+
+_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+
+
+def robot_spec(mujoco, parent_body, robot: MobileManipulator, prefix: str = "") -> dict:
+    """Write ``robot``'s bodies, joints and grasp site under ``parent_body`` of a ``MjSpec``.
+
+    Returns:
+        ``{"joints": [(mj joint name, kind)], "site": grasp site name}``; ``kind`` is
+        ``"scalar"`` (one ``q`` entry, the same in both engines) or ``"unbounded"`` (Pinocchio's
+        ``(cos, sin)``, MuJoCo's angle).
+
+    Raises:
+        ConfigurationError: a joint type the builder does not know.
+    """
+    model = robot.model
+    bodies = {0: parent_body}
+    joints = []
+    for j in range(1, model.njoints):
+        short = model.joints[j].shortname()
+        placement = model.jointPlacements[j]
+        body = bodies[model.parents[j]].add_body()
+        body.name = f"{prefix}{model.names[j]}_body"
+        body.pos = placement.translation.tolist()
+        body.quat = _quat_wxyz(placement.rotation)
+        inertia = model.inertias[j]
+        if inertia.mass > 0.0:
+            I = inertia.inertia
+            body.mass = float(inertia.mass)
+            body.ipos = inertia.lever.tolist()
+            body.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+        else:  # MuJoCo refuses a massless moving body (the planar base's x, y links)
+            body.mass = MASSLESS
+            body.fullinertia = [MASSLESS, MASSLESS, MASSLESS, 0.0, 0.0, 0.0]
+        body.explicitinertial = True
+        bodies[j] = body
+        joint = body.add_joint()
+        joint.name = f"{prefix}{model.names[j]}"
+        if short in ("JointModelPX", "JointModelPY", "JointModelPZ"):
+            joint.type, kind = mujoco.mjtJoint.mjJNT_SLIDE, "scalar"
+            joint.axis = _AXES[short[-1]]
+        elif short in ("JointModelRX", "JointModelRY", "JointModelRZ"):
+            joint.type, kind = mujoco.mjtJoint.mjJNT_HINGE, "scalar"
+            joint.axis = _AXES[short[-1]]
+        elif short in ("JointModelRUBX", "JointModelRUBY", "JointModelRUBZ"):
+            joint.type, kind = mujoco.mjtJoint.mjJNT_HINGE, "unbounded"
+            joint.axis = _AXES[short[-1]]
+        else:
+            raise ConfigurationError(
+                f"joint {model.names[j]!r} of {robot.name}: type {short} is not supported by the"
+                " MuJoCo builder (PX/PY/PZ, RX/RY/RZ, RUBX/RUBY/RUBZ are)"
+            )
+        joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+        joints.append((joint.name, kind))
+    frame = model.frames[robot.grasp_frame]
+    site = bodies[frame.parentJoint].add_site()
+    site.name = f"{prefix}{frame.name}"
+    site.pos = frame.placement.translation.tolist()
+    site.quat = _quat_wxyz(frame.placement.rotation)
+    return {"joints": joints, "site": site.name}
+
+
+class MujocoPlant(Plant):
+    """Robots and a free object held by weld constraints, simulated by MuJoCo (module docstring).
+
+    Args:
+        robots: the plant's robots (each a :class:`MobileManipulator` with a unique prefix).
+        object: the plant's object.
+        grasps: ``T_oi``, each robot's grasp frame in the object's CoM frame.
+        dt: the step [s] (1 kHz by default).
+        compliance: the welds' softness (:class:`GraspCompliance`); default the most rigid.
+        clip_efforts: clip each robot's torques at its effort limits (and count it).
+    """
+
+    engine = "mujoco"
+
+    def __init__(
+        self,
+        robots: list[MobileManipulator],
+        object: RigidObject,
+        grasps: list[pin.SE3],
+        dt: float = 1e-3,
+        compliance: GraspCompliance | None = None,
+        clip_efforts: bool = True,
+    ) -> None:
+        mujoco = import_mujoco()
+        super().__init__(robots, object, grasps, dt, clip_efforts)
+        self.compliance = compliance or GraspCompliance()
+        if not isinstance(self.compliance, GraspCompliance):
+            raise ConfigurationError("compliance must be a GraspCompliance")
+        self._mj = mujoco
+        spec = mujoco.MjSpec()
+        spec.modelname = "coopctrl"
+        opt = spec.option
+        opt.timestep = self.dt
+        opt.gravity = [0.0, 0.0, -9.81]
+        opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+        opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+        opt.tolerance = 1e-12
+        opt.iterations = 100
+        opt.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
+        off = mujoco.mjtDisableBit
+        opt.disableflags = int(
+            off.mjDSBL_CONTACT | off.mjDSBL_LIMIT | off.mjDSBL_FRICTIONLOSS | off.mjDSBL_SPRING
+        )
+        opt.enableflags = int(mujoco.mjtEnableBit.mjENBL_DIAGEXACT)
+        layouts = [robot_spec(mujoco, spec.worldbody, r) for r in self.robots]
+        box = spec.worldbody.add_body()
+        box.name = "object"
+        box.mass = float(object.mass)
+        I = object.inertia_body
+        box.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+        box.explicitinertial = True
+        box.add_freejoint().name = "object_free"
+        for i, (grasp, layout) in enumerate(zip(self.grasps, layouts)):
+            site = box.add_site()
+            site.name = f"object_grasp_{i}"
+            site.pos = grasp.translation.tolist()
+            site.quat = _quat_wxyz(grasp.rotation)
+            weld = spec.add_equality()
+            weld.name = f"grasp_{i}"
+            weld.type = mujoco.mjtEq.mjEQ_WELD
+            weld.objtype = mujoco.mjtObj.mjOBJ_SITE
+            weld.name1, weld.name2 = layout["site"], site.name
+            weld.solref = self.compliance.solref()
+            weld.solimp = self.compliance.solimp()
+        self.spec = spec
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        # each robot's joints: qpos address, kind; its dofs are contiguous, in the robot's order
+        self._joints = []
+        for layout in layouts:
+            self._joints.append(
+                [(int(m.jnt_qposadr[m.joint(name).id]), kind) for name, kind in layout["joints"]]
+            )
+        free = m.joint("object_free").id
+        self._obj_q = int(m.jnt_qposadr[free])
+        self._obj_v = int(m.jnt_dofadr[free])
+        if self._obj_v != self._limit.size:
+            raise ConfigurationError("internal: the object's dofs must follow the robots'")
+        self._grasp_sites = [m.site(layout["site"]).id for layout in layouts]
+        self._object_sites = [m.site(f"object_grasp_{i}").id for i in range(self.n_robots)]
+        self._offsets_body = np.array([g.translation for g in self.grasps])
+        self._efc_force = self.data.efc_force
+        self._wrenches = np.zeros((self.n_robots, 6))
+        self.set_configuration(
+            [pin.neutral(r.model) for r in self.robots], pin.SE3.Identity()
+        )
+
+    # -- state -------------------------------------------------------------------------------
+    def set_configuration(self, q_robots, object_pose: pin.SE3) -> None:
+        """Every robot's ``q_i`` and the object's pose, at rest (then ``mj_forward``)."""
+        d = self.data
+        d.qvel[:] = 0.0
+        d.qacc_warmstart[:] = 0.0
+        for q, joints in zip(q_robots, self._joints):
+            k = 0
+            for adr, kind in joints:
+                if kind == "scalar":
+                    d.qpos[adr] = q[k]
+                    k += 1
+                else:
+                    d.qpos[adr] = math.atan2(q[k + 1], q[k])
+                    k += 2
+        d.qpos[self._obj_q : self._obj_q + 3] = object_pose.translation
+        d.qpos[self._obj_q + 3 : self._obj_q + 7] = _quat_wxyz(object_pose.rotation)
+        self._mj.mj_forward(self.model, d)
+        self.last_wrenches = self.hold_wrenches()
+
+    def robot_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Robot ``i``'s ``(q_i, v_i)`` (copies) in its model's layout."""
+        robot, d = self.robots[i], self.data
+        q = np.empty(robot.nq)
+        k = 0
+        for adr, kind in self._joints[i]:
+            if kind == "scalar":
+                q[k] = d.qpos[adr]
+                k += 1
+            else:
+                q[k], q[k + 1] = math.cos(d.qpos[adr]), math.sin(d.qpos[adr])
+                k += 2
+        return q, d.qvel[self._v_slices[i]].copy()
+
+    def object_pose(self) -> pin.SE3:
+        """The object's CoM pose."""
+        x = self.data.qpos[self._obj_q : self._obj_q + 7]
+        return pin.SE3(pin.Quaternion(x[3], x[4], x[5], x[6]).matrix(), x[:3].copy())
+
+    def object_twist(self) -> np.ndarray:
+        """``[v; w]`` (6,), world axes (MuJoCo's free joint: linear world, angular body)."""
+        v = self.data.qvel[self._obj_v : self._obj_v + 6]
+        R = self.object_pose().rotation
+        return np.concatenate([v[:3], R @ v[3:]])
+
+    def grasp_error(self) -> float:
+        """Largest distance [m] between a grasp site and its site on the object (the welds'
+        compliance and drift) at the last evaluation."""
+        x = self.data.site_xpos
+        return float(
+            max(
+                np.linalg.norm(x[a] - x[b])
+                for a, b in zip(self._grasp_sites, self._object_sites)
+            )
+        )
+
+    # -- dynamics ----------------------------------------------------------------------------
+    def _weld_wrenches(self) -> np.ndarray:
+        """``F_i`` (N, 6) from the welds' constraint forces at the last evaluation."""
+        d = self.data
+        R = d.xmat[self.model.body("object").id].reshape(3, 3)
+        efc_J = d.efc_J.reshape(-1, self.model.nv)
+        kern.weld_wrenches(
+            efc_J, d.efc_force, self._obj_v, R, self._offsets_body, self._wrenches
+        )
+        return self._wrenches.copy()
+
+    def wrenches_for(self, torques) -> np.ndarray:
+        """``F_i`` (N, 6) at the current state with these torques, without stepping."""
+        self.data.qfrc_applied[: self._limit.size] = self.full_torque(torques)
+        self._mj.mj_forward(self.model, self.data)
+        return self._weld_wrenches()
+
+    def _advance(self, tau: np.ndarray) -> np.ndarray:
+        d = self.data
+        d.qfrc_applied[: self._limit.size] = tau
+        self._mj.mj_step(self.model, d)
+        F = self._weld_wrenches()  # the constraint forces of the step just taken
+        if not (math.isfinite(d.qacc.dot(d.qacc)) and math.isfinite(F[0, 0])):
+            raise SimulationDivergedError("the MuJoCo plant diverged (non-finite accelerations)")
+        return F

@@ -1,0 +1,316 @@
+"""The plant protocol: what the runner, the metrics, the logs and the animation need of a
+simulator of N robots rigidly holding one object.
+
+A :class:`Plant` holds its own (true) robot models and object, one grasp transform ``T_oi`` per
+robot, and a fixed step ``dt``. It speaks the project's conventions and nothing else:
+
+* a robot's state ``(q_i, v_i)`` in that robot model's own layout (:class:`~coopctrl.robot.
+  MobileManipulator`: base ``x, y, yaw`` then the arm, as Pinocchio orders the joints);
+* the grasp wrenches ``F_i`` (N, 6): the wrench the object exerts on robot i's end effector,
+  ``[force; torque about the grasp origin]`` in world axes: what a wrist F/T sensor measures;
+* the object's pose (centre of mass) and twist ``[v; w]`` in world axes.
+
+Implementations: :class:`~coopctrl.sim.closed_chain.ClosedChainPlant` (Pinocchio constraint
+dynamics) and :class:`~coopctrl.sim.mujoco_plant.MujocoPlant` (MuJoCo, welds at the grasps).
+The controllers never see a plant.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+import pinocchio as pin
+
+from .. import _kernels as kern
+from .._validation import positive
+from ..errors import ConfigurationError, DimensionError
+from ..object import RigidObject, check_grasp_transform
+from ..robot import MobileManipulator
+from ..sharing import load_shares
+
+__all__ = ["ENGINES", "Plant", "make_plant", "scene_model", "scene_configuration", "solve_grasp_ik"]
+
+#: The engines a scenario can run on (``--plant``).
+ENGINES = ("pinocchio", "mujoco")
+
+
+def scene_model(robots, object: RigidObject) -> tuple[pin.Model, pin.GeometryModel]:
+    """One Pinocchio model of every robot (appended in order) and the object (a free-flyer
+    joint, its box drawn blue), with their visual geometry: what a plant simulates or an
+    animation draws. Its configuration is :func:`scene_configuration`."""
+    model, geom = pin.Model(robots[0].model), pin.GeometryModel(robots[0].visual_model)
+    for robot in robots[1:]:
+        model, geom = pin.appendModel(
+            model, robot.model, geom, robot.visual_model, 0, pin.SE3.Identity()
+        )
+    obj_joint = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "object")
+    model.appendBodyToJoint(
+        obj_joint, pin.Inertia(object.mass, np.zeros(3), object.inertia_body), pin.SE3.Identity()
+    )
+    obj_frame = model.addJointFrame(obj_joint, 0)
+    if object.box_size is not None:
+        import coal
+
+        box = pin.GeometryObject(
+            "object_box", obj_joint, obj_frame, pin.SE3(np.eye(3), -object.com),
+            coal.Box(*object.box_size),
+        )  # fmt: skip
+        box.meshColor = np.array([0.2, 0.5, 0.9, 1.0])
+        geom.addGeometryObject(box)
+    return model, geom
+
+
+def scene_configuration(q_robots, object_pose: pin.SE3) -> np.ndarray:
+    """The configuration of :func:`scene_model`: each robot's ``q_i``, then the object's
+    position and unit quaternion ``(x, y, z, w)``."""
+    quat = pin.Quaternion(object_pose.rotation).coeffs()
+    return np.concatenate([*q_robots, object_pose.translation, quat])
+
+
+def solve_grasp_ik(
+    robot: MobileManipulator,
+    target: pin.SE3,
+    q_guess: np.ndarray,
+    posture_weight: float = 0.1,
+    iterations: int = 500,
+    tolerance: float = 1e-9,
+) -> np.ndarray:
+    """A configuration whose grasp frame is at ``target``: Gauss-Newton from ``q_guess``,
+    pulled towards ``q_guess`` in the null space of the task (a pull that fades over the
+    iterations) and kept inside the joint limits. It needs only the robot model, so every
+    plant starts from the same configurations.
+
+    Raises:
+        ConfigurationError: no configuration within ``tolerance`` (target out of reach).
+    """
+    model, data, fid = robot.model, robot.model.createData(), robot.grasp_frame
+    q_guess = np.array(q_guess, dtype=float)
+    if q_guess.shape != (model.nq,):
+        raise DimensionError(f"q_guess must have shape ({model.nq},), got {q_guess.shape}")
+    q = q_guess.copy()
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    err = np.inf
+    for iteration in range(iterations):
+        pin.framesForwardKinematics(model, data, q)
+        current = data.oMf[fid]
+        e = np.concatenate(
+            [
+                target.translation - current.translation,
+                pin.log3(target.rotation @ current.rotation.T),
+            ]
+        )
+        err = float(np.linalg.norm(e))
+        if err < tolerance:
+            return q
+        pin.computeJointJacobians(model, data, q)
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        damping = 1e-9 if err < 1e-3 else 1e-4  # damped far from the target, exact near it
+        J_pinv = J.T @ np.linalg.inv(J @ J.T + damping * np.eye(6))
+        weight = posture_weight * 0.95**iteration  # fades so it never stalls the task
+        toward_guess = weight * pin.difference(model, q, q_guess)
+        dq = J_pinv @ e + toward_guess - J_pinv @ (J @ toward_guess)  # posture in the null space
+        norm = float(np.linalg.norm(dq))
+        if norm > 0.3:  # keep Gauss-Newton steps small far from the solution
+            dq *= 0.3 / norm
+        q = np.clip(pin.integrate(model, q, dq), lo, hi)
+    raise ConfigurationError(
+        f"grasp IK did not converge for {robot.name} (target out of reach?): residual {err:.3g}"
+    )
+
+
+class Plant(ABC):
+    """N robots rigidly grasping one free object, stepped at a fixed ``dt`` (module docstring).
+
+    Args:
+        robots: the plant's robots (each a :class:`~coopctrl.robot.MobileManipulator` with a
+            unique prefix): its true models.
+        object: the plant's object.
+        grasps: ``T_oi``, each robot's grasp frame in the object's CoM frame.
+        dt: the step [s].
+        clip_efforts: clip each robot's torques at its effort limits (and count it).
+
+    Attributes:
+        last_wrenches: the true ``F_i`` (N, 6) of the last step, what the wrist sensors read
+            next; at a new state, the still hold of :meth:`hold_wrenches`.
+        saturated: (step, joint) pairs whose torque was clipped at its effort limit.
+        peak_effort_ratio: the largest ``|tau_j|/limit_j`` asked for so far (before clipping).
+    """
+
+    #: A short name of the engine, recorded in the metrics.
+    engine: str = "plant"
+
+    def __init__(self, robots, object: RigidObject, grasps, dt: float, clip_efforts: bool):
+        if len(robots) != len(grasps) or len(robots) < 2:
+            raise ConfigurationError("robots and grasps must have one entry per robot (>= 2)")
+        if not isinstance(object, RigidObject):
+            raise ConfigurationError(f"object must be a RigidObject, got {type(object)}")
+        self.robots = list(robots)
+        self.object = object
+        self.grasps = [check_grasp_transform(f"grasps[{i}]", g) for i, g in enumerate(grasps)]
+        self.dt = positive("dt", dt)
+        self.clip_efforts = bool(clip_efforts)
+        self.saturated = 0
+        self.peak_effort_ratio = 0.0
+        self._limit = np.concatenate([r.effort_limit for r in self.robots])
+        self._v_slices, v0 = [], 0
+        for robot in self.robots:
+            self._v_slices.append(slice(v0, v0 + robot.nv))
+            v0 += robot.nv
+        self.last_wrenches = np.zeros((self.n_robots, 6))
+        self._scene = None
+
+    @property
+    def n_robots(self) -> int:
+        """Number of robots N."""
+        return len(self.robots)
+
+    # -- what every plant provides -----------------------------------------------------------
+    @abstractmethod
+    def robot_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Robot ``i``'s ``(q_i, v_i)`` (copies) in its model's layout: what its encoders give."""
+
+    @abstractmethod
+    def object_pose(self) -> pin.SE3:
+        """The object's CoM pose."""
+
+    @abstractmethod
+    def object_twist(self) -> np.ndarray:
+        """The object's twist ``[v; w]`` (6,), world axes."""
+
+    @abstractmethod
+    def grasp_error(self) -> float:
+        """Largest distance [m] between a robot's grasp frame and its grasp point on the
+        object (zero for rigid grasps; a plant's constraint drift or compliance)."""
+
+    @abstractmethod
+    def set_configuration(self, q_robots, object_pose: pin.SE3) -> None:
+        """Set every robot's ``q_i`` and the object's pose, all at rest."""
+
+    @abstractmethod
+    def _advance(self, tau: np.ndarray) -> np.ndarray:
+        """Advance one ``dt`` with the whole torque vector (sum of nv_i,), already limited;
+        return ``F_i`` (N, 6) of the step."""
+
+    def wrenches_for(self, torques) -> np.ndarray:
+        """The ``F_i`` (N, 6) the current state would give with these torques, without
+        stepping (for the ideal, instantaneous sensing of :func:`~coopctrl.sim.runner.
+        run_closed_chain`). Optional; the torques are not limited."""
+        raise NotImplementedError(f"{type(self).__name__} cannot evaluate wrenches unstepped")
+
+    # -- shared ------------------------------------------------------------------------------
+    def step(self, torques) -> np.ndarray:
+        """Advance one ``dt`` with each robot's torques (held over the step); effort limits are
+        applied and counted.
+
+        Returns:
+            The true ``F_i`` (N, 6) of this step (also :attr:`last_wrenches`).
+        """
+        tau = self.full_torque(torques)
+        peak, over = kern.effort_limits(tau, self._limit, self.clip_efforts)
+        self.peak_effort_ratio = max(self.peak_effort_ratio, peak)
+        if self.clip_efforts:
+            self.saturated += over
+        self.last_wrenches = self._advance(tau)
+        return self.last_wrenches
+
+    def full_torque(self, torques) -> np.ndarray:
+        """Every robot's torques in one vector (sum of nv_i,)."""
+        if len(torques) != self.n_robots:
+            raise ConfigurationError(f"torques must have one entry per robot ({self.n_robots})")
+        tau = np.empty(self._limit.size)
+        for sl, t in zip(self._v_slices, torques):
+            tau[sl] = t
+        return tau
+
+    def robot_configurations(self) -> list[np.ndarray]:
+        """Every robot's ``q_i``."""
+        return [self.robot_state(i)[0] for i in range(self.n_robots)]
+
+    def initial_state(self, object_pose: pin.SE3, q_guesses, shares=None) -> np.ndarray:
+        """Place the object at ``object_pose``, each robot at its grasp (:func:`solve_grasp_ik`
+        on the plant's own models: every plant starts from the same configurations), all at
+        rest, the object held with ``shares`` of its weight (:meth:`hold_wrenches`).
+
+        Args:
+            object_pose: the object's CoM pose.
+            q_guesses: one start configuration per robot (base placement and arm posture): the
+                IK starts there and stays near it, so they choose where the bases stand.
+            shares: the weight shares of the hold before the start (default equal).
+
+        Returns:
+            The configuration of :meth:`scene` at the start.
+        """
+        if len(q_guesses) != self.n_robots:
+            raise ConfigurationError(f"q_guesses must have one entry per robot ({self.n_robots})")
+        qs = [
+            solve_grasp_ik(robot, object_pose * grasp, guess)
+            for robot, grasp, guess in zip(self.robots, self.grasps, q_guesses)
+        ]
+        self.set_configuration(qs, object_pose)
+        self.last_wrenches = self.hold_wrenches(shares)
+        return self.scene_configuration()
+
+    def hold_wrenches(self, shares=None) -> np.ndarray:
+        """The grasp wrenches ``F_i`` (N, 6) that hold the object still at the current pose,
+        each hand carrying the share ``s_i`` of the weight as if at the centre of mass:
+        ``F_i = -J_oi^-T s_i G_o`` (so ``sum_i J_oi^T F_i = -G_o``, (11) at rest; with
+        ``s_i = c_i`` this is (15) at rest with no internal force).
+
+        They are what the wrist sensors read before the first step (as if the robots had been
+        holding the object): the first readings of a run.
+
+        Args:
+            shares: ``s_i`` (N,), positive, summing to one; default equal shares.
+        """
+        n = self.n_robots
+        s = np.full(n, 1.0 / n) if shares is None else load_shares(shares)
+        if s.size != n:
+            raise ConfigurationError(f"shares must have one entry per robot ({n}), got {s.size}")
+        T_o = self.object_pose()
+        f = -self.object.weight()  # -G_o, linear part: the share pulls the hand down
+        out = np.empty((n, 6))
+        for i, grasp in enumerate(self.grasps):
+            l = T_o.rotation @ grasp.translation
+            out[i, :3] = s[i] * f
+            out[i, 3:] = -np.cross(l, s[i] * f)  # J_oi^-T [f; 0] = [f; -l x f]
+        return out
+
+    def scene(self) -> tuple[pin.Model, pin.GeometryModel]:
+        """The Pinocchio model and geometry that draw this plant (:func:`scene_model`); its
+        configuration is :meth:`scene_configuration`."""
+        if self._scene is None:
+            self._scene = scene_model(self.robots, self.object)
+        return self._scene
+
+    def scene_configuration(self) -> np.ndarray:
+        """The current configuration of :meth:`scene`."""
+        return scene_configuration(self.robot_configurations(), self.object_pose())
+
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every robot's position limits, concatenated in the layout of the ``q_i``."""
+        lo = np.concatenate([r.model.lowerPositionLimit for r in self.robots])
+        hi = np.concatenate([r.model.upperPositionLimit for r in self.robots])
+        return lo, hi
+
+
+def make_plant(engine: str, robots, object: RigidObject, grasps, dt: float = 1e-3, **options):
+    """A plant of the named engine (:data:`ENGINES`) for these robots, object and grasps.
+
+    Args:
+        engine: ``"pinocchio"`` (:class:`~coopctrl.sim.closed_chain.ClosedChainPlant`) or
+            ``"mujoco"`` (:class:`~coopctrl.sim.mujoco_plant.MujocoPlant`).
+        options: the engine's own options (``baumgarte``; ``compliance``), checked by it.
+
+    Raises:
+        ConfigurationError: an unknown engine (naming the allowed ones), or mujoco missing.
+    """
+    if engine == "pinocchio":
+        from .closed_chain import ClosedChainPlant
+
+        return ClosedChainPlant(robots, object, grasps, dt=dt, **options)
+    if engine == "mujoco":
+        from .mujoco_plant import MujocoPlant
+
+        return MujocoPlant(robots, object, grasps, dt=dt, **options)
+    raise ConfigurationError(f"plant must be one of {', '.join(ENGINES)}, got {engine!r}")
