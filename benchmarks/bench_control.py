@@ -158,8 +158,8 @@ def bench(robot_name: str, quick: bool) -> dict:
         )
 
     # the two-youBot closed loop at 1 kHz (always the youBots: it is the paper's Fig. 10)
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
     from coopctrl.sim.runner import run_closed_chain
-    from coopctrl.sim.youbots3d import Youbots3DConfig, build
 
     duration = 2.0 if quick else 10.0
     cfg = Youbots3DConfig(duration=duration)
@@ -180,7 +180,7 @@ def bench(robot_name: str, quick: bool) -> dict:
 
     result["sim_step_us"] = time_calls(plant_step, max(500, n // 10))
 
-    from coopctrl.sim.paper1d import Paper1DConfig, run_paper_1d
+    from coopctrl.scenarios.paper1d import Paper1DConfig, run_paper_1d
 
     start = time.perf_counter()
     run_paper_1d(Paper1DConfig(duration=5.0) if quick else Paper1DConfig())

@@ -17,7 +17,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _timing import machine, time_calls, write_json
 
-from coopctrl.sim.teams import TeamConfig, build_team
+from coopctrl.scenarios.teams import TeamConfig, build_team
 
 
 def bench(arms, sizes, n_calls: int) -> dict:

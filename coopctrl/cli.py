@@ -57,7 +57,7 @@ def _say(args, text: str) -> None:
 
 def _cmd_paper_1d(args) -> int:
     from .config import load_config
-    from .sim.paper1d import ESTIMATORS, MODELS, Paper1DConfig, run_paper_1d
+    from .scenarios.paper1d import ESTIMATORS, MODELS, Paper1DConfig, run_paper_1d
 
     cfg = load_config(Paper1DConfig, args.config)  # validated before anything is written
     bar = _PercentBar(len(ESTIMATORS) * len(MODELS), "paper-1d", args.quiet)
@@ -73,13 +73,15 @@ def _cmd_paper_1d(args) -> int:
 
 def _cmd_youbots_3d(args) -> int:
     from .config import load_config
-    from .sim.youbots3d import RUNS, Youbots3DConfig, run_youbots_3d
+    from .scenarios.youbots3d import RUNS, Youbots3DConfig, run_youbots_3d
 
     overrides = {} if args.duration is None else {"duration": args.duration}
     cfg = load_config(Youbots3DConfig, args.config, **overrides)
     bar = _PercentBar(len(RUNS), "youbots-3d", args.quiet)
     try:
-        study = run_youbots_3d(cfg, progress=lambda name, fraction: bar(fraction, name))
+        study = run_youbots_3d(
+            cfg, progress=lambda name, fraction: bar(fraction, name), plant=args.plant
+        )
     finally:
         bar.close()
     study.write(args.out, animation=not args.viz)
@@ -95,13 +97,13 @@ def _cmd_youbots_3d(args) -> int:
 
 def _run_team_command(args, run_fn, label: str, defaults=None) -> int:
     from .config import load_config
-    from .sim.teams import TeamConfig
+    from .scenarios.teams import TeamConfig
 
     overrides = {} if args.duration is None else {"duration": args.duration}
     cfg = load_config(TeamConfig, args.config, defaults=defaults, **overrides)
     bar = _PercentBar(1, label, args.quiet)
     try:
-        run = run_fn(cfg, bar)
+        run = run_fn(cfg, bar, args.plant)
     finally:
         bar.close()
     run.write(args.out)
@@ -111,19 +113,26 @@ def _run_team_command(args, run_fn, label: str, defaults=None) -> int:
 
 
 def _cmd_heterogeneous(args) -> int:
-    from .sim.teams import HETEROGENEOUS_DEFAULTS, run_heterogeneous
+    from .scenarios.teams import HETEROGENEOUS_DEFAULTS, run_heterogeneous
 
-    return _run_team_command(args, run_heterogeneous, "heterogeneous", HETEROGENEOUS_DEFAULTS)
+    return _run_team_command(
+        args,
+        lambda cfg, bar, plant: run_heterogeneous(cfg, bar, plant),
+        "heterogeneous",
+        HETEROGENEOUS_DEFAULTS,
+    )
 
 
 def _cmd_team(args) -> int:
-    from .sim.teams import run_team
+    from .scenarios.teams import run_team
 
-    return _run_team_command(args, lambda cfg, p: run_team(args.robots, cfg, p), "team")
+    return _run_team_command(
+        args, lambda cfg, bar, plant: run_team(args.robots, cfg, bar, plant), "team"
+    )
 
 
 def _cmd_sweep(args) -> int:
-    from .sweep import run_sweep
+    from .scenarios.sweep import run_sweep
 
     summary = run_sweep(
         args.scenario,
@@ -134,6 +143,7 @@ def _cmd_sweep(args) -> int:
         duration=args.duration,
         workers=args.workers,
         progress=not args.quiet and sys.stderr.isatty(),
+        plant=args.plant,
     )
     _say(
         args,
@@ -144,32 +154,88 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+def _cmd_crosscheck(args) -> int:
+    from .config import load_config
+    from .scenarios.crosscheck import run_crosscheck
+    from .scenarios.youbots3d import Youbots3DConfig
+    from .sim.mujoco_plant import import_mujoco
+
+    import_mujoco()  # one line naming the extra, before anything runs
+    overrides = {} if args.duration is None else {"duration": args.duration}
+    cfg = load_config(Youbots3DConfig, args.config, **overrides)
+    runs = ("exact", "deviated")
+    bar = _PercentBar(2 * len(runs), "crosscheck", args.quiet)
+    try:
+        check = run_crosscheck(cfg, runs, progress=lambda name, fraction: bar(fraction, name))
+    finally:
+        bar.close()
+    check.write(args.out)
+    _say(args, check.summary_table())
+    _say(args, f"both engines in {check.wall_time_s:.1f} s; results in {args.out}")
+    return 0
+
+
+def _cmd_compliance(args) -> int:
+    from .config import load_config
+    from .scenarios.youbots3d import Youbots3DConfig
+    from .sim.mujoco_plant import import_mujoco
+
+    import_mujoco()  # one line naming the extra, before anything runs
+    from .scenarios.compliance import WELDS, run_compliance_study
+
+    overrides = {} if args.duration is None else {"duration": args.duration}
+    cfg = load_config(Youbots3DConfig, args.config, **overrides)
+    bar = _PercentBar(len(WELDS), "compliance", args.quiet)
+    try:
+        study = run_compliance_study(cfg, progress=lambda name, fraction: bar(fraction, name))
+    finally:
+        bar.close()
+    study.write(args.out)
+    _say(args, study.summary_table())
+    _say(args, f"{len(study.rows)} welds in {study.wall_time_s:.1f} s; results in {args.out}")
+    return 0
+
+
 def _cmd_demo(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
     args_1d = argparse.Namespace(out=out / "paper-1d", config=None, quiet=args.quiet)
+    engine = {"plant": "pinocchio"}
     _say(args, "== paper-1d: the paper's 1-D comparison (Sec. V, Figs. 5-9)")
     _cmd_paper_1d(args_1d)
     _say(args, "== youbots-3d: two youBots carry a box in 3-D (Fig. 10)")
     args_3d = argparse.Namespace(
-        out=out / "youbots-3d", config=None, duration=None, viz=False, quiet=args.quiet
+        out=out / "youbots-3d", config=None, duration=None, viz=False, quiet=args.quiet, **engine
     )
     _cmd_youbots_3d(args_3d)
     _say(args, "== heterogeneous: a panda and a youBot share a box by their payloads")
     args_het = argparse.Namespace(
-        out=out / "heterogeneous", config=None, duration=None, quiet=args.quiet
+        out=out / "heterogeneous", config=None, duration=None, quiet=args.quiet, **engine
     )
     _cmd_heterogeneous(args_het)
     _say(args, "== team: three mixed arms carry a box (beyond the paper)")
     args_team = argparse.Namespace(
-        out=out / "team-3", config=None, duration=None, quiet=args.quiet, robots=3
+        out=out / "team-3", config=None, duration=None, quiet=args.quiet, robots=3, **engine
     )
     _cmd_team(args_team)
     _say(args, f"demo done in {time.perf_counter() - start:.1f} s; open {out}/")
     return 0
 
 
+def _add_plant_option(p: argparse.ArgumentParser) -> None:
+    from .sim.plant import ENGINES
+
+    p.add_argument(
+        "--plant",
+        choices=ENGINES,
+        default="pinocchio",
+        help="the simulator: Pinocchio's closed chain (default) or MuJoCo (needs the mujoco"
+        " extra: pip install 'coopctrl[mujoco]')",
+    )
+
+
 def _add_run_options(p: argparse.ArgumentParser, duration_default: float) -> None:
+    _add_plant_option(p)
     p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
     p.add_argument("--duration", type=float, default=None,
                    help=f"simulated seconds (default {duration_default:g})")  # fmt: skip
@@ -179,7 +245,7 @@ def _add_run_options(p: argparse.ArgumentParser, duration_default: float) -> Non
 
 def _build_parser() -> argparse.ArgumentParser:
     from .config import describe_config
-    from .sim.paper1d import Paper1DConfig
+    from .scenarios.paper1d import Paper1DConfig
 
     parser = _Parser(
         prog="coopctrl",
@@ -203,7 +269,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_paper_1d)
 
-    from .sim.youbots3d import Youbots3DConfig
+    from .scenarios.youbots3d import Youbots3DConfig
 
     p = sub.add_parser(
         "youbots-3d",
@@ -222,7 +288,7 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_youbots_3d)
 
-    from .sim.teams import TeamConfig
+    from .scenarios.teams import TeamConfig
 
     team_epilog = "Config keys (flat TOML, all optional; default, meaning):\n" + describe_config(
         TeamConfig
@@ -269,11 +335,42 @@ def _build_parser() -> argparse.ArgumentParser:
         help="address of a Dask scheduler (tcp://host:port); default in-process",
     )
     p.add_argument("--workers", type=int, default=2, help="LocalCluster workers (default 2)")
+    _add_plant_option(p)
     p.add_argument("--duration", type=float, default=None,
                    help="simulated seconds per run (default: the scenario's)")  # fmt: skip
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser(
+        "crosscheck",
+        help="the two-youBot scenario on both engines (Pinocchio, MuJoCo), side by side",
+        description="Run the exact and deviated two-youBot runs on Pinocchio's closed chain and "
+        "on MuJoCo (same controllers, seeds, sensors) and write crosscheck.json, crosscheck.md "
+        "(the side-by-side table) and crosscheck.png (differences over time) into --out. Needs "
+        "the mujoco extra. Config keys: those of youbots-3d.",
+    )
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated seconds (default 20)")  # fmt: skip
+    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_crosscheck)
+
+    p = sub.add_parser(
+        "compliance",
+        help="the two-youBot scenario on MuJoCo, grasps from MuJoCo's default weld to its stiffest",
+        description="Run the exact two-youBot run on MuJoCo once per weld (MuJoCo's default, then "
+        "time constants 20, 10, 5 and 2 ms at the highest impedance) and write compliance.json, "
+        "compliance.md and compliance.png into --out. Needs the mujoco extra. Config keys: those "
+        "of youbots-3d.",
+    )
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated seconds (default 20)")  # fmt: skip
+    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_compliance)
 
     p = sub.add_parser(
         "demo",

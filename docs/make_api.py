@@ -29,10 +29,10 @@ MODULES = (
     "coopctrl.sim.ideal",
     "coopctrl.sim.closed_chain",
     "coopctrl.sim.runner",
-    "coopctrl.sim.paper1d",
-    "coopctrl.sim.youbots3d",
-    "coopctrl.sim.teams",
-    "coopctrl.sweep",
+    "coopctrl.scenarios.paper1d",
+    "coopctrl.scenarios.youbots3d",
+    "coopctrl.scenarios.teams",
+    "coopctrl.scenarios.sweep",
 )
 
 

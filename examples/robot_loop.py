@@ -9,8 +9,8 @@ guards are its own: it designs the filter from its model at the first step. Run 
 import numpy as np
 
 import coopctrl as cc
+from coopctrl.scenarios.youbots3d import Youbots3DConfig, scenario_geometry
 from coopctrl.sim import ClosedChainPlant, WristSensor
-from coopctrl.sim.youbots3d import Youbots3DConfig, scenario_geometry
 
 cfg = Youbots3DConfig()  # the youbots-3d scenario's box, grasps and trajectory
 box, grasps, q_guesses, path = scenario_geometry(cfg)

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from coopctrl import SafetyLimits
+from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
 from coopctrl.sim import WristSensor, run_closed_chain
 from coopctrl.sim.runner import DivergenceLimits
-from coopctrl.sim.youbots3d import Youbots3DConfig, build
 
 
 class SpikeOnce(WristSensor):

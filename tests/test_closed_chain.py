@@ -13,10 +13,10 @@ import pytest
 
 from coopctrl import ConfigurationError, CoopCtrlError, load_robot
 from coopctrl.object import GRAVITY
+from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, run_one, scenario_geometry
 from coopctrl.sensing import WrenchLowPass, loop_gain, stable_filter_bound
 from coopctrl.sim.closed_chain import ClosedChainPlant, WristSensor, perturbed
 from coopctrl.sim.runner import _solve_loop, force_loop_matrix, run_closed_chain
-from coopctrl.sim.youbots3d import Youbots3DConfig, build, run_one, scenario_geometry
 
 HOLD = Youbots3DConfig(duration=1.0, hold=100.0)  # the box is held still throughout
 

@@ -14,7 +14,7 @@ import pytest
 from coopctrl import ConfigurationError
 from coopctrl.cli import main
 from coopctrl.config import load_config
-from coopctrl.sim import Paper1DConfig, run_paper_1d
+from coopctrl.scenarios import Paper1DConfig, run_paper_1d
 
 
 @pytest.fixture(scope="module")

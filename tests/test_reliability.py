@@ -20,11 +20,11 @@ from coopctrl import (
     free_flying_hand,
     load_robot,
 )
-from coopctrl.sim import Paper1DConfig, run_paper_1d
+from coopctrl.scenarios import Paper1DConfig, run_paper_1d
+from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
 from coopctrl.sim.closed_chain import WristSensor
 from coopctrl.sim.ideal import IdealPlant
 from coopctrl.sim.runner import run_closed_chain
-from coopctrl.sim.youbots3d import Youbots3DConfig, build
 
 
 def test_1d_dropouts_are_survived_and_counted():

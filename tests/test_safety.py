@@ -27,10 +27,10 @@ from coopctrl import (
     largest_stable_gain,
 )
 from coopctrl.estimation import STABLE_GAIN_MARGIN, estimator_loop_radius
+from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
 from coopctrl.sim.closed_chain import WristSensor
 from coopctrl.sim.ideal import IdealPlant
 from coopctrl.sim.runner import DivergenceLimits, run_closed_chain
-from coopctrl.sim.youbots3d import Youbots3DConfig, build
 
 MOVING = Youbots3DConfig(duration=2.5, hold=0.3, segment=2.0, travel_x=0.4, travel_y=0.1)
 HOLD = Youbots3DConfig(duration=1.0, hold=100.0)
@@ -373,7 +373,7 @@ def test_estimator_edge_on_the_ideal_plant(fraction, stable):
 
 @pytest.mark.filterwarnings("ignore:follower 1. estimation error at its barrier")
 @pytest.mark.parametrize(("fraction", "stable"), [(0.85, True), (1.05, False)])
-def test_estimator_edge_on_the_two_youbots(fraction, stable):
+def test_estimator_edge_on_the_two_youbots(fraction, stable, monkeypatch):
     """Both sides on the closed chain with sampled sensing: accepted and stable inside the
     margin; outside the edge the follower refuses the gain, and without the check the run
     diverges (measured: 0.95 of the edge stable, 1.0 diverges; the filter's lag, not in the
@@ -385,14 +385,10 @@ def test_estimator_edge_on_the_two_youbots(fraction, stable):
     if not stable:
         with pytest.raises(ConfigurationError, match=r"k = .* axis 0 .* the edge is k = 3\.9"):
             build(cfg, "exact")
-    from coopctrl.sim import youbots3d
+    from coopctrl.scenarios import youbots3d
 
-    original = youbots3d.PrescribedPerformanceEstimator
-    youbots3d.PrescribedPerformanceEstimator = _Unchecked
-    try:
-        setup = build(cfg, "exact")
-    finally:
-        youbots3d.PrescribedPerformanceEstimator = original
+    monkeypatch.setattr(youbots3d, "PrescribedPerformanceEstimator", _Unchecked)
+    setup = build(cfg, "exact")
     if stable:
         log = run_closed_chain(setup.plant, setup.controllers, cfg.duration)
         assert np.nanmax(np.abs(log.xi)) < 0.2

@@ -14,7 +14,7 @@ import pytest
 
 from coopctrl import ConfigurationError
 from coopctrl.cli import main
-from coopctrl.sweep import columns, read_rows, run_sweep, sweep_run
+from coopctrl.scenarios.sweep import columns, read_rows, run_sweep, sweep_run
 
 BIN = Path(sys.executable).parent
 

@@ -21,9 +21,9 @@ from coopctrl import (
     free_flying_hand,
 )
 from coopctrl.cli import main
+from coopctrl.scenarios.teams import TeamConfig, _run, run_heterogeneous, run_team, team_kinds
 from coopctrl.sim.ideal import IdealPlant
 from coopctrl.sim.runner import force_loop_matrix
-from coopctrl.sim.teams import TeamConfig, _run, run_heterogeneous, run_team, team_kinds
 
 
 @pytest.mark.parametrize("n", [3, 4, 5, 6])
@@ -114,7 +114,7 @@ def test_team_commands(tmp_path):
 def test_shared_inertias_give_each_robot_the_plants_force_loop():
     """With the team's nominal task-space inertias shared offline, every robot's estimate of the
     sampled force loop equals the plant's (finite differences of the constraint dynamics)."""
-    from coopctrl.sim.teams import build_team
+    from coopctrl.scenarios.teams import build_team
 
     plant, ctrls, _, _ = build_team(team_kinds(3), TeamConfig())
     for i, c in enumerate(ctrls):

@@ -1,5 +1,6 @@
-"""Plants and scenarios: the 1-D line of Fig. 5, an ideal 6-D plant, the Pinocchio closed chain,
-and the scenarios built on them."""
+"""Plants, sensors and the runner: the 1-D line of Fig. 5, an ideal 6-D plant, the plant protocol
+and its engines (Pinocchio's closed chain, MuJoCo), wrist sensors, and the run loop. The
+scenarios built on them are in :mod:`coopctrl.scenarios`."""
 
 from __future__ import annotations
 
@@ -7,7 +8,6 @@ from .closed_chain import ClosedChainPlant, WristSensor, perturbed, perturbed_ob
 from .ideal import IdealPlant, IdealResult
 from .line import LineController, LineFollower, LineLeader, LinePlant, LineResult
 from .metrics import run_metrics
-from .paper1d import Paper1DConfig, Paper1DRun, Paper1DStudy, run_paper_1d
 from .plant import Plant, scene_configuration, scene_model, solve_grasp_ik
 from .runner import ClosedChainLog, DivergenceLimits, run_closed_chain
 
@@ -31,8 +31,4 @@ __all__ = [
     "run_closed_chain",
     "DivergenceLimits",
     "run_metrics",
-    "Paper1DConfig",
-    "Paper1DRun",
-    "Paper1DStudy",
-    "run_paper_1d",
 ]

@@ -45,8 +45,8 @@ def run_metrics(log, trajectory, leader: int = 0) -> dict:
         A JSON-ready dict: per follower (``followers``: index, ``max_abs_xi``, estimation errors
         final), the leader's tracking errors final, the largest grasp error, the peak wrench
         per robot, peak effort and saturation, joint-limit samples, sensor faults, the engine
-        and the real-time factor. ``max_abs_xi``/``estimation_error_final_*`` at the top level
-        are the worst follower's.
+        (``plant``) and the real-time factor. ``max_abs_xi`` and
+        ``estimation_error_final_*`` at the top level are the worst follower's.
     """
     followers = []
     for i in range(log.errors.shape[1]):
@@ -68,7 +68,7 @@ def run_metrics(log, trajectory, leader: int = 0) -> dict:
     duration = float(log.t[-1] - log.t[0]) if log.t.size > 1 else 0.0
     worst = max(followers, key=lambda f: f["max_abs_xi"]) if followers else {}
     return {
-        "engine": log.engine,
+        "plant": log.engine,
         "followers": followers,
         "max_abs_xi": worst.get("max_abs_xi", float("nan")),
         "estimation_error_final_position": max(

@@ -65,43 +65,60 @@ def import_mujoco():
 
 @dataclass(frozen=True)
 class GraspCompliance:
-    """The weld of a grasp in MuJoCo's soft-constraint terms.
+    """The weld of a grasp in MuJoCo's soft-constraint terms (``solref``, ``solimp``).
+
+    MuJoCo solves a weld for the force that makes the violation ``r`` follow ``r'' = -b r' - k
+    r`` with ``b = 2/(d_max timeconst)``, ``k = d/(d_max^2 timeconst^2 dampratio^2)``, and keeps
+    only the fraction ``d`` (the impedance: ``impedance_min`` at no violation, ramping to
+    ``impedance`` at 1 mm) of it: the rest is a regulariser ``(1 - d)/d`` times the constraint's
+    inverse inertia ``1/m_eff``. Under a steady force ``F`` the weld therefore deflects by
+    ``F/k_eff`` with the stiffness ``k_eff = m_eff d/((1 - d) d_max^2 timeconst^2
+    dampratio^2)`` [N/m] (:meth:`stiffness`; measured on the two youBots within 20 % of the
+    deflection at the still hold, tests).
 
     Attributes:
-        timeconst: time constant of the weld's spring-damper [s] (``solref[0]``); MuJoCo keeps
-            it at least twice the step.
-        dampratio: its damping ratio (``solref[1]``), 1 is critical.
-        impedance: the constraint impedance ``d`` in (0, 1) (``solimp``, flat): how much of the
-            constraint force the weld keeps; 0.9999 is MuJoCo's most rigid.
+        timeconst: ``solref[0]`` [s]; MuJoCo keeps it at least twice the step.
+        dampratio: ``solref[1]``, 1 is critical.
+        impedance: ``solimp[1]`` in (0, 1); 0.9999 is MuJoCo's most rigid.
+        impedance_min: ``solimp[0]``, default ``impedance``.
     """
 
     timeconst: float = 0.002
     dampratio: float = 1.0
     impedance: float = 0.9999
+    impedance_min: float | None = None
 
     def __post_init__(self) -> None:
         positive("timeconst", self.timeconst)
         positive("dampratio", self.dampratio)
-        if not 0.0 < self.impedance < 1.0:
-            raise ConfigurationError(f"impedance must be in (0, 1), got {self.impedance!r}")
+        low = self.impedance if self.impedance_min is None else self.impedance_min
+        for name, value in (("impedance", self.impedance), ("impedance_min", low)):
+            if not 0.0 < value < 1.0:
+                raise ConfigurationError(f"{name} must be in (0, 1), got {value!r}")
+        object.__setattr__(self, "impedance_min", float(low))
 
     @classmethod
     def mujoco_default(cls) -> GraspCompliance:
-        """MuJoCo's default weld: ``solref (0.02, 1)``, ``solimp (0.9, 0.95, ...)``: compliant."""
-        return cls(0.02, 1.0, 0.95)
+        """MuJoCo's default weld: ``solref (0.02, 1)``, ``solimp (0.9, 0.95, 0.001)``."""
+        return cls(0.02, 1.0, 0.95, 0.9)
+
+    def natural_frequency(self) -> float:
+        """``1/(impedance timeconst dampratio)`` [rad/s] of the violation's spring-damper."""
+        return 1.0 / (self.impedance * self.timeconst * self.dampratio)
 
     def stiffness(self, mass: float) -> float:
-        """The weld's translational stiffness [N/m] for an effective ``mass`` [kg]: a
-        spring-damper of time constant ``timeconst`` and damping ratio ``dampratio`` has
-        ``k = m / (timeconst^2 dampratio^2)`` (MuJoCo's ``solref`` convention), scaled by the
-        impedance."""
-        return self.impedance * mass / (self.timeconst * self.dampratio) ** 2
+        """Small-deflection translational stiffness [N/m] for an effective ``mass`` [kg]
+        (class docstring; ``d = impedance_min``)."""
+        d = self.impedance_min
+        return mass * d / (1.0 - d) * self.natural_frequency() ** 2
 
     def solref(self) -> list[float]:
+        """MuJoCo's ``solref``."""
         return [self.timeconst, self.dampratio]
 
     def solimp(self) -> list[float]:
-        return [self.impedance, self.impedance, 0.001, 0.5, 2.0]
+        """MuJoCo's ``solimp``: the impedance ramps over 1 mm of violation."""
+        return [self.impedance_min, self.impedance, 0.001, 0.5, 2.0]
 
 
 def _quat_wxyz(R: np.ndarray) -> list[float]:
@@ -258,9 +275,7 @@ class MujocoPlant(Plant):
         self._offsets_body = np.array([g.translation for g in self.grasps])
         self._efc_force = self.data.efc_force
         self._wrenches = np.zeros((self.n_robots, 6))
-        self.set_configuration(
-            [pin.neutral(r.model) for r in self.robots], pin.SE3.Identity()
-        )
+        self.set_configuration([pin.neutral(r.model) for r in self.robots], pin.SE3.Identity())
 
     # -- state -------------------------------------------------------------------------------
     def set_configuration(self, q_robots, object_pose: pin.SE3) -> None:
@@ -312,10 +327,7 @@ class MujocoPlant(Plant):
         compliance and drift) at the last evaluation."""
         x = self.data.site_xpos
         return float(
-            max(
-                np.linalg.norm(x[a] - x[b])
-                for a, b in zip(self._grasp_sites, self._object_sites)
-            )
+            max(np.linalg.norm(x[a] - x[b]) for a, b in zip(self._grasp_sites, self._object_sites))
         )
 
     # -- dynamics ----------------------------------------------------------------------------
@@ -324,9 +336,7 @@ class MujocoPlant(Plant):
         d = self.data
         R = d.xmat[self.model.body("object").id].reshape(3, 3)
         efc_J = d.efc_J.reshape(-1, self.model.nv)
-        kern.weld_wrenches(
-            efc_J, d.efc_force, self._obj_v, R, self._offsets_body, self._wrenches
-        )
+        kern.weld_wrenches(efc_J, d.efc_force, self._obj_v, R, self._offsets_body, self._wrenches)
         return self._wrenches.copy()
 
     def wrenches_for(self, torques) -> np.ndarray:

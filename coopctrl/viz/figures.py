@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import matplotlib
 import numpy as np
 
@@ -11,10 +9,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
-if TYPE_CHECKING:
-    from ..sim.paper1d import Paper1DStudy
-
-__all__ = ["paper_1d_figures", "youbots_3d_figures", "team_figures", "close_figure"]
+__all__ = [
+    "paper_1d_figures",
+    "youbots_3d_figures",
+    "team_figures",
+    "crosscheck_figure",
+    "compliance_figure",
+    "close_figure",
+]
 
 _STYLE = {
     "proposed": {"color": "tab:blue", "lw": 1.6, "label": "proposed (22)-(23)"},
@@ -42,12 +44,12 @@ def close_figure(fig: Figure) -> None:
     plt.close(fig)
 
 
-def _zoom_window(study: Paper1DStudy) -> tuple[float, float]:
+def _zoom_window(study) -> tuple[float, float]:
     t_end = study.config.duration
     return 0.75 * t_end, t_end
 
 
-def paper_1d_figures(study: Paper1DStudy) -> dict[str, Figure]:
+def paper_1d_figures(study) -> dict[str, Figure]:
     """Figs. 6-9 of the paper from a 1-D study: estimation error, tracking error, controls,
     interaction forces; proposed against the baseline, explicit communication for reference.
 
@@ -281,3 +283,67 @@ def team_figures(run) -> dict[str, Figure]:
         ax.legend(fontsize=7)
     figs["errors.png"] = fig
     return figs
+
+
+def crosscheck_figure(differences: dict[str, dict[str, np.ndarray]]) -> Figure:
+    """MuJoCo minus Pinocchio over time, one column per run: the box's position and rotation
+    distances, and each robot's grasp-force distance.
+
+    Args:
+        differences: ``{run: {"t", "position", "rotation", "force" (K, N)}}`` (SI units).
+    """
+    fig, axes = _new(2, len(differences), "The same run on MuJoCo and on Pinocchio: |difference|")
+    floor = 1e-12  # log axes: exact zeros drawn at the floor
+    for col, (name, d) in enumerate(differences.items()):
+        ax = axes[0, col]
+        ax.semilogy(d["t"], np.maximum(d["position"], floor), label="box position [m]")
+        ax.semilogy(d["t"], np.maximum(d["rotation"], floor), label="box rotation [rad]")
+        ax.set_title(f"{name} run")
+        ax.legend(fontsize=8)
+        ax = axes[1, col]
+        for i in range(d["force"].shape[1]):
+            role = "leader" if i == 0 else f"follower {i}"
+            ax.semilogy(
+                d["t"], np.maximum(d["force"][:, i], floor), label=f"{role} grasp force [N]"
+            )
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=8)
+        for ax in axes[:, col]:
+            ax.grid(True, which="both", alpha=0.3)
+    return fig
+
+
+def compliance_figure(rows: list[dict]) -> Figure:
+    """The compliance study: errors and the follower's load share against the weld stiffness.
+
+    Args:
+        rows: :attr:`~coopctrl.scenarios.compliance.ComplianceStudy.rows` (SI units).
+    """
+    k = np.array([r["stiffness_N_per_m"] for r in rows])
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8), constrained_layout=True)
+    fig.suptitle("Two youBots on MuJoCo: what a compliant grasp costs (exact run)")
+    series = [
+        ("grasp_error_max_m", "grasp deflection max"),
+        ("follower_view_error_max_position_m", "follower's view of the box, error max"),
+        ("tracking_error_final_position_m", "tracking error final"),
+        ("estimation_error_final_position_m", "estimation error final"),
+    ]
+    for key, label in series:
+        axes[0].loglog(k, [r[key] for r in rows], "o-", label=label)
+    axes[0].set(xlabel="weld stiffness for half the box [N/m]", ylabel="[m]", title="position")
+    for key, label in [
+        ("follower_view_error_max_orientation_rad", "follower's view of the box, error max"),
+        ("tracking_error_final_orientation_rad", "tracking error final"),
+        ("estimation_error_final_orientation_rad", "estimation error final"),
+    ]:
+        axes[1].loglog(k, [r[key] for r in rows], "o-", label=label)
+    axes[1].set(xlabel="weld stiffness for half the box [N/m]", ylabel="[rad]",
+                title="orientation")  # fmt: skip
+    axes[2].semilogx(k, [r["follower_load_share"] for r in rows], "o-", label="measured")
+    axes[2].axhline(rows[0]["follower_load_share_commanded"], color="k", ls="--", label="c_f")
+    axes[2].set(xlabel="weld stiffness for half the box [N/m]", ylabel="share of the weight",
+                title="follower's load share, still hold")  # fmt: skip
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    return fig

@@ -34,9 +34,9 @@ from ..estimation import (
     KosugeBaseline,
     PrescribedPerformanceEstimator,
 )
+from ..sim.line import LineFollower, LineLeader, LinePlant, LineResult
 from ..trajectory import Sinusoid
 from ._report import metrics_table
-from .line import LineFollower, LineLeader, LinePlant, LineResult
 
 __all__ = ["Paper1DConfig", "Paper1DRun", "Paper1DStudy", "run_paper_1d", "ESTIMATORS", "MODELS"]
 

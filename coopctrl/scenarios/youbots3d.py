@@ -35,12 +35,12 @@ from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
 from ..object import RigidObject
 from ..robots import load_robot
 from ..safety import SafetyLimits
+from ..sim.closed_chain import WristSensor, perturbed, perturbed_object
+from ..sim.metrics import estimation_errors, run_metrics
+from ..sim.plant import Plant, make_plant
+from ..sim.runner import ClosedChainLog, run_closed_chain
 from ..trajectory import MinimumJerkSE3
 from ._report import metrics_table
-from .closed_chain import WristSensor, perturbed, perturbed_object
-from .metrics import estimation_errors, run_metrics
-from .plant import Plant, make_plant
-from .runner import ClosedChainLog, run_closed_chain
 
 __all__ = [
     "RUNS",

@@ -41,11 +41,10 @@ from ..errors import ConfigurationError
 from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
 from ..object import RigidObject
 from ..robots import ROBOT_NAMES, load_robot
+from ..sim.metrics import run_metrics
+from ..sim.plant import Plant, make_plant
+from ..sim.runner import ClosedChainLog, run_closed_chain
 from ..trajectory import MinimumJerkSE3
-from .closed_chain import ClosedChainPlant
-from .metrics import run_metrics
-from .plant import Plant
-from .runner import ClosedChainLog, run_closed_chain
 
 __all__ = [
     "PAYLOAD",
@@ -135,13 +134,14 @@ def _youbot_guess(theta: float, grasp_world: pin.SE3) -> np.ndarray:
     return np.array([p[0] - reach * math.cos(yaw), p[1] - reach * math.sin(yaw), yaw, *ARM_POSTURE])
 
 
-def build_team(kinds, cfg: TeamConfig, leader: int = 0):
+def build_team(kinds, cfg: TeamConfig, leader: int = 0, plant: str = "pinocchio"):
     """The plant, controllers and trajectory of a ring team.
 
     Args:
         kinds: robot kinds, one per robot (see :data:`~coopctrl.robots.ROBOT_NAMES`).
         cfg: the settings.
         leader: index of the leader.
+        plant: the engine (:data:`~coopctrl.sim.plant.ENGINES`).
 
     Returns:
         ``(plant, controllers, trajectory, c)``.
@@ -181,7 +181,7 @@ def build_team(kinds, cfg: TeamConfig, leader: int = 0):
             guesses.append(guess)
     payload = np.array([PAYLOAD[k] for k in kinds])
     c = payload / payload.sum()
-    plant = ClosedChainPlant(plant_robots, box, grasps, dt=cfg.dt)
+    plant = make_plant(plant, plant_robots, box, grasps, cfg.dt)
     plant.initial_state(start, guesses, shares=c)
     goal = pin.SE3(
         pin.exp3(np.array([0.0, 0.0, cfg.turn])),
@@ -283,8 +283,8 @@ class TeamRun:
         return "\n".join(rows)
 
 
-def _run(kinds, cfg: TeamConfig, leader: int = 0, progress=None) -> TeamRun:
-    plant, controllers, trajectory, c = build_team(kinds, cfg, leader)
+def _run(kinds, cfg: TeamConfig, leader=0, progress=None, plant="pinocchio") -> TeamRun:
+    plant, controllers, trajectory, c = build_team(kinds, cfg, leader, plant)
     log = run_closed_chain(plant, controllers, cfg.duration, progress=progress)
     m = run_metrics(log, trajectory, leader)
     for f, fault in zip(m["followers"], (log.faults[f["index"]] for f in m["followers"])):
@@ -294,6 +294,7 @@ def _run(kinds, cfg: TeamConfig, leader: int = 0, progress=None) -> TeamRun:
     run = TeamRun(tuple(kinds), c, log, plant, trajectory, leader, {}, cfg)
     shares = run.load_shares_measured()
     run.metrics = {
+        "plant": m["plant"],
         "robots": list(kinds),
         "leader": {"index": leader, "robot": kinds[leader], "c": float(c[leader])},
         "followers": m["followers"],
@@ -302,7 +303,6 @@ def _run(kinds, cfg: TeamConfig, leader: int = 0, progress=None) -> TeamRun:
         **{
             key: m[key]
             for key in (
-                "engine",
                 "tracking_error_final_position",
                 "tracking_error_final_orientation",
                 "constraint_error_max",
@@ -320,18 +320,23 @@ def _run(kinds, cfg: TeamConfig, leader: int = 0, progress=None) -> TeamRun:
     return run
 
 
-def run_heterogeneous(cfg: TeamConfig | None = None, progress=None) -> TeamRun:
+def run_heterogeneous(
+    cfg: TeamConfig | None = None, progress=None, plant: str = "pinocchio"
+) -> TeamRun:
     """A panda on a base (leader, ``c`` from its 3 kg payload) and a youBot (follower, 0.5 kg)
-    carry a box together."""
+    carry a box together, on the engine ``plant``."""
     cfg = cfg or TeamConfig(**HETEROGENEOUS_DEFAULTS)
-    return _run(HETEROGENEOUS_KINDS, cfg, 0, progress)
+    return _run(HETEROGENEOUS_KINDS, cfg, 0, progress, plant)
 
 
-def run_team(n_robots: int, cfg: TeamConfig | None = None, progress=None) -> TeamRun:
-    """``n_robots`` (2..6) mixed arms on bases around a box, one leader, the rest followers."""
+def run_team(
+    n_robots: int, cfg: TeamConfig | None = None, progress=None, plant: str = "pinocchio"
+) -> TeamRun:
+    """``n_robots`` (2..6) mixed arms on bases around a box, one leader, the rest followers, on
+    the engine ``plant``."""
     if isinstance(n_robots, bool) or int(n_robots) != n_robots or not 2 <= n_robots <= 6:
         raise ConfigurationError(f"robots must be an integer in [2, 6], got {n_robots!r}")
     start = time.perf_counter()
-    run = _run(team_kinds(int(n_robots)), cfg or TeamConfig(), 0, progress)
+    run = _run(team_kinds(int(n_robots)), cfg or TeamConfig(), 0, progress, plant)
     run.metrics["wall_time_s"] = time.perf_counter() - start
     return run

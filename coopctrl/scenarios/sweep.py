@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _io
-from .errors import ConfigurationError
+from .. import _io
+from ..errors import ConfigurationError
 
 __all__ = ["SCENARIOS", "columns", "sweep_run", "run_sweep", "read_rows"]
 
@@ -58,12 +58,12 @@ def columns(scenario: str) -> tuple[str, ...]:
     return ("seed", *_DEVIATIONS[scenario], *_RESULTS)
 
 
-def _paper_1d_run(seed: int, deviation: float, duration: float | None) -> dict:
-    from .control import ImpedanceLaw
-    from .estimation import ExponentialPerformance, PrescribedPerformanceEstimator
-    from .sim.line import LineFollower, LineLeader, LinePlant
-    from .sim.paper1d import Paper1DConfig
-    from .trajectory import Sinusoid
+def _paper_1d_run(seed: int, deviation: float, duration: float | None, plant: str) -> dict:
+    from ..control import ImpedanceLaw
+    from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
+    from ..sim.line import LineFollower, LineLeader, LinePlant
+    from ..trajectory import Sinusoid
+    from .paper1d import Paper1DConfig
 
     cfg = Paper1DConfig() if duration is None else Paper1DConfig(duration=duration)
     rng = np.random.default_rng(seed)
@@ -102,15 +102,15 @@ def _paper_1d_run(seed: int, deviation: float, duration: float | None) -> dict:
     }
 
 
-def _youbots_3d_run(seed: int, deviation: float, duration: float | None) -> dict:
-    from .sim.closed_chain import WristSensor
-    from .sim.runner import run_closed_chain
-    from .sim.youbots3d import Youbots3DConfig, Youbots3DRun, _metrics, build
+def _youbots_3d_run(seed: int, deviation: float, duration: float | None, plant: str) -> dict:
+    from ..sim.closed_chain import WristSensor
+    from ..sim.runner import run_closed_chain
+    from .youbots3d import Youbots3DConfig, Youbots3DRun, _metrics, build
 
     cfg = Youbots3DConfig(seed=seed, deviation=deviation, duration=duration or 20.0)
     rng = np.random.default_rng(10_000 + seed)
     scales = 1 + rng.uniform(-deviation, deviation, 2)
-    setup = build(cfg, "deviated")
+    setup = build(cfg, "deviated", plant=plant)
     noise = (cfg.force_noise,) * 3 + (cfg.torque_noise,) * 3
     sensors = [WristSensor(scale=scales[i], noise_std=noise, seed=seed + 1 + i) for i in range(2)]
     log = run_closed_chain(setup.plant, setup.controllers, cfg.duration, sensors)
@@ -128,7 +128,13 @@ def _youbots_3d_run(seed: int, deviation: float, duration: float | None) -> dict
     }
 
 
-def sweep_run(scenario: str, seed: int, deviation: float, duration: float | None = None) -> dict:
+def sweep_run(
+    scenario: str,
+    seed: int,
+    deviation: float,
+    duration: float | None = None,
+    plant: str = "pinocchio",
+) -> dict:
     """One run of a sweep: a row of :func:`columns`. Never raises: a failure is in the row.
 
     Args:
@@ -136,12 +142,13 @@ def sweep_run(scenario: str, seed: int, deviation: float, duration: float | None
         seed: the run's seed (deviations drawn from it).
         deviation: largest relative deviation ``D``.
         duration: simulated time [s]; default the scenario's.
+        plant: the engine of a 3-D scenario (:data:`~coopctrl.sim.plant.ENGINES`).
     """
     row = dict.fromkeys(columns(scenario), "")
     row["seed"] = int(seed)
     try:
         out = (_paper_1d_run if scenario == "paper-1d" else _youbots_3d_run)(
-            int(seed), float(deviation), duration
+            int(seed), float(deviation), duration, plant
         )
         row.update(out)
         finite = all(math.isfinite(float(out[k])) for k in _RESULTS[:5])
@@ -238,6 +245,7 @@ def run_sweep(
     duration: float | None = None,
     workers: int = 2,
     progress: bool = False,
+    plant: str = "pinocchio",
 ) -> dict:
     """Run (or resume) a sweep into ``out_dir`` and return its summary.
 
@@ -250,14 +258,25 @@ def run_sweep(
             in-process ``LocalCluster`` of ``workers`` processes.
         duration: simulated time of each run [s]; default the scenario's.
         progress: show a progress bar.
+        plant: the engine of ``youbots-3d`` (:data:`~coopctrl.sim.plant.ENGINES`).
 
     Raises:
         ConfigurationError: bad arguments.
     """
+    from ..sim.plant import ENGINES
+
     if scenario not in SCENARIOS:
         raise ConfigurationError(
             f"scenario must be one of {', '.join(SCENARIOS)}, got {scenario!r}"
         )
+    if plant not in ENGINES:
+        raise ConfigurationError(f"plant must be one of {', '.join(ENGINES)}, got {plant!r}")
+    if scenario == "paper-1d" and plant != "pinocchio":
+        raise ConfigurationError("plant: paper-1d runs on its own 1-D plant; --plant is for 3-D")
+    if plant == "mujoco":
+        from ..sim.mujoco_plant import import_mujoco
+
+        import_mujoco()  # a missing extra is one line now, not a failed row per seed
     if isinstance(runs, bool) or int(runs) != runs or runs < 1:
         raise ConfigurationError(f"runs must be an integer >= 1, got {runs!r}")
     if not (isinstance(deviation, (int, float)) and 0.0 <= deviation < 1.0):
@@ -292,7 +311,7 @@ def run_sweep(
         try:
             futures = client.map(
                 sweep_run, [scenario] * len(todo), todo, [deviation] * len(todo),
-                [duration] * len(todo), pure=False,
+                [duration] * len(todo), [plant] * len(todo), pure=False,
             )  # fmt: skip
             for future in as_completed(futures):
                 rows.append(future.result())

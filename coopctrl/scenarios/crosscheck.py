@@ -1,0 +1,139 @@
+"""One scenario on both engines, side by side: the two-youBot runs on Pinocchio's closed chain and
+on MuJoCo, the same controllers, configurations, seeds and sensors.
+
+The table compares every metric of :func:`~coopctrl.sim.metrics.run_metrics` (relative
+difference against the Pinocchio run); the figure shows the differences over time of the box
+pose and of each robot's grasp wrench.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .. import _io
+from ..sim.plant import ENGINES
+from .youbots3d import Youbots3DConfig, Youbots3DRun, run_one
+
+__all__ = ["COMPARED", "Crosscheck", "run_crosscheck"]
+
+#: The metrics compared, with the relative agreement the engines are held to (None: reported
+#: only). Orientation errors are at the weld's mercy (see the README's compliance study).
+COMPARED = {
+    "max_abs_xi": 0.05,
+    "estimation_error_final_position": 0.05,
+    "tracking_error_final_position": 0.05,
+    "peak_effort_ratio": 0.05,
+    "peak_wrench_leader": 0.05,
+    "peak_wrench_follower": 0.05,
+    "estimation_error_final_orientation": None,
+    "tracking_error_final_orientation": None,
+    "constraint_error_max": None,
+    "realtime_factor": None,
+}
+
+
+@dataclass
+class Crosscheck:
+    """Both engines' runs of the scenario: ``runs[engine][name]``."""
+
+    config: Youbots3DConfig
+    runs: dict[str, dict[str, Youbots3DRun]]
+    wall_time_s: float
+
+    def rows(self) -> list[dict]:
+        """One row per (run, metric): both values, the relative difference, the bar."""
+        out = []
+        pin_runs, mj_runs = self.runs["pinocchio"], self.runs["mujoco"]
+        for name in pin_runs:
+            for key, bar in COMPARED.items():
+                a, b = pin_runs[name].metrics[key], mj_runs[name].metrics[key]
+                rel = abs(b - a) / abs(a) if a else float("inf") if b else 0.0
+                out.append(
+                    {
+                        "run": name,
+                        "metric": key,
+                        "pinocchio": a,
+                        "mujoco": b,
+                        "relative_difference": rel,
+                        "bar": bar,
+                        "within_bar": None if bar is None else bool(rel <= bar),
+                    }
+                )
+        return out
+
+    def differences(self, name: str) -> dict[str, np.ndarray]:
+        """Over time, MuJoCo minus Pinocchio for run ``name``: the box position [m] and
+        rotation [rad] distances, and each robot's grasp-force distance [N]."""
+        a, b = self.runs["pinocchio"][name].log, self.runs["mujoco"][name].log
+        rot = np.array([np.linalg.norm(pin.log3(Ra @ Rb.T)) for Ra, Rb in zip(a.R_o, b.R_o)])
+        return {
+            "t": a.t,
+            "position": np.linalg.norm(a.p_o - b.p_o, axis=1),
+            "rotation": rot,
+            "force": np.linalg.norm(a.wrench_true[:, :, :3] - b.wrench_true[:, :, :3], axis=2),
+        }
+
+    def summary_table(self) -> str:
+        """The side-by-side table (Markdown)."""
+        lines = [
+            "| run | metric | pinocchio | mujoco | relative difference | bar |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in self.rows():
+            bar = (
+                "-"
+                if r["bar"] is None
+                else f"{r['bar']:.0%} {'ok' if r['within_bar'] else 'MISSED'}"
+            )
+            lines.append(
+                f"| {r['run']} | {r['metric']} | {r['pinocchio']:.4g} | {r['mujoco']:.4g} |"
+                f" {r['relative_difference']:.2%} | {bar} |"
+            )
+        return "\n".join(lines)
+
+    def write(self, out_dir: str | Path) -> list[Path]:
+        """``crosscheck.json``, ``crosscheck.md`` and ``crosscheck.png`` into ``out_dir``."""
+        from ..viz.figures import close_figure, crosscheck_figure
+
+        out = Path(out_dir)
+        summary = {
+            "rows": self.rows(),
+            "config": dataclasses.asdict(self.config),
+            "wall_time_s": self.wall_time_s,
+        }
+        written = [
+            _io.write_json(out / "crosscheck.json", summary),
+            _io.write_text(out / "crosscheck.md", self.summary_table() + "\n"),
+        ]
+        fig = crosscheck_figure({name: self.differences(name) for name in self.runs["pinocchio"]})
+        written.append(_io.write_figure(out / "crosscheck.png", fig))
+        close_figure(fig)
+        return written
+
+
+def run_crosscheck(
+    config: Youbots3DConfig | None = None, runs=("exact", "deviated"), progress=None
+) -> Crosscheck:
+    """Run the two-youBot scenario's ``runs`` on both engines.
+
+    Args:
+        config: the settings (defaults when ``None``); every run logs at the same rate.
+        runs: which of the scenario's runs.
+        progress: optional ``progress(label, fraction)``.
+    """
+    cfg = config or Youbots3DConfig()
+    start = time.perf_counter()
+    out: dict[str, dict[str, Youbots3DRun]] = {}
+    for engine in ENGINES:
+        out[engine] = {}
+        for name in runs:
+            label = f"{engine} {name}"
+            cb = None if progress is None else (lambda f, n=label: progress(n, f))
+            out[engine][name] = run_one(cfg, name, cb, plant=engine)
+    return Crosscheck(cfg, out, time.perf_counter() - start)
