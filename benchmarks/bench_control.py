@@ -171,14 +171,26 @@ def bench(robot_name: str, quick: bool) -> dict:
         plant, setup.controllers, duration, setup.sensors, record_every=cfg.log_every
     )
     result["realtime_factor"] = duration / log.wall_time_s
-    state = (plant.q.copy(), plant.v.copy())
-    zero = [np.zeros(r.nv) for r in plant.robots]
 
-    def plant_step():
-        plant.set_state(*state)
-        plant.step(zero)
-
-    result["sim_step_us"] = time_calls(plant_step, max(500, n // 10))
+    # one plant step per engine, timed in alternating rounds (same state, the still hold's
+    # torques, held): the Pinocchio closed chain and, when installed, MuJoCo
+    steps = {}
+    for engine in ("pinocchio", "mujoco"):
+        try:
+            still = build(Youbots3DConfig(hold=100.0), "exact", plant=engine)
+        except cc.CoopCtrlError:  # mujoco not installed: the extra is optional
+            continue
+        F = still.plant.last_wrenches
+        taus = [c.step(0.0, *still.plant.robot_state(i), F[i])
+                for i, c in enumerate(still.controllers)]  # fmt: skip
+        steps[engine] = lambda p=still.plant, t=taus: p.step(t)
+    timed_steps = time_interleaved(steps, max(500, n // 10))
+    result["sim_step_us"] = timed_steps["pinocchio"]
+    if "mujoco" in timed_steps:
+        result["mujoco_step_us"] = timed_steps["mujoco"]
+        result["mujoco_over_pinocchio_step"] = (
+            timed_steps["mujoco"]["median"] / timed_steps["pinocchio"]["median"]
+        )
 
     from coopctrl.scenarios.paper1d import Paper1DConfig, run_paper_1d
 

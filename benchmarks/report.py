@@ -35,7 +35,9 @@ def table(control: dict, scaling: dict | None) -> str:
         row(f"internal forces, {label}", control["internal_forces_us"][key])
     row("leader step", control["controller_step_us"]["leader"])
     row("follower step", control["controller_step_us"]["follower"])
-    row("closed-chain plant step (two youBots + box)", control["sim_step_us"])
+    row("closed-chain plant step (two youBots + box), Pinocchio", control["sim_step_us"])
+    if "mujoco_step_us" in control:
+        row("the same plant step, MuJoCo (welds)", control["mujoco_step_us"])
     rows += [
         "",
         f"Two-youBot 3-D simulation with both controllers at 1 kHz: "

@@ -23,16 +23,22 @@ MODULES = (
     "coopctrl.sharing",
     "coopctrl.trajectory",
     "coopctrl.sensing",
+    "coopctrl.safety",
     "coopctrl.errors",
     "coopctrl.config",
     "coopctrl.sim.line",
     "coopctrl.sim.ideal",
+    "coopctrl.sim.plant",
     "coopctrl.sim.closed_chain",
+    "coopctrl.sim.mujoco_plant",
     "coopctrl.sim.runner",
+    "coopctrl.sim.metrics",
     "coopctrl.scenarios.paper1d",
     "coopctrl.scenarios.youbots3d",
     "coopctrl.scenarios.teams",
     "coopctrl.scenarios.sweep",
+    "coopctrl.scenarios.crosscheck",
+    "coopctrl.scenarios.compliance",
 )
 
 

@@ -68,13 +68,13 @@ class GraspCompliance:
     """The weld of a grasp in MuJoCo's soft-constraint terms (``solref``, ``solimp``).
 
     MuJoCo solves a weld for the force that makes the violation ``r`` follow ``r'' = -b r' - k
-    r`` with ``b = 2/(d_max timeconst)``, ``k = d/(d_max^2 timeconst^2 dampratio^2)``, and keeps
-    only the fraction ``d`` (the impedance: ``impedance_min`` at no violation, ramping to
-    ``impedance`` at 1 mm) of it: the rest is a regulariser ``(1 - d)/d`` times the constraint's
-    inverse inertia ``1/m_eff``. Under a steady force ``F`` the weld therefore deflects by
-    ``F/k_eff`` with the stiffness ``k_eff = m_eff d/((1 - d) d_max^2 timeconst^2
-    dampratio^2)`` [N/m] (:meth:`stiffness`; measured on the two youBots within 20 % of the
-    deflection at the still hold, tests).
+    r`` with ``b = 2/(d timeconst)``, ``k = d/(d^2 timeconst^2 dampratio^2)``, and keeps only
+    the fraction ``d`` (the impedance) of that force: the rest is a regulariser ``R = (1 - d)/d``
+    times the constraint's inverse inertia ``1/m_eff``. Under a steady force ``F`` the weld
+    deflects by ``r = R F/k``, a stiffness ``k_eff = m_eff/((1 - d) timeconst^2 dampratio^2)``
+    [N/m] (:meth:`stiffness`). Measured on the two youBots' still hold, the deflection equals
+    ``F/k_eff`` to 0.1 % with ``d`` = ``impedance`` (MuJoCo's default weld included, whose
+    ``solimp`` ramps from 0.9: the regulariser used 0.95).
 
     Attributes:
         timeconst: ``solref[0]`` [s]; MuJoCo keeps it at least twice the step.
@@ -103,14 +103,13 @@ class GraspCompliance:
         return cls(0.02, 1.0, 0.95, 0.9)
 
     def natural_frequency(self) -> float:
-        """``1/(impedance timeconst dampratio)`` [rad/s] of the violation's spring-damper."""
-        return 1.0 / (self.impedance * self.timeconst * self.dampratio)
+        """``1/(timeconst dampratio)`` [rad/s] of the violation's spring-damper."""
+        return 1.0 / (self.timeconst * self.dampratio)
 
     def stiffness(self, mass: float) -> float:
-        """Small-deflection translational stiffness [N/m] for an effective ``mass`` [kg]
-        (class docstring; ``d = impedance_min``)."""
-        d = self.impedance_min
-        return mass * d / (1.0 - d) * self.natural_frequency() ** 2
+        """Translational stiffness [N/m] of the weld for an effective ``mass`` [kg] (class
+        docstring): ``mass natural_frequency^2/(1 - impedance)``."""
+        return mass * self.natural_frequency() ** 2 / (1.0 - self.impedance)
 
     def solref(self) -> list[float]:
         """MuJoCo's ``solref``."""
@@ -133,8 +132,9 @@ MASSLESS = 1e-12
 _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
 
-def robot_spec(mujoco, parent_body, robot: MobileManipulator, prefix: str = "") -> dict:
-    """Write ``robot``'s bodies, joints and grasp site under ``parent_body`` of a ``MjSpec``.
+def robot_spec(mujoco, spec, robot: MobileManipulator, prefix: str = "") -> dict:
+    """Write ``robot``'s bodies, joints, grasp site and wrist force/torque sensors into the
+    world of the ``mujoco.MjSpec`` ``spec``.
 
     Returns:
         ``{"joints": [(mj joint name, kind)], "site": grasp site name}``; ``kind`` is
@@ -145,7 +145,7 @@ def robot_spec(mujoco, parent_body, robot: MobileManipulator, prefix: str = "") 
         ConfigurationError: a joint type the builder does not know.
     """
     model = robot.model
-    bodies = {0: parent_body}
+    bodies = {0: spec.worldbody}
     joints = []
     for j in range(1, model.njoints):
         short = model.joints[j].shortname()
@@ -183,11 +183,20 @@ def robot_spec(mujoco, parent_body, robot: MobileManipulator, prefix: str = "") 
             )
         joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
         joints.append((joint.name, kind))
+    # the grasp frame: a massless body fixed to its link, so that a force/torque sensor at its
+    # site measures exactly what the weld transmits (the wrist F/T sensor)
     frame = model.frames[robot.grasp_frame]
-    site = bodies[frame.parentJoint].add_site()
+    sensor_body = bodies[frame.parentJoint].add_body()
+    sensor_body.name = f"{prefix}{frame.name}_ft"
+    sensor_body.pos = frame.placement.translation.tolist()
+    sensor_body.quat = _quat_wxyz(frame.placement.rotation)
+    site = sensor_body.add_site()
     site.name = f"{prefix}{frame.name}"
-    site.pos = frame.placement.translation.tolist()
-    site.quat = _quat_wxyz(frame.placement.rotation)
+    for kind, suffix in ((mujoco.mjtSensor.mjSENS_FORCE, "force"),
+                         (mujoco.mjtSensor.mjSENS_TORQUE, "torque")):  # fmt: skip
+        sensor = spec.add_sensor()
+        sensor.type, sensor.objtype = kind, mujoco.mjtObj.mjOBJ_SITE
+        sensor.objname, sensor.name = site.name, f"{site.name}_{suffix}"
     return {"joints": joints, "site": site.name}
 
 
@@ -235,7 +244,7 @@ class MujocoPlant(Plant):
             off.mjDSBL_CONTACT | off.mjDSBL_LIMIT | off.mjDSBL_FRICTIONLOSS | off.mjDSBL_SPRING
         )
         opt.enableflags = int(mujoco.mjtEnableBit.mjENBL_DIAGEXACT)
-        layouts = [robot_spec(mujoco, spec.worldbody, r) for r in self.robots]
+        layouts = [robot_spec(mujoco, spec, r) for r in self.robots]
         box = spec.worldbody.add_body()
         box.name = "object"
         box.mass = float(object.mass)
@@ -271,6 +280,12 @@ class MujocoPlant(Plant):
         if self._obj_v != self._limit.size:
             raise ConfigurationError("internal: the object's dofs must follow the robots'")
         self._grasp_sites = [m.site(layout["site"]).id for layout in layouts]
+        self._sensor_adr = [
+            tuple(
+                int(m.sensor_adr[m.sensor(f"{layout['site']}_{k}").id]) for k in ("force", "torque")
+            )
+            for layout in layouts
+        ]
         self._object_sites = [m.site(f"object_grasp_{i}").id for i in range(self.n_robots)]
         self._offsets_body = np.array([g.translation for g in self.grasps])
         self._efc_force = self.data.efc_force
@@ -338,6 +353,17 @@ class MujocoPlant(Plant):
         efc_J = d.efc_J.reshape(-1, self.model.nv)
         kern.weld_wrenches(efc_J, d.efc_force, self._obj_v, R, self._offsets_body, self._wrenches)
         return self._wrenches.copy()
+
+    def sensor_wrenches(self) -> np.ndarray:
+        """``F_i`` (N, 6) read by the wrist force/torque sensors at the grasp sites (MuJoCo's
+        ``force``/``torque`` sensors, in site axes), rotated to world axes: a second way to the
+        same wrenches as the welds' constraint forces (tests compare them)."""
+        d, out = self.data, np.empty((self.n_robots, 6))
+        for i, (site, (f_adr, t_adr)) in enumerate(zip(self._grasp_sites, self._sensor_adr)):
+            R = d.site_xmat[site].reshape(3, 3)
+            out[i, :3] = -R @ d.sensordata[f_adr : f_adr + 3]
+            out[i, 3:] = -R @ d.sensordata[t_adr : t_adr + 3]
+        return out
 
     def wrenches_for(self, torques) -> np.ndarray:
         """``F_i`` (N, 6) at the current state with these torques, without stepping."""

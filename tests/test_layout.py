@@ -1,0 +1,41 @@
+"""The package's layering: plants and viewers never reach into the applications built on them."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parent.parent / "coopctrl"
+
+
+def _imports(path: Path) -> set[str]:
+    """Every module a file imports (relative imports resolved against coopctrl)."""
+    tree = ast.parse(path.read_text())
+    here = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = list(here[: len(here) - node.level])
+                out.add(".".join(base + ([node.module] if node.module else [])))
+            else:
+                out.add(node.module or "")
+    return out
+
+
+@pytest.mark.parametrize("layer", ["sim", "viz"])
+def test_plants_and_viewers_import_no_scenario(layer):
+    for path in (PACKAGE / layer).glob("*.py"):
+        bad = {m for m in _imports(path) if m.startswith("coopctrl.scenarios")}
+        assert not bad, f"{path.name} imports {bad}"
+
+
+def test_the_library_core_imports_no_simulator():
+    core = [p for p in PACKAGE.glob("*.py") if p.name not in ("cli.py", "__main__.py")]
+    for path in core:
+        bad = {m for m in _imports(path) if m.startswith(("coopctrl.sim", "coopctrl.scenarios"))}
+        assert not bad, f"{path.name} imports {bad}"
