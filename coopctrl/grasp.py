@@ -90,7 +90,8 @@ class InternalForceQP:
     """The internal-force QP of Remark 1 on proxsuite's dense solver, warm-started.
 
     ``min ||F - F_hat||^2 s.t. G F = 0, lower <= F <= upper``. The first :meth:`solve` sets the
-    problem up; later calls update it and start from the previous solution.
+    problem up; later calls update it and start from the previous solution, and set it up anew
+    (cold) whenever the warm start does not end solved.
 
     Args:
         n_robots: team size N (the QP has 6N variables and 6 equalities).
@@ -123,22 +124,24 @@ class InternalForceQP:
         # proxsuite wants finite bounds: replace infinities by a large magnitude
         big = 1e20
         lo, hi = np.maximum(lo, -big), np.minimum(hi, big)
-        qp = self._qp
-        if not self._ready:
-            qp.settings.initial_guess = self._proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
-            qp.init(self._H, -F_hat, G, self._b, self._C, lo, hi)
-            self._ready = True
-        else:
+        qp, out = self._qp, self._proxqp.QPSolverOutput
+        if self._ready:  # warm: from the previous solution, the problem updated in place
             qp.settings.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             qp.update(g=-F_hat, A=G, l=lo, u=hi)
+            qp.solve()
+            if qp.results.info.status == out.PROXQP_SOLVED:
+                return qp.results.x.copy()
+        # cold: set the problem up anew. A warm start after the problem changed can end on a
+        # false infeasibility (measured: 13-17 of 60 random feasible problems), so a warm
+        # failure is always retried cold before anything is raised.
+        qp.settings.initial_guess = self._proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+        qp.init(self._H, -F_hat, G, self._b, self._C, lo, hi)
         qp.solve()
         status = qp.results.info.status
-        out = self._proxqp.QPSolverOutput
+        self._ready = status == out.PROXQP_SOLVED
         if status in (out.PROXQP_PRIMAL_INFEASIBLE, out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE):
-            self._ready = False
             raise InfeasibleQPError("no internal wrench satisfies the bounds with G F = 0")
         if status != out.PROXQP_SOLVED:
-            self._ready = False
             raise InfeasibleQPError(f"internal-force QP not solved: {status}")
         return qp.results.x.copy()
 

@@ -10,6 +10,10 @@ cp "$out/paper-1d/fig8_control_inputs.png" docs/figures/paper1d_fig8_control_inp
 cp "$out/youbots-3d/estimation_errors.png" docs/figures/youbots3d_estimation_errors.png
 cp "$out/youbots-3d/tracking_errors.png" docs/figures/youbots3d_tracking_errors.png
 .venv/bin/python examples/spike_recovery.py docs/figures/spike_recovery.png >/dev/null
+.venv/bin/coopctrl crosscheck --out results/crosscheck --quiet
+cp results/crosscheck/crosscheck.png docs/figures/mujoco_crosscheck.png
+.venv/bin/coopctrl compliance --out results/compliance --quiet
+cp results/compliance/compliance.png docs/figures/mujoco_compliance.png
 if command -v chromium >/dev/null 2>&1; then
     profile=$(mktemp -d)
     chromium --headless --no-sandbox --disable-gpu --use-gl=swiftshader --enable-unsafe-swiftshader \

@@ -134,3 +134,35 @@ def test_object_model_errors():
         RigidObject(1.0, [1.0, -1.0, 1.0])
     obj = RigidObject.box(0.8, (0.3, 0.2, 0.1))
     assert np.allclose(obj.bias(np.eye(3), np.zeros(3))[:3], -0.8 * GRAVITY)
+
+
+def _dykstra(G, F_hat, lo, hi, iterations=20000):
+    """The projection of F_hat onto {G F = 0} cut by the box {lo <= F <= hi}, by Dykstra's
+    alternating projections: an independent solution of the bounded internal-force QP."""
+    P = internal_force_projector(G)
+    x, p, q = F_hat.copy(), np.zeros_like(F_hat), np.zeros_like(F_hat)
+    for _ in range(iterations):
+        y = P @ (x + p)
+        p = x + p - y
+        x = np.clip(y + q, lo, hi)
+        q = y + q - x
+    return x
+
+
+def test_warm_started_qp_solves_a_long_sequence_of_different_problems():
+    """One solver through 60 different feasible bounded problems (G, F_hat, bounds change at
+    every call; F = 0 is always feasible): each is solved, equal to a fresh solver's answer and
+    to Dykstra's projections. Warm starts after a change once refused 13-17 of these."""
+    rng = np.random.default_rng(42)
+    solvers = {n: InternalForceQP(n) for n in range(2, 6)}
+    for _ in range(60):
+        n = int(rng.integers(2, 6))
+        G = grasp_matrix(rng.uniform(-0.5, 0.5, (n, 3)))
+        F_hat = rng.normal(size=6 * n) * 10
+        lo, hi = -rng.uniform(0.5, 5.0, 6 * n), rng.uniform(0.5, 5.0, 6 * n)
+        F = solvers[n].solve(G, F_hat, lo, hi)
+        cold = InternalForceQP(n).solve(G, F_hat, lo, hi)
+        assert np.allclose(G @ F, 0.0, atol=1e-9)
+        assert np.all(lo - 1e-9 <= F) and np.all(hi + 1e-9 >= F)
+        assert np.max(np.abs(F - cold)) < 1e-7
+        assert np.max(np.abs(F - _dykstra(G, F_hat, lo, hi))) < 1e-4

@@ -210,3 +210,72 @@ def test_bad_input():
         robot.update(bad, v)
     with pytest.raises(NonFiniteInputError):
         robot.update(q, np.full(robot.nv, np.inf))
+
+
+def _single_urdf(name: str) -> str:
+    """The same mobile manipulator as ``load_robot(name)`` written as ONE URDF: the holonomic
+    base's links and joints, then the arm's URDF under a fixed mount joint."""
+    import xml.etree.ElementTree as ET
+
+    from coopctrl.robots import _ARMS, ARM_BASE, _example_robot_urdf
+
+    arm = ET.parse(_example_robot_urdf(_ARMS[name][0])).getroot()
+    children = {j.find("child").get("link") for j in arm.findall("joint")}
+    root = next(
+        link.get("name") for link in arm.findall("link") if link.get("name") not in children
+    )
+    b = ARM_BASE
+    a, w, h = b.size
+    ixx, iyy, izz = (b.mass / 12 * (w * w + h * h), b.mass / 12 * (a * a + h * h),
+                     b.mass / 12 * (a * a + w * w))  # fmt: skip
+    lim = b.travel
+    base = f"""
+  <link name="base_root"/><link name="base_x_link"/><link name="base_y_link"/>
+  <link name="mobile_base"><inertial><origin xyz="0 0 0"/><mass value="{b.mass}"/>
+    <inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="base_x" type="prismatic"><parent link="base_root"/><child link="base_x_link"/>
+    <axis xyz="1 0 0"/><limit lower="{-lim}" upper="{lim}" effort="1" velocity="1"/></joint>
+  <joint name="base_y" type="prismatic"><parent link="base_x_link"/><child link="base_y_link"/>
+    <axis xyz="0 1 0"/><limit lower="{-lim}" upper="{lim}" effort="1" velocity="1"/></joint>
+  <joint name="base_yaw" type="revolute"><parent link="base_y_link"/><child link="mobile_base"/>
+    <origin xyz="0 0 {b.height}"/><axis xyz="0 0 1"/>
+    <limit lower="-6.3" upper="6.3" effort="1" velocity="1"/></joint>
+  <joint name="arm_mount" type="fixed"><parent link="mobile_base"/><child link="{root}"/>
+    <origin xyz="{b.mount[0]} {b.mount[1]} {b.mount[2]}"/></joint>"""
+    body = "".join(ET.tostring(e, encoding="unicode") for e in arm if e.tag in ("link", "joint"))
+    return f'<robot name="{name}_single">{base}{body}</robot>'
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "kinova"])
+def test_appended_model_equals_the_same_robot_from_one_urdf(name):
+    """The arm appended to the base (pin.appendModel) against the same robot parsed from a
+    single URDF: mass matrix, centre of mass and grasp Jacobian at random states. (pin 3.8
+    appended a wrong model: M off by 0.13, CoM by 2 mm; hence pin >= 4.1.)"""
+    from coopctrl.robots import _ARMS
+
+    robot = load_robot(name)
+    single = pin.buildModelFromXML(_single_urdf(name))
+    locked = _ARMS[name][2]
+    if locked:
+        single = pin.buildReducedModel(
+            single, [single.getJointId(j) for j in locked], pin.neutral(single)
+        )
+    assert [single.names[j] for j in range(1, single.njoints)] == [
+        robot.model.names[j] for j in range(1, robot.model.njoints)
+    ]
+    tool = single.getFrameId(_ARMS[name][1])
+    d1, d2 = robot.model.createData(), single.createData()
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        q = pin.randomConfiguration(robot.model)
+        q[:2] = rng.uniform(-2, 2, 2)
+        M1 = pin.crba(robot.model, d1, q)
+        M2 = pin.crba(single, d2, q)
+        assert np.abs(np.triu(M1) - np.triu(M2)).max() < 1e-12
+        assert np.allclose(pin.centerOfMass(robot.model, d1, q),
+                           pin.centerOfMass(single, d2, q), atol=1e-12)  # fmt: skip
+        J1 = pin.computeFrameJacobian(
+            robot.model, d1, q, robot.grasp_frame, pin.LOCAL_WORLD_ALIGNED
+        )
+        J2 = pin.computeFrameJacobian(single, d2, q, tool, pin.LOCAL_WORLD_ALIGNED)
+        assert np.abs(J1 - J2).max() < 1e-12

@@ -339,10 +339,16 @@ def compliance_figure(rows: list[dict]) -> Figure:
         axes[1].loglog(k, [r[key] for r in rows], "o-", label=label)
     axes[1].set(xlabel="weld stiffness for half the box [N/m]", ylabel="[rad]",
                 title="orientation")  # fmt: skip
+    c_f = rows[0]["follower_load_share_commanded"]
     axes[2].semilogx(k, [r["follower_load_share"] for r in rows], "o-", label="measured")
-    axes[2].axhline(rows[0]["follower_load_share_commanded"], color="k", ls="--", label="c_f")
-    axes[2].set(xlabel="weld stiffness for half the box [N/m]", ylabel="share of the weight",
-                title="follower's load share, still hold")  # fmt: skip
+    axes[2].axhline(c_f, color="k", ls="--", label="c_f")
+    axes[2].set(
+        xlabel="weld stiffness for half the box [N/m]",
+        ylabel="share of the weight",
+        title="follower's load share, still hold",
+        ylim=(c_f - 0.05, c_f + 0.05),
+    )
+    axes[2].ticklabel_format(axis="y", useOffset=False)
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
