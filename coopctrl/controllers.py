@@ -661,8 +661,10 @@ class FollowerController(CooperativeController):
         allow_communication: must be ``True`` to accept an estimator that is told the
             leader's trajectory (:class:`~coopctrl.estimation.ExplicitReference`), which is a
             comparison, not a decentralized method.
-        initial_estimate: where the estimate starts (default: the object's pose at the first
-            step, the paper's choice, which makes ``e(0) = 0``). A start with
+        initial_estimate: where the estimate starts; default the estimator's
+            :meth:`~coopctrl.estimation.TrajectoryEstimator.initial_estimate` at the first step
+            (the object's pose, the paper's choice, which makes ``e(0) = 0``; the leader's
+            desired pose for :class:`~coopctrl.estimation.ExplicitReference`). A start with
             ``|e_j(0)| >= rho_j(0)`` is refused at the first step (Theorem 2 needs it strict).
         **options: the keyword options of :class:`CooperativeController`.
 
@@ -704,8 +706,15 @@ class FollowerController(CooperativeController):
 
     def _reference(self, t, p_o, R_o, xd_o):
         est = self.estimator
-        if self._p_df is None:  # first step: x_df(0) = x_o(0) unless told otherwise
-            start = pin.SE3(R_o, p_o) if self._initial is None else self._initial
+        if self._p_df is None:  # first step: the estimator's start (x_o(0) by default)
+            start = self._initial
+            if start is None:
+                start = est.initial_estimate(t, pin.SE3(R_o, p_o))
+                if not isinstance(start, pin.SE3):
+                    raise ConfigurationError(
+                        f"{type(est).__name__}.initial_estimate must give a pin.SE3 in 6-D,"
+                        f" got {type(start).__name__}"
+                    )
             error0 = np.concatenate([p_o - start.translation, pin.log3(R_o @ start.rotation.T)])
             est.check_initial(0.0, error0)
             t0 = t
@@ -721,8 +730,9 @@ class FollowerController(CooperativeController):
         error = np.empty(6)
         kern.pose_error(p_o, R_o, p_df, R_df, error)
         xd_df, xdd_df, aux_rate = est.rates(t - t0, error, xd_o, aux)
-        barrier = self._xi_max is not None and est.last_max_abs_xi >= self._xi_max
-        self._proposed = (t, t0, p_df, R_df, aux, xd_df, aux_rate, barrier, est.last_max_abs_xi)
+        peak = est.last_max_abs_xi if self._xi_max is not None else 0.0
+        barrier = self._xi_max is not None and peak >= self._xi_max
+        self._proposed = (t, t0, p_df, R_df, aux, xd_df, aux_rate, barrier, peak)
         return p_df, R_df, xd_df, xdd_df
 
     def _commit_reference(self) -> None:

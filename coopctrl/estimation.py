@@ -31,7 +31,7 @@ from . import _kernels as kern
 from ._validation import positive, positive_vector
 from .errors import ConfigurationError, EstimatorBoundsError
 from .sharing import impedance_weight
-from .trajectory import Trajectory
+from .trajectory import SE3Trajectory, Trajectory
 
 __all__ = [
     "PerformanceFunction",
@@ -190,7 +190,8 @@ class TrajectoryEstimator(ABC):
     uses_communication: bool = False
 
     def initial_estimate(self, t0: float, x_o0):
-        """The estimate at ``t0``. Default: the measured object pose ``x_o(t0)`` (DESIGN.md)."""
+        """The estimate at the holder's first step, time ``t0`` [s]: a position on a line, a
+        ``pin.SE3`` in 6-D. Default: the measured object pose ``x_o(t0)`` (so ``e(0) = 0``)."""
         return x_o0
 
     def initial_aux(self, xd_o0):
@@ -209,7 +210,7 @@ class TrajectoryEstimator(ABC):
         """Velocity and acceleration of the estimate, and the auxiliary state's rate.
 
         Args:
-            t: time [s].
+            t: time since the estimate started [s] (its holder's first step).
             error: ``x_o (-) x_hat``, the measured object pose minus the estimate (world axes).
             xd_o: measured object velocity (world axes).
             aux: the auxiliary state, or ``None``.
@@ -351,7 +352,10 @@ class KosugeBaseline(TrajectoryEstimator):
         xd_hat = v_hat,    vd_hat = a (xd_o - v_hat) + b (x_o (-) x_hat)
 
     The follower then uses ``(x_hat, v_hat, 0)`` as its desired trajectory: zero desired
-    acceleration is the constant-velocity premise of [14]. The alternative, feeding the filter's
+    acceleration is the constant-velocity premise of [14]. In 6-D the same law runs on SE(3):
+    ``x_o (-) x_hat`` is the pose error ``[p_o - p_hat; log3(R_o R_hat^T)]``, ``v_hat`` a twist
+    (world axes) and the holder integrates ``x_hat`` with it on SE(3), as every estimate here
+    (a reconstruction too: [14] is planar). The alternative, feeding the filter's
     own ``vd_hat`` into (17), makes the follower passive when ``a = D, b = K`` (its commanded
     acceleration vanishes identically, DESIGN.md Sec. 3); it is one argument away
     (``acceleration_feedforward=True``).
@@ -385,7 +389,10 @@ class ExplicitReference(TrajectoryEstimator):
 
     Not an estimator and not decentralized; it bounds what any implicit scheme can reach. The
     estimate starts on ``x_dl(t0)`` and moves with ``xd_dl``, so it equals ``x_dl`` up to the
-    holder's integration error.
+    holder's integration error (first order in the period). Works on a line (a
+    :class:`~coopctrl.trajectory.Trajectory`) and in 6-D (an :class:`~coopctrl.trajectory.
+    SE3Trajectory`: the estimate starts on the pose ``x_dl(t0)``, the holder integrates the
+    twist on SE(3)).
 
     Args:
         trajectory: the leader's desired trajectory ``x_dl(t)``.
@@ -393,18 +400,24 @@ class ExplicitReference(TrajectoryEstimator):
 
     uses_communication = True
 
-    def __init__(self, trajectory: Trajectory) -> None:
-        if not isinstance(trajectory, Trajectory):
+    def __init__(self, trajectory: Trajectory | SE3Trajectory) -> None:
+        if not isinstance(trajectory, (Trajectory, SE3Trajectory)):
             raise ConfigurationError(
-                f"trajectory must be a Trajectory, got {type(trajectory).__name__}"
+                "trajectory must be a Trajectory or an SE3Trajectory, got"
+                f" {type(trajectory).__name__}"
             )
         self.trajectory = trajectory
+        self._t0 = 0.0
 
     def initial_estimate(self, t0: float, x_o0):
-        """``x_dl(t0)``."""
+        """``x_dl(t0)`` (a ``pin.SE3`` for an SE(3) trajectory); ``t0`` is remembered, since
+        :meth:`rates` is given the time since the start."""
+        self._t0 = float(t0)
+        if isinstance(self.trajectory, SE3Trajectory):
+            return self.trajectory.pose(t0)
         return self.trajectory.evaluate(t0)[0]
 
     def rates(self, t: float, error, xd_o, aux=None):
-        """``xd_dl(t)`` and ``xdd_dl(t)``, whatever the measurements."""
-        _, xd, xdd = self.trajectory.evaluate(t)
-        return xd, xdd, None
+        """``xd_dl`` and ``xdd_dl`` at ``t0 + t``, whatever the measurements."""
+        out = self.trajectory.evaluate(self._t0 + t)
+        return out[-2], out[-1], None

@@ -9,6 +9,7 @@ cp "$out/paper-1d/fig7_tracking_error.png" docs/figures/paper1d_fig7_tracking_er
 cp "$out/paper-1d/fig8_control_inputs.png" docs/figures/paper1d_fig8_control_inputs.png
 cp "$out/youbots-3d/estimation_errors.png" docs/figures/youbots3d_estimation_errors.png
 cp "$out/youbots-3d/tracking_errors.png" docs/figures/youbots3d_tracking_errors.png
+cp "$out/youbots-3d/estimators.png" docs/figures/youbots3d_estimators.png
 .venv/bin/python examples/spike_recovery.py docs/figures/spike_recovery.png >/dev/null
 .venv/bin/coopctrl crosscheck --out results/crosscheck --quiet
 cp results/crosscheck/crosscheck.png docs/figures/mujoco_crosscheck.png

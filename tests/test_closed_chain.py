@@ -13,7 +13,13 @@ import pytest
 
 from coopctrl import ConfigurationError, CoopCtrlError, load_robot
 from coopctrl.object import GRAVITY
-from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, run_one, scenario_geometry
+from coopctrl.scenarios.youbots3d import (
+    RUNS,
+    Youbots3DConfig,
+    build,
+    run_one,
+    scenario_geometry,
+)
 from coopctrl.sensing import WrenchLowPass, loop_gain, stable_filter_bound
 from coopctrl.sim.closed_chain import ClosedChainPlant, WristSensor, perturbed
 from coopctrl.sim.runner import _solve_loop, force_loop_matrix, run_closed_chain
@@ -229,7 +235,8 @@ def test_cli_youbots_3d_end_to_end(tmp_path):
     out = tmp_path / "y"
     assert main(["youbots-3d", "--out", str(out), "--duration", "0.5", "--quiet"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
-    assert set(metrics["runs"]) == {"exact", "deviated", "ideal"}
+    assert set(metrics["runs"]) == set(RUNS)
+    assert metrics["runs"]["baseline-exact"]["max_abs_xi"] is None  # no bounds: JSON null
     for key in (
         "max_abs_xi",
         "estimation_error_final_position",
@@ -251,6 +258,7 @@ def test_cli_youbots_3d_end_to_end(tmp_path):
         "tracking_errors.png",
         "wrenches.png",
         "joint_efforts.png",
+        "estimators.png",
     }
     assert main(["youbots-3d", "--out", str(tmp_path / "z"), "--duration", "-1"]) == 2
     assert not (tmp_path / "z").exists()

@@ -232,3 +232,58 @@ def test_bad_input():
     with pytest.raises(EstimatorBoundsError):
         follower.step(0.0, q, v, np.zeros(6))
     assert issubclass(EstimatorBoundsError, CoopCtrlError)
+
+
+class _ConstantTwist(SE3Trajectory):
+    """A screw motion at a constant world twist: the constant-velocity premise of [14]."""
+
+    def __init__(self, start: pin.SE3, twist):
+        self.start, self.twist = pin.SE3(start), np.asarray(twist, dtype=float)
+
+    def evaluate(self, t):
+        R = pin.exp3(t * self.twist[3:]) @ self.start.rotation
+        return self.start.translation + t * self.twist[:3], R, self.twist.copy(), np.zeros(6)
+
+
+def _follower_run(estimator, traj, duration, **follower_options):
+    team = TeamConstants(OBJ, _grasps(2), D=20.0, K=100.0, c=[0.5, 0.5])
+    hands = _hands(2)
+    ideal = {"sensing": "instantaneous"}
+    leader = LeaderController(hands[0], team, 0, traj, **ideal)
+    follower = FollowerController(hands[1], team, 1, estimator, **ideal, **follower_options)
+    r = IdealPlant(OBJ, _hands(2, "plant"), _grasps(2)).simulate(
+        [leader, follower], duration, 1e-3, traj.pose(0.0)
+    )
+    # x_dl (-) x_df from the follower's logged error x_o (-) x_df
+    out = np.empty((r.t.size, 6))
+    for k, t in enumerate(r.t):
+        p_dl, R_dl, _, _ = traj.evaluate(t)
+        p_df = r.p_o[k] - r.errors[k, 1, :3]
+        R_df = pin.exp3(r.errors[k, 1, 3:]).T @ r.R_o[k]
+        out[k] = np.concatenate([p_dl - p_df, pin.log3(R_dl @ R_df.T)])
+    return follower, out
+
+
+def test_explicit_reference_in_6d_starts_on_the_leaders_pose_and_follows_it():
+    """Told x_dl (an SE3Trajectory), the follower starts on the leader's desired pose, not on
+    the object, and follows it to the Euler error of the period."""
+    offset = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.05])), np.array([0.02, 0.0, 0.0]))
+    traj = _ConstantTwist(POSE0 * offset, [0.1, 0.05, 0.0, 0.0, 0.0, 0.2])
+    _, est = _follower_run(ExplicitReference(traj), traj, 2.0, allow_communication=True)
+    assert np.abs(est[0]).max() < 1e-12  # the first estimate is x_dl(0) itself
+    assert np.abs(est).max() < 1e-3
+    with pytest.raises(ConfigurationError, match="Trajectory or an SE3Trajectory"):
+        ExplicitReference(POSE0)
+
+
+@pytest.mark.filterwarnings("ignore:follower 1. estimation error at its barrier")
+def test_baseline_in_6d_converges_on_a_constant_twist_and_misses_a_curve():
+    """The reconstructed baseline on SE(3): its constant-velocity premise holds for a screw
+    motion (the estimate converges), not for the sinusoid (it stays centimetres off)."""
+    from coopctrl import KosugeBaseline
+
+    screw = _ConstantTwist(POSE0, [0.05, 0.02, 0.0, 0.0, 0.0, 0.1])
+    _, est = _follower_run(KosugeBaseline(2.0, 1.0), screw, 15.0)  # the paper's a, b
+    assert np.abs(est[-500:]).max() < 1e-3
+    _, est = _follower_run(KosugeBaseline(2.0, 1.0), MOVING, 8.0)
+    assert np.abs(est[-2000:, :3]).max() > 1e-2

@@ -132,7 +132,9 @@ def test_explicit_reference_returns_the_told_trajectory():
     ref = ExplicitReference(traj)
     x, v, a = traj.evaluate(1.1)
     assert ref.initial_estimate(1.1, 123.0) == x
-    assert ref.rates(1.1, 9.0, 9.0, None)[:2] == (v, a)
+    # rates are given the time since the start: 0.4 s after a start at 1.1 s is t = 1.5 s
+    _, v, a = traj.evaluate(1.5)
+    assert ref.rates(0.4, 9.0, 9.0, None)[:2] == (v, a)
 
 
 @pytest.mark.parametrize(

@@ -11,6 +11,11 @@ def metrics_table(metrics_by_run: dict[str, dict], cols, name_width: int) -> str
     rows = [head]
     for name, metrics in metrics_by_run.items():
         rows.append(
-            f"{name:<{name_width}}" + " ".join(fmt.format(metrics[k]) for k, _, fmt in cols)
+            f"{name:<{name_width}}" + " ".join(_cell(metrics[k], fmt) for k, _, fmt in cols)
         )
     return "\n".join(rows)
+
+
+def _cell(value, fmt: str) -> str:
+    """``value`` formatted, or ``-`` right-aligned for a quantity the run does not have."""
+    return f"{'-':>{len(fmt.format(0.0))}}" if value is None else fmt.format(value)

@@ -31,7 +31,12 @@ from ..controllers import (
     TeamConstants,
 )
 from ..errors import ConfigurationError
-from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
+from ..estimation import (
+    ExplicitReference,
+    ExponentialPerformance,
+    KosugeBaseline,
+    PrescribedPerformanceEstimator,
+)
 from ..object import RigidObject
 from ..robots import load_robot
 from ..safety import SafetyLimits
@@ -44,6 +49,7 @@ from ._report import metrics_table
 
 __all__ = [
     "RUNS",
+    "RUN_GRID",
     "Youbots3DConfig",
     "Youbots3DSetup",
     "Youbots3DRun",
@@ -53,7 +59,28 @@ __all__ = [
     "run_youbots_3d",
 ]
 
-RUNS = ("exact", "deviated", "ideal")
+#: The runs: the proposed estimator with an exact model, with deviations, and with the paper's
+#: instantaneous sensing; then the reconstructed baseline [14] and explicit communication, each
+#: with the exact and the deviated model (the 1-D study's grid, in 3-D).
+RUNS = (
+    "exact",
+    "deviated",
+    "ideal",
+    "baseline-exact",
+    "baseline-deviated",
+    "explicit-exact",
+    "explicit-deviated",
+)
+#: Each run's follower estimator and model.
+RUN_GRID = {
+    "exact": ("proposed", "exact"),
+    "deviated": ("proposed", "deviated"),
+    "ideal": ("proposed", "exact"),
+    "baseline-exact": ("baseline", "exact"),
+    "baseline-deviated": ("baseline", "deviated"),
+    "explicit-exact": ("explicit", "exact"),
+    "explicit-deviated": ("explicit", "deviated"),
+}
 
 
 def _pos(x) -> bool:
@@ -82,6 +109,10 @@ class Youbots3DConfig:
     rho0_orientation: float = option(0.5, "rho(0) of the orientation axes [rad]", _pos, "> 0")
     rho_inf_orientation: float = option(0.02, "rho_inf of the orientation axes [rad]", _pos, "> 0")
     s: float = option(1.0, "convergence rate of rho(t) [1/s]", _pos, "> 0")
+    baseline_a: float = option(2.0, "baseline [14] (reconstruction): velocity gain a [1/s]",
+                               _pos, "> 0")  # fmt: skip
+    baseline_b: float = option(1.0, "baseline [14] (reconstruction): position gain b [1/s^2]",
+                               _pos, "> 0")  # fmt: skip
     hold: float = option(3.0, "time the box is held still before it moves [s]",
                          lambda x: x >= 0, ">= 0")  # fmt: skip
     travel_x: float = option(2.0, "final base/box displacement along x [m]")
@@ -231,8 +262,9 @@ def build(
         raise ConfigurationError(f"run must be one of {RUNS}, got {name!r}")
     box, grasps, guesses, trajectory = scenario_geometry(cfg)
     rng = np.random.default_rng(cfg.seed)
+    estimator_kind, model_kind = RUN_GRID[name]
     believed = [load_robot("youbot", "leader/"), load_robot("youbot", "follower/")]
-    if name == "deviated":
+    if model_kind == "deviated":
         plant_robots = [perturbed(r, cfg.deviation, rng) for r in believed]
         plant_box = perturbed_object(box, cfg.deviation, rng)
         noise = (cfg.force_noise,) * 3 + (cfg.torque_noise,) * 3
@@ -253,7 +285,12 @@ def build(
         [cfg.rho_inf_position] * 3 + [cfg.rho_inf_orientation] * 3,
         cfg.s,
     )
-    estimator = PrescribedPerformanceEstimator(perf, cfg.k, c=cfg.c_follower, n_robots=2)
+    if estimator_kind == "proposed":
+        estimator = PrescribedPerformanceEstimator(perf, cfg.k, c=cfg.c_follower, n_robots=2)
+    elif estimator_kind == "baseline":
+        estimator = KosugeBaseline(cfg.baseline_a, cfg.baseline_b)
+    else:
+        estimator = ExplicitReference(trajectory)
     sensing = "ideal" if name == "ideal" else "sampled"
     options = {"period": cfg.dt, "safety": safety}
     if sensing == "ideal":
@@ -263,7 +300,15 @@ def build(
     postures = [ObjectFollowingPosture(cfg.posture_kp, cfg.posture_kd) for _ in range(2)]
     controllers = [
         LeaderController(believed[0], team, 0, trajectory, postures[0], **options),
-        FollowerController(believed[1], team, 1, estimator, postures[1], **options),
+        FollowerController(
+            believed[1],
+            team,
+            1,
+            estimator,
+            postures[1],
+            allow_communication=estimator_kind == "explicit",
+            **options,
+        ),
     ]
     return Youbots3DSetup(plant, controllers, sensors, trajectory, sensing)
 

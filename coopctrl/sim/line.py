@@ -128,10 +128,12 @@ class LineFollower(LineController):
         super().__init__(law, m_robot, m_object, f_int)
         self.estimator = check_follower_estimator(estimator, allow_communication)
         self.state_size = 2 if estimator.has_aux else 1
+        self._t0 = 0.0
 
     def initial_state(self, t0, x_o0, xd_o0):
         """``[x_df(t0)]`` (+ aux); refuses a start outside the estimator's bounds."""
         est = self.estimator
+        self._t0 = float(t0)
         x_hat = float(est.initial_estimate(t0, x_o0))
         est.check_initial(t0, x_o0 - x_hat)
         return [x_hat] if not est.has_aux else [x_hat, float(est.initial_aux(xd_o0))]
@@ -140,7 +142,7 @@ class LineFollower(LineController):
         """(22)-(23) (or the chosen estimator) feeding (13)-(17)."""
         x_hat = state[0]
         aux = state[1] if self.state_size == 2 else None
-        xd_hat, xdd_hat, aux_rate = self.estimator.rates(t, x_o - x_hat, xd_o, aux)
+        xd_hat, xdd_hat, aux_rate = self.estimator.rates(t - self._t0, x_o - x_hat, xd_o, aux)
         beta = self._offset(x_o, xd_o, x_hat, xd_hat, xdd_hat)
         rate = [xd_hat] if aux_rate is None else [xd_hat, aux_rate]
         return beta, rate, x_hat

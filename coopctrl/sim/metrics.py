@@ -53,10 +53,11 @@ def run_metrics(log, trajectory, leader: int = 0) -> dict:
         if i == leader:
             continue
         est = estimation_errors(log, trajectory, i)
+        xi = np.abs(log.xi[:, i])
         followers.append(
             {
-                "index": i,
-                "max_abs_xi": float(np.nanmax(np.abs(log.xi[:, i]))),
+                "index": i,  # max |e/rho|: None for an estimator without performance bounds
+                "max_abs_xi": float(np.nanmax(xi)) if np.isfinite(xi).any() else None,
                 "estimation_error_final_position": final_norm(est[:, :3]),
                 "estimation_error_final_orientation": final_norm(est[:, 3:]),
             }
@@ -66,11 +67,11 @@ def run_metrics(log, trajectory, leader: int = 0) -> dict:
     outside = (robots_q < lo - 1e-9) | (robots_q > hi + 1e-9)
     track = log.errors[:, leader]
     duration = float(log.t[-1] - log.t[0]) if log.t.size > 1 else 0.0
-    worst = max(followers, key=lambda f: f["max_abs_xi"]) if followers else {}
+    bounded = [f["max_abs_xi"] for f in followers if f["max_abs_xi"] is not None]
     return {
         "plant": log.engine,
         "followers": followers,
-        "max_abs_xi": worst.get("max_abs_xi", float("nan")),
+        "max_abs_xi": max(bounded) if bounded else None,
         "estimation_error_final_position": max(
             (f["estimation_error_final_position"] for f in followers), default=float("nan")
         ),

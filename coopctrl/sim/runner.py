@@ -52,7 +52,7 @@ class ClosedChainLog:
         tau: applied joint torques, per robot a (K, nv_i) array [N, N m].
         errors: each controller's pose error ``x_o (-) x_di`` (K, N, 6).
         xi: the followers' normalized estimation errors ``e/rho`` (K, N, 6) (NaN for the
-            leader).
+            leader and for estimators without performance bounds).
         constraint_error: largest grasp position error (K,) [m].
         loop_gains: each controller's force-loop gain its filter was designed for
             (:func:`~coopctrl.sensing.loop_gain`; ``None`` for instantaneous sensing); filters:
@@ -155,6 +155,12 @@ def _sensing_of(controllers) -> str:
             f" {sorted(modes)}"
         )
     return "ideal" if modes == {"instantaneous"} else "sampled"
+
+
+def _normalized_error(ctrl) -> np.ndarray:
+    """A follower's ``e/rho`` (6,), or NaN (the leader, an estimator without bounds)."""
+    xi = ctrl.normalized_error() if isinstance(ctrl, FollowerController) else None
+    return np.full(6, np.nan) if xi is None else xi
 
 
 def _check_faults(controllers, t: float) -> None:
@@ -281,16 +287,7 @@ def run_closed_chain(
             rec["Fr"].append(reads)
             rec["Ft"].append(F_prev)  # the wrench read at this row (sampled: of the last step)
             rec["err"].append(np.array([c.last_error for c in controllers]))
-            rec["xi"].append(
-                np.array(
-                    [
-                        c.normalized_error()
-                        if isinstance(c, FollowerController)
-                        else np.full(6, np.nan)
-                        for c in controllers
-                    ]
-                )
-            )
+            rec["xi"].append(np.array([_normalized_error(c) for c in controllers]))
             rec["cerr"].append(grasp_error)
             for i in range(n):
                 rec_tau[i].append(taus[i])

@@ -144,6 +144,46 @@ _RUN_STYLE = {
 }
 
 
+_ESTIMATOR_COLOR = {"proposed": "tab:blue", "baseline": "tab:orange", "explicit": "0.35"}
+
+
+def _estimators_figure(runs, cfg) -> Figure:
+    """The 3-D grid: each estimator's estimation and tracking errors, exact and deviated."""
+    fig, axes = plt.subplots(2, 2, figsize=(12, 6.5), sharex=True, constrained_layout=True)
+    fig.suptitle("Two youBots: proposed estimator vs baseline [14] (reconstruction) vs explicit"
+                 " communication")  # fmt: skip
+    for name, run in runs.items():
+        if name == "ideal":
+            continue
+        kind = name.split("-")[0] if "-" in name else "proposed"
+        model = name.split("-")[-1]
+        exact = model == "exact"
+        style = {
+            "color": _ESTIMATOR_COLOR[kind],
+            "lw": 1.3 if exact else 1.0,
+            "ls": "-" if exact else "--",
+            "label": f"{kind}, {model} model",
+        }
+        est, track = run.estimation_errors(), run.tracking_errors()
+        floor = 1e-9
+        axes[0, 0].semilogy(run.log.t, np.linalg.norm(est[:, :3], axis=1) + floor, **style)
+        axes[0, 1].semilogy(run.log.t, np.linalg.norm(est[:, 3:], axis=1) + floor, **style)
+        axes[1, 0].semilogy(run.log.t, np.linalg.norm(track[:, :3], axis=1) + floor, **style)
+        axes[1, 1].semilogy(run.log.t, np.linalg.norm(track[:, 3:], axis=1) + floor, **style)
+    axes[0, 0].set_ylabel("estimation ||x_dl - x_df||, position [m]")
+    axes[0, 1].set_ylabel("estimation, orientation [rad]")
+    axes[1, 0].set_ylabel("tracking ||x_o - x_dl||, position [m]")
+    axes[1, 1].set_ylabel("tracking, orientation [rad]")
+    bound = (cfg.c_follower + 1) / 3 * cfg.rho_inf_position
+    axes[1, 0].axhline(bound, color="k", ls=":", lw=1.0, label="(c_f+1)/3 rho_inf (Cor. 2)")
+    for ax in axes.ravel():
+        ax.grid(alpha=0.3, which="both")
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    axes[1, 0].legend(fontsize=7, ncol=2)
+    return fig
+
+
 def youbots_3d_figures(study) -> dict[str, Figure]:
     """Figures of the two-youBot scenario: estimation errors with bounds on all six axes,
     tracking errors, grasp wrenches and joint efforts.
@@ -158,7 +198,8 @@ def youbots_3d_figures(study) -> dict[str, Figure]:
 
     fig, axes = plt.subplots(2, 3, figsize=(15, 6.5), sharex=True, constrained_layout=True)
     fig.suptitle("Follower's estimation error e = (x_o (-) x_df)/(1 - w_f) and bounds +-rho(t)")
-    for name, run in runs.items():
+    proposed = {n: r for n, r in runs.items() if n in _RUN_STYLE}
+    for name, run in proposed.items():
         e = run.log.errors[:, 1] / (1.0 - w_f)
         for j, ax in enumerate(axes.ravel()):
             ax.plot(run.log.t, e[:, j], **_RUN_STYLE[name])
@@ -182,7 +223,7 @@ def youbots_3d_figures(study) -> dict[str, Figure]:
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), constrained_layout=True)
     fig.suptitle("Object tracking error ||x_o (-) x_dl||")
-    for name, run in runs.items():
+    for name, run in proposed.items():
         err = run.tracking_errors()
         axes[0].semilogy(run.log.t, np.linalg.norm(err[:, :3], axis=1) + 1e-12, **_RUN_STYLE[name])
         axes[1].semilogy(run.log.t, np.linalg.norm(err[:, 3:], axis=1) + 1e-12, **_RUN_STYLE[name])
@@ -195,6 +236,10 @@ def youbots_3d_figures(study) -> dict[str, Figure]:
         ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=8)
     figs["tracking_errors.png"] = fig
+
+    compared = [n for n in runs if n.split("-")[0] in ("baseline", "explicit")]
+    if compared:
+        figs["estimators.png"] = _estimators_figure(runs, cfg)
 
     fig, axes = plt.subplots(2, 2, figsize=(12, 6), sharex=True, constrained_layout=True)
     fig.suptitle("Wrenches the box exerts on each hand (true), world axes")
