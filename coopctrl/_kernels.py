@@ -621,7 +621,7 @@ def reading_torque(J, JbarT, U0, alpha, F, tau_in, out):
     joint_torque(J, JbarT, U, tau_in, out)
 
 
-# -- one cooperative step in 6-D (DESIGN.md Sec. 3) ------------------------------------------------
+# -- one cooperative step in 6-D (docs/design.md Sec. 3) ----------------------------------------
 
 
 @_jit

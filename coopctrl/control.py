@@ -1,6 +1,6 @@
 """The impedance law (13)-(17) with load sharing (16), written once for any task-space dimension.
 
-The law of robot ``i`` in end-effector terms (DESIGN.md Sec. 3)::
+The law of robot ``i`` in end-effector terms (docs/design.md Sec. 3)::
 
     xdd_cmd = xdd_d - D (xd_o - xd_d) - K (x_o (-) x_d)                        (17)
     F_d     = F_int - J_oi^-T c (C_o xd_o + G_o + M_o xdd_cmd)                 (15)
@@ -17,7 +17,7 @@ horizontal line) and the law runs on floats; in 6-D on numpy arrays. The equatio
 once, in :mod:`coopctrl._kernels`, which numba compiles for either.
 
 ``U`` is affine in the measured wrench ``F``: ``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I``
-(:meth:`ImpedanceLaw.wrench_feedthrough`), the gain of the force loop of DESIGN.md Sec. 4.
+(:meth:`ImpedanceLaw.wrench_feedthrough`), the gain of the force loop of docs/design.md Sec. 4.
 """
 
 from __future__ import annotations
@@ -124,7 +124,7 @@ class ImpedanceLaw:
 
     @staticmethod
     def wrench_feedthrough(Lambda, J_oi, inv_M_o):
-        """``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I``: the force-loop gain of DESIGN.md Sec. 4.
+        """``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I``: the force-loop gain of docs/design.md Sec. 4.
 
         A robot whose hand looks much heavier than the object has a large gain; with a wrench
         read one sample late the loop is then unstable, which is why sampled sensing needs a
@@ -171,7 +171,7 @@ def posture_torque(robot: MobileManipulator, q_ref: np.ndarray, kp: float, kd: f
     """A null-space torque that holds a posture: ``tau_in = h + M (kp (q_ref (-) q) - kd v)``.
 
     Gains act per unit of inertia (they are scaled by ``M``), so one pair serves the heavy base
-    and the light wrist joints alike (DESIGN.md Sec. 4: a posture on the arm joints alone does
+    and the light wrist joints alike (docs/design.md Sec. 4: a posture on the arm joints alone does
     not hold a mobile manipulator's self-motion; the same gain on every joint does).
 
     Args:

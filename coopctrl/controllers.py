@@ -6,7 +6,7 @@ internal-force setpoint; Remark 3), plus the leader's desired trajectory or the 
 estimator. Its :meth:`CooperativeController.step` takes only the robot's own measurements: the
 time, its joint state ``q, v`` and its wrist wrench, and returns joint torques.
 
-One step of robot ``i`` (DESIGN.md Sec. 3, in world axes):
+One step of robot ``i`` (docs/design.md Sec. 3, in world axes):
 
 1. task-space terms at its grasp frame (8) from its own ``q, v``;
 2. the object pose from its own grasp, ``T_o = T_i T_oi^-1``, and twist
@@ -166,7 +166,7 @@ class DampedNullSpace(NullSpaceTask):
 
 
 class ObjectFollowingPosture(NullSpaceTask):
-    """Hold a posture whose base follows the robot's own view of the object (DESIGN.md 4.4).
+    """Hold a posture whose base follows the robot's own view of the object (docs/design.md 4.4).
 
     At the first call the posture is the current configuration and the base pose (x, y, yaw)
     is recorded relative to the object's planar pose (its position and heading). Afterwards

@@ -1,7 +1,7 @@
 """Estimators of the leader's desired trajectory, run by a follower on its own measurements.
 
 A follower never learns the leader's desired trajectory ``x_dl(t)``. With an exact model the
-object obeys ``x_o -> sum_i w_i x_di`` (DESIGN.md Sec. 3), so the follower's view of the
+object obeys ``x_o -> sum_i w_i x_di`` (docs/design.md Sec. 3), so the follower's view of the
 object error ``x_o (-) x_df`` carries ``x_dl - x_df`` scaled by ``1 - w_f``: that is the
 implicit communication the paper exploits.
 
@@ -357,7 +357,7 @@ class KosugeBaseline(TrajectoryEstimator):
     (world axes) and the holder integrates ``x_hat`` with it on SE(3), as every estimate here
     (a reconstruction too: [14] is planar). The alternative, feeding the filter's
     own ``vd_hat`` into (17), makes the follower passive when ``a = D, b = K`` (its commanded
-    acceleration vanishes identically, DESIGN.md Sec. 3); it is one argument away
+    acceleration vanishes identically, docs/design.md Sec. 3); it is one argument away
     (``acceleration_feedforward=True``).
 
     Args:

@@ -1,6 +1,6 @@
 """The manipulated object: a rigid body, its dynamics (11) and the grasp kinematics (5)-(7).
 
-Object coordinates (DESIGN.md Sec. 2): the position ``p_o`` of the centre of mass and the
+Object coordinates (docs/design.md Sec. 2): the position ``p_o`` of the centre of mass and the
 orientation ``R_o``; velocity ``xd_o = [v_o; w_o]`` in world axes. With ``m`` the mass and
 ``I_b`` the inertia about the centre of mass in body axes::
 

@@ -11,7 +11,7 @@ In a rigid chain, a change ``dU_j`` of robot j's task wrench changes robot i's g
 used one sample late the wrenches obey ``F_k = a + K F_{k-1}`` with the loop matrix
 ``K_ij = (Lambda_i J_oi M_tot^-1 J_oj^T - delta_ij) alpha_j`` (:func:`loop_matrix`). When the
 hands look much heavier than the object, ``K`` has eigenvalues far below -1 and the loop
-diverges at any rate (DESIGN.md Sec. 4.1; about -24 for two youBots holding a 0.8 kg box).
+diverges at any rate (docs/design.md Sec. 4.1; -25.64 for two youBots holding a 0.8 kg box).
 
 A first-order low-pass ``F_f += a (F_read - F_f)`` turns each eigenvalue ``lambda`` of ``K`` into
 ``1 - a (1 - lambda)``: stable if and only if ``a < 2 Re(1 - lambda)/|1 - lambda|^2`` for every

@@ -78,7 +78,7 @@ MOVING = SE3Sinusoid(POSE0, (0.2, 0.1, 0.05), (1.0, 1.5, 2.0), (0.2, 0.1, 0.3), 
 
 @pytest.mark.parametrize("c", [[0.6, 0.4], [0.2, 0.3, 0.5]])
 def test_object_follows_the_weighted_references_at_first_order_in_dt(c):
-    """sum_i w_i (x_o (-) x_di) -> 0 in 6-D (DESIGN.md Sec. 3), the sampled error O(dt)."""
+    """sum_i w_i (x_o (-) x_di) -> 0 in 6-D (docs/design.md Sec. 3), the sampled error O(dt)."""
     w = (1 + np.array(c)) / (len(c) + 1)
     worst = {}
     for dt in (2e-3, 1e-3):  # k = 1.5: k = 2 is refused at 2 ms (edge 2.1, estimation.py)
@@ -116,7 +116,9 @@ def test_load_sharing_at_a_still_hold():
 def test_internal_forces_squeeze_without_moving_the_object():
     n = 2
     F_hat = np.zeros(12)
-    F_hat[0], F_hat[6] = -5.0, 5.0  # squeeze along the object's x axis
+    # a squeeze along the object's x axis in the F_i convention (the wrench ON each hand): the
+    # box pushes hand 0 (at +x) towards +x and hand 1 (at -x) towards -x
+    F_hat[0], F_hat[6] = 5.0, -5.0
     F_hat[4] = 0.7  # and some torque, partly not internal: it is projected
     base, _ = _team_run([0.5, 0.5], MOVING, 1.0, 1e-3)
     squeezed, _ctrls = _team_run([0.5, 0.5], MOVING, 1.0, 1e-3, F_hat=F_hat)
@@ -125,6 +127,7 @@ def test_internal_forces_squeeze_without_moving_the_object():
     # the squeeze shows in the wrenches, and it is internal: G F_int = 0
     diff = squeezed.wrenches - base.wrenches
     assert np.max(np.abs(diff)) > 1.0
+    assert np.all(diff[:, 0, 0] > 3.0) and np.all(diff[:, 1, 0] < -3.0)  # outwards: a squeeze
     team = TeamConstants(OBJ, _grasps(n), 20.0, 100.0, [0.5, 0.5], internal_wrench=F_hat)
     G = grasp_matrix([g.translation for g in _grasps(n)])
     assert np.allclose(G @ team.internal_wrench_object_frame(), 0.0, atol=1e-12)
@@ -179,7 +182,7 @@ def test_on_a_youbot_the_step_is_finite_and_affine_in_the_wrench():
     assert tau.shape == (robot.nv,) and np.all(np.isfinite(tau))
     dF = rng.normal(size=6)
     assert np.allclose(leader.torque(F + dF) - tau, T @ dF, atol=1e-9)
-    # force-loop gain of a youBot hand holding a 0.8 kg box: large (DESIGN.md Sec. 4)
+    # force-loop gain of a youBot hand holding a 0.8 kg box: large (docs/design.md Sec. 4)
     assert np.max(np.abs(np.linalg.eigvals(leader.wrench_feedthrough()))) > 5.0
 
 
@@ -287,3 +290,51 @@ def test_baseline_in_6d_converges_on_a_constant_twist_and_misses_a_curve():
     assert np.abs(est[-500:]).max() < 1e-3
     _, est = _follower_run(KosugeBaseline(2.0, 1.0), MOVING, 8.0)
     assert np.abs(est[-2000:, :3]).max() > 1e-2
+
+
+class _Rotated(SE3Trajectory):
+    """``T x(t)``: a trajectory carried by a fixed rotation of the whole scene."""
+
+    def __init__(self, trajectory: SE3Trajectory, T: pin.SE3):
+        self.trajectory, self.T = trajectory, T
+
+    def evaluate(self, t):
+        p, R, xd, xdd = self.trajectory.evaluate(t)
+        Rt = self.T.rotation
+        out = [Rt @ p + self.T.translation, Rt @ R]
+        for twist in (xd, xdd):
+            out.append(np.concatenate([Rt @ twist[:3], Rt @ twist[3:]]))
+        return tuple(out)
+
+
+def _rotated_paths(perf, k, T):
+    team = TeamConstants(OBJ, _grasps(2), D=20.0, K=100.0, c=[0.5, 0.5])
+    paths = []
+    for transform in (pin.SE3.Identity(), T):
+        traj = _Rotated(MOVING, transform)
+        hands = _hands(2)
+        ideal = {"sensing": "instantaneous"}
+        est = PrescribedPerformanceEstimator(perf, k, c=0.5)
+        ctrls = [
+            LeaderController(hands[0], team, 0, traj, **ideal),
+            FollowerController(hands[1], team, 1, est, **ideal),
+        ]
+        r = IdealPlant(OBJ, _hands(2, "plant"), _grasps(2)).simulate(
+            ctrls, 2.0, 1e-3, traj.pose(0.0)
+        )
+        paths.append(r.p_o @ transform.rotation)  # back in the unrotated frame
+    return np.abs(paths[1] - paths[0]).max()
+
+
+def test_world_axis_bounds_make_a_run_nearly_but_not_exactly_rotation_invariant():
+    """(21) bounds each world axis, so rotating the whole scene 1.1 rad about z moves the
+    object's path by micrometres when the bounds are tight (the per-axis logarithm of (22) is
+    then far from linear); with loose bounds, where (22) is nearly linear, the run is invariant
+    to the round-off. A documented departure; everything else is rotation invariant."""
+    T = pin.SE3(pin.exp3(np.array([0.0, 0.0, 1.1])), np.zeros(3))
+    tight = ExponentialPerformance([0.05] * 6, [0.002] * 3 + [0.004] * 3, 2.0)
+    loose = ExponentialPerformance([50.0] * 6, [10.0] * 6, 2.0)
+    moved_tight = _rotated_paths(tight, 0.5, T)
+    moved_loose = _rotated_paths(loose, 1000.0, T)  # the same linear gain 2k/rho_inf
+    assert 1e-6 < moved_tight < 1e-4, moved_tight
+    assert moved_loose < 1e-3 * moved_tight, moved_loose

@@ -26,3 +26,25 @@ def test_every_public_name_has_a_docstring():
 
 def test_api_page_is_up_to_date():
     assert (DOCS / "api.md").read_text() == render(), "run: .venv/bin/python docs/make_api.py"
+
+
+def test_no_citation_points_outside_the_repository_and_cited_sections_exist():
+    """Docs, docstrings and tests cite docs/design.md (which ships with the repository) by
+    sections that exist; nothing cites the design notes the project was built from."""
+    import re
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    files = subprocess.run(
+        ["git", "ls-files", "*.py", "*.md", "*.ipynb", "*.sh"], cwd=root, capture_output=True,
+        text=True, check=True,
+    ).stdout.split()  # fmt: skip
+    design = (root / "docs" / "design.md").read_text()
+    sections = set(re.findall(r"^#{2,3} (\d+(?:\.\d+)?)\.? ", design, flags=re.M))
+    notes = ["../" + "shared", "DESIGN" + ".md", "PINOCCHIO" + "_NOTES", "MUJOCO" + "_NOTES"]
+    outside = re.compile("|".join(r"(?<![/\w])" + re.escape(n) for n in notes))
+    for name in files:
+        text = (root / name).read_text(errors="replace")
+        assert not outside.search(text), f"{name} cites a file users do not have"
+        for sec in re.findall(r"docs/design\.md(?:,)? (?:Sec\. )?(\d+(?:\.\d+)?)", text):
+            assert sec in sections, f"{name} cites docs/design.md section {sec}, not in it"

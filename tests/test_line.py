@@ -99,7 +99,7 @@ def test_theorem_2_and_corollaries_on_random_smooth_trajectories(
 
 @pytest.mark.parametrize("n_followers", [1, 2, 3])
 def test_object_converges_to_the_weighted_mean_of_the_references(n_followers):
-    """x_o -> sum_i w_i x_di, w_i = (1 + c_i)/(N + 1), for any masses (DESIGN.md Sec. 3)."""
+    """x_o -> sum_i w_i x_di, w_i = (1 + c_i)/(N + 1), for any masses (docs/design.md Sec. 3)."""
     n = n_followers + 1
     rng = np.random.default_rng(n)
     c = rng.uniform(0.5, 1.5, n)
@@ -121,7 +121,7 @@ def test_object_converges_to_the_weighted_mean_of_the_references(n_followers):
 
 
 def test_rk4_at_dt_agrees_with_a_tenth_of_the_step_to_a_millimetre():
-    """The sampled trajectories are accurate, the estimator stiff as it is (DESIGN.md Sec. 4)."""
+    """The sampled trajectories are accurate, the estimator stiff as it is (docs/design.md 4)."""
     traj = Sinusoid(0.0, 0.5, 1.0)
     perf = ExponentialPerformance(0.5, 0.01, 1.0)
     runs = {}
@@ -136,7 +136,7 @@ def test_rk4_at_dt_agrees_with_a_tenth_of_the_step_to_a_millimetre():
         diff = getattr(coarse, name) - getattr(fine, name)[::10]
         assert np.max(np.abs(diff)) < 1e-3, name
     assert np.max(np.abs(coarse.x_ref - fine.x_ref[::10])) < 1e-3
-    # far better than a millimetre in fact; the naive Euler of DESIGN.md is off by 0.13 m
+    # far better than a millimetre in fact; the naive Euler of docs/design.md is off by 0.13 m
     assert np.max(np.abs(coarse.x_o - fine.x_o[::10])) < 1e-6
 
 

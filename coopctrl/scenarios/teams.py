@@ -2,7 +2,7 @@
 
 The paper proves the two-robot case only; for N > 2 coopctrl shows numerical evidence. Every
 robot knows N and every ``c_i`` (offline constants); the follower normalisation is
-``1/(1 - w_i)``, ``w_i = (1 + c_i)/(N + 1)`` (DESIGN.md Sec. 3).
+``1/(1 - w_i)``, ``w_i = (1 + c_i)/(N + 1)`` (docs/design.md Sec. 3).
 
 Robots stand on a ring around the object, each facing its centre, and hold it by the top face at
 a point of a circle, the gripper pointing at the centre and tilted down. The load shares follow
@@ -11,10 +11,13 @@ the robots' payloads (:data:`PAYLOAD`), so a stronger robot carries more.
 * :func:`run_heterogeneous`: a youBot and a panda on a holonomic base, ``c`` from their payloads.
 * :func:`run_team`: N = 2..6 mixed arms (panda, ur5, kinova, in turn) around a larger box.
 
-Sensing: ``TeamConfig.sensing`` is ``"ideal"`` by default (the paper's instantaneous readings,
-solved exactly). With ``"sampled"`` readings and the designed low-pass, teams of two and three
-are stable here; teams of four to six show a slowly growing oscillation (period about 0.7 s,
-measured) that the filter's lag causes in the impedance loop: an open problem, see the README.
+Sensing: ``TeamConfig.sensing`` is ``"sampled"`` by default (each controller filters its
+one-sample-late reading with the low-pass it designs at its first step); ``"ideal"`` solves the
+paper's instantaneous loop exactly. With the team's nominal task-space inertias shared offline
+(``share_inertias``, the default) every robot designs its filter for the team's exact force loop,
+and teams of two to six converge under sampled sensing; without them a robot assumes the others
+are like itself, over-filters in a mixed team, and teams of four to six oscillate slowly and grow
+(0.1 m after 24 s for N = 4, measured).
 """
 
 from __future__ import annotations

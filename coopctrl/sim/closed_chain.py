@@ -6,8 +6,8 @@ frame and the grasp point on the object, stabilised by Baumgarte terms; the forw
 is ``pin.constraintDynamics``, integrated semi-implicitly (``v += dt a``, ``q = q (+) dt v``).
 
 ``data.lambda_c`` holds, per grasp, the wrench the object exerts on the robot's end effector in
-the grasp frame (LOCAL); rotated to world axes it is DESIGN.md's ``F_i``, the true value of what
-a wrist F/T sensor measures (:class:`WristSensor` adds the sensor's errors).
+the grasp frame (LOCAL); rotated to world axes it is ``F_i`` (docs/design.md Sec. 2), the true
+value of what a wrist F/T sensor measures (:class:`WristSensor` adds the sensor's errors).
 
 The plant's robots and object are its own models: build them with :func:`perturbed` to make
 the plant's inertial parameters differ from those the controllers believe.
