@@ -20,6 +20,7 @@ from .controllers import (
 )
 from .errors import (
     ClockError,
+    ClusterError,
     ConfigurationError,
     CoopCtrlError,
     DimensionError,
@@ -77,6 +78,7 @@ __all__ = [
     "SimulationDivergedError",
     "ClockError",
     "SensorFaultError",
+    "ClusterError",
     # estimation
     "PerformanceFunction",
     "ExponentialPerformance",

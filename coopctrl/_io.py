@@ -1,11 +1,16 @@
-"""Atomic result files (private): write to a temporary file beside the target, then rename."""
+"""Atomic results (private): each file written to a temporary file beside the target, then
+renamed; a whole result set written into a staging folder, then renamed into place."""
 
 from __future__ import annotations
 
 import json
+import math
 import os
+import shutil
 import tempfile
 from pathlib import Path
+
+from .errors import ConfigurationError, SimulationDivergedError
 
 
 def _umask() -> int:
@@ -42,8 +47,82 @@ def write_text(path: Path, text: str) -> Path:
 
 
 def write_json(path: Path, obj) -> Path:
-    """Write ``obj`` as indented JSON to ``path`` atomically."""
-    return write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+    """Write ``obj`` as indented, valid JSON (no NaN or inf: see :func:`check_finite`) to
+    ``path`` atomically."""
+    return write_text(path, json.dumps(obj, indent=2, sort_keys=False, allow_nan=False) + "\n")
+
+
+def check_finite(obj, what: str = "metrics") -> None:
+    """Raise :class:`~coopctrl.errors.SimulationDivergedError` naming the first number of
+    ``obj`` (nested dicts and lists; ``None`` allowed) that is NaN or infinite: a run whose
+    results are not finite has failed, and its results are not written."""
+
+    def walk(x, path):
+        if isinstance(x, dict):
+            for k, v in x.items():
+                walk(v, f"{path}.{k}" if path else str(k))
+        elif isinstance(x, (list, tuple)):
+            for i, v in enumerate(x):
+                walk(v, f"{path}[{i}]")
+        elif isinstance(x, float) and not math.isfinite(x):
+            raise SimulationDivergedError(f"the run diverged: {what} {path} = {x}")
+
+    walk(obj, "")
+
+
+def check_output_folder(path) -> Path:
+    """``path`` as a results folder, checked before anything runs: not empty, not an existing
+    file, not under a file, and writable (a file is created and removed in its nearest
+    existing ancestor).
+
+    Raises:
+        ConfigurationError: naming ``--out`` and what is wrong.
+    """
+    if path is None or not str(path).strip():
+        raise ConfigurationError("--out: must name a folder, got an empty path")
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ConfigurationError(f"--out: {out} exists and is not a folder")
+    existing = out
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ConfigurationError(f"--out: {out} is under {existing}, which is a file")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".coopctrl-probe-", dir=existing)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigurationError(f"--out: cannot write into {existing}: {exc.strerror}") from None
+    return out
+
+
+def write_result_set(out_dir, write) -> Path:
+    """Write a whole result set: ``write(folder)`` fills a staging folder beside ``out_dir``,
+    which then replaces ``out_dir``. A failure on the way (a full disk, a crash in a figure)
+    leaves the previous ``out_dir`` as it was and no staging folder behind."""
+    out = Path(out_dir)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.staging-", dir=out.parent))
+    try:
+        write(staging)
+        os.chmod(staging, 0o777 & ~_umask())
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+            os.rmdir(old)
+            os.replace(out, old)
+            try:
+                os.replace(staging, out)
+            except BaseException:
+                os.replace(old, out)
+                raise
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return out
 
 
 def write_figure(path: Path, figure, dpi: int = 130) -> Path:

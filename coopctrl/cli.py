@@ -1,19 +1,29 @@
 """The ``coopctrl`` command line.
 
-Exit status: 0 on success, 2 on bad input (one line on stderr, no traceback), 1 on a failure
-(one line; set ``COOPCTRL_DEBUG=1`` for the traceback).
+Exit status: 0 on success, 2 on bad input found before anything runs (one line on stderr, no
+traceback), 1 on a failure of a run (one line; set ``COOPCTRL_DEBUG=1`` for the traceback),
+130 on Ctrl-C, 143 on SIGTERM (every worker process the command started is ended first).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
 from . import __version__
-from .errors import CoopCtrlError, SensorFaultError, SimulationDivergedError
+from .errors import (
+    ClusterError,
+    ConfigurationError,
+    CoopCtrlError,
+    SensorFaultError,
+    SimulationDivergedError,
+)
 
 __all__ = ["main"]
 
@@ -50,6 +60,44 @@ class _PercentBar:
             self._bar.close()
 
 
+class _RunFailedError(Exception):
+    """A failure during a run (exit 1), as opposed to bad input found before it (exit 2)."""
+
+
+class _TerminatedError(BaseException):
+    """SIGTERM arrived: unwind (ending every worker started) and exit 143."""
+
+
+def _on_sigterm(signum, frame):
+    raise _TerminatedError
+
+
+@contextlib.contextmanager
+def _running(bar=None):
+    """The run phase of a command: its input was valid, so a coopctrl error raised from here on
+    (a controller refusing a state, an estimator at its limits, a divergence) is a failure of
+    the run, exit 1; only a configuration found impossible while building (an unreachable
+    grasp, an unstable estimator gain) stays bad input, exit 2."""
+    try:
+        yield
+    except (SimulationDivergedError, SensorFaultError, ClusterError, ConfigurationError):
+        raise  # a failure, or a configuration found wrong while building: exit 1 or 2
+    except CoopCtrlError as exc:
+        raise _RunFailedError(f"{type(exc).__name__}: {exc}") from exc
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _write(out, metrics, write) -> None:
+    """Check the results are finite (a run that diverged writes nothing and exits 1), then
+    write the whole set at once (staged, then renamed: a failure keeps the previous set)."""
+    from ._io import check_finite, write_result_set
+
+    check_finite(metrics)
+    write_result_set(out, write)
+
+
 def _say(args, text: str) -> None:
     if not args.quiet:
         print(text)
@@ -61,11 +109,9 @@ def _cmd_paper_1d(args) -> int:
 
     cfg = load_config(Paper1DConfig, args.config)  # validated before anything is written
     bar = _PercentBar(len(ESTIMATORS) * len(MODELS), "paper-1d", args.quiet)
-    try:
+    with _running(bar):
         study = run_paper_1d(cfg, progress=lambda name: bar(1.0, name))
-    finally:
-        bar.close()
-    study.write(args.out)
+    _write(args.out, study.metrics(), study.write)
     _say(args, study.summary_table())
     _say(args, f"six runs in {study.wall_time_s:.2f} s wall time; results in {args.out}")
     return 0
@@ -78,13 +124,11 @@ def _cmd_youbots_3d(args) -> int:
     overrides = {} if args.duration is None else {"duration": args.duration}
     cfg = load_config(Youbots3DConfig, args.config, **overrides)
     bar = _PercentBar(len(RUNS), "youbots-3d", args.quiet)
-    try:
+    with _running(bar):
         study = run_youbots_3d(
             cfg, progress=lambda name, fraction: bar(fraction, name), plant=args.plant
         )
-    finally:
-        bar.close()
-    study.write(args.out, animation=not args.viz)
+    _write(args.out, study.metrics(), lambda out: study.write(out, animation=not args.viz))
     _say(args, study.summary_table())
     _say(args, f"{len(study.runs)} runs in {study.wall_time_s:.1f} s; results in {args.out}")
     if args.viz:
@@ -102,11 +146,9 @@ def _run_team_command(args, run_fn, label: str, defaults=None) -> int:
     overrides = {} if args.duration is None else {"duration": args.duration}
     cfg = load_config(TeamConfig, args.config, defaults=defaults, **overrides)
     bar = _PercentBar(1, label, args.quiet)
-    try:
+    with _running(bar):
         run = run_fn(cfg, bar, args.plant)
-    finally:
-        bar.close()
-    run.write(args.out)
+    _write(args.out, run.metrics, run.write)
     _say(args, run.summary_table())
     _say(args, f"results in {args.out}")
     return 0
@@ -132,25 +174,35 @@ def _cmd_team(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from .scenarios.sweep import run_sweep
+    from .scenarios.sweep import check_sweep, run_sweep
 
-    summary = run_sweep(
-        args.scenario,
-        args.runs,
-        args.deviation,
-        args.out,
-        scheduler=args.scheduler,
-        duration=args.duration,
-        workers=args.workers,
-        progress=not args.quiet and sys.stderr.isatty(),
-        plant=args.plant,
-    )
+    check_sweep(args.scenario, args.runs, args.deviation, args.duration, args.workers, args.plant)
+    with _running():
+        summary = run_sweep(
+            args.scenario,
+            args.runs,
+            args.deviation,
+            args.out,
+            scheduler=args.scheduler,
+            duration=args.duration,
+            workers=args.workers,
+            progress=not args.quiet and sys.stderr.isatty(),
+            plant=args.plant,
+        )
     _say(
         args,
         f"{summary['scenario']}: {summary['runs']} runs, bounds held in {summary['bounds_held']},"
         f" failed {summary['failed']}; max |e/rho| over the runs "
         f"{(summary['max_abs_xi'] or {}).get('max', float('nan')):.3f}; results in {args.out}",
     )
+    if summary["failed"]:
+        first = summary["errors"][0] if summary["errors"] else "see sweep.csv"
+        print(
+            f"coopctrl sweep: failed: {summary['failed']} of {summary['runs']} runs failed"
+            f" ({first}); rerun to retry them",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
@@ -165,11 +217,9 @@ def _cmd_crosscheck(args) -> int:
     cfg = load_config(Youbots3DConfig, args.config, **overrides)
     runs = ("exact", "deviated")
     bar = _PercentBar(2 * len(runs), "crosscheck", args.quiet)
-    try:
+    with _running(bar):
         check = run_crosscheck(cfg, runs, progress=lambda name, fraction: bar(fraction, name))
-    finally:
-        bar.close()
-    check.write(args.out)
+    _write(args.out, check.rows(), check.write)
     _say(args, check.summary_table())
     _say(args, f"both engines in {check.wall_time_s:.1f} s; results in {args.out}")
     return 0
@@ -186,11 +236,9 @@ def _cmd_compliance(args) -> int:
     overrides = {} if args.duration is None else {"duration": args.duration}
     cfg = load_config(Youbots3DConfig, args.config, **overrides)
     bar = _PercentBar(len(WELDS), "compliance", args.quiet)
-    try:
+    with _running(bar):
         study = run_compliance_study(cfg, progress=lambda name, fraction: bar(fraction, name))
-    finally:
-        bar.close()
-    study.write(args.out)
+    _write(args.out, study.rows, study.write)
     _say(args, study.summary_table())
     _say(args, f"{len(study.rows)} welds in {study.wall_time_s:.1f} s; results in {args.out}")
     return 0
@@ -236,7 +284,7 @@ def _add_plant_option(p: argparse.ArgumentParser) -> None:
 
 def _add_run_options(p: argparse.ArgumentParser, duration_default: float) -> None:
     _add_plant_option(p)
-    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
+    p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
     p.add_argument("--duration", type=float, default=None,
                    help=f"simulated seconds (default {duration_default:g})")  # fmt: skip
     p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
@@ -264,7 +312,7 @@ def _build_parser() -> argparse.ArgumentParser:
         + describe_config(Paper1DConfig),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
+    p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
     p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_paper_1d)
@@ -338,7 +386,7 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_plant_option(p)
     p.add_argument("--duration", type=float, default=None,
                    help="simulated seconds per run (default: the scenario's)")  # fmt: skip
-    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument("--out", required=True, type=str, help="output folder")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_sweep)
 
@@ -350,7 +398,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "(the side-by-side table) and crosscheck.png (differences over time) into --out. Needs "
         "the mujoco extra. Config keys: those of youbots-3d.",
     )
-    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
+    p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
     p.add_argument("--duration", type=float, default=None,
                    help="simulated seconds (default 20)")  # fmt: skip
     p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
@@ -365,7 +413,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "compliance.md and compliance.png into --out. Needs the mujoco extra. Config keys: those "
         "of youbots-3d.",
     )
-    p.add_argument("--out", required=True, type=Path, help="output folder (created if absent)")
+    p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
     p.add_argument("--duration", type=float, default=None,
                    help="simulated seconds (default 20)")  # fmt: skip
     p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
@@ -379,8 +427,8 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--out",
-        type=Path,
-        default=Path("results/demo"),
+        type=str,
+        default="results/demo",
         help="output folder (default: results/demo)",
     )
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
@@ -395,9 +443,15 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 2
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main_thread else None
     try:
+        if getattr(args, "out", None) is not None:
+            from ._io import check_output_folder
+
+            args.out = check_output_folder(args.out)  # before anything runs
         return args.func(args)
-    except (SimulationDivergedError, SensorFaultError) as exc:  # a failure of the run
+    except (SimulationDivergedError, SensorFaultError, ClusterError, _RunFailedError) as exc:
         print(f"coopctrl {args.command}: failed: {exc}", file=sys.stderr)
         return 1
     except CoopCtrlError as exc:
@@ -406,11 +460,17 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"coopctrl {args.command}: interrupted", file=sys.stderr)
         return 130
+    except _TerminatedError:
+        print(f"coopctrl {args.command}: terminated", file=sys.stderr)
+        return 143
     except Exception as exc:  # a failure, not bad input
         if os.environ.get("COOPCTRL_DEBUG"):
             raise
         print(f"coopctrl {args.command}: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

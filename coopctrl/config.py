@@ -22,7 +22,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["option", "load_config", "describe_config"]
+__all__ = ["option", "load_config", "describe_config", "check_run_size"]
 
 T = TypeVar("T")
 
@@ -98,6 +98,10 @@ def load_config(
             values = tomllib.loads(path.read_text(encoding="utf-8"))
         except OSError as exc:
             raise ConfigurationError(f"config: cannot read {path}: {exc.strerror}") from None
+        except UnicodeDecodeError:
+            raise ConfigurationError(
+                f"config: {path} is not UTF-8 text (a flat TOML file is expected)"
+            ) from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigurationError(f"config: {path} is not valid TOML: {exc}") from None
     values = {**(defaults or {}), **values, **overrides}
@@ -109,6 +113,23 @@ def load_config(
         )
     kwargs = {name: _coerce(cls.__name__, fields[name], v) for name, v in values.items()}
     return cls(**kwargs)
+
+
+def check_run_size(duration: float, dt: float, max_steps: int) -> None:
+    """Refuse a run of more than ``max_steps`` steps ``duration/dt`` (a bound on its time and
+    memory, a configuration key a user raises on purpose) or shorter than one step.
+
+    Raises:
+        ConfigurationError: naming ``duration``/``dt``, the limit and how to raise it.
+    """
+    if dt > duration:
+        raise ConfigurationError(f"dt: must be <= duration = {duration}, got {dt!r}")
+    steps = duration / dt
+    if steps > max_steps:
+        raise ConfigurationError(
+            f"duration: {duration:g} s at dt = {dt:g} s is {steps:.3g} steps, more than"
+            f" max_steps = {max_steps}; set max_steps in the config file to run it"
+        )
 
 
 def describe_config(cls: type) -> str:

@@ -21,6 +21,7 @@ __all__ = [
     "SimulationDivergedError",
     "ClockError",
     "SensorFaultError",
+    "ClusterError",
 ]
 
 
@@ -79,3 +80,8 @@ class ClockError(CoopCtrlError, ValueError):
 class SensorFaultError(CoopCtrlError):
     """A wrist sensor failed in a way the controller cannot ride through (a fault that
     persisted, or no good reading to start from): a failure of the run, not bad input."""
+
+
+class ClusterError(CoopCtrlError):
+    """A compute cluster (the Dask scheduler of a sweep) was lost or could not be reached: a
+    failure of the run; the results done so far are kept."""

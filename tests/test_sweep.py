@@ -4,11 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import socket
-import subprocess
-import sys
-import time
-from pathlib import Path
 
 import pytest
 
@@ -16,52 +11,10 @@ from coopctrl import ConfigurationError
 from coopctrl.cli import main
 from coopctrl.scenarios.sweep import columns, read_rows, run_sweep, sweep_run
 
-BIN = Path(sys.executable).parent
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture
-def dask_cluster(tmp_path):
-    """A `dask scheduler` and a `dask worker` on 127.0.0.1, shut down after the test."""
-    port = _free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    logs = open(tmp_path / "dask.log", "w")  # noqa: SIM115 - closed below
-    scheduler = subprocess.Popen(
-        [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
-         "--no-dashboard"],
-        stdout=logs, stderr=subprocess.STDOUT,
-    )  # fmt: skip
-    worker = subprocess.Popen(
-        [str(BIN / "dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
-         "--no-dashboard", "--host", "127.0.0.1"],
-        stdout=logs, stderr=subprocess.STDOUT,
-    )  # fmt: skip
-    try:
-        deadline = time.time() + 60
-        while time.time() < deadline:
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    break
-            time.sleep(0.2)
-        yield address
-    finally:
-        for proc in (worker, scheduler):
-            proc.terminate()
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-        logs.close()
-
 
 def test_sweep_on_a_real_dask_scheduler_and_worker(tmp_path, dask_cluster):
     out = tmp_path / "sweep"
-    summary = run_sweep("paper-1d", 4, 0.05, out, scheduler=dask_cluster, duration=4.0)
+    summary = run_sweep("paper-1d", 4, 0.05, out, scheduler=dask_cluster.address, duration=4.0)
     assert summary["runs"] == 4 and summary["failed"] == 0 and summary["bounds_held"] == 4
     rows = read_rows(out / "sweep.csv")
     assert sorted(int(r["seed"]) for r in rows) == [0, 1, 2, 3]
@@ -76,7 +29,10 @@ def test_sweep_on_a_real_dask_scheduler_and_worker(tmp_path, dask_cluster):
 def test_resume_after_an_interrupted_sweep(tmp_path):
     out = tmp_path / "sweep"
     out.mkdir()
-    # an interrupted sweep: two finished rows, then a torn last line and a stale temp file
+    # an interrupted sweep: its manifest, two finished rows, then a torn last line and a stale
+    # temp file
+    manifest = {"scenario": "paper-1d", "deviation": 0.05, "plant": "pinocchio", "duration": 2.0}
+    (out / "manifest.json").write_text(json.dumps(manifest))
     header = columns("paper-1d")
     with open(out / "sweep.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=header)

@@ -6,7 +6,7 @@ from __future__ import annotations
 def metrics_table(metrics_by_run: dict[str, dict], cols, name_width: int) -> str:
     """A fixed-width table: one row per run, ``cols`` = ``(key, title, format)`` triples."""
     head = f"{'run':<{name_width}}" + " ".join(
-        f"{title:>{len(fmt.format(0.0))}}" for _, title, fmt in cols
+        f"{title:>{len(fmt.format(0))}}" for _, title, fmt in cols
     )
     rows = [head]
     for name, metrics in metrics_by_run.items():
@@ -18,4 +18,4 @@ def metrics_table(metrics_by_run: dict[str, dict], cols, name_width: int) -> str
 
 def _cell(value, fmt: str) -> str:
     """``value`` formatted, or ``-`` right-aligned for a quantity the run does not have."""
-    return f"{'-':>{len(fmt.format(0.0))}}" if value is None else fmt.format(value)
+    return f"{'-':>{len(fmt.format(0))}}" if value is None else fmt.format(value)

@@ -15,17 +15,17 @@ believed quantity is off by exactly the stated fraction). The ``exact`` runs use
 from __future__ import annotations
 
 import dataclasses
+import math
 import multiprocessing
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .. import _io
-from ..config import option
+from ..config import check_run_size, option
 from ..control import ImpedanceLaw
 from ..errors import ConfigurationError
 from ..estimation import (
@@ -46,6 +46,10 @@ MODELS = ("exact", "deviated")
 
 def _pos(x) -> bool:
     return x > 0
+
+
+#: The largest ``rate dt`` the study's RK4 integration accepts (its real-axis edge is 2.79).
+RK4_RATE_LIMIT = 2.5
 
 
 @dataclass(frozen=True)
@@ -84,14 +88,32 @@ class Paper1DConfig:
                                        "(NaN; the last finite one is held)",
                                        lambda x: 0 <= x < 1, "in [0, 1)")  # fmt: skip
     seed: int = option(0, "seed of the deviation signs and dropouts", lambda x: x >= 0, ">= 0")
+    max_steps: int = option(1_000_000, "largest duration/dt of a run (time and memory bound)",
+                            lambda x: x >= 1, ">= 1")  # fmt: skip
 
     def __post_init__(self) -> None:
         if self.rho_inf >= self.rho0:
             raise ConfigurationError(
                 f"rho_inf: must be > 0 and < rho0 = {self.rho0}, got {self.rho_inf!r}"
             )
-        if self.dt > self.duration:
-            raise ConfigurationError(f"dt: must be <= duration = {self.duration}, got {self.dt!r}")
+        check_run_size(self.duration, self.dt, self.max_steps)
+        # RK4 is stable on the real axis up to rate dt = 2.79: the loop's fastest rates are the
+        # estimator's 2k/((1 - w_f) rho_inf) (docs/design.md Sec. 4.2), D and sqrt(K)
+        w_f = (1.0 + self.c_follower) / 3.0
+        rates = {
+            "k": 2.0 * self.k / ((1.0 - w_f) * self.rho_inf),
+            "D": self.D,
+            "K": math.sqrt(self.K),
+            "a": self.a,
+            "b": math.sqrt(self.b),
+        }
+        name, rate = max(rates.items(), key=lambda item: item[1])
+        if rate * self.dt > RK4_RATE_LIMIT:
+            raise ConfigurationError(
+                f"dt: {self.dt:g} s is too long for {name} = {getattr(self, name):g} (a rate of"
+                f" {rate:.3g}/s; RK4 needs rate dt <= {RK4_RATE_LIMIT}): use dt <="
+                f" {RK4_RATE_LIMIT / rate:.3g} s"
+            )
 
     @property
     def c_follower(self) -> float:
@@ -247,6 +269,20 @@ def _run_one(cfg: Paper1DConfig, estimator: str, model: str, dev: dict) -> Paper
     return Paper1DRun(estimator, model, result, e, rho, metrics)
 
 
+def _end_with_parent() -> None:
+    """In a worker: ask Linux to end it if its parent dies (even by SIGKILL, which the parent
+    cannot catch); elsewhere nothing."""
+    import ctypes
+    import signal
+
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the CLI's handler, inherited by fork
+
+
 def run_paper_1d(
     config: Paper1DConfig | None = None, progress=None, workers: int | None = None
 ) -> Paper1DStudy:
@@ -277,12 +313,17 @@ def run_paper_1d(
                 progress(run.name)
     else:
         context = multiprocessing.get_context("fork")  # the runs share nothing but cfg
-        with ProcessPoolExecutor(workers, mp_context=context) as pool:
-            futures = [pool.submit(_run_one, cfg, e, m, dev) for e, m in jobs]
-            for future in futures:
-                run = future.result()
+        pool = context.Pool(workers, initializer=_end_with_parent)
+        try:
+            pending = [pool.apply_async(_run_one, (cfg, e, m, dev)) for e, m in jobs]
+            for job in pending:
+                run = job.get()
                 runs[run.name] = run
                 if progress is not None:
                     progress(run.name)
+            pool.close()
+        finally:
+            pool.terminate()  # on any exit, a signal included: no worker outlives the study
+            pool.join()
     wall = time.perf_counter() - start
     return Paper1DStudy(cfg, runs, dev, wall)

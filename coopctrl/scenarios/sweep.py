@@ -14,10 +14,12 @@ scheduler address, with no change to the code.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
+import os
 import time
 import traceback
 from pathlib import Path
@@ -27,7 +29,8 @@ import numpy as np
 from .. import _io
 from ..errors import ConfigurationError
 
-__all__ = ["SCENARIOS", "columns", "sweep_run", "run_sweep", "read_rows"]
+__all__ = ["SCENARIOS", "MIN_DURATION", "columns", "sweep_run", "check_sweep", "run_sweep",
+           "read_rows"]  # fmt: skip
 
 SCENARIOS = ("paper-1d", "youbots-3d")
 
@@ -236,6 +239,114 @@ def _histogram(path: Path, scenario, rows, deviation) -> None:
     plt.close(fig)
 
 
+#: The smallest simulated time a run of a sweep may ask for [s]: each scenario's metrics need
+#: rows over a quarter of the run, at its log rate.
+MIN_DURATION = {"paper-1d": 0.1, "youbots-3d": 0.1}
+
+_MANIFEST = "manifest.json"
+_LOCK = ".sweep.lock"
+
+
+def check_sweep(scenario, runs, deviation, duration=None, workers=2, plant="pinocchio") -> None:
+    """Validate a sweep's arguments (the checks :func:`run_sweep` makes first).
+
+    Raises:
+        ConfigurationError: naming the argument and what is allowed.
+    """
+    from ..sim.plant import ENGINES
+
+    if scenario not in SCENARIOS:
+        raise ConfigurationError(
+            f"scenario must be one of {', '.join(SCENARIOS)}, got {scenario!r}"
+        )
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+        raise ConfigurationError(f"runs must be an integer >= 1, got {runs!r}")
+    if not (isinstance(deviation, (int, float)) and 0.0 <= deviation < 1.0):
+        raise ConfigurationError(f"deviation must be in [0, 1), got {deviation!r}")
+    if duration is not None and not (
+        isinstance(duration, (int, float)) and math.isfinite(duration)
+        and duration >= MIN_DURATION[scenario]
+    ):  # fmt: skip
+        raise ConfigurationError(
+            f"duration must be at least {MIN_DURATION[scenario]:g} s for {scenario}, got"
+            f" {duration!r}"
+        )
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigurationError(f"workers must be an integer >= 1, got {workers!r}")
+    if plant not in ENGINES:
+        raise ConfigurationError(f"plant must be one of {', '.join(ENGINES)}, got {plant!r}")
+    if scenario == "paper-1d" and plant != "pinocchio":
+        raise ConfigurationError("plant: paper-1d runs on its own 1-D plant; --plant is for 3-D")
+    if plant == "mujoco":
+        from ..sim.mujoco_plant import import_mujoco
+
+        import_mujoco()  # a missing extra is one line now, not a failed row per seed
+
+
+@contextlib.contextmanager
+def _folder_lock(out: Path):
+    """One writer per sweep folder: a lock file holding the owner's pid. A lock whose owner is
+    gone (a killed sweep) is taken over."""
+    out.mkdir(parents=True, exist_ok=True)
+    lock = out / _LOCK
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                owner = int(lock.read_text().strip() or 0)
+            except (OSError, ValueError):
+                owner = 0
+            if owner and _alive(owner):
+                raise ConfigurationError(
+                    f"--out: {out} is being written by another sweep (pid {owner}); wait for it"
+                    " or use another folder"
+                ) from None
+            lock.unlink(missing_ok=True)  # stale: its sweep was killed
+            continue
+        with os.fdopen(fd, "w") as handle:
+            handle.write(f"{os.getpid()}\n")
+        break
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _check_manifest(out: Path, manifest: dict) -> None:
+    """Refuse to resume a sweep whose parameters differ (naming them); else record them."""
+    path = out / _MANIFEST
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, ValueError):
+            old = None
+        if not isinstance(old, dict):
+            raise ConfigurationError(f"--out: {path} is unreadable; use another folder")
+        differ = sorted(k for k in manifest if old.get(k) != manifest[k])
+        if differ:
+            what = ", ".join(f"{k} {old.get(k)!r} (now {manifest[k]!r})" for k in differ)
+            raise ConfigurationError(
+                f"--out: {out} holds a sweep with other parameters: {what}; use another folder"
+            )
+    elif (out / "sweep.csv").exists():
+        raise ConfigurationError(
+            f"--out: {out} holds a sweep.csv without its {_MANIFEST}; use another folder"
+        )
+    else:
+        _io.write_json(path, manifest)
+
+
 def run_sweep(
     scenario: str,
     runs: int,
@@ -249,85 +360,111 @@ def run_sweep(
 ) -> dict:
     """Run (or resume) a sweep into ``out_dir`` and return its summary.
 
+    The folder holds ``manifest.json`` (the sweep's parameters: a rerun with other ones is
+    refused), ``sweep.csv`` (one row per seed, rewritten atomically after every run),
+    ``summary.json`` and ``histogram.png``; one sweep writes to it at a time (a lock file with
+    its pid). Resuming skips the seeds done and retries the seeds whose row failed. The summary
+    counts the rows of the CSV as written.
+
     Args:
         scenario: one of :data:`SCENARIOS`.
         runs: number of seeds, ``0 .. runs - 1``.
         deviation: largest relative deviation ``D`` in [0, 1).
-        out_dir: where ``sweep.csv``, ``summary.json`` and ``histogram.png`` go.
+        out_dir: the sweep's folder.
         scheduler: address of an existing Dask scheduler (``tcp://host:port``); default an
             in-process ``LocalCluster`` of ``workers`` processes.
         duration: simulated time of each run [s]; default the scenario's.
+        workers: LocalCluster workers, >= 1.
         progress: show a progress bar.
         plant: the engine of ``youbots-3d`` (:data:`~coopctrl.sim.plant.ENGINES`).
 
     Raises:
-        ConfigurationError: bad arguments.
+        ConfigurationError: bad arguments, a folder another sweep writes or that holds another
+            sweep. ClusterError: the Dask scheduler was lost (the rows done are kept).
     """
-    from ..sim.plant import ENGINES
-
-    if scenario not in SCENARIOS:
-        raise ConfigurationError(
-            f"scenario must be one of {', '.join(SCENARIOS)}, got {scenario!r}"
-        )
-    if plant not in ENGINES:
-        raise ConfigurationError(f"plant must be one of {', '.join(ENGINES)}, got {plant!r}")
-    if scenario == "paper-1d" and plant != "pinocchio":
-        raise ConfigurationError("plant: paper-1d runs on its own 1-D plant; --plant is for 3-D")
-    if plant == "mujoco":
-        from ..sim.mujoco_plant import import_mujoco
-
-        import_mujoco()  # a missing extra is one line now, not a failed row per seed
-    if isinstance(runs, bool) or int(runs) != runs or runs < 1:
-        raise ConfigurationError(f"runs must be an integer >= 1, got {runs!r}")
-    if not (isinstance(deviation, (int, float)) and 0.0 <= deviation < 1.0):
-        raise ConfigurationError(f"deviation must be in [0, 1), got {deviation!r}")
-    if duration is not None and not (math.isfinite(duration) and duration > 0):
-        raise ConfigurationError(f"duration must be > 0, got {duration!r}")
+    check_sweep(scenario, runs, deviation, duration, workers, plant)
     out = Path(out_dir)
     csv_path = out / "sweep.csv"
     header = columns(scenario)
-    rows = read_rows(csv_path)
-    if rows and set(rows[0]) != set(header):
-        raise ConfigurationError(f"{csv_path} holds another scenario's sweep; use another --out")
-    done = {int(r["seed"]) for r in rows}
-    todo = [s for s in range(int(runs)) if s not in done]
-    start = time.perf_counter()
-    if todo:
-        from distributed import Client, LocalCluster, as_completed
-
-        cluster = None
-        if scheduler is None:
-            cluster = LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+    manifest = {"scenario": scenario, "deviation": float(deviation), "plant": plant,
+                "duration": None if duration is None else float(duration)}  # fmt: skip
+    with _folder_lock(out):
+        _check_manifest(out, manifest)
+        rows = read_rows(csv_path)
+        if rows and set(rows[0]) != set(header):
+            raise ConfigurationError(
+                f"{csv_path} holds another scenario's sweep; use another --out"
             )
-            client = Client(cluster)
-        else:
-            client = Client(scheduler, timeout="20s")
-        bar = None
+        rows = [r for r in rows if not str(r.get("error", ""))]  # failed seeds are retried
+        done = {int(r["seed"]) for r in rows}
+        todo = [seed for seed in range(int(runs)) if seed not in done]
+        start = time.perf_counter()
+        if todo:
+            _run_on_dask(scenario, todo, deviation, duration, plant, scheduler, workers, progress,
+                         rows, csv_path, header)  # fmt: skip
+        elif not csv_path.exists():
+            _write_csv(csv_path, header, rows)
+        written = [r for r in read_rows(csv_path) if int(r["seed"]) < runs]  # what the CSV holds
+        summary = _summary(scenario, written, deviation, time.perf_counter() - start)
+        _io.write_json(out / "summary.json", summary)
+        _histogram(out / "histogram.png", scenario, written, deviation)
+    return summary
+
+
+def _run_on_dask(scenario, todo, deviation, duration, plant, scheduler, workers, progress, rows,
+                 csv_path, header) -> None:  # fmt: skip
+    """Run the seeds ``todo`` on Dask, appending each row and rewriting the CSV as it comes."""
+    import logging
+
+    from distributed import Client, LocalCluster, as_completed
+
+    from ..errors import ClusterError
+
+    # a lost scheduler is the one line raised below, not 37 lines of Dask's logs
+    quiet = [logging.getLogger(name) for name in list(logging.root.manager.loggerDict)
+             if name.startswith("distributed")] + [logging.getLogger("distributed")]  # fmt: skip
+    levels = [logger.level for logger in quiet]
+    for logger in quiet:
+        logger.setLevel(logging.CRITICAL + 1)
+    cluster = client = bar = None
+    try:
+        try:
+            if scheduler is None:
+                cluster = LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True,
+                    dashboard_address=None,
+                )  # fmt: skip
+                client = Client(cluster)
+            else:
+                client = Client(scheduler, timeout="20s")
+        except OSError as exc:
+            raise ClusterError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
         if progress:
             from tqdm import tqdm
 
             bar = tqdm(total=len(todo), desc=f"sweep {scenario}", unit="run")
+        futures = client.map(
+            sweep_run, [scenario] * len(todo), todo, [deviation] * len(todo),
+            [duration] * len(todo), [plant] * len(todo), pure=False,
+        )  # fmt: skip
         try:
-            futures = client.map(
-                sweep_run, [scenario] * len(todo), todo, [deviation] * len(todo),
-                [duration] * len(todo), [plant] * len(todo), pure=False,
-            )  # fmt: skip
             for future in as_completed(futures):
                 rows.append(future.result())
                 _write_csv(csv_path, header, rows)
                 if bar is not None:
                     bar.update(1)
-        finally:
-            if bar is not None:
-                bar.close()
-            client.close()
-            if cluster is not None:
-                cluster.close()
-    elif not csv_path.exists():
-        _write_csv(csv_path, header, rows)
-    rows = [r for r in rows if int(r["seed"]) < runs]
-    summary = _summary(scenario, rows, deviation, time.perf_counter() - start)
-    _io.write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    _histogram(out / "histogram.png", scenario, rows, deviation)
-    return summary
+        except Exception as exc:  # sweep_run never raises: this is the cluster failing
+            where = scheduler or "the local cluster"
+            raise ClusterError(
+                f"lost the Dask scheduler {where} ({type(exc).__name__}) after"
+                f" {len(rows)} rows; they are kept in {csv_path}, rerun to resume"
+            ) from None
+    finally:
+        if bar is not None:
+            bar.close()
+        for closing in (client, cluster):
+            if closing is not None:
+                with contextlib.suppress(Exception):
+                    closing.close()
+        for logger, level in zip(quiet, levels):
+            logger.setLevel(level)

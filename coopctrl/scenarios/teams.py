@@ -32,7 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _io
-from ..config import option
+from ..config import check_run_size, option
 from ..controllers import (
     FollowerController,
     LeaderController,
@@ -111,11 +111,14 @@ class TeamConfig:
         "robots share their nominal task-space inertias "
         "offline, so each computes the team's force loop exactly",
     )
+    max_steps: int = option(2_000_000, "largest duration/dt of a run (time and memory bound)",
+                            lambda x: x >= 1, ">= 1")  # fmt: skip
 
     def __post_init__(self) -> None:
         for name in ("rho_inf_position", "rho_inf_orientation"):
             if getattr(self, name) >= self.rho0:
                 raise ConfigurationError(f"{name}: must be < rho0 = {self.rho0}")
+        check_run_size(self.duration, self.dt, self.max_steps)
 
 
 def ring_grasp(theta: float, radius: float, top: float, tilt: float) -> pin.SE3:
@@ -280,7 +283,8 @@ class TeamRun:
         m = self.metrics
         rows.append(
             f"tracking error final {m['tracking_error_final_position']:.2e} m; grasp error max "
-            f"{m['constraint_error_max']:.1e} m; peak effort {m['peak_effort_ratio']:.2f}; "
+            f"{m['constraint_error_max']:.1e} m; peak effort {m['peak_effort_ratio']:.2f}"
+            f" ({m['saturated_samples']} saturated joint samples); "
             f"{m['realtime_factor']:.2f} x real time"
         )
         return "\n".join(rows)

@@ -15,6 +15,7 @@ noisy sensors), ``ideal`` (the paper's instantaneous sensing, exact model).
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _io
-from ..config import option
+from ..config import check_run_size, option
 from ..controllers import (
     FollowerController,
     LeaderController,
@@ -62,6 +63,11 @@ __all__ = [
 #: The runs: the proposed estimator with an exact model, with deviations, and with the paper's
 #: instantaneous sensing; then the reconstructed baseline [14] and explicit communication, each
 #: with the exact and the deviated model (the 1-D study's grid, in 3-D).
+#: A youBot base's speed limit [m/s] (datasheet, robots/README.md).
+YOUBOT_BASE_SPEED = 0.8
+#: Peak speed of a minimum-jerk segment per unit of distance and time: 15/8.
+_MIN_JERK_PEAK = 1.875
+
 RUNS = (
     "exact",
     "deviated",
@@ -133,6 +139,8 @@ class Youbots3DConfig:
     log_every: int = option(10, "keep one log row every this many steps (10: 100 Hz)",
                             lambda x: x >= 1, ">= 1")  # fmt: skip
     seed: int = option(0, "seed of the plant deviations and sensor noise", lambda x: x >= 0, ">= 0")
+    max_steps: int = option(2_000_000, "largest duration/dt of a run (time and memory bound)",
+                            lambda x: x >= 1, ">= 1")  # fmt: skip
 
     def __post_init__(self) -> None:
         for axis in ("position", "orientation"):
@@ -140,8 +148,16 @@ class Youbots3DConfig:
                 raise ConfigurationError(
                     f"rho_inf_{axis}: must be < rho0_{axis} = {getattr(self, f'rho0_{axis}')}"
                 )
-        if self.dt > self.duration:
-            raise ConfigurationError(f"dt: must be <= duration = {self.duration}, got {self.dt}")
+        check_run_size(self.duration, self.dt, self.max_steps)
+        # the bases carry the box: its path must be within their speed (a youBot: 0.8 m/s);
+        # each segment goes (travel_x/2, +-travel_y) in the plane
+        speed = _MIN_JERK_PEAK * math.hypot(0.5 * self.travel_x, self.travel_y) / self.segment
+        if speed > YOUBOT_BASE_SPEED:
+            raise ConfigurationError(
+                f"travel_x, travel_y, segment: the path needs {speed:.2f} m/s of the bases, a"
+                f" youBot's reaches {YOUBOT_BASE_SPEED} m/s; shorten the travel or lengthen"
+                " segment"
+            )
 
     @property
     def c_follower(self) -> float:
@@ -378,9 +394,10 @@ class Youbots3DStudy:
             ("tracking_error_final_position", "track.pos[m]", "{:12.2e}"),
             ("constraint_error_max", "grasp.err[m]", "{:12.2e}"),
             ("peak_effort_ratio", "effort", "{:6.2f}"),
+            ("saturated_samples", "saturated", "{:9d}"),
             ("realtime_factor", "x realtime", "{:10.2f}"),
         ]
-        return metrics_table({n: r.metrics for n, r in self.runs.items()}, cols, 10)
+        return metrics_table({n: r.metrics for n, r in self.runs.items()}, cols, 18)
 
 
 def run_youbots_3d(

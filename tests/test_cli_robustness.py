@@ -1,0 +1,273 @@
+"""The command line as an adversary uses it: nothing lost, nothing left running, no broken run
+reported as a success, and bad input refused before anything runs."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from coopctrl import _io
+from coopctrl.cli import main
+
+COOPCTRL = [str(Path(sys.executable).parent / "coopctrl")]  # the console script
+
+
+def _run(args, **kw):
+    return subprocess.run(COOPCTRL + args, capture_output=True, text=True, timeout=600, **kw)
+
+
+def _children(pid: int) -> set[int]:
+    """Every descendant of ``pid`` (from /proc)."""
+    parents = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            parents[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    out, frontier = set(), {pid}
+    while frontier:
+        frontier = {p for p, parent in parents.items() if parent in frontier} - out
+        out |= frontier
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["youbots-3d", "--duration", "1e12"], "max_steps = 2000000; set max_steps"),
+        (["paper-1d", "--config", "{dt50}"], "dt: 50 s is too long"),
+        (["paper-1d", "--config", "{K}"], "too long for K"),
+        (["youbots-3d", "--config", "{far}"], "needs 1.35 m/s of the bases"),
+        (["heterogeneous", "--config", "{het}"], "dt: must be <= duration"),
+        (["paper-1d", "--config", "{binary}"], "is not UTF-8 text"),
+        (["paper-1d", "--config", "{utf16}"], "is not UTF-8 text"),
+    ],
+)
+def test_absurd_or_broken_requests_are_refused_before_running(tmp_path, args, match):
+    files = {
+        "dt50": "dt = 50.0\nduration = 100.0\n",
+        "K": "K = 1e300\n",
+        "far": "travel_x = 10.0\n",
+        "het": "dt = 2.0\nduration = 1.0\n",
+    }
+    for name, text in files.items():
+        (tmp_path / f"{name}.toml").write_text(text)
+    (tmp_path / "binary.toml").write_bytes(bytes(range(256)))
+    (tmp_path / "utf16.toml").write_text("duration = 1.0\n", encoding="utf-16")
+    args = [a.format(**{n: tmp_path / f"{n}.toml" for n in [*files, "binary", "utf16"]})
+            for a in args]  # fmt: skip
+    out = tmp_path / "out"
+    proc = _run([*args, "--out", str(out)])
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and match in lines[0], lines
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("kind", ["file", "under-file", "empty", "unwritable"])
+def test_bad_output_folders_are_refused_before_running(tmp_path, kind):
+    (tmp_path / "a_file").write_text("x")
+    out = {
+        "file": str(tmp_path / "a_file"),
+        "under-file": str(tmp_path / "a_file" / "sub"),
+        "empty": "",
+        "unwritable": "/proc/coopctrl-test/out",  # not even root writes there
+    }[kind]
+    start = time.perf_counter()
+    proc = _run(["youbots-3d", "--out", out, "--quiet"])
+    assert proc.returncode == 2 and "--out" in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert time.perf_counter() - start < 30  # refused at once, not after a run
+
+
+def test_a_run_whose_metrics_are_not_finite_fails_and_writes_nothing(tmp_path, capsys):
+    from coopctrl import SimulationDivergedError
+
+    with pytest.raises(SimulationDivergedError, match=r"runs\.exact\.max_abs_xi = nan"):
+        _io.check_finite({"runs": {"exact": {"max_abs_xi": float("nan")}}})
+    _io.check_finite({"a": [1.0, None, {"b": 2}]})
+    with pytest.raises(ValueError):
+        _io.write_json(tmp_path / "m.json", {"x": float("inf")})  # never a NaN literal
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_a_write_that_fails_half_way_keeps_the_previous_set(tmp_path, monkeypatch):
+    out = tmp_path / "res"
+    assert main(["paper-1d", "--out", str(out), "--quiet", "--config", str(_short(tmp_path))]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    calls = {"n": 0}
+    original = _io.write_figure
+
+    def failing(path, fig, dpi=130):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise OSError(28, "No space left on device")
+        return original(path, fig, dpi)
+
+    monkeypatch.setattr(_io, "write_figure", failing)
+    assert main(["paper-1d", "--out", str(out), "--quiet", "--config", str(_short(tmp_path))]) == 1
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".res.")] == []
+
+
+def _short(tmp_path: Path) -> Path:
+    path = tmp_path / "short.toml"
+    path.write_text("duration = 1.0\n")
+    return path
+
+
+def test_sigterm_ends_every_worker_the_command_started(tmp_path):
+    """paper-1d on its worker processes, terminated: exit 143, one line, no process left."""
+    config = tmp_path / "long.toml"
+    config.write_text("duration = 900.0\n")  # minutes of work per run
+    proc = subprocess.Popen(
+        [*COOPCTRL, "paper-1d", "--out", str(tmp_path / "out"), "--config", str(config)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.time() + 60
+    workers = set()
+    while time.time() < deadline and len(workers) < 2:
+        workers = _children(proc.pid)
+        time.sleep(0.2)
+    assert len(workers) >= 2, "paper-1d started no worker processes"
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1] == "coopctrl paper-1d: terminated"
+    time.sleep(0.5)
+    assert not [p for p in workers if _alive(p)], "workers outlived the command"
+    assert not (tmp_path / "out").exists()
+
+
+def test_sigkill_of_the_command_ends_its_workers_too(tmp_path):
+    """SIGKILL cannot be caught: the workers ask Linux to end them with their parent."""
+    config = tmp_path / "long.toml"
+    config.write_text("duration = 900.0\n")
+    proc = subprocess.Popen(
+        [*COOPCTRL, "paper-1d", "--out", str(tmp_path / "out"), "--config", str(config)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    deadline = time.time() + 60
+    workers = set()
+    while time.time() < deadline and len(workers) < 2:
+        workers = _children(proc.pid)
+        time.sleep(0.2)
+    assert len(workers) >= 2
+    time.sleep(1.0)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    deadline = time.time() + 30
+    while time.time() < deadline and [p for p in workers if _alive(p)]:
+        time.sleep(0.2)
+    assert not [p for p in workers if _alive(p)], "workers outlived a killed command"
+
+
+# -- sweeps -------------------------------------------------------------------------------------
+SWEEP = ["sweep", "paper-1d", "--deviation", "0.05", "--duration", "2.0", "--workers", "1",
+         "--quiet"]  # fmt: skip
+
+
+def test_two_sweeps_into_one_folder_lose_nothing(tmp_path):
+    """The second sweep is refused while the first writes; the first's summary counts what its
+    CSV holds."""
+    out = tmp_path / "sw"
+    first = subprocess.Popen(
+        [*COOPCTRL, *SWEEP, "--runs", "8", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.time() + 60
+    while time.time() < deadline and not (out / ".sweep.lock").exists():
+        time.sleep(0.1)
+    second = _run([*SWEEP, "--runs", "6", "--out", str(out)])
+    assert second.returncode == 2 and "being written by another sweep (pid" in second.stderr
+    _, err = first.communicate(timeout=600)
+    assert first.returncode == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    rows = (out / "sweep.csv").read_text().strip().splitlines()[1:]
+    assert summary["runs"] == len(rows) == 8
+    assert not (out / ".sweep.lock").exists()
+
+
+def test_resume_refuses_other_parameters_and_retries_failed_rows(tmp_path):
+    out = tmp_path / "sw"
+    assert _run([*SWEEP, "--runs", "2", "--out", str(out)]).returncode == 0
+    other = _run([*SWEEP[:3], "0.1", *SWEEP[4:], "--runs", "2", "--out", str(out)])
+    assert other.returncode == 2 and "deviation 0.05 (now 0.1)" in other.stderr
+    # a failed row (as a crashed worker leaves it) is retried on resume, not counted as done
+    csv_path = out / "sweep.csv"
+    lines = csv_path.read_text().splitlines()
+    header = lines[0].split(",")
+    cells = lines[2].split(",")
+    cells[header.index("ok")], cells[header.index("error")] = "False", "RuntimeError: boom"
+    csv_path.write_text("\n".join([lines[0], lines[1], ",".join(cells)]) + "\n")
+    again = _run([*SWEEP, "--runs", "2", "--out", str(out)])
+    assert again.returncode == 0, again.stderr
+    assert "boom" not in csv_path.read_text()
+    assert json.loads((out / "summary.json").read_text())["failed"] == 0
+
+
+def test_a_sweep_with_failed_rows_exits_1_and_a_rerun_retries_them(tmp_path, monkeypatch, capsys):
+    """Runs that fail (here every one, in this process's own threads-only cluster) are rows
+    with their error; the command exits 1 saying so, and a rerun retries exactly those."""
+    from distributed import LocalCluster
+
+    from coopctrl.scenarios import sweep
+
+    healthy = sweep._paper_1d_run
+
+    def broken(seed, deviation, duration, plant):
+        raise RuntimeError(f"seed {seed} broke")
+
+    monkeypatch.setattr(sweep, "_paper_1d_run", broken)
+    out = tmp_path / "sw"
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster:  # fmt: skip
+        args = ["sweep", "paper-1d", "--runs", "2", "--deviation", "0.05", "--duration", "1.0",
+                "--scheduler", cluster.scheduler_address, "--out", str(out), "--quiet"]  # fmt: skip
+        assert main(args) == 1
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "2 of 2 runs failed" in err[0] and "broke" in err[0]
+        monkeypatch.setattr(sweep, "_paper_1d_run", healthy)
+        assert main(args) == 0
+    assert json.loads((out / "summary.json").read_text())["failed"] == 0
+
+
+def test_a_lost_scheduler_is_one_line_exit_1_rows_kept(tmp_path, dask_cluster):
+    """A real loopback scheduler and worker; the scheduler is killed mid-sweep."""
+    out = tmp_path / "sw"
+    proc = subprocess.Popen(
+        [*COOPCTRL, "sweep", "paper-1d", "--deviation", "0.05", "--duration", "5.0",
+         "--runs", "40", "--scheduler", dask_cluster.address, "--out", str(out), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    csv_path = out / "sweep.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if csv_path.exists() and len(csv_path.read_text().strip().splitlines()) >= 3:
+            break
+        time.sleep(0.2)
+    dask_cluster.scheduler.kill()
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "lost the Dask scheduler" in lines[0], lines
+    assert dask_cluster.address in lines[0]
+    assert len(csv_path.read_text().strip().splitlines()) >= 3  # the rows done are kept
