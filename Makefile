@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench figures docs clean
+.PHONY: demo test lint bench figures docs notebooks clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -17,6 +17,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+notebooks: $(STAMP)  # JupyterLab from .venv/ on the tutorials (installs the notebooks extra)
+	$(PY) -m pip install --quiet -e '.[dev,mujoco,notebooks]'
+	$(VENV)/bin/jupyter lab notebooks/
 
 figures: $(STAMP)
 	bash docs/make_figures.sh

@@ -7,6 +7,7 @@ docstrings, "(13)", are the paper's.
 
 from __future__ import annotations
 
+from . import sim
 from .control import ImpedanceLaw, posture_torque, wrench_to_torque
 from .controllers import (
     CooperativeController,
@@ -64,6 +65,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "__version__",
+    "sim",
     # errors
     "CoopCtrlError",
     "ConfigurationError",

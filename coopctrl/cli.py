@@ -123,19 +123,32 @@ def _cmd_youbots_3d(args) -> int:
 
     overrides = {} if args.duration is None else {"duration": args.duration}
     cfg = load_config(Youbots3DConfig, args.config, **overrides)
-    bar = _PercentBar(len(RUNS), "youbots-3d", args.quiet)
-    with _running(bar):
-        study = run_youbots_3d(
-            cfg, progress=lambda name, fraction: bar(fraction, name), plant=args.plant
-        )
-    _write(args.out, study.metrics(), lambda out: study.write(out, animation=not args.viz))
-    _say(args, study.summary_table())
-    _say(args, f"{len(study.runs)} runs in {study.wall_time_s:.1f} s; results in {args.out}")
-    if args.viz:
-        from .viz.meshcat_view import replay_live
+    view = None
+    if args.viz:  # stream the runs as they are computed, then replay the exact run
+        from .viz.meshcat_view import LiveView
 
-        run = study.runs["exact"]
-        replay_live(*run.plant.scene(), run.log.t, run.log.q)
+        view = LiveView(on_start=lambda url: print(f"meshcat viewer (live): {url}", flush=True))
+    bar = _PercentBar(len(RUNS), "youbots-3d", args.quiet)
+    try:
+        with _running(bar):
+            study = run_youbots_3d(
+                cfg,
+                progress=lambda name, fraction: bar(fraction, name),
+                plant=args.plant,
+                observer=view,
+            )
+        _write(args.out, study.metrics(), lambda out: study.write(out, animation=not args.viz))
+        _say(args, study.summary_table())
+        _say(args, f"{len(study.runs)} runs in {study.wall_time_s:.1f} s; results in {args.out}")
+        if view is not None:
+            run = study.runs["exact"]
+            print(f"{view.frames} frames drawn live at {view.url}")
+            with contextlib.suppress(EOFError):
+                input("press Enter to replay the exact run ")
+            view.replay(run.log.t, run.log.q)
+    finally:
+        if view is not None:
+            view.close()
     return 0
 
 
@@ -321,7 +334,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "youbots-3d",
-        help="two youBots carry a box along a 3-D trajectory on the closed-chain plant",
+        help="two youBots carry a box along a 3-D trajectory (Pinocchio or MuJoCo plant)",
         description="Run the two-youBot scenario (exact, deviated and ideal-sensing runs) and "
         "write metrics.json, figures and animation.html (a standalone meshcat page) into --out.",
         epilog="Config keys (flat TOML, all optional; default, meaning):\n"
@@ -332,22 +345,21 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--viz",
         action="store_true",
-        help="replay the exact run live in the meshcat viewer instead of animation.html",
+        help="draw the runs live in the meshcat viewer (its URL is printed at the first frame)"
+        " as they are computed, then replay the exact run, instead of writing animation.html",
     )
     p.set_defaults(func=_cmd_youbots_3d)
 
-    from .scenarios.teams import TeamConfig
+    from .scenarios.teams import HETEROGENEOUS_DEFAULTS, TeamConfig
 
-    team_epilog = "Config keys (flat TOML, all optional; default, meaning):\n" + describe_config(
-        TeamConfig
-    )
+    keys = "Config keys (flat TOML, all optional; default, meaning):\n"
+    team_epilog = keys + describe_config(TeamConfig)
     p = sub.add_parser(
         "heterogeneous",
-        help="a panda on a base and a youBot share a box by their payloads (c_l != c_f); "
-        "its defaults differ from the table below: box_mass 1.0, box_size 0.5, lift 0.02",
+        help="a panda on a base and a youBot share a box by their payloads (c_l != c_f)",
         description="A panda (leader) and a youBot (follower) carry a box; the load shares follow "
         "their payloads. Writes metrics.json, load_sharing.png, errors.png, animation.html.",
-        epilog=team_epilog,
+        epilog=keys + describe_config(TeamConfig, HETEROGENEOUS_DEFAULTS),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_run_options(p, duration_default=12.0)

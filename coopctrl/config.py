@@ -132,9 +132,12 @@ def check_run_size(duration: float, dt: float, max_steps: int) -> None:
         )
 
 
-def describe_config(cls: type) -> str:
-    """A table of the keys of ``cls`` with their defaults and meanings, for ``--help``."""
+def describe_config(cls: type, defaults: Mapping[str, Any] | None = None) -> str:
+    """A table of the keys of ``cls`` with the defaults a command uses (the dataclass's, or
+    ``defaults`` where a command has its own) and their meanings, for ``--help``."""
+    defaults = defaults or {}
     lines = []
     for f in dataclasses.fields(cls):
-        lines.append(f"  {f.name:<20} {f.default!r:<10} {f.metadata.get('doc', '')}")
+        value = defaults.get(f.name, f.default)
+        lines.append(f"  {f.name:<20} {value!r:<10} {f.metadata.get('doc', '')}")
     return "\n".join(lines)

@@ -37,7 +37,7 @@ from .object import RigidObject, check_grasp_transform, grasp_jacobian
 from .robot import MobileManipulator
 from .safety import Faults, SafetyLimits, WristMonitor
 from .sensing import WrenchFilter, WrenchLowPass, loop_gain, loop_matrix
-from .sharing import load_shares
+from .sharing import impedance_weight, load_shares
 from .trajectory import SE3Trajectory
 
 __all__ = [
@@ -685,6 +685,16 @@ class FollowerController(CooperativeController):
     ) -> None:
         self.estimator = check_follower_estimator(estimator, allow_communication)
         super().__init__(robot, team, index, null_space, **options)
+        weight = getattr(estimator, "weight", None)  # an estimator normalised by 1/(1 - w_i)
+        if weight is not None:
+            expected = impedance_weight(float(team.c[index]), team.n_robots)
+            if abs(weight - expected) > 1e-12:
+                raise ConfigurationError(
+                    f"estimator: built for the weight w = {weight:.6g}, but the team gives robot"
+                    f" {index} c = {team.c[index]:.6g} of N = {team.n_robots}, w ="
+                    f" {expected:.6g}; build it with c=team.c[{index}],"
+                    f" n_robots=team.n_robots"
+                )
         self._initial = None if initial_estimate is None else pin.SE3(initial_estimate)
         self._t0: float | None = None
         self._p_df: np.ndarray | None = None

@@ -13,6 +13,7 @@ and frame name so that several robots can be appended into one Pinocchio model.
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,15 @@ import pinocchio as pin
 from .errors import UnknownRobotError
 from .robot import MobileManipulator
 
-__all__ = ["ROBOT_NAMES", "ARM_BASE", "BaseSpec", "load_robot", "free_flying_hand", "robots_dir"]
+__all__ = [
+    "ROBOT_NAMES",
+    "ARM_BASE",
+    "ARM_COLORS",
+    "BaseSpec",
+    "load_robot",
+    "free_flying_hand",
+    "robots_dir",
+]
 
 ROBOT_NAMES = ("youbot", "panda", "ur5", "kinova")
 
@@ -179,12 +188,78 @@ def _load_youbot() -> tuple[pin.Model, pin.GeometryModel, np.ndarray]:
     return model, geom, q_home
 
 
-def _load_arm_on_base(name: str) -> tuple[pin.Model, pin.GeometryModel, np.ndarray]:
-    loader, tool, locked, home = _ARMS[name]
-    arm = pin.buildModelFromUrdf(str(_example_robot_urdf(loader)))
+#: The colour an arm from example-robot-data is drawn in (RGBA): its meshes are drawn in one
+#: colour, so that a view tells the robots apart.
+ARM_COLORS = {
+    "panda": (0.92, 0.92, 0.95, 1.0),
+    "ur5": (0.35, 0.55, 0.85, 1.0),
+    "kinova": (0.25, 0.25, 0.3, 1.0),
+}
+
+
+def _arm_geometry(urdf: Path, arm: pin.Model, name: str, tool: str) -> pin.GeometryModel:
+    """What draws the arm, in its colour: the panda's collision meshes from example-robot-data
+    (STL, light enough to inline in a standalone page); for the UR5, whose collision STLs draw
+    black in three.js, and the Kinova, whose meshes are Collada files of 7 MB (40 MB of page for
+    a team of six), a capsule along each link of its kinematic chain."""
+    if name in ("ur5", "kinova"):
+        geom = _chain_capsules(arm, arm.getFrameId(tool), radius=0.04)
+    else:
+        package_dir = urdf.resolve().parents[4]  # .../share holds example-robot-data/robots/
+        geom = pin.buildGeomFromUrdf(
+            arm, str(urdf), pin.GeometryType.COLLISION, package_dirs=[str(package_dir)]
+        )
+    for obj in geom.geometryObjects:
+        obj.meshColor = np.array(ARM_COLORS[name])
+        obj.overrideMaterial = True
+    return geom
+
+
+def _chain_capsules(model: pin.Model, tool_frame: int, radius: float) -> pin.GeometryModel:
+    """A capsule from each joint to each of its children (and the last to the tool frame)."""
+    import coal
+
+    geom = pin.GeometryModel()
+    ends = {j: [] for j in range(model.njoints)}
+    for j in range(1, model.njoints):
+        ends[model.parents[j]].append(model.jointPlacements[j].translation)
+    tool = model.frames[tool_frame]
+    ends[tool.parentJoint].append(tool.placement.translation)
+    for j in range(1, model.njoints):
+        for k, end in enumerate(ends[j]):
+            length = float(np.linalg.norm(end))
+            if length < 1e-6:
+                continue
+            z = end / length
+            x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+            x /= np.linalg.norm(x)
+            R = np.column_stack([x, np.cross(z, x), z])
+            obj = pin.GeometryObject(
+                f"{model.names[j]}_link_{k}", j, 0, pin.SE3(R, 0.5 * end),
+                coal.Capsule(radius, length),
+            )  # fmt: skip
+            geom.addGeometryObject(obj)
+    return geom
+
+
+@functools.cache
+def _arm_parts(name: str) -> tuple[pin.Model, pin.GeometryModel]:
+    """The arm's model and geometry, parsed once per process (the Kinova's meshes take half a
+    second); callers copy them."""
+    loader, _, locked, _ = _ARMS[name]
+    urdf = _example_robot_urdf(loader)
+    arm = pin.buildModelFromUrdf(str(urdf))
+    arm_geom = _arm_geometry(urdf, arm, name, _ARMS[name][1])
     if locked:
         ids = [arm.getJointId(j) for j in locked]
-        arm = pin.buildReducedModel(arm, ids, pin.neutral(arm))
+        arm, arm_geom = pin.buildReducedModel(arm, arm_geom, ids, pin.neutral(arm))
+    return arm, arm_geom
+
+
+def _load_arm_on_base(name: str) -> tuple[pin.Model, pin.GeometryModel, np.ndarray]:
+    _, tool, _, home = _ARMS[name]
+    parsed, parsed_geom = _arm_parts(name)
+    arm, arm_geom = pin.Model(parsed), pin.GeometryModel(parsed_geom)
     arm.addFrame(
         pin.Frame(
             "grasp",
@@ -196,7 +271,7 @@ def _load_arm_on_base(name: str) -> tuple[pin.Model, pin.GeometryModel, np.ndarr
     )
     base, base_geom = _base_model(ARM_BASE)
     model, geom = pin.appendModel(
-        base, arm, base_geom, pin.GeometryModel(), base.getFrameId("arm_mount"), pin.SE3.Identity()
+        base, arm, base_geom, arm_geom, base.getFrameId("arm_mount"), pin.SE3.Identity()
     )
     q_home = pin.neutral(model)
     if home is not None:

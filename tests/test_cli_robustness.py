@@ -271,3 +271,27 @@ def test_a_lost_scheduler_is_one_line_exit_1_rows_kept(tmp_path, dask_cluster):
     assert len(lines) == 1 and "lost the Dask scheduler" in lines[0], lines
     assert dask_cluster.address in lines[0]
     assert len(csv_path.read_text().strip().splitlines()) >= 3  # the rows done are kept
+
+
+@pytest.mark.parametrize("command", ["paper-1d", "youbots-3d", "heterogeneous", "team"])
+def test_help_lists_the_defaults_the_command_runs_with(command, capsys):
+    import dataclasses
+
+    from coopctrl.config import load_config
+    from coopctrl.scenarios.paper1d import Paper1DConfig
+    from coopctrl.scenarios.teams import HETEROGENEOUS_DEFAULTS, TeamConfig
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig
+
+    cls, defaults = {
+        "paper-1d": (Paper1DConfig, None),
+        "youbots-3d": (Youbots3DConfig, None),
+        "heterogeneous": (TeamConfig, HETEROGENEOUS_DEFAULTS),
+        "team": (TeamConfig, None),
+    }[command]
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = capsys.readouterr().out
+    used = load_config(cls, defaults=defaults)
+    for f in dataclasses.fields(cls):
+        line = next(x for x in text.splitlines() if x.split()[:1] == [f.name])
+        assert line.split()[1] == repr(getattr(used, f.name)), (f.name, line)

@@ -338,3 +338,12 @@ def test_world_axis_bounds_make_a_run_nearly_but_not_exactly_rotation_invariant(
     moved_loose = _rotated_paths(loose, 1000.0, T)  # the same linear gain 2k/rho_inf
     assert 1e-6 < moved_tight < 1e-4, moved_tight
     assert moved_loose < 1e-3 * moved_tight, moved_loose
+
+
+def test_a_follower_refuses_an_estimator_built_for_another_share():
+    """c is given to the team and to the estimator: a mismatch (0.3 vs 0.9) is refused."""
+    team = TeamConstants(OBJ, _grasps(2), 20.0, 100.0, [0.1, 0.9])
+    wrong = PrescribedPerformanceEstimator(_perf(), 1.0, c=0.3)
+    with pytest.raises(ConfigurationError, match=r"w = 0.433333.*c = 0.9 of N = 2, w = 0.633333"):
+        FollowerController(_hands(2)[1], team, 1, wrong)
+    FollowerController(_hands(2)[1], team, 1, PrescribedPerformanceEstimator(_perf(), 1.0, c=0.9))

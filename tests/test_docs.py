@@ -48,3 +48,39 @@ def test_no_citation_points_outside_the_repository_and_cited_sections_exist():
         assert not outside.search(text), f"{name} cites a file users do not have"
         for sec in re.findall(r"docs/design\.md(?:,)? (?:Sec\. )?(\d+(?:\.\d+)?)", text):
             assert sec in sections, f"{name} cites docs/design.md section {sec}, not in it"
+
+
+def test_every_name_the_readme_and_the_api_page_mention_is_importable_where_they_say():
+    """The README's API table (each row: its modules, then the names they hold) and every
+    heading of docs/api.md."""
+    import importlib
+    import re
+
+    root = Path(__file__).resolve().parent.parent
+    readme = (root / "README.md").read_text()
+    table = readme.split("re-exported from `coopctrl`:\n", 1)[1].split("\n\n", 1)[0]
+    checked = 0
+    for row in table.strip().splitlines()[2:]:
+        where, what = row.strip("|").split("|")[:2]
+        names = [n for n in re.findall(r"`([^`]+)`", where) if re.fullmatch(r"[\w.]+", n)]
+        modules = [importlib.import_module(n if n.startswith("coopctrl") else f"coopctrl.{n}")
+                   for n in names]  # fmt: skip
+        for token in re.findall(r"`([^`]+)`", what):
+            name = token.split("(")[0].split(".")[0]
+            if not re.fullmatch(r"[A-Za-z_]\w*", name) or "," in token:
+                continue  # attribute lists, extras
+            found = any(hasattr(m, name) for m in modules) or any(
+                importlib.util.find_spec(f"{m.__name__}.{name}") for m in modules
+                if hasattr(m, "__path__")
+            )  # fmt: skip
+            assert found, f"README: {name} is not in {[m.__name__ for m in modules]}"
+            checked += 1
+    assert checked > 30
+    api = (root / "docs" / "api.md").read_text()
+    module = None
+    for line in api.splitlines():
+        if line.startswith("## `"):
+            module = importlib.import_module(line[4:].split("`")[0])
+        elif line.startswith("- **`") and module is not None:
+            name = re.match(r"- \*\*`(?:class |def )?(\w+)", line).group(1)
+            assert hasattr(module, name), f"docs/api.md: {module.__name__}.{name}"

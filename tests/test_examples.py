@@ -33,3 +33,17 @@ def test_readme_api_example_runs():
         q, v = ctrl.robot.q_home.copy(), np.zeros(ctrl.robot.nv)
         tau = ctrl.step(0.0, q, v, np.array([0.0, 0.0, -3.9, 0.0, 0.0, 0.0]))
         assert tau.shape == (ctrl.robot.nv,) and np.all(np.isfinite(tau))
+
+
+def test_readme_simulate_it_runs():
+    """The README's "Simulate it" block, after the dozen lines: a 10 s run within its bounds."""
+    import numpy as np
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    first = readme.split("## A team in a dozen lines", 1)[1].split("```python\n", 1)[1]
+    second = readme.split("### Simulate it", 1)[1].split("```python\n", 1)[1]
+    namespace: dict = {}
+    for block in (first, second):
+        exec(compile(block.split("```", 1)[0], "README.md", "exec"), namespace)
+    log = namespace["log"]
+    assert np.nanmax(np.abs(log.xi)) < 1.0 and np.nanmax(log.constraint_error) < 1e-4

@@ -20,3 +20,12 @@ def test_notebook_runs(path):
     resources = {"metadata": {"path": str(path.parent)}}
     client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3", resources=resources)
     client.execute()
+    # a tutorial that warns teaches the reader to ignore warnings: none may be emitted
+    warned = [
+        out.get("text", "")
+        for cell in nb.cells
+        if cell.cell_type == "code"
+        for out in cell.get("outputs", [])
+        if out.get("output_type") == "stream" and out.get("name") == "stderr"
+    ]
+    assert not warned, f"{path.name} wrote to stderr: {warned[0][:500]}"

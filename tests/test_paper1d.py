@@ -144,6 +144,6 @@ def test_missing_config_file_and_bad_arguments(tmp_path, capsys):
 def test_config_api_names_the_key():
     with pytest.raises(ConfigurationError, match=r"^rho_inf"):
         load_config(Paper1DConfig, {"rho_inf": 1.0})
-    cfg = load_config(Paper1DConfig, {"dt": 1})  # an int where a float is expected is fine
-    assert cfg.dt == 1.0 and isinstance(cfg.dt, float)
+    cfg = load_config(Paper1DConfig, {"duration": 20})  # an int where a float is expected
+    assert cfg.duration == 20.0 and isinstance(cfg.duration, float)
     assert math.isclose(cfg.c_follower, 0.5)

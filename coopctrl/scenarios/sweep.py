@@ -228,13 +228,22 @@ def _histogram(path: Path, scenario, rows, deviation) -> None:
         ("max_abs_xi", "estimation_error_final", "tracking_error_final"),
         ("", " [m]", " [m]"),
     ):
-        vals = [float(r[key]) for r in good]
-        ax.hist(vals, bins=20, color="tab:blue", alpha=0.8)
+        vals = np.array([float(r[key]) for r in good])
+        if vals.size:  # the axis spans the data (a far-off bound would squash the bars)
+            lo, hi = float(vals.min()), float(vals.max())
+            pad = 0.05 * (hi - lo) if hi > lo else 0.05 * max(abs(hi), 1e-12)
+            ax.hist(vals, bins=20, range=(lo - pad, hi + pad), color="tab:blue", alpha=0.8)
+            ax.set_xlim(lo - pad, hi + pad)
         ax.set_xlabel(key + unit)
         ax.set_ylabel("runs")
         ax.grid(alpha=0.3)
-    axes[0].axvline(1.0, color="k", ls="--", lw=1.0, label="bound |e/rho| = 1")
-    axes[0].legend(fontsize=8)
+    xi = [float(r["max_abs_xi"]) for r in good]
+    if xi and max(xi) >= 0.5:
+        axes[0].axvline(1.0, color="k", ls="--", lw=1.0, label="bound |e/rho| = 1")
+    elif xi:
+        axes[0].plot([], [], " ", label=f"all below the bound |e/rho| = 1 (max {max(xi):.3g})")
+    if xi:
+        axes[0].legend(fontsize=8)
     _io.write_figure(path, fig)
     plt.close(fig)
 

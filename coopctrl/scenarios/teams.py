@@ -250,9 +250,11 @@ class TeamRun:
             written.append(_io.write_figure(out / filename, fig))
             close_figure(fig)
         if animation:
-            from ..viz.meshcat_view import write_animation_html
+            from ..viz.meshcat_view import color_robots, write_animation_html
 
             model, visual_model = self.plant.scene()
+            prefixes = [r.model.names[1].split("/")[0] + "/" for r in self.plant.robots]
+            visual_model = color_robots(visual_model, prefixes)  # robot i in PALETTE[i]
             written.append(
                 write_animation_html(
                     out / "animation.html", model, visual_model, self.log.t, self.log.q

@@ -330,9 +330,15 @@ def build(
 
 
 def run_one(
-    cfg: Youbots3DConfig, name: str, progress=None, plant: str = "pinocchio", **plant_options
+    cfg: Youbots3DConfig,
+    name: str,
+    progress=None,
+    plant: str = "pinocchio",
+    observer=None,
+    **plant_options,
 ) -> Youbots3DRun:
-    """Build and run one of :data:`RUNS` on the engine ``plant``."""
+    """Build and run one of :data:`RUNS` on the engine ``plant`` (``observer``: see
+    :func:`~coopctrl.sim.runner.run_closed_chain`)."""
     setup = build(cfg, name, plant=plant, **plant_options)
     log = run_closed_chain(
         setup.plant,
@@ -341,6 +347,7 @@ def run_one(
         setup.sensors,
         progress=progress,
         record_every=cfg.log_every,
+        observer=observer,
     )
     run = Youbots3DRun(name, log, setup.plant, setup.trajectory, {})
     run.metrics = _metrics(cfg, run, setup.sensing)
@@ -405,6 +412,7 @@ def run_youbots_3d(
     runs=RUNS,
     progress=None,
     plant: str = "pinocchio",
+    observer=None,
     **plant_options,
 ) -> Youbots3DStudy:
     """Run the scenario.
@@ -414,11 +422,12 @@ def run_youbots_3d(
         runs: which of :data:`RUNS` to run.
         progress: optional ``progress(run_name, fraction)``.
         plant: the engine (:data:`~coopctrl.sim.plant.ENGINES`); plant_options its options.
+        observer: called at every logged row of every run (a live view).
     """
     cfg = config or Youbots3DConfig()
     start = time.perf_counter()
     out = {}
     for name in runs:
         cb = None if progress is None else (lambda f, n=name: progress(n, f))
-        out[name] = run_one(cfg, name, cb, plant, **plant_options)
+        out[name] = run_one(cfg, name, cb, plant, observer, **plant_options)
     return Youbots3DStudy(cfg, out, time.perf_counter() - start)

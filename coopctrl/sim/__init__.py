@@ -8,6 +8,7 @@ from .closed_chain import ClosedChainPlant, WristSensor, perturbed, perturbed_ob
 from .ideal import IdealPlant, IdealResult
 from .line import LineController, LineFollower, LineLeader, LinePlant, LineResult
 from .metrics import run_metrics
+from .mujoco_plant import GraspCompliance, MujocoPlant  # mujoco itself is imported on use
 from .plant import Plant, scene_configuration, scene_model, solve_grasp_ik
 from .runner import ClosedChainLog, DivergenceLimits, run_closed_chain
 
@@ -23,6 +24,8 @@ __all__ = [
     "scene_model",
     "scene_configuration",
     "ClosedChainPlant",
+    "MujocoPlant",
+    "GraspCompliance",
     "WristSensor",
     "perturbed",
     "perturbed_object",

@@ -198,6 +198,7 @@ def run_closed_chain(
     progress=None,
     record_every: int = 1,
     limits: DivergenceLimits | None = None,
+    observer=None,
 ) -> ClosedChainLog:
     """Run the controllers on the plant from its current state for ``duration`` seconds.
 
@@ -220,6 +221,8 @@ def run_closed_chain(
         progress: optional callable ``progress(fraction)``, called about a hundred times.
         record_every: keep one row of the log every this many steps (long runs).
         limits: when the run counts as diverged; default :class:`DivergenceLimits()`.
+        observer: optional ``observer(plant, t, q_row)`` called at every logged row with the
+            scene's configuration (e.g. a :class:`~coopctrl.viz.meshcat_view.LiveView`).
 
     Returns:
         The log of the run.
@@ -280,6 +283,8 @@ def run_closed_chain(
         if k % record_every == 0 or k == steps:
             rec["t"].append(t)
             rec["q"].append(plant.scene_configuration())
+            if observer is not None:
+                observer(plant, t, rec["q"][-1])
             T_o = plant.object_pose()
             rec["p"].append(T_o.translation)
             rec["R"].append(T_o.rotation)

@@ -16,7 +16,56 @@ import pinocchio as pin
 
 from .. import _io
 
-__all__ = ["write_animation_html", "replay_live"]
+__all__ = ["PALETTE", "color_robots", "write_animation_html", "replay_live", "LiveView"]
+
+#: Colours (RGBA) that tell the robots of a team apart in a view, robot i in ``PALETTE[i]``.
+PALETTE = (
+    (0.90, 0.30, 0.20, 1.0),  # red
+    (0.20, 0.70, 0.30, 1.0),  # green
+    (0.85, 0.25, 0.80, 1.0),  # magenta
+    (0.95, 0.80, 0.10, 1.0),  # yellow
+    (0.15, 0.75, 0.85, 1.0),  # cyan
+    (0.55, 0.35, 0.85, 1.0),  # violet
+)
+
+
+def color_robots(visual_model: pin.GeometryModel, prefixes, colors=PALETTE):
+    """A copy of ``visual_model`` with every object of robot i (its name starts with
+    ``prefixes[i]``) drawn in ``colors[i]``."""
+    out = pin.GeometryModel(visual_model)
+    for obj in out.geometryObjects:
+        for prefix, color in zip(prefixes, colors):
+            if obj.name.startswith(prefix):
+                obj.meshColor = np.array(color)
+                obj.overrideMaterial = True
+    return out
+
+
+def _camera(model: pin.Model, visual_model: pin.GeometryModel, q: np.ndarray) -> float:
+    """The radius [m] around the object that holds every drawn part at the start and the end."""
+    data, gdata = model.createData(), visual_model.createData()
+    radius = 0.5
+    for row in (q[0], q[-1]):
+        pin.forwardKinematics(model, data, row)
+        pin.updateGeometryPlacements(model, data, visual_model, gdata)
+        points = np.array([g.translation for g in gdata.oMg]) - row[-7:-4]
+        radius = max(radius, float(np.max(np.linalg.norm(points, axis=1))))
+    return radius
+
+
+def _frame_camera(vis, radius: float) -> None:
+    """A three-quarter view from (1.1, -1.5, 1.0) radii off the target (meshcat's camera frame
+    is y-up)."""
+    vis["/Cameras/default/rotated/<object>"].set_property(
+        "position", [1.1 * radius, 1.0 * radius, 1.5 * radius]
+    )
+
+
+def _target(vis, q_row: np.ndarray) -> None:
+    """Point the camera at the object (the last seven entries of a scene configuration)."""
+    T = np.eye(4)
+    T[:3, 3] = q_row[-7:-4]
+    vis["/Cameras/default"].set_transform(T)
 
 
 def _viewer(model: pin.Model, visual_model: pin.GeometryModel):
@@ -28,7 +77,7 @@ def _viewer(model: pin.Model, visual_model: pin.GeometryModel):
 
     with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL
         vis = meshcat.Visualizer()
-    viz = MeshcatVisualizer(model, visual_model, visual_model)
+    viz = MeshcatVisualizer(model, pin.GeometryModel(), visual_model)  # no collision copy
     viz.initViewer(viewer=vis, open=False, loadModel=False)
     viz.loadViewerModel(rootNodeName="coopctrl")
     vis["/Grid"].set_property("visible", True)
@@ -49,8 +98,9 @@ def write_animation_html(
     q: np.ndarray,
     fps: float = 25.0,
 ) -> Path:
-    """Write a standalone meshcat page animating the configurations ``q`` (K, nq) at times
-    ``t`` (K,), sampled at ``fps``.
+    """Write a standalone meshcat page animating the configurations ``q`` (K, nq) of a scene
+    (:func:`~coopctrl.sim.plant.scene_model`: the object last) at times ``t`` (K,), sampled at
+    ``fps``; the camera frames the team and follows the object.
 
     Returns:
         The path written (atomically).
@@ -59,12 +109,15 @@ def write_animation_html(
 
     vis, viz = _viewer(model, visual_model)
     try:
+        _frame_camera(vis, _camera(model, visual_model, q))
+        _target(vis, q[0])
         anim = Animation(default_framerate=fps)
         live = viz.viewer
         for frame_index, k in enumerate(_frames(t, fps)):
             with anim.at_frame(vis, frame_index) as frame:
                 viz.viewer = frame  # pinocchio's visualizer writes transforms to its viewer
                 viz.display(q[k])
+                _target(frame, q[k])  # the camera follows the object
         viz.viewer = live
         vis.set_animation(anim, play=True, repetitions=1)
         html = vis.static_html()
@@ -92,3 +145,71 @@ def replay_live(
             time.sleep(1.0 / (fps * speed))
     finally:
         vis.window.server_proc.terminate()
+
+
+class LiveView:
+    """A meshcat viewer that a run draws into while it is computed (``coopctrl youbots-3d
+    --viz``), at most ``fps`` frames per second of *wall* time so that drawing costs the loop a
+    bounded fraction: a frame of the two youBots costs about 15-25 ms, so at the default 10
+    frames per second the exact 10 s run took 1.61 s instead of 1.22 s (measured; the viewer's
+    start included).
+
+    Use it as a run's observer, ``observer(plant, t, q_row)``; :meth:`replay` plays a log
+    afterwards; :meth:`close` stops the viewer's server. ``on_start(url)`` is called when the
+    viewer starts (at the first frame).
+    """
+
+    def __init__(self, fps: float = 10.0, on_start=None) -> None:
+        self.fps = float(fps)
+        self._on_start = on_start  # called with the URL when the viewer starts
+        self.frames = 0
+        self._vis = self._viz = self._scene = None
+        self._last = -np.inf
+
+    @property
+    def url(self) -> str | None:
+        """The viewer's address (once it has started)."""
+        return None if self._vis is None else self._vis.url()
+
+    def start(self, plant) -> str:
+        """Start the viewer on ``plant``'s scene (a new scene is loaded in place); its URL."""
+        model, visual_model = plant.scene()
+        if self._vis is None:
+            self._vis, self._viz = _viewer(model, visual_model)
+            self._scene = (model, visual_model)
+            if self._on_start is not None:
+                self._on_start(self._vis.url())
+        elif self._scene[0] is not model:
+            from pinocchio.visualize import MeshcatVisualizer
+
+            self._viz = MeshcatVisualizer(model, pin.GeometryModel(), visual_model)
+            self._viz.initViewer(viewer=self._vis, open=False, loadModel=False)
+            self._viz.loadViewerModel(rootNodeName="coopctrl")
+            self._scene = (model, visual_model)
+        return self._vis.url()
+
+    def __call__(self, plant, t: float, q_row: np.ndarray) -> None:
+        """Draw the scene at ``q_row`` unless the last frame was less than ``1/fps`` ago."""
+        now = time.perf_counter()
+        if self._vis is None or self._scene[0] is not plant.scene()[0]:
+            self.start(plant)
+            _frame_camera(self._vis, _camera(*self._scene, q_row[None, :]))
+        elif now - self._last < 1.0 / self.fps:
+            return
+        self._viz.display(q_row)
+        _target(self._vis, q_row)
+        self._last = now
+        self.frames += 1
+
+    def replay(self, t: np.ndarray, q: np.ndarray, speed: float = 1.0) -> None:
+        """Play a log (times ``t``, scene configurations ``q``) in real time."""
+        for k in _frames(t, self.fps):
+            self._viz.display(q[k])
+            _target(self._vis, q[k])
+            time.sleep(1.0 / (self.fps * speed))
+
+    def close(self) -> None:
+        """Stop the viewer's server."""
+        if self._vis is not None:
+            self._vis.window.server_proc.terminate()
+            self._vis = None
