@@ -81,9 +81,10 @@ def test_the_camera_frames_the_team_and_follows_the_box(tmp_path):
     out = tmp_path / "y"
     assert main(["youbots-3d", "--out", str(out), "--duration", "10.0", "--quiet"]) == 0
     commands = _commands(out / "animation.html")
+    camera = "/Cameras/default/rotated/<object>"
     position = next(
         c["value"] for c in commands
-        if c.get("type") == "set_property" and c["path"].endswith("/Cameras/default/rotated/<object>")
+        if c.get("type") == "set_property" and c["path"].endswith(camera)
     )  # fmt: skip
     assert np.linalg.norm(position) > 1.0  # both youBots (1.2 m apart) in view
     animation = next(c for c in commands if c.get("type") == "set_animation")
