@@ -16,7 +16,8 @@ def table(control: dict, scaling: dict | None) -> str:
     floor = control["floor_us"]["median"]
     rows = [
         f"Measured by `benchmarks/bench_control.py{' --quick' if control.get('quick') else ''}`"
-        f" on {control['cpu']} ({control['cores']} cores), robot `{control['robot']}`;"
+        f" on {control['cpu']} ({control['cores']} cores; its Pinocchio floor"
+        f" {floor:.1f} us: scale the timings by yours), robot `{control['robot']}`;"
         " microseconds per call after warm-up.",
         "",
         "| quantity | median [us] | p95 [us] | / Pinocchio floor |",

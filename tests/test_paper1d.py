@@ -74,10 +74,11 @@ def test_outputs(tmp_path, study):
         rows = list(csv.reader(handle))
     assert rows[0] == ["t", "x_o", "x_dl", "x_df", "e", "rho", "U_l", "U_f", "F_l", "F_f"]
     table = np.array(rows[1:], dtype=float)
-    assert table.shape == (20001, 10)
-    assert np.max(np.abs(table[:, 4]) / table[:, 5]) == pytest.approx(
-        metrics["runs"]["proposed-exact"]["max_abs_xi"], rel=1e-6
-    )
+    assert table.shape == (2001, 10)  # csv_every = 10: 100 Hz of the 1 kHz run
+    assert np.allclose(np.diff(table[:, 0]), 0.01)
+    xi_csv = np.max(np.abs(table[:, 4]) / table[:, 5])
+    xi = metrics["runs"]["proposed-exact"]["max_abs_xi"]  # from every step
+    assert xi_csv <= xi * (1 + 1e-9) and xi_csv == pytest.approx(xi, rel=1e-2)
 
 
 def test_cli_end_to_end(tmp_path, capsys):

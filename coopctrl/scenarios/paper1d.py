@@ -90,6 +90,8 @@ class Paper1DConfig:
     seed: int = option(0, "seed of the deviation signs and dropouts", lambda x: x >= 0, ">= 0")
     max_steps: int = option(1_000_000, "largest duration/dt of a run (time and memory bound)",
                             lambda x: x >= 1, ">= 1")  # fmt: skip
+    csv_every: int = option(10, "CSV rows every this many steps (10: 100 Hz at 1 ms)",
+                            lambda x: x >= 1, ">= 1")  # fmt: skip
 
     def __post_init__(self) -> None:
         if self.rho_inf >= self.rho0:
@@ -139,12 +141,15 @@ class Paper1DRun:
         """``<estimator>-<model>``."""
         return f"{self.estimator}-{self.model}"
 
-    def csv_text(self) -> str:
-        """The run as CSV with columns ``t,x_o,x_dl,x_df,e,rho,U_l,U_f,F_l,F_f``."""
+    def csv_text(self, every: int = 1) -> str:
+        """The run as CSV with columns ``t,x_o,x_dl,x_df,e,rho,U_l,U_f,F_l,F_f``, one row every
+        ``every`` steps (the last step always)."""
         r = self.result
         table = np.column_stack(
             [r.t, r.x_o, r.x_ref[:, 0], r.x_ref[:, 1], self.e, self.rho, r.U, r.F]
         )
+        rows = np.unique(np.r_[np.arange(0, len(table), every), len(table) - 1])
+        table = table[rows]
         header = "t,x_o,x_dl,x_df,e,rho,U_l,U_f,F_l,F_f"
         lines = [header]
         lines += [",".join(f"{v:.9g}" for v in row) for row in table]
@@ -175,7 +180,8 @@ class Paper1DStudy:
 
         out = Path(out_dir)
         written = [
-            _io.write_text(out / f"{name}.csv", run.csv_text()) for name, run in self.runs.items()
+            _io.write_text(out / f"{name}.csv", run.csv_text(self.config.csv_every))
+            for name, run in self.runs.items()
         ]
         written.append(_io.write_json(out / "metrics.json", self.metrics()))
         for filename, fig in paper_1d_figures(self).items():

@@ -61,6 +61,7 @@ def paper_1d_figures(study) -> dict[str, Figure]:
     runs = study.runs
     t0, t1 = _zoom_window(study)
     figs: dict[str, Figure] = {}
+    k = slice(None, None, max(1, round(0.005 / cfg.dt)))  # drawn at 200 Hz: the lines look alike
 
     # Fig. 6: e with the +-rho bounds; whole run and the last quarter.
     fig, axes = _new(
@@ -72,9 +73,9 @@ def paper_1d_figures(study) -> dict[str, Figure]:
             ref = runs[f"proposed-{model}"]
             for est in ("kosuge", "proposed"):
                 run = runs[f"{est}-{model}"]
-                ax.plot(run.result.t, run.e, **_STYLE[est])
-            ax.plot(ref.result.t, ref.rho, "k--", lw=1.0, label="+-rho(t)")
-            ax.plot(ref.result.t, -ref.rho, "k--", lw=1.0)
+                ax.plot(run.result.t[k], run.e[k], **_STYLE[est])
+            ax.plot(ref.result.t[k], ref.rho[k], "k--", lw=1.0, label="+-rho(t)")
+            ax.plot(ref.result.t[k], -ref.rho[k], "k--", lw=1.0)
             ax.set_ylabel("e [m]")
             ax.grid(alpha=0.3)
             if col == 1:
@@ -97,7 +98,7 @@ def paper_1d_figures(study) -> dict[str, Figure]:
             for est in ("kosuge", "explicit", "proposed"):
                 run = runs[f"{est}-{model}"]
                 r = run.result
-                ax.plot(r.t, r.x_o - r.x_ref[:, 0], **_STYLE[est])
+                ax.plot(r.t[k], (r.x_o - r.x_ref[:, 0])[k], **_STYLE[est])
             ax.axhline(bound, color="k", ls=":", lw=1.0, label="+-(c_f+1)/3 rho_inf (Cor. 2)")
             ax.axhline(-bound, color="k", ls=":", lw=1.0)
             ax.set_ylabel("x_o - x_dl [m]")
@@ -124,7 +125,7 @@ def paper_1d_figures(study) -> dict[str, Figure]:
                 ax = axes[row][col]
                 for est in ("kosuge", "explicit", "proposed"):
                     r = runs[f"{est}-{model}"].result
-                    ax.plot(r.t, getattr(r, column)[:, col], **_STYLE[est])
+                    ax.plot(r.t[k], getattr(r, column)[k, col], **_STYLE[est])
                 sub = "l" if who == "leader" else "f"
                 ax.set_ylabel(f"{symbol}_{sub} [N]")
                 ax.set_title(f"{who}, {_MODEL_TITLE[model]}")
