@@ -88,8 +88,8 @@ def test_the_camera_frames_the_team_and_follows_the_box(tmp_path):
     )  # fmt: skip
     assert np.linalg.norm(position) > 1.0  # both youBots (1.2 m apart) in view
     animation = next(c for c in commands if c.get("type") == "set_animation")
-    tracks = [clip for clip in animation["animations"] if clip["path"] == "/Cameras/default"]
-    assert tracks, "the camera does not move with the box"
+    tracks = [clip for clip in animation["animations"] if clip["path"] == "/meshcat"]
+    assert tracks, "the view does not follow the box"
     img = _screenshot(out / "animation.html", tmp_path / "shot.png")
     orange = (img[..., 0] > 0.8) & (img[..., 1] > 0.4) & (img[..., 1] < 0.7) & (img[..., 2] < 0.3)
     rows, cols = np.nonzero(orange)

@@ -62,10 +62,13 @@ def _frame_camera(vis, radius: float) -> None:
 
 
 def _target(vis, q_row: np.ndarray) -> None:
-    """Point the camera at the object (the last seven entries of a scene configuration)."""
+    """Keep the object (the last seven entries of a scene configuration) in the middle of the
+    view. meshcat's orbit camera always looks at the world origin, so the scene and its grid are
+    shifted under it instead: a camera that follows the object."""
     T = np.eye(4)
-    T[:3, 3] = q_row[-7:-4]
-    vis["/Cameras/default"].set_transform(T)
+    T[:2, 3] = -q_row[-7:-5]
+    vis["/meshcat"].set_transform(T)
+    vis["/Grid"].set_transform(T)
 
 
 def _viewer(model: pin.Model, visual_model: pin.GeometryModel):
@@ -117,7 +120,7 @@ def write_animation_html(
             with anim.at_frame(vis, frame_index) as frame:
                 viz.viewer = frame  # pinocchio's visualizer writes transforms to its viewer
                 viz.display(q[k])
-                _target(frame, q[k])  # the camera follows the object
+                _target(frame, q[k])  # the view follows the object
         viz.viewer = live
         vis.set_animation(anim, play=True, repetitions=1)
         html = vis.static_html()
