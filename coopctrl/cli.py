@@ -295,8 +295,9 @@ def _add_plant_option(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_run_options(p: argparse.ArgumentParser, duration_default: float) -> None:
-    _add_plant_option(p)
+def _add_run_options(p: argparse.ArgumentParser, duration_default: float, plant=True) -> None:
+    if plant:
+        _add_plant_option(p)
     p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
     p.add_argument("--duration", type=float, default=None,
                    help=f"simulated seconds (default {duration_default:g})")  # fmt: skip
@@ -410,11 +411,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "(the side-by-side table) and crosscheck.png (differences over time) into --out. Needs "
         "the mujoco extra. Config keys: those of youbots-3d.",
     )
-    p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
-    p.add_argument("--duration", type=float, default=None,
-                   help="simulated seconds (default 20)")  # fmt: skip
-    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    _add_run_options(p, duration_default=20.0, plant=False)
     p.set_defaults(func=_cmd_crosscheck)
 
     p = sub.add_parser(
@@ -425,11 +422,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "compliance.md and compliance.png into --out. Needs the mujoco extra. Config keys: those "
         "of youbots-3d.",
     )
-    p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
-    p.add_argument("--duration", type=float, default=None,
-                   help="simulated seconds (default 20)")  # fmt: skip
-    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    _add_run_options(p, duration_default=20.0, plant=False)
     p.set_defaults(func=_cmd_compliance)
 
     p = sub.add_parser(

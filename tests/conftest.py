@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import types
 from pathlib import Path
@@ -62,3 +64,23 @@ def dask_cluster(tmp_path):
             except subprocess.TimeoutExpired:
                 proc.kill()
         logs.close()
+
+
+def screenshot(page: Path, out: Path, size: str = "900,600"):
+    """Render a page in headless Chromium (Debian's, installed by .ci/run) and return the
+    image (H, W, 3) in [0, 1]; skip the test where there is no Chromium."""
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser is None:
+        pytest.skip("no chromium on this machine (.ci/run installs Debian's chromium)")
+    with tempfile.TemporaryDirectory() as profile:
+        subprocess.run(
+            [browser, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+             "--enable-unsafe-swiftshader", "--disable-background-networking",
+             "--disable-component-update", "--disable-sync", "--no-first-run",
+             f"--user-data-dir={profile}", f"--window-size={size}",
+             "--virtual-time-budget=6000", f"--screenshot={out}", page.as_uri()],
+            check=True, capture_output=True, timeout=120,
+        )  # fmt: skip
+    import matplotlib.image as mpimg
+
+    return mpimg.imread(out)[..., :3]

@@ -133,21 +133,27 @@ def _short(tmp_path: Path) -> Path:
     return path
 
 
-def test_sigterm_ends_every_worker_the_command_started(tmp_path):
-    """paper-1d on its worker processes, terminated: exit 143, one line, no process left."""
+def _paper_1d_with_workers(tmp_path: Path, output):
+    """A paper-1d command of minutes of work per run, once its worker processes are up."""
     config = tmp_path / "long.toml"
-    config.write_text("duration = 900.0\n")  # minutes of work per run
+    config.write_text("duration = 900.0\n")
     proc = subprocess.Popen(
         [*COOPCTRL, "paper-1d", "--out", str(tmp_path / "out"), "--config", str(config)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=output, stderr=output, text=True,
     )  # fmt: skip
     deadline = time.time() + 60
-    workers = set()
+    workers: set[int] = set()
     while time.time() < deadline and len(workers) < 2:
         workers = _children(proc.pid)
         time.sleep(0.2)
     assert len(workers) >= 2, "paper-1d started no worker processes"
     time.sleep(1.0)
+    return proc, workers
+
+
+def test_sigterm_ends_every_worker_the_command_started(tmp_path):
+    """paper-1d on its worker processes, terminated: exit 143, one line, no process left."""
+    proc, workers = _paper_1d_with_workers(tmp_path, subprocess.PIPE)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, err
@@ -159,19 +165,7 @@ def test_sigterm_ends_every_worker_the_command_started(tmp_path):
 
 def test_sigkill_of_the_command_ends_its_workers_too(tmp_path):
     """SIGKILL cannot be caught: the workers ask Linux to end them with their parent."""
-    config = tmp_path / "long.toml"
-    config.write_text("duration = 900.0\n")
-    proc = subprocess.Popen(
-        [*COOPCTRL, "paper-1d", "--out", str(tmp_path / "out"), "--config", str(config)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    deadline = time.time() + 60
-    workers = set()
-    while time.time() < deadline and len(workers) < 2:
-        workers = _children(proc.pid)
-        time.sleep(0.2)
-    assert len(workers) >= 2
-    time.sleep(1.0)
+    proc, workers = _paper_1d_with_workers(tmp_path, subprocess.DEVNULL)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
     deadline = time.time() + 30

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import json
-import shutil
-import subprocess
-import tempfile
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import screenshot
 
 from coopctrl import ConfigurationError, CoopCtrlError, load_robot
 from coopctrl.object import GRAVITY
@@ -193,10 +191,6 @@ def test_perturbed_plant_differs_within_the_deviation():
             assert b.mass != a.mass
 
 
-def _chromium():
-    return shutil.which("chromium") or shutil.which("chromium-browser")
-
-
 def test_animation_page_renders_in_headless_chromium(tmp_path):
     from coopctrl.viz.meshcat_view import write_animation_html
 
@@ -207,22 +201,7 @@ def test_animation_page_renders_in_headless_chromium(tmp_path):
     assert page.stat().st_size < 20e6
     text = page.read_text()
     assert "<html" in text.lower() and "three" in text.lower()
-    browser = _chromium()
-    if browser is None:
-        pytest.skip("no chromium on this machine (.ci/run installs Debian's chromium)")
-    shot = tmp_path / "shot.png"
-    with tempfile.TemporaryDirectory() as profile:
-        subprocess.run(
-            [browser, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-             "--enable-unsafe-swiftshader", "--disable-background-networking",
-             "--disable-component-update", "--disable-sync", "--no-first-run",
-             f"--user-data-dir={profile}", "--window-size=800,600",
-             "--virtual-time-budget=6000", f"--screenshot={shot}", page.as_uri()],
-            check=True, capture_output=True, timeout=120,
-        )  # fmt: skip
-    import matplotlib.image as mpimg
-
-    img = mpimg.imread(shot)[..., :3]
+    img = screenshot(page, tmp_path / "shot.png", "800,600")
     orange = (img[..., 0] > 0.8) & (img[..., 1] > 0.4) & (img[..., 1] < 0.7) & (img[..., 2] < 0.3)
     blue_box = (img[..., 2] > 0.7) & (img[..., 0] < 0.35) & (img[..., 1] > 0.35)
     assert orange.sum() > 50, "the youBots' orange links are not on the page"

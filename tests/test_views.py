@@ -5,13 +5,11 @@ from __future__ import annotations
 
 import base64
 import re
-import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import screenshot
 
 from coopctrl.cli import main
 from coopctrl.viz.meshcat_view import PALETTE
@@ -23,24 +21,6 @@ def _commands(page: Path) -> list[dict]:
 
     blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([^"]+)"\)', page.read_text())
     return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
-
-
-def _screenshot(page: Path, out: Path) -> np.ndarray:
-    browser = shutil.which("chromium") or shutil.which("chromium-browser")
-    if browser is None:
-        pytest.skip("no chromium on this machine (.ci/run installs Debian's chromium)")
-    with tempfile.TemporaryDirectory() as profile:
-        subprocess.run(
-            [browser, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-             "--enable-unsafe-swiftshader", "--disable-background-networking",
-             "--disable-component-update", "--disable-sync", "--no-first-run",
-             f"--user-data-dir={profile}", "--window-size=900,600",
-             "--virtual-time-budget=8000", f"--screenshot={out}", page.as_uri()],
-            check=True, capture_output=True, timeout=120,
-        )  # fmt: skip
-    import matplotlib.image as mpimg
-
-    return mpimg.imread(out)[..., :3]
 
 
 def _near(img: np.ndarray, rgb, tol: float = 0.2) -> int:
@@ -71,7 +51,7 @@ def test_every_robot_of_a_team_is_drawn(tmp_path, command, prefixes):
         drawn = [p for p in objects if f"/{prefix}" in p]
         # every link of the robot's model is in the scene (arm meshes or capsules, the base)
         assert len(drawn) == robot.visual_model.ngeoms >= 5, (prefix, len(drawn))
-    img = _screenshot(page, tmp_path / "shot.png")
+    img = screenshot(page, tmp_path / "shot.png")
     for i in range(len(prefixes)):
         assert _near(img, PALETTE[i]) > 300, f"robot {i} ({prefixes[i]}) is not on the screen"
 
@@ -90,7 +70,7 @@ def test_the_camera_frames_the_team_and_follows_the_box(tmp_path):
     animation = next(c for c in commands if c.get("type") == "set_animation")
     tracks = [clip for clip in animation["animations"] if clip["path"] == "/meshcat"]
     assert tracks, "the view does not follow the box"
-    img = _screenshot(out / "animation.html", tmp_path / "shot.png")
+    img = screenshot(out / "animation.html", tmp_path / "shot.png")
     orange = (img[..., 0] > 0.8) & (img[..., 1] > 0.4) & (img[..., 1] < 0.7) & (img[..., 2] < 0.3)
     rows, cols = np.nonzero(orange)
     assert rows.size > 50
