@@ -36,7 +36,7 @@ from .grasp import internal_force_projector
 from .object import RigidObject, check_grasp_transform, grasp_jacobian
 from .robot import MobileManipulator
 from .safety import Faults, SafetyLimits, WristMonitor
-from .sensing import WrenchFilter, WrenchLowPass, loop_gain, loop_matrix
+from .sensing import WrenchFilter, WrenchLowPass, loop_gain, loop_matrix, stable_filter_bound
 from .sharing import impedance_weight, load_shares
 from .trajectory import SE3Trajectory
 
@@ -242,7 +242,10 @@ class CooperativeController(ABC):
         wrench_filter: sampled sensing: a :class:`~coopctrl.sensing.WrenchFilter` to use as it
             is, or a float ``alpha`` for a :class:`~coopctrl.sensing.WrenchLowPass` checked
             against the loop gain at the first step; ``None`` designs one.
-        filter_margin: fraction of the stable bound ``2/(1 + g)`` used when designing, in (0, 1).
+        filter_margin: fraction of the stable edge used when designing, in (0, 1).
+        delay: sampled sensing: the reading's age in samples, >= 1 (1: the previous sample, what
+            a plain loop gives; more through a middleware or a slow sensor bus). The filter is
+            designed for it (:func:`~coopctrl.sensing.stable_filter_bound`).
         safety: the guards' limits; default :class:`~coopctrl.safety.SafetyLimits()`.
     """
 
@@ -257,6 +260,7 @@ class CooperativeController(ABC):
         period: float | None = None,
         wrench_filter: WrenchFilter | float | None = None,
         filter_margin: float = 0.8,
+        delay: int = 1,
         safety: SafetyLimits | None = None,
     ) -> None:
         if not isinstance(robot, MobileManipulator):
@@ -274,8 +278,10 @@ class CooperativeController(ABC):
                 "wrench_filter must be a WrenchFilter, a float alpha or None, got"
                 f" {type(wrench_filter).__name__}"
             )
-        if sensing == "instantaneous" and wrench_filter is not None:
-            raise ConfigurationError("wrench_filter applies to sampled sensing only")
+        if sensing == "instantaneous" and (wrench_filter is not None or delay != 1):
+            raise ConfigurationError("wrench_filter and delay apply to sampled sensing only")
+        if isinstance(delay, bool) or not isinstance(delay, int) or delay < 1:
+            raise ConfigurationError(f"delay must be an integer >= 1 (samples), got {delay!r}")
         safety = SafetyLimits() if safety is None else safety
         if not isinstance(safety, SafetyLimits):
             raise ConfigurationError(f"safety must be SafetyLimits, got {type(safety).__name__}")
@@ -287,6 +293,7 @@ class CooperativeController(ABC):
         self.sensing = sensing
         self.safety = safety
         self.filter_margin = float(filter_margin)
+        self.delay = delay
         grasp = team.grasps[index]
         self._team_grasps = team.grasps  # every grasp: offline constants (Remark 3)
         self._team_inertias = team.task_inertias
@@ -482,9 +489,10 @@ class CooperativeController(ABC):
     def design_wrench_filter(self, margin: float | None = None) -> WrenchLowPass:
         """Design the sampled-sensing filter at the prepared state and use it from the next
         reading on: a :class:`~coopctrl.sensing.WrenchLowPass` at ``margin`` (default
-        :attr:`filter_margin`) of the stable window ``2/(1 + g)`` of this robot's loop gain
-        ``g`` (:func:`~coopctrl.sensing.loop_gain` of :meth:`estimated_loop_matrix`). The filter
-        keeps the filtered wrench it had, so the step after a re-design is smooth.
+        :attr:`filter_margin`) of the stable edge of this robot's loop
+        (:meth:`estimated_loop_matrix`) read :attr:`delay` samples late; ``2/(1 + g)`` for one
+        sample. The filter keeps the filtered wrench it had, so the step after a re-design is
+        smooth.
 
         Raises:
             ConfigurationError: instantaneous sensing, no prepared step, or a bad margin.
@@ -499,10 +507,11 @@ class CooperativeController(ABC):
         return flt
 
     def _design_filter(self, margin: float, alpha) -> WrenchLowPass:
-        gain = loop_gain(self.estimated_loop_matrix())
-        flt = WrenchLowPass.design(gain, margin) if alpha is None else WrenchLowPass(alpha, gain)
+        K = self.estimated_loop_matrix()
+        gain, bound = loop_gain(K), stable_filter_bound(K, self.delay)
+        alpha = margin * bound if alpha is None else alpha
         self.loop_gain = gain
-        return flt
+        return WrenchLowPass(alpha, gain, bound=bound)
 
     def _prepared(self):
         if self._pending is None:

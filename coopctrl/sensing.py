@@ -67,18 +67,62 @@ def loop_matrix(Lambdas, J_ois, inv_M_o) -> np.ndarray:
     return K
 
 
-def stable_filter_bound(K: np.ndarray) -> float:
-    """The largest stable low-pass coefficient for the loop ``K``: the minimum over its
-    eigenvalues of ``2 Re(1 - lambda)/|1 - lambda|^2``, clipped to 1 (1 means no filter needed).
+def stable_filter_bound(K: np.ndarray, delay: int = 1) -> float:
+    """The largest stable low-pass coefficient for the loop ``K`` read ``delay`` samples late.
+
+    With the reading used at step k the true wrench of step ``k - delay`` and the low-pass
+    ``Ff_k = (1 - a) Ff_{k-1} + a F_{k-delay}``, each eigenvalue ``lambda`` of ``K`` (``F_k =
+    lambda Ff_k``) gives the characteristic polynomial
+
+        z^d - (1 - a) z^(d-1) - a lambda = 0,    d = delay,
+
+    stable when all its roots lie inside the unit circle. For ``d = 1`` this is the closed form
+    ``a < 2 Re(1 - lambda)/|1 - lambda|^2`` (``2/(1 + g)`` for ``lambda = -g``); for ``d > 1``
+    the edge is found numerically (a scan, then bisection to 1e-6). A longer delay narrows the
+    window: for two youBots (``g`` = 25.6) the edge is 0.0751 at one sample, 0.0390 at two,
+    0.0244 at three.
+
+    Args:
+        K: the loop matrix (:func:`loop_matrix`).
+        delay: the reading's age in samples, >= 1 (1: the previous sample).
+
+    Returns:
+        The edge in (0, 1]; 1 means the loop is stable unfiltered.
 
     Raises:
-        ConfigurationError: an eigenvalue with ``Re(lambda) >= 1`` (no low-pass stabilises it).
+        ConfigurationError: a bad ``delay``, or an eigenvalue no low-pass stabilises.
     """
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 1:
+        raise ConfigurationError(f"delay must be an integer >= 1 (samples), got {delay!r}")
     eig = np.linalg.eigvals(np.asarray(K, dtype=float))
     d = 1.0 - eig
     if np.any(d.real <= 0.0):
         raise ConfigurationError("the force loop has an eigenvalue with Re >= 1: no filter helps")
-    return float(min(1.0, np.min(2.0 * d.real / np.abs(d) ** 2)))
+    one_sample = float(min(1.0, np.min(2.0 * d.real / np.abs(d) ** 2)))
+    if delay == 1:
+        return one_sample
+
+    def stable(a: float) -> bool:
+        for lam in eig:
+            coeffs = np.zeros(delay + 1, dtype=complex)
+            coeffs[0], coeffs[1], coeffs[-1] = 1.0, -(1.0 - a), -a * lam
+            if np.max(np.abs(np.roots(coeffs))) >= 1.0:
+                return False
+        return True
+
+    grid = one_sample * np.geomspace(1e-4, 1.0, 200)  # a delay only narrows the window
+    stable_below = 0.0
+    for a in grid:
+        if not stable(a):
+            break
+        stable_below = a
+    else:
+        return one_sample
+    lo, hi = stable_below, a
+    while hi - lo > 1e-6 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
 
 
 def loop_gain(K: np.ndarray) -> float:
@@ -131,30 +175,37 @@ class WrenchLowPass(WrenchFilter):
 
     Args:
         alpha: coefficient in (0, 1]; 1 passes the reading through.
-        gain: the robot's force-loop gain ``g``; if given, ``alpha`` must lie inside the stable
-            window ``alpha < 2/(1 + g)``.
+        gain: the robot's force-loop gain ``g``; if given, ``alpha`` must lie inside the
+            one-sample window ``alpha < 2/(1 + g)``.
+        bound: the stable edge of ``alpha`` (:func:`stable_filter_bound`, any delay); if given,
+            ``alpha`` must lie below it (it replaces the window ``gain`` gives).
 
     Raises:
         ConfigurationError: ``alpha`` outside (0, 1] or outside the stable window.
     """
 
-    def __init__(self, alpha: float, gain: float | None = None) -> None:
+    def __init__(self, alpha: float, gain: float | None = None, bound: float | None = None):
         super().__init__()
         alpha = float(alpha)
         if not (math.isfinite(alpha) and 0.0 < alpha <= 1.0):
             raise ConfigurationError(f"alpha must be in (0, 1], got {alpha!r}")
         self.gain = None if gain is None else float(gain)
-        if self.gain is not None:
+        if bound is None and self.gain is not None:
             bound = min(1.0, 2.0 / (1.0 + self.gain))
-            if alpha >= bound:
-                raise ConfigurationError(
-                    f"alpha = {alpha:.4g} is outside the stable window alpha < 2/(1 + g) ="
-                    f" {bound:.4g} for the force-loop gain g = {self.gain:.3g}"
+        self.bound = None if bound is None else float(bound)
+        if self.bound is not None:
+            if alpha >= self.bound and self.bound < 1.0:
+                what = (
+                    f"alpha < 2/(1 + g) = {self.bound:.4g} for the force-loop gain g ="
+                    f" {self.gain:.3g}"
+                    if gain is not None
+                    else f"alpha < {self.bound:.4g}"
                 )
-            if alpha < 0.1 * bound:
+                raise ConfigurationError(f"alpha = {alpha:.4g} is outside the stable window {what}")
+            if alpha < 0.1 * self.bound:
                 warnings.warn(
-                    f"alpha = {alpha:.3g} is far inside the stable window ({bound:.3g}): the"
-                    " filtered wrench lags, which can destabilise the impedance loop",
+                    f"alpha = {alpha:.3g} is far inside the stable window ({self.bound:.3g}):"
+                    " the filtered wrench lags, which can destabilise the impedance loop",
                     stacklevel=2,
                 )
         self.alpha = alpha
@@ -165,6 +216,15 @@ class WrenchLowPass(WrenchFilter):
         if not 0.0 < margin < 1.0:
             raise ConfigurationError(f"margin must be in (0, 1), got {margin!r}")
         return cls(margin * min(1.0, 2.0 / (1.0 + gain)), gain)
+
+    @classmethod
+    def design_for_loop(cls, K: np.ndarray, margin: float = 0.8, delay: int = 1) -> WrenchLowPass:
+        """The filter at ``margin`` of the stable edge of the loop ``K`` read ``delay`` samples
+        late (:func:`stable_filter_bound`)."""
+        if not 0.0 < margin < 1.0:
+            raise ConfigurationError(f"margin must be in (0, 1), got {margin!r}")
+        bound = stable_filter_bound(K, delay)
+        return cls(margin * bound, loop_gain(K), bound=bound)
 
     def propose(self, wrench: np.ndarray, feedthrough: np.ndarray | None = None) -> np.ndarray:
         """``F_f + alpha (F_read - F_f)`` (the reading itself before the first step)."""
@@ -187,4 +247,4 @@ class WrenchLowPass(WrenchFilter):
         return out
 
     def __repr__(self) -> str:
-        return f"WrenchLowPass(alpha={self.alpha:.4g}, gain={self.gain})"
+        return f"WrenchLowPass(alpha={self.alpha:.4g}, gain={self.gain}, bound={self.bound})"

@@ -8,6 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import screenshot
+from hypothesis import given
+from hypothesis import strategies as st
 
 from coopctrl import ConfigurationError, CoopCtrlError, load_robot
 from coopctrl.object import GRAVITY
@@ -241,3 +243,64 @@ def test_cli_youbots_3d_end_to_end(tmp_path):
     }
     assert main(["youbots-3d", "--out", str(tmp_path / "z"), "--duration", "-1"]) == 2
     assert not (tmp_path / "z").exists()
+
+
+@given(g=st.floats(2.0, 60.0), delay=st.integers(1, 5))
+def test_delayed_window_is_the_edge_of_the_recursion(g, delay):
+    """stable_filter_bound(K, d) against the recursion it analyses, run directly: the scalar
+    mode Ff_k = (1 - a) Ff_{k-1} + a lambda Ff_{k-d}, lambda = -g, decays just inside the edge
+    and grows just outside it; d = 1 is 2/(1 + g) and d = 2 is 1/g (Jury's test)."""
+    K = np.diag([-g, 0.3])
+    edge = stable_filter_bound(K, delay)
+    if delay == 1:
+        assert edge == pytest.approx(2.0 / (1.0 + g))
+    if delay == 2:
+        assert edge == pytest.approx(1.0 / g, rel=1e-5)
+
+    def peak_late(a, steps=20000):
+        x = [1.0] + [0.0] * (delay - 1)  # newest first
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _ in range(steps):
+                x.insert(0, (1.0 - a) * x[0] + a * (-g) * x[delay - 1])
+                x.pop()
+        return float(np.nanmax(np.abs(x))) if np.all(np.isfinite(x)) else np.inf
+
+    assert peak_late(0.98 * edge) < 1e-3
+    assert not peak_late(1.02 * edge) < 1e3  # grows (to inf, where it overflows)
+
+
+@pytest.mark.parametrize("delay", [2, 3])
+@pytest.mark.parametrize(("fraction", "stable"), [(0.9, True), (1.25, False)])
+def test_delayed_readings_window_edge_on_the_closed_chain(delay, fraction, stable):
+    setup = build(HOLD, "exact")
+    plant, ctrls = setup.plant, setup.controllers
+    ctrls[0].prepare(0.0, *plant.robot_state(0))
+    bound = stable_filter_bound(ctrls[0].estimated_loop_matrix(), delay)
+    for c in ctrls:
+        c.wrench_filter = WrenchLowPass(fraction * bound)  # unchecked on purpose
+    try:
+        log = run_closed_chain(plant, ctrls, 1.0, setup.sensors, delays=[delay] * 2)
+        spread = np.max(np.abs(log.wrench_true[-100:] - log.wrench_true[-1]))
+    except CoopCtrlError:
+        spread = np.inf
+    assert (spread < 1e-3) == stable, spread
+
+
+def test_a_controller_designs_its_filter_for_its_delay():
+    """Readings two samples old: a controller told its delay holds the box still; one designed
+    for a single sample (0.8 of 0.0751) sits outside the two-sample window (0.0390): the
+    wrenches oscillate at the effort limits."""
+    for delay, stable in ((2, True), (1, False)):
+        setup = build(HOLD, "exact")
+        for c in setup.controllers:
+            c.delay = delay
+        try:
+            log = run_closed_chain(
+                setup.plant, setup.controllers, 1.0, setup.sensors, delays=[2, 2]
+            )
+            spread = np.max(np.abs(log.wrench_true[-100:] - log.wrench_true[-1]))
+        except CoopCtrlError:
+            spread = np.inf
+        assert (spread < 1e-3) == stable, (delay, spread)
+        if stable:
+            assert setup.controllers[0].wrench_filter.alpha == pytest.approx(0.8 * 0.0390, 1e-2)

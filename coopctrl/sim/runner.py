@@ -195,6 +195,7 @@ def run_closed_chain(
     duration: float,
     sensors: list[WristSensor] | None = None,
     dividers: list[int] | None = None,
+    delays: list[int] | None = None,
     progress=None,
     record_every: int = 1,
     limits: DivergenceLimits | None = None,
@@ -218,6 +219,9 @@ def run_closed_chain(
         dividers: sampled sensing: each controller runs every ``dividers[i]`` plant steps
             (default 1), its torques held in between; instantaneous sensing runs every
             controller at every step (the loop is solved at the plant rate).
+        delays: sampled sensing: the age in plant steps of each robot's reading (default 1, the
+            last step's wrench; a larger one models a slow bus or a middleware). Give each
+            controller the same ``delay`` so that it designs its filter for it.
         progress: optional callable ``progress(fraction)``, called about a hundred times.
         record_every: keep one row of the log every this many steps (long runs).
         limits: when the run counts as diverged; default :class:`DivergenceLimits()`.
@@ -241,7 +245,12 @@ def run_closed_chain(
     sensing = _sensing_of(controllers)
     sensors = sensors or [WristSensor(seed=i) for i in range(n)]
     dividers = dividers or [1] * n
+    delays = delays or [1] * n
     limits = limits or DivergenceLimits()
+    if len(delays) != n or any(
+        isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1 for d in delays
+    ):
+        raise ConfigurationError(f"delays must be one integer >= 1 per robot ({n}), got {delays}")
     if len(sensors) != n or len(dividers) != n:
         raise ConfigurationError(f"sensors and dividers must have one entry per robot ({n})")
     if any(int(d) != d or d < 1 for d in dividers):
@@ -256,6 +265,8 @@ def run_closed_chain(
     start = time.perf_counter()
 
     F_prev = plant.last_wrenches.copy()
+    # the true wrenches of the last max(delays) steps, newest first (the hold before the start)
+    history = [F_prev.copy() for _ in range(max(delays))]
     taus = [None] * n
     rec = {k: [] for k in ("t", "q", "p", "R", "xd", "Ft", "Fr", "err", "xi", "cerr")}
     rec_tau = [[] for _ in range(n)]
@@ -274,7 +285,7 @@ def run_closed_chain(
         else:
             for i, ctrl in enumerate(controllers):
                 if k % dividers[i] == 0:
-                    reads[i] = sensors[i].read(F_prev[i])
+                    reads[i] = sensors[i].read(history[delays[i] - 1][i])
                     taus[i] = ctrl.step(t, *plant.robot_state(i), reads[i])
         _check_faults(controllers, t)
         grasp_error = plant.grasp_error() if k % check_every == 0 else np.nan
@@ -299,6 +310,8 @@ def run_closed_chain(
         if k == steps:
             break
         F_prev = plant.step(taus)
+        history.insert(0, F_prev)
+        history.pop()
         if progress is not None and k % report == 0:
             progress(k / steps)
     _check_divergence(controllers, steps * dt, limits, plant.grasp_error())
