@@ -338,14 +338,17 @@ class CooperativeController(ABC):
         return self._period
 
     def _set_period(self, period: float) -> None:
+        self._validate_period(period)
+        self._period = period
+        self._monitor.period_known(period)
+
+    def _validate_period(self, period: float) -> None:
         if period > self.safety.max_period:
             raise ClockError(
                 f"t: the period {period:.6g} s is longer than max_period ="
                 f" {self.safety.max_period:g} s (SafetyLimits)"
             )
         self._check_period(period)
-        self._period = period
-        self._monitor.period_known(period)
 
     def _check_period(self, period: float) -> None:  # noqa: B027 - optional hook
         """Refuse a period at which this controller's own discretisation is unstable."""
@@ -380,8 +383,8 @@ class CooperativeController(ABC):
                 f" {now:.9g} < t <= {upper}; the controller is unchanged (retry with a good"
                 " time, or call resume(t) after a real jump of the clock)"
             )
-        if self._period is None:
-            self._set_period(dt)
+        if self._period is None:  # learned at the second step, kept when the step commits
+            self._validate_period(dt)
         return t - self._clock_offset
 
     def resume(self, t: float) -> None:
@@ -587,7 +590,10 @@ class CooperativeController(ABC):
         """
         if self._tau is None:
             raise ConfigurationError("call prepare(t, q, v) and torque(wrench) before commit()")
-        self._t_last = self._pending[0]
+        t_own = self._pending[0]
+        if self._period is None and self._t_last is not None:
+            self._set_period(t_own - self._t_last)
+        self._t_last = t_own
         self._monitor.commit(self.faults)
         if self._filter_proposed is not None:
             self._filter_proposed.commit()

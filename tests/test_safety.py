@@ -411,3 +411,20 @@ def test_a_run_that_breaks_its_grasps_ends_with_an_error():
         run_closed_chain(setup.plant, setup.controllers, 1.0)
     with pytest.raises(ConfigurationError, match="grasp_error"):
         DivergenceLimits(grasp_error=0.0)
+
+
+def test_a_refused_second_step_teaches_no_period():
+    """The period is learned from the first two *accepted* steps: a refused second call (its
+    torque would not be finite) leaves it unknown."""
+    setup, _, calls = _twin_steps(3)
+    hand = free_flying_hand(2.0, [0.01] * 3)
+    team = TeamConstants(setup.plant.object, setup.plant.grasps, 20.0, 100.0, [0.5, 0.5])
+    ctrl = LeaderController(hand, team, 0, setup.trajectory)
+    q, v = pin.neutral(hand.model), np.zeros(6)
+    F = np.array([0, 0, -3.9, 0, 0, 0.0])
+    ctrl.step(0.0, q, v, F)
+    with pytest.raises(NonFiniteInputError):
+        ctrl.step(0.004, q, np.full(6, 1e160), F)
+    assert ctrl.period is None
+    ctrl.step(0.001, q, v, F)
+    assert ctrl.period == pytest.approx(1e-3)
