@@ -416,7 +416,7 @@ def test_a_run_that_breaks_its_grasps_ends_with_an_error():
 def test_a_refused_second_step_teaches_no_period():
     """The period is learned from the first two *accepted* steps: a refused second call (its
     torque would not be finite) leaves it unknown."""
-    setup, _, calls = _twin_steps(3)
+    setup = build(HOLD, "exact")
     hand = free_flying_hand(2.0, [0.01] * 3)
     team = TeamConstants(setup.plant.object, setup.plant.grasps, 20.0, 100.0, [0.5, 0.5])
     ctrl = LeaderController(hand, team, 0, setup.trajectory)
