@@ -511,10 +511,12 @@ class CooperativeController(ABC):
 
     def _design_filter(self, margin: float, alpha) -> WrenchLowPass:
         K = self.estimated_loop_matrix()
-        gain, bound = loop_gain(K), stable_filter_bound(K, self.delay)
-        alpha = margin * bound if alpha is None else alpha
-        self.loop_gain = gain
-        return WrenchLowPass(alpha, gain, bound=bound)
+        if alpha is None:
+            flt = WrenchLowPass.design_for_loop(K, margin, self.delay)
+        else:  # a user's alpha, checked against the edge
+            flt = WrenchLowPass(alpha, loop_gain(K), bound=stable_filter_bound(K, self.delay))
+        self.loop_gain = flt.gain
+        return flt
 
     def _prepared(self):
         if self._pending is None:

@@ -211,13 +211,6 @@ class WrenchLowPass(WrenchFilter):
         self.alpha = alpha
 
     @classmethod
-    def design(cls, gain: float, margin: float = 0.8) -> WrenchLowPass:
-        """The filter with ``alpha = margin * 2/(1 + g)``, ``margin`` in (0, 1)."""
-        if not 0.0 < margin < 1.0:
-            raise ConfigurationError(f"margin must be in (0, 1), got {margin!r}")
-        return cls(margin * min(1.0, 2.0 / (1.0 + gain)), gain)
-
-    @classmethod
     def design_for_loop(cls, K: np.ndarray, margin: float = 0.8, delay: int = 1) -> WrenchLowPass:
         """The filter at ``margin`` of the stable edge of the loop ``K`` read ``delay`` samples
         late (:func:`stable_filter_bound`)."""
