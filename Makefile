@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,mujoco]'
+	$(PY) -m pip install --quiet -e '.[dev,mujoco,processes]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -19,7 +19,7 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 notebooks: $(STAMP)  # JupyterLab from .venv/ on the tutorials (installs the notebooks extra)
-	$(PY) -m pip install --quiet -e '.[dev,mujoco,notebooks]'
+	$(PY) -m pip install --quiet -e '.[dev,mujoco,processes,notebooks]'
 	$(VENV)/bin/jupyter lab notebooks/
 
 figures: $(STAMP)

@@ -257,6 +257,85 @@ def _cmd_compliance(args) -> int:
     return 0
 
 
+def _process_config(args):
+    from .config import load_config
+    from .scenarios.youbots3d import Youbots3DConfig
+
+    overrides = {} if args.duration is None else {"duration": args.duration}
+    return load_config(Youbots3DConfig, args.config, **overrides)
+
+
+def _cmd_serve_plant(args) -> int:
+    from .scenarios.processes import serve_plant
+
+    cfg = _process_config(args)
+    with _running():
+        study = serve_plant(cfg, args.team, f"tcp/127.0.0.1:{args.port}", args.out,
+                            delay=args.delay)  # fmt: skip
+    _write(args.out, study.metrics(), study.write)
+    _say(args, study.summary_table())
+    _say(args, f"served team {args.team!r} in {study.wall_time_s:.1f} s; results in {args.out}")
+    return 0
+
+
+def _cmd_run_robot(args) -> int:
+    from .scenarios.processes import run_robot
+
+    cfg = _process_config(args)
+    if args.index not in (0, 1):
+        raise ConfigurationError(
+            f"--index: the youbots-3d team has robots 0 and 1, got {args.index}"
+        )
+    with _running():
+        steps = run_robot(cfg, args.team, args.index, f"tcp/127.0.0.1:{args.port}", args.delay,
+                          args.idle_timeout)  # fmt: skip
+    _say(args, f"robot {args.index}: {steps} steps answered")
+    return 0
+
+
+def _cmd_team_processes(args) -> int:
+    """The server and one process per robot; every process it starts ends with it."""
+    import subprocess
+
+    from .scenarios.processes import _zenoh
+
+    _zenoh()  # one line naming the extra, before anything starts
+    _process_config(args)  # bad input: before anything starts
+    common = ["--team", args.team, "--port", str(args.port), "--delay", str(args.delay)]
+    if args.duration is not None:
+        common += ["--duration", str(args.duration)]
+    if args.config is not None:
+        common += ["--config", str(args.config)]
+    me = [sys.executable, "-m", "coopctrl.cli"]
+    procs = []
+    try:
+        server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
+                                   "--quiet", *common])  # fmt: skip
+        procs.append(server)
+        for i in range(2):
+            procs.append(subprocess.Popen([*me, "run-robot", "--index", str(i), "--quiet",
+                                           *common]))  # fmt: skip
+        code = server.wait()
+        if code != 0:
+            return code  # the server said why, in one line
+        for robot in procs[1:]:
+            try:
+                robot.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                robot.terminate()
+        _say(args, f"team {args.team!r} ran as {len(procs)} processes; results in {args.out}")
+        return 0
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.terminate()
+        for proc in procs:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=10)
+            if proc.poll() is None:
+                proc.kill()
+
+
 def _cmd_demo(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
@@ -424,6 +503,44 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     _add_run_options(p, duration_default=20.0, plant=False)
     p.set_defaults(func=_cmd_compliance)
+
+    def process_options(p, with_out: bool):
+        p.add_argument("--team", default="team0", help="the team's name in the keys")
+        p.add_argument("--port", type=int, default=7447, help="the server's port on 127.0.0.1")
+        p.add_argument("--delay", type=int, default=1, help="the readings' age in steps")
+        p.add_argument("--duration", type=float, default=None, help="simulated seconds")
+        p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
+        p.add_argument("--quiet", action="store_true", help="print nothing on success")
+        if with_out:
+            p.add_argument("--out", required=True, type=str, help="output folder")
+
+    for name, func, what in (
+        ("serve-plant", _cmd_serve_plant, "the plant server of a team of robot processes"),
+        ("team-processes", _cmd_team_processes,
+         "the plant server and one process per robot over Zenoh, in lockstep"),
+    ):  # fmt: skip
+        p = sub.add_parser(
+            name,
+            help=what,
+            description=f"{what.capitalize()}: every robot's controller in its own process, "
+            "talking only to its own robot's keys (coopctrl/<team>/robot/<i>/state and "
+            "/torque) over Eclipse Zenoh on 127.0.0.1; the results as youbots-3d writes them "
+            "(one run). Needs the processes extra.",
+        )
+        p.add_argument("scenario", choices=("youbots-3d",), help="the scenario")
+        process_options(p, with_out=True)
+        p.set_defaults(func=func)
+    p = sub.add_parser(
+        "run-robot",
+        help="one robot's process: its controller, its own keys only",
+        description="Build robot --index's controller from the offline constants of youbots-3d "
+        "and serve it to the plant server at 127.0.0.1:--port until the server stops it.",
+    )
+    p.add_argument("--index", type=int, required=True, help="the robot: 0 leader, 1 follower")
+    p.add_argument("--idle-timeout", type=float, default=60.0,
+                   help="seconds without a sample from the server before giving up")  # fmt: skip
+    process_options(p, with_out=False)
+    p.set_defaults(func=_cmd_run_robot)
 
     p = sub.add_parser(
         "demo",

@@ -56,6 +56,7 @@ __all__ = [
     "Youbots3DRun",
     "Youbots3DStudy",
     "build",
+    "build_controller",
     "run_one",
     "run_youbots_3d",
 ]
@@ -259,6 +260,56 @@ class Youbots3DSetup:
     sensing: str
 
 
+def build_controller(
+    cfg: Youbots3DConfig, name: str, index: int, safety: SafetyLimits | None = None, delay: int = 1
+):
+    """Robot ``index``'s controller for one of :data:`RUNS`, from the offline constants only
+    (what a robot's own computer builds: no plant, no other robot's model).
+
+    Args:
+        cfg: the settings. name: the run. index: 0 (the leader) or 1 (the follower).
+        safety: the controller's limits. delay: its reading's age in samples (sampled runs).
+    """
+    if name not in RUNS:
+        raise ConfigurationError(f"run must be one of {RUNS}, got {name!r}")
+    if index not in (0, 1):
+        raise ConfigurationError(f"index must be 0 (leader) or 1 (follower), got {index!r}")
+    box, grasps, _, trajectory = scenario_geometry(cfg)
+    estimator_kind, _ = RUN_GRID[name]
+    D = [cfg.D_position] * 3 + [cfg.D_orientation] * 3
+    K = [cfg.K_position] * 3 + [cfg.K_orientation] * 3
+    team = TeamConstants(box, grasps, D=D, K=K, c=[cfg.c_leader, cfg.c_follower])
+    options = {"period": cfg.dt, "safety": safety}
+    if name == "ideal":
+        options["sensing"] = "instantaneous"
+    else:
+        options.update(filter_margin=cfg.filter_margin, delay=delay)
+    posture = ObjectFollowingPosture(cfg.posture_kp, cfg.posture_kd)
+    if index == 0:
+        return LeaderController(load_robot("youbot", "leader/"), team, 0, trajectory, posture,
+                                **options)  # fmt: skip
+    perf = ExponentialPerformance(
+        [cfg.rho0_position] * 3 + [cfg.rho0_orientation] * 3,
+        [cfg.rho_inf_position] * 3 + [cfg.rho_inf_orientation] * 3,
+        cfg.s,
+    )
+    if estimator_kind == "proposed":
+        estimator = PrescribedPerformanceEstimator(perf, cfg.k, c=cfg.c_follower, n_robots=2)
+    elif estimator_kind == "baseline":
+        estimator = KosugeBaseline(cfg.baseline_a, cfg.baseline_b)
+    else:
+        estimator = ExplicitReference(trajectory)
+    return FollowerController(
+        load_robot("youbot", "follower/"),
+        team,
+        1,
+        estimator,
+        posture,
+        allow_communication=estimator_kind == "explicit",
+        **options,
+    )
+
+
 def build(
     cfg: Youbots3DConfig,
     name: str,
@@ -278,7 +329,7 @@ def build(
         raise ConfigurationError(f"run must be one of {RUNS}, got {name!r}")
     box, grasps, guesses, trajectory = scenario_geometry(cfg)
     rng = np.random.default_rng(cfg.seed)
-    estimator_kind, model_kind = RUN_GRID[name]
+    _, model_kind = RUN_GRID[name]
     believed = [load_robot("youbot", "leader/"), load_robot("youbot", "follower/")]
     if model_kind == "deviated":
         plant_robots = [perturbed(r, cfg.deviation, rng) for r in believed]
@@ -292,40 +343,8 @@ def build(
     engine = plant
     plant = make_plant(engine, plant_robots, plant_box, grasps, cfg.dt, **plant_options)
     plant.initial_state(trajectory.pose(0.0), guesses, shares=[cfg.c_leader, cfg.c_follower])
-
-    D = [cfg.D_position] * 3 + [cfg.D_orientation] * 3
-    K = [cfg.K_position] * 3 + [cfg.K_orientation] * 3
-    team = TeamConstants(box, grasps, D=D, K=K, c=[cfg.c_leader, cfg.c_follower])
-    perf = ExponentialPerformance(
-        [cfg.rho0_position] * 3 + [cfg.rho0_orientation] * 3,
-        [cfg.rho_inf_position] * 3 + [cfg.rho_inf_orientation] * 3,
-        cfg.s,
-    )
-    if estimator_kind == "proposed":
-        estimator = PrescribedPerformanceEstimator(perf, cfg.k, c=cfg.c_follower, n_robots=2)
-    elif estimator_kind == "baseline":
-        estimator = KosugeBaseline(cfg.baseline_a, cfg.baseline_b)
-    else:
-        estimator = ExplicitReference(trajectory)
     sensing = "ideal" if name == "ideal" else "sampled"
-    options = {"period": cfg.dt, "safety": safety}
-    if sensing == "ideal":
-        options["sensing"] = "instantaneous"
-    else:
-        options["filter_margin"] = cfg.filter_margin
-    postures = [ObjectFollowingPosture(cfg.posture_kp, cfg.posture_kd) for _ in range(2)]
-    controllers = [
-        LeaderController(believed[0], team, 0, trajectory, postures[0], **options),
-        FollowerController(
-            believed[1],
-            team,
-            1,
-            estimator,
-            postures[1],
-            allow_communication=estimator_kind == "explicit",
-            **options,
-        ),
-    ]
+    controllers = [build_controller(cfg, name, i, safety=safety) for i in range(2)]
     return Youbots3DSetup(plant, controllers, sensors, trajectory, sensing)
 
 

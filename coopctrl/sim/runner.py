@@ -158,8 +158,12 @@ def _sensing_of(controllers) -> str:
 
 
 def _normalized_error(ctrl) -> np.ndarray:
-    """A follower's ``e/rho`` (6,), or NaN (the leader, an estimator without bounds)."""
-    xi = ctrl.normalized_error() if isinstance(ctrl, FollowerController) else None
+    """A follower's ``e/rho`` (6,), or NaN (the leader, an estimator without bounds); any
+    controller with a ``normalized_error()`` (a remote one) is asked."""
+    ask = isinstance(ctrl, FollowerController) or (
+        not isinstance(ctrl, CooperativeController) and hasattr(ctrl, "normalized_error")
+    )
+    xi = ctrl.normalized_error() if ask else None
     return np.full(6, np.nan) if xi is None else xi
 
 

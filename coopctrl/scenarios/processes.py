@@ -1,0 +1,313 @@
+"""One process per robot over Eclipse Zenoh: a plant server and robot processes that talk only
+to their own robot (``pip install 'coopctrl[processes]'``).
+
+* **The plant server** (:func:`serve_plant`, ``coopctrl serve-plant``) steps the plant and, for
+  each robot ``i``, publishes that robot's sensor sample on ``coopctrl/<team>/robot/<i>/state``
+  (step, time, ``q_i``, ``v_i``, the wrist wrench ``d`` steps old) and takes its torques from
+  ``coopctrl/<team>/robot/<i>/torque``. Lockstep: step k+1 waits for every robot's torque of
+  step k, so a run is deterministic (and equals the in-process run to the bit).
+* **A robot process** (:func:`run_robot`, ``coopctrl run-robot``) builds its controller from the
+  offline constants only, subscribes to its own state key and nothing else, and publishes its
+  torques (with its pose error, ``e/rho`` and fault flag, for the server's log).
+* ``coopctrl team-processes`` starts the server and one process per robot, and ends them all.
+
+Sessions are Zenoh peers with explicit ``tcp/127.0.0.1`` endpoints and multicast scouting off:
+nothing leaves the loopback interface. Each session's Zenoh id says whose it is (robot ``i``:
+``c0`` + ``i``, the server ``5e``), and its admin space is readable, so a third session can list
+the keys every process subscribes to (the decentralization check of the tests).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import threading
+import time
+
+import numpy as np
+
+from ..errors import ConfigurationError, CoopCtrlError, SensorFaultError
+
+__all__ = [
+    "PROCESS_SCENARIOS",
+    "RobotLostError",
+    "zenoh_config",
+    "robot_zid",
+    "robot_endpoint",
+    "state_key",
+    "torque_key",
+    "RemoteController",
+    "serve_plant",
+    "run_robot",
+]
+
+#: The scenarios that run as processes.
+PROCESS_SCENARIOS = ("youbots-3d",)
+_STOP = -1.0  # a state message whose step is this ends a robot process
+_SERVER_ZID = "5e"
+
+
+class RobotLostError(CoopCtrlError):
+    """A robot process sent no torque in time (it died, or never started): a failure."""
+
+
+def _zenoh():
+    try:
+        import zenoh
+    except ImportError:
+        raise ConfigurationError(
+            "one process per robot needs eclipse-zenoh: pip install 'coopctrl[processes]'"
+        ) from None
+    return zenoh
+
+
+def robot_zid(index: int) -> str:
+    """The Zenoh id of robot ``index``'s session (hex)."""
+    return f"c0{index:02x}"
+
+
+def state_key(team: str, index: int) -> str:
+    """Robot ``index``'s sensor samples."""
+    return f"coopctrl/{team}/robot/{index}/state"
+
+
+def torque_key(team: str, index: int) -> str:
+    """Robot ``index``'s torques."""
+    return f"coopctrl/{team}/robot/{index}/torque"
+
+
+def zenoh_config(listen=(), connect=(), zid: str | None = None):
+    """A Zenoh peer configuration on explicit loopback endpoints, multicast scouting off, the
+    admin space readable."""
+    zenoh = _zenoh()
+    for endpoint in (*listen, *connect):
+        if not endpoint.startswith("tcp/127.0.0.1:"):
+            raise ConfigurationError(
+                f"endpoint {endpoint!r}: only tcp/127.0.0.1:<port> endpoints are allowed"
+            )
+    config = zenoh.Config()
+    config.insert_json5("mode", '"peer"')
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("scouting/gossip/enabled", "false")
+    config.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    config.insert_json5("adminspace/enabled", "true")
+    config.insert_json5("adminspace/permissions", '{"read": true, "write": false}')
+    if zid is not None:
+        config.insert_json5("id", json.dumps(zid))
+    return config
+
+
+class RemoteController:
+    """The server's stand-in for a robot process: :meth:`step` publishes the robot's sample and
+    waits for its torque; it carries what the runner logs (pose error, ``e/rho``, faults)."""
+
+    sensing = "sampled"
+    loop_gain = None
+    wrench_filter = None
+
+    def __init__(self, session, team: str, index: int, nv: int, timeout: float) -> None:
+        from ..safety import Faults
+
+        self.index, self.nv, self.timeout = index, nv, timeout
+        self.faults = Faults()
+        self._pub = session.declare_publisher(state_key(team, index))
+        self._reply = None
+        self._ready = threading.Condition()
+        self._sub = session.declare_subscriber(torque_key(team, index), self._on_torque)
+        self._error = np.full(6, np.nan)
+        self._xi = None
+        self._k = -1
+
+    def _on_torque(self, sample) -> None:
+        data = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)
+        with self._ready:
+            self._reply = data
+            self._ready.notify()
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+        """Send the sample of step k and return the robot's torque for it (lockstep)."""
+        self._k += 1
+        message = np.concatenate([[self._k, t], q, v, wrench]).astype(np.float64)
+        deadline = time.monotonic() + self.timeout
+        with self._ready:
+            self._reply = None
+            self._pub.put(message.tobytes())
+            while self._reply is None or int(self._reply[0]) != self._k:
+                left = deadline - time.monotonic()
+                if left <= 0 or not self._ready.wait(left):
+                    if self._reply is not None and int(self._reply[0]) == self._k:
+                        break
+                    raise RobotLostError(
+                        f"robot {self.index} sent no torque for step {self._k} within"
+                        f" {self.timeout:g} s (its process ended or never started)"
+                    )
+            reply = self._reply
+        n = self.nv
+        if reply.shape != (1 + n + 6 + 6 + 1,) or not np.all(np.isfinite(reply[1 : 1 + n])):
+            raise RobotLostError(f"robot {self.index} sent a malformed torque for step {self._k}")
+        self._error = reply[1 + n : 7 + n].copy()
+        xi = reply[7 + n : 13 + n]
+        self._xi = None if np.all(np.isnan(xi)) else xi.copy()
+        self.faults.safe_mode = bool(reply[-1])
+        if self.faults.safe_mode:
+            self.faults.reason = "the robot process reported its safe mode"
+        return reply[1 : 1 + n].copy()
+
+    @property
+    def last_error(self) -> np.ndarray:
+        """The robot's pose error ``x_o (-) x_d`` of the last step."""
+        return self._error
+
+    def normalized_error(self):
+        """The follower's ``e/rho`` of the last step (``None`` for the leader)."""
+        return self._xi
+
+    def stop(self) -> None:
+        """End the robot process."""
+        with contextlib.suppress(Exception):
+            self._pub.put(np.array([_STOP]).tobytes())
+
+
+def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60.0,
+                step_timeout: float = 5.0, delay: int = 1):  # fmt: skip
+    """Run the exact two-youBot run with the controllers in robot processes (lockstep) and
+    write its results into ``out_dir`` (as ``coopctrl youbots-3d`` does, one run).
+
+    Args:
+        cfg: the scenario's settings (:class:`~coopctrl.scenarios.youbots3d.Youbots3DConfig`).
+        team: the team's name in the keys.
+        listen: the server's endpoint, ``tcp/127.0.0.1:<port>``.
+        out_dir: where the results go.
+        robots_timeout: how long to wait for the robot processes to come up [s].
+        step_timeout: how long a robot may take to answer a step [s].
+        delay: the readings' age in steps (the robots must be told the same).
+
+    Returns:
+        The study (one run, ``exact``).
+
+    Raises:
+        RobotLostError: a robot process did not come up or stopped answering.
+    """
+    from ..sim.runner import run_closed_chain
+    from .youbots3d import Youbots3DRun, Youbots3DStudy, _metrics, build
+
+    zenoh = _zenoh()
+    setup = build(cfg, "exact")
+    try:
+        session = zenoh.open(zenoh_config(listen=[listen], zid=_SERVER_ZID))
+    except Exception as exc:  # zenoh raises its own ZError
+        raise ConfigurationError(f"--port: cannot listen on {listen}: {exc}") from None
+    remotes = []
+    token = None
+    try:
+        if list(session.liveliness().get(f"coopctrl/{team}/server")):
+            raise ConfigurationError(f"--team: a plant server for team {team!r} already runs")
+        token = session.liveliness().declare_token(f"coopctrl/{team}/server")
+        remotes = [
+            RemoteController(session, team, i, r.nv, step_timeout)
+            for i, r in enumerate(setup.plant.robots)
+        ]
+        _wait_for_robots(session, team, len(remotes), robots_timeout)
+        start = time.perf_counter()
+        log = run_closed_chain(
+            setup.plant,
+            remotes,
+            cfg.duration,
+            setup.sensors,
+            delays=[delay] * len(remotes),
+            record_every=cfg.log_every,
+        )
+        run = Youbots3DRun("exact", log, setup.plant, setup.trajectory, {})
+        run.metrics = _metrics(cfg, run, "sampled")
+        run.metrics["processes"] = {"team": team, "mode": "lockstep", "delay": delay}
+        return Youbots3DStudy(cfg, {"exact": run}, time.perf_counter() - start)
+    finally:
+        for r in remotes:
+            r.stop()
+        time.sleep(0.05)
+        if token is not None:
+            token.undeclare()
+        session.close()
+
+
+def _wait_for_robots(session, team: str, n: int, timeout: float) -> None:
+    """Until every robot has declared its liveliness token (its subscriber is up)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        alive = {str(r.ok.key_expr) for r in session.liveliness().get(f"coopctrl/{team}/alive/*")
+                 if r.ok is not None}  # fmt: skip
+        if len(alive) >= n:
+            return
+        time.sleep(0.1)
+    raise RobotLostError(f"the robot processes of team {team!r} did not come up in {timeout:g} s")
+
+
+def robot_endpoint(server: str, index: int) -> str:
+    """Where robot ``index``'s process listens (the server's port + 1 + index): an observer
+    connects there to read the robot's own admin space (Zenoh does not route admin queries)."""
+    host, port = server.rsplit(":", 1)
+    return f"{host}:{int(port) + 1 + index}"
+
+
+def run_robot(
+    cfg, team: str, index: int, connect: str, delay: int = 1, idle_timeout: float = 60.0
+) -> int:
+    """Robot ``index``'s process: its controller from the offline constants, subscribed to its
+    own state key only, until the server says stop; it also listens on
+    :func:`robot_endpoint`. Returns the steps it answered.
+
+    Raises:
+        RobotLostError: no sample from the server for ``idle_timeout`` seconds (it is not
+            there, or it died).
+    """
+    from .youbots3d import build_controller
+
+    zenoh = _zenoh()
+    controller = build_controller(cfg, "exact", index, delay=delay)
+    nq, nv = controller.robot.nq, controller.robot.nv
+    session = zenoh.open(
+        zenoh_config(listen=[robot_endpoint(connect, index)], connect=[connect],
+                     zid=robot_zid(index))
+    )  # fmt: skip
+    done = threading.Event()
+    answered = [0]
+    last = [time.monotonic()]
+    publisher = session.declare_publisher(torque_key(team, index))
+
+    def on_state(sample) -> None:
+        data = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)
+        last[0] = time.monotonic()
+        if data.size == 1 and data[0] == _STOP:
+            done.set()
+            return
+        if data.shape != (2 + nq + nv + 6,):
+            return  # not a sample of this robot: ignored
+        k, t = data[0], float(data[1])
+        q, v, F = data[2 : 2 + nq].copy(), data[2 + nq : 2 + nq + nv].copy(), data[-6:].copy()
+        try:
+            tau = controller.step(t, q, v, F)
+        except CoopCtrlError:
+            return  # refused: the server times out on this step and says so
+        xi = controller.normalized_error() if hasattr(controller, "normalized_error") else None
+        reply = np.concatenate([[k], tau, controller.last_error,
+                                np.full(6, np.nan) if xi is None else xi,
+                                [float(controller.faults.safe_mode)]])  # fmt: skip
+        publisher.put(reply.astype(np.float64).tobytes())
+        answered[0] += 1
+
+    session.declare_subscriber(state_key(team, index), on_state)
+    token = session.liveliness().declare_token(f"coopctrl/{team}/alive/{index}")
+    try:
+        while not done.wait(0.5):
+            if time.monotonic() - last[0] > idle_timeout:
+                raise RobotLostError(
+                    f"robot {index}: no sample from the plant server at {connect} for"
+                    f" {idle_timeout:g} s (it is not running, or it died)"
+                )
+    finally:
+        token.undeclare()
+        session.close()
+    if controller.faults.safe_mode:
+        raise SensorFaultError(f"robot {index}: {controller.faults.reason}")
+    return answered[0]

@@ -1,0 +1,168 @@
+"""One process per robot over Zenoh: lockstep equals the in-process run, the robot processes
+subscribe to their own robot's state and nothing else (seen from outside, in Zenoh's admin
+space), and a dead robot process ends the run with one line and nothing left running."""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+zenoh = pytest.importorskip("zenoh")
+
+from coopctrl.scenarios.processes import (  # noqa: E402
+    robot_endpoint,
+    robot_zid,
+    state_key,
+    zenoh_config,
+)
+from coopctrl.scenarios.youbots3d import Youbots3DConfig, run_one  # noqa: E402
+
+ME = [sys.executable, "-m", "coopctrl.cli"]
+SHORT = {"duration": 2.0, "hold": 0.5, "segment": 1.5, "travel_x": 0.3, "travel_y": 0.1}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _config(tmp_path: Path, **values) -> Path:
+    path = tmp_path / "cfg.toml"
+    path.write_text("".join(f"{k} = {v!r}\n" for k, v in values.items()))
+    return path
+
+
+def _leftovers(pid: int) -> list[str]:
+    out = subprocess.run(["ps", "-eo", "ppid,pid,args"], capture_output=True, text=True).stdout
+    return [line for line in out.splitlines()[1:] if line.split()[0] == str(pid)]
+
+
+def test_lockstep_processes_reproduce_the_in_process_run(tmp_path):
+    out = tmp_path / "tp"
+    proc = subprocess.run(
+        [*ME, "team-processes", "youbots-3d", "--out", str(out), "--port", str(_free_port()),
+         "--config", str(_config(tmp_path, **SHORT)), "--quiet"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    remote = json.loads((out / "metrics.json").read_text())["runs"]["exact"]
+    local = run_one(Youbots3DConfig(**SHORT), "exact").metrics
+    for key in ("max_abs_xi", "tracking_error_final_position", "estimation_error_final_position",
+                "constraint_error_max", "peak_effort_ratio"):  # fmt: skip
+        assert remote[key] == pytest.approx(local[key], rel=1e-9, abs=1e-15), key
+    assert remote["processes"]["mode"] == "lockstep"
+
+
+def test_each_robot_subscribes_to_its_own_state_only(tmp_path):
+    """Seen from a third Zenoh session: every key each robot process subscribes to."""
+    port = _free_port()
+    cfg = _config(tmp_path, **{**SHORT, "duration": 30.0})
+    team = subprocess.Popen(
+        [*ME, "team-processes", "youbots-3d", "--out", str(tmp_path / "tp"), "--port",
+         str(port), "--team", "check", "--config", str(cfg), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    server = f"tcp/127.0.0.1:{port}"
+    observer = zenoh.open(
+        zenoh_config(connect=[server, robot_endpoint(server, 0), robot_endpoint(server, 1)])
+    )
+    try:
+        subscriptions: dict[int, set[str]] = {}
+        deadline = time.time() + 120
+        while time.time() < deadline and len(subscriptions) < 2:
+            time.sleep(0.5)
+            for i in range(2):
+                # the robot's routing table lists every subscription it knows, each with the
+                # sessions that declared it: keep those its own session declared
+                zid = robot_zid(i)
+                prefix = f"@/{zid}/peer/subscriber/"
+                keys = set()
+                for reply in observer.get(prefix + "**"):
+                    if reply.ok is None:
+                        continue
+                    sources = json.loads(reply.ok.payload.to_string())
+                    if zid in sources.get("peers", []) + sources.get("clients", []):
+                        keys.add(str(reply.ok.key_expr)[len(prefix) :])
+                if keys:
+                    subscriptions[i] = keys
+        assert subscriptions == {0: {state_key("check", 0)}, 1: {state_key("check", 1)}}
+    finally:
+        observer.close()
+        team.send_signal(signal.SIGTERM)
+        team.communicate(timeout=60)
+    time.sleep(0.5)
+    assert not _leftovers(team.pid)
+
+
+def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
+    """The follower's process is killed mid-run: the server stops with one line naming it,
+    exit 1, and no process the command started is left."""
+    port = _free_port()
+    cfg = _config(tmp_path, **{**SHORT, "duration": 60.0})
+    team = subprocess.Popen(
+        [*ME, "team-processes", "youbots-3d", "--out", str(tmp_path / "tp"), "--port",
+         str(port), "--team", "dies", "--config", str(cfg), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.time() + 120
+    follower = None
+    while time.time() < deadline and follower is None:
+        time.sleep(0.5)
+        for line in _leftovers(team.pid):
+            if "run-robot --index 1" in line:
+                follower = int(line.split()[1])
+    assert follower is not None
+    time.sleep(2.0)  # mid-run
+    subprocess.run(["kill", "-9", str(follower)], check=True)
+    _, err = team.communicate(timeout=120)
+    assert team.returncode == 1, err
+    lines = [x for x in err.strip().splitlines() if x]
+    assert len(lines) == 1 and "robot 1 sent no torque" in lines[0], lines
+    time.sleep(0.5)
+    assert not _leftovers(team.pid)
+    assert not (tmp_path / "tp").exists()
+
+
+def test_bad_process_input_is_refused(tmp_path):
+    from coopctrl import ConfigurationError
+    from coopctrl.cli import main
+
+    assert main(["run-robot", "--index", "5", "--port", str(_free_port()), "--quiet"]) == 2
+    with pytest.raises(ConfigurationError, match=r"only tcp/127\.0\.0\.1"):
+        zenoh_config(connect=["tcp/10.0.0.1:7447"])
+
+
+def test_no_server_and_a_second_server_end_in_one_line(tmp_path):
+    port = _free_port()
+    alone = subprocess.run(
+        [*ME, "run-robot", "--index", "0", "--port", str(port), "--idle-timeout", "2"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert alone.returncode == 1
+    assert alone.stderr.strip().splitlines() == [
+        f"coopctrl run-robot: failed: RobotLostError: robot 0: no sample from the plant server"
+        f" at tcp/127.0.0.1:{port} for 2 s (it is not running, or it died)"
+    ]
+    first = subprocess.Popen(
+        [*ME, "serve-plant", "youbots-3d", "--out", str(tmp_path / "a"), "--port", str(port),
+         "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        time.sleep(6.0)  # up and waiting for its robots
+        second = subprocess.run(
+            [*ME, "serve-plant", "youbots-3d", "--out", str(tmp_path / "b"), "--port",
+             str(port), "--quiet"], capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert second.returncode == 2, second.stderr
+        assert len(second.stderr.strip().splitlines()) == 1 and "--port" in second.stderr
+    finally:
+        first.terminate()
+        first.communicate(timeout=60)
