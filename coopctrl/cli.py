@@ -271,7 +271,7 @@ def _cmd_serve_plant(args) -> int:
     cfg = _process_config(args)
     with _running():
         study = serve_plant(cfg, args.team, f"tcp/127.0.0.1:{args.port}", args.out,
-                            delay=args.delay)  # fmt: skip
+                            delay=args.delay, mode=args.mode)  # fmt: skip
     _write(args.out, study.metrics(), study.write)
     _say(args, study.summary_table())
     _say(args, f"served team {args.team!r} in {study.wall_time_s:.1f} s; results in {args.out}")
@@ -301,7 +301,9 @@ def _cmd_team_processes(args) -> int:
 
     _zenoh()  # one line naming the extra, before anything starts
     _process_config(args)  # bad input: before anything starts
-    common = ["--team", args.team, "--port", str(args.port), "--delay", str(args.delay)]
+    common = ["--team", args.team, "--port", str(args.port)]
+    # real time applies the latest torque, one step later: the robots design for delay + 1
+    robot_delay = args.delay + (1 if args.mode == "real-time" else 0)
     if args.duration is not None:
         common += ["--duration", str(args.duration)]
     if args.config is not None:
@@ -310,11 +312,12 @@ def _cmd_team_processes(args) -> int:
     procs = []
     try:
         server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
-                                   "--quiet", *common])  # fmt: skip
+                                   "--quiet", "--mode", args.mode, "--delay", str(args.delay),
+                                   *common])  # fmt: skip
         procs.append(server)
         for i in range(2):
             procs.append(subprocess.Popen([*me, "run-robot", "--index", str(i), "--quiet",
-                                           *common]))  # fmt: skip
+                                           "--delay", str(robot_delay), *common]))  # fmt: skip
         code = server.wait()
         if code != 0:
             return code  # the server said why, in one line
@@ -528,6 +531,8 @@ def _build_parser() -> argparse.ArgumentParser:
             "(one run). Needs the processes extra.",
         )
         p.add_argument("scenario", choices=("youbots-3d",), help="the scenario")
+        p.add_argument("--mode", choices=("lockstep", "real-time"), default="lockstep",
+                       help="lockstep (deterministic) or real-time (1 kHz wall clock)")  # fmt: skip
         process_options(p, with_out=True)
         p.set_defaults(func=func)
     p = sub.add_parser(

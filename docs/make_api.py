@@ -39,6 +39,7 @@ MODULES = (
     "coopctrl.scenarios.sweep",
     "coopctrl.scenarios.crosscheck",
     "coopctrl.scenarios.compliance",
+    "coopctrl.scenarios.processes",
 )
 
 

@@ -11,6 +11,7 @@ cp "$out/youbots-3d/estimation_errors.png" docs/figures/youbots3d_estimation_err
 cp "$out/youbots-3d/tracking_errors.png" docs/figures/youbots3d_tracking_errors.png
 cp "$out/youbots-3d/estimators.png" docs/figures/youbots3d_estimators.png
 .venv/bin/python examples/spike_recovery.py docs/figures/spike_recovery.png >/dev/null
+.venv/bin/python examples/delay_study.py docs/figures/delay_study.png >/dev/null
 .venv/bin/coopctrl crosscheck --out results/crosscheck --quiet
 cp results/crosscheck/crosscheck.png docs/figures/mujoco_crosscheck.png
 .venv/bin/coopctrl compliance --out results/compliance --quiet

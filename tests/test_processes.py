@@ -166,3 +166,21 @@ def test_no_server_and_a_second_server_end_in_one_line(tmp_path):
     finally:
         first.terminate()
         first.communicate(timeout=60)
+
+
+def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
+    """1 kHz wall clock: the latest torque is applied (the robots design for one more step of
+    delay); the run stays stable and reports deadline misses and round trips (not asserted:
+    they are the machine's)."""
+    out = tmp_path / "rt"
+    proc = subprocess.run(
+        [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out", str(out),
+         "--port", str(_free_port()), "--config", str(_config(tmp_path, **SHORT)), "--quiet"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads((out / "metrics.json").read_text())["runs"]["exact"]
+    timing = m["processes"]
+    assert timing["mode"] == "real-time" and len(timing["deadline_misses_per_1000"]) == 2
+    assert timing["round_trip_us"]["median"] > 0
+    assert m["constraint_error_max"] < 1e-3 and m["max_abs_xi"] < 1.0

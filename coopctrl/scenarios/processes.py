@@ -30,6 +30,7 @@ from ..errors import ConfigurationError, CoopCtrlError, SensorFaultError
 
 __all__ = [
     "PROCESS_SCENARIOS",
+    "MODES",
     "RobotLostError",
     "zenoh_config",
     "robot_zid",
@@ -43,6 +44,8 @@ __all__ = [
 
 #: The scenarios that run as processes.
 PROCESS_SCENARIOS = ("youbots-3d",)
+#: The timing modes of the plant server.
+MODES = ("lockstep", "real-time")
 _STOP = -1.0  # a state message whose step is this ends a robot process
 _SERVER_ZID = "5e"
 
@@ -106,10 +109,15 @@ class RemoteController:
     loop_gain = None
     wrench_filter = None
 
-    def __init__(self, session, team: str, index: int, nv: int, timeout: float) -> None:
+    def __init__(self, session, team: str, index: int, nv: int, timeout: float,
+                 clock=None) -> None:  # fmt: skip
         from ..safety import Faults
 
         self.index, self.nv, self.timeout = index, nv, timeout
+        self.clock = clock  # real time: the shared wall clock of the server's ticks
+        self.misses = 0
+        self.round_trips: list[float] = []
+        self._sent: dict[int, float] = {}
         self.faults = Faults()
         self._pub = session.declare_publisher(state_key(team, index))
         self._reply = None
@@ -121,17 +129,26 @@ class RemoteController:
 
     def _on_torque(self, sample) -> None:
         data = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)
+        now = time.perf_counter()
         with self._ready:
+            sent = self._sent.pop(int(data[0]), None)
+            if sent is not None:
+                self.round_trips.append(now - sent)
             self._reply = data
             self._ready.notify()
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, wrench: np.ndarray) -> np.ndarray:
-        """Send the sample of step k and return the robot's torque for it (lockstep)."""
+        """Send the sample of step k and return the robot's torque: for step k (lockstep), or
+        in real time the latest one received by the tick (for step k-1 when on time; an older
+        one is a deadline miss)."""
         self._k += 1
         message = np.concatenate([[self._k, t], q, v, wrench]).astype(np.float64)
+        if self.clock is not None and self._k > 0:
+            return self._step_real_time(message)
         deadline = time.monotonic() + self.timeout
         with self._ready:
             self._reply = None
+            self._sent[self._k] = time.perf_counter()
             self._pub.put(message.tobytes())
             while self._reply is None or int(self._reply[0]) != self._k:
                 left = deadline - time.monotonic()
@@ -142,10 +159,29 @@ class RemoteController:
                         f"robot {self.index} sent no torque for step {self._k} within"
                         f" {self.timeout:g} s (its process ended or never started)"
                     )
+                reply = self._reply
+        return self._unpack(reply)
+
+    def _step_real_time(self, message: np.ndarray) -> np.ndarray:
+        self.clock.wait_tick(self._k)
+        with self._ready:
             reply = self._reply
+            self._sent[self._k] = time.perf_counter()
+            self._pub.put(message.tobytes())
+        if int(reply[0]) != self._k - 1:
+            self.misses += 1
+        if time.monotonic() - self.clock.last_reply(self) > self.timeout:
+            raise RobotLostError(
+                f"robot {self.index} sent no torque for {self.timeout:g} s (its process ended?)"
+            )
+        return self._unpack(reply)
+
+    def _unpack(self, reply: np.ndarray) -> np.ndarray:
         n = self.nv
         if reply.shape != (1 + n + 6 + 6 + 1,) or not np.all(np.isfinite(reply[1 : 1 + n])):
             raise RobotLostError(f"robot {self.index} sent a malformed torque for step {self._k}")
+        if self.clock is not None:
+            self.clock.heard(self)
         self._error = reply[1 + n : 7 + n].copy()
         xi = reply[7 + n : 13 + n]
         self._xi = None if np.all(np.isnan(xi)) else xi.copy()
@@ -169,8 +205,29 @@ class RemoteController:
             self._pub.put(np.array([_STOP]).tobytes())
 
 
+class _WallClock:
+    """The real-time mode's ticks: step k at ``start + k dt`` of wall time."""
+
+    def __init__(self, dt: float) -> None:
+        self.dt, self.start = dt, None
+        self._heard: dict[int, float] = {}
+
+    def wait_tick(self, k: int) -> None:
+        if self.start is None:
+            self.start = time.perf_counter() - k * self.dt
+        delay = self.start + k * self.dt - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+
+    def heard(self, remote) -> None:
+        self._heard[remote.index] = time.monotonic()
+
+    def last_reply(self, remote) -> float:
+        return self._heard.get(remote.index, time.monotonic())
+
+
 def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60.0,
-                step_timeout: float = 5.0, delay: int = 1):  # fmt: skip
+                step_timeout: float = 5.0, delay: int = 1, mode: str = "lockstep"):  # fmt: skip
     """Run the exact two-youBot run with the controllers in robot processes (lockstep) and
     write its results into ``out_dir`` (as ``coopctrl youbots-3d`` does, one run).
 
@@ -182,6 +239,8 @@ def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60
         robots_timeout: how long to wait for the robot processes to come up [s].
         step_timeout: how long a robot may take to answer a step [s].
         delay: the readings' age in steps (the robots must be told the same).
+        mode: ``"lockstep"`` (deterministic) or ``"real-time"`` (1 kHz wall clock, the latest
+            torque applied: one more step of delay, so tell the robots ``delay + 1``).
 
     Returns:
         The study (one run, ``exact``).
@@ -192,6 +251,8 @@ def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60
     from ..sim.runner import run_closed_chain
     from .youbots3d import Youbots3DRun, Youbots3DStudy, _metrics, build
 
+    if mode not in MODES:
+        raise ConfigurationError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     zenoh = _zenoh()
     setup = build(cfg, "exact")
     try:
@@ -204,8 +265,9 @@ def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60
         if list(session.liveliness().get(f"coopctrl/{team}/server")):
             raise ConfigurationError(f"--team: a plant server for team {team!r} already runs")
         token = session.liveliness().declare_token(f"coopctrl/{team}/server")
+        clock = _WallClock(cfg.dt) if mode == "real-time" else None
         remotes = [
-            RemoteController(session, team, i, r.nv, step_timeout)
+            RemoteController(session, team, i, r.nv, step_timeout, clock)
             for i, r in enumerate(setup.plant.robots)
         ]
         _wait_for_robots(session, team, len(remotes), robots_timeout)
@@ -220,7 +282,18 @@ def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60
         )
         run = Youbots3DRun("exact", log, setup.plant, setup.trajectory, {})
         run.metrics = _metrics(cfg, run, "sampled")
-        run.metrics["processes"] = {"team": team, "mode": "lockstep", "delay": delay}
+        trips = np.concatenate([r.round_trips for r in remotes]) * 1e6
+        steps = max(1, round(cfg.duration / cfg.dt))
+        run.metrics["processes"] = {
+            "team": team,
+            "mode": mode,
+            "delay": delay,
+            "round_trip_us": {
+                "median": float(np.median(trips)),
+                "p99": float(np.percentile(trips, 99)),
+            },
+            "deadline_misses_per_1000": [1000.0 * r.misses / steps for r in remotes],
+        }
         return Youbots3DStudy(cfg, {"exact": run}, time.perf_counter() - start)
     finally:
         for r in remotes:
