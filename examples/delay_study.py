@@ -18,6 +18,7 @@ import numpy as np
 from coopctrl import CoopCtrlError
 from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
 from coopctrl.sim import DivergenceLimits, run_closed_chain
+from coopctrl.sim.metrics import estimation_errors
 
 cfg = Youbots3DConfig()
 logs = {}
@@ -33,17 +34,17 @@ for delay in range(1, 6):
                                    delays=[delay, delay], record_every=cfg.log_every,
                                    limits=loose)  # fmt: skip
             ended = None
-        except CoopCtrlError as exc:  # the study reports where a delay fails
-            log, ended = None, str(exc)
-    logs[delay] = (log, ended, setup.controllers[0].wrench_filter.alpha)
-    if log is not None:
+        except CoopCtrlError as exc:  # the study reports where a delay fails, with its log
+            log, ended = getattr(exc, "partial_log", None), str(exc)
+    logs[delay] = (log, ended, setup.controllers[0].wrench_filter.alpha, setup.trajectory)
+    if ended is None:
         track = np.linalg.norm(log.errors[:, 0, :3], axis=1)
         tail = track[3 * track.size // 4 :].max()
         print(f"{delay} ms: alpha {logs[delay][2]:.4f}, tracking error final {tail * 1e3:.2f} mm")
     else:
         print(f"{delay} ms: alpha {logs[delay][2]:.4f}, {ended}")
 
-assert logs[1][0] is not None and logs[2][0] is not None  # 1 and 2 ms run through
+assert logs[1][1] is None and logs[2][1] is None  # 1 and 2 ms run through
 
 import matplotlib  # noqa: E402
 
@@ -52,7 +53,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), constrained_layout=True)
 fig.suptitle("Two youBots, readings d ms old, filters designed for d")
-for delay, (log, ended, alpha) in logs.items():
+for delay, (log, ended, alpha, trajectory) in logs.items():
     stopped = re.search(r"t = ([0-9.]+) s", ended or "")
     label = f"d = {delay} ms (a = {alpha:.3f})" + (
         f", diverged: stopped at {float(stopped.group(1)):.1f} s" if stopped else ""
@@ -61,9 +62,10 @@ for delay, (log, ended, alpha) in logs.items():
         axes[0].plot([], [], label=label)
         continue
     axes[0].semilogy(log.t, np.linalg.norm(log.errors[:, 0, :3], axis=1) + 1e-9, label=label)
-    axes[1].semilogy(log.t, np.linalg.norm(log.errors[:, 1, :3], axis=1) + 1e-9, label=label)
+    estimation = estimation_errors(log, trajectory, 1)[:, :3]  # x_dl - x_df
+    axes[1].semilogy(log.t, np.linalg.norm(estimation, axis=1) + 1e-9, label=label)
 axes[0].set(xlabel="t [s]", ylabel="||p_o - p_dl|| [m]", title="tracking error (leader)")
-axes[1].set(xlabel="t [s]", ylabel="||p_o - p_df|| [m]", title="follower's error to its estimate")
+axes[1].set(xlabel="t [s]", ylabel="||p_dl - p_df|| [m]", title="estimation error (follower)")
 for ax in axes:
     ax.grid(True, which="both", alpha=0.3)
 axes[0].legend(fontsize=8)

@@ -128,7 +128,13 @@ def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
     assert len(lines) == 1 and "robot 1 sent no torque" in lines[0], lines
     time.sleep(0.5)
     assert not _leftovers(team.pid)
-    assert not (tmp_path / "tp").exists()
+    assert not (tmp_path / "tp").exists()  # no result set from a failed run, but its log
+    partial = tmp_path / "tp.partial.npz"
+    assert f"the log so far is in {partial}" in lines[0]
+    import numpy as np
+
+    rows = np.load(partial)
+    assert rows["t"].size > 10 and np.all(np.isfinite(rows["p_o"]))
 
 
 def test_bad_process_input_is_refused(tmp_path):

@@ -407,8 +407,10 @@ def test_a_run_that_breaks_its_grasps_ends_with_an_error():
     setup = build(HOLD, "exact")
     for c in setup.controllers:
         c.wrench_filter = WrenchLowPass(1.0)  # unchecked on purpose: no filter
-    with pytest.raises(SimulationDivergedError, match=r"grasps broke at t = 0\.6"):
+    with pytest.raises(SimulationDivergedError, match=r"grasps broke at t = 0\.6") as info:
         run_closed_chain(setup.plant, setup.controllers, 1.0)
+    partial = info.value.partial_log  # the rows logged until it broke
+    assert 0.6 <= partial.t[-1] < 0.7 and partial.t.size == partial.p_o.shape[0]
     with pytest.raises(ConfigurationError, match="grasp_error"):
         DivergenceLimits(grasp_error=0.0)
 

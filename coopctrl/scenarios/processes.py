@@ -23,6 +23,7 @@ import contextlib
 import json
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -272,14 +273,21 @@ def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60
         ]
         _wait_for_robots(session, team, len(remotes), robots_timeout)
         start = time.perf_counter()
-        log = run_closed_chain(
-            setup.plant,
-            remotes,
-            cfg.duration,
-            setup.sensors,
-            delays=[delay] * len(remotes),
-            record_every=cfg.log_every,
-        )
+        try:
+            log = run_closed_chain(
+                setup.plant,
+                remotes,
+                cfg.duration,
+                setup.sensors,
+                delays=[delay] * len(remotes),
+                record_every=cfg.log_every,
+            )
+        except CoopCtrlError as exc:
+            partial = getattr(exc, "partial_log", None)
+            if partial is not None:  # the log so far is kept
+                path = _save_partial_log(Path(out_dir), partial)
+                exc.args = (f"{exc}; the log so far is in {path}",)
+            raise
         run = Youbots3DRun("exact", log, setup.plant, setup.trajectory, {})
         run.metrics = _metrics(cfg, run, "sampled")
         trips = np.concatenate([r.round_trips for r in remotes]) * 1e6
@@ -302,6 +310,18 @@ def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60
         if token is not None:
             token.undeclare()
         session.close()
+
+
+def _save_partial_log(out: Path, log) -> Path:
+    """The rows a failed run logged, as ``<out>.partial.npz`` beside its results folder."""
+    import io
+
+    from .. import _io
+
+    buffer = io.BytesIO()
+    np.savez(buffer, t=log.t, q=log.q, p_o=log.p_o, errors=log.errors, xi=log.xi,
+             wrench_true=log.wrench_true, constraint_error=log.constraint_error)  # fmt: skip
+    return _io.write_bytes(out.with_name(out.name + ".partial.npz"), buffer.getvalue())
 
 
 def _wait_for_robots(session, team: str, n: int, timeout: float) -> None:

@@ -29,7 +29,7 @@ import numpy as np
 
 from .._validation import positive
 from ..controllers import CooperativeController, FollowerController
-from ..errors import ConfigurationError, SensorFaultError, SimulationDivergedError
+from ..errors import ConfigurationError, CoopCtrlError, SensorFaultError, SimulationDivergedError
 from .closed_chain import WristSensor
 from .plant import Plant
 
@@ -239,6 +239,7 @@ def run_closed_chain(
         SimulationDivergedError: non-finite states, broken grasps, or the object far from the
             robots' references (checked every ``max(10, record_every)`` steps).
         SensorFaultError: a controller entered its safe mode (a persistent sensor fault).
+        CoopCtrlError: any failure carries the rows logged so far as ``partial_log``.
     """
     import time
 
@@ -275,50 +276,65 @@ def run_closed_chain(
     rec = {k: [] for k in ("t", "q", "p", "R", "xd", "Ft", "Fr", "err", "xi", "cerr")}
     rec_tau = [[] for _ in range(n)]
     report = max(1, steps // 100)
-    for k in range(steps + 1):
-        t = k * dt
-        reads = np.full((n, 6), np.nan)
-        if sensing == "ideal":
-            for i, ctrl in enumerate(controllers):
-                ctrl.prepare(t, *plant.robot_state(i))
-            F_prev = _solve_loop(plant, controllers, sensors)
-            for i, ctrl in enumerate(controllers):
-                reads[i] = sensors[i].scale * F_prev[i] + sensors[i].bias
-                taus[i] = ctrl.torque(reads[i])
-                ctrl.commit()
-        else:
-            for i, ctrl in enumerate(controllers):
-                if k % dividers[i] == 0:
-                    reads[i] = sensors[i].read(history[delays[i] - 1][i])
-                    taus[i] = ctrl.step(t, *plant.robot_state(i), reads[i])
-        _check_faults(controllers, t)
-        grasp_error = plant.grasp_error() if k % check_every == 0 else np.nan
-        if k % check_every == 0:
-            _check_divergence(controllers, t, limits, grasp_error)
-        if k % record_every == 0 or k == steps:
-            rec["t"].append(t)
-            rec["q"].append(plant.scene_configuration())
-            if observer is not None:
-                observer(plant, t, rec["q"][-1])
-            T_o = plant.object_pose()
-            rec["p"].append(T_o.translation)
-            rec["R"].append(T_o.rotation)
-            rec["xd"].append(plant.object_twist())
-            rec["Fr"].append(reads)
-            rec["Ft"].append(F_prev)  # the wrench read at this row (sampled: of the last step)
-            rec["err"].append(np.array([c.last_error for c in controllers]))
-            rec["xi"].append(np.array([_normalized_error(c) for c in controllers]))
-            rec["cerr"].append(grasp_error)
-            for i in range(n):
-                rec_tau[i].append(taus[i])
-        if k == steps:
-            break
-        F_prev = plant.step(taus)
-        history.insert(0, F_prev)
-        history.pop()
-        if progress is not None and k % report == 0:
-            progress(k / steps)
-    _check_divergence(controllers, steps * dt, limits, plant.grasp_error())
+    try:
+        for k in range(steps + 1):
+            t = k * dt
+            reads = np.full((n, 6), np.nan)
+            if sensing == "ideal":
+                for i, ctrl in enumerate(controllers):
+                    ctrl.prepare(t, *plant.robot_state(i))
+                F_prev = _solve_loop(plant, controllers, sensors)
+                for i, ctrl in enumerate(controllers):
+                    reads[i] = sensors[i].scale * F_prev[i] + sensors[i].bias
+                    taus[i] = ctrl.torque(reads[i])
+                    ctrl.commit()
+            else:
+                for i, ctrl in enumerate(controllers):
+                    if k % dividers[i] == 0:
+                        reads[i] = sensors[i].read(history[delays[i] - 1][i])
+                        taus[i] = ctrl.step(t, *plant.robot_state(i), reads[i])
+            _check_faults(controllers, t)
+            grasp_error = plant.grasp_error() if k % check_every == 0 else np.nan
+            if k % check_every == 0:
+                _check_divergence(controllers, t, limits, grasp_error)
+            if k % record_every == 0 or k == steps:
+                rec["t"].append(t)
+                rec["q"].append(plant.scene_configuration())
+                if observer is not None:
+                    observer(plant, t, rec["q"][-1])
+                T_o = plant.object_pose()
+                rec["p"].append(T_o.translation)
+                rec["R"].append(T_o.rotation)
+                rec["xd"].append(plant.object_twist())
+                rec["Fr"].append(reads)
+                rec["Ft"].append(F_prev)  # the wrench read at this row (sampled: of the last step)
+                rec["err"].append(np.array([c.last_error for c in controllers]))
+                rec["xi"].append(np.array([_normalized_error(c) for c in controllers]))
+                rec["cerr"].append(grasp_error)
+                for i in range(n):
+                    rec_tau[i].append(taus[i])
+            if k == steps:
+                break
+            F_prev = plant.step(taus)
+            history.insert(0, F_prev)
+            history.pop()
+            if progress is not None and k % report == 0:
+                progress(k / steps)
+        _check_divergence(controllers, steps * dt, limits, plant.grasp_error())
+    except CoopCtrlError as exc:  # keep what was logged: a failure explains itself with it
+        if rec["t"]:
+            exc.partial_log = _log(rec, rec_tau, plant, controllers, start)
+        raise
+    return _log(rec, rec_tau, plant, controllers, start)
+
+
+def _log(rec, rec_tau, plant, controllers, start) -> ClosedChainLog:
+    """The log of the rows recorded so far."""
+    import time
+
+    rows = len(rec["t"])
+    rec = {key: values[:rows] for key, values in rec.items()}  # a row cut by a failure
+    rec_tau = [values[:rows] for values in rec_tau]
     cerr = np.array(rec["cerr"])
     # fill the constraint error between evaluations with the previous value
     idx = np.where(np.isfinite(cerr), np.arange(cerr.size), 0)
