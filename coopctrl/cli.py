@@ -261,6 +261,10 @@ def _process_config(args):
     from .config import load_config
     from .scenarios.youbots3d import Youbots3DConfig
 
+    if args.delay < 1:
+        raise ConfigurationError(f"--delay: the readings' age in steps, >= 1, got {args.delay}")
+    if getattr(args, "jitter", 0) < 0:
+        raise ConfigurationError(f"--jitter: extra steps of age, >= 0, got {args.jitter}")
     overrides = {} if args.duration is None else {"duration": args.duration}
     return load_config(Youbots3DConfig, args.config, **overrides)
 
@@ -271,7 +275,7 @@ def _cmd_serve_plant(args) -> int:
     cfg = _process_config(args)
     with _running():
         study = serve_plant(cfg, args.team, f"tcp/127.0.0.1:{args.port}", args.out,
-                            delay=args.delay, mode=args.mode)  # fmt: skip
+                            delay=args.delay, mode=args.mode, jitter=args.jitter)  # fmt: skip
     _write(args.out, study.metrics(), study.write)
     _say(args, study.summary_table())
     _say(args, f"served team {args.team!r} in {study.wall_time_s:.1f} s; results in {args.out}")
@@ -303,7 +307,7 @@ def _cmd_team_processes(args) -> int:
     _process_config(args)  # bad input: before anything starts
     common = ["--team", args.team, "--port", str(args.port)]
     # real time applies the latest torque, one step later: the robots design for delay + 1
-    robot_delay = args.delay + (1 if args.mode == "real-time" else 0)
+    robot_delay = args.delay + args.jitter + (1 if args.mode == "real-time" else 0)
     if args.duration is not None:
         common += ["--duration", str(args.duration)]
     if args.config is not None:
@@ -313,7 +317,7 @@ def _cmd_team_processes(args) -> int:
     try:
         server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
                                    "--quiet", "--mode", args.mode, "--delay", str(args.delay),
-                                   *common])  # fmt: skip
+                                   "--jitter", str(args.jitter), *common])  # fmt: skip
         procs.append(server)
         for i in range(2):
             procs.append(subprocess.Popen([*me, "run-robot", "--index", str(i), "--quiet",
@@ -533,6 +537,8 @@ def _build_parser() -> argparse.ArgumentParser:
         p.add_argument("scenario", choices=("youbots-3d",), help="the scenario")
         p.add_argument("--mode", choices=("lockstep", "real-time"), default="lockstep",
                        help="lockstep (deterministic) or real-time (1 kHz wall clock)")  # fmt: skip
+        p.add_argument("--jitter", type=int, default=0,
+                       help="each reading up to this many steps older (random)")  # fmt: skip
         process_options(p, with_out=True)
         p.set_defaults(func=func)
     p = sub.add_parser(

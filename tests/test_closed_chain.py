@@ -304,3 +304,28 @@ def test_a_controller_designs_its_filter_for_its_delay():
         assert (spread < 1e-3) == stable, (delay, spread)
         if stable:
             assert setup.controllers[0].wrench_filter.alpha == pytest.approx(0.8 * 0.0390, 1e-2)
+
+
+def test_jittered_readings_stay_within_the_designed_age():
+    """Readings 1 to 3 steps old at random: controllers designed for the oldest (3) hold the
+    box still, and every reading is the true wrench of one of the last three steps."""
+    setup = build(HOLD, "exact")
+    for c in setup.controllers:
+        c.delay = 3
+    log = run_closed_chain(
+        setup.plant, setup.controllers, 0.3, setup.sensors, delays=[1, 1], jitter=2
+    )
+    assert np.max(np.abs(log.wrench_true[-100:] - log.wrench_true[-1])) < 1e-3
+    # the log's true wrench at row k is the one of step k-1: reading k is rows k, k-1 or k-2
+    ages = []
+    for k in range(3, len(log.t)):
+        gaps = [np.max(np.abs(log.wrench_read[k] - log.wrench_true[k - a])) for a in range(3)]
+        assert min(gaps) < 1e-9, (k, gaps)
+        ages.append(int(np.argmin(gaps)))
+    assert len(set(ages[:200])) > 1  # the age does vary (in the transient, where it shows)
+
+
+def test_jitter_is_checked():
+    setup = build(HOLD, "exact")
+    with pytest.raises(ConfigurationError, match="jitter"):
+        run_closed_chain(setup.plant, setup.controllers, 0.01, setup.sensors, jitter=-1)

@@ -228,7 +228,8 @@ class _WallClock:
 
 
 def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60.0,
-                step_timeout: float = 5.0, delay: int = 1, mode: str = "lockstep"):  # fmt: skip
+                step_timeout: float = 5.0, delay: int = 1, mode: str = "lockstep",
+                jitter: int = 0):  # fmt: skip
     """Run the exact two-youBot run with the controllers in robot processes (lockstep) and
     write its results into ``out_dir`` (as ``coopctrl youbots-3d`` does, one run).
 
@@ -242,6 +243,8 @@ def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60
         delay: the readings' age in steps (the robots must be told the same).
         mode: ``"lockstep"`` (deterministic) or ``"real-time"`` (1 kHz wall clock, the latest
             torque applied: one more step of delay, so tell the robots ``delay + 1``).
+        jitter: each reading up to this many steps older still (random, seeded): tell the
+            robots ``delay + jitter`` (+1 in real time).
 
     Returns:
         The study (one run, ``exact``).
@@ -280,6 +283,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60
                 cfg.duration,
                 setup.sensors,
                 delays=[delay] * len(remotes),
+                jitter=jitter,
                 record_every=cfg.log_every,
             )
         except CoopCtrlError as exc:
@@ -296,6 +300,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60
             "team": team,
             "mode": mode,
             "delay": delay,
+            "jitter": jitter,
             "round_trip_us": {
                 "median": float(np.median(trips)),
                 "p99": float(np.percentile(trips, 99)),

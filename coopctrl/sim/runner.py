@@ -200,6 +200,7 @@ def run_closed_chain(
     sensors: list[WristSensor] | None = None,
     dividers: list[int] | None = None,
     delays: list[int] | None = None,
+    jitter: int = 0,
     progress=None,
     record_every: int = 1,
     limits: DivergenceLimits | None = None,
@@ -226,6 +227,9 @@ def run_closed_chain(
         delays: sampled sensing: the age in plant steps of each robot's reading (default 1, the
             last step's wrench; a larger one models a slow bus or a middleware). Give each
             controller the same ``delay`` so that it designs its filter for it.
+        jitter: sampled sensing: each reading is up to this many steps older still, drawn
+            uniformly per robot and step (seeded by the sensor's seed); design the controllers
+            for ``delay + jitter``.
         progress: optional callable ``progress(fraction)``, called about a hundred times.
         record_every: keep one row of the log every this many steps (long runs).
         limits: when the run counts as diverged; default :class:`DivergenceLimits()`.
@@ -256,6 +260,9 @@ def run_closed_chain(
         isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1 for d in delays
     ):
         raise ConfigurationError(f"delays must be one integer >= 1 per robot ({n}), got {delays}")
+    if isinstance(jitter, bool) or not isinstance(jitter, (int, np.integer)) or jitter < 0:
+        raise ConfigurationError(f"jitter must be an integer >= 0 (steps), got {jitter!r}")
+    jitters = [np.random.default_rng(10_000 + s.seed) for s in sensors]
     if len(sensors) != n or len(dividers) != n:
         raise ConfigurationError(f"sensors and dividers must have one entry per robot ({n})")
     if any(int(d) != d or d < 1 for d in dividers):
@@ -271,7 +278,7 @@ def run_closed_chain(
 
     F_prev = plant.last_wrenches.copy()
     # the true wrenches of the last max(delays) steps, newest first (the hold before the start)
-    history = [F_prev.copy() for _ in range(max(delays))]
+    history = [F_prev.copy() for _ in range(max(delays) + jitter)]
     taus = [None] * n
     rec = {k: [] for k in ("t", "q", "p", "R", "xd", "Ft", "Fr", "err", "xi", "cerr")}
     rec_tau = [[] for _ in range(n)]
@@ -291,7 +298,8 @@ def run_closed_chain(
             else:
                 for i, ctrl in enumerate(controllers):
                     if k % dividers[i] == 0:
-                        reads[i] = sensors[i].read(history[delays[i] - 1][i])
+                        late = int(jitters[i].integers(0, jitter + 1)) if jitter else 0
+                        reads[i] = sensors[i].read(history[delays[i] + late - 1][i])
                         taus[i] = ctrl.step(t, *plant.robot_state(i), reads[i])
             _check_faults(controllers, t)
             grasp_error = plant.grasp_error() if k % check_every == 0 else np.nan
