@@ -20,6 +20,7 @@ from coopctrl.scenarios.processes import (  # noqa: E402
     robot_endpoint,
     robot_zid,
     state_key,
+    torque_key,
     zenoh_config,
 )
 from coopctrl.scenarios.youbots3d import Youbots3DConfig, run_one  # noqa: E402
@@ -112,16 +113,22 @@ def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
          str(port), "--team", "dies", "--config", str(cfg), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    deadline = time.time() + 120
-    follower = None
-    while time.time() < deadline and follower is None:
-        time.sleep(0.5)
-        for line in _leftovers(team.pid):
-            if "run-robot --index 1" in line:
-                follower = int(line.split()[1])
-    assert follower is not None
-    time.sleep(2.0)  # mid-run
-    subprocess.run(["kill", "-9", str(follower)], check=True)
+    server = f"tcp/127.0.0.1:{port}"
+    observer = zenoh.open(
+        zenoh_config(connect=[server, robot_endpoint(server, 0), robot_endpoint(server, 1)])
+    )
+    try:
+        torques = []
+        sub = observer.declare_subscriber(torque_key("dies", 1), lambda s: torques.append(1))
+        deadline = time.time() + 120
+        while time.time() < deadline and len(torques) < 200:  # mid-run: it has sent torques
+            time.sleep(0.1)
+        sub.undeclare()
+        assert len(torques) >= 200, "the follower sent no torques"
+    finally:
+        observer.close()
+    follower = [int(x.split()[1]) for x in _leftovers(team.pid) if "run-robot --index 1" in x]
+    subprocess.run(["kill", "-9", str(follower[0])], check=True)
     _, err = team.communicate(timeout=120)
     assert team.returncode == 1, err
     lines = [x for x in err.strip().splitlines() if x]
