@@ -46,6 +46,21 @@ def _leftovers(pid: int) -> list[str]:
     return [line for line in out.splitlines()[1:] if line.split()[0] == str(pid)]
 
 
+def _team_and_observer(tmp_path: Path, team: str, duration: float):
+    """``team-processes`` for ``team`` (long enough to look at) and a third Zenoh session
+    connected to its server and both robots."""
+    port = _free_port()
+    cfg = _config(tmp_path, **{**SHORT, "duration": duration})
+    proc = subprocess.Popen(
+        [*ME, "team-processes", "youbots-3d", "--out", str(tmp_path / "tp"), "--port",
+         str(port), "--team", team, "--config", str(cfg), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    server = f"tcp/127.0.0.1:{port}"
+    endpoints = [server, robot_endpoint(server, 0), robot_endpoint(server, 1)]
+    return proc, zenoh.open(zenoh_config(connect=endpoints))
+
+
 def test_lockstep_processes_reproduce_the_in_process_run(tmp_path):
     out = tmp_path / "tp"
     proc = subprocess.run(
@@ -64,17 +79,7 @@ def test_lockstep_processes_reproduce_the_in_process_run(tmp_path):
 
 def test_each_robot_subscribes_to_its_own_state_only(tmp_path):
     """Seen from a third Zenoh session: every key each robot process subscribes to."""
-    port = _free_port()
-    cfg = _config(tmp_path, **{**SHORT, "duration": 30.0})
-    team = subprocess.Popen(
-        [*ME, "team-processes", "youbots-3d", "--out", str(tmp_path / "tp"), "--port",
-         str(port), "--team", "check", "--config", str(cfg), "--quiet"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    server = f"tcp/127.0.0.1:{port}"
-    observer = zenoh.open(
-        zenoh_config(connect=[server, robot_endpoint(server, 0), robot_endpoint(server, 1)])
-    )
+    team, observer = _team_and_observer(tmp_path, "check", 30.0)
     try:
         subscriptions: dict[int, set[str]] = {}
         deadline = time.time() + 120
@@ -106,17 +111,7 @@ def test_each_robot_subscribes_to_its_own_state_only(tmp_path):
 def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
     """The follower's process is killed mid-run: the server stops with one line naming it,
     exit 1, and no process the command started is left."""
-    port = _free_port()
-    cfg = _config(tmp_path, **{**SHORT, "duration": 60.0})
-    team = subprocess.Popen(
-        [*ME, "team-processes", "youbots-3d", "--out", str(tmp_path / "tp"), "--port",
-         str(port), "--team", "dies", "--config", str(cfg), "--quiet"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    server = f"tcp/127.0.0.1:{port}"
-    observer = zenoh.open(
-        zenoh_config(connect=[server, robot_endpoint(server, 0), robot_endpoint(server, 1)])
-    )
+    team, observer = _team_and_observer(tmp_path, "dies", 60.0)
     try:
         torques = []
         sub = observer.declare_subscriber(torque_key("dies", 1), lambda s: torques.append(1))
