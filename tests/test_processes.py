@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 zenoh = pytest.importorskip("zenoh")
@@ -133,7 +134,6 @@ def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
     assert not (tmp_path / "tp").exists()  # no result set from a failed run, but its log
     partial = tmp_path / "tp.partial.npz"
     assert f"the log so far is in {partial}" in lines[0]
-    import numpy as np
 
     rows = np.load(partial)
     assert rows["t"].size > 10 and np.all(np.isfinite(rows["p_o"]))
@@ -192,3 +192,28 @@ def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
     assert timing["mode"] == "real-time" and len(timing["deadline_misses_per_1000"]) == 2
     assert timing["round_trip_us"]["median"] > 0
     assert m["constraint_error_max"] < 1e-3 and m["max_abs_xi"] < 1.0
+
+
+@pytest.mark.parametrize(
+    "payload",
+    [b"", b"\x00" * 5, np.array([0.0, np.nan, 1.0]).tobytes(), np.full(3, np.nan).tobytes()],
+    ids=["empty", "not-float64", "wrong-shape", "nan"],
+)
+def test_a_malformed_torque_ends_the_step_in_one_line(payload):
+    """A robot that answers with garbage: the server's step refuses it at once, naming the
+    robot, and never returns a torque with NaN in it."""
+    from coopctrl.scenarios.processes import RemoteController, RobotLostError
+
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    server = zenoh.open(zenoh_config(listen=[endpoint]))
+    robot = zenoh.open(zenoh_config(connect=[endpoint]))
+    try:
+        remote = RemoteController(server, "bad", 0, nv=2, timeout=10.0)
+        reply = robot.declare_publisher(torque_key("bad", 0))
+        robot.declare_subscriber(state_key("bad", 0), lambda sample: reply.put(payload))
+        time.sleep(0.5)  # the sessions see each other
+        with pytest.raises(RobotLostError, match="robot 0 sent a malformed torque"):
+            remote.step(0.0, np.zeros(3), np.zeros(2), np.zeros(6))  # (a timeout says "no")
+    finally:
+        robot.close()
+        server.close()

@@ -129,10 +129,13 @@ class RemoteController:
         self._k = -1
 
     def _on_torque(self, sample) -> None:
-        data = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)
+        raw = bytes(sample.payload.to_bytes())
+        data = np.frombuffer(raw, dtype=np.float64) if len(raw) % 8 == 0 else np.empty(0)
+        if data.size == 0 or not np.isfinite(data[0]):
+            data = np.array([np.nan])  # malformed, for no known step: the step refuses it
         now = time.perf_counter()
         with self._ready:
-            sent = self._sent.pop(int(data[0]), None)
+            sent = self._sent.pop(int(data[0]), None) if np.isfinite(data[0]) else None
             if sent is not None:
                 self.round_trips.append(now - sent)
             self._reply = data
@@ -151,16 +154,16 @@ class RemoteController:
             self._reply = None
             self._sent[self._k] = time.perf_counter()
             self._pub.put(message.tobytes())
-            while self._reply is None or int(self._reply[0]) != self._k:
+            while not self._answers(self._k):
                 left = deadline - time.monotonic()
                 if left <= 0 or not self._ready.wait(left):
-                    if self._reply is not None and int(self._reply[0]) == self._k:
+                    if self._answers(self._k):
                         break
                     raise RobotLostError(
                         f"robot {self.index} sent no torque for step {self._k} within"
                         f" {self.timeout:g} s (its process ended or never started)"
                     )
-                reply = self._reply
+            reply = self._reply
         return self._unpack(reply)
 
     def _step_real_time(self, message: np.ndarray) -> np.ndarray:
@@ -169,13 +172,17 @@ class RemoteController:
             reply = self._reply
             self._sent[self._k] = time.perf_counter()
             self._pub.put(message.tobytes())
-        if int(reply[0]) != self._k - 1:
+        if reply[0] != self._k - 1:
             self.misses += 1
         if time.monotonic() - self.clock.last_reply(self) > self.timeout:
             raise RobotLostError(
                 f"robot {self.index} sent no torque for {self.timeout:g} s (its process ended?)"
             )
         return self._unpack(reply)
+
+    def _answers(self, k: int) -> bool:
+        """Whether the last reply is the torque of step ``k`` or a malformed one."""
+        return self._reply is not None and (np.isnan(self._reply[0]) or self._reply[0] == k)
 
     def _unpack(self, reply: np.ndarray) -> np.ndarray:
         n = self.nv
