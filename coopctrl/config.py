@@ -22,7 +22,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["option", "load_config", "describe_config", "check_run_size"]
+__all__ = ["option", "positive", "load_config", "describe_config", "check_run_size"]
 
 T = TypeVar("T")
 
@@ -40,6 +40,11 @@ def option(default: Any, doc: str, check: Callable[[Any], bool] | None = None, a
     return dataclasses.field(
         default=default, metadata={"doc": doc, "check": check, "allowed": allowed}
     )
+
+
+def positive(x) -> bool:
+    """The check of an :func:`option` that must be ``> 0``."""
+    return x > 0
 
 
 def _coerce(cls_name: str, field: dataclasses.Field, value: Any) -> Any:

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _io
-from ..config import check_run_size, option
+from ..config import check_run_size, option, positive
 from ..control import ImpedanceLaw
 from ..errors import ConfigurationError
 from ..estimation import (
@@ -44,10 +44,6 @@ ESTIMATORS = ("proposed", "kosuge", "explicit")
 MODELS = ("exact", "deviated")
 
 
-def _pos(x) -> bool:
-    return x > 0
-
-
 #: The largest ``rate dt`` the study's RK4 integration accepts (its real-axis edge is 2.79).
 RK4_RATE_LIMIT = 2.5
 
@@ -57,27 +53,27 @@ class Paper1DConfig:
     """Settings of the 1-D study. Values marked (paper) are the paper's; the others it does not
     give, and were chosen here (see the README)."""
 
-    duration: float = option(20.0, "simulated time of each run [s]", _pos, "> 0")
-    dt: float = option(1e-3, "sample period and RK4 step [s]", _pos, "> 0")
+    duration: float = option(20.0, "simulated time of each run [s]", positive, "> 0")
+    dt: float = option(1e-3, "sample period and RK4 step [s]", positive, "> 0")
     amplitude: float = option(
         0.5, "x_dl = offset + amplitude sin(omega t): amplitude [m]", lambda x: x >= 0, ">= 0"
     )
     omega: float = option(1.0, "angular frequency of x_dl [rad/s]", lambda x: x >= 0, ">= 0")
     offset: float = option(0.0, "centre of x_dl [m]")
-    m_object: float = option(2.0, "true object mass [kg]", _pos, "> 0")
-    m_leader: float = option(10.0, "true leader mass [kg]", _pos, "> 0")
-    m_follower: float = option(10.0, "true follower mass [kg]", _pos, "> 0")
+    m_object: float = option(2.0, "true object mass [kg]", positive, "> 0")
+    m_leader: float = option(10.0, "true leader mass [kg]", positive, "> 0")
+    m_follower: float = option(10.0, "true follower mass [kg]", positive, "> 0")
     c_leader: float = option(
         0.5, "leader's load share c_l (paper); c_f = 1 - c_l", lambda x: 0 < x < 1, "in (0, 1)"
     )
-    D: float = option(2.0, "damping gain D (paper) [1/s]", _pos, "> 0")
-    K: float = option(1.0, "stiffness gain K (paper) [1/s^2]", _pos, "> 0")
-    k: float = option(0.5, "estimator gain k of (22) (paper) [m/s]", _pos, "> 0")
-    rho0: float = option(0.5, "rho(0) = rho0 (paper: 0.49 + 0.01) [m]", _pos, "> 0")
-    rho_inf: float = option(0.01, "ultimate bound rho_inf (paper) [m]", _pos, "> 0 and < rho0")
-    s: float = option(1.0, "convergence rate s of rho(t) (paper) [1/s]", _pos, "> 0")
-    a: float = option(2.0, "baseline velocity gain a (paper) [1/s]", _pos, "> 0")
-    b: float = option(1.0, "baseline position gain b (paper) [1/s^2]", _pos, "> 0")
+    D: float = option(2.0, "damping gain D (paper) [1/s]", positive, "> 0")
+    K: float = option(1.0, "stiffness gain K (paper) [1/s^2]", positive, "> 0")
+    k: float = option(0.5, "estimator gain k of (22) (paper) [m/s]", positive, "> 0")
+    rho0: float = option(0.5, "rho(0) = rho0 (paper: 0.49 + 0.01) [m]", positive, "> 0")
+    rho_inf: float = option(0.01, "ultimate bound rho_inf (paper) [m]", positive, "> 0 and < rho0")
+    s: float = option(1.0, "convergence rate s of rho(t) (paper) [1/s]", positive, "> 0")
+    a: float = option(2.0, "baseline velocity gain a (paper) [1/s]", positive, "> 0")
+    b: float = option(1.0, "baseline position gain b (paper) [1/s^2]", positive, "> 0")
     model_deviation: float = option(
         0.05, "relative error of believed masses (paper: 5 %)", lambda x: 0 <= x < 1, "in [0, 1)"
     )

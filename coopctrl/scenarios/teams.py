@@ -32,7 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _io
-from ..config import check_run_size, option
+from ..config import check_run_size, option, positive
 from ..controllers import (
     FollowerController,
     LeaderController,
@@ -75,32 +75,28 @@ def team_kinds(n: int) -> tuple[str, ...]:
     return tuple(("panda", "ur5", "kinova")[i % 3] for i in range(n))
 
 
-def _pos(x) -> bool:
-    return x > 0
-
-
 @dataclass(frozen=True)
 class TeamConfig:
     """Settings of the team scenarios (none come from the paper)."""
 
-    duration: float = option(12.0, "simulated time [s]", _pos, "> 0")
-    dt: float = option(1e-3, "plant step [s]", _pos, "> 0")
-    box_mass: float = option(2.0, "box mass [kg]", _pos, "> 0")
-    box_size: float = option(0.6, "side of the square box top [m]", _pos, "> 0")
-    box_height: float = option(0.1, "box height [m]", _pos, "> 0")
-    height: float = option(0.55, "height of the box centre at the start [m]", _pos, "> 0")
+    duration: float = option(12.0, "simulated time [s]", positive, "> 0")
+    dt: float = option(1e-3, "plant step [s]", positive, "> 0")
+    box_mass: float = option(2.0, "box mass [kg]", positive, "> 0")
+    box_size: float = option(0.6, "side of the square box top [m]", positive, "> 0")
+    box_height: float = option(0.1, "box height [m]", positive, "> 0")
+    height: float = option(0.55, "height of the box centre at the start [m]", positive, "> 0")
     tilt: float = option(1.2, "gripper tilt below horizontal [rad]", lambda x: 0 <= x < 1.6,
                          "in [0, 1.6)")  # fmt: skip
     hold: float = option(2.0, "time held still before moving [s]", lambda x: x >= 0, ">= 0")
-    segment: float = option(6.0, "duration of the motion [s]", _pos, "> 0")
+    segment: float = option(6.0, "duration of the motion [s]", positive, "> 0")
     travel_x: float = option(0.8, "displacement along x [m]")
     travel_y: float = option(0.4, "displacement along y [m]")
     lift: float = option(0.05, "lift [m]")
     turn: float = option(0.4, "yaw of the box at the goal [rad]")
-    k: float = option(2.0, "estimator gain k", _pos, "> 0")
-    rho0: float = option(0.5, "rho(0) on every axis", _pos, "> 0")
-    rho_inf_position: float = option(0.01, "rho_inf of position [m]", _pos, "> 0")
-    rho_inf_orientation: float = option(0.02, "rho_inf of orientation [rad]", _pos, "> 0")
+    k: float = option(2.0, "estimator gain k", positive, "> 0")
+    rho0: float = option(0.5, "rho(0) on every axis", positive, "> 0")
+    rho_inf_position: float = option(0.01, "rho_inf of position [m]", positive, "> 0")
+    rho_inf_orientation: float = option(0.02, "rho_inf of orientation [rad]", positive, "> 0")
     filter_margin: float = option(0.85, "sampled sensing: filter at this fraction of 2/(1+g)",
                                   lambda x: 0 < x < 1, "in (0, 1)")  # fmt: skip
     sensing: str = option("sampled", "'sampled' wrist readings (one sample late, filtered) or "

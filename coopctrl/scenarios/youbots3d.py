@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _io
-from ..config import check_run_size, option
+from ..config import check_run_size, option, positive
 from ..controllers import (
     FollowerController,
     LeaderController,
@@ -90,43 +90,43 @@ RUN_GRID = {
 }
 
 
-def _pos(x) -> bool:
-    return x > 0
-
-
 @dataclass(frozen=True)
 class Youbots3DConfig:
     """Settings of the two-youBot scenario (none are given by the paper; see the README)."""
 
-    duration: float = option(20.0, "simulated time of each run [s]", _pos, "> 0")
-    dt: float = option(1e-3, "plant step and control period [s]", _pos, "> 0")
-    box_mass: float = option(0.8, "box mass [kg] (youBot payload 0.5 kg per arm)", _pos, "> 0")
-    box_x: float = option(0.3, "box length between the grippers [m]", _pos, "> 0")
-    box_y: float = option(0.15, "box width [m]", _pos, "> 0")
-    box_z: float = option(0.1, "box height [m]", _pos, "> 0")
+    duration: float = option(20.0, "simulated time of each run [s]", positive, "> 0")
+    dt: float = option(1e-3, "plant step and control period [s]", positive, "> 0")
+    box_mass: float = option(0.8, "box mass [kg] (youBot payload 0.5 kg per arm)", positive, "> 0")
+    box_x: float = option(0.3, "box length between the grippers [m]", positive, "> 0")
+    box_y: float = option(0.15, "box width [m]", positive, "> 0")
+    box_z: float = option(0.1, "box height [m]", positive, "> 0")
     c_leader: float = option(0.5, "leader's load share c_l; c_f = 1 - c_l",
                              lambda x: 0 < x < 1, "in (0, 1)")  # fmt: skip
-    D_position: float = option(20.0, "damping of the position axes [1/s]", _pos, "> 0")
-    K_position: float = option(100.0, "stiffness of the position axes [1/s^2]", _pos, "> 0")
-    D_orientation: float = option(40.0, "damping of the orientation axes [1/s]", _pos, "> 0")
-    K_orientation: float = option(400.0, "stiffness of the orientation axes [1/s^2]", _pos, "> 0")
-    k: float = option(2.0, "estimator gain k of (22) on every axis", _pos, "> 0")
-    rho0_position: float = option(0.5, "rho(0) of the position axes [m]", _pos, "> 0")
-    rho_inf_position: float = option(0.01, "rho_inf of the position axes [m]", _pos, "> 0")
-    rho0_orientation: float = option(0.5, "rho(0) of the orientation axes [rad]", _pos, "> 0")
-    rho_inf_orientation: float = option(0.02, "rho_inf of the orientation axes [rad]", _pos, "> 0")
-    s: float = option(1.0, "convergence rate of rho(t) [1/s]", _pos, "> 0")
+    D_position: float = option(20.0, "damping of the position axes [1/s]", positive, "> 0")
+    K_position: float = option(100.0, "stiffness of the position axes [1/s^2]", positive, "> 0")
+    D_orientation: float = option(40.0, "damping of the orientation axes [1/s]", positive, "> 0")
+    K_orientation: float = option(
+        400.0, "stiffness of the orientation axes [1/s^2]", positive, "> 0"
+    )
+    k: float = option(2.0, "estimator gain k of (22) on every axis", positive, "> 0")
+    rho0_position: float = option(0.5, "rho(0) of the position axes [m]", positive, "> 0")
+    rho_inf_position: float = option(0.01, "rho_inf of the position axes [m]", positive, "> 0")
+    rho0_orientation: float = option(0.5, "rho(0) of the orientation axes [rad]", positive, "> 0")
+    rho_inf_orientation: float = option(
+        0.02, "rho_inf of the orientation axes [rad]", positive, "> 0"
+    )
+    s: float = option(1.0, "convergence rate of rho(t) [1/s]", positive, "> 0")
     baseline_a: float = option(2.0, "baseline [14] (reconstruction): velocity gain a [1/s]",
-                               _pos, "> 0")  # fmt: skip
+                               positive, "> 0")  # fmt: skip
     baseline_b: float = option(1.0, "baseline [14] (reconstruction): position gain b [1/s^2]",
-                               _pos, "> 0")  # fmt: skip
+                               positive, "> 0")  # fmt: skip
     hold: float = option(3.0, "time the box is held still before it moves [s]",
                          lambda x: x >= 0, ">= 0")  # fmt: skip
     travel_x: float = option(2.0, "final base/box displacement along x [m]")
     travel_y: float = option(0.6, "largest displacement along y [m]")
     turn: float = option(0.5, "largest yaw of the box [rad]")
     lift: float = option(0.04, "lift of the box at the middle waypoint [m]")
-    segment: float = option(7.0, "duration of each of the two motion segments [s]", _pos, "> 0")
+    segment: float = option(7.0, "duration of each of the two motion segments [s]", positive, "> 0")
     deviation: float = option(0.05, "deviated run: plant-vs-controller inertial error",
                               lambda x: 0 <= x < 1, "in [0, 1)")  # fmt: skip
     force_noise: float = option(0.05, "deviated run: F/T force noise std [N]",
@@ -135,8 +135,8 @@ class Youbots3DConfig:
                                  lambda x: x >= 0, ">= 0")  # fmt: skip
     filter_margin: float = option(0.8, "sampled sensing: filter at this fraction of 2/(1+g)",
                                   lambda x: 0 < x < 1, "in (0, 1)")  # fmt: skip
-    posture_kp: float = option(25.0, "null-space posture stiffness [1/s^2]", _pos, "> 0")
-    posture_kd: float = option(10.0, "null-space posture damping [1/s]", _pos, "> 0")
+    posture_kp: float = option(25.0, "null-space posture stiffness [1/s^2]", positive, "> 0")
+    posture_kd: float = option(10.0, "null-space posture damping [1/s]", positive, "> 0")
     log_every: int = option(10, "keep one log row every this many steps (10: 100 Hz)",
                             lambda x: x >= 1, ">= 1")  # fmt: skip
     seed: int = option(0, "seed of the plant deviations and sensor noise", lambda x: x >= 0, ">= 0")
