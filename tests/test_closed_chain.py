@@ -329,3 +329,6 @@ def test_jitter_is_checked():
     setup = build(HOLD, "exact")
     with pytest.raises(ConfigurationError, match="jitter"):
         run_closed_chain(setup.plant, setup.controllers, 0.01, setup.sensors, jitter=-1)
+    ideal = build(HOLD, "ideal")
+    with pytest.raises(ConfigurationError, match="jitter apply to sampled sensing only"):
+        run_closed_chain(ideal.plant, ideal.controllers, 0.01, ideal.sensors, jitter=1)

@@ -262,13 +262,13 @@ def run_closed_chain(
         raise ConfigurationError(f"delays must be one integer >= 1 per robot ({n}), got {delays}")
     if isinstance(jitter, bool) or not isinstance(jitter, (int, np.integer)) or jitter < 0:
         raise ConfigurationError(f"jitter must be an integer >= 0 (steps), got {jitter!r}")
-    jitters = [np.random.default_rng(10_000 + s.seed) for s in sensors]
     if len(sensors) != n or len(dividers) != n:
         raise ConfigurationError(f"sensors and dividers must have one entry per robot ({n})")
+    jitters = [np.random.default_rng(10_000 + s.seed) for s in sensors]
     if any(int(d) != d or d < 1 for d in dividers):
         raise ConfigurationError(f"dividers must be integers >= 1, got {dividers}")
-    if sensing == "ideal" and any(d != 1 for d in dividers):
-        raise ConfigurationError("dividers apply to sampled sensing only")
+    if sensing == "ideal" and (any(d != 1 for d in dividers) or jitter):
+        raise ConfigurationError("dividers and jitter apply to sampled sensing only")
     if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
         raise ConfigurationError(f"record_every must be an integer >= 1, got {record_every!r}")
     dt = plant.dt
@@ -277,7 +277,7 @@ def run_closed_chain(
     start = time.perf_counter()
 
     F_prev = plant.last_wrenches.copy()
-    # the true wrenches of the last max(delays) steps, newest first (the hold before the start)
+    # the true wrenches of the last max(delays) + jitter steps, newest first (at first: the hold)
     history = [F_prev.copy() for _ in range(max(delays) + jitter)]
     taus = [None] * n
     rec = {k: [] for k in ("t", "q", "p", "R", "xd", "Ft", "Fr", "err", "xi", "cerr")}
