@@ -237,7 +237,7 @@ class _WallClock:
 def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60.0,
                 step_timeout: float = 5.0, delay: int = 1, mode: str = "lockstep",
                 jitter: int = 0):  # fmt: skip
-    """Run the exact two-youBot run with the controllers in robot processes (lockstep) and
+    """Run the exact two-youBot run with the controllers in robot processes and
     write its results into ``out_dir`` (as ``coopctrl youbots-3d`` does, one run).
 
     Args:
