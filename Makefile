@@ -10,6 +10,7 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev,mujoco,processes]'
+	$(VENV)/bin/coopctrl warmup
 	touch $(STAMP)
 
 demo: $(STAMP)

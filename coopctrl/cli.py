@@ -343,6 +343,14 @@ def _cmd_team_processes(args) -> int:
                 proc.kill()
 
 
+def _cmd_warmup(args) -> int:
+    from .warmup import compile_kernels
+
+    seconds = compile_kernels(progress=not args.quiet)
+    _say(args, f"compiled and cached in {seconds:.1f} s")
+    return 0
+
+
 def _cmd_demo(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
@@ -554,6 +562,16 @@ def _build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_run_robot)
 
     p = sub.add_parser(
+        "warmup",
+        help="compile the control kernels once for this machine (make does it at install)",
+        description="Compile coopctrl's numba kernels by one short run of each kind of work and"
+        " cache them on disk, printing a line per stage; later processes load them in about"
+        " 0.3 s. Any command compiles what it needs by itself; this does it up front.",
+    )
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_warmup)
+
+    p = sub.add_parser(
         "demo",
         help="run the default demo (every scenario with its defaults) into --out",
         description="Run every scenario with its default settings, each into a subfolder.",
@@ -583,6 +601,15 @@ def main(argv: list[str] | None = None) -> int:
             from ._io import check_output_folder
 
             args.out = check_output_folder(args.out)  # before anything runs
+        if args.command != "warmup" and not getattr(args, "quiet", False):
+            from .warmup import kernels_cached
+
+            if not kernels_cached():
+                print(
+                    "coopctrl: first run on this machine: compiling the control kernels"
+                    " (10-35 s, once; `coopctrl warmup` does it up front)",
+                    file=sys.stderr,
+                )
         return args.func(args)
     except (SimulationDivergedError, SensorFaultError, ClusterError, _RunFailedError) as exc:
         print(f"coopctrl {args.command}: failed: {exc}", file=sys.stderr)
