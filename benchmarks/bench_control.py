@@ -58,11 +58,15 @@ def _team_for(robot_name: str):
 
 
 def _step_timer(ctrl, q, v, wrench):
+    """One step per call on a clock advancing by 1 ms; the reading alternates by 1 uN, as a
+    live sensor's does (a reading that never changes while the object moves is a stuck sensor,
+    and the controller would be timed in its safe mode)."""
     clock = [3.0]
+    readings = [wrench.copy(), wrench + 1e-6]
 
     def step():
         clock[0] += 1e-3
-        ctrl.step(clock[0], q, v, wrench)
+        ctrl.step(clock[0], q, v, readings[int(clock[0] * 1e3) & 1])
 
     return step
 
@@ -150,6 +154,9 @@ def bench(robot_name: str, quick: bool) -> dict:
         },
         n,
     )
+    for ctrl in (leader, follower):  # timed on the regular path, not the safe mode's
+        if ctrl.faults.safe_mode or ctrl.faults.replaced:
+            raise RuntimeError(f"the timed {type(ctrl).__name__} saw faults: {ctrl.faults}")
     result["floor_us"], result["terms_us"] = timed["floor"], timed["terms"]
     result["controller_step_us"] = {"leader": timed["leader"], "follower": timed["follower"]}
     for role in ("leader", "follower"):
@@ -171,6 +178,9 @@ def bench(robot_name: str, quick: bool) -> dict:
         plant, setup.controllers, duration, setup.sensors, record_every=cfg.log_every
     )
     result["realtime_factor"] = duration / log.wall_time_s
+    # a simulated millisecond (plant + both controllers), in microseconds and in floors
+    result["sim_ms_us"] = 1e6 * log.wall_time_s / (duration / 1e-3)
+    result["sim_ms_over_floor"] = result["sim_ms_us"] / result["floor_us"]["median"]
 
     # one plant step per engine, timed in alternating rounds (same state, the still hold's
     # torques, held): the Pinocchio closed chain and, when installed, MuJoCo
@@ -244,7 +254,10 @@ def main(argv=None) -> int:
     for key, s in result["controller_step_us"].items():
         print(f"{key} step{'':<13} median {s['median']:8.2f} us  p95 {s['p95']:8.2f}"
               f"  ({result[key + '_over_floor']:.2f} x floor)")  # fmt: skip
-    print(f"realtime factor (two youBots, 1 kHz) {result['realtime_factor']:.2f}")
+    print(
+        f"realtime factor (two youBots, 1 kHz) {result['realtime_factor']:.2f}; a simulated"
+        f" ms {result['sim_ms_us']:.1f} us = {result['sim_ms_over_floor']:.1f} x floor"
+    )
     print(f"paper-1d ({result['paper_1d_duration_s']:g} s runs) {result['paper_1d_s']:.2f} s")
     s = result["startup"]
     print(f"new process: import {s['import_s']:.2f} s, building + stepping a leader and a follower"

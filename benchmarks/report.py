@@ -42,7 +42,14 @@ def table(control: dict, scaling: dict | None) -> str:
     rows += [
         "",
         f"Two-youBot 3-D simulation with both controllers at 1 kHz: "
-        f"**{control['realtime_factor']:.1f} x real time**. The `paper-1d` study "
+        f"**{control['realtime_factor']:.1f} x real time**"
+        + (
+            f"; a simulated millisecond (plant and both controllers) costs"
+            f" {control['sim_ms_us']:.0f} us = **{control['sim_ms_over_floor']:.1f} x the floor**"
+            if "sim_ms_us" in control
+            else ""
+        )
+        + f". The `paper-1d` study "
         f"({control.get('paper_1d_duration_s', 20):g} s runs): {control['paper_1d_s']:.2f} s.",
     ]
     if "startup" in control:

@@ -39,6 +39,7 @@ def test_bench_control_quick_writes_every_key_and_compares(tmp_path):
         _stats(r["controller_step_us"][role])
         assert r[f"{role}_over_floor"] > 0
     assert r["realtime_factor"] > 0 and r["paper_1d_s"] > 0
+    assert r["sim_ms_us"] > 0 and r["sim_ms_over_floor"] == r["sim_ms_us"] / r["floor_us"]["median"]
     assert set(r["startup"]) == {"import_s", "first_steps_cached_s", "first_steps_cold_s"}
     compared = _run("bench_control.py", "--compare", str(path), str(path))
     assert "controller_step_us.leader.median" in compared and "1.00" in compared
@@ -49,7 +50,7 @@ def test_bench_control_quick_writes_every_key_and_compares(tmp_path):
     finally:
         sys.path.remove(str(BENCH))
     table = report.table(r, None)
-    assert "| leader step |" in table and "x real time" in table
+    assert "| leader step |" in table and "x real time" in table and "x the floor" in table
 
 
 def test_bench_scaling_quick_rows(tmp_path):
