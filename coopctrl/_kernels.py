@@ -772,6 +772,196 @@ def hold_torque(J, M, g, v, l, f_o, brake, out):
         out[k] = s
 
 
+# -- a controller's step in few crossings (coopctrl.controllers) ------------------------------
+# A controller keeps its constants in one float64 buffer and its step's arrays in another;
+# these layouts name the slices (Python takes views of the same slices: ``buffer_views``), so a
+# compiled call takes a handful of buffers instead of thirty arrays.
+
+
+def _layout(*fields):
+    """``{name: (offset, shape)}`` of consecutive fields, and the total size."""
+    out, at = {}, 0
+    for name, shape in fields:
+        out[name] = (at, shape)
+        at += int(np.prod(shape))
+    return out, at
+
+
+CONSTANTS_LAYOUT, CONSTANTS_SIZE = _layout(
+    ("D", (6,)), ("K", (6,)), ("c", ()), ("inv_mass", ()), ("inertia", (3, 3)),
+    ("inertia_inv", (3, 3)), ("weight", (3,)), ("f_int", (6,)), ("has_f_int", ()),
+    ("R_oi_T", (3, 3)), ("l_body", (3,)), ("wrench_bound", (6,)), ("spike_factor", ()),
+    ("stuck_tolerance", ()), ("moving_speed", ()),
+)  # fmt: skip
+STEP_LAYOUT, STEP_SIZE = _layout(
+    ("R_o", (3, 3)), ("p_o", (3,)), ("xd_o", (6,)), ("l", (3,)), ("p_d", (3,)), ("R_d", (3, 3)),
+    ("xd_d", (6,)), ("xdd_d", (6,)), ("error", (6,)), ("inv_M_o", (6, 6)), ("U0", (6,)),
+    ("alpha", (6, 6)), ("reading", (6,)),
+)  # fmt: skip
+# the offsets as module constants (numba folds them into the compiled code)
+_K = [o for o, _ in CONSTANTS_LAYOUT.values()]
+(K_D, K_K, K_C, K_INV_MASS, K_INERTIA, K_INERTIA_INV, K_WEIGHT, K_F_INT, K_HAS_F_INT, K_R_OI_T,
+ K_L_BODY, K_BOUND, K_SPIKE, K_TOLERANCE, K_SPEED) = _K  # fmt: skip
+(S_R_O, S_P_O, S_XD_O, S_L, S_P_D, S_R_D, S_XD_D, S_XDD_D, S_ERROR, S_INV_M_O, S_U0, S_ALPHA,
+ S_READING) = (o for o, _ in STEP_LAYOUT.values())  # fmt: skip
+
+
+def buffer_views(buffer: np.ndarray, layout: dict) -> dict:
+    """Named views of ``buffer`` (shaped as the layout says; scalars are 1-element views)."""
+    return {
+        name: buffer[o : o + max(1, int(np.prod(shape)))].reshape(shape or (1,))
+        for name, (o, shape) in layout.items()
+    }
+
+
+@_jit
+def _v3(x, o):
+    return x[o : o + 3]
+
+
+@_jit
+def _v6(x, o):
+    return x[o : o + 6]
+
+
+@_jit
+def _m3(x, o):
+    return x[o : o + 9].reshape((3, 3))
+
+
+@_jit
+def _m6(x, o):
+    return x[o : o + 36].reshape((6, 6))
+
+
+PATH_ROW = 20  # a minimum-jerk path row: [t_start, T, p_a (3), R_a (3 x 3), d (6)]
+
+
+@_jit
+def _min_jerk(tau):
+    """``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5`` and its derivatives in ``tau``."""
+    t2 = tau * tau
+    s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+    ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
+    dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
+    return s, ds, dds
+
+
+@_jit
+def min_jerk_point(path, t, p, R, xd, xdd):
+    """The pose, twist and acceleration at ``t`` of a minimum-jerk path through waypoints
+    (:class:`~coopctrl.trajectory.MinimumJerkSE3`), written into ``p, R, xd, xdd``.
+
+    ``path`` (flat, rows of :data:`PATH_ROW`): one row per segment, then a row holding the last
+    pose (its ``t_start`` the end time). Before the first row's start it holds the first pose,
+    from the last row's on the last pose; in segment ``i``, ``s = s(tau)``,
+    ``tau = (t - t_i)/T_i``, and the point is :func:`geodesic_point`'s.
+    """
+    rows = path.shape[0] // PATH_ROW
+    i = 0
+    while i + 1 < rows and path[(i + 1) * PATH_ROW] <= t:
+        i += 1
+    o = i * PATH_ROW
+    if t <= path[0] or i == rows - 1:  # at rest at the first or the last pose
+        for j in range(3):
+            p[j] = path[o + 2 + j]
+            for m in range(3):
+                R[j, m] = path[o + 5 + 3 * j + m]
+        xd[:] = 0.0
+        xdd[:] = 0.0
+        return
+    T = path[o + 1]
+    s, ds, dds = _min_jerk((t - path[o]) / T)
+    geodesic_point(_v3(path, o + 2), _m3(path, o + 5), _v6(path, o + 14), s, ds / T,
+                   dds / (T * T), p, R, xd, xdd)  # fmt: skip
+
+
+@_jit
+def cooperative_prepare(s, k, path, t, R_i, p_i, twist_i, Lambda, mu, p):
+    """A controller's step up to the reading, in one call: the object state (5)-(6) from this
+    robot's grasp, the reference (the minimum-jerk ``path`` at ``t`` when it has rows, else the
+    one already in ``s``) and :func:`cooperative_wrench`, into the step buffer ``s`` (layout
+    :data:`STEP_LAYOUT`) from the constants ``k`` (:data:`CONSTANTS_LAYOUT`)."""
+    R_o, p_o, xd_o, l = _m3(s, S_R_O), _v3(s, S_P_O), _v6(s, S_XD_O), _v3(s, S_L)
+    object_state(R_i, p_i, twist_i, _m3(k, K_R_OI_T), _v3(k, K_L_BODY), R_o, p_o, xd_o, l)
+    p_d, R_d, xd_d, xdd_d = _v3(s, S_P_D), _m3(s, S_R_D), _v6(s, S_XD_D), _v6(s, S_XDD_D)
+    if path.shape[0] > 0:
+        min_jerk_point(path, t, p_d, R_d, xd_d, xdd_d)
+    cooperative_wrench(
+        p_o, R_o, xd_o, l, p_d, R_d, xd_d, xdd_d, _v6(k, K_D), _v6(k, K_K), k[K_C],
+        k[K_INV_MASS], _m3(k, K_INERTIA), _m3(k, K_INERTIA_INV), _v3(k, K_WEIGHT),
+        _v6(k, K_F_INT), k[K_HAS_F_INT] != 0.0, Lambda, mu, p,
+        _v6(s, S_ERROR), _m6(s, S_INV_M_O), _v6(s, S_U0), _m6(s, S_ALPHA),
+    )  # fmt: skip
+
+
+TORQUE_NONFINITE = 8  # added to the reading's code when the torque would not be finite
+
+
+@_jit
+def sensed_torque(
+    F, s, k, previous, good, has_good, J, g, limit, JbarT, tau_in, filter_state, filter_alpha,
+    filtered, tau,
+):  # fmt: skip
+    """The torque stage of a controller's step in one call: classify the reading
+    (:func:`check_reading`), use the last good one in place of a bad one, low-pass it
+    (``filtered = state + alpha (F - state)``; ``alpha = 0`` passes it), then (9) into ``tau``.
+
+    Returns:
+        The reading's ``READING_*`` code, plus :data:`TORQUE_NONFINITE` when ``tau`` is not
+        finite; for a bad reading without a good one, the code alone (nothing is written).
+    """
+    l, xd_o = _v3(s, S_L), _v6(s, S_XD_O)
+    code = check_reading(
+        F, previous, J, g, limit, l, _v3(k, K_WEIGHT), k[K_SPIKE], _v6(k, K_BOUND),
+        k[K_TOLERANCE], xd_o, k[K_SPEED],
+    )  # fmt: skip
+    source = F
+    if code >= READING_NONFINITE:
+        if not has_good:
+            return code
+        source = good
+    for i in range(6):
+        if filter_alpha > 0.0:
+            filtered[i] = filter_state[i] + filter_alpha * (source[i] - filter_state[i])
+        else:
+            filtered[i] = source[i]
+    reading_torque(J, JbarT, _v6(s, S_U0), _m6(s, S_ALPHA), filtered, tau_in, tau)
+    if not _all_finite(tau):
+        return code + TORQUE_NONFINITE
+    return code
+
+
+# -- configurations (Pinocchio's ``difference`` for the joints of mobile manipulators) -----------
+
+JOINT_VECTOR = 0  # one coordinate per dof (revolute, prismatic, helical): q1 - q0
+JOINT_CIRCLE = 1  # an unbounded revolute joint as (cos, sin): the angle from q0 to q1
+
+
+@_jit
+def configuration_difference(joints, q0, q1, out):
+    """``out = q1 (-) q0`` (nv,), Pinocchio's ``difference(model, q0, q1)``, for a model whose
+    joints are described by ``joints`` (n, 3): ``[index in q, index in v, JOINT_*]``."""
+    for j in range(joints.shape[0]):
+        iq, iv = joints[j, 0], joints[j, 1]
+        if joints[j, 2] == JOINT_VECTOR:
+            out[iv] = q1[iq] - q0[iq]
+        else:
+            c0, s0, c1, s1 = q0[iq], q0[iq + 1], q1[iq], q1[iq + 1]
+            out[iv] = math.atan2(c0 * s1 - s0 * c1, c0 * c1 + s0 * s1)
+
+
+@_jit
+def object_following_posture(
+    p_o, R_o, xd_o, q, v, h, M, base_in_object, joints, kp, kd, q_ref, v_ref, error, out
+):  # fmt: skip
+    """:class:`~coopctrl.controllers.ObjectFollowingPosture` in one call:
+    :func:`planar_base_reference`, ``error = q_ref (-) q`` and :func:`null_space_torque`."""
+    planar_base_reference(p_o, R_o, xd_o, q, base_in_object, q_ref, v_ref)
+    configuration_difference(joints, q, q_ref, error)
+    null_space_torque(h, M, v, error, v_ref, kp, kd, out)
+
+
 # -- the MuJoCo plant (coopctrl.sim.mujoco_plant) --------------------------------------------------
 
 

@@ -159,10 +159,11 @@ def wrench_to_torque(terms: TaskSpaceTerms, U: np.ndarray, tau_in: np.ndarray | 
     return tau
 
 
-def _default_null_space_torque(terms: TaskSpaceTerms) -> np.ndarray:
-    """``h - d M v`` with ``d = DEFAULT_NULL_DAMPING`` (nv,) [N, N m]: the default ``tau_in``."""
+def _default_null_space_torque(terms: TaskSpaceTerms, out: np.ndarray | None = None) -> np.ndarray:
+    """``h - d M v`` with ``d = DEFAULT_NULL_DAMPING`` (nv,) [N, N m]: the default ``tau_in``,
+    into ``out`` when given."""
+    tau_in = np.empty(terms.v.shape[0]) if out is None else out
     zero = np.zeros(terms.v.shape[0])
-    tau_in = np.empty(terms.v.shape[0])
     kern.null_space_torque(terms.h, terms.M, terms.v, zero, zero, 0.0, DEFAULT_NULL_DAMPING, tau_in)
     return tau_in
 

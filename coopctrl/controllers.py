@@ -38,7 +38,7 @@ from .robot import MobileManipulator
 from .safety import Faults, SafetyLimits, WristMonitor
 from .sensing import WrenchFilter, WrenchLowPass, loop_gain, loop_matrix, stable_filter_bound
 from .sharing import impedance_weight, load_shares
-from .trajectory import SE3Trajectory
+from .trajectory import MinimumJerkSE3, SE3Trajectory
 
 __all__ = [
     "TeamConstants",
@@ -208,6 +208,7 @@ class ObjectFollowingPosture(NullSpaceTask):
 
 
 SENSING_MODES = ("sampled", "instantaneous")
+_NO_PATH = np.empty(0)
 
 
 class CooperativeController(ABC):
@@ -305,10 +306,28 @@ class CooperativeController(ABC):
         self._has_f_int = bool(np.any(self._f_int_obj_body))
         self._inv_mass = 1.0 / team.object.mass
         self._weight = team.object.weight()
-        # per-step arrays, overwritten at every prepare
-        self._R_o, self._p_o, self._l = np.empty((3, 3)), np.empty(3), np.empty(3)
-        self._xd_o = np.empty(6)
-        self._inv_M_o, self._U0, self._alpha = np.empty((6, 6)), np.empty(6), np.empty((6, 6))
+        # the constants of the compiled step in one buffer, and the step's arrays in another
+        # (views of both below; overwritten at every prepare)
+        self._constants = np.zeros(kern.CONSTANTS_SIZE)
+        k = kern.buffer_views(self._constants, kern.CONSTANTS_LAYOUT)
+        k["D"][:], k["K"][:], k["c"][:] = self.law.D, self.law.K, self.law.c
+        k["inv_mass"][:], k["weight"][:] = self._inv_mass, self._weight
+        k["inertia"][:] = team.object.inertia_body
+        k["inertia_inv"][:] = team.object.inertia_body_inv
+        k["f_int"][:], k["has_f_int"][:] = self._f_int_obj_body, float(self._has_f_int)
+        k["R_oi_T"][:], k["l_body"][:] = self._R_oi_T, self._l_body
+        k["wrench_bound"][:], k["spike_factor"][:] = safety.wrench_bound, safety.spike_factor
+        k["stuck_tolerance"][:], k["moving_speed"][:] = safety.stuck_tolerance, safety.moving_speed
+        self._step = np.zeros(kern.STEP_SIZE)
+        v = kern.buffer_views(self._step, kern.STEP_LAYOUT)
+        self._R_o, self._p_o, self._xd_o, self._l = v["R_o"], v["p_o"], v["xd_o"], v["l"]
+        self._reference_views = (v["p_d"], v["R_d"], v["xd_d"], v["xdd_d"])
+        self._error, self._inv_M_o, self._U0 = v["error"], v["inv_M_o"], v["U0"]
+        self._alpha, self._reading = v["alpha"], v["reading"]
+        self._tau_in = np.zeros(robot.nv)
+        #: the minimum-jerk path the compiled step evaluates (a leader's built-in trajectory);
+        #: empty when the reference comes from Python (:meth:`_reference`)
+        self._path = _NO_PATH
         self._pending = None
         self._tau = None
         #: What the guards have seen (:class:`~coopctrl.safety.Faults`).
@@ -440,28 +459,25 @@ class CooperativeController(ABC):
         """
         t_own = self._check_time(t)
         terms = self.robot.update(q, v)
-        p_o, R_o, xd_o, l = self.object_state(terms)
-        p_d, R_d, xd_d, xdd_d = self._reference(t_own, p_o, R_o, xd_o)
-        law, inv_M_o, U0, alpha = self.law, self._inv_M_o, self._U0, self._alpha
-        error = np.empty(6)
-        kern.cooperative_wrench(
-            p_o, R_o, xd_o, l, p_d, R_d, xd_d, xdd_d,
-            law.D, law.K, law.c, self._inv_mass, self.object.inertia_body,
-            self.object.inertia_body_inv, self._weight, self._f_int_obj_body, self._has_f_int,
-            terms.Lambda, terms.mu, terms.p,
-            error, inv_M_o, U0, alpha,
+        if self._path.size == 0:  # the reference from Python: a trajectory or an estimator
+            p_o, R_o, xd_o, _ = self.object_state(terms)
+            for view, value in zip(self._reference_views, self._reference(t_own, p_o, R_o, xd_o)):
+                view[:] = value
+        kern.cooperative_prepare(
+            self._step, self._constants, self._path, t_own, terms.rotation, terms.translation,
+            terms.twist, terms.Lambda, terms.mu, terms.p,
         )  # fmt: skip
-        tau_in = self.null_space.torque(self.robot, p_o, R_o, xd_o)
+        tau_in = self.null_space.torque(self.robot, self._p_o, self._R_o, self._xd_o)
         if tau_in is None:
-            tau_in = _default_null_space_torque(terms)
-        # the prepared step: (time, terms, M_o^-1, U0, tau_in, error, alpha = dU/dF)
-        self._pending = (t_own, terms, inv_M_o, U0, tau_in, error, alpha)
+            tau_in = _default_null_space_torque(terms, self._tau_in)
+        self._pending = (t_own, terms, tau_in)  # the prepared step; its arrays are in _step
         self._tau = None
 
     def wrench_feedthrough(self) -> np.ndarray:
         """``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I`` (6, 6) at the prepared state: the
         force-loop gain of :mod:`coopctrl.sensing`."""
-        return self._pending[6]
+        self._prepared()
+        return self._alpha
 
     def estimated_loop_matrix(self) -> np.ndarray:
         """This robot's estimate of the sampled force loop ``K`` (:mod:`coopctrl.sensing`) at
@@ -473,7 +489,7 @@ class CooperativeController(ABC):
         robot's own ``Lambda_i`` for every robot (exact for identical robots holding the object
         alike).
         """
-        terms, inv_M_o = self._prepared()[1], self._pending[2]
+        terms, inv_M_o = self._prepared()[1], self._inv_M_o
         R_o = terms.pose.rotation @ self._R_oi_T
         if self._team_inertias is None:
             X = np.zeros((6, 6))
@@ -529,8 +545,8 @@ class CooperativeController(ABC):
 
         ``tau0`` (nv,) is the torque for a zero reading, ``T = J^T dU/dF`` (nv, 6).
         """
-        _, terms, _, U0, tau_in, _, alpha = self._prepared()
-        return wrench_to_torque(terms, U0, tau_in), terms.J.T @ alpha
+        _, terms, tau_in = self._prepared()
+        return wrench_to_torque(terms, self._U0, tau_in), terms.J.T @ self._alpha
 
     def torque(self, wrench: np.ndarray) -> np.ndarray:
         """Joint torques (nv,) for the wrench reading at the prepared state.
@@ -548,26 +564,45 @@ class CooperativeController(ABC):
             DimensionError: the reading is not a float array of shape (6,).
             NonFiniteInputError: the torque would not be finite (a state or reading too large).
         """
-        t, terms, _, U0, tau_in, _, alpha = self._prepared()
-        F, reason = self._monitor.check(wrench, terms, self._l, self._xd_o, t)
-        flt = None
-        if self.sensing == "sampled" and F is not None:
+        t, terms, tau_in = self._prepared()
+        monitor, flt = self._monitor, None
+        if self.sensing == "sampled":
             flt = self.wrench_filter
             if flt is None:  # the first step: design from this robot's own loop
                 flt = self._design_filter(self.filter_margin, self._alpha_asked)
-            F = flt.propose(F, alpha)
+        F = monitor.validated(wrench)
         tau = np.empty(terms.J.shape[1])
-        if F is None or self.faults.safe_mode or reason:
+        good = monitor.last_good
+        if flt is None or type(flt) is WrenchLowPass:  # check, filter and (9) in one call
+            lowpass = flt is not None and flt.state is not None
+            filtered = self._reading if flt is None else flt._proposal_buffer()
+            code = kern.sensed_torque(
+                F, self._step, self._constants, monitor.previous,
+                self._reading if good is None else good, good is not None, terms.J, terms.g,
+                monitor.effort_limit, terms.JbarT, tau_in, flt.state if lowpass else F,
+                flt.alpha if lowpass else 0.0, filtered, tau,
+            )  # fmt: skip
+            reading, reason = monitor.classified(F, code % kern.TORQUE_NONFINITE, t)
+            if flt is not None and reading is not None:
+                flt._set_proposal(filtered)
+            finite = code < kern.TORQUE_NONFINITE
+        else:  # a user's filter, between the same kernels
+            reading, reason = monitor.check(F, terms, self._l, self._xd_o, t)
+            if reading is not None:
+                reading = flt.propose(reading, self._alpha)
+                kern.reading_torque(terms.J, terms.JbarT, self._U0, self._alpha, reading,
+                                    tau_in, tau)  # fmt: skip
+            finite = True
+        if reading is None or self.faults.safe_mode or reason:
             self._hold_torque(terms, tau)
-        else:
-            kern.reading_torque(terms.J, terms.JbarT, U0, alpha, F, tau_in, tau)
-        if not math.isfinite(tau.dot(tau)):
+            finite = True
+        if not (finite and math.isfinite(tau.dot(tau))):
             self.faults.nonfinite += 1
             raise NonFiniteInputError(
                 f"the torque at t = {t:.6g} s would not be finite (q, v or the reading too large:"
                 f" max |v| = {np.max(np.abs(terms.v)):.3g}); the step is refused"
             )
-        self._filter_proposed, self._tau = flt, tau
+        self._filter_proposed, self._tau = flt if reading is not None else None, tau
         return tau
 
     def _hold_torque(self, terms, out: np.ndarray) -> None:
@@ -630,8 +665,10 @@ class CooperativeController(ABC):
 
     @property
     def last_error(self) -> np.ndarray:
-        """Pose error ``x_o (-) x_d`` (6,) of the last prepared step."""
-        return self._prepared()[5]
+        """Pose error ``x_o (-) x_d`` (6,) of the last prepared step (the controller's array,
+        overwritten at the next prepare: copy what you keep)."""
+        self._prepared()
+        return self._error
 
 
 class LeaderController(CooperativeController):
@@ -654,6 +691,8 @@ class LeaderController(CooperativeController):
                 f"trajectory must be an SE3Trajectory, got {type(trajectory).__name__}"
             )
         self.trajectory = trajectory
+        if type(trajectory) is MinimumJerkSE3:  # evaluated inside the compiled step
+            self._path = trajectory.path_table
 
     def _reference(self, t, p_o, R_o, xd_o):
         return self.trajectory.evaluate(t)

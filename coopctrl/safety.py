@@ -137,7 +137,8 @@ class WristMonitor:
 
     def __init__(self, limits: SafetyLimits, effort_limit: np.ndarray, weight: np.ndarray) -> None:
         self.limits = limits
-        self._limit = np.array(effort_limit, dtype=float)
+        #: The robot's joint effort limits (nv,) [N, N m].
+        self.effort_limit = np.array(effort_limit, dtype=float)
         self._weight = np.array(weight, dtype=float)
         self._state = _MonitorState()
         self._proposal: tuple | None = None
@@ -159,6 +160,11 @@ class WristMonitor:
         """The last accepted good reading (6,), or ``None``."""
         return self._state.good
 
+    @property
+    def previous(self) -> np.ndarray:
+        """The last finite raw reading (6,) (NaN before the first); the stuck check's reference."""
+        return self._state.previous
+
     def check(self, wrench, terms, l: np.ndarray, xd_o: np.ndarray, t: float):
         """The reading the law should use, and the safe-mode reason if the sensor has failed.
 
@@ -177,18 +183,30 @@ class WristMonitor:
         Raises:
             DimensionError: ``wrench`` is not a float array of shape (6,).
         """
+        F = self.validated(wrench)
+        lim = self.limits
+        code = kern.check_reading(
+            F, self._state.previous, terms.J, terms.g, self.effort_limit, l, self._weight,
+            lim.spike_factor, lim.wrench_bound, lim.stuck_tolerance, xd_o, lim.moving_speed,
+        )  # fmt: skip
+        return self.classified(F, code, t)
+
+    @staticmethod
+    def validated(wrench) -> np.ndarray:
+        """``wrench`` as a float64 array (6,), or :class:`~coopctrl.errors.DimensionError`."""
         if not (isinstance(wrench, np.ndarray) and wrench.shape == (6,)):
             shape = getattr(wrench, "shape", None)
             raise DimensionError(
                 f"wrench must be a numpy array of shape (6,), got {type(wrench).__name__}"
                 + ("" if shape is None else f" of shape {shape}")
             )
-        F = wrench if wrench.dtype == np.float64 else wrench.astype(float)
+        return wrench if wrench.dtype == np.float64 else wrench.astype(float)
+
+    def classified(self, F: np.ndarray, code: int, t: float):
+        """What :meth:`check` returns for the reading ``F`` (validated) whose
+        :func:`~coopctrl._kernels.check_reading` code is ``code``; proposes it for
+        :meth:`commit`."""
         s, lim = self._state, self.limits
-        code = kern.check_reading(
-            F, s.previous, terms.J, terms.g, self._limit, l, self._weight, lim.spike_factor,
-            lim.wrench_bound, lim.stuck_tolerance, xd_o, lim.moving_speed,
-        )  # fmt: skip
         bad = code >= kern.READING_NONFINITE
         reason = ""
         bad_run = s.bad_run + 1 if bad else 0

@@ -221,17 +221,25 @@ class WrenchLowPass(WrenchFilter):
 
     def propose(self, wrench: np.ndarray, feedthrough: np.ndarray | None = None) -> np.ndarray:
         """``F_f + alpha (F_read - F_f)`` (the reading itself before the first step)."""
+        out = self._proposal_buffer()
         if self._state is None:
-            out = np.array(wrench, dtype=float)
+            out[:] = wrench
         else:
-            out = self._proposed if self._proposed is not None else self._spare
-            if out is None:
-                out = np.empty(6)
             np.subtract(wrench, self._state, out=out)
             out *= self.alpha
             out += self._state
         self._proposed = out
         return out
+
+    def _proposal_buffer(self) -> np.ndarray:
+        """Where the next proposal goes: the last proposal's array, or the state before the
+        last commit (the filter keeps two), never the current state. A controller's compiled
+        step writes the proposal there itself and hands it back by :meth:`_set_proposal`."""
+        out = self._proposed if self._proposed is not None else self._spare
+        return np.empty(6) if out is None else out
+
+    def _set_proposal(self, out: np.ndarray) -> None:
+        self._proposed = out
 
     def __call__(self, wrench: np.ndarray, feedthrough: np.ndarray | None = None) -> np.ndarray:
         """Filter one (finite) reading and commit it: ``propose`` then ``commit``."""

@@ -9,8 +9,6 @@ twist ``[v; w]`` and acceleration ``[a; alpha]`` in world axes.
 
 from __future__ import annotations
 
-import bisect
-import itertools
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -221,15 +219,6 @@ def _vec3(name: str, value) -> np.ndarray:
     return arr
 
 
-def _min_jerk(tau: float) -> tuple[float, float, float]:
-    """``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5`` and its derivatives in ``tau``."""
-    t2 = tau * tau
-    s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
-    ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
-    dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
-    return s, ds, dds
-
-
 class MinimumJerkSE3(SE3Trajectory):
     """Minimum-jerk motion through pose waypoints, at rest at each waypoint.
 
@@ -263,13 +252,19 @@ class MinimumJerkSE3(SE3Trajectory):
         self._starts = [self.start_time]
         for d in durations:
             self._starts.append(self._starts[-1] + d)
-        self._p = [w.translation.copy() for w in poses]
-        self._R = [w.rotation.copy() for w in poses]
-        # per segment the 6-vector [p_b - p_a; log3(R_b R_a^T)] the motion runs along
-        self._d = [
-            np.concatenate([b.translation - a.translation, pin.log3(b.rotation @ a.rotation.T)])
-            for a, b in itertools.pairwise(poses)
-        ]
+        # the compiled form (:func:`coopctrl._kernels.min_jerk_point`): per segment its start,
+        # duration, first pose and the 6-vector [p_b - p_a; log3(R_b R_a^T)] it runs along;
+        # then the last pose
+        rows = np.zeros((len(poses), kern.PATH_ROW))
+        for i, pose in enumerate(poses):
+            rows[i, 0] = self._starts[i]
+            rows[i, 2:5], rows[i, 5:14] = pose.translation, pose.rotation.ravel()
+            if i + 1 < len(poses):
+                b = poses[i + 1]
+                rows[i, 1] = durations[i]
+                rows[i, 14:17] = b.translation - pose.translation
+                rows[i, 17:20] = pin.log3(b.rotation @ pose.rotation.T)
+        self.path_table = rows.ravel()
 
     @property
     def end_time(self) -> float:
@@ -278,15 +273,6 @@ class MinimumJerkSE3(SE3Trajectory):
 
     def evaluate(self, t: float):
         """Pose, twist and acceleration at ``t``."""
-        starts = self._starts
-        if t <= starts[0]:
-            return self._p[0].copy(), self._R[0].copy(), np.zeros(6), np.zeros(6)
-        if t >= starts[-1]:
-            return self._p[-1].copy(), self._R[-1].copy(), np.zeros(6), np.zeros(6)
-        i = bisect.bisect_right(starts, t) - 1
-        T = self.durations[i]
-        s, ds, dds = _min_jerk((t - starts[i]) / T)
         p, R, xd, xdd = np.empty(3), np.empty((3, 3)), np.empty(6), np.empty(6)
-        kern.geodesic_point(self._p[i], self._R[i], self._d[i], s, ds / T, dds / (T * T), p, R,
-                            xd, xdd)  # fmt: skip
+        kern.min_jerk_point(self.path_table, float(t), p, R, xd, xdd)
         return p, R, xd, xdd
