@@ -34,7 +34,7 @@ from .errors import ClockError, ConfigurationError, DimensionError, NonFiniteInp
 from .estimation import TrajectoryEstimator, check_follower_estimator
 from .grasp import internal_force_projector
 from .object import RigidObject, check_grasp_transform, grasp_jacobian
-from .robot import MobileManipulator
+from .robot import MobileManipulator, joint_table
 from .safety import Faults, SafetyLimits, WristMonitor
 from .sensing import WrenchFilter, WrenchLowPass, loop_gain, loop_matrix, stable_filter_bound
 from .sharing import impedance_weight, load_shares
@@ -183,6 +183,7 @@ class ObjectFollowingPosture(NullSpaceTask):
     def __init__(self, kp: float = 25.0, kd: float = 10.0) -> None:
         self.kp = positive("kp", kp)
         self.kd = positive("kd", kd)
+        self._joints = self._error = None
         self._q_ref: np.ndarray | None = None
         self._v_ref: np.ndarray | None = None
         self._base_in_object: np.ndarray | None = None
@@ -199,11 +200,13 @@ class ObjectFollowingPosture(NullSpaceTask):
             self._base_in_object = np.array(
                 [c * dx + s * dy, -s * dx + c * dy, t.q[2] - heading], dtype=float
             )
-        q_ref, v_ref = self._q_ref, self._v_ref
-        kern.planar_base_reference(p_o, R_o, xd_o, t.q, self._base_in_object, q_ref, v_ref)
-        error = pin.difference(robot.model, t.q, q_ref)
+            self._joints = joint_table(robot.model)
+            self._error = np.zeros(robot.nv)
         tau_in = np.empty(robot.nv)
-        kern.null_space_torque(t.h, t.M, t.v, error, v_ref, self.kp, self.kd, tau_in)
+        kern.object_following_posture(
+            p_o, R_o, xd_o, t.q, t.v, t.h, t.M, self._base_in_object, self._joints, self.kp,
+            self.kd, self._q_ref, self._v_ref, self._error, tau_in,
+        )  # fmt: skip
         return tau_in
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import _kernels as kern
-from .errors import DimensionError, NonFiniteInputError, UnknownFrameError
+from .errors import ConfigurationError, DimensionError, NonFiniteInputError, UnknownFrameError
 
 __all__ = ["MobileManipulator", "TaskSpaceTerms"]
 
@@ -217,3 +217,27 @@ class MobileManipulator:
     def __repr__(self) -> str:
         frame = self.model.frames[self.grasp_frame].name
         return f"MobileManipulator({self.name!r}, nq={self.nq}, nv={self.nv}, grasp={frame!r})"
+
+
+def joint_table(model: pin.Model) -> np.ndarray:
+    """The joints of ``model`` for the compiled configuration difference
+    (:func:`coopctrl._kernels.configuration_difference`, Pinocchio's ``difference``): one row
+    ``[index in q, index in v, kind]`` per degree of freedom, int64 (nv, 3).
+
+    Raises:
+        ConfigurationError: a joint that is neither one coordinate per degree of freedom
+            (revolute, prismatic, helical) nor an unbounded revolute joint ``(cos, sin)``.
+    """
+    rows = []
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        if joint.nq == joint.nv == 1:
+            rows.append((joint.idx_q, joint.idx_v, kern.JOINT_VECTOR))
+        elif joint.nq == 2 and joint.nv == 1 and joint.shortname().startswith("JointModelRUB"):
+            rows.append((joint.idx_q, joint.idx_v, kern.JOINT_CIRCLE))
+        elif joint.nv > 0:
+            raise ConfigurationError(
+                f"joint {model.names[j]!r} ({joint.shortname()}): only one-coordinate joints and"
+                " unbounded revolute joints are supported here"
+            )
+    return np.array(rows, dtype=np.int64).reshape(-1, 3)

@@ -247,3 +247,30 @@ def test_every_compiled_function_lives_in_kernels():
                 if home != "coopctrl._kernels":
                     found.append(f"{info.name}.{name} (defined in {home})")
     assert not found, found
+
+
+@pytest.mark.parametrize("name", coopctrl.ROBOT_NAMES)
+@settings(max_examples=30, deadline=None)
+@given(seed=seeds, scale=st.sampled_from([0.1, 1.0, 3.0, 10.0]))
+def test_configuration_difference_is_pinocchios(name, seed, scale):
+    """The compiled ``q1 (-) q0`` of the posture task against ``pin.difference``, on every robot
+    (the kinova's continuous joints are (cos, sin) pairs), far apart and close."""
+    from coopctrl.robot import joint_table
+
+    model = load_robot(name).model
+    rng = np.random.default_rng(seed)
+    q0 = pin.integrate(model, pin.neutral(model), rng.normal(scale=scale, size=model.nv))
+    q1 = pin.integrate(model, q0, rng.normal(scale=scale, size=model.nv))
+    out = np.full(model.nv, np.nan)
+    kern.configuration_difference(joint_table(model), q0, q1, out)
+    assert np.allclose(out, pin.difference(model, q0, q1), atol=1e-12)
+
+
+def test_joint_table_refuses_a_joint_it_cannot_difference():
+    from coopctrl import ConfigurationError
+    from coopctrl.robot import joint_table
+
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
+    with pytest.raises(ConfigurationError, match="'ball'"):
+        joint_table(model)
