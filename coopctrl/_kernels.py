@@ -798,12 +798,22 @@ STEP_LAYOUT, STEP_SIZE = _layout(
     ("xd_d", (6,)), ("xdd_d", (6,)), ("error", (6,)), ("inv_M_o", (6, 6)), ("U0", (6,)),
     ("alpha", (6, 6)), ("reading", (6,)),
 )  # fmt: skip
+# a follower's estimate: the committed one, the step's proposal, and the parameters of a
+# prescribed-performance estimator with an exponential performance function (per axis)
+ESTIMATE_LAYOUT, ESTIMATE_SIZE = _layout(
+    ("p_df", (3,)), ("R_df", (3, 3)), ("xd_df", (6,)), ("new_p_df", (3,)), ("new_R_df", (3, 3)),
+    ("new_xd_df", (6,)), ("rho_span", (6,)), ("rho_inf", (6,)), ("rho_decay", ()), ("k", (6,)),
+    ("inv_one_minus_w", ()), ("xi_max", ()),
+)  # fmt: skip
+ESTIMATE_COMMITTED = 18  # [p_df, R_df, xd_df]: the first 18 entries; the proposal the next 18
 # the offsets as module constants (numba folds them into the compiled code)
 _K = [o for o, _ in CONSTANTS_LAYOUT.values()]
 (K_D, K_K, K_C, K_INV_MASS, K_INERTIA, K_INERTIA_INV, K_WEIGHT, K_F_INT, K_HAS_F_INT, K_R_OI_T,
  K_L_BODY, K_BOUND, K_SPIKE, K_TOLERANCE, K_SPEED) = _K  # fmt: skip
 (S_R_O, S_P_O, S_XD_O, S_L, S_P_D, S_R_D, S_XD_D, S_XDD_D, S_ERROR, S_INV_M_O, S_U0, S_ALPHA,
  S_READING) = (o for o, _ in STEP_LAYOUT.values())  # fmt: skip
+(E_P, E_R, E_XD, E_NEW_P, E_NEW_R, E_NEW_XD, E_SPAN, E_RHO_INF, E_DECAY, E_K, E_INV_1MW,
+ E_XI_MAX) = (o for o, _ in ESTIMATE_LAYOUT.values())  # fmt: skip
 
 
 def buffer_views(buffer: np.ndarray, layout: dict) -> dict:
@@ -877,22 +887,58 @@ def min_jerk_point(path, t, p, R, xd, xdd):
 
 
 @_jit
-def cooperative_prepare(s, k, path, t, R_i, p_i, twist_i, Lambda, mu, p):
+def prescribed_performance_reference(s, e, t, dt):
+    """A follower's reference (21)-(23) with an exponential performance function: the
+    committed estimate of ``e`` (layout :data:`ESTIMATE_LAYOUT`) advanced by explicit Euler on
+    SE(3) over ``dt`` (:func:`se3_euler_step`), its pose error against the object state in
+    ``s``, ``rho(t) = span exp(-decay t) + rho_inf`` and :func:`prescribed_performance_rates`;
+    the proposal into ``e``, the reference into ``s``. Returns ``max |xi|`` (unclipped)."""
+    p_new, R_new, xd_new = _v3(e, E_NEW_P), _m3(e, E_NEW_R), _v6(e, E_NEW_XD)
+    se3_euler_step(_v3(e, E_P), _m3(e, E_R), _v6(e, E_XD), dt, p_new, R_new)
+    error = np.empty(6)
+    pose_error(_v3(s, S_P_O), _m3(s, S_R_O), p_new, R_new, error)
+    rho, rho_rate = np.empty(6), np.empty(6)
+    decay = e[E_DECAY]
+    for i in range(6):
+        d = e[E_SPAN + i] * math.exp(-decay * t)
+        rho[i], rho_rate[i] = d + e[E_RHO_INF + i], -decay * d
+    xd, xdd, peak = prescribed_performance_rates(
+        error, _v6(s, S_XD_O), rho, rho_rate, _v6(e, E_K), e[E_INV_1MW], e[E_XI_MAX]
+    )
+    xd_new[:] = xd
+    _v3(s, S_P_D)[:] = p_new
+    _m3(s, S_R_D)[:] = R_new
+    _v6(s, S_XD_D)[:] = xd
+    _v6(s, S_XDD_D)[:] = xdd
+    return peak
+
+
+@_jit
+def cooperative_prepare(s, k, path, e, t, dt, R_i, p_i, twist_i, Lambda, mu, p):
     """A controller's step up to the reading, in one call: the object state (5)-(6) from this
-    robot's grasp, the reference (the minimum-jerk ``path`` at ``t`` when it has rows, else the
-    one already in ``s``) and :func:`cooperative_wrench`, into the step buffer ``s`` (layout
-    :data:`STEP_LAYOUT`) from the constants ``k`` (:data:`CONSTANTS_LAYOUT`)."""
+    robot's grasp, the reference and :func:`cooperative_wrench`, into the step buffer ``s``
+    (layout :data:`STEP_LAYOUT`) from the constants ``k`` (:data:`CONSTANTS_LAYOUT`).
+
+    The reference: the minimum-jerk ``path`` at ``t`` when it has rows
+    (:func:`min_jerk_point`), else a follower's estimate ``e`` at its time ``t`` a step ``dt``
+    after the last (:func:`prescribed_performance_reference`) when it has entries, else the one
+    already in ``s``. Returns the estimator's ``max |xi|`` (0 without one).
+    """
     R_o, p_o, xd_o, l = _m3(s, S_R_O), _v3(s, S_P_O), _v6(s, S_XD_O), _v3(s, S_L)
     object_state(R_i, p_i, twist_i, _m3(k, K_R_OI_T), _v3(k, K_L_BODY), R_o, p_o, xd_o, l)
     p_d, R_d, xd_d, xdd_d = _v3(s, S_P_D), _m3(s, S_R_D), _v6(s, S_XD_D), _v6(s, S_XDD_D)
+    peak = 0.0
     if path.shape[0] > 0:
         min_jerk_point(path, t, p_d, R_d, xd_d, xdd_d)
+    elif e.shape[0] > 0:
+        peak = prescribed_performance_reference(s, e, t, dt)
     cooperative_wrench(
         p_o, R_o, xd_o, l, p_d, R_d, xd_d, xdd_d, _v6(k, K_D), _v6(k, K_K), k[K_C],
         k[K_INV_MASS], _m3(k, K_INERTIA), _m3(k, K_INERTIA_INV), _v3(k, K_WEIGHT),
         _v6(k, K_F_INT), k[K_HAS_F_INT] != 0.0, Lambda, mu, p,
         _v6(s, S_ERROR), _m6(s, S_INV_M_O), _v6(s, S_U0), _m6(s, S_ALPHA),
     )  # fmt: skip
+    return peak
 
 
 TORQUE_NONFINITE = 8  # added to the reading's code when the torque would not be finite

@@ -31,7 +31,12 @@ from . import _kernels as kern
 from ._validation import positive, positive_vector
 from .control import ImpedanceLaw, _default_null_space_torque, wrench_to_torque
 from .errors import ClockError, ConfigurationError, DimensionError, NonFiniteInputError
-from .estimation import TrajectoryEstimator, check_follower_estimator
+from .estimation import (
+    ExponentialPerformance,
+    PrescribedPerformanceEstimator,
+    TrajectoryEstimator,
+    check_follower_estimator,
+)
 from .grasp import internal_force_projector
 from .object import RigidObject, check_grasp_transform, grasp_jacobian
 from .robot import MobileManipulator, joint_table
@@ -211,7 +216,29 @@ class ObjectFollowingPosture(NullSpaceTask):
 
 
 SENSING_MODES = ("sampled", "instantaneous")
-_NO_PATH = np.empty(0)
+_NO_PATH = np.empty(0)  # no minimum-jerk path, no compiled estimate
+
+
+def _fill_compiled_estimator(estimator, views: dict) -> bool:
+    """Write the parameters of a prescribed-performance estimator with an exponential
+    performance function into a follower's estimate buffer (its ``views``); whether it is one
+    (on six axes or scalar), which the compiled step then evaluates."""
+    if not (
+        type(estimator) is PrescribedPerformanceEstimator
+        and type(estimator.performance) is ExponentialPerformance
+    ):
+        return False
+    rho = estimator.performance
+    try:
+        views["rho_span"][:] = np.broadcast_to(rho.rho0 - rho.rho_inf, (6,))
+        views["rho_inf"][:] = np.broadcast_to(rho.rho_inf, (6,))
+        views["k"][:] = np.broadcast_to(estimator.k, (6,))
+    except ValueError:  # not six axes: the Python path raises what it must
+        return False
+    views["rho_decay"][:] = rho.s
+    views["inv_one_minus_w"][:] = 1.0 / (1.0 - estimator.weight)
+    views["xi_max"][:] = estimator.xi_max
+    return True
 
 
 class CooperativeController(ABC):
@@ -328,9 +355,6 @@ class CooperativeController(ABC):
         self._error, self._inv_M_o, self._U0 = v["error"], v["inv_M_o"], v["U0"]
         self._alpha, self._reading = v["alpha"], v["reading"]
         self._tau_in = np.zeros(robot.nv)
-        #: the minimum-jerk path the compiled step evaluates (a leader's built-in trajectory);
-        #: empty when the reference comes from Python (:meth:`_reference`)
-        self._path = _NO_PATH
         self._pending = None
         self._tau = None
         #: What the guards have seen (:class:`~coopctrl.safety.Faults`).
@@ -444,6 +468,15 @@ class CooperativeController(ABC):
     def _reference(self, t: float, p_o, R_o, xd_o):
         """``(p_d, R_d, xd_d, xdd_d)`` this controller tracks at its time ``t``."""
 
+    def _compiled_reference(self, t: float):
+        """``(path, estimate, t, dt)`` for :func:`~coopctrl._kernels.cooperative_prepare` when
+        the compiled step evaluates the reference itself (a built-in trajectory or estimator),
+        else ``None``: :meth:`_reference` computes it in Python."""
+        return None
+
+    def _compiled_reference_done(self, t: float, peak: float) -> None:  # noqa: B027 - hook
+        """After the compiled step evaluated an estimate (its ``max |xi|`` is ``peak``)."""
+
     def _commit_reference(self) -> None:  # noqa: B027 - optional hook
         """Accept the reference computed by the last :meth:`prepare` (followers advance)."""
 
@@ -462,14 +495,18 @@ class CooperativeController(ABC):
         """
         t_own = self._check_time(t)
         terms = self.robot.update(q, v)
-        if self._path.size == 0:  # the reference from Python: a trajectory or an estimator
+        compiled = self._compiled_reference(t_own)
+        if compiled is None:  # the reference from Python: a trajectory's or an estimator's
             p_o, R_o, xd_o, _ = self.object_state(terms)
             for view, value in zip(self._reference_views, self._reference(t_own, p_o, R_o, xd_o)):
                 view[:] = value
-        kern.cooperative_prepare(
-            self._step, self._constants, self._path, t_own, terms.rotation, terms.translation,
+            compiled = (_NO_PATH, _NO_PATH, t_own, 0.0)
+        peak = kern.cooperative_prepare(
+            self._step, self._constants, *compiled, terms.rotation, terms.translation,
             terms.twist, terms.Lambda, terms.mu, terms.p,
         )  # fmt: skip
+        if compiled[0] is _NO_PATH and compiled[1] is not _NO_PATH:
+            self._compiled_reference_done(t_own, peak)
         tau_in = self.null_space.torque(self.robot, self._p_o, self._R_o, self._xd_o)
         if tau_in is None:
             tau_in = _default_null_space_torque(terms, self._tau_in)
@@ -694,8 +731,11 @@ class LeaderController(CooperativeController):
                 f"trajectory must be an SE3Trajectory, got {type(trajectory).__name__}"
             )
         self.trajectory = trajectory
-        if type(trajectory) is MinimumJerkSE3:  # evaluated inside the compiled step
-            self._path = trajectory.path_table
+        # a built-in minimum-jerk path is evaluated inside the compiled step
+        self._path = trajectory.path_table if type(trajectory) is MinimumJerkSE3 else None
+
+    def _compiled_reference(self, t):
+        return None if self._path is None else (self._path, _NO_PATH, t, 0.0)
 
     def _reference(self, t, p_o, R_o, xd_o):
         return self.trajectory.evaluate(t)
@@ -755,12 +795,20 @@ class FollowerController(CooperativeController):
                     f" n_robots=team.n_robots"
                 )
         self._initial = None if initial_estimate is None else pin.SE3(initial_estimate)
+        # the estimate in one buffer (kern.ESTIMATE_LAYOUT): committed, proposed, parameters
+        self._estimate = np.zeros(kern.ESTIMATE_SIZE)
+        e = kern.buffer_views(self._estimate, kern.ESTIMATE_LAYOUT)
+        self._p_df, self._R_df, self._xd_df = e["p_df"], e["R_df"], e["xd_df"]
+        self._new = (e["new_p_df"], e["new_R_df"], e["new_xd_df"])
+        #: whether the compiled step evaluates the estimator (a prescribed-performance
+        #: estimator with an exponential performance function, six axes); else it is called
+        #: from Python through its interface
+        self.compiled_estimator = _fill_compiled_estimator(estimator, e)
+        self._started = False
         self._t0: float | None = None
-        self._p_df: np.ndarray | None = None
-        self._R_df: np.ndarray | None = None
-        self._aux = None
-        self._rates = None  # (t, xd_df, aux_rate) of the last committed step
-        self._proposed = None
+        self._t_prev: float | None = None
+        self._aux = self._aux_rate = None
+        self._proposed = None  # (t, t0, aux, aux_rate, barrier, peak) of the prepared step
         #: Steps at which the estimator met its barrier (``|e_j/rho_j| >= xi_max``, clipped).
         self.barrier_events = 0
         self._xi_max = getattr(estimator, "xi_max", None)  # prescribed-performance estimators
@@ -771,11 +819,21 @@ class FollowerController(CooperativeController):
     @property
     def estimate(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The current estimate ``(p_df, R_df)`` of the leader's desired pose, or ``None``."""
-        return None if self._p_df is None else (self._p_df.copy(), self._R_df.copy())
+        return (self._p_df.copy(), self._R_df.copy()) if self._started else None
+
+    def _compiled_reference(self, t):
+        if not (self.compiled_estimator and self._started):
+            return None
+        return _NO_PATH, self._estimate, t - self._t0, t - self._t_prev
+
+    def _compiled_reference_done(self, t, peak):
+        self.estimator.last_max_abs_xi = peak
+        self._proposed = (t, self._t0, None, None, peak >= self._xi_max, peak)
 
     def _reference(self, t, p_o, R_o, xd_o):
         est = self.estimator
-        if self._p_df is None:  # first step: the estimator's start (x_o(0) by default)
+        p_df, R_df, xd_new = self._new
+        if not self._started:  # first step: the estimator's start (x_o(0) by default)
             start = self._initial
             if start is None:
                 start = est.initial_estimate(t, pin.SE3(R_o, p_o))
@@ -787,25 +845,24 @@ class FollowerController(CooperativeController):
             error0 = np.concatenate([p_o - start.translation, pin.log3(R_o @ start.rotation.T)])
             est.check_initial(0.0, error0)
             t0 = t
-            p_df, R_df = start.translation.copy(), start.rotation.copy()
+            p_df[:], R_df[:] = start.translation, start.rotation
             aux = est.initial_aux(xd_o.copy()) if est.has_aux else None
         else:  # advance from the last committed step
             t0 = self._t0
-            t_prev, xd_df, aux_rate = self._rates
-            dt = t - t_prev
-            p_df, R_df = np.empty(3), np.empty((3, 3))
-            kern.se3_euler_step(self._p_df, self._R_df, xd_df, dt, p_df, R_df)
-            aux = None if aux_rate is None else self._aux + dt * aux_rate
+            dt = t - self._t_prev
+            kern.se3_euler_step(self._p_df, self._R_df, self._xd_df, dt, p_df, R_df)
+            aux = None if self._aux_rate is None else self._aux + dt * self._aux_rate
         error = np.empty(6)
         kern.pose_error(p_o, R_o, p_df, R_df, error)
         xd_df, xdd_df, aux_rate = est.rates(t - t0, error, xd_o, aux)
+        xd_new[:] = xd_df
         peak = est.last_max_abs_xi if self._xi_max is not None else 0.0
         barrier = self._xi_max is not None and peak >= self._xi_max
-        self._proposed = (t, t0, p_df, R_df, aux, xd_df, aux_rate, barrier, peak)
+        self._proposed = (t, t0, aux, aux_rate, barrier, peak)
         return p_df, R_df, xd_df, xdd_df
 
     def _commit_reference(self) -> None:
-        t, t0, p_df, R_df, aux, xd_df, aux_rate, barrier, peak = self._proposed
+        t, t0, aux, aux_rate, barrier, peak = self._proposed
         if barrier:
             if self.barrier_events == 0:
                 warnings.warn(
@@ -815,8 +872,10 @@ class FollowerController(CooperativeController):
                     stacklevel=4,
                 )
             self.barrier_events += 1
-        self._t0, self._p_df, self._R_df, self._aux = t0, p_df, R_df, aux
-        self._rates = (t, xd_df, aux_rate)
+        n = kern.ESTIMATE_COMMITTED
+        self._estimate[:n] = self._estimate[n : 2 * n]  # the proposal becomes the estimate
+        self._t0, self._t_prev, self._aux, self._aux_rate = t0, t, aux, aux_rate
+        self._started = True
 
     def normalized_error(self) -> np.ndarray | None:
         """``xi = e/rho`` (6,) of the last prepared step (prescribed-performance estimators)."""

@@ -347,3 +347,67 @@ def test_a_follower_refuses_an_estimator_built_for_another_share():
     with pytest.raises(ConfigurationError, match=r"w = 0.433333.*c = 0.9 of N = 2, w = 0.633333"):
         FollowerController(_hands(2)[1], team, 1, wrong)
     FollowerController(_hands(2)[1], team, 1, PrescribedPerformanceEstimator(_perf(), 1.0, c=0.9))
+
+
+def test_the_compiled_step_equals_the_step_through_the_public_interfaces():
+    """The built-in trajectory, estimator and filter are evaluated inside the compiled step; a
+    subclass of each (a user's own) goes through its Python interface, which calls the same
+    kernels. Fed the same inputs (the states and readings of a closed-loop run, the path in
+    motion), both controllers return the same torques to rounding."""
+    from coopctrl import (
+        ExponentialPerformance,
+        MinimumJerkSE3,
+        ObjectFollowingPosture,
+        PrescribedPerformanceEstimator,
+    )
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, scenario_geometry
+    from coopctrl.sensing import WrenchLowPass
+
+    class Path(MinimumJerkSE3):
+        pass
+
+    class Estimator(PrescribedPerformanceEstimator):
+        pass
+
+    class Performance(ExponentialPerformance):
+        pass
+
+    class LowPass(WrenchLowPass):
+        pass
+
+    cfg = Youbots3DConfig(duration=0.6, hold=0.05, segment=1.5, travel_x=0.3, travel_y=0.1)
+    setup = build(cfg, "exact")
+    plant, compiled = setup.plant, setup.controllers
+    box, grasps, _, path = scenario_geometry(cfg)
+    D = [cfg.D_position] * 3 + [cfg.D_orientation] * 3
+    K = [cfg.K_position] * 3 + [cfg.K_orientation] * 3
+    team = TeamConstants(box, grasps, D=D, K=K, c=[cfg.c_leader, cfg.c_follower])
+    rho = compiled[1].estimator.performance
+
+    def twins():  # after the first step, with the filters the compiled controllers designed
+        options = [{"period": cfg.dt, "wrench_filter": LowPass(c.wrench_filter.alpha)}
+                   for c in compiled]  # fmt: skip
+        posture = [ObjectFollowingPosture(cfg.posture_kp, cfg.posture_kd) for _ in range(2)]
+        leader = LeaderController(compiled[0].robot, team, 0, Path(path.waypoints, path.durations,
+                                  path.start_time), posture[0], **options[0])  # fmt: skip
+        estimator = Estimator(Performance(rho.rho0, rho.rho_inf, rho.s), cfg.k, c=cfg.c_follower)
+        follower = FollowerController(load_robot("youbot", "f/"), team, 1, estimator,
+                                      posture[1], **options[1])  # fmt: skip
+        assert compiled[1].compiled_estimator and not follower.compiled_estimator
+        return leader, follower
+
+    F = plant.last_wrenches.copy()
+    worst, python = 0.0, None
+    for k in range(round(cfg.duration / cfg.dt)):
+        t, states = k * cfg.dt, [plant.robot_state(i) for i in range(2)]
+        taus = [c.step(t, *states[i], F[i]) for i, c in enumerate(compiled)]
+        python = python or twins()
+        for i, c in enumerate(python):
+            tau = c.step(t, *states[i], F[i])
+            worst = max(worst, np.max(np.abs(tau - taus[i])) / (1.0 + np.max(np.abs(taus[i]))))
+        F = plant.step(taus)
+    assert np.linalg.norm(plant.object_twist()[:3]) > 1e-3  # in motion
+    assert worst < 1e-9, worst
+    for c in (*compiled, *python):
+        assert not c.faults.safe_mode and not c.faults.replaced
+    assert np.allclose(compiled[1].estimate[0], python[1].estimate[0], atol=1e-12)
