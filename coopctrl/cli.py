@@ -344,7 +344,7 @@ def _cmd_team_processes(args) -> int:
 
 
 def _cmd_warmup(args) -> int:
-    from .warmup import compile_kernels
+    from .scenarios.warmup import compile_kernels
 
     seconds = compile_kernels(progress=not args.quiet)
     _say(args, f"compiled and cached in {seconds:.1f} s")
@@ -602,7 +602,7 @@ def main(argv: list[str] | None = None) -> int:
 
             args.out = check_output_folder(args.out)  # before anything runs
         if args.command != "warmup" and not getattr(args, "quiet", False):
-            from .warmup import kernels_cached
+            from .scenarios.warmup import kernels_cached
 
             if not kernels_cached():
                 print(

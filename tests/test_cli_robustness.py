@@ -289,3 +289,19 @@ def test_help_lists_the_defaults_the_command_runs_with(command, capsys):
     for f in dataclasses.fields(cls):
         line = next(x for x in text.splitlines() if x.split()[:1] == [f.name])
         assert line.split()[1] == repr(getattr(used, f.name)), (f.name, line)
+
+
+def test_warmup_compiles_the_kernels_once_and_says_so(tmp_path):
+    """On an empty numba cache a command says it is compiling; ``coopctrl warmup`` compiles
+    with a line per stage, and afterwards the kernels count as cached."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    code = "from coopctrl.scenarios.warmup import kernels_cached; print(kernels_cached())"
+    cached = [sys.executable, "-c", code]
+    assert subprocess.run(cached, env=env, capture_output=True, text=True).stdout.strip() == "False"
+    first = _run(["paper-1d", "--out", str(tmp_path / "p"), "--config", str(_short(tmp_path))],
+                 env=env)  # fmt: skip
+    assert first.returncode == 0 and "first run on this machine" in first.stderr
+    warm = _run(["warmup"], env=env)
+    assert warm.returncode == 0, warm.stderr
+    assert "[1/" in warm.stderr and "compiled and cached in" in warm.stdout
+    assert subprocess.run(cached, env=env, capture_output=True, text=True).stdout.strip() == "True"

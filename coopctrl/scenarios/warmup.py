@@ -20,7 +20,7 @@ __all__ = ["kernels_cached", "compile_kernels"]
 def kernels_cached() -> bool:
     """Whether numba's cache holds compiled code for the current source of the kernels (the
     control step's law and terms; a new or edited ``_kernels.py`` has none)."""
-    from . import _kernels as kern
+    from .. import _kernels as kern
 
     try:
         for dispatcher in (kern.cooperative_wrench, kern.task_space_terms):
@@ -32,7 +32,7 @@ def kernels_cached() -> bool:
 
 
 def _controllers_and_plant() -> None:
-    from .scenarios.youbots3d import RUN_GRID, Youbots3DConfig, run_one
+    from .youbots3d import RUN_GRID, Youbots3DConfig, run_one
 
     cfg = Youbots3DConfig(duration=0.06, hold=0.02, segment=1.5, travel_x=0.3, travel_y=0.1)
     for name in RUN_GRID:
@@ -40,13 +40,13 @@ def _controllers_and_plant() -> None:
 
 
 def _paper_1d() -> None:
-    from .scenarios.paper1d import Paper1DConfig, run_paper_1d
+    from .paper1d import Paper1DConfig, run_paper_1d
 
     run_paper_1d(Paper1DConfig(duration=0.05), workers=1)
 
 
 def _mujoco() -> None:
-    from .scenarios.youbots3d import Youbots3DConfig, run_one
+    from .youbots3d import Youbots3DConfig, run_one
 
     cfg = Youbots3DConfig(duration=0.03, hold=0.02, segment=1.5, travel_x=0.3, travel_y=0.1)
     run_one(cfg, "exact", plant="mujoco")
