@@ -753,6 +753,13 @@ def check_reading(
 
 
 @_jit
+def copy_reading(F, good, previous):
+    """``good = previous = F`` (6,): a good reading accepted."""
+    for i in range(6):
+        good[i] = previous[i] = F[i]
+
+
+@_jit
 def hold_torque(J, M, g, v, l, f_o, brake, out):
     """The safe-mode torque: ``out = g - J^T F_hold - brake M v`` with ``F_hold = [f; t - l x f]``
     for ``f_o = [f; t]`` (6,), the wrench the hand's share of the still object needs at the

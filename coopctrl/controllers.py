@@ -632,11 +632,11 @@ class CooperativeController(ABC):
                 reading = flt.propose(reading, self._alpha)
                 kern.reading_torque(terms.J, terms.JbarT, self._U0, self._alpha, reading,
                                     tau_in, tau)  # fmt: skip
-            finite = True
+            finite = math.isfinite(tau.dot(tau))
         if reading is None or self.faults.safe_mode or reason:
             self._hold_torque(terms, tau)
-            finite = True
-        if not (finite and math.isfinite(tau.dot(tau))):
+            finite = math.isfinite(tau.dot(tau))
+        if not finite:
             self.faults.nonfinite += 1
             raise NonFiniteInputError(
                 f"the torque at t = {t:.6g} s would not be finite (q, v or the reading too large:"

@@ -235,10 +235,11 @@ class WristMonitor:
             faults.spikes += 1
         elif s.good is None:
             s.good = F.copy()
-        else:
-            np.copyto(s.good, F)
-        if code != kern.READING_NONFINITE:
-            np.copyto(s.previous, F)
+            s.previous[:] = F
+        else:  # a good reading is the last good one and the stuck check's reference
+            kern.copy_reading(F, s.good, s.previous)
+        if code == kern.READING_IMPLAUSIBLE:
+            s.previous[:] = F
         s.bad_run, s.unchanged_run = bad_run, unchanged_run
         if reason and not faults.safe_mode:
             faults.safe_mode, faults.reason = True, reason
