@@ -209,7 +209,26 @@ def bench(robot_name: str, quick: bool) -> dict:
     result["paper_1d_s"] = time.perf_counter() - start
     result["paper_1d_duration_s"] = 5.0 if quick else 20.0
     result["startup"] = startup(robot_name)
+    result["bars"] = bars(result)
     return result
+
+
+#: The targets of the step-speed work: (quantity, bar, unit); ratios are to the floor.
+BARS = (
+    ("leader_over_floor", 1.6, "x floor"),
+    ("follower_over_floor", 1.8, "x floor"),
+    ("sim_ms_over_floor", 7.0, "x floor"),
+    ("first_steps_cached_s", 5.0, "s"),
+    ("import_s", 0.5, "s"),
+)
+
+
+def bars(result: dict) -> dict:
+    """Each target with the measured value and whether it is met (the first compiled step is
+    timed with the kernels cached: ``make`` compiles them at installation, ``coopctrl warmup``)."""
+    values = {**result, **result["startup"]}
+    return {key: {"bar": bar, "unit": unit, "value": values[key], "met": values[key] <= bar}
+            for key, bar, unit in BARS}  # fmt: skip
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:
@@ -263,6 +282,9 @@ def main(argv=None) -> int:
     print(f"new process: import {s['import_s']:.2f} s, building + stepping a leader and a follower"
           f" {s['first_steps_cached_s']:.2f} s (compiled code cached),"
           f" {s['first_steps_cold_s']:.2f} s (compiling)")  # fmt: skip
+    for key, b in result["bars"].items():
+        print(f"bar {key:<22} {b['value']:8.3g} <= {b['bar']:g} {b['unit']}:"
+              f" {'met' if b['met'] else 'NOT met'}")  # fmt: skip
     if args.json:
         write_json(args.json, result)
     return 0

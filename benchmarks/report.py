@@ -62,6 +62,16 @@ def table(control: dict, scaling: dict | None) -> str:
             f" call), {s['first_steps_cold_s']:.1f} s when it compiles them (the first run on a"
             " machine).",
         ]
+    if "bars" in control:
+        rows += ["", "| target | bar | measured | met |", "|---|---|---|---|"]
+        labels = {"leader_over_floor": "leader step / floor",
+                  "follower_over_floor": "follower step / floor",
+                  "sim_ms_over_floor": "a simulated ms (two youBots) / floor",
+                  "first_steps_cached_s": "first steps after installation [s]",
+                  "import_s": "`import coopctrl` [s]"}  # fmt: skip
+        for key, b in control["bars"].items():
+            rows.append(f"| {labels.get(key, key)} | <= {b['bar']:g} | {b['value']:.3g} |"
+                        f" {'yes' if b['met'] else 'no'} |")  # fmt: skip
     if scaling:
         rows += ["", "Per-robot cost against the team size (`benchmarks/bench_scaling.py`):", "",
                  "| arm | robots | leader step [us] | follower step [us] | plant step [us] |",

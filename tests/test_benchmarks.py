@@ -41,6 +41,8 @@ def test_bench_control_quick_writes_every_key_and_compares(tmp_path):
     assert r["realtime_factor"] > 0 and r["paper_1d_s"] > 0
     assert r["sim_ms_us"] > 0 and r["sim_ms_over_floor"] == r["sim_ms_us"] / r["floor_us"]["median"]
     assert set(r["startup"]) == {"import_s", "first_steps_cached_s", "first_steps_cold_s"}
+    for key, b in r["bars"].items():  # each target with its value, whatever this machine gives
+        assert b["met"] == (b["value"] <= b["bar"]) and b["bar"] > 0, key
     compared = _run("bench_control.py", "--compare", str(path), str(path))
     assert "controller_step_us.leader.median" in compared and "1.00" in compared
 
@@ -51,6 +53,7 @@ def test_bench_control_quick_writes_every_key_and_compares(tmp_path):
         sys.path.remove(str(BENCH))
     table = report.table(r, None)
     assert "| leader step |" in table and "x real time" in table and "x the floor" in table
+    assert "| leader step / floor | <= 1.6 |" in table
 
 
 def test_bench_scaling_quick_rows(tmp_path):
