@@ -813,14 +813,15 @@ ESTIMATE_LAYOUT, ESTIMATE_SIZE = _layout(
     ("inv_one_minus_w", ()), ("xi_max", ()),
 )  # fmt: skip
 ESTIMATE_COMMITTED = 18  # [p_df, R_df, xd_df]: the first 18 entries; the proposal the next 18
-# the offsets as module constants (numba folds them into the compiled code)
-_K = [o for o, _ in CONSTANTS_LAYOUT.values()]
+# the offsets as module constants, numpy integers: numba compiles a function once per literal
+# Python int it is given, but once for every int64
+_K = [np.int64(o) for o, _ in CONSTANTS_LAYOUT.values()]
 (K_D, K_K, K_C, K_INV_MASS, K_INERTIA, K_INERTIA_INV, K_WEIGHT, K_F_INT, K_HAS_F_INT, K_R_OI_T,
  K_L_BODY, K_BOUND, K_SPIKE, K_TOLERANCE, K_SPEED) = _K  # fmt: skip
 (S_R_O, S_P_O, S_XD_O, S_L, S_P_D, S_R_D, S_XD_D, S_XDD_D, S_ERROR, S_INV_M_O, S_U0, S_ALPHA,
- S_READING) = (o for o, _ in STEP_LAYOUT.values())  # fmt: skip
+ S_READING) = (np.int64(o) for o, _ in STEP_LAYOUT.values())  # fmt: skip
 (E_P, E_R, E_XD, E_NEW_P, E_NEW_R, E_NEW_XD, E_SPAN, E_RHO_INF, E_DECAY, E_K, E_INV_1MW,
- E_XI_MAX) = (o for o, _ in ESTIMATE_LAYOUT.values())  # fmt: skip
+ E_XI_MAX) = (np.int64(o) for o, _ in ESTIMATE_LAYOUT.values())  # fmt: skip
 
 
 def buffer_views(buffer: np.ndarray, layout: dict) -> dict:
