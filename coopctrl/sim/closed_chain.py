@@ -105,12 +105,15 @@ class WristSensor:
                 raise ConfigurationError("saturation must be > 0")
         self._rng = np.random.default_rng(self.seed)
         self._noisy = bool(np.any(self.noise_std > 0))
+        self._exact = self.is_exact()
         #: readings lost (NaN) so far; readings clipped at the range so far.
         self.dropouts = 0
         self.saturations = 0
 
     def read(self, wrench: np.ndarray) -> np.ndarray:
-        """The reading of the true wrench ``wrench`` (6,)."""
+        """The reading of the true wrench ``wrench`` (6,) (a new array)."""
+        if self._exact:
+            return wrench.copy()
         F = self.scale * wrench + self.bias
         if self._noisy:
             F = F + self.noise_std * self._rng.standard_normal(6)

@@ -286,7 +286,8 @@ def run_closed_chain(
     try:
         for k in range(steps + 1):
             t = k * dt
-            reads = np.full((n, 6), np.nan)
+            reads = np.empty((n, 6))  # NaN for a robot that does not step at k (dividers)
+            reads.fill(np.nan)
             if sensing == "ideal":
                 for i, ctrl in enumerate(controllers):
                     ctrl.prepare(t, *plant.robot_state(i))
