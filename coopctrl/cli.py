@@ -317,14 +317,15 @@ def _cmd_team_processes(args) -> int:
     try:
         server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
                                    "--quiet", "--mode", args.mode, "--delay", str(args.delay),
-                                   "--jitter", str(args.jitter), *common])  # fmt: skip
+                                   "--jitter", str(args.jitter), *common],
+                                  stderr=subprocess.PIPE, text=True)  # fmt: skip
         procs.append(server)
         for i in range(2):
             procs.append(subprocess.Popen([*me, "run-robot", "--index", str(i), "--quiet",
                                            "--delay", str(robot_delay), *common]))  # fmt: skip
-        code = server.wait()
+        code = _wait_for_server(server, procs[1:])
         if code != 0:
-            return code  # the server said why, in one line
+            return code  # the server (or the wait) said why, in one line
         for robot in procs[1:]:
             try:
                 robot.wait(timeout=30)
@@ -341,6 +342,32 @@ def _cmd_team_processes(args) -> int:
                 proc.wait(timeout=10)
             if proc.poll() is None:
                 proc.kill()
+
+
+#: how long the server may take to report a robot process that ended (its step timeout is 5 s)
+_SERVER_GRACE_S = 10.0
+
+
+def _wait_for_server(server, robots) -> int:
+    """The server's exit status. A robot process that ends with an error first (before it
+    connected, say, while the server waits up to a minute for it) leaves the server
+    ``_SERVER_GRACE_S`` to notice; then it is stopped and the robot named, exit 1."""
+    dead_since = None
+    while server.poll() is None:
+        failed = [i for i, r in enumerate(robots) if r.poll() not in (None, 0)]
+        if failed and dead_since is None:
+            dead_since = time.monotonic()
+        if dead_since is not None and time.monotonic() - dead_since > _SERVER_GRACE_S:
+            server.terminate()
+            server.communicate(timeout=30)  # its "terminated" line is not the story
+            i = failed[0]
+            print(f"coopctrl team-processes: failed: robot {i}'s process ended with exit status"
+                  f" {robots[i].returncode} and the server did not stop; stopped it",
+                  file=sys.stderr)  # fmt: skip
+            return 1
+        time.sleep(0.1)
+    sys.stderr.write(server.communicate()[1])  # the server's own line, when it failed
+    return server.returncode
 
 
 def _cmd_warmup(args) -> int:

@@ -250,3 +250,30 @@ def test_a_malformed_torque_ends_the_step_in_one_line(payload):
     finally:
         robot.close()
         server.close()
+
+
+def test_a_robot_process_that_dies_before_connecting_ends_the_run_soon(tmp_path):
+    """Robot 1's process is killed as it starts (before it can connect): the command does not
+    wait out the server's minute for the robots but stops within its grace, naming robot 1,
+    exit 1, nothing left running."""
+    port = _free_port()
+    start = time.monotonic()
+    team = subprocess.Popen(
+        [*ME, "team-processes", "youbots-3d", "--out", str(tmp_path / "tp"), "--port", str(port),
+         "--config", str(_config(tmp_path, **SHORT)), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    children = {}
+    while time.monotonic() - start < 30 and len(children) < 3:
+        children = _leftovers(team.pid)
+        time.sleep(0.01)
+    robot = [pid for pid, cmd in children.items() if "run-robot --index 1" in cmd]
+    assert len(robot) == 1, children
+    os.kill(robot[0], signal.SIGKILL)
+    _, err = team.communicate(timeout=120)
+    assert time.monotonic() - start < 40  # the server alone would wait 60 s for it
+    assert team.returncode == 1, err
+    lines = [x for x in err.strip().splitlines() if x]
+    assert len(lines) == 1 and "robot 1's process ended" in lines[0], lines
+    time.sleep(0.5)
+    assert not _still_running(children)
