@@ -475,7 +475,8 @@ class CooperativeController(ABC):
         return None
 
     def _compiled_reference_done(self, t: float, peak: float) -> None:  # noqa: B027 - hook
-        """After the compiled step evaluated an estimate (its ``max |xi|`` is ``peak``)."""
+        """After the compiled step evaluated the reference (an estimator's ``max |xi|`` is
+        ``peak``, 0 for a path)."""
 
     def _commit_reference(self) -> None:  # noqa: B027 - optional hook
         """Accept the reference computed by the last :meth:`prepare` (followers advance)."""
@@ -496,16 +497,17 @@ class CooperativeController(ABC):
         t_own = self._check_time(t)
         terms = self.robot.update(q, v)
         compiled = self._compiled_reference(t_own)
+        reference = compiled
         if compiled is None:  # the reference from Python: a trajectory's or an estimator's
             p_o, R_o, xd_o, _ = self.object_state(terms)
             for view, value in zip(self._reference_views, self._reference(t_own, p_o, R_o, xd_o)):
                 view[:] = value
-            compiled = (_NO_PATH, _NO_PATH, t_own, 0.0)
+            reference = (_NO_PATH, _NO_PATH, t_own, 0.0)  # the one now in the step buffer
         peak = kern.cooperative_prepare(
-            self._step, self._constants, *compiled, terms.rotation, terms.translation,
+            self._step, self._constants, *reference, terms.rotation, terms.translation,
             terms.twist, terms.Lambda, terms.mu, terms.p,
         )  # fmt: skip
-        if compiled[0] is _NO_PATH and compiled[1] is not _NO_PATH:
+        if compiled is not None:
             self._compiled_reference_done(t_own, peak)
         tau_in = self.null_space.torque(self.robot, self._p_o, self._R_o, self._xd_o)
         if tau_in is None:
