@@ -72,12 +72,23 @@ def _on_sigterm(signum, frame):
     raise _TerminatedError
 
 
+#: whether this command should say, once, that it compiles the kernels (set by main: on a
+#: terminal, not --quiet; said when the run starts, so bad input stays one line)
+_notice: dict[str, bool] = {}
+
+
 @contextlib.contextmanager
 def _running(bar=None):
     """The run phase of a command: its input was valid, so a coopctrl error raised from here on
     (a controller refusing a state, an estimator at its limits, a divergence) is a failure of
     the run, exit 1; only a configuration found impossible while building (an unreachable
     grasp, an unstable estimator gain) stays bad input, exit 2."""
+    if _notice.pop("compile", False):
+        from .scenarios.warmup import kernels_cached
+
+        if not kernels_cached():
+            print("coopctrl: compiling the control kernels for this machine first (10-35 s,"
+                  " once; `coopctrl warmup` does it up front)", file=sys.stderr)  # fmt: skip
     try:
         yield
     except (SimulationDivergedError, SensorFaultError, ClusterError, ConfigurationError):
@@ -628,15 +639,11 @@ def main(argv: list[str] | None = None) -> int:
             from ._io import check_output_folder
 
             args.out = check_output_folder(args.out)  # before anything runs
-        if args.command != "warmup" and not getattr(args, "quiet", False):
-            from .scenarios.warmup import kernels_cached
-
-            if not kernels_cached():
-                print(
-                    "coopctrl: first run on this machine: compiling the control kernels"
-                    " (10-35 s, once; `coopctrl warmup` does it up front)",
-                    file=sys.stderr,
-                )
+        _notice["compile"] = (
+            args.command not in ("paper-1d", "warmup")  # the 1-D laws compile in a second
+            and not getattr(args, "quiet", False)
+            and sys.stderr.isatty()
+        )
         return args.func(args)
     except (SimulationDivergedError, SensorFaultError, ClusterError, _RunFailedError) as exc:
         print(f"coopctrl {args.command}: failed: {exc}", file=sys.stderr)
