@@ -39,6 +39,7 @@ def test_model_agrees_with_pinocchio_for_every_robot(name):
         m = spec.compile()
         d = mujoco.MjData(m)
         site = m.site(layout["site"]).id
+        pin.seed(0)  # randomConfiguration draws from Pinocchio's own generator
         for _ in range(5):
             q = pin.randomConfiguration(robot.model)
             q[:2] = rng.uniform(-2, 2, 2)

@@ -27,6 +27,7 @@ ROBOTS = {name: load_robot(name) for name in ROBOT_NAMES}
 
 def _state(robot, seed):
     rng = np.random.default_rng(seed)
+    pin.seed(seed)  # randomConfiguration draws from Pinocchio's own generator
     model = robot.model
     lo = np.maximum(model.lowerPositionLimit, -3.0)
     hi = np.minimum(model.upperPositionLimit, 3.0)
@@ -266,6 +267,7 @@ def test_appended_model_equals_the_same_robot_from_one_urdf(name):
     tool = single.getFrameId(_ARMS[name][1])
     d1, d2 = robot.model.createData(), single.createData()
     rng = np.random.default_rng(0)
+    pin.seed(0)  # randomConfiguration draws from Pinocchio's own generator
     for _ in range(10):
         q = pin.randomConfiguration(robot.model)
         q[:2] = rng.uniform(-2, 2, 2)
