@@ -202,6 +202,15 @@ def wrench_feedthrough(Lambda, J_oi, inv_M_o):
 
 
 @_jit
+def exponential_performance(span, rho_inf, s, t):
+    """The paper's performance function and its rate, ``(rho(t), d rho/dt)``:
+    ``rho = span exp(-s t) + rho_inf``, ``d rho/dt = -s span exp(-s t)`` (``span = rho_0 -
+    rho_inf``; floats or arrays, ``t`` a time or an array of times)."""
+    decay = span * np.exp(-s * t)
+    return decay + rho_inf, -s * decay
+
+
+@_jit
 def prescribed_performance_rates(error, xd_o, rho, rho_rate, k, inv_one_minus_w, xi_max):
     """(22)-(23) per axis with the barrier saturation; returns ``(xd, xdd, max |xi|)``.
 
@@ -812,7 +821,8 @@ ESTIMATE_LAYOUT, ESTIMATE_SIZE = _layout(
     ("new_xd_df", (6,)), ("rho_span", (6,)), ("rho_inf", (6,)), ("rho_decay", ()), ("k", (6,)),
     ("inv_one_minus_w", ()), ("xi_max", ()),
 )  # fmt: skip
-ESTIMATE_COMMITTED = 18  # [p_df, R_df, xd_df]: the first 18 entries; the proposal the next 18
+# [p_df, R_df, xd_df] come first, the proposal next, as long
+ESTIMATE_COMMITTED = ESTIMATE_LAYOUT["new_p_df"][0]
 # the offsets as module constants, numpy integers: numba compiles a function once per literal
 # Python int it is given, but once for every int64
 _K = [np.int64(o) for o, _ in CONSTANTS_LAYOUT.values()]
@@ -905,11 +915,7 @@ def prescribed_performance_reference(s, e, t, dt):
     se3_euler_step(_v3(e, E_P), _m3(e, E_R), _v6(e, E_XD), dt, p_new, R_new)
     error = np.empty(6)
     pose_error(_v3(s, S_P_O), _m3(s, S_R_O), p_new, R_new, error)
-    rho, rho_rate = np.empty(6), np.empty(6)
-    decay = e[E_DECAY]
-    for i in range(6):
-        d = e[E_SPAN + i] * math.exp(-decay * t)
-        rho[i], rho_rate[i] = d + e[E_RHO_INF + i], -decay * d
+    rho, rho_rate = exponential_performance(_v6(e, E_SPAN), _v6(e, E_RHO_INF), e[E_DECAY], t)
     xd, xdd, peak = prescribed_performance_rates(
         error, _v6(s, S_XD_O), rho, rho_rate, _v6(e, E_K), e[E_INV_1MW], e[E_XI_MAX]
     )

@@ -154,12 +154,12 @@ class ExponentialPerformance(PerformanceFunction):
         self._span = self.rho0 - self.rho_inf
 
     def value(self, t: float):
-        """``rho(t)``."""
-        return self._span * alg.exp(-self.s * t) + self.rho_inf
+        """``rho(t)`` (``t`` a time or an array of times [s])."""
+        return self.value_and_rate(t)[0]
 
     def rate(self, t: float):
         """``d rho/dt = -s (rho_0 - rho_inf) exp(-s t)``."""
-        return -self.s * self._span * alg.exp(-self.s * t)
+        return self.value_and_rate(t)[1]
 
     @property
     def final(self):
@@ -167,9 +167,10 @@ class ExponentialPerformance(PerformanceFunction):
         return self.rho_inf
 
     def value_and_rate(self, t: float):
-        """``rho(t)`` and its rate from one exponential."""
-        decay = self._span * alg.exp(-self.s * t)
-        return decay + self.rho_inf, -self.s * decay
+        """``rho(t)`` and its rate from one exponential
+        (:func:`coopctrl._kernels.exponential_performance`, which the compiled follower step
+        calls too)."""
+        return kern.exponential_performance(self._span, self.rho_inf, self.s, t)
 
     def __repr__(self) -> str:
         return f"ExponentialPerformance(rho0={self.rho0!r}, rho_inf={self.rho_inf!r}, s={self.s!r})"

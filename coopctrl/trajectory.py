@@ -272,7 +272,7 @@ class MinimumJerkSE3(SE3Trajectory):
         return self._starts[-1]
 
     def evaluate(self, t: float):
-        """Pose, twist and acceleration at ``t``."""
+        """Pose, twist and acceleration at ``t`` [s] (finite)."""
         p, R, xd, xdd = np.empty(3), np.empty((3, 3)), np.empty(6), np.empty(6)
-        kern.min_jerk_point(self.path_table, float(t), p, R, xd, xdd)
+        kern.min_jerk_point(self.path_table, finite("t", t), p, R, xd, xdd)
         return p, R, xd, xdd

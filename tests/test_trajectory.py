@@ -13,6 +13,7 @@ from coopctrl import (
     ConstantVelocity,
     DimensionError,
     MinimumJerkSE3,
+    NonFiniteInputError,
     SE3Sinusoid,
     Sinusoid,
 )
@@ -84,6 +85,8 @@ def test_minimum_jerk_through_waypoints():
     assert np.allclose(traj.evaluate(-1.0)[0], poses[0].translation)
     assert np.allclose(traj.evaluate(9.0)[0], poses[-1].translation)
     assert traj.end_time == pytest.approx(5.0)
+    with pytest.raises(NonFiniteInputError, match="t must be finite"):
+        traj.evaluate(float("nan"))
 
 
 def test_bad_trajectory_input():
