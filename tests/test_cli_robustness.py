@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from _procs import child_processes, still_running
 
 from coopctrl import _io
 from coopctrl.cli import main
@@ -21,31 +22,6 @@ COOPCTRL = [str(Path(sys.executable).parent / "coopctrl")]  # the console script
 
 def _run(args, **kw):
     return subprocess.run(COOPCTRL + args, capture_output=True, text=True, timeout=600, **kw)
-
-
-def _children(pid: int) -> set[int]:
-    """Every descendant of ``pid`` (from /proc)."""
-    parents = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            parents[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
-    out, frontier = set(), {pid}
-    while frontier:
-        frontier = {p for p, parent in parents.items() if parent in frontier} - out
-        out |= frontier
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
 @pytest.mark.parametrize(
@@ -142,9 +118,9 @@ def _paper_1d_with_workers(tmp_path: Path, output):
         stdout=output, stderr=output, text=True,
     )  # fmt: skip
     deadline = time.time() + 60
-    workers: set[int] = set()
+    workers: dict[int, str] = {}
     while time.time() < deadline and len(workers) < 2:
-        workers = _children(proc.pid)
+        workers = child_processes(proc.pid, descendants=True)
         time.sleep(0.2)
     assert len(workers) >= 2, "paper-1d started no worker processes"
     time.sleep(1.0)
@@ -159,7 +135,7 @@ def test_sigterm_ends_every_worker_the_command_started(tmp_path):
     assert proc.returncode == 143, err
     assert err.strip().splitlines()[-1] == "coopctrl paper-1d: terminated"
     time.sleep(0.5)
-    assert not [p for p in workers if _alive(p)], "workers outlived the command"
+    assert not still_running(workers), "workers outlived the command"
     assert not (tmp_path / "out").exists()
 
 
@@ -169,9 +145,9 @@ def test_sigkill_of_the_command_ends_its_workers_too(tmp_path):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
     deadline = time.time() + 30
-    while time.time() < deadline and [p for p in workers if _alive(p)]:
+    while time.time() < deadline and still_running(workers):
         time.sleep(0.2)
-    assert not [p for p in workers if _alive(p)], "workers outlived a killed command"
+    assert not still_running(workers), "workers outlived a killed command"
 
 
 # -- sweeps -------------------------------------------------------------------------------------

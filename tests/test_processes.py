@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _procs import child_processes, still_running
 
 zenoh = pytest.importorskip("zenoh")
 
@@ -41,39 +42,6 @@ def _config(tmp_path: Path, **values) -> Path:
     path = tmp_path / "cfg.toml"
     path.write_text("".join(f"{k} = {v!r}\n" for k, v in values.items()))
     return path
-
-
-def _leftovers(pid: int) -> dict[int, str]:
-    """The live children of ``pid`` with their whole command lines, read from ``/proc`` (``ps``
-    cuts the line at ``$COLUMNS`` when that is set, and a CI runner may set it)."""
-    children = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-            cmdline = (entry / "cmdline").read_bytes()
-        except OSError:  # it ended while we looked
-            continue
-        state, ppid = stat.rsplit(")", 1)[1].split()[:2]
-        if int(ppid) == pid and state != "Z":
-            children[int(entry.name)] = cmdline.replace(b"\0", b" ").decode(errors="replace")
-    return children
-
-
-def _still_running(children: dict[int, str]) -> list[str]:
-    """Those of ``children`` (seen while their parent ran) that are still alive: once the
-    parent has ended, an orphan is re-parented, so look the processes up by pid and command."""
-    alive = []
-    for pid, cmd in children.items():
-        try:
-            stat = Path(f"/proc/{pid}/stat").read_text()
-            now = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:
-            continue
-        if now == cmd and stat.rsplit(")", 1)[1].split()[0] != "Z":
-            alive.append(cmd)
-    return alive
 
 
 def _team_and_observer(tmp_path: Path, team: str, duration: float):
@@ -130,14 +98,14 @@ def test_each_robot_subscribes_to_its_own_state_only(tmp_path):
                 if keys:
                     subscriptions[i] = keys
         assert subscriptions == {0: {state_key("check", 0)}, 1: {state_key("check", 1)}}
-        children = _leftovers(team.pid)
+        children = child_processes(team.pid)
         assert len(children) == 3, children  # the server and two robots
     finally:
         observer.close()
         team.send_signal(signal.SIGTERM)
         team.communicate(timeout=60)
     time.sleep(0.5)
-    assert not _still_running(children)
+    assert not still_running(children)
 
 
 def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
@@ -154,7 +122,7 @@ def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
         assert len(torques) >= 200, "the follower sent no torques"
     finally:
         observer.close()
-    children = _leftovers(team.pid)
+    children = child_processes(team.pid)
     follower = [pid for pid, cmd in children.items() if "run-robot --index 1" in cmd]
     assert len(children) == 3 and len(follower) == 1, children
     os.kill(follower[0], signal.SIGKILL)
@@ -163,7 +131,7 @@ def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
     lines = [x for x in err.strip().splitlines() if x]
     assert len(lines) == 1 and "robot 1 sent no torque" in lines[0], lines
     time.sleep(0.5)
-    assert not _still_running(children)
+    assert not still_running(children)
     assert not (tmp_path / "tp").exists()  # no result set from a failed run, but its log
     partial = tmp_path / "tp.partial.npz"
     assert f"the log so far is in {partial}" in lines[0]
@@ -265,7 +233,7 @@ def test_a_robot_process_that_dies_before_connecting_ends_the_run_soon(tmp_path)
     )  # fmt: skip
     children = {}
     while time.monotonic() - start < 30 and len(children) < 3:
-        children = _leftovers(team.pid)
+        children = child_processes(team.pid)
         time.sleep(0.01)
     robot = [pid for pid, cmd in children.items() if "run-robot --index 1" in cmd]
     assert len(robot) == 1, children
@@ -276,4 +244,4 @@ def test_a_robot_process_that_dies_before_connecting_ends_the_run_soon(tmp_path)
     lines = [x for x in err.strip().splitlines() if x]
     assert len(lines) == 1 and "robot 1's process ended" in lines[0], lines
     time.sleep(0.5)
-    assert not _still_running(children)
+    assert not still_running(children)

@@ -4,7 +4,8 @@ The small dense algebra of a control step is compiled by numba (:mod:`coopctrl._
 first time it is called on a machine, then loaded from numba's on-disk cache (about 0.3 s in a
 new process). The first compile takes 10-35 s depending on the machine; :func:`compile_kernels`
 does it up front, one short run of each kind of work, and says so. ``make`` runs it at
-installation (``coopctrl warmup``); a command run before it prints one line that it is compiling.
+installation (``coopctrl warmup``); a 3-D command run on a terminal before it says, in one line,
+that it compiles first.
 """
 
 from __future__ import annotations
@@ -31,12 +32,15 @@ def kernels_cached() -> bool:
     return True
 
 
+#: a few tens of milliseconds of the two-youBot scenario: every kernel a 3-D step calls
+_SHORT = {"hold": 0.02, "segment": 1.5, "travel_x": 0.3, "travel_y": 0.1}
+
+
 def _controllers_and_plant() -> None:
     from .youbots3d import RUN_GRID, Youbots3DConfig, run_one
 
-    cfg = Youbots3DConfig(duration=0.06, hold=0.02, segment=1.5, travel_x=0.3, travel_y=0.1)
     for name in RUN_GRID:
-        run_one(cfg, name)
+        run_one(Youbots3DConfig(duration=0.06, **_SHORT), name)
 
 
 def _paper_1d() -> None:
@@ -48,8 +52,7 @@ def _paper_1d() -> None:
 def _mujoco() -> None:
     from .youbots3d import Youbots3DConfig, run_one
 
-    cfg = Youbots3DConfig(duration=0.03, hold=0.02, segment=1.5, travel_x=0.3, travel_y=0.1)
-    run_one(cfg, "exact", plant="mujoco")
+    run_one(Youbots3DConfig(duration=0.03, **_SHORT), "exact", plant="mujoco")
 
 
 def _stages() -> list[tuple[str, Callable[[], None]]]:
