@@ -62,6 +62,47 @@ def test_model_agrees_with_pinocchio_for_every_robot(name):
             assert np.allclose(d.site_xpos[site], terms.translation, atol=1e-12)
 
 
+def _inertia_in_body_axes(m, b) -> np.ndarray:
+    """A MuJoCo body's inertia about its centre of mass in body axes, ``R diag(I) R^T`` with
+    ``R`` from ``body_iquat``: what the engine simulates, whatever the axis order it stores."""
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, m.body_iquat[b])
+    R = R.reshape(3, 3)
+    return R @ np.diag(m.body_inertia[b]) @ R.T
+
+
+def test_every_body_has_the_pinocchio_mass_com_and_inertia():
+    """Every moving body of a compiled plant, each robot link and the object, against the
+    Pinocchio models it was written from: mass, centre of mass and the full inertia rebuilt from
+    MuJoCo's principal moments and ``body_iquat`` (a swapped Ixx/Izz of the box, left by MuJoCo
+    on a diagonal ``fullinertia``, moved every rotation metric by 6-9 %)."""
+    rng = np.random.default_rng(3)
+    robots = [cc.sim.perturbed(cc.load_robot(name, f"r{i}/"), 0.2, rng)
+              for i, name in enumerate(cc.ROBOT_NAMES)]  # fmt: skip
+    box = cc.RigidObject.box(0.8, (0.3, 0.15, 0.1))
+    grasps = [pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.1) for _ in robots]
+    plant = MujocoPlant(robots, box, grasps)
+    m = plant.model
+    checked = 0
+    for robot in robots:
+        model = robot.model
+        for j in range(1, model.njoints):
+            b = m.body(f"{model.names[j]}_body").id
+            inertia = model.inertias[j]
+            if inertia.mass == 0.0:  # the planar base's massless links (MASSLESS in MuJoCo)
+                assert m.body_mass[b] < 1e-9
+                continue
+            assert m.body_mass[b] == pytest.approx(inertia.mass, rel=1e-12)
+            assert np.allclose(m.body_ipos[b], inertia.lever, atol=1e-12)
+            assert np.allclose(_inertia_in_body_axes(m, b), inertia.inertia, atol=1e-12)
+            checked += 1
+    b = m.body("object").id
+    assert m.body_mass[b] == pytest.approx(box.mass, rel=1e-12)
+    assert np.allclose(m.body_ipos[b], 0.0, atol=1e-12)
+    assert np.allclose(_inertia_in_body_axes(m, b), box.inertia_body, rtol=1e-9, atol=1e-14)
+    assert checked >= 5 * len(robots)
+
+
 def test_wrenches_three_ways():
     """F_i from the welds' constraint forces equals the wrist F/T sensors' reading and, from the
     robot side, J_i^T F_i is the welds' generalized force on robot i's joints."""

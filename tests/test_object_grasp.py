@@ -166,3 +166,53 @@ def test_warm_started_qp_solves_a_long_sequence_of_different_problems():
         assert np.all(lo - 1e-9 <= F) and np.all(hi + 1e-9 >= F)
         assert np.max(np.abs(F - cold)) < 1e-7
         assert np.max(np.abs(F - _dykstra(G, F_hat, lo, hi))) < 1e-4
+
+
+def _kkt_residual(G, F_hat, lo, hi, F, tol=1e-7):
+    """How far ``F`` is from the bounded QP's optimum by its KKT conditions, independent of the
+    solver: ``F - F_hat = G^T lam + mu`` with ``mu`` nonzero only on the bounds ``F`` touches
+    (solved jointly; unique for these random problems), ``mu >= 0`` on a held lower bound,
+    ``<= 0`` on a held upper one, and ``F`` feasible."""
+    at_lo, at_hi = (lo + tol) - F >= 0.0, F - (hi - tol) >= 0.0
+    held = np.flatnonzero(at_lo | at_hi)
+    basis = np.hstack([G.T, np.eye(F.size)[:, held]])
+    z = np.linalg.lstsq(basis, F - F_hat, rcond=None)[0]
+    stationarity = np.abs(basis @ z - (F - F_hat)).max()
+    mu = np.zeros(F.size)
+    mu[held] = z[6:]
+    sign = max(np.max(-mu[at_lo], initial=0.0), np.max(mu[at_hi], initial=0.0))
+    feasibility = max(np.abs(G @ F).max(), np.max(lo - F), np.max(F - hi))
+    return max(stationarity, sign, feasibility)
+
+
+def test_qp_never_refuses_a_feasible_tight_box():
+    """300 feasible bounded problems, half of them tight boxes (widths from 1 mN to 3 N around
+    a point of the null space of G, so feasible by construction), through warm-started and
+    cold solvers: none refused, each answer optimal by its KKT conditions. proxsuite's
+    default infeasibility tolerance (1e-4) refused 12 of them cold, a 1e-12 tolerance alone 2."""
+    rng = np.random.default_rng(11)
+    solvers = {n: InternalForceQP(n) for n in range(2, 6)}
+    for k in range(300):
+        n = int(rng.integers(2, 6))
+        G = grasp_matrix(rng.uniform(-0.5, 0.5, (n, 3)))
+        F0 = internal_force_projector(G) @ (rng.normal(size=6 * n) * 10)
+        width = 10 ** rng.uniform(-3, 0.5, 6 * n) if k % 2 else rng.uniform(0.5, 5.0, 6 * n)
+        lo = F0 - width * rng.uniform(0.0, 1.0, 6 * n)
+        hi = F0 + width * rng.uniform(0.0, 1.0, 6 * n)
+        F_hat = rng.normal(size=6 * n) * 10
+        for solver in (solvers[n], InternalForceQP(n)):
+            F = solver.solve(G, F_hat, lo, hi)
+            assert _kkt_residual(G, F_hat, lo, hi, F) < 1e-6, k
+
+
+def test_kkt_check_rejects_a_suboptimal_point():
+    """The oracle above can fail: feasible points near the optimum that are not it are caught."""
+    rng = np.random.default_rng(5)
+    G = grasp_matrix(rng.uniform(-0.5, 0.5, (3, 3)))
+    F_hat = rng.normal(size=18) * 10
+    lo, hi = np.full(18, -3.0), np.full(18, 3.0)
+    F = internal_forces(G, F_hat, lo, hi)
+    assert _kkt_residual(G, F_hat, lo, hi, F) < 1e-6
+    assert np.any(np.isclose(np.abs(F), 3.0))  # some bounds held: the sign test is exercised
+    assert _kkt_residual(G, F_hat, lo, hi, 0.9 * F) > 1e-3  # feasible, not optimal
+    assert _kkt_residual(G, F_hat, lo, hi, -F) > 1e-3

@@ -23,16 +23,16 @@ from .youbots3d import Youbots3DConfig, Youbots3DRun, run_one
 __all__ = ["COMPARED", "Crosscheck", "run_crosscheck"]
 
 #: The metrics compared, with the relative agreement the engines are held to (None: reported
-#: only). Orientation errors are at the weld's mercy (see the README's compliance study).
+#: only): 1 %, orientation included (the weakest channel, about a milliradian).
 COMPARED = {
-    "max_abs_xi": 0.05,
-    "estimation_error_final_position": 0.05,
-    "tracking_error_final_position": 0.05,
-    "peak_effort_ratio": 0.05,
-    "peak_wrench_leader": 0.05,
-    "peak_wrench_follower": 0.05,
-    "estimation_error_final_orientation": None,
-    "tracking_error_final_orientation": None,
+    "max_abs_xi": 0.01,
+    "estimation_error_final_position": 0.01,
+    "tracking_error_final_position": 0.01,
+    "peak_effort_ratio": 0.01,
+    "peak_wrench_leader": 0.01,
+    "peak_wrench_follower": 0.01,
+    "estimation_error_final_orientation": 0.01,
+    "tracking_error_final_orientation": 0.01,
     "constraint_error_max": None,
     "realtime_factor": None,
 }

@@ -125,6 +125,25 @@ def _quat_wxyz(R: np.ndarray) -> list[float]:
     return [w, x, y, z]
 
 
+def _set_inertial(body, mass: float, com, inertia: np.ndarray) -> None:
+    """Give an ``MjSpec`` body its mass [kg], centre of mass (body frame) [m] and inertia about
+    it (body axes) [kg m^2] as principal moments in the frame ``iquat``.
+
+    The principal axes are computed here (``inertia = R diag(moments) R^T``) instead of handing
+    MuJoCo a ``fullinertia``: MuJoCo 3.x sorts the moments of a *diagonal* full inertia but
+    leaves ``iquat`` at identity, which swapped Ixx and Izz of the box (rotation metrics 6-9 %
+    off the Pinocchio plant's).
+    """
+    moments, R = np.linalg.eigh(0.5 * (inertia + inertia.T))
+    if np.linalg.det(R) < 0.0:  # a proper rotation for the quaternion
+        R[:, 0] = -R[:, 0]
+    body.mass = float(mass)
+    body.ipos = [float(c) for c in com]
+    body.inertia = moments.tolist()
+    body.iquat = _quat_wxyz(R)
+    body.explicitinertial = True
+
+
 #: Mass [kg] and principal inertia [kg m^2] given to a massless link (MuJoCo needs them > 0):
 #: it changes the joint-space inertia by about this much.
 MASSLESS = 1e-12
@@ -156,14 +175,9 @@ def robot_spec(mujoco, spec, robot: MobileManipulator, prefix: str = "") -> dict
         body.quat = _quat_wxyz(placement.rotation)
         inertia = model.inertias[j]
         if inertia.mass > 0.0:
-            I = inertia.inertia
-            body.mass = float(inertia.mass)
-            body.ipos = inertia.lever.tolist()
-            body.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+            _set_inertial(body, inertia.mass, inertia.lever, inertia.inertia)
         else:  # MuJoCo refuses a massless moving body (the planar base's x, y links)
-            body.mass = MASSLESS
-            body.fullinertia = [MASSLESS, MASSLESS, MASSLESS, 0.0, 0.0, 0.0]
-        body.explicitinertial = True
+            _set_inertial(body, MASSLESS, np.zeros(3), MASSLESS * np.eye(3))
         bodies[j] = body
         joint = body.add_joint()
         joint.name = f"{prefix}{model.names[j]}"
@@ -247,10 +261,7 @@ class MujocoPlant(Plant):
         layouts = [robot_spec(mujoco, spec, r) for r in self.robots]
         box = spec.worldbody.add_body()
         box.name = "object"
-        box.mass = float(object.mass)
-        I = object.inertia_body
-        box.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
-        box.explicitinertial = True
+        _set_inertial(box, object.mass, np.zeros(3), object.inertia_body)
         box.add_freejoint().name = "object_free"
         for i, (grasp, layout) in enumerate(zip(self.grasps, layouts)):
             site = box.add_site()
