@@ -437,6 +437,27 @@ def _add_run_options(p: argparse.ArgumentParser, duration_default: float, plant=
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
 
 
+def _cmd_design(args) -> int:
+    from .scenarios.design import read_spec, run_design
+
+    keys, cfg = read_spec(args.spec)  # validated before anything is written
+    study = run_design(keys, cfg)
+    if args.verify:
+        from .sim.mujoco_plant import import_mujoco
+
+        import_mujoco()  # both plants: one line naming the extra
+        bar = _PercentBar(2, "design --verify", args.quiet)
+        with _running(bar):
+            study.verify(progress=lambda engine, fraction: bar(fraction, engine))
+    _write(args.out, study.design.certificate, study.write)
+    _say(args, study.summary())
+    failures = study.failures()
+    if failures:
+        raise _RunFailedError(f"measured above the certificate: {'; '.join(failures)}")
+    _say(args, f"certificate, config.toml and figure in {args.out}")
+    return 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     from .config import describe_config
     from .scenarios.paper1d import Paper1DConfig
@@ -556,6 +577,31 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     _add_run_options(p, duration_default=20.0, plant=False)
     p.set_defaults(func=_cmd_compliance)
+
+    from .scenarios.design import DesignKeys
+
+    p = sub.add_parser(
+        "design",
+        help="design a team from a specification: gains, estimator, squeeze, with a certificate",
+        description="Design the youbots-3d team for a specification (a flat TOML file) and "
+        "write certificate.json (gains, estimator, the sampled loop's edge and margin, the "
+        "bounds of Theorem 2 and its corollaries, the predicted peak effort, what is not "
+        "certified), config.toml (the scenario's settings with the designed estimator, for "
+        "youbots-3d --config) and certificate.png into --out. --verify runs the designed team "
+        "on both plants and writes verify.json, measured beside predicted (exit 1 if a "
+        "measured value exceeds its prediction). A spec that cannot be met is refused naming "
+        "the best achievable value (exit 2).",
+        epilog="Design keys (required: scenario, dt, tracking_tolerance, convergence_time; "
+        "default, meaning):\n" + describe_config(DesignKeys) + "\n\nEvery other key is a "
+        "youbots-3d setting (coopctrl youbots-3d --help) except k, rho0_*, rho_inf_* and s, "
+        "which the design chooses.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--spec", required=True, type=Path, help="the specification (flat TOML)")
+    p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
+    p.add_argument("--verify", action="store_true", help="run the design on both plants")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_design)
 
     def process_options(p, with_out: bool):
         p.add_argument("--team", default="team0", help="the team's name in the keys")

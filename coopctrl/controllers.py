@@ -38,6 +38,7 @@ from .estimation import (
     check_follower_estimator,
 )
 from .grasp import internal_force_projector
+from .loop import SampledLoop
 from .object import RigidObject, check_grasp_transform, grasp_jacobian
 from .robot import MobileManipulator, joint_table
 from .safety import Faults, SafetyLimits, WristMonitor
@@ -328,6 +329,7 @@ class CooperativeController(ABC):
         grasp = team.grasps[index]
         self._team_grasps = team.grasps  # every grasp: offline constants (Remark 3)
         self._team_inertias = team.task_inertias
+        self._team_c = np.array(team.c, dtype=float)
         self._R_oi_T = grasp.rotation.T.copy()  # object axes in grasp axes
         self._l_body = grasp.translation.copy()  # grasp origin from the CoM, object axes
         # J_oi^T F_int is constant in object axes: [f; tau + l_b x f] of the object-frame block
@@ -398,6 +400,9 @@ class CooperativeController(ABC):
 
     def _check_period(self, period: float) -> None:  # noqa: B027 - optional hook
         """Refuse a period at which this controller's own discretisation is unstable."""
+
+    def _check_loop(self, flt: WrenchFilter, period: float) -> None:  # noqa: B027 - hook
+        """Refuse a design whose sampled loop (filter ``flt``, ``period``) is unstable."""
 
     def _check_time(self, t) -> float:
         """``t`` as the controller's own time, or :class:`ClockError`; changes nothing but the
@@ -531,7 +536,12 @@ class CooperativeController(ABC):
         robot's own ``Lambda_i`` for every robot (exact for identical robots holding the object
         alike).
         """
-        terms, inv_M_o = self._prepared()[1], self._inv_M_o
+        return loop_matrix(*self._team_model(), self._inv_M_o)
+
+    def _team_model(self) -> tuple[list, list]:
+        """Every robot's ``Lambda_j`` and ``J_oj`` in world axes at the prepared state, as this
+        robot sees them (:meth:`estimated_loop_matrix`)."""
+        terms = self._prepared()[1]
         R_o = terms.pose.rotation @ self._R_oi_T
         if self._team_inertias is None:
             X = np.zeros((6, 6))
@@ -545,7 +555,7 @@ class CooperativeController(ABC):
             X[:3, :3] = X[3:, 3:] = R_o @ grasp.rotation
             Lambdas.append(X @ Lam_grasp @ X.T)
             J_ois.append(grasp_jacobian(R_o @ grasp.translation))
-        return loop_matrix(Lambdas, J_ois, inv_M_o)
+        return Lambdas, J_ois
 
     def design_wrench_filter(self, margin: float | None = None) -> WrenchLowPass:
         """Design the sampled-sensing filter at the prepared state and use it from the next
@@ -612,6 +622,8 @@ class CooperativeController(ABC):
             flt = self.wrench_filter
             if flt is None:  # the first step: design from this robot's own loop
                 flt = self._design_filter(self.filter_margin, self._alpha_asked)
+                if self._period is not None:
+                    self._check_loop(flt, self._period)
         F = monitor.validated(wrench)
         tau = np.empty(terms.J.shape[1])
         good = monitor.last_good
@@ -817,6 +829,47 @@ class FollowerController(CooperativeController):
 
     def _check_period(self, period: float) -> None:
         self.estimator.check_period(period, self.law.D, self.law.K)
+        if self.wrench_filter is not None and self._pending is not None:  # a learned period
+            self._check_loop(self.wrench_filter, period)
+
+    def _check_loop(self, flt: WrenchFilter, period: float) -> None:
+        if isinstance(flt, WrenchLowPass):  # a user's own filter: not modelled
+            self.estimator.check_loop(self.sampled_loop(period, flt.alpha))
+
+    def sampled_loop(self, period: float | None = None, alpha: float | None = None) -> SampledLoop:
+        """The team's sampled loop as this follower sees it at the prepared state
+        (:class:`~coopctrl.loop.SampledLoop`): every robot's ``Lambda_j`` as in
+        :meth:`estimated_loop_matrix`, every robot's filter equal to this one's (``alpha``,
+        default this controller's; the paper's instantaneous readings when it senses so), its
+        :attr:`delay`, this follower estimating with its estimator's ``rho_inf`` and the other
+        robots on fixed references.
+
+        Raises:
+            ConfigurationError: no prepared step, no period, or an estimator without
+                ``rho_inf`` (``performance.final``).
+        """
+        period = self._period if period is None else period
+        if period is None:
+            raise ConfigurationError("sampled_loop: the period is not known yet")
+        performance = getattr(self.estimator, "performance", None)
+        if performance is None:
+            raise ConfigurationError("sampled_loop: the estimator has no performance function")
+        Lambdas, J_ois = self._team_model()
+        n = len(Lambdas)
+        if self.sensing == "sampled":
+            if alpha is None:
+                if not isinstance(self.wrench_filter, WrenchLowPass):
+                    raise ConfigurationError("sampled_loop: no low-pass filter designed yet")
+                alpha = self.wrench_filter.alpha
+            alphas = np.full(n, float(alpha))
+        else:
+            alphas = None
+        rho_inf = np.broadcast_to(np.asarray(performance.final, dtype=float), (6,))
+        return SampledLoop(
+            tuple(Lambdas), tuple(J_ois), np.linalg.inv(self._inv_M_o), np.asarray(self._team_c),
+            np.broadcast_to(self.law.D, (6,)), np.broadcast_to(self.law.K, (6,)), float(period),
+            (self.index,), rho_inf, alphas, self.delay,
+        )  # fmt: skip
 
     @property
     def estimate(self) -> tuple[np.ndarray, np.ndarray] | None:

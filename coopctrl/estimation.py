@@ -46,9 +46,12 @@ __all__ = [
     "STABLE_GAIN_MARGIN",
 ]
 
-#: A follower refuses an estimator gain above this fraction of :func:`largest_stable_gain`: the
-#: linearised loop leaves out the wrench filter of sampled sensing, whose lag moved the measured
-#: edge of the two-youBot scenario from the predicted k = 3.91 to between 3.7 and 3.85.
+#: A follower refuses an estimator gain above this fraction of its loop's edge: of
+#: :func:`largest_stable_gain` once its period is known (instantaneous readings), and of the
+#: sampled loop it really runs (:class:`~coopctrl.loop.SampledLoop`: readings ``delay`` samples
+#: old through its designed filter) once its filter is designed at its first step. The margin
+#: is the one at which the largest accepted gain is clean on the two-youBot chain (no clipped
+#: joint sample, no ringing; tests/test_safety.py).
 STABLE_GAIN_MARGIN = 0.9
 
 
@@ -206,6 +209,11 @@ class TrajectoryEstimator(ABC):
         """Raise :class:`~coopctrl.errors.ConfigurationError` if the holder's explicit update at
         ``period`` [s] is unstable with the impedance gains ``D``, ``K`` (per axis)."""
 
+    def check_loop(self, loop) -> None:  # noqa: B027 - optional hook
+        """Raise :class:`~coopctrl.errors.ConfigurationError` if the team's sampled loop as the
+        holder runs it (a :class:`~coopctrl.loop.SampledLoop`: its readings' age, its filter)
+        leaves too little margin for this estimator's gains."""
+
     @abstractmethod
     def rates(self, t: float, error, xd_o, aux):
         """Velocity and acceleration of the estimate, and the auxiliary state's rate.
@@ -332,6 +340,25 @@ class PrescribedPerformanceEstimator(TrajectoryEstimator):
                     f" {k_max:.4g}; use k <= {STABLE_GAIN_MARGIN * k_max:.4g}"
                     f" ({STABLE_GAIN_MARGIN:g} of it), a larger rho_inf or a shorter period"
                 )
+
+    def check_loop(self, loop) -> None:
+        """Refuse gains ``k`` above :data:`STABLE_GAIN_MARGIN` of the edge of the sampled
+        ``loop`` (a :class:`~coopctrl.loop.SampledLoop`) along ``k``'s own direction.
+
+        Raises:
+            ConfigurationError: naming ``k``, the edge and the largest gain accepted.
+        """
+        k = np.broadcast_to(np.asarray(self.k, dtype=float), (6,))
+        if loop.radius(k / STABLE_GAIN_MARGIN) < 1.0:
+            return
+        sigma = loop.gain_edge(k)
+        edge = ", ".join(f"{x:.4g}" for x in sigma * k)
+        raise ConfigurationError(
+            f"k = {self.k} is {1.0 / sigma:.3g} of the edge of the sampled loop this follower"
+            f" runs (dt = {loop.dt:.4g} s, readings {loop.delay} sample(s) old through its"
+            f" filter, alpha = {float(np.max(loop.alpha)):.4g}): the edge is k = [{edge}]; use"
+            f" k <= {STABLE_GAIN_MARGIN:g} of it, a larger rho_inf or a shorter period"
+        )
 
     def rates(self, t: float, error, xd_o, aux=None):
         """(22) and (23); see the class docstring. ``aux`` is unused."""

@@ -58,6 +58,8 @@ __all__ = [
     "build",
     "build_controller",
     "run_one",
+    "squeeze_setpoint",
+    "team_constants",
     "run_youbots_3d",
 ]
 
@@ -133,6 +135,9 @@ class Youbots3DConfig:
                                 lambda x: x >= 0, ">= 0")  # fmt: skip
     torque_noise: float = option(0.005, "deviated run: F/T torque noise std [N m]",
                                  lambda x: x >= 0, ">= 0")  # fmt: skip
+    squeeze: float = option(0.0, "internal-force setpoint: each hand squeezes the box by this"
+                            " force along the line between the grasps [N]",
+                            lambda x: x >= 0, ">= 0")  # fmt: skip
     filter_margin: float = option(0.8, "sampled sensing: filter at this fraction of 2/(1+g)",
                                   lambda x: 0 < x < 1, "in (0, 1)")  # fmt: skip
     posture_kp: float = option(25.0, "null-space posture stiffness [1/s^2]", positive, "> 0")
@@ -208,6 +213,29 @@ def scenario_geometry(cfg: Youbots3DConfig):
     return box, [grasp_leader, grasp_follower], [guess_leader, guess_follower], trajectory
 
 
+def squeeze_setpoint(grasps, squeeze: float) -> np.ndarray:
+    """The internal-force setpoint ``F_hat`` (6N,) of a squeeze: on each hand a force of
+    ``squeeze`` [N] along the line from the grasps' centroid to its grasp, pointing away from
+    the object (the ``F_i`` convention: the object pushes each hand outwards, each hand pushes
+    the object towards its centre), in object axes."""
+    points = np.array([g.translation for g in grasps])
+    F_hat = np.zeros(6 * len(grasps))
+    for i, p in enumerate(points - points.mean(axis=0)):
+        F_hat[6 * i : 6 * i + 3] = squeeze * p / np.linalg.norm(p)
+    return F_hat
+
+
+def team_constants(cfg: Youbots3DConfig) -> TeamConstants:
+    """The offline constants of the scenario: box, grasps, gains, shares and the squeeze."""
+    box, grasps, _, _ = scenario_geometry(cfg)
+    D = [cfg.D_position] * 3 + [cfg.D_orientation] * 3
+    K = [cfg.K_position] * 3 + [cfg.K_orientation] * 3
+    return TeamConstants(
+        box, grasps, D=D, K=K, c=[cfg.c_leader, cfg.c_follower],
+        internal_wrench=squeeze_setpoint(grasps, cfg.squeeze),
+    )  # fmt: skip
+
+
 @dataclass
 class Youbots3DRun:
     """One run: its log, the plant it ran on, the leader's trajectory and its metrics."""
@@ -274,11 +302,9 @@ def build_controller(
         raise ConfigurationError(f"run must be one of {RUNS}, got {name!r}")
     if index not in (0, 1):
         raise ConfigurationError(f"index must be 0 (leader) or 1 (follower), got {index!r}")
-    box, grasps, _, trajectory = scenario_geometry(cfg)
+    _, _, _, trajectory = scenario_geometry(cfg)
     estimator_kind, _ = RUN_GRID[name]
-    D = [cfg.D_position] * 3 + [cfg.D_orientation] * 3
-    K = [cfg.K_position] * 3 + [cfg.K_orientation] * 3
-    team = TeamConstants(box, grasps, D=D, K=K, c=[cfg.c_leader, cfg.c_follower])
+    team = team_constants(cfg)
     options = {"period": cfg.dt, "safety": safety}
     if name == "ideal":
         options["sensing"] = "instantaneous"
@@ -342,7 +368,8 @@ def build(
         sensors = [WristSensor(), WristSensor()]
     engine = plant
     plant = make_plant(engine, plant_robots, plant_box, grasps, cfg.dt, **plant_options)
-    plant.initial_state(trajectory.pose(0.0), guesses, shares=[cfg.c_leader, cfg.c_follower])
+    internal = team_constants(cfg).internal_wrench_object_frame().reshape(2, 6)
+    plant.initial_state(trajectory.pose(0.0), guesses, [cfg.c_leader, cfg.c_follower], internal)
     sensing = "ideal" if name == "ideal" else "sampled"
     controllers = [build_controller(cfg, name, i, safety=safety) for i in range(2)]
     return Youbots3DSetup(plant, controllers, sensors, trajectory, sensing)

@@ -25,7 +25,7 @@ import pinocchio as pin
 from .. import _kernels as kern
 from .._validation import positive
 from ..errors import ConfigurationError, DimensionError
-from ..object import RigidObject, check_grasp_transform
+from ..object import RigidObject, check_grasp_transform, grasp_jacobian
 from ..robot import MobileManipulator
 from ..sharing import load_shares
 
@@ -227,7 +227,9 @@ class Plant(ABC):
         """Every robot's ``q_i``."""
         return [self.robot_state(i)[0] for i in range(self.n_robots)]
 
-    def initial_state(self, object_pose: pin.SE3, q_guesses, shares=None) -> np.ndarray:
+    def initial_state(
+        self, object_pose: pin.SE3, q_guesses, shares=None, internal=None
+    ) -> np.ndarray:
         """Place the object at ``object_pose``, each robot at its grasp (:func:`solve_grasp_ik`
         on the plant's own models: every plant starts from the same configurations), all at
         rest, the object held with ``shares`` of its weight (:meth:`hold_wrenches`).
@@ -237,6 +239,8 @@ class Plant(ABC):
             q_guesses: one start configuration per robot (base placement and arm posture): the
                 IK starts there and stays near it, so they choose where the bases stand.
             shares: the weight shares of the hold before the start (default equal).
+            internal: the internal wrench held before the start, each hand's block in object
+                axes (N, 6) (``TeamConstants.internal_wrench_object_frame``), or ``None``.
 
         Returns:
             The configuration of :meth:`scene` at the start.
@@ -248,10 +252,10 @@ class Plant(ABC):
             for robot, grasp, guess in zip(self.robots, self.grasps, q_guesses)
         ]
         self.set_configuration(qs, object_pose)
-        self.last_wrenches = self.hold_wrenches(shares)
+        self.last_wrenches = self.hold_wrenches(shares, internal)
         return self.scene_configuration()
 
-    def hold_wrenches(self, shares=None) -> np.ndarray:
+    def hold_wrenches(self, shares=None, internal=None) -> np.ndarray:
         """The grasp wrenches ``F_i`` (N, 6) that hold the object still at the current pose,
         each hand carrying the share ``s_i`` of the weight as if at the centre of mass:
         ``F_i = -J_oi^-T s_i G_o`` (so ``sum_i J_oi^T F_i = -G_o``, (11) at rest; with
@@ -262,6 +266,13 @@ class Plant(ABC):
 
         Args:
             shares: ``s_i`` (N,), positive, summing to one; default equal shares.
+            internal: an internal wrench (N, 6) added to the hold, each hand's block in object
+                axes (rotated here to world axes); it must lie in the null space of the grasp
+                matrix (it changes no net wrench on the object).
+
+        Raises:
+            ConfigurationError: bad shares; an ``internal`` wrench of the wrong shape, not
+                finite, or with a net wrench on the object.
         """
         n = self.n_robots
         s = np.full(n, 1.0 / n) if shares is None else load_shares(shares)
@@ -274,6 +285,18 @@ class Plant(ABC):
             l = T_o.rotation @ grasp.translation
             out[i, :3] = s[i] * f
             out[i, 3:] = -np.cross(l, s[i] * f)  # J_oi^-T [f; 0] = [f; -l x f]
+        if internal is not None:
+            F_int = np.asarray(internal, dtype=float)
+            if F_int.shape != (n, 6) or not np.all(np.isfinite(F_int)):
+                raise ConfigurationError(f"internal must be a finite ({n}, 6) array")
+            net = sum(grasp_jacobian(g.translation).T @ F_int[i] for i, g in enumerate(self.grasps))
+            if np.abs(net).max() > 1e-9 * (1.0 + np.abs(F_int).max()):
+                raise ConfigurationError(
+                    f"internal: not in the null space of the grasp matrix (net wrench {net})"
+                )
+            R = T_o.rotation
+            out[:, :3] += F_int[:, :3] @ R.T
+            out[:, 3:] += F_int[:, 3:] @ R.T
         return out
 
     def scene(self) -> tuple[pin.Model, pin.GeometryModel]:

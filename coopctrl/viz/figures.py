@@ -15,6 +15,7 @@ __all__ = [
     "team_figures",
     "crosscheck_figure",
     "compliance_figure",
+    "certificate_figure",
     "close_figure",
 ]
 
@@ -398,4 +399,58 @@ def compliance_figure(rows: list[dict]) -> Figure:
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
+    return fig
+
+
+def certificate_figure(design, config) -> Figure:
+    """A design's certificate: the sampled loop's largest eigenvalue modulus against ``k`` with
+    the edge and the choice marked, and each robot's predicted effort along the path.
+
+    Args:
+        design: a :class:`~coopctrl.design.Design`; config: the scenario settings it gives.
+    """
+    cert = design.certificate
+    k_axis, radius = design.radius_curve
+    times, ratios = design.effort_path
+    fig, axes = plt.subplots(1, 1 + len(ratios), figsize=(5.2 * (1 + len(ratios)), 3.8),
+                             constrained_layout=True)  # fmt: skip
+    fig.suptitle(f"Design certificate: dt = {cert['spec']['dt']:g} s, readings "
+                 f"{cert['filter']['delay']} sample(s) old, filter alpha = "
+                 f"{cert['filter']['alpha']:.3g}")  # fmt: skip
+    ax = axes[0]
+    ax.plot(k_axis, radius, "-", color="tab:blue", label="sampled loop (as run)")
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.axvline(cert["edge"]["k"][0], color="tab:red", ls="--",
+               label=f"edge k = {cert['edge']['k'][0]:.3g}")  # fmt: skip
+    ax.axvline(
+        cert["edge"]["k_instantaneous_readings"][0],
+        color="0.5",
+        ls=":",
+        label=f"instantaneous readings: {cert['edge']['k_instantaneous_readings'][0]:.3g}",
+    )
+    ax.axvline(cert["margin"] * cert["edge"]["k"][0], color="tab:orange", ls="-.",
+               label=f"largest accepted ({cert['margin']:g} of the edge)")  # fmt: skip
+    ax.plot([cert["estimator"]["k"][0]], [cert["edge"]["radius_at_k"]], "o", color="tab:green",
+            label=f"chosen k = {cert['estimator']['k'][0]:.3g}")  # fmt: skip
+    ax.set(
+        xlabel="estimator gain k (position axes) [m/s]",
+        ylabel="largest |eigenvalue|",
+        title="stability of the sampled loop",
+        ylim=(min(0.99, radius.min()), 1.003),
+    )
+    ax.legend(fontsize=7)
+    ax.grid(True, alpha=0.3)
+    for i, (ax, r) in enumerate(zip(axes[1:], ratios)):
+        for j in range(r.shape[1]):
+            ax.plot(times, r[:, j], lw=1.0, label=f"joint {j}")
+        ax.axhline(1.0, color="k", lw=0.8, label="limit")
+        ax.axhline(cert["predicted"]["peak_effort_ratio"], color="tab:red", ls="--",
+                   label="predicted peak (with allowance)")  # fmt: skip
+        ax.set(
+            xlabel="time [s]",
+            ylabel="|tau| / effort limit",
+            title=f"robot {i} ({'leader' if i == 0 else 'follower'}): effort along the path",
+        )
+        ax.legend(fontsize=6, ncol=3, loc="lower right")
+        ax.grid(True, alpha=0.3)
     return fig

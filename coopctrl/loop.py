@@ -1,0 +1,180 @@
+"""The team's closed loop as the controllers really run it, linearised at a still hold.
+
+The paper's stability analysis is in continuous time with instantaneous wrench readings. The
+controllers here run at a period ``dt`` on readings ``d`` samples old through the first-order
+low-pass of :mod:`coopctrl.sensing`, and a follower advances its estimate by explicit Euler.
+:class:`SampledLoop` is that loop, one sample at a time, in the order a step runs:
+
+1. each robot reads ``r_i = F_i[k - d]`` and filters it, ``Ff_i = (1 - a) Ff_i + a r_i``;
+2. a follower's (22)-(23) linearised at ``xi = 0, rho = rho_inf``: ``xd_df = Gamma (x_o -
+   x_df)``, ``xdd_df = Gamma (xd_o - xd_df)``, ``Gamma = diag(2 k_j/((1 - w) rho_inf_j))``;
+   the leader's reference is fixed;
+3. (17) ``xdd_cmd_i``, and (13)-(15) at rest: ``U_i = -Ff_i + Lambda_i J_oi ((1 + c_i)
+   xdd_cmd_i + M_o^-1 J_oi^T Ff_i)``;
+4. the rigid chain: ``M_tot xdd_o = sum_i J_oi^T U_i``, ``M_tot = M_o + sum_i J_oi^T Lambda_i
+   J_oi``, and the wrench on each hand ``F_i = Lambda_i J_oi xdd_o - U_i`` (the readings of the
+   next samples);
+5. semi-implicit Euler, as the plants integrate: ``xd_o += dt xdd_o``, ``x_o += dt xd_o``;
+   the estimate ``x_df += dt xd_df``.
+
+Perturbations only: gravity, the internal-force setpoint and the bias terms are constants at a
+still hold and drop out. With instantaneous readings (``alpha = None``) steps 1 and 4 collapse
+into the paper's ``xdd_o = sum_i w_i xdd_cmd_i`` (19); the loop's spectral radius is then
+:func:`~coopctrl.estimation.estimator_loop_radius` of its worst axis (a test checks it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ConfigurationError
+from .sharing import impedance_weight
+
+__all__ = ["SampledLoop"]
+
+
+@dataclass(frozen=True)
+class SampledLoop:
+    """The linearised sampled loop of a team (module docstring).
+
+    Args:
+        Lambdas: each robot's task-space inertia at its grasp frame, world axes (6, 6) [kg,
+            kg m^2].
+        J_ois: each grasp's ``J_oi`` of (6) (6, 6).
+        M_o: the object's inertia ``blkdiag(m I, R I_b R^T)`` (6, 6).
+        c: the load shares (N,) of (16).
+        D, K: the impedance gains of (17) per axis (6,) [1/s], [1/s^2].
+        dt: the control period [s].
+        followers: the indices of the robots that estimate (the others follow a fixed
+            reference).
+        rho_inf: the followers' ultimate bounds per axis (6,) [m, rad].
+        alpha: the wrench filter's coefficient of each robot (N,), or ``None`` for the paper's
+            instantaneous readings.
+        delay: the readings' age in samples, >= 1 (sampled readings only).
+    """
+
+    Lambdas: tuple
+    J_ois: tuple
+    M_o: np.ndarray
+    c: np.ndarray
+    D: np.ndarray
+    K: np.ndarray
+    dt: float
+    followers: tuple
+    rho_inf: np.ndarray
+    alpha: np.ndarray | None = None
+    delay: int = 1
+
+    def __post_init__(self) -> None:
+        n = len(self.Lambdas)
+        if len(self.J_ois) != n or np.shape(self.c) != (n,):
+            raise ConfigurationError("Lambdas, J_ois and c must have one entry per robot")
+        if self.alpha is not None and np.shape(self.alpha) != (n,):
+            raise ConfigurationError(f"alpha must have one coefficient per robot ({n},)")
+        if isinstance(self.delay, bool) or not isinstance(self.delay, int) or self.delay < 1:
+            raise ConfigurationError(f"delay must be an integer >= 1, got {self.delay!r}")
+        if not all(0 <= f < n for f in self.followers):
+            raise ConfigurationError(f"followers must be robot indices in [0, {n})")
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.Lambdas)
+
+    def _sizes(self) -> tuple[int, int, int]:
+        n, nf = self.n_robots, len(self.followers)
+        filtered = 0 if self.alpha is None else 6 * n * (1 + self.delay)
+        return n, nf, 12 + 6 * nf + filtered
+
+    def matrix(self, k) -> np.ndarray:
+        """The loop's transition matrix for the estimator gains ``k`` (scalar or (6,)).
+
+        State: ``x_o, xd_o`` (12), each follower's ``x_df`` (6 each), then with sampled
+        readings each robot's filtered wrench and its last ``d`` true wrenches (6 (1 + d)
+        each).
+        """
+        n, nf, size = self._sizes()
+        gain = np.broadcast_to(np.asarray(k, dtype=float), (6,))
+        A = np.empty((size, size))
+        for j in range(size):
+            z = np.zeros(size)
+            z[j] = 1.0
+            A[:, j] = self._step(z, gain)
+        return A
+
+    def _step(self, z: np.ndarray, k: np.ndarray) -> np.ndarray:
+        n, nf, size = self._sizes()
+        dt, D, K, c = self.dt, self.D, self.K, self.c
+        x_o, xd_o = z[:6], z[6:12]
+        x_df = z[12 : 12 + 6 * nf].reshape(nf, 6)
+        out = np.zeros(size)
+        # references: the leader's fixed, each follower's (22)-(23) linearised
+        x_d, xd_d, xdd_d = np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
+        for f, i in enumerate(self.followers):
+            gamma = 2.0 * k / ((1.0 - impedance_weight(c[i], n)) * self.rho_inf)
+            x_d[i] = x_df[f]
+            xd_d[i] = gamma * (x_o - x_df[f])
+            xdd_d[i] = gamma * (xd_o - xd_d[i])
+            out[12 + 6 * f : 18 + 6 * f] = x_df[f] + dt * xd_d[i]
+        xdd_cmd = xdd_d - D * (xd_o - xd_d) - K * (x_o - x_d)  # (17), one row per robot
+        if self.alpha is None:  # instantaneous readings: (19)
+            w = np.array([impedance_weight(ci, n) for ci in c])
+            xdd_o = w @ xdd_cmd
+        else:
+            base = 12 + 6 * nf
+            block = 6 * (1 + self.delay)
+            inv_M_o = np.linalg.inv(self.M_o)
+            M_tot = self.M_o.copy()
+            rhs = np.zeros(6)
+            U = []
+            for i, (Lam, J) in enumerate(zip(self.Lambdas, self.J_ois)):
+                s = base + block * i
+                Ff, history = z[s : s + 6], z[s + 6 : s + block]
+                reading = history[-6:]  # F[k - d]
+                Ff = (1.0 - self.alpha[i]) * Ff + self.alpha[i] * reading
+                U_i = -Ff + Lam @ J @ ((1.0 + c[i]) * xdd_cmd[i] + inv_M_o @ J.T @ Ff)
+                U.append(U_i)
+                M_tot += J.T @ Lam @ J
+                rhs += J.T @ U_i
+                out[s : s + 6] = Ff
+                out[s + 12 : s + block] = history[:-6]  # older readings move one place
+            xdd_o = np.linalg.solve(M_tot, rhs)
+            for i, (Lam, J) in enumerate(zip(self.Lambdas, self.J_ois)):
+                s = base + block * i
+                out[s + 6 : s + 12] = Lam @ J @ xdd_o - U[i]  # F[k], the newest reading
+        out[6:12] = xd_o + dt * xdd_o
+        out[:6] = x_o + dt * out[6:12]
+        return out
+
+    def radius(self, k) -> float:
+        """The spectral radius of :meth:`matrix`: the loop is stable below one."""
+        return float(np.max(np.abs(np.linalg.eigvals(self.matrix(k)))))
+
+    def gain_edge(self, k) -> float:
+        """The largest ``sigma`` with ``radius(sigma k) < 1`` (bisection to 0.1 %): the edge
+        of the estimator gains along the direction ``k`` (scalar or (6,), > 0).
+
+        Raises:
+            ConfigurationError: the loop is unstable at any gain (the force loop's filter, or
+                the impedance gains at this period and delay).
+        """
+        direction = np.broadcast_to(np.asarray(k, dtype=float), (6,))
+        if not np.all(direction > 0.0):
+            raise ConfigurationError(f"k must be > 0 on every axis, got {direction}")
+        lo = 1.0
+        while self.radius(lo * direction) >= 1.0:
+            lo *= 0.1
+            if lo < 1e-6:
+                raise ConfigurationError(
+                    "the sampled loop is unstable for any estimator gain: the wrench filter or"
+                    f" the impedance gains (D, K) do not hold at dt = {self.dt:g} s, delay ="
+                    f" {self.delay} samples"
+                )
+        hi = 2.0 * lo
+        while self.radius(hi * direction) < 1.0:
+            lo, hi = hi, 2.0 * hi
+        while hi - lo > 1e-3 * hi:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self.radius(mid * direction) < 1.0 else (lo, mid)
+        return lo
