@@ -189,7 +189,7 @@ def _predicted_efforts(robots, object, grasps, q_start, trajectory, c, F_int_obj
             qs.append(guess)
         h = times[1] - times[0]
         out = np.zeros((len(times), robot.nv))
-        for n, (p, R, xd, xdd) in enumerate(poses):
+        for n, (_, R, xd, xdd) in enumerate(poses):
             a, b = max(n - 1, 0), min(n + 1, len(times) - 1)
             q = qs[n]
             qd = pin.difference(model, qs[a], qs[b]) / ((b - a) * h)
@@ -241,7 +241,7 @@ def design_team(
     D, K = np.asarray(spec.D, dtype=float), np.asarray(spec.K, dtype=float)
     F_hat = None if spec.squeeze is None else np.asarray(spec.squeeze, dtype=float)
     team = TeamConstants(object, grasps, D=D, K=K, c=c, internal_wrench=F_hat)
-    w_f = impedance_weight(c[1], 2)
+    impedance_weight(c[1], 2)
     times = _sampled_times(trajectory)
     speed = _group_max([trajectory.evaluate(float(t))[2] for t in times])
     # rho_inf: Corollary 2's ultimate bound (c_f + 1)/3 rho_inf per axis, its norm over three
@@ -306,18 +306,18 @@ def design_team(
             "K": K.tolist(),
             "c": c.tolist(),
             "internal_wrench": team.internal_wrench.tolist(),
-        },  # fmt: skip
+        },
         "estimator": {
             "k": k.tolist(),
             "rho0": rho0.tolist(),
             "rho_inf": rho_inf.tolist(),
             "s": s,
-        },  # fmt: skip
+        },
         "filter": {
             "alpha": float(flt.alpha),
             "loop_gain": float(flt.gain),
             "delay": spec.delay,
-        },  # fmt: skip
+        },
         "edge": {
             "k": edge.tolist(),
             "k_instantaneous_readings": _instantaneous_edge(follower, spec.dt, direction).tolist(),
@@ -345,7 +345,7 @@ def design_team(
             "tracking_tolerance_orientation": float(tol[1]),
             "convergence_time": spec.convergence_time,
             "effort_allowance": spec.effort_allowance,
-        },  # fmt: skip
+        },
         "uncertified": list(UNCERTIFIED),
     }
     return Design(team, k, rho0, rho_inf, s, float(flt.alpha), float(flt.gain), certificate,

@@ -94,7 +94,7 @@ class SampledLoop:
         readings each robot's filtered wrench and its last ``d`` true wrenches (6 (1 + d)
         each).
         """
-        n, nf, size = self._sizes()
+        _n, _nf, size = self._sizes()
         gain = np.broadcast_to(np.asarray(k, dtype=float), (6,))
         A = np.empty((size, size))
         for j in range(size):

@@ -121,7 +121,7 @@ class DesignStudy:
                     "predicted": predicted[p],
                     "measured": m[key],
                     "within": bool(m[key] <= predicted[p]),
-                }  # fmt: skip
+                }
                 for key, p in pairs.items()
             }
             rows["saturated_samples"] = {"predicted": 0, "measured": m["saturated_samples"],
