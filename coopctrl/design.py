@@ -259,7 +259,8 @@ def design_team(
     k_xi = np.full(2, U.max() / (2.0 * math.atanh(XI_TARGET)))
     rho_inf, rho0 = _per_axis(rho_inf_g), np.full(6, spec.rho0)
     # the sampled loop, as the follower builds it at its first step
-    follower = _follower(robots[1], team, rho0, rho_inf, s, _per_axis(k_xi), c, spec)
+    # (a tiny k at construction: the gain is what is being designed)
+    follower = _follower(robots[1], team, rho0, rho_inf, s, np.full(6, 1e-9), c, spec)
     follower.prepare(0.0, np.asarray(q_start[1], dtype=float), np.zeros(robots[1].nv))
     flt = follower.design_wrench_filter()
     loop = follower.sampled_loop(spec.dt, flt.alpha)

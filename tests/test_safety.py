@@ -3,6 +3,8 @@ safe mode, its estimator's stability check, and the runner's divergence detectio
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -27,7 +29,7 @@ from coopctrl import (
     largest_stable_gain,
 )
 from coopctrl.estimation import STABLE_GAIN_MARGIN, estimator_loop_radius
-from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
+from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, run_one
 from coopctrl.sim.closed_chain import WristSensor
 from coopctrl.sim.ideal import IdealPlant
 from coopctrl.sim.runner import DivergenceLimits, run_closed_chain
@@ -371,30 +373,70 @@ def test_estimator_edge_on_the_ideal_plant(fraction, stable):
             _ideal_pair(fraction * k_max, PrescribedPerformanceEstimator)
 
 
-@pytest.mark.filterwarnings("ignore:follower 1. estimation error at its barrier")
-@pytest.mark.parametrize(("fraction", "stable"), [(0.85, True), (1.05, False)])
-def test_estimator_edge_on_the_two_youbots(fraction, stable, monkeypatch):
-    """Both sides on the closed chain with sampled sensing: accepted and stable inside the
-    margin; outside the edge the follower refuses the gain, and without the check the run
-    diverges (measured: 0.95 of the edge stable, 1.0 diverges; the filter's lag, not in the
-    model, costs those few per cent). The motion starts once rho is at rho_inf."""
-    k_max = largest_stable_gain(0.01, 0.5, 20.0, 100.0, 1e-3)
-    cfg = Youbots3DConfig(
-        duration=5.0, hold=2.0, segment=2.0, travel_x=0.3, travel_y=0.1, s=3.0, k=fraction * k_max
+class _UncheckedLoop(_Unchecked):
+    """Neither the period check nor the sampled-loop check."""
+
+    def check_loop(self, loop):
+        pass
+
+
+def _ringing(log) -> float:
+    """The largest RMS second difference of any joint torque after the first second [N m]:
+    a 500 Hz ring of a lightly damped sampled loop shows here, smooth motion does not."""
+    return max(
+        float(np.sqrt(np.mean((tau[2:] - 2 * tau[1:-1] + tau[:-2])[1000:] ** 2, axis=0)).max())
+        for tau in log.tau
     )
-    if not stable:
-        with pytest.raises(ConfigurationError, match=r"k = .* axis 0 .* the edge is k = 3\.9"):
-            build(cfg, "exact")
+
+
+def _sampled_edge(cfg) -> float:
+    """The edge of the sampled loop, as the follower computes it at its first step."""
+    setup = build(cfg, "exact")
+    follower = setup.controllers[1]
+    follower.prepare(0.0, *setup.plant.robot_state(1))
+    follower.design_wrench_filter()
+    return follower.sampled_loop().gain_edge(np.ones(6))
+
+
+@pytest.mark.filterwarnings("ignore:follower 1. estimation error at its barrier")
+def test_the_largest_accepted_gain_is_clean_on_the_two_youbots(monkeypatch):
+    """The follower refuses k above STABLE_GAIN_MARGIN of its sampled loop's edge (readings one
+    sample late through its filter; 3.65 here, against 3.91 for instantaneous readings). The
+    largest gain it accepts is clean on the closed chain, on both engines: no clipped joint
+    sample, peak effort under the limit and no more ringing than the default k = 2. Just above
+    the margin it is refused at the first step; run anyway, 0.965 of the edge rings at 500 Hz
+    and saturates (measured: 1314 clipped samples, peak effort 1.16)."""
+    cfg = Youbots3DConfig(log_every=1)
+    edge = _sampled_edge(cfg)
+    assert 3.5 < edge < largest_stable_gain(0.01, 0.5, 20.0, 100.0, 1e-3)
+    reference = _ringing(run_one(cfg, "exact").log)
+    largest = dataclasses.replace(cfg, k=0.999 * STABLE_GAIN_MARGIN * edge)
+    for engine in ("pinocchio", "mujoco"):
+        run = run_one(largest, "exact", plant=engine)
+        assert run.metrics["saturated_samples"] == 0, engine
+        assert run.metrics["peak_effort_ratio"] < 0.8, engine
+        assert _ringing(run.log) < 10 * reference, engine
+    refused = build(dataclasses.replace(cfg, k=0.93 * edge), "exact")
+    with pytest.raises(ConfigurationError, match="edge of the sampled loop"):
+        refused.controllers[1].step(0.0, *refused.plant.robot_state(1),
+                                    refused.plant.last_wrenches[1].copy())  # fmt: skip
     from coopctrl.scenarios import youbots3d
 
-    monkeypatch.setattr(youbots3d, "PrescribedPerformanceEstimator", _Unchecked)
-    setup = build(cfg, "exact")
-    if stable:
-        log = run_closed_chain(setup.plant, setup.controllers, cfg.duration)
-        assert np.nanmax(np.abs(log.xi)) < 0.2
-    else:
-        with pytest.raises(SimulationDivergedError):
-            run_closed_chain(setup.plant, setup.controllers, cfg.duration)
+    monkeypatch.setattr(youbots3d, "PrescribedPerformanceEstimator", _UncheckedLoop)
+    ringing = run_one(dataclasses.replace(cfg, k=0.965 * edge), "exact")
+    assert ringing.metrics["saturated_samples"] > 100
+    assert _ringing(ringing.log) > 100 * reference
+
+
+@pytest.mark.filterwarnings("ignore:follower 1. estimation error at its barrier")
+def test_estimator_gain_above_the_idealised_edge_is_refused_at_construction():
+    """Before any reading, with the period given, the instantaneous-readings edge (3.91) bounds
+    k already: 1.05 of it is refused when the controller is built."""
+    k_max = largest_stable_gain(0.01, 0.5, 20.0, 100.0, 1e-3)
+    cfg = Youbots3DConfig(duration=5.0, hold=2.0, segment=2.0, travel_x=0.3, travel_y=0.1,
+                          k=1.05 * k_max)  # fmt: skip
+    with pytest.raises(ConfigurationError, match=r"k = .* axis 0 .* the edge is k = 3\.9"):
+        build(cfg, "exact")
 
 
 # -- divergence detection -------------------------------------------------------------------------

@@ -1,0 +1,154 @@
+"""The design step against simulation on both plants, its refusals and its command."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from coopctrl import ConfigurationError
+from coopctrl.config import load_config
+from coopctrl.scenarios.design import read_spec, run_design
+from coopctrl.scenarios.youbots3d import Youbots3DConfig
+
+pytest.importorskip("mujoco")
+
+
+def _spec(tmp_path, text: str):
+    path = tmp_path / "spec.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.filterwarnings("ignore:follower 1. estimation error at its barrier")
+def test_a_design_the_tests_never_saw_holds_on_both_plants(tmp_path):
+    """Another path, period-independent settings and tolerance than the scenario's defaults:
+    on both plants the measured tracking and estimation errors, |e/rho| and the peak effort
+    stay under the certificate's predictions, and no joint sample is clipped."""
+    keys, cfg = read_spec(
+        _spec(
+            tmp_path,
+            """
+scenario = "youbots-3d"
+dt = 0.001
+tracking_tolerance = 0.008
+convergence_time = 2.0
+verify_duration = 12.0
+hold = 2.0
+segment = 4.5
+travel_x = 1.0
+travel_y = -0.3
+turn = -0.3
+lift = 0.02
+squeeze = 0.5
+""",
+        )
+    )
+    study = run_design(keys, cfg)
+    cert = study.design.certificate
+    assert set(cert) >= {"gains", "estimator", "edge", "margin", "predicted", "uncertified"}
+    assert cert["estimator"]["k"][0] <= cert["margin"] * cert["edge"]["k"][0]
+    assert cert["edge"]["k"][0] < cert["edge"]["k_instantaneous_readings"][0]
+    verified = study.verify()
+    assert set(verified) == {"pinocchio", "mujoco"}
+    assert study.failures() == []
+    for rows in verified.values():
+        assert rows["saturated_samples"]["measured"] == 0
+    # the designed settings are a config the scenario accepts as it is
+    path = tmp_path / "config.toml"
+    path.write_text(study.config_toml())
+    assert load_config(Youbots3DConfig, path) == study.config
+
+
+def test_a_spec_that_cannot_be_met_is_refused_with_the_best_value(tmp_path):
+    keys, cfg = read_spec(
+        _spec(
+            tmp_path,
+            """
+scenario = "youbots-3d"
+dt = 0.001
+tracking_tolerance = 0.0002
+convergence_time = 1.0
+""",
+        )
+    )
+    with pytest.raises(ConfigurationError, match="best achievable tolerance is about"):
+        run_design(keys, cfg)
+    keys, cfg = read_spec(
+        _spec(
+            tmp_path,
+            """
+scenario = "youbots-3d"
+dt = 0.001
+tracking_tolerance = 0.005
+convergence_time = 3.0
+squeeze = 40.0
+""",
+        )
+    )
+    with pytest.raises(
+        ConfigurationError,
+        match=r"effort: robot 1's joint follower/arm_joint_\d needs .* of its limit",
+    ):
+        run_design(keys, cfg)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            'scenario = "youbots-3d"\ndt = 0.001\nconvergence_time = 3.0',
+            "tracking_tolerance: required",
+        ),
+        (
+            'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0\nk = 2.0",
+            "k: chosen by the design",
+        ),
+        (
+            'scenario = "team"\ndt = 0.001\ntracking_tolerance = 0.005\nconvergence_time = 3.0',
+            "scenario",
+        ),
+        (
+            'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0\nbogus = 1",
+            "bogus: unknown key",
+        ),
+    ],
+)
+def test_bad_specs_exit_2_in_one_line(tmp_path, text, message):
+    spec = _spec(tmp_path, text)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "coopctrl.cli",
+            "design",
+            "--spec",
+            str(spec),
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and message in r.stderr, r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_command_writes_the_certificate_config_and_figure(tmp_path):
+    spec = _spec(tmp_path, 'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+                           "convergence_time = 3.0\n")  # fmt: skip
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "coopctrl.cli", "design", "--spec", str(spec),
+                        "--out", str(out), "--quiet"], capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    cert = json.loads((out / "certificate.json").read_text())
+    for key in ("tracking_error_ultimate_m", "estimation_error_ultimate_m", "peak_effort_ratio"):
+        assert key in cert["predicted"]
+    assert (out / "certificate.png").stat().st_size > 10_000
+    cfg = load_config(Youbots3DConfig, out / "config.toml")
+    assert cfg.k == pytest.approx(cert["estimator"]["k"][0])

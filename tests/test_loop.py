@@ -1,0 +1,76 @@
+"""The sampled loop model against independent computations: the per-axis idealised loop of
+the estimator (instantaneous readings) and the force loop of coopctrl.sensing (no impedance)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from coopctrl import ConfigurationError, RigidObject, grasp_jacobian
+from coopctrl.estimation import estimator_loop_radius
+from coopctrl.loop import SampledLoop
+from coopctrl.sensing import loop_matrix, stable_filter_bound
+
+
+def _team(rng, n=2):
+    box = RigidObject.box(0.8, (0.3, 0.15, 0.1))
+    R = pin.exp3(rng.normal(size=3))
+    M_o = np.zeros((6, 6))
+    M_o[:3, :3] = box.mass * np.eye(3)
+    M_o[3:, 3:] = R @ box.inertia_body @ R.T
+    Lambdas, J_ois = [], []
+    for _ in range(n):
+        A = rng.normal(size=(6, 6))
+        Lambdas.append(A @ A.T + 5.0 * np.eye(6))  # a heavy hand: a strong force loop
+        J_ois.append(grasp_jacobian(rng.uniform(-0.2, 0.2, 3)))
+    return tuple(Lambdas), tuple(J_ois), M_o
+
+
+D = np.array([20.0] * 3 + [40.0] * 3)
+K = np.array([100.0] * 3 + [400.0] * 3)
+RHO = np.array([0.01] * 3 + [0.02] * 3)
+
+
+@pytest.mark.parametrize("k", [0.5, 2.0, 3.9, 4.5])
+def test_instantaneous_readings_give_the_per_axis_estimator_loop(k):
+    """With the paper's readings the loop is (19) axis by axis: its spectral radius is the
+    worst axis of estimation.estimator_loop_radius, whatever the hands' inertias."""
+    Lambdas, J_ois, M_o = _team(np.random.default_rng(1))
+    loop = SampledLoop(Lambdas, J_ois, M_o, np.array([0.5, 0.5]), D, K, 1e-3, (1,), RHO)
+    per_axis = max(estimator_loop_radius(k, RHO[j], 0.5, D[j], K[j], 1e-3) for j in range(6))
+    assert loop.radius(k) == pytest.approx(per_axis, abs=1e-9)
+
+
+@pytest.mark.parametrize("delay", [1, 2, 3])
+def test_without_impedance_the_force_loop_is_sensing_loop_matrix(delay):
+    """With D = K = 0 and no follower the loop is the filtered force recursion: each eigenvalue
+    lambda of sensing.loop_matrix gives roots of z^d - (1 - a) z^(d-1) - a lambda."""
+    Lambdas, J_ois, M_o = _team(np.random.default_rng(2))
+    a = 0.02
+    loop = SampledLoop(Lambdas, J_ois, M_o, np.array([0.4, 0.6]), np.zeros(6), np.zeros(6),
+                       1e-3, (), RHO, np.array([a, a]), delay)  # fmt: skip
+    eig = np.linalg.eigvals(loop.matrix(1.0))
+    K_loop = loop_matrix(Lambdas, J_ois, np.linalg.inv(M_o))
+    for lam in np.linalg.eigvals(K_loop):
+        coeffs = np.zeros(delay + 1, dtype=complex)
+        coeffs[0], coeffs[1] = 1.0, -(1.0 - a)
+        coeffs[-1] -= a * lam  # for d = 1 the same coefficient as (1 - a)
+        for root in np.roots(coeffs):
+            assert np.min(np.abs(eig - root)) < 1e-6 * max(1.0, abs(root))
+
+
+def test_edge_and_errors():
+    Lambdas, J_ois, M_o = _team(np.random.default_rng(3))
+    a = 0.8 * stable_filter_bound(loop_matrix(Lambdas, J_ois, np.linalg.inv(M_o)))
+    loop = SampledLoop(Lambdas, J_ois, M_o, np.array([0.5, 0.5]), D, K, 1e-3, (1,), RHO,
+                       np.array([a, a]))  # fmt: skip
+    edge = loop.gain_edge(np.ones(6))
+    assert loop.radius(0.99 * edge) < 1.0 < loop.radius(1.01 * edge)
+    with pytest.raises(ConfigurationError, match="k must be > 0"):
+        loop.gain_edge(np.zeros(6))
+    with pytest.raises(ConfigurationError, match="alpha"):
+        SampledLoop(Lambdas, J_ois, M_o, np.array([0.5, 0.5]), D, K, 1e-3, (1,), RHO,
+                    np.array([0.02]))  # fmt: skip
+    with pytest.raises(ConfigurationError, match="delay"):
+        SampledLoop(Lambdas, J_ois, M_o, np.array([0.5, 0.5]), D, K, 1e-3, (1,), RHO, None, 0)
