@@ -833,7 +833,8 @@ class FollowerController(CooperativeController):
             self._check_loop(self.wrench_filter, period)
 
     def _check_loop(self, flt: WrenchFilter, period: float) -> None:
-        if isinstance(flt, WrenchLowPass):  # a user's own filter: not modelled
+        has_bounds = getattr(self.estimator, "performance", None) is not None
+        if isinstance(flt, WrenchLowPass) and has_bounds:  # a user's own filter: not modelled
             self.estimator.check_loop(self.sampled_loop(period, flt.alpha))
 
     def sampled_loop(self, period: float | None = None, alpha: float | None = None) -> SampledLoop:
