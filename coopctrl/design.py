@@ -32,17 +32,16 @@ naming the item and the best achievable value.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
 
 from .controllers import FollowerController, ObjectFollowingPosture, TeamConstants
-from .errors import ConfigurationError, CoopCtrlError
+from .errors import ConfigurationError
 from .estimation import STABLE_GAIN_MARGIN, ExponentialPerformance, PrescribedPerformanceEstimator
 from .object import GRAVITY, RigidObject, grasp_jacobian
 from .robot import MobileManipulator
-from .sharing import impedance_weight
 from .trajectory import SE3Trajectory
 
 __all__ = ["DesignSpec", "Design", "design_team", "UNCERTIFIED", "XI_TARGET"]
@@ -241,7 +240,6 @@ def design_team(
     D, K = np.asarray(spec.D, dtype=float), np.asarray(spec.K, dtype=float)
     F_hat = None if spec.squeeze is None else np.asarray(spec.squeeze, dtype=float)
     team = TeamConstants(object, grasps, D=D, K=K, c=c, internal_wrench=F_hat)
-    impedance_weight(c[1], 2)
     times = _sampled_times(trajectory)
     speed = _group_max([trajectory.evaluate(float(t))[2] for t in times])
     # rho_inf: Corollary 2's ultimate bound (c_f + 1)/3 rho_inf per axis, its norm over three
@@ -321,7 +319,9 @@ def design_team(
         },
         "edge": {
             "k": edge.tolist(),
-            "k_instantaneous_readings": _instantaneous_edge(follower, spec.dt, direction).tolist(),
+            "k_instantaneous_readings": (
+                replace(loop, alpha=None).gain_edge(direction) * direction
+            ).tolist(),
             "radius_at_k": loop.radius(k),
             "fraction_of_edge": float(sigma / sigma_edge),
         },
@@ -353,23 +353,12 @@ def design_team(
                   radius_curve, (times, ratios))  # fmt: skip
 
 
-def _instantaneous_edge(follower: FollowerController, dt: float, direction) -> np.ndarray:
-    """The edge of the same loop with the paper's instantaneous readings."""
-    from dataclasses import replace
-
-    loop = replace(follower.sampled_loop(dt, 0.5), alpha=None)
-    return loop.gain_edge(direction) * direction
-
-
 def _follower(robot, team, rho0, rho_inf, s, k, c, spec) -> FollowerController:
     perf = ExponentialPerformance(rho0, rho_inf, s)
     estimator = PrescribedPerformanceEstimator(perf, k, c=float(c[1]), n_robots=2)
-    try:
-        return FollowerController(robot, team, 1, estimator, ObjectFollowingPosture(),
-                                  period=spec.dt, delay=spec.delay,
-                                  filter_margin=spec.filter_margin)  # fmt: skip
-    except CoopCtrlError as error:
-        raise ConfigurationError(f"dt: {error}") from error
+    return FollowerController(robot, team, 1, estimator, ObjectFollowingPosture(),
+                              period=spec.dt, delay=spec.delay,
+                              filter_margin=spec.filter_margin)  # fmt: skip
 
 
 def _joint_name(robot: MobileManipulator, v_index: int) -> str:

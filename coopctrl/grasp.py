@@ -115,7 +115,7 @@ class InternalForceQP:
         self._qp.settings.eps_rel = 0.0
         self._qp.settings.max_iter = 1000
         # proxsuite declares infeasibility at a certificate of 1e-4 by default, which refused
-        # feasible tight boxes (227 of 326 in a long random sequence): ask for a certificate
+        # feasible tight boxes (12 of 300 in tests/test_object_grasp.py): ask for a certificate
         # at the solution's own tolerance
         self._qp.settings.eps_primal_inf = INFEASIBILITY_TOLERANCE
         self._qp.settings.eps_dual_inf = INFEASIBILITY_TOLERANCE

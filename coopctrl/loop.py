@@ -25,6 +25,7 @@ into the paper's ``xdd_o = sum_i w_i xdd_cmd_i`` (19); the loop's spectral radiu
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,6 +76,14 @@ class SampledLoop:
             raise ConfigurationError(f"alpha must have one coefficient per robot ({n},)")
         if isinstance(self.delay, bool) or not isinstance(self.delay, int) or self.delay < 1:
             raise ConfigurationError(f"delay must be an integer >= 1, got {self.delay!r}")
+        for name, least in (("D", 0.0), ("K", 0.0), ("rho_inf", np.nextafter(0.0, 1.0))):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (6,) or not np.all(np.isfinite(value)) or np.any(value < least):
+                raise ConfigurationError(
+                    f"{name} must be 6 finite values {'> 0' if least else '>= 0'}, got {value}"
+                )
+        if not (math.isfinite(self.dt) and self.dt > 0.0):
+            raise ConfigurationError(f"dt must be a finite period > 0 [s], got {self.dt!r}")
         if not all(0 <= f < n for f in self.followers):
             raise ConfigurationError(f"followers must be robot indices in [0, {n})")
 

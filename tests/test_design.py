@@ -116,6 +116,11 @@ squeeze = 40.0
             "convergence_time = 3.0\nbogus = 1",
             "bogus: unknown key",
         ),
+        (
+            'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0\ndelay = 2",
+            "delay",
+        ),
     ],
 )
 def test_bad_specs_exit_2_in_one_line(tmp_path, text, message):

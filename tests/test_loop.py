@@ -72,5 +72,9 @@ def test_edge_and_errors():
     with pytest.raises(ConfigurationError, match="alpha"):
         SampledLoop(Lambdas, J_ois, M_o, np.array([0.5, 0.5]), D, K, 1e-3, (1,), RHO,
                     np.array([0.02]))  # fmt: skip
+    with pytest.raises(ConfigurationError, match="rho_inf must be 6 finite values > 0"):
+        SampledLoop(Lambdas, J_ois, M_o, np.array([0.5, 0.5]), D, K, 1e-3, (1,), 0 * RHO)
+    with pytest.raises(ConfigurationError, match="dt must be"):
+        SampledLoop(Lambdas, J_ois, M_o, np.array([0.5, 0.5]), D, K, float("nan"), (1,), RHO)
     with pytest.raises(ConfigurationError, match="delay"):
         SampledLoop(Lambdas, J_ois, M_o, np.array([0.5, 0.5]), D, K, 1e-3, (1,), RHO, None, 0)

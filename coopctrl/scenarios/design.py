@@ -50,7 +50,8 @@ class DesignKeys:
         0.0, "the same for the orientation [rad]; 0: twice tracking_tolerance",
         lambda x: x >= 0, ">= 0",
     )  # fmt: skip
-    delay: int = option(1, "the readings' age in samples", lambda x: 1 <= x <= 20, "in [1, 20]")
+    delay: int = option(1, "the readings' age in samples (youbots-3d reads one sample late;"
+                        " design_team takes any)", lambda x: x == 1, "1")  # fmt: skip
     rho0: float = option(0.5, "rho(0) on every axis [m, rad]", positive, "> 0")
     effort_allowance: float = option(
         0.1, "predicted peak effort = inverse dynamics x (1 + this)",
