@@ -24,7 +24,8 @@ def bench(arms, sizes, n_calls: int) -> dict:
     rows = []
     for arm in arms:
         for n in sizes:
-            cfg = TeamConfig(box_size=0.25 * n + 0.3, box_mass=0.5 * n)
+            # k within every team's sampled edge (two youBots on this ring: 0.12; timing only)
+            cfg = TeamConfig(box_size=0.25 * n + 0.3, box_mass=0.5 * n, k=0.1)
             plant, controllers, _, _ = build_team([arm] * n, cfg)
             costs = []
             wrenches = np.zeros((n, 6))

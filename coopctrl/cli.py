@@ -319,6 +319,10 @@ def _cmd_team_processes(args) -> int:
     common = ["--team", args.team, "--port", str(args.port)]
     # real time applies the latest torque, one step later: the robots design for delay + 1
     robot_delay = args.delay + args.jitter + (1 if args.mode == "real-time" else 0)
+    from .config import load_config
+    from .scenarios.youbots3d import Youbots3DConfig, check_gain
+
+    check_gain(load_config(Youbots3DConfig, args.config), robot_delay)  # exit 2, not a dead robot
     if args.duration is not None:
         common += ["--duration", str(args.duration)]
     if args.config is not None:

@@ -40,6 +40,7 @@ import pinocchio as pin
 from .controllers import FollowerController, ObjectFollowingPosture, TeamConstants
 from .errors import ConfigurationError
 from .estimation import STABLE_GAIN_MARGIN, ExponentialPerformance, PrescribedPerformanceEstimator
+from .ik import solve_grasp_ik
 from .object import GRAVITY, RigidObject, grasp_jacobian
 from .robot import MobileManipulator
 from .trajectory import SE3Trajectory
@@ -176,8 +177,6 @@ def _predicted_efforts(robots, object, grasps, q_start, trajectory, c, F_int_obj
     """Each robot's ``|tau|/limit`` (T, nv) along its grasp IK on the path (module docstring,
     item 3): ``tau = rnea(q, qd, qdd) - J^T F_i``, ``F_i = F_int_i - J_oi^-T c_i (M_o xdd_o +
     C_o xd_o + G_o)`` in world axes, ``qd, qdd`` by central differences of the IK."""
-    from .sim.plant import solve_grasp_ik  # the IK every plant starts from
-
     poses = [trajectory.evaluate(float(t)) for t in times]
     ratios = []
     for i, (robot, grasp) in enumerate(zip(robots, grasps)):

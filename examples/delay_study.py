@@ -2,12 +2,14 @@
 
 Each controller is told the age of its wrist reading (``delay``, in samples) and designs its
 low-pass for the force loop read that late (``coopctrl.sensing.stable_filter_bound``); the
-runner feeds it readings that old. The force loop then holds at every delay, but the slower
-filter lags the impedance loop: measured here, 2 ms leaves a growing oscillation of millimetres
-after the motion, and 3 ms and more diverge in motion (the runs stop with their reason).
+runner feeds it readings that old. The slower filter lags the impedance loop and lowers the
+edge of the estimator gain (the follower's sampled loop, ``FollowerController.sampled_loop``:
+k = 3.65, 1.97, 1.19, 0.99, 0.93 for 1-5 ms); the default k = 2 is refused from 2 ms on, so each
+run uses k = min(2, 0.85 of its edge). The runs that still fail stop with their reason.
 Writes ``results/delay_study.png`` (``docs/figures/`` has a copy); run by the tests.
 """
 
+import dataclasses
 import re
 import sys
 import warnings
@@ -16,13 +18,15 @@ from pathlib import Path
 import numpy as np
 
 from coopctrl import CoopCtrlError
-from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
+from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, follower_sampled_loop
 from coopctrl.sim import DivergenceLimits, run_closed_chain
 from coopctrl.sim.metrics import estimation_errors
 
-cfg = Youbots3DConfig()
+base = Youbots3DConfig()
 logs = {}
 for delay in range(1, 6):
+    edge = follower_sampled_loop(base, delay).gain_edge(np.ones(6))
+    cfg = dataclasses.replace(base, k=min(base.k, 0.85 * edge))
     setup = build(cfg, "exact")
     for controller in setup.controllers:
         controller.delay = delay
@@ -36,13 +40,15 @@ for delay in range(1, 6):
             ended = None
         except CoopCtrlError as exc:  # the study reports where a delay fails, with its log
             log, ended = getattr(exc, "partial_log", None), str(exc)
-    logs[delay] = (log, ended, setup.controllers[0].wrench_filter.alpha, setup.trajectory)
+    alpha = setup.controllers[0].wrench_filter.alpha
+    logs[delay] = (log, ended, alpha, cfg.k, setup.trajectory)
+    head = f"{delay} ms: alpha {alpha:.4f}, k {cfg.k:.3g} (edge {edge:.3g})"
     if ended is None:
         track = np.linalg.norm(log.errors[:, 0, :3], axis=1)
         tail = track[3 * track.size // 4 :].max()
-        print(f"{delay} ms: alpha {logs[delay][2]:.4f}, tracking error final {tail * 1e3:.2f} mm")
+        print(f"{head}, tracking error final {tail * 1e3:.2f} mm")
     else:
-        print(f"{delay} ms: alpha {logs[delay][2]:.4f}, {ended}")
+        print(f"{head}, {ended}")
 
 assert logs[1][1] is None and logs[2][1] is None  # 1 and 2 ms run through
 
@@ -53,9 +59,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), constrained_layout=True)
 fig.suptitle("Two youBots, readings d ms old, filters designed for d")
-for delay, (log, ended, alpha, trajectory) in logs.items():
+for delay, (log, ended, alpha, k, trajectory) in logs.items():
     stopped = re.search(r"t = ([0-9.]+) s", ended or "")
-    label = f"d = {delay} ms (a = {alpha:.3f})" + (
+    label = f"d = {delay} ms (a = {alpha:.3f}, k = {k:.2f})" + (
         f", diverged: stopped at {float(stopped.group(1)):.1f} s" if stopped else ""
     )
     if log is None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -25,6 +26,8 @@ from coopctrl.sim.closed_chain import ClosedChainPlant, WristSensor, perturbed
 from coopctrl.sim.runner import _solve_loop, force_loop_matrix, run_closed_chain
 
 HOLD = Youbots3DConfig(duration=1.0, hold=100.0)  # the box is held still throughout
+#: readings 2-3 samples old: the sampled loop's edge is then k = 1.97 and 1.19 (k = 2 is refused)
+SLOW_ESTIMATE = dataclasses.replace(HOLD, k=1.0)
 
 
 def _plant_matrix(setup):
@@ -291,7 +294,7 @@ def test_a_controller_designs_its_filter_for_its_delay():
     for a single sample (0.8 of 0.0751) sits outside the two-sample window (0.0390): the
     wrenches oscillate at the effort limits."""
     for delay, stable in ((2, True), (1, False)):
-        setup = build(HOLD, "exact")
+        setup = build(SLOW_ESTIMATE, "exact")
         for c in setup.controllers:
             c.delay = delay
         try:
@@ -309,7 +312,7 @@ def test_a_controller_designs_its_filter_for_its_delay():
 def test_jittered_readings_stay_within_the_designed_age():
     """Readings 1 to 3 steps old at random: controllers designed for the oldest (3) hold the
     box still, and every reading is the true wrench of one of the last three steps."""
-    setup = build(HOLD, "exact")
+    setup = build(SLOW_ESTIMATE, "exact")
     for c in setup.controllers:
         c.delay = 3
     log = run_closed_chain(

@@ -179,12 +179,21 @@ def test_no_server_and_a_second_server_end_in_one_line(tmp_path):
 
 def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
     """1 kHz wall clock: the latest torque is applied (the robots design for one more step of
-    delay); the run stays stable and reports deadline misses and round trips (not asserted:
-    they are the machine's)."""
+    delay, where the sampled loop's edge is k = 1.97: k = 1.5); the run stays stable and reports
+    deadline misses and round trips (not asserted: they are the machine's). The default k = 2
+    is refused before anything starts (exit 2, one line)."""
+    refused = subprocess.run(
+        [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out", str(tmp_path / "x"),
+         "--port", str(_free_port()), "--config", str(_config(tmp_path, **SHORT)), "--quiet"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert refused.returncode == 2 and "edge of the sampled loop" in refused.stderr
+    assert refused.stderr.count("\n") == 1 and not (tmp_path / "x").exists()
     out = tmp_path / "rt"
     proc = subprocess.run(
         [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out", str(out),
-         "--port", str(_free_port()), "--config", str(_config(tmp_path, **SHORT)), "--quiet"],
+         "--port", str(_free_port()), "--config", str(_config(tmp_path, **SHORT, k=1.5)),
+         "--quiet"],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr

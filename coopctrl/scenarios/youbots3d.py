@@ -57,6 +57,8 @@ __all__ = [
     "Youbots3DStudy",
     "build",
     "build_controller",
+    "check_gain",
+    "follower_sampled_loop",
     "run_one",
     "squeeze_setpoint",
     "team_constants",
@@ -373,6 +375,28 @@ def build(
     sensing = "ideal" if name == "ideal" else "sampled"
     controllers = [build_controller(cfg, name, i, safety=safety) for i in range(2)]
     return Youbots3DSetup(plant, controllers, sensors, trajectory, sensing)
+
+
+def follower_sampled_loop(cfg: Youbots3DConfig, delay: int = 1):
+    """The follower's sampled loop at the start (readings ``delay`` samples old), as it builds
+    it at its first step (:meth:`~coopctrl.controllers.FollowerController.sampled_loop`)."""
+    setup = build(cfg, "exact")
+    follower = setup.controllers[1]
+    follower.delay = delay
+    follower.prepare(0.0, *setup.plant.robot_state(1))
+    follower.design_wrench_filter()
+    return follower.sampled_loop()
+
+
+def check_gain(cfg: Youbots3DConfig, delay: int = 1) -> None:
+    """Refuse, before anything runs, a ``k`` the follower would refuse at its first step with
+    readings ``delay`` samples old (:meth:`PrescribedPerformanceEstimator.check_loop`).
+
+    Raises:
+        ConfigurationError: naming ``k`` and the largest accepted gain.
+    """
+    setup = build(cfg, "exact")
+    setup.controllers[1].estimator.check_loop(follower_sampled_loop(cfg, delay))
 
 
 def run_one(

@@ -24,9 +24,9 @@ import pinocchio as pin
 
 from .. import _kernels as kern
 from .._validation import positive
-from ..errors import ConfigurationError, DimensionError
+from ..errors import ConfigurationError
+from ..ik import solve_grasp_ik
 from ..object import RigidObject, check_grasp_transform, grasp_jacobian
-from ..robot import MobileManipulator
 from ..sharing import load_shares
 
 __all__ = ["ENGINES", "Plant", "make_plant", "scene_model", "scene_configuration", "solve_grasp_ik"]
@@ -66,57 +66,6 @@ def scene_configuration(q_robots, object_pose: pin.SE3) -> np.ndarray:
     position and unit quaternion ``(x, y, z, w)``."""
     quat = pin.Quaternion(object_pose.rotation).coeffs()
     return np.concatenate([*q_robots, object_pose.translation, quat])
-
-
-def solve_grasp_ik(
-    robot: MobileManipulator,
-    target: pin.SE3,
-    q_guess: np.ndarray,
-    posture_weight: float = 0.1,
-    iterations: int = 500,
-    tolerance: float = 1e-9,
-) -> np.ndarray:
-    """A configuration whose grasp frame is at ``target``: Gauss-Newton from ``q_guess``,
-    pulled towards ``q_guess`` in the null space of the task (a pull that fades over the
-    iterations) and kept inside the joint limits. It needs only the robot model, so every
-    plant starts from the same configurations.
-
-    Raises:
-        ConfigurationError: no configuration within ``tolerance`` (target out of reach).
-    """
-    model, data, fid = robot.model, robot.model.createData(), robot.grasp_frame
-    q_guess = np.array(q_guess, dtype=float)
-    if q_guess.shape != (model.nq,):
-        raise DimensionError(f"q_guess must have shape ({model.nq},), got {q_guess.shape}")
-    q = q_guess.copy()
-    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
-    err = np.inf
-    for iteration in range(iterations):
-        pin.framesForwardKinematics(model, data, q)
-        current = data.oMf[fid]
-        e = np.concatenate(
-            [
-                target.translation - current.translation,
-                pin.log3(target.rotation @ current.rotation.T),
-            ]
-        )
-        err = float(np.linalg.norm(e))
-        if err < tolerance:
-            return q
-        pin.computeJointJacobians(model, data, q)
-        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-        damping = 1e-9 if err < 1e-3 else 1e-4  # damped far from the target, exact near it
-        J_pinv = J.T @ np.linalg.inv(J @ J.T + damping * np.eye(6))
-        weight = posture_weight * 0.95**iteration  # fades so it never stalls the task
-        toward_guess = weight * pin.difference(model, q, q_guess)
-        dq = J_pinv @ e + toward_guess - J_pinv @ (J @ toward_guess)  # posture in the null space
-        norm = float(np.linalg.norm(dq))
-        if norm > 0.3:  # keep Gauss-Newton steps small far from the solution
-            dq *= 0.3 / norm
-        q = np.clip(pin.integrate(model, q, dq), lo, hi)
-    raise ConfigurationError(
-        f"grasp IK did not converge for {robot.name} (target out of reach?): residual {err:.3g}"
-    )
 
 
 class Plant(ABC):
