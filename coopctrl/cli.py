@@ -294,13 +294,25 @@ def _cmd_serve_plant(args) -> int:
 
 
 def _cmd_run_robot(args) -> int:
+    from .config import read_config_file
     from .scenarios.processes import run_robot
+    from .scenarios.youbots3d import FOLLOWER_CONSTANTS
 
-    cfg = _process_config(args)
     if args.index not in (0, 1):
         raise ConfigurationError(
             f"--index: the youbots-3d team has robots 0 and 1, got {args.index}"
         )
+    if args.index == 1:  # a follower is handed its offline constants, nothing of the path
+        given = [] if args.config is None else sorted(read_config_file(args.config))
+        extra = [key for key in given if key not in FOLLOWER_CONSTANTS]
+        if args.duration is not None:
+            extra.insert(0, "--duration")
+        if extra:
+            raise ConfigurationError(
+                f"{extra[0]}: a follower's process is built from its offline constants only"
+                f" ({', '.join(FOLLOWER_CONSTANTS)})"
+            )
+    cfg = _process_config(args)
     with _running():
         steps = run_robot(cfg, args.team, args.index, f"tcp/127.0.0.1:{args.port}", args.delay,
                           args.idle_timeout)  # fmt: skip
@@ -310,8 +322,11 @@ def _cmd_run_robot(args) -> int:
 
 def _cmd_team_processes(args) -> int:
     """The server and one process per robot; every process it starts ends with it."""
+    import shutil
     import subprocess
+    import tempfile
 
+    from . import _io
     from .scenarios.processes import _zenoh
 
     _zenoh()  # one line naming the extra, before anything starts
@@ -320,24 +335,29 @@ def _cmd_team_processes(args) -> int:
     # real time applies the latest torque, one step later: the robots design for delay + 1
     robot_delay = args.delay + args.jitter + (1 if args.mode == "real-time" else 0)
     from .config import load_config
-    from .scenarios.youbots3d import Youbots3DConfig, check_gain
+    from .scenarios.youbots3d import Youbots3DConfig, check_gain, follower_constants
 
-    check_gain(load_config(Youbots3DConfig, args.config), robot_delay)  # exit 2, not a dead robot
-    if args.duration is not None:
-        common += ["--duration", str(args.duration)]
+    cfg = load_config(Youbots3DConfig, args.config)
+    check_gain(cfg, robot_delay)  # exit 2, not a dead robot
+    full = [] if args.duration is None else ["--duration", str(args.duration)]
     if args.config is not None:
-        common += ["--config", str(args.config)]
+        full += ["--config", str(args.config)]
     me = [sys.executable, "-m", "coopctrl.cli"]
     procs = []
+    private = Path(tempfile.mkdtemp(prefix="coopctrl-team-"))  # 0700: this user's only
     try:
+        # the follower's process is handed its offline constants only, not the leader's path
+        follower = private / "follower.toml"
+        _io.write_text(follower, "".join(f"{k} = {v!r}\n" for k, v in
+                                         follower_constants(cfg).items()))  # fmt: skip
         server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
                                    "--quiet", "--mode", args.mode, "--delay", str(args.delay),
-                                   "--jitter", str(args.jitter), *common],
+                                   "--jitter", str(args.jitter), *common, *full],
                                   stderr=subprocess.PIPE, text=True)  # fmt: skip
         procs.append(server)
-        for i in range(2):
-            procs.append(subprocess.Popen([*me, "run-robot", "--index", str(i), "--quiet",
-                                           "--delay", str(robot_delay), *common]))  # fmt: skip
+        for i, settings in enumerate((full, ["--config", str(follower)])):
+            argv = [*me, "run-robot", "--index", str(i), "--quiet", "--delay", str(robot_delay)]
+            procs.append(subprocess.Popen([*argv, *common, *settings]))
         code = _wait_for_server(server, procs[1:])
         if code != 0:
             return code  # the server (or the wait) said why, in one line
@@ -357,6 +377,7 @@ def _cmd_team_processes(args) -> int:
                 proc.wait(timeout=10)
             if proc.poll() is None:
                 proc.kill()
+        shutil.rmtree(private, ignore_errors=True)
 
 
 #: how long the server may take to report a robot process that ended (its step timeout is 5 s)

@@ -22,7 +22,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["option", "positive", "load_config", "describe_config", "check_run_size"]
+__all__ = [
+    "option", "positive", "load_config", "read_config_file", "describe_config", "check_run_size",
+]  # fmt: skip
 
 T = TypeVar("T")
 
@@ -74,6 +76,25 @@ def _coerce(cls_name: str, field: dataclasses.Field, value: Any) -> Any:
     return value
 
 
+def read_config_file(path: str | Path) -> dict[str, Any]:
+    """The keys and values of a flat TOML file, unvalidated.
+
+    Raises:
+        ConfigurationError: the file cannot be read, is not UTF-8 or not TOML.
+    """
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigurationError(f"config: cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ConfigurationError(
+            f"config: {path} is not UTF-8 text (a flat TOML file is expected)"
+        ) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigurationError(f"config: {path} is not valid TOML: {exc}") from None
+
+
 def load_config(
     cls: type[T],
     source: Mapping[str, Any] | str | Path | None = None,
@@ -98,17 +119,7 @@ def load_config(
     elif isinstance(source, Mapping):
         values = dict(source)
     else:
-        path = Path(source)
-        try:
-            values = tomllib.loads(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise ConfigurationError(f"config: cannot read {path}: {exc.strerror}") from None
-        except UnicodeDecodeError:
-            raise ConfigurationError(
-                f"config: {path} is not UTF-8 text (a flat TOML file is expected)"
-            ) from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigurationError(f"config: {path} is not valid TOML: {exc}") from None
+        values = read_config_file(source)
     values = {**(defaults or {}), **values, **overrides}
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(fields))

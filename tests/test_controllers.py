@@ -165,6 +165,50 @@ def test_follower_holds_nothing_of_the_leaders_trajectory():
         FollowerController(_hands(2)[1], team, 1, told)
 
 
+def test_a_youbots_follower_is_built_from_its_offline_constants_only():
+    """What a follower's process is handed, listed; building it reads nothing else of the
+    settings (a proxy refuses every other key), and a follower built for another path steps
+    bit-equal."""
+    from coopctrl.scenarios.youbots3d import (
+        FOLLOWER_CONSTANTS,
+        Youbots3DConfig,
+        build,
+        build_controller,
+        follower_constants,
+    )
+
+    assert set(FOLLOWER_CONSTANTS) == {
+        "dt", "box_mass", "box_x", "box_y", "box_z", "c_leader",
+        "D_position", "K_position", "D_orientation", "K_orientation",
+        "k", "rho0_position", "rho_inf_position", "rho0_orientation", "rho_inf_orientation", "s",
+        "baseline_a", "baseline_b", "squeeze", "filter_margin", "posture_kp", "posture_kd",
+    }  # fmt: skip
+    cfg = Youbots3DConfig(squeeze=1.0)
+    read = []
+
+    class OfflineOnly:
+        def __getattr__(self, name):
+            if name not in FOLLOWER_CONSTANTS:
+                raise AssertionError(f"the follower read {name!r}")
+            read.append(name)
+            return getattr(cfg, name)
+
+        c_follower = property(lambda self: 1.0 - self.c_leader)
+
+    for run in ("exact", "deviated", "ideal", "baseline-exact"):
+        build_controller(OfflineOnly(), run, 1)
+    assert set(read) <= set(FOLLOWER_CONSTANTS) and "box_x" in read
+    assert follower_constants(cfg) == {k: getattr(cfg, k) for k in FOLLOWER_CONSTANTS}
+    other_path = Youbots3DConfig(squeeze=1.0, travel_x=0.5, travel_y=-0.2, turn=-0.3, hold=1.0)
+    setup = build(cfg, "exact")
+    q, v = setup.plant.robot_state(1)
+    mine, theirs = build_controller(cfg, "exact", 1), build_controller(other_path, "exact", 1)
+    wrench = np.array([0.3, -0.2, 4.0, 0.01, 0.02, -0.01])
+    for n in range(5):
+        t = n * cfg.dt
+        np.testing.assert_array_equal(mine.step(t, q, v, wrench), theirs.step(t, q, v, wrench))
+
+
 def test_on_a_youbot_the_step_is_finite_and_affine_in_the_wrench():
     robot = load_robot("youbot")
     grasp = pin.SE3(np.eye(3), np.array([0.0, 0.1, 0.0]))

@@ -145,6 +145,11 @@ def test_bad_process_input_is_refused(tmp_path):
     from coopctrl.cli import main
 
     assert main(["run-robot", "--index", "5", "--port", str(_free_port()), "--quiet"]) == 2
+    # a follower's process takes its offline constants only: the leader's path is refused
+    port = str(_free_port())
+    path = _config(tmp_path, k=1.5, travel_x=0.5)
+    assert main(["run-robot", "--index", "1", "--port", port, "--config", str(path)]) == 2
+    assert main(["run-robot", "--index", "1", "--port", port, "--duration", "2"]) == 2
     with pytest.raises(ConfigurationError, match=r"only tcp/127\.0\.0\.1"):
         zenoh_config(connect=["tcp/10.0.0.1:7447"])
 

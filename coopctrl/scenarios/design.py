@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import _io
-from ..config import load_config, option, positive
+from ..config import load_config, option, positive, read_config_file
 from ..design import Design, DesignSpec, design_team
 from ..errors import ConfigurationError
 from ..robots import load_robot
@@ -68,15 +68,7 @@ def read_spec(path) -> tuple[DesignKeys, Youbots3DConfig]:
         ConfigurationError: a missing required key, a key the design chooses, or any key the
             design or the scenario refuses (naming it).
     """
-    from ..config import tomllib
-
-    path = Path(path)
-    try:
-        values = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigurationError(f"spec: cannot read {path}: {exc.strerror}") from None
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigurationError(f"spec: {path} is not UTF-8 TOML: {exc}") from None
+    values = read_config_file(path)
     missing = [k for k in REQUIRED if k not in values]
     if missing:
         raise ConfigurationError(

@@ -58,6 +58,8 @@ __all__ = [
     "build",
     "build_controller",
     "check_gain",
+    "FOLLOWER_CONSTANTS",
+    "follower_constants",
     "follower_sampled_loop",
     "run_one",
     "squeeze_setpoint",
@@ -173,6 +175,24 @@ class Youbots3DConfig:
         return 1.0 - self.c_leader
 
 
+#: The settings a follower's controller is built from, its offline constants: the period, the
+#: box and its grasps, the impedance gains and shares, the squeeze, its estimator (the proposed
+#: one's and the baseline's), wrench filter and posture. Not the leader's path (``hold``,
+#: ``travel_x``, ``travel_y``, ``turn``, ``lift``, ``segment``), nor the run's settings
+#: (``duration``, the plant's deviations and noise, logging, seed).
+FOLLOWER_CONSTANTS = (
+    "dt", "box_mass", "box_x", "box_y", "box_z", "c_leader",
+    "D_position", "K_position", "D_orientation", "K_orientation",
+    "k", "rho0_position", "rho_inf_position", "rho0_orientation", "rho_inf_orientation", "s",
+    "baseline_a", "baseline_b", "squeeze", "filter_margin", "posture_kp", "posture_kd",
+)  # fmt: skip
+
+
+def follower_constants(cfg: Youbots3DConfig) -> dict:
+    """``cfg``'s :data:`FOLLOWER_CONSTANTS`: all a follower's process is handed."""
+    return {name: getattr(cfg, name) for name in FOLLOWER_CONSTANTS}
+
+
 GRIPPER_TILT = 0.4  # rad from vertical, towards the box
 #: arm joints 1-5 at the start: pitch sum pi - GRIPPER_TILT, joint 4 well inside its +-1.78 rad
 ARM_POSTURE = (0.0, 0.45, 1.25, 1.04, 0.0)
@@ -189,14 +209,21 @@ def _arm_reach() -> tuple[float, float]:
     return float(x), float(z)
 
 
-def scenario_geometry(cfg: Youbots3DConfig):
-    """The box, the grasps ``T_oi``, the robots' start guesses and the leader's trajectory."""
+def _box_and_grasps(cfg) -> tuple[RigidObject, list[pin.SE3]]:
+    """The box and the grasps ``T_oi`` (from the box keys only: a follower knows them)."""
     box = RigidObject.box(cfg.box_mass, (cfg.box_x, cfg.box_y, cfg.box_z))
     down = pin.exp3(np.array([0.0, np.pi - GRIPPER_TILT, 0.0]))
     edge = 0.5 * cfg.box_x - 0.03
     top = 0.5 * cfg.box_z
     grasp_leader = pin.SE3(down, np.array([-edge, 0.0, top]))
     grasp_follower = pin.SE3(pin.exp3(np.array([0.0, 0.0, np.pi])) @ down, np.array([edge, 0, top]))
+    return box, [grasp_leader, grasp_follower]
+
+
+def scenario_geometry(cfg: Youbots3DConfig):
+    """The box, the grasps ``T_oi``, the robots' start guesses and the leader's trajectory."""
+    box, grasps = _box_and_grasps(cfg)
+    edge, top = -grasps[0].translation[0], grasps[0].translation[2]
     # place the box and each base so that ARM_POSTURE reaches the grasps (the IK barely moves)
     reach, grasp_height = _arm_reach()
     height = grasp_height - top  # of the box centre
@@ -212,7 +239,7 @@ def scenario_geometry(cfg: Youbots3DConfig):
         np.array([cfg.travel_x, 0.0, height]),
     )
     trajectory = MinimumJerkSE3([start, middle, end], [cfg.segment, cfg.segment], cfg.hold)
-    return box, [grasp_leader, grasp_follower], [guess_leader, guess_follower], trajectory
+    return box, grasps, [guess_leader, guess_follower], trajectory
 
 
 def squeeze_setpoint(grasps, squeeze: float) -> np.ndarray:
@@ -229,7 +256,7 @@ def squeeze_setpoint(grasps, squeeze: float) -> np.ndarray:
 
 def team_constants(cfg: Youbots3DConfig) -> TeamConstants:
     """The offline constants of the scenario: box, grasps, gains, shares and the squeeze."""
-    box, grasps, _, _ = scenario_geometry(cfg)
+    box, grasps = _box_and_grasps(cfg)
     D = [cfg.D_position] * 3 + [cfg.D_orientation] * 3
     K = [cfg.K_position] * 3 + [cfg.K_orientation] * 3
     return TeamConstants(
@@ -294,7 +321,9 @@ def build_controller(
     cfg: Youbots3DConfig, name: str, index: int, safety: SafetyLimits | None = None, delay: int = 1
 ):
     """Robot ``index``'s controller for one of :data:`RUNS`, from the offline constants only
-    (what a robot's own computer builds: no plant, no other robot's model).
+    (what a robot's own computer builds: no plant, no other robot's model). A follower reads
+    only the settings :data:`FOLLOWER_CONSTANTS` of ``cfg`` (the ``explicit`` run's is told the
+    path too: it is the run that communicates).
 
     Args:
         cfg: the settings. name: the run. index: 0 (the leader) or 1 (the follower).
@@ -304,7 +333,6 @@ def build_controller(
         raise ConfigurationError(f"run must be one of {RUNS}, got {name!r}")
     if index not in (0, 1):
         raise ConfigurationError(f"index must be 0 (leader) or 1 (follower), got {index!r}")
-    _, _, _, trajectory = scenario_geometry(cfg)
     estimator_kind, _ = RUN_GRID[name]
     team = team_constants(cfg)
     options = {"period": cfg.dt, "safety": safety}
@@ -314,6 +342,7 @@ def build_controller(
         options.update(filter_margin=cfg.filter_margin, delay=delay)
     posture = ObjectFollowingPosture(cfg.posture_kp, cfg.posture_kd)
     if index == 0:
+        trajectory = scenario_geometry(cfg)[3]
         return LeaderController(load_robot("youbot", "leader/"), team, 0, trajectory, posture,
                                 **options)  # fmt: skip
     perf = ExponentialPerformance(
@@ -325,8 +354,8 @@ def build_controller(
         estimator = PrescribedPerformanceEstimator(perf, cfg.k, c=cfg.c_follower, n_robots=2)
     elif estimator_kind == "baseline":
         estimator = KosugeBaseline(cfg.baseline_a, cfg.baseline_b)
-    else:
-        estimator = ExplicitReference(trajectory)
+    else:  # told the leader's path: the run that communicates, for comparison
+        estimator = ExplicitReference(scenario_geometry(cfg)[3])
     return FollowerController(
         load_robot("youbot", "follower/"),
         team,
