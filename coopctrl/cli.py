@@ -608,18 +608,19 @@ def _build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "design",
         help="design a team from a specification: gains, estimator, squeeze, with a certificate",
-        description="Design the youbots-3d team for a specification (a flat TOML file) and "
-        "write certificate.json (gains, estimator, the sampled loop's edge and margin, the "
-        "bounds of Theorem 2 and its corollaries, the predicted peak effort, what is not "
-        "certified), config.toml (the scenario's settings with the designed estimator, for "
-        "youbots-3d --config) and certificate.png into --out. --verify runs the designed team "
-        "on both plants and writes verify.json, measured beside predicted (exit 1 if a "
-        "measured value exceeds its prediction). A spec that cannot be met is refused naming "
-        "the best achievable value (exit 2).",
+        description="Design the team of a scenario (youbots-3d, heterogeneous or team) for a "
+        "specification (a flat TOML file) and write certificate.json (gains, estimator, the "
+        "sampled loop's edge and margin and its lag along the path, the bounds of Theorem 2 "
+        "and its corollaries, the predicted peak effort, what is not certified), config.toml "
+        "(the scenario's settings with the designed estimator, for the scenario's --config; "
+        "its first lines say the command) and certificate.png into --out. --verify runs the "
+        "designed team on both plants and writes verify.json, measured beside predicted "
+        "(exit 1 if a measured value exceeds its prediction). A spec that cannot be met is "
+        "refused naming the best achievable value (exit 2).",
         epilog="Design keys (required: scenario, dt, tracking_tolerance, convergence_time; "
         "default, meaning):\n" + describe_config(DesignKeys) + "\n\nEvery other key is a "
-        "youbots-3d setting (coopctrl youbots-3d --help) except k, rho0_*, rho_inf_* and s, "
-        "which the design chooses.",
+        "setting of the scenario (coopctrl youbots-3d --help, coopctrl team --help) except the "
+        "estimator's (k, rho0*, rho_inf_*, s), which the design chooses.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--spec", required=True, type=Path, help="the specification (flat TOML)")

@@ -1,10 +1,10 @@
 """Controller design from a specification, with a certificate for the loop that really runs.
 
-:func:`design_team` takes a team (robot models, object, grasps, where the robots start, the
-leader's trajectory) and a :class:`DesignSpec` (period, readings' age, wanted tracking bound
-and convergence time, impedance gains, squeeze) and returns a :class:`Design`: the estimator
-``k, rho_0, rho_inf, s``, the load shares, the internal-force setpoint and the wrench filter,
-with a certificate of four parts:
+:func:`design_team` takes a team (the robots' models, the offline constants
+:class:`~coopctrl.controllers.TeamConstants`: object, grasps, impedance gains, load shares,
+squeeze; where the robots start; the leader's trajectory) and a :class:`DesignSpec` (period,
+readings' age, wanted tracking bound and convergence time) and returns a :class:`Design`: the
+estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of four parts:
 
 1. **The sampled loop's edge.** The estimator gains are placed on the loop the controllers run
    (:class:`~coopctrl.loop.SampledLoop`: readings ``delay`` samples late through the designed
@@ -18,7 +18,17 @@ with a certificate of four parts:
    (19) is zero), ``eps_bar = U_j/k_j`` and ``|e_j| <= xi_bar rho_j(t)``, ``xi_bar =
    tanh(eps_bar/2)``. Corollary 1 (31) and Corollary 2 then bound the estimation error by
    ``xi_bar rho_inf`` and the tracking error by ``(c_f + 1)/3 xi_bar rho_inf`` per axis
-   (``rho_inf`` is chosen so that Corollary 2's ``(c_f + 1)/3 rho_inf`` meets the tolerance).
+   (``rho_inf`` is chosen so that Corollary 2's ``(c_f + 1)/3 rho_inf`` meets the tolerance);
+   from the convergence time ``T`` on, the same with ``rho(T)`` (along the rest of the path).
+   With ``N > 2`` robots (beyond the paper) every follower gets the same ``k, rho``, the edge is
+   the lowest of the team's loop (every follower estimating) and of each follower's own, and
+   ``x_o - x_dl = -sum_f w_f e_f`` (the exact-model form of (19)-(20), ``w_f = (1 + c_f)/(N +
+   1)``) puts ``sum_f w_f`` where Corollary 2 has ``(c_f + 1)/3``.
+   The loop as run lags behind the weighted references (the ``Delta x_bar`` of (20), (31),
+   zero in the paper's loop started on the path): :meth:`~coopctrl.loop.SampledLoop.
+   reference_response` along the path gives it, ``lag``, and it enters both bounds:
+   ``|x_dl - x_df| <= lag/w_l + ...``, ``|x_o - x_dl| <= lag/w_l + ...``; ``rho_inf`` leaves it
+   room in the tolerance.
 3. **The predicted peak effort** of every joint along the trajectory: inverse dynamics of each
    robot along its grasp inverse kinematics with the wrench (15) asks of its hand at the path's
    acceleration, the internal-force setpoint included, times ``1 + effort_allowance`` for the
@@ -32,7 +42,7 @@ naming the item and the best achievable value.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -41,8 +51,9 @@ from .controllers import FollowerController, ObjectFollowingPosture, TeamConstan
 from .errors import ConfigurationError
 from .estimation import STABLE_GAIN_MARGIN, ExponentialPerformance, PrescribedPerformanceEstimator
 from .ik import solve_grasp_ik
-from .object import GRAVITY, RigidObject, grasp_jacobian
+from .object import GRAVITY, grasp_jacobian
 from .robot import MobileManipulator
+from .sharing import impedance_weight
 from .trajectory import SE3Trajectory
 
 __all__ = ["DesignSpec", "Design", "design_team", "UNCERTIFIED", "XI_TARGET"]
@@ -61,13 +72,18 @@ UNCERTIFIED = (
     "configuration changes along the path",
     "joint position limits and the null-space motion along the path (the effort prediction "
     "follows the grasp inverse kinematics, not the posture task)",
-    "readings whose age varies (jitter) and teams of more than two robots (the paper proves N = 2)",
+    "the sampled loop's lag behind the weighted references (sampled_loop_lag) is that of the "
+    "loop linearised at the start, driven by the path: measured within 20 % in position on the "
+    "youBots; its orientation part is under-predicted (up to 4 x), which Theorem 2's margin "
+    "covered in every verified case",
+    "readings whose age varies (jitter) and teams of more than two robots (the paper proves N = 2;"
+    " the N-robot bounds here follow the same steps)",
 )
 
 
 @dataclass(frozen=True)
 class DesignSpec:
-    """What the design must achieve.
+    """What the design must achieve (the team's constants are given to :func:`design_team`).
 
     Args:
         dt: control period [s].
@@ -78,11 +94,7 @@ class DesignSpec:
         tracking_tolerance_orientation: the same for the rotation vector [rad]; default twice
             ``tracking_tolerance`` in rad per m.
         delay: the readings' age in samples (>= 1).
-        D, K: the impedance gains of (17) per axis (6,) [1/s], [1/s^2].
-        c: the load shares (16), one per robot; the leader is robot 0.
         rho0: ``rho(0)`` on every axis [m, rad] (> ``rho_inf``; the start has ``e(0) = 0``).
-        squeeze: the internal-force setpoint ``F_hat`` (6N,) in object axes [N, N m], or
-            ``None``.
         filter_margin: the wrench filter at this fraction of its stable edge.
         effort_allowance: the predicted peak effort is the inverse dynamics' times ``1 +``
             this, for the transients.
@@ -93,11 +105,7 @@ class DesignSpec:
     convergence_time: float
     tracking_tolerance_orientation: float | None = None
     delay: int = 1
-    D: tuple = (20.0,) * 3 + (40.0,) * 3
-    K: tuple = (100.0,) * 3 + (400.0,) * 3
-    c: tuple = (0.5, 0.5)
     rho0: float = 0.5
-    squeeze: np.ndarray | None = field(default=None)
     filter_margin: float = 0.8
     effort_allowance: float = 0.1
 
@@ -115,10 +123,6 @@ class DesignSpec:
             raise ConfigurationError(
                 f"effort_allowance must be in [0, 10), got {self.effort_allowance!r}"
             )
-        if len(self.c) != 2:
-            raise ConfigurationError(
-                f"c: the design covers two robots (a leader and a follower), got {len(self.c)}"
-            )
 
     @property
     def tolerances(self) -> np.ndarray:
@@ -133,7 +137,7 @@ class Design:
     """The designed constants and their certificate.
 
     Attributes:
-        team: the offline constants (:class:`~coopctrl.controllers.TeamConstants`).
+        team: the offline constants it was designed for.
         k, rho0, rho_inf: the estimator per axis (6,); s its rate [1/s].
         filter_alpha: the wrench filter's coefficient; loop_gain: the force loop's ``g``.
         certificate: a JSON-ready dict (module docstring): ``gains``, ``estimator``,
@@ -212,19 +216,109 @@ def _predicted_efforts(robots, object, grasps, q_start, trajectory, c, F_int_obj
     return ratios
 
 
+@dataclass(frozen=True)
+class _Estimator:
+    """One pass of the estimator's design for a given ``rho_inf`` (:func:`design_team`)."""
+
+    k: np.ndarray
+    s: float
+    U: np.ndarray
+    k_xi: np.ndarray
+    direction: np.ndarray
+    sigma: float
+    edge: float
+    edges_own: list
+    flt: object
+    loop: object
+
+
+class _UnreachableError(Exception):
+    """A tolerance the design cannot reach (what limits it)."""
+
+
+def _best_tolerance(attempt, tol: np.ndarray, largest: float) -> np.ndarray | None:
+    """The smallest multiple of ``tol`` (to 2 %) that ``attempt`` reaches, up to ``largest``."""
+
+    def reaches(factor: float) -> bool:
+        try:
+            attempt(tol * factor)
+        except (_UnreachableError, ConfigurationError):
+            return False
+        return True
+
+    lo, hi = 1.0, largest
+    if hi <= lo or not reaches(hi):
+        return None
+    while hi / lo > 1.02:
+        mid = math.sqrt(lo * hi)
+        lo, hi = (lo, mid) if reaches(mid) else (mid, hi)
+    return tol * hi
+
+
+def _estimator(robots, team, q_start, spec, rho_inf_g, speed, followers) -> _Estimator:
+    """``s`` from the convergence time, the smallest ``k`` of Theorem 2 for ``XI_TARGET``, the
+    sampled loops' edge along it, and the chosen ``k`` (module docstring, item 1)."""
+    if np.any(rho_inf_g >= spec.rho0):
+        raise ConfigurationError(
+            f"rho0 = {spec.rho0:g} must exceed rho_inf = {rho_inf_g.max():.4g} (from the "
+            "tolerance); raise rho0 or tighten tracking_tolerance"
+        )
+    # s: rho(T) - rho_inf = 0.1 rho_inf at the convergence time
+    s = float(np.max(np.log(10.0 * (spec.rho0 - rho_inf_g) / rho_inf_g))) / spec.convergence_time
+    U = speed + s * (spec.rho0 - rho_inf_g)  # Theorem 2's bound of the drive of (26)
+    # the smallest k (one for every axis) keeping |e/rho| <= XI_TARGET on every axis
+    k_xi = np.full(2, U.max() / (2.0 * math.atanh(XI_TARGET)))
+    rho_inf, rho0, c = _per_axis(rho_inf_g), np.full(6, spec.rho0), np.asarray(team.c)
+    # the sampled loop as each follower builds it at its first step (itself estimating: the
+    # loop by which it refuses a gain), and the team's, every follower estimating
+    # (a tiny k at construction: the gain is what is being designed)
+    direction = _per_axis(k_xi)
+    own, filters = [], []
+    for i in followers:
+        follower = _follower(robots[i], team, i, rho0, rho_inf, s, np.full(6, 1e-9), c, spec)
+        follower.prepare(0.0, np.asarray(q_start[i], dtype=float), np.zeros(robots[i].nv))
+        filters.append(follower.design_wrench_filter())
+        own.append(follower.sampled_loop(spec.dt, filters[-1].alpha))
+    loop = replace(own[0], followers=followers)
+    edges_own = [x.gain_edge(direction) for x in own]  # raises if no gain is stable
+    sigma_edge = min(loop.gain_edge(direction), *edges_own)
+    k_max = STABLE_GAIN_MARGIN * sigma_edge * direction
+    if np.any(direction > k_max):
+        raise _UnreachableError(
+            f"the trajectory needs k >= {k_xi[0]:.4g} to keep |e/rho| <= {XI_TARGET} (Theorem"
+            f" 2), the sampled loop accepts at most {k_max[0]:.4g}"
+        )
+    sigma = min(max(1.0, 0.5 * sigma_edge), STABLE_GAIN_MARGIN * sigma_edge)
+    return _Estimator(sigma * direction, s, U, k_xi, direction, sigma, sigma_edge, edges_own,
+                      filters[0], loop)  # fmt: skip
+
+
+def _reference_samples(trajectory: SE3Trajectory, dt: float) -> np.ndarray:
+    """The leader's reference ``(x_dl, xd_dl, xdd_dl)`` (T, 18) every ``dt`` to a second past
+    its end, relative to its first pose (position, rotation vector in world axes)."""
+    p0, R0, _, _ = trajectory.evaluate(0.0)
+    times = np.arange(0.0, trajectory.end_time + 1.0, dt)
+    out = np.empty((times.size, 18))
+    for n, t in enumerate(times):
+        p, R, xd, xdd = trajectory.evaluate(float(t))
+        out[n, :3], out[n, 3:6] = p - p0, pin.log3(R @ R0.T)
+        out[n, 6:12], out[n, 12:] = xd, xdd
+    return out
+
+
 def design_team(
     robots: list[MobileManipulator],
-    object: RigidObject,
-    grasps: list[pin.SE3],
+    team: TeamConstants,
     q_start: list[np.ndarray],
     trajectory: SE3Trajectory,
     spec: DesignSpec,
 ) -> Design:
-    """Design a leader-follower pair for ``spec`` and certify it (module docstring).
+    """Design a team's estimators for ``spec`` and certify them (module docstring).
 
     Args:
-        robots: the leader's and the follower's models (what the controllers will believe).
-        object: the object's model. grasps: ``T_oi`` of each robot.
+        robots: the models the controllers will believe; robot 0 leads, the others follow.
+        team: the offline constants: object, grasps, impedance gains, load shares, squeeze
+            and (optionally) the shared task-space inertias.
         q_start: each robot's configuration at the start (its grasp at ``trajectory``'s
             first pose, at rest).
         trajectory: the leader's desired trajectory (finite ``end_time``).
@@ -233,56 +327,71 @@ def design_team(
     Raises:
         ConfigurationError: naming what cannot be met and the best achievable value.
     """
-    if len(robots) != 2 or len(grasps) != 2 or len(q_start) != 2:
-        raise ConfigurationError("robots, grasps, q_start: the design covers two robots")
-    c = np.asarray(spec.c, dtype=float)
-    D, K = np.asarray(spec.D, dtype=float), np.asarray(spec.K, dtype=float)
-    F_hat = None if spec.squeeze is None else np.asarray(spec.squeeze, dtype=float)
-    team = TeamConstants(object, grasps, D=D, K=K, c=c, internal_wrench=F_hat)
+    if not isinstance(team, TeamConstants):
+        raise ConfigurationError(f"team must be a TeamConstants, got {type(team).__name__}")
+    n = len(team.c)
+    if not len(robots) == len(q_start) == n:
+        raise ConfigurationError(
+            f"robots, q_start: one per robot of the team ({n}), got {len(robots)}, {len(q_start)}"
+        )
+    object, grasps, c = team.object, team.grasps, np.asarray(team.c, dtype=float)
+    D, K = np.broadcast_to(team.D, (6,)), np.broadcast_to(team.K, (6,))
+    followers = tuple(range(1, n))
+    w = np.array([impedance_weight(ci, n) for ci in c])
+    # with Delta = x_o - sum_i w_i x_di (the lag of (20), (31)) and Theorem 2's e_f =
+    # (x_o - x_df)/(1 - w_f): w_l (x_o - x_dl) = Delta - sum_f w_f (1 - w_f) e_f, and
+    # x_dl - x_df = (x_dl - x_o) + (1 - w_f) e_f. Per unit of |e|:
+    a_track = float(sum(w[f] * (1.0 - w[f]) for f in followers)) / w[0]  # (c_f + 1)/3, N = 2
+    a_est = a_track + float(max(1.0 - w[f] for f in followers))  # 1 for N = 2
     times = _sampled_times(trajectory)
     speed = _group_max([trajectory.evaluate(float(t))[2] for t in times])
-    # rho_inf: Corollary 2's ultimate bound (c_f + 1)/3 rho_inf per axis, its norm over three
-    # axes at the tolerance; s: rho(T) - rho_inf = 0.1 rho_inf at the convergence time
+    reference = _reference_samples(trajectory, spec.dt)
+
+    def attempt(tol):
+        # rho_inf: Corollary 2's ultimate bound (c_f + 1)/3 rho_inf per axis, its norm over
+        # three axes, at the tolerance less the sampled loop's lag (a second pass, once known)
+        lag = np.zeros(2)
+        for _ in range(2):
+            room = tol - lag / w[0]
+            if np.any(room <= 0.0):
+                raise _UnreachableError(
+                    f"the sampled loop alone lags {lag[0]:.3g} m / {lag[1]:.3g} rad behind the"
+                    " weighted references along this path"
+                )
+            rho_inf_g = room / (a_track * math.sqrt(3.0))
+            est = _estimator(robots, team, q_start, spec, rho_inf_g, speed, followers)
+            x_o, x_df = est.loop.reference_response(est.k, reference)
+            lag = _group_max(x_o - np.einsum("i,tij->tj", w[list(followers)], x_df)
+                             - w[0] * reference[:, :6])  # fmt: skip
+        return rho_inf_g, est, lag
+
     tol = spec.tolerances
-    rho_inf_g = tol * 3.0 / ((c[1] + 1.0) * math.sqrt(3.0))
-    if np.any(rho_inf_g >= spec.rho0):
+    try:
+        rho_inf_g, est, lag = attempt(tol)
+    except _UnreachableError as exc:
+        # the search ends where rho_inf would reach 0.9 rho0
+        largest = float(np.min(0.9 * spec.rho0 * a_track * math.sqrt(3.0) / tol))
+        best = _best_tolerance(attempt, tol, largest)
+        reachable = (f"none with rho0 = {spec.rho0:g} (raise it)" if best is None
+                     else f"about {best[0]:.3g} m / {best[1]:.3g} rad")  # fmt: skip
         raise ConfigurationError(
-            f"rho0 = {spec.rho0:g} must exceed rho_inf = {rho_inf_g.max():.4g} (from the "
-            "tolerance); raise rho0 or tighten tracking_tolerance"
-        )
-    s = float(np.max(np.log(10.0 * (spec.rho0 - rho_inf_g) / rho_inf_g))) / spec.convergence_time
-    U = speed + s * (spec.rho0 - rho_inf_g)  # Theorem 2's bound of the drive of (26)
-    # the smallest k (one for every axis) keeping |e/rho| <= XI_TARGET on every axis
-    k_xi = np.full(2, U.max() / (2.0 * math.atanh(XI_TARGET)))
+            f"tracking_tolerance: {exc} (dt = {spec.dt:g} s, delay = {spec.delay}); the best"
+            f" achievable tolerance is {reachable} (or a shorter dt, a slower or"
+            " shorter-converging spec)"
+        ) from None
+    k, s, flt, loop, sigma, sigma_edge = est.k, est.s, est.flt, est.loop, est.sigma, est.edge
     rho_inf, rho0 = _per_axis(rho_inf_g), np.full(6, spec.rho0)
-    # the sampled loop, as the follower builds it at its first step
-    # (a tiny k at construction: the gain is what is being designed)
-    follower = _follower(robots[1], team, rho0, rho_inf, s, np.full(6, 1e-9), c, spec)
-    follower.prepare(0.0, np.asarray(q_start[1], dtype=float), np.zeros(robots[1].nv))
-    flt = follower.design_wrench_filter()
-    loop = follower.sampled_loop(spec.dt, flt.alpha)
-    direction = _per_axis(k_xi)
-    sigma_edge = loop.gain_edge(direction)  # raises if no gain is stable
-    edge = sigma_edge * direction
-    k_max = STABLE_GAIN_MARGIN * edge
-    if np.any(direction > k_max):
-        # the edge scales with rho_inf, k_xi hardly: the tolerance at which they meet
-        best = tol * float(np.max(direction / k_max))
-        raise ConfigurationError(
-            f"tracking_tolerance: the trajectory needs k >= {k_xi[0]:.4g} to keep"
-            f" |e/rho| <= {XI_TARGET} (Theorem 2), the sampled loop accepts at most"
-            f" {k_max[0]:.4g} (dt = {spec.dt:g} s, delay = "
-            f"{spec.delay}); the best achievable tolerance is about {best[0]:.3g} m /"
-            f" {best[1]:.3g} rad (or a shorter dt, a slower or shorter-converging spec)"
-        )
-    sigma = min(max(1.0, 0.5 * sigma_edge), STABLE_GAIN_MARGIN * sigma_edge)
-    k = sigma * direction
-    eps_bar = U / (sigma * k_xi)  # (29) with eps(0) = 0
+    direction = est.direction
+    edge, edges_own = sigma_edge * direction, est.edges_own
+    eps_bar = est.U / (sigma * est.k_xi)  # (29) with eps(0) = 0
     xi_bar = np.tanh(0.5 * eps_bar)  # (30) with eps(0) = 0
-    est_ult = math.sqrt(3.0) * xi_bar * rho_inf_g  # Corollary 1 with Theorem 2's xi_bar
-    track_ult = (c[1] + 1.0) / 3.0 * est_ult
+    # |e| <= xi_bar rho(t) for all t: from the convergence time on, rho(T) bounds rho(t)
+    rho_T = rho_inf_g + (spec.rho0 - rho_inf_g) * math.exp(-s * spec.convergence_time)
+    e_ult, e_after = math.sqrt(3.0) * xi_bar * rho_inf_g, math.sqrt(3.0) * xi_bar * rho_T
+    track_ult, track_after = lag / w[0] + a_track * e_ult, lag / w[0] + a_track * e_after
+    est_ult, est_after = lag / w[0] + a_est * e_ult, lag / w[0] + a_est * e_after
     # effort along the path
-    F_int_obj = team.internal_wrench_object_frame().reshape(2, 6)
+    F_int_obj = team.internal_wrench_object_frame().reshape(n, 6)
     ratios = _predicted_efforts(robots, object, grasps, q_start, trajectory, c, F_int_obj, times)
     peak_joint = [r.max(axis=0) * (1.0 + spec.effort_allowance) for r in ratios]
     peak = float(max(p.max() for p in peak_joint))
@@ -321,19 +430,25 @@ def design_team(
             "k_instantaneous_readings": (
                 replace(loop, alpha=None).gain_edge(direction) * direction
             ).tolist(),
+            "k_each_follower_alone": [(e * direction).tolist() for e in edges_own],
             "radius_at_k": loop.radius(k),
             "fraction_of_edge": float(sigma / sigma_edge),
         },
         "margin": STABLE_GAIN_MARGIN,
         "predicted": {
             "trajectory_speed_max": speed.tolist(),
-            "theorem2_U": U.tolist(),
+            "theorem2_U": est.U.tolist(),
+            "sampled_loop_lag": lag.tolist(),
             "theorem2_xi_bar": xi_bar.tolist(),
             "max_abs_xi": float(xi_bar.max()),
             "estimation_error_ultimate_m": float(est_ult[0]),
             "estimation_error_ultimate_rad": float(est_ult[1]),
             "tracking_error_ultimate_m": float(track_ult[0]),
             "tracking_error_ultimate_rad": float(track_ult[1]),
+            "estimation_error_after_convergence_m": float(est_after[0]),
+            "estimation_error_after_convergence_rad": float(est_after[1]),
+            "tracking_error_after_convergence_m": float(track_after[0]),
+            "tracking_error_after_convergence_rad": float(track_after[1]),
             "corollary2_tracking_bound_m": float(tol[0]),
             "peak_effort_ratio": peak,
             "peak_effort_ratio_per_joint": [p.tolist() for p in peak_joint],
@@ -352,10 +467,10 @@ def design_team(
                   radius_curve, (times, ratios))  # fmt: skip
 
 
-def _follower(robot, team, rho0, rho_inf, s, k, c, spec) -> FollowerController:
+def _follower(robot, team, index, rho0, rho_inf, s, k, c, spec) -> FollowerController:
     perf = ExponentialPerformance(rho0, rho_inf, s)
-    estimator = PrescribedPerformanceEstimator(perf, k, c=float(c[1]), n_robots=2)
-    return FollowerController(robot, team, 1, estimator, ObjectFollowingPosture(),
+    estimator = PrescribedPerformanceEstimator(perf, k, c=float(c[index]), n_robots=len(c))
+    return FollowerController(robot, team, index, estimator, ObjectFollowingPosture(),
                               period=spec.dt, delay=spec.delay,
                               filter_margin=spec.filter_margin)  # fmt: skip
 

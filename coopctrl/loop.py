@@ -17,6 +17,13 @@ low-pass of :mod:`coopctrl.sensing`, and a follower advances its estimate by exp
 5. semi-implicit Euler, as the plants integrate: ``xd_o += dt xdd_o``, ``x_o += dt xd_o``;
    the estimate ``x_df += dt xd_df``.
 
+Driven by the leader's reference (:meth:`SampledLoop.reference_response`), the loop gives the
+object's lag ``x_o - sum_i w_i x_di`` behind the weighted references, the ``Delta x_bar`` of
+(20) and (31), which is zero in the paper's continuous loop started on the path, and not in
+the loop as run: the filtered, late readings lag the accelerations, and the estimate's explicit
+update (``Gamma dt`` is 0.8 at the youBots' defaults) puts ``x_df`` and the derivatives (23)
+hands the impedance law out of step.
+
 Perturbations only: gravity, the internal-force setpoint and the bias terms are constants at a
 still hold and drop out. With instantaneous readings (``alpha = None``) steps 1 and 4 collapse
 into the paper's ``xdd_o = sum_i w_i xdd_cmd_i`` (19); the loop's spectral radius is then
@@ -112,14 +119,51 @@ class SampledLoop:
             A[:, j] = self._step(z, gain)
         return A
 
-    def _step(self, z: np.ndarray, k: np.ndarray) -> np.ndarray:
+    def input_matrix(self, k) -> np.ndarray:
+        """``B`` (size, 18) of ``z[k+1] = A z[k] + B u[k]``: the state's response to the
+        leader's reference ``u = (x_dl, xd_dl, xdd_dl)`` (the robots that do not estimate)."""
+        _n, _nf, size = self._sizes()
+        gain = np.broadcast_to(np.asarray(k, dtype=float), (6,))
+        B = np.empty((size, 18))
+        for j in range(18):
+            u = np.zeros(18)
+            u[j] = 1.0
+            B[:, j] = self._step(np.zeros(size), gain, u)
+        return B
+
+    def reference_response(self, k, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The loop from rest driven by the leader's reference samples.
+
+        Args:
+            k: the estimator gains (scalar or (6,)).
+            reference: (T, 18) rows ``(x_dl, xd_dl, xdd_dl)`` at the loop's period, relative
+                to the hold it is linearised at [m, rad; /s; /s^2].
+
+        Returns:
+            ``x_o`` (T, 6) and the followers' estimates ``x_df`` (T, nf, 6), each after its
+            sample's step.
+        """
+        A, B = self.matrix(k), self.input_matrix(k)
+        _n, nf, size = self._sizes()
+        u = np.asarray(reference, dtype=float)
+        z = np.zeros(size)
+        states = np.empty((u.shape[0], size))
+        for t, row in enumerate(u):
+            z = A @ z + B @ row
+            states[t] = z
+        return states[:, :6], states[:, 12 : 12 + 6 * nf].reshape(u.shape[0], nf, 6)
+
+    def _step(self, z: np.ndarray, k: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
         n, nf, size = self._sizes()
         dt, D, K, c = self.dt, self.D, self.K, self.c
         x_o, xd_o = z[:6], z[6:12]
         x_df = z[12 : 12 + 6 * nf].reshape(nf, 6)
         out = np.zeros(size)
-        # references: the leader's fixed, each follower's (22)-(23) linearised
+        # references: the leader's u (zero: fixed), each follower's (22)-(23) linearised
         x_d, xd_d, xdd_d = np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
+        if u is not None:
+            leaders = [i for i in range(n) if i not in self.followers]
+            x_d[leaders], xd_d[leaders], xdd_d[leaders] = u[:6], u[6:12], u[12:]
         for f, i in enumerate(self.followers):
             gamma = 2.0 * k / ((1.0 - impedance_weight(c[i], n)) * self.rho_inf)
             x_d[i] = x_df[f]

@@ -27,9 +27,7 @@ logs = {}
 for delay in range(1, 6):
     edge = follower_sampled_loop(base, delay).gain_edge(np.ones(6))
     cfg = dataclasses.replace(base, k=min(base.k, 0.85 * edge))
-    setup = build(cfg, "exact")
-    for controller in setup.controllers:
-        controller.delay = delay
+    setup = build(cfg, "exact", delay=delay)
     loose = DivergenceLimits(grasp_error=0.05, pose_error=1.0)  # let it show what happens
     with warnings.catch_warnings():  # the late runs meet the estimator's barrier: expected
         warnings.simplefilter("ignore", UserWarning)

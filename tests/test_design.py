@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import re
 import subprocess
 import sys
 
@@ -62,6 +64,70 @@ squeeze = 0.5
     assert load_config(Youbots3DConfig, path) == study.config
 
 
+UNSEEN = {
+    # a panda leading a youBot, another path and tolerance
+    "heterogeneous": """
+scenario = "heterogeneous"
+dt = 0.001
+tracking_tolerance = 0.004
+convergence_time = 2.5
+travel_x = 0.6
+travel_y = -0.3
+turn = -0.3
+""",
+    # three robots (beyond the paper), a looser tolerance
+    "team": """
+scenario = "team"
+robots = 3
+dt = 0.001
+tracking_tolerance = 0.015
+convergence_time = 2.0
+verify_duration = 12.0
+""",
+    # the youBots at 500 Hz on readings two samples old, backwards
+    "youbots-3d": """
+scenario = "youbots-3d"
+dt = 0.002
+delay = 2
+tracking_tolerance = 0.025
+convergence_time = 2.5
+verify_duration = 14.0
+hold = 2.5
+segment = 5.0
+travel_x = -1.2
+travel_y = 0.4
+turn = 0.35
+""",
+}
+
+
+@pytest.mark.filterwarnings("ignore:follower .* estimation error at its barrier")
+@pytest.mark.parametrize("scenario", sorted(UNSEEN))
+def test_designs_of_every_scenario_hold_on_both_plants(tmp_path, scenario):
+    """Other scenarios, periods, delays, teams: measured under predicted on both plants, the
+    errors from the convergence time on included; config.toml is what the scenario's command
+    reads with --config."""
+    from coopctrl.scenarios.teams import HETEROGENEOUS_DEFAULTS, TeamConfig
+
+    keys, cfg = read_spec(_spec(tmp_path, UNSEEN[scenario]))
+    study = run_design(keys, cfg)
+    lag = study.design.certificate["predicted"]["sampled_loop_lag"]
+    assert 0 < lag[0] < keys.tracking_tolerance  # the sampled loop lags the references
+    study.verify()
+    assert study.failures() == []
+    for rows in study.verified.values():
+        assert rows["saturated_samples"]["measured"] == 0
+        assert rows["tracking_error_after_convergence_position"]["measured"] > 0
+    path = tmp_path / "config.toml"
+    path.write_text(study.config_toml())
+    if scenario == "youbots-3d":
+        assert load_config(Youbots3DConfig, path) == study.config
+    else:
+        defaults = HETEROGENEOUS_DEFAULTS if scenario == "heterogeneous" else None
+        assert load_config(TeamConfig, path, defaults=defaults) == study.config
+    assert study.command() in study.config_toml()
+
+
 def test_a_spec_that_cannot_be_met_is_refused_with_the_best_value(tmp_path):
     keys, cfg = read_spec(
         _spec(
@@ -74,8 +140,13 @@ convergence_time = 1.0
 """,
         )
     )
-    with pytest.raises(ConfigurationError, match="best achievable tolerance is about"):
+    with pytest.raises(ConfigurationError, match="best achievable tolerance is about") as err:
         run_design(keys, cfg)
+    # the value named is achievable, and the design refuses a little less
+    best = float(re.search(r"about ([0-9.e-]+) m", str(err.value)).group(1))
+    run_design(dataclasses.replace(keys, tracking_tolerance=best * 1.01), cfg)
+    with pytest.raises(ConfigurationError, match="best achievable"):
+        run_design(dataclasses.replace(keys, tracking_tolerance=best * 0.9), cfg)
     keys, cfg = read_spec(
         _spec(
             tmp_path,
@@ -108,8 +179,18 @@ squeeze = 40.0
             "k: chosen by the design",
         ),
         (
-            'scenario = "team"\ndt = 0.001\ntracking_tolerance = 0.005\nconvergence_time = 3.0',
+            'scenario = "crane"\ndt = 0.001\ntracking_tolerance = 0.005\nconvergence_time = 3.0',
             "scenario",
+        ),
+        (
+            'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0\nrobots = 3",
+            "robots: only the team scenario",
+        ),
+        (
+            'scenario = "team"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0\nrho_inf_position = 0.01",
+            "rho_inf_position: chosen by the design",
         ),
         (
             'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
@@ -118,8 +199,13 @@ squeeze = 40.0
         ),
         (
             'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0\ndelay = 6",
+            "delay: must be in [1, 5]",
+        ),
+        (
+            'scenario = "heterogeneous"\ndt = 0.001\ntracking_tolerance = 0.005\n'
             "convergence_time = 3.0\ndelay = 2",
-            "delay",
+            "delay: the heterogeneous scenario reads one sample late",
         ),
     ],
 )

@@ -78,3 +78,36 @@ def test_edge_and_errors():
         SampledLoop(Lambdas, J_ois, M_o, np.array([0.5, 0.5]), D, K, float("nan"), (1,), RHO)
     with pytest.raises(ConfigurationError, match="delay"):
         SampledLoop(Lambdas, J_ois, M_o, np.array([0.5, 0.5]), D, K, 1e-3, (1,), RHO, None, 0)
+
+
+def test_the_lag_behind_the_weighted_references_against_the_closed_chain():
+    """Driven by the leader's path, the loop's ``x_o - sum_i w_i x_di`` (the Delta x_bar of (20))
+    is what the two-youBot closed chain measures (position within 20 %); with instantaneous
+    readings and a small gain it is only the integration's one-step shift."""
+    from dataclasses import replace
+
+    from coopctrl.design import _reference_samples
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, follower_sampled_loop, run_one
+    from coopctrl.sharing import impedance_weights
+
+    cfg = Youbots3DConfig(duration=9.0, hold=1.0, segment=3.5, travel_x=1.0, travel_y=0.3,
+                          log_every=1)  # fmt: skip
+    loop = follower_sampled_loop(cfg)
+    run = run_one(cfg, "exact")
+    w = impedance_weights([cfg.c_leader, cfg.c_follower])
+    measured = np.linalg.norm(np.einsum("i,kij->kj", w, run.log.errors)[:, :3], axis=1).max()
+    reference = _reference_samples(run.trajectory, cfg.dt)
+
+    def lag(loop, k):
+        x_o, x_df = loop.reference_response(k, reference)
+        dev = x_o - w[1] * x_df[:, 0] - w[0] * reference[:, :6]
+        return np.linalg.norm(dev[:, :3], axis=1).max()
+
+    predicted = lag(loop, cfg.k)
+    assert measured > 1e-4  # the loop as run does lag
+    assert predicted == pytest.approx(measured, rel=0.2)
+    # with instantaneous readings what is left is the estimate's explicit update (Gamma dt =
+    # 0.8 here), which goes with k, and the one-step shift of the integration, O(dt |v|)
+    instantaneous = replace(loop, alpha=None)
+    speed = np.linalg.norm(reference[:, 6:9], axis=1).max()
+    assert lag(instantaneous, 0.02) < cfg.dt * speed < 0.3 * lag(instantaneous, cfg.k)

@@ -3,8 +3,9 @@ designed team run on both plants beside what the certificate predicted.
 
 A specification is a flat TOML file. Design keys (:class:`DesignKeys`): ``scenario``, ``dt``,
 ``tracking_tolerance`` and ``convergence_time`` are required; the others have defaults. Every
-other key is a setting of the scenario (its path, box, impedance gains, squeeze; see
-``coopctrl youbots-3d --help``) except the estimator's, which the design chooses.
+other key is a setting of the scenario (``youbots-3d``: its path, box, impedance gains, squeeze,
+see ``coopctrl youbots-3d --help``; ``heterogeneous`` and ``team``: see their ``--help``) except
+the estimator's, which the design chooses (:data:`DESIGNED_KEYS`).
 """
 
 from __future__ import annotations
@@ -13,30 +14,40 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from .. import _io
 from ..config import load_config, option, positive, read_config_file
 from ..design import Design, DesignSpec, design_team
 from ..errors import ConfigurationError
 from ..robots import load_robot
+from ..sim.metrics import estimation_errors
 from ..sim.plant import ENGINES, solve_grasp_ik
+from . import teams
 from .youbots3d import Youbots3DConfig, run_one, scenario_geometry, team_constants
 
-__all__ = ["SCENARIOS", "DESIGNED_KEYS", "DesignKeys", "DesignStudy", "run_design"]
+__all__ = ["SCENARIOS", "DESIGNED_KEYS", "DesignKeys", "DesignStudy", "read_spec", "run_design"]
 
 #: The scenarios a specification can name.
-SCENARIOS = ("youbots-3d",)
-#: The scenario keys the design chooses (a specification may not set them).
-DESIGNED_KEYS = (
-    "k", "rho0_position", "rho0_orientation", "rho_inf_position", "rho_inf_orientation", "s",
-)  # fmt: skip
+SCENARIOS = ("youbots-3d", "heterogeneous", "team")
+_ESTIMATOR_TEAMS = ("k", "rho0", "rho_inf_position", "rho_inf_orientation", "s")
+#: Per scenario, the keys the design chooses (a specification may not set them).
+DESIGNED_KEYS = {
+    "youbots-3d": ("k", "rho0_position", "rho0_orientation", "rho_inf_position",
+                   "rho_inf_orientation", "s"),
+    "heterogeneous": _ESTIMATOR_TEAMS,
+    "team": _ESTIMATOR_TEAMS,
+}  # fmt: skip
 REQUIRED = ("scenario", "dt", "tracking_tolerance", "convergence_time")
+#: The largest readings' age a youbots-3d design takes [samples] (the delay study's range).
+MAX_DELAY = 5
 
 
 @dataclass(frozen=True)
 class DesignKeys:
     """The design keys of a specification (the rest are the scenario's settings)."""
 
-    scenario: str = option("youbots-3d", "the scenario the design is for (youbots-3d)",
+    scenario: str = option("youbots-3d", "the scenario the design is for: " + ", ".join(SCENARIOS),
                            lambda x: x in SCENARIOS, " or ".join(SCENARIOS))  # fmt: skip
     dt: float = option(1e-3, "control period [s] (required)", positive, "> 0")
     tracking_tolerance: float = option(
@@ -50,8 +61,11 @@ class DesignKeys:
         0.0, "the same for the orientation [rad]; 0: twice tracking_tolerance",
         lambda x: x >= 0, ">= 0",
     )  # fmt: skip
-    delay: int = option(1, "the readings' age in samples (youbots-3d reads one sample late;"
-                        " design_team takes any)", lambda x: x == 1, "1")  # fmt: skip
+    delay: int = option(1, f"the readings' age in samples (youbots-3d: 1 to {MAX_DELAY}; the"
+                        " team scenarios read one sample late: 1)",
+                        lambda x: 1 <= x <= MAX_DELAY, f"in [1, {MAX_DELAY}]")  # fmt: skip
+    robots: int = option(3, "team: the number of robots (2 to 6; run it with coopctrl team"
+                         " --robots N)", lambda x: 2 <= x <= 6, "in [2, 6]")  # fmt: skip
     rho0: float = option(0.5, "rho(0) on every axis [m, rad]", positive, "> 0")
     effort_allowance: float = option(
         0.1, "predicted peak effort = inverse dynamics x (1 + this)",
@@ -61,8 +75,9 @@ class DesignKeys:
                                     "> 0")  # fmt: skip
 
 
-def read_spec(path) -> tuple[DesignKeys, Youbots3DConfig]:
-    """Read and validate a specification file (module docstring).
+def read_spec(path) -> tuple[DesignKeys, object]:
+    """Read and validate a specification file (module docstring): its design keys and the
+    scenario's settings (a ``Youbots3DConfig`` or a ``TeamConfig``).
 
     Raises:
         ConfigurationError: a missing required key, a key the design chooses, or any key the
@@ -74,15 +89,54 @@ def read_spec(path) -> tuple[DesignKeys, Youbots3DConfig]:
         raise ConfigurationError(
             f"{missing[0]}: required in a specification ({', '.join(REQUIRED)})"
         )
-    chosen = sorted(set(values) & set(DESIGNED_KEYS))
-    if chosen:
-        raise ConfigurationError(f"{chosen[0]}: chosen by the design, not a specification key")
     design_fields = {f.name for f in dataclasses.fields(DesignKeys)}
     keys = load_config(DesignKeys, {k: v for k, v in values.items() if k in design_fields})
+    chosen = sorted(set(values) & set(DESIGNED_KEYS[keys.scenario]))
+    if chosen:
+        raise ConfigurationError(f"{chosen[0]}: chosen by the design, not a specification key")
+    if keys.scenario != "team" and "robots" in values:
+        raise ConfigurationError(f"robots: only the team scenario takes it ({keys.scenario})")
+    if keys.scenario != "youbots-3d" and keys.delay != 1:
+        raise ConfigurationError(
+            f"delay: the {keys.scenario} scenario reads one sample late (1), got {keys.delay}"
+        )
     scenario = {k: v for k, v in values.items() if k not in design_fields}
     scenario["dt"] = keys.dt
-    cfg = load_config(Youbots3DConfig, scenario)
-    return keys, cfg
+    if keys.scenario == "youbots-3d":
+        return keys, load_config(Youbots3DConfig, scenario)
+    defaults = teams.HETEROGENEOUS_DEFAULTS if keys.scenario == "heterogeneous" else None
+    return keys, load_config(teams.TeamConfig, scenario, defaults=defaults)
+
+
+def _kinds(keys: DesignKeys) -> tuple[str, ...]:
+    if keys.scenario == "heterogeneous":
+        return teams.HETEROGENEOUS_KINDS
+    return teams.team_kinds(keys.robots)
+
+
+def _measured(keys: DesignKeys, cfg, engine: str, progress) -> dict:
+    """The designed team's run on ``engine``: the metrics the certificate predicts (for a
+    team, the worst follower's), and the largest errors from the convergence time on."""
+    if keys.scenario == "youbots-3d":
+        run = run_one(cfg, "exact", progress, plant=engine, delay=keys.delay)
+        m = dict(run.metrics)
+    else:
+        run = teams._run(_kinds(keys), cfg, 0, progress, engine)
+        m = dict(run.metrics)
+        for key in ("estimation_error_final_position", "estimation_error_final_orientation",
+                    "max_abs_xi"):  # fmt: skip
+            m[key] = max(f[key] for f in m["followers"])
+    log = run.log
+    after = log.t >= keys.convergence_time
+    track = log.errors[after, 0]
+    est = np.concatenate([estimation_errors(log, run.trajectory, i)[after]
+                          for i in range(1, log.errors.shape[1])])  # fmt: skip
+    for name, e in (("tracking", track), ("estimation", est)):
+        m[f"{name}_error_after_convergence_position"] = float(
+            np.linalg.norm(e[:, :3], axis=1).max())  # fmt: skip
+        m[f"{name}_error_after_convergence_orientation"] = float(
+            np.linalg.norm(e[:, 3:], axis=1).max())  # fmt: skip
+    return m
 
 
 @dataclass
@@ -90,7 +144,7 @@ class DesignStudy:
     """A design, the scenario settings it gives, and (after :meth:`verify`) measured runs."""
 
     keys: DesignKeys
-    config: Youbots3DConfig
+    config: object
     design: Design
     verified: dict
 
@@ -103,12 +157,18 @@ class DesignStudy:
             "tracking_error_final_orientation": "tracking_error_ultimate_rad",
             "estimation_error_final_position": "estimation_error_ultimate_m",
             "estimation_error_final_orientation": "estimation_error_ultimate_rad",
+            "tracking_error_after_convergence_position": "tracking_error_after_convergence_m",
+            "tracking_error_after_convergence_orientation": "tracking_error_after_convergence_rad",
+            "estimation_error_after_convergence_position": "estimation_error_after_convergence_m",
+            "estimation_error_after_convergence_orientation": (
+                "estimation_error_after_convergence_rad"
+            ),
             "max_abs_xi": "max_abs_xi",
             "peak_effort_ratio": "peak_effort_ratio",
         }
         for engine in ENGINES:
             cb = None if progress is None else (lambda f, e=engine: progress(e, f))
-            m = run_one(cfg, "exact", cb, plant=engine).metrics
+            m = _measured(self.keys, cfg, engine, cb)
             rows = {
                 key: {
                     "predicted": predicted[p],
@@ -131,12 +191,24 @@ class DesignStudy:
     def config_toml(self) -> str:
         """The designed scenario settings as a flat TOML file ``--config`` accepts."""
         lines = ["# written by `coopctrl design`: the scenario's settings with the designed"
-                 " estimator"]  # fmt: skip
+                 " estimator, for:", f"#   {self.command()}"]  # fmt: skip
         for f in dataclasses.fields(self.config):
             value = getattr(self.config, f.name)
-            lines.append(f"{f.name} = {value!r}" if isinstance(value, (int, float)) else
-                         f'{f.name} = "{value}"')  # fmt: skip
+            if isinstance(value, bool):
+                text = "true" if value else "false"
+            else:
+                text = repr(value) if isinstance(value, (int, float)) else f'"{value}"'
+            lines.append(f"{f.name} = {text}")
         return "\n".join(lines) + "\n"
+
+    def command(self) -> str:
+        """The command that runs the designed team from ``config.toml``."""
+        k = self.keys
+        if k.scenario == "team":
+            return f"coopctrl team --robots {k.robots} --config config.toml --out DIR"
+        if k.scenario == "youbots-3d" and k.delay > 1:
+            return f"coopctrl team-processes youbots-3d --delay {k.delay} --config config.toml"
+        return f"coopctrl {k.scenario} --config config.toml --out DIR"
 
     def write(self, out_dir) -> list[Path]:
         """``certificate.json``, ``config.toml``, ``certificate.png`` and, after
@@ -173,32 +245,45 @@ class DesignStudy:
         return "\n".join(lines)
 
 
-def run_design(keys: DesignKeys, cfg: Youbots3DConfig) -> DesignStudy:
+def _problem(keys: DesignKeys, cfg):
+    """The scenario's team for the design: the believed robots, the offline constants, the
+    start configurations and the leader's trajectory."""
+    if keys.scenario == "youbots-3d":
+        _box, grasps, guesses, trajectory = scenario_geometry(cfg)
+        robots = [load_robot("youbot", "leader/"), load_robot("youbot", "follower/")]
+        start = trajectory.pose(0.0)
+        q_start = [solve_grasp_ik(r, start * g, q) for r, g, q in zip(robots, grasps, guesses)]
+        return robots, team_constants(cfg), q_start, trajectory
+    plant, robots, team, trajectory = teams.team_setup(_kinds(keys), cfg)
+    return robots, team, [plant.robot_state(i)[0] for i in range(len(robots))], trajectory
+
+
+def _designed_config(keys: DesignKeys, cfg, design: Design):
+    k, rho0, rho_inf, s = design.k, design.rho0, design.rho_inf, design.s
+    if keys.scenario == "youbots-3d":
+        return dataclasses.replace(
+            cfg, k=float(k[0]), rho0_position=float(rho0[0]), rho0_orientation=float(rho0[3]),
+            rho_inf_position=float(rho_inf[0]), rho_inf_orientation=float(rho_inf[3]),
+            s=float(s),
+        )  # fmt: skip
+    return dataclasses.replace(cfg, k=float(k[0]), rho0=float(rho0[0]), s=float(s),
+                               rho_inf_position=float(rho_inf[0]),
+                               rho_inf_orientation=float(rho_inf[3]))  # fmt: skip
+
+
+def run_design(keys: DesignKeys, cfg) -> DesignStudy:
     """Design the scenario's team for the specification (:func:`~coopctrl.design.design_team`)
     and return it with the scenario settings it gives."""
-    box, grasps, guesses, trajectory = scenario_geometry(cfg)
-    robots = [load_robot("youbot", "leader/"), load_robot("youbot", "follower/")]
-    start = trajectory.pose(0.0)
-    q_start = [solve_grasp_ik(r, start * g, q) for r, g, q in zip(robots, grasps, guesses)]
-    team = team_constants(cfg)
+    robots, team, q_start, trajectory = _problem(keys, cfg)
     spec = DesignSpec(
         dt=keys.dt,
         tracking_tolerance=keys.tracking_tolerance,
         convergence_time=keys.convergence_time,
         tracking_tolerance_orientation=keys.tracking_tolerance_orientation or None,
         delay=keys.delay,
-        D=tuple(team.D), K=tuple(team.K), c=tuple(team.c),
         rho0=keys.rho0,
-        squeeze=team.internal_wrench if cfg.squeeze > 0 else None,
         filter_margin=cfg.filter_margin,
         effort_allowance=keys.effort_allowance,
-    )  # fmt: skip
-    design = design_team(robots, box, grasps, q_start, trajectory, spec)
-    designed = dataclasses.replace(
-        cfg,
-        k=float(design.k[0]),
-        rho0_position=float(design.rho0[0]), rho0_orientation=float(design.rho0[3]),
-        rho_inf_position=float(design.rho_inf[0]), rho_inf_orientation=float(design.rho_inf[3]),
-        s=float(design.s),
-    )  # fmt: skip
-    return DesignStudy(keys, designed, design, {})
+    )
+    design = design_team(robots, team, q_start, trajectory, spec)
+    return DesignStudy(keys, _designed_config(keys, cfg, design), design, {})

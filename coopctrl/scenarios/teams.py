@@ -55,6 +55,7 @@ __all__ = [
     "TeamRun",
     "ring_grasp",
     "build_team",
+    "team_setup",
     "run_team",
     "run_heterogeneous",
     "HETEROGENEOUS_KINDS",
@@ -97,6 +98,7 @@ class TeamConfig:
     rho0: float = option(0.5, "rho(0) on every axis", positive, "> 0")
     rho_inf_position: float = option(0.01, "rho_inf of position [m]", positive, "> 0")
     rho_inf_orientation: float = option(0.02, "rho_inf of orientation [rad]", positive, "> 0")
+    s: float = option(1.0, "convergence rate of rho(t) [1/s]", positive, "> 0")
     filter_margin: float = option(0.85, "sampled sensing: filter at this fraction of 2/(1+g)",
                                   lambda x: 0 < x < 1, "in (0, 1)")  # fmt: skip
     sensing: str = option("sampled", "'sampled' wrist readings (one sample late, filtered) or "
@@ -136,17 +138,12 @@ def _youbot_guess(theta: float, grasp_world: pin.SE3) -> np.ndarray:
     return np.array([p[0] - reach * math.cos(yaw), p[1] - reach * math.sin(yaw), yaw, *ARM_POSTURE])
 
 
-def build_team(kinds, cfg: TeamConfig, leader: int = 0, plant: str = "pinocchio"):
-    """The plant, controllers and trajectory of a ring team.
-
-    Args:
-        kinds: robot kinds, one per robot (see :data:`~coopctrl.robots.ROBOT_NAMES`).
-        cfg: the settings.
-        leader: index of the leader.
-        plant: the engine (:data:`~coopctrl.sim.plant.ENGINES`).
+def team_setup(kinds, cfg: TeamConfig, plant: str = "pinocchio"):
+    """The plant of a ring team at its start, the models its controllers believe, its offline
+    constants and the leader's trajectory (what :func:`build_team` and the design step use).
 
     Returns:
-        ``(plant, controllers, trajectory, c)``.
+        ``(plant, believed, team, trajectory)``.
     """
     kinds = tuple(kinds)
     n = len(kinds)
@@ -203,8 +200,25 @@ def build_team(kinds, cfg: TeamConfig, leader: int = 0, plant: str = "pinocchio"
         c=c,
         task_inertias=inertias if cfg.share_inertias else None,
     )
+    return plant, believed, team, trajectory
+
+
+def build_team(kinds, cfg: TeamConfig, leader: int = 0, plant: str = "pinocchio"):
+    """The plant, controllers and trajectory of a ring team.
+
+    Args:
+        kinds: robot kinds, one per robot (see :data:`~coopctrl.robots.ROBOT_NAMES`).
+        cfg: the settings.
+        leader: index of the leader.
+        plant: the engine (:data:`~coopctrl.sim.plant.ENGINES`).
+
+    Returns:
+        ``(plant, controllers, trajectory, c)``.
+    """
+    plant, believed, team, trajectory = team_setup(kinds, cfg, plant)
+    n, c = len(believed), team.c
     perf = ExponentialPerformance(
-        cfg.rho0, [cfg.rho_inf_position] * 3 + [cfg.rho_inf_orientation] * 3, 1.0
+        cfg.rho0, [cfg.rho_inf_position] * 3 + [cfg.rho_inf_orientation] * 3, cfg.s
     )
     options = {"period": cfg.dt}
     if cfg.sensing == "ideal":

@@ -372,6 +372,7 @@ def build(
     name: str,
     safety: SafetyLimits | None = None,
     plant: str = "pinocchio",
+    delay: int = 1,
     **plant_options,
 ) -> Youbots3DSetup:
     """Build the plant, controllers and sensors of one of :data:`RUNS`.
@@ -380,6 +381,7 @@ def build(
         cfg: the settings. name: the run.
         safety: the controllers' limits (default :class:`~coopctrl.safety.SafetyLimits()`).
         plant: the engine (:data:`~coopctrl.sim.plant.ENGINES`).
+        delay: the age in samples of the wrist readings the controllers are told (sampled runs).
         plant_options: the engine's own options (e.g. ``compliance`` for MuJoCo).
     """
     if name not in RUNS:
@@ -402,16 +404,15 @@ def build(
     internal = team_constants(cfg).internal_wrench_object_frame().reshape(2, 6)
     plant.initial_state(trajectory.pose(0.0), guesses, [cfg.c_leader, cfg.c_follower], internal)
     sensing = "ideal" if name == "ideal" else "sampled"
-    controllers = [build_controller(cfg, name, i, safety=safety) for i in range(2)]
+    controllers = [build_controller(cfg, name, i, safety, delay) for i in range(2)]
     return Youbots3DSetup(plant, controllers, sensors, trajectory, sensing)
 
 
 def follower_sampled_loop(cfg: Youbots3DConfig, delay: int = 1):
     """The follower's sampled loop at the start (readings ``delay`` samples old), as it builds
     it at its first step (:meth:`~coopctrl.controllers.FollowerController.sampled_loop`)."""
-    setup = build(cfg, "exact")
+    setup = build(cfg, "exact", delay=delay)
     follower = setup.controllers[1]
-    follower.delay = delay
     follower.prepare(0.0, *setup.plant.robot_state(1))
     follower.design_wrench_filter()
     return follower.sampled_loop()
@@ -434,11 +435,12 @@ def run_one(
     progress=None,
     plant: str = "pinocchio",
     observer=None,
+    delay: int = 1,
     **plant_options,
 ) -> Youbots3DRun:
-    """Build and run one of :data:`RUNS` on the engine ``plant`` (``observer``: see
-    :func:`~coopctrl.sim.runner.run_closed_chain`)."""
-    setup = build(cfg, name, plant=plant, **plant_options)
+    """Build and run one of :data:`RUNS` on the engine ``plant`` with readings ``delay``
+    samples old (``observer``: see :func:`~coopctrl.sim.runner.run_closed_chain`)."""
+    setup = build(cfg, name, plant=plant, delay=delay, **plant_options)
     log = run_closed_chain(
         setup.plant,
         setup.controllers,
@@ -447,6 +449,7 @@ def run_one(
         progress=progress,
         record_every=cfg.log_every,
         observer=observer,
+        delays=[delay, delay],
     )
     run = Youbots3DRun(name, log, setup.plant, setup.trajectory, {})
     run.metrics = _metrics(cfg, run, setup.sensing)
