@@ -358,24 +358,20 @@ def _ideal_pair(k, estimator_cls, dt=1e-3):
 
 
 @pytest.mark.filterwarnings("ignore:follower 1. estimation error at its barrier")
-@pytest.mark.parametrize(
-    ("fraction", "stable"),
-    [
-        (0.95, True),
-        pytest.param(1.05, False, marks=pytest.mark.xfail(
-            reason="grows too slowly to show in 1.5 s on this machine (fails on the code before"
-            " this change too, run alone); to be re-measured", strict=False)),
-    ],
-)  # fmt: skip
+@pytest.mark.parametrize(("fraction", "stable"), [(0.95, True), (1.05, False)])
 def test_estimator_edge_on_the_ideal_plant(fraction, stable):
     """The ideal plant is the linearised loop's premise (exact model, instantaneous
-    readings, semi-implicit object): stable just inside the edge, growing just outside."""
+    readings, semi-implicit object): just inside the edge the loop's fast mode (the second
+    difference of the error) dies out, just outside it grows until the estimator's barrier
+    holds it, and it never dies."""
     k_max = largest_stable_gain(0.01, 0.5, 20.0, 100.0, 1e-3)
     plant, ctrls, pose0 = _ideal_pair(fraction * k_max, _Unchecked)
-    r = plant.simulate(ctrls, 1.5, 1e-3, pose0)
-    late = np.abs(r.errors[-200:, 1, 0]).max()
-    early = np.abs(r.errors[700:900, 1, 0]).max()
-    assert (late < early) == stable, (early, late)
+    r = plant.simulate(ctrls, 2.0, 1e-3, pose0)
+    e = r.errors[:, 1, 0]
+    fast = np.abs(e[2:] - 2.0 * e[1:-1] + e[:-2])[-500:].max()  # [m] per sample^2
+    assert (fast < 1e-9) == stable, fast
+    if not stable:
+        assert fast > 1e-3
     if fraction > STABLE_GAIN_MARGIN:  # and the checked estimator refuses it
         with pytest.raises(ConfigurationError, match="the edge is k ="):
             _ideal_pair(fraction * k_max, PrescribedPerformanceEstimator)
