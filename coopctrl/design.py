@@ -398,7 +398,7 @@ def design_team(
     if peak > 1.0:
         i = int(np.argmax([p.max() for p in peak_joint]))
         j = int(np.argmax(peak_joint[i]))
-        name = _joint_name(robots[i], j)
+        name = robots[i].joint_name(j)
         raise ConfigurationError(
             f"effort: robot {i}'s joint {name} needs {peak:.3g} of its limit along the path"
             f" (inverse dynamics x {1 + spec.effort_allowance:g}, squeeze included); lower the"
@@ -473,11 +473,3 @@ def _follower(robot, team, index, rho0, rho_inf, s, k, c, spec) -> FollowerContr
     return FollowerController(robot, team, index, estimator, ObjectFollowingPosture(),
                               period=spec.dt, delay=spec.delay,
                               filter_margin=spec.filter_margin)  # fmt: skip
-
-
-def _joint_name(robot: MobileManipulator, v_index: int) -> str:
-    model = robot.model
-    for j in range(1, model.njoints):
-        if model.joints[j].idx_v <= v_index < model.joints[j].idx_v + model.joints[j].nv:
-            return model.names[j]
-    return f"velocity index {v_index}"

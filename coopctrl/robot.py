@@ -154,6 +154,14 @@ class MobileManipulator:
         """Joint effort limits (nv,) [N, N m], from the model."""
         return self.model.effortLimit
 
+    def joint_name(self, v_index: int) -> str:
+        """The name of the joint that holds velocity (and torque) index ``v_index``."""
+        model = self.model
+        for j in range(1, model.njoints):
+            if model.joints[j].idx_v <= v_index < model.joints[j].idx_v + model.joints[j].nv:
+                return model.names[j]
+        raise DimensionError(f"v_index: in [0, {model.nv}), got {v_index!r}")
+
     def check_state(self, q: np.ndarray, v: np.ndarray) -> None:
         """Raise if ``q``/``v`` are not float64 numpy arrays of shapes (nq,), (nv,) or hold
         NaN/inf."""

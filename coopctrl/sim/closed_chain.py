@@ -212,6 +212,7 @@ class ClosedChainPlant(Plant):
         self.tau = np.zeros(model.nv)
         self._lambda = np.zeros(6 * self.n_robots)
         self.set_state(pin.neutral(model))
+        self._placed = False  # a neutral pose is not a grasp: initial_state places the team
 
     # -- state -------------------------------------------------------------------------------
     def set_state(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
@@ -222,6 +223,7 @@ class ClosedChainPlant(Plant):
         self.q = np.array(q, dtype=float)
         self.v = np.zeros(self.model.nv) if v is None else np.array(v, dtype=float)
         self.last_wrenches = self.hold_wrenches()
+        self._placed = True
 
     def set_configuration(self, q_robots, object_pose: pin.SE3) -> None:
         """Every robot's ``q_i`` and the object's pose, at rest."""
@@ -233,6 +235,7 @@ class ClosedChainPlant(Plant):
 
     def robot_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Robot ``i``'s own joint state ``(q_i, v_i)`` (copies): what its encoders give."""
+        i = self._index(i)
         return self.q[self._q_slices[i]].copy(), self.v[self._v_slices[i]].copy()
 
     def object_pose(self) -> pin.SE3:

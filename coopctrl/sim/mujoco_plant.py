@@ -51,6 +51,16 @@ from .plant import Plant
 __all__ = ["GraspCompliance", "MujocoPlant", "import_mujoco", "robot_spec"]
 
 
+#: MuJoCo's last warnings: its handler here keeps them instead of printing them on stdout;
+#: the plant turns the one that matters (an unstable step) into its error.
+_MUJOCO_WARNINGS: list[str] = []
+
+
+def _keep_warning(message: str) -> None:
+    del _MUJOCO_WARNINGS[:-4]
+    _MUJOCO_WARNINGS.append(str(message).strip())
+
+
 def import_mujoco():
     """The ``mujoco`` module, or a one-line :class:`~coopctrl.errors.ConfigurationError` naming
     the extra to install."""
@@ -60,6 +70,8 @@ def import_mujoco():
         raise ConfigurationError(
             "the MuJoCo plant needs the mujoco package: pip install 'coopctrl[mujoco]'"
         ) from None
+    if mujoco.get_mju_user_warning() is None:  # a handler of the caller's own is kept
+        mujoco.set_mju_user_warning(_keep_warning)
     return mujoco
 
 
@@ -300,8 +312,10 @@ class MujocoPlant(Plant):
         self._object_sites = [m.site(f"object_grasp_{i}").id for i in range(self.n_robots)]
         self._offsets_body = np.array([g.translation for g in self.grasps])
         self._efc_force = self.data.efc_force
+        self._bad_qacc = int(self._mj.mjtWarning.mjWARN_BADQACC)
         self._wrenches = np.zeros((self.n_robots, 6))
         self.set_configuration([pin.neutral(r.model) for r in self.robots], pin.SE3.Identity())
+        self._placed = False  # a neutral pose is not a grasp: initial_state places the team
 
     # -- state -------------------------------------------------------------------------------
     def set_configuration(self, q_robots, object_pose: pin.SE3) -> None:
@@ -322,9 +336,11 @@ class MujocoPlant(Plant):
         d.qpos[self._obj_q + 3 : self._obj_q + 7] = _quat_wxyz(object_pose.rotation)
         self._mj.mj_forward(self.model, d)
         self.last_wrenches = self.hold_wrenches()
+        self._placed = True
 
     def robot_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Robot ``i``'s ``(q_i, v_i)`` (copies) in its model's layout."""
+        i = self._index(i)
         robot, d = self.robots[i], self.data
         q = np.empty(robot.nq)
         k = 0
@@ -385,7 +401,16 @@ class MujocoPlant(Plant):
     def _advance(self, tau: np.ndarray) -> np.ndarray:
         d = self.data
         d.qfrc_applied[: self._limit.size] = tau
+        warned = d.warning[self._bad_qacc].number
         self._mj.mj_step(self.model, d)
+        if d.warning[self._bad_qacc].number != warned:
+            # MuJoCo has reset its data to the model's default pose (and printed a warning):
+            # what follows would be the reset, not the physics
+            said = f": {_MUJOCO_WARNINGS[-1]}" if _MUJOCO_WARNINGS else ""
+            raise SimulationDivergedError(
+                f"the MuJoCo plant diverged at t = {self.time + self.dt:.4f} s (MuJoCo found"
+                f" huge or non-finite accelerations and reset the simulation{said})"
+            )
         F = self._weld_wrenches()  # the constraint forces of the step just taken
         if not (math.isfinite(d.qacc.dot(d.qacc)) and math.isfinite(F[0, 0])):
             raise SimulationDivergedError("the MuJoCo plant diverged (non-finite accelerations)")

@@ -17,6 +17,7 @@ The controllers never see a plant.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -24,15 +25,21 @@ import pinocchio as pin
 
 from .. import _kernels as kern
 from .._validation import positive
-from ..errors import ConfigurationError
+from ..errors import ConfigurationError, DimensionError, SimulationDivergedError
 from ..ik import solve_grasp_ik
 from ..object import RigidObject, check_grasp_transform, grasp_jacobian
 from ..sharing import load_shares
 
-__all__ = ["ENGINES", "Plant", "make_plant", "scene_model", "scene_configuration", "solve_grasp_ik"]
+__all__ = [
+    "ENGINES", "MAX_DT", "Plant", "make_plant", "scene_model", "scene_configuration",
+    "solve_grasp_ik",
+]  # fmt: skip
 
 #: The engines a scenario can run on (``--plant``).
 ENGINES = ("pinocchio", "mujoco")
+#: The longest plant step [s]: rigid grasps make the chain stiff, and the controllers are
+#: designed for periods of a few milliseconds (``SafetyLimits.max_period`` is 0.1 s).
+MAX_DT = 0.02
 
 
 def scene_model(robots, object: RigidObject) -> tuple[pin.Model, pin.GeometryModel]:
@@ -76,8 +83,15 @@ class Plant(ABC):
             unique prefix): its true models.
         object: the plant's object.
         grasps: ``T_oi``, each robot's grasp frame in the object's CoM frame.
-        dt: the step [s].
+        dt: the step [s], in ``(0, MAX_DT]``.
         clip_efforts: clip each robot's torques at its effort limits (and count it).
+
+    The contract every engine keeps (enforced here): no step before :meth:`initial_state` (or
+    ``set_configuration``); torques of each robot's shape ``(nv_i,)``, finite, or a
+    :class:`~coopctrl.errors.DimensionError` / :class:`~coopctrl.errors.SimulationDivergedError`
+    naming the robot and joint, the plant unchanged; robot indices in ``[0, N)``; an engine that
+    cannot take a step raises :class:`~coopctrl.errors.SimulationDivergedError` naming the time
+    instead of carrying on from a state it did not reach.
 
     Attributes:
         last_wrenches: the true ``F_i`` (N, 6) of the last step, what the wrist sensors read
@@ -95,9 +109,21 @@ class Plant(ABC):
         if not isinstance(object, RigidObject):
             raise ConfigurationError(f"object must be a RigidObject, got {type(object)}")
         self.robots = list(robots)
+        seen: dict[str, int] = {}
+        for i, robot in enumerate(self.robots):
+            for name in robot.model.names[1:]:
+                if name in seen:
+                    raise ConfigurationError(
+                        f"robots: robot {i} and robot {seen[name]} both have a joint {name!r};"
+                        " give each robot its own prefix (load_robot(kind, 'r1/'))"
+                    )
+                seen[name] = i
         self.object = object
         self.grasps = [check_grasp_transform(f"grasps[{i}]", g) for i, g in enumerate(grasps)]
         self.dt = positive("dt", dt)
+        if self.dt > MAX_DT:
+            raise ConfigurationError(f"dt: a plant step must be in (0, {MAX_DT}] s, got {dt!r}")
+        self.time = 0.0  # [s] since the last initial_state
         self.clip_efforts = bool(clip_efforts)
         self.saturated = 0
         self.peak_effort_ratio = 0.0
@@ -108,11 +134,22 @@ class Plant(ABC):
             v0 += robot.nv
         self.last_wrenches = np.zeros((self.n_robots, 6))
         self._scene = None
+        self._placed = False  # set by initial_state / set_configuration
 
     @property
     def n_robots(self) -> int:
         """Number of robots N."""
         return len(self.robots)
+
+    def _index(self, i) -> int:
+        """``i`` as a robot index, or :class:`~coopctrl.errors.ConfigurationError`."""
+        if (
+            isinstance(i, bool)
+            or not isinstance(i, (int, np.integer))
+            or not (0 <= i < self.n_robots)
+        ):
+            raise ConfigurationError(f"i: a robot index in [0, {self.n_robots}), got {i!r}")
+        return int(i)
 
     # -- what every plant provides -----------------------------------------------------------
     @abstractmethod
@@ -155,21 +192,53 @@ class Plant(ABC):
         Returns:
             The true ``F_i`` (N, 6) of this step (also :attr:`last_wrenches`).
         """
+        if not self._placed:
+            raise ConfigurationError(
+                "step: the plant is not placed yet; call initial_state (or set_configuration)"
+            )
         tau = self.full_torque(torques)
         peak, over = kern.effort_limits(tau, self._limit, self.clip_efforts)
         self.peak_effort_ratio = max(self.peak_effort_ratio, peak)
         if self.clip_efforts:
             self.saturated += over
         self.last_wrenches = self._advance(tau)
+        self.time += self.dt
         return self.last_wrenches
 
     def full_torque(self, torques) -> np.ndarray:
-        """Every robot's torques in one vector (sum of nv_i,)."""
-        if len(torques) != self.n_robots:
-            raise ConfigurationError(f"torques must have one entry per robot ({self.n_robots})")
+        """Every robot's torques in one vector (sum of nv_i,).
+
+        Raises:
+            DimensionError: not one ``(nv_i,)`` array per robot (no broadcasting).
+            SimulationDivergedError: a torque that is not finite, naming robot and joint.
+        """
+        if (
+            not hasattr(torques, "__len__")
+            or (isinstance(torques, np.ndarray) and torques.ndim != 2)
+            or len(torques) != self.n_robots
+        ):
+            raise DimensionError(
+                f"torques: one array per robot ({self.n_robots}), each of its nv_i values"
+            )
         tau = np.empty(self._limit.size)
-        for sl, t in zip(self._v_slices, torques):
+        for i, (sl, t) in enumerate(zip(self._v_slices, torques)):
+            t = np.asarray(t, dtype=float)
+            if t.shape != (sl.stop - sl.start,):
+                raise DimensionError(
+                    f"torques[{i}]: robot {i} takes shape ({sl.stop - sl.start},), got {t.shape}"
+                )
             tau[sl] = t
+        if not math.isfinite(tau.dot(tau)):
+            for i, sl in enumerate(self._v_slices):
+                bad = np.flatnonzero(~np.isfinite(tau[sl]))
+                if bad.size:
+                    raise SimulationDivergedError(
+                        f"torques[{i}]: robot {i}'s joint {self.robots[i].joint_name(bad[0])}"
+                        f" is given {float(tau[sl][bad[0]])} at t = {self.time:.4f} s"
+                    )
+            raise SimulationDivergedError(  # finite torques whose squares overflow
+                f"torques: effort beyond any limit at t = {self.time:.4f} s"
+            )
         return tau
 
     def robot_configurations(self) -> list[np.ndarray]:
@@ -202,6 +271,7 @@ class Plant(ABC):
         ]
         self.set_configuration(qs, object_pose)
         self.last_wrenches = self.hold_wrenches(shares, internal)
+        self._placed, self.time = True, 0.0
         return self.scene_configuration()
 
     def hold_wrenches(self, shares=None, internal=None) -> np.ndarray:

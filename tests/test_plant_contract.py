@@ -1,0 +1,139 @@
+"""The plant contract, the same cases on every engine and on a minimal third plant written
+here: no step before the team is placed, torques of each robot's shape and finite (no
+broadcasting), the plant unchanged by a refused call, robot indices checked, ``dt`` bounded,
+one prefix per robot, and an engine that cannot take a step says so instead of carrying on
+from a state it did not reach."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from coopctrl import ConfigurationError, DimensionError, SimulationDivergedError
+from coopctrl.robots import load_robot
+from coopctrl.scenarios.youbots3d import Youbots3DConfig, scenario_geometry
+from coopctrl.sim.plant import MAX_DT, Plant, make_plant
+
+
+class FreeArms(Plant):
+    """The least a plant must do: each robot a double integrator, the object carried along
+    rigidly by robot 0's base, no wrenches. It inherits the contract from :class:`Plant`."""
+
+    engine = "free-arms"
+
+    def __init__(self, robots, object, grasps, dt=1e-3):
+        super().__init__(robots, object, grasps, dt, clip_efforts=True)
+        self._q = [pin.neutral(r.model) for r in robots]
+        self._v = [np.zeros(r.nv) for r in robots]
+        self._pose = pin.SE3.Identity()
+
+    def robot_state(self, i):
+        i = self._index(i)
+        return self._q[i].copy(), self._v[i].copy()
+
+    def object_pose(self):
+        return self._pose.copy()
+
+    def object_twist(self):
+        return np.zeros(6)
+
+    def grasp_error(self):
+        return 0.0
+
+    def set_configuration(self, q_robots, object_pose):
+        self._q = [np.array(q, dtype=float) for q in q_robots]
+        self._v = [np.zeros(r.nv) for r in self.robots]
+        self._pose = object_pose.copy()
+        self._placed = True
+
+    def _advance(self, tau):
+        for i, (robot, sl) in enumerate(zip(self.robots, self._v_slices)):
+            self._v[i] = self._v[i] + self.dt * tau[sl]
+            self._q[i] = pin.integrate(robot.model, self._q[i], self.dt * self._v[i])
+        return np.zeros((self.n_robots, 6))
+
+
+ENGINES = ["pinocchio", "mujoco", "free-arms"]
+
+
+def _plant(engine, robots=None, dt=1e-3):
+    box, grasps, guesses, trajectory = scenario_geometry(Youbots3DConfig())
+    robots = robots or [load_robot("youbot", "a/"), load_robot("youbot", "b/")]
+    if engine == "free-arms":
+        plant = FreeArms(robots, box, grasps, dt)
+    else:
+        if engine == "mujoco":
+            pytest.importorskip("mujoco")
+        plant = make_plant(engine, robots, box, grasps, dt)
+    return plant, trajectory.pose(0.0), guesses
+
+
+def _snapshot(plant):
+    pose = plant.object_pose()
+    return ([np.concatenate(plant.robot_state(i)) for i in range(plant.n_robots)],
+            pose.translation.copy(), plant.time, plant.peak_effort_ratio)  # fmt: skip
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_every_engine_keeps_the_plant_contract(engine):
+    plant, start, guesses = _plant(engine)
+    nv = [r.nv for r in plant.robots]
+    zeros = [np.zeros(n) for n in nv]
+    with pytest.raises(ConfigurationError, match="not placed yet"):
+        plant.step(zeros)
+    plant.initial_state(start, guesses)
+    plant.step(zeros)
+    before = _snapshot(plant)
+    bad_calls = [
+        (5.0, DimensionError, "one array per robot"),
+        (np.full(2, 5.0), DimensionError, "one array per robot"),
+        ([np.full(1, 5.0), np.full(1, 5.0)], DimensionError, r"torques\[0\]: robot 0 takes"),
+        ([zeros[0], np.zeros(nv[1] + 1)], DimensionError, r"torques\[1\]"),
+        ([zeros[0]], DimensionError, "one array per robot"),
+        ([zeros[0], np.r_[0.0, np.nan, np.zeros(nv[1] - 2)]], SimulationDivergedError,
+         r"robot 1's joint b/\w+ is given nan at t = 0\.0010 s"),
+    ]  # fmt: skip
+    for torques, error, message in bad_calls:
+        with pytest.raises(error, match=message):
+            plant.step(torques)
+        after = _snapshot(plant)
+        assert all(np.array_equal(x, y) for x, y in zip(before[0], after[0])), torques
+        assert np.array_equal(before[1], after[1]) and before[2:] == after[2:], torques
+    for i in (-1, 2, True, 0.0):
+        with pytest.raises(ConfigurationError, match=r"i: a robot index in \[0, 2\)"):
+            plant.robot_state(i)
+    assert plant.step(zeros).shape == (2, 6) and plant.time == pytest.approx(2e-3)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_every_engine_refuses_a_long_step_and_a_shared_prefix(engine):
+    with pytest.raises(ConfigurationError, match=rf"dt: a plant step must be in \(0, {MAX_DT}\]"):
+        _plant(engine, dt=1.0)
+    same = [load_robot("youbot", "r/"), load_robot("youbot", "r/")]
+    with pytest.raises(ConfigurationError, match="robot 1 and robot 0 both have a joint 'r/"):
+        _plant(engine, robots=same)
+
+
+def test_mujoco_reports_its_reset_as_divergence_at_the_step_that_caused_it(capfd):
+    """A box no youBot can hold (1e6 kg): MuJoCo finds huge accelerations after about 0.3 s
+    and resets its data to the default pose (printing a warning on stdout). The plant stops at
+    that step, naming the time and MuJoCo's words, never reports the reset pose, and nothing
+    is printed."""
+    pytest.importorskip("mujoco")
+    from coopctrl.object import RigidObject
+
+    box, grasps, guesses, trajectory = scenario_geometry(Youbots3DConfig())
+    robots = [load_robot("youbot", "a/"), load_robot("youbot", "b/")]
+    heavy = RigidObject.box(1e6, box.box_size)
+    plant = make_plant("mujoco", robots, heavy, grasps, 1e-3)
+    plant.initial_state(trajectory.pose(0.0), guesses)
+    zeros = [np.zeros(r.nv) for r in robots]
+    heights = []
+    with pytest.raises(SimulationDivergedError, match=r"diverged at t = 0\.\d{4} s .*QACC"):
+        for _ in range(2000):
+            plant.step(zeros)
+            heights.append(plant.object_pose().translation[2])
+    assert 0.1 < plant.time < 1.0
+    assert np.all(np.diff(heights) <= 1e-9)  # it only fell: no jump back to a reset pose
+    assert capfd.readouterr().out == ""
