@@ -20,6 +20,7 @@ One step of robot ``i`` (docs/design.md Sec. 3, in world axes):
 from __future__ import annotations
 
 import math
+import numbers
 import warnings
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -376,6 +377,7 @@ class CooperativeController(ABC):
         self._t_last: float | None = None
         self._period: float | None = None
         self._clock_offset = 0.0
+        self._period_given = period is not None
         if period is not None:
             self._set_period(positive("period", period))
 
@@ -396,10 +398,20 @@ class CooperativeController(ABC):
                 f"t: the period {period:.6g} s is longer than max_period ="
                 f" {self.safety.max_period:g} s (SafetyLimits)"
             )
+        if period < self.safety.min_period:
+            raise ClockError(
+                f"t: two steps {period:.3g} s apart are not a control period (min_period ="
+                f" {self.safety.min_period:g} s, SafetyLimits); the step is refused and the"
+                " period still to learn: step again one period after the last accepted time,"
+                " or give period= at construction"
+            )
         self._check_period(period)
 
     def _check_period(self, period: float) -> None:  # noqa: B027 - optional hook
         """Refuse a period at which this controller's own discretisation is unstable."""
+
+    def _check_first_time(self, t: float) -> None:  # noqa: B027 - optional hook
+        """Refuse a first step time this controller cannot start at (the leader's)."""
 
     def _check_loop(self, flt: WrenchFilter, period: float) -> None:  # noqa: B027 - hook
         """Refuse a design whose sampled loop (filter ``flt``, ``period``) is unstable."""
@@ -407,16 +419,22 @@ class CooperativeController(ABC):
     def _check_time(self, t) -> float:
         """``t`` as the controller's own time, or :class:`ClockError`; changes nothing but the
         count of refused times."""
-        try:
-            t = float(t)
-        except (TypeError, ValueError):
+        if isinstance(t, bool) or not isinstance(t, numbers.Real):
             self.faults.clock += 1
-            raise ClockError(f"t must be a real number [s], got {t!r}") from None
+            raise ClockError(f"t must be a real number [s], got {t!r}")
+        t = float(t)
         last = self._t_last
         if last is None:
             if not math.isfinite(t):
                 self.faults.clock += 1
                 raise ClockError(f"t must be finite, got {t!r}")
+            if np.spacing(abs(t)) > 0.01 * self.safety.min_period:
+                self.faults.clock += 1
+                raise ClockError(
+                    f"t = {t!r} s is too large for its float to resolve a period of"
+                    f" min_period = {self.safety.min_period:g} s; count time from the task's start"
+                )
+            self._check_first_time(t - self._clock_offset)
             return t - self._clock_offset
         dt = t - self._clock_offset - last
         longest = None if self._period is None else self.safety.max_step_ratio * self._period
@@ -435,23 +453,29 @@ class CooperativeController(ABC):
                 " time, or call resume(t) after a real jump of the clock)"
             )
         if self._period is None:  # learned at the second step, kept when the step commits
-            self._validate_period(dt)
+            try:
+                self._validate_period(dt)
+            except ClockError:
+                self.faults.clock += 1
+                raise
         return t - self._clock_offset
 
     def resume(self, t: float) -> None:
         """Declare that the clock jumped to ``t`` [s]: the next step comes one period after ``t``
         and the task resumes where it stopped (the leader's trajectory and a follower's
-        performance bound are paused over the gap; the estimate is kept).
+        performance bound are paused over the gap; the estimate is kept). A period learned from
+        the steps (not given at construction) is learned again from the next step.
 
         Raises:
-            ClockError: ``t`` is not finite, or no step has been accepted yet.
+            ClockError: ``t`` is not a finite real number, or no step has been accepted yet.
         """
         if self._t_last is None:
             raise ClockError("resume(t) needs an accepted step first")
-        t = float(t)
-        if not math.isfinite(t):
-            raise ClockError(f"t must be finite, got {t!r}")
-        self._clock_offset = t - self._t_last
+        if isinstance(t, bool) or not isinstance(t, numbers.Real) or not math.isfinite(t):
+            raise ClockError(f"t must be a finite real number [s], got {t!r}")
+        self._clock_offset = float(t) - self._t_last
+        if not self._period_given:
+            self._period = None
 
     # -- object state from this robot's own grasp ------------------------------------------
     def object_state(self, terms):
@@ -750,6 +774,18 @@ class LeaderController(CooperativeController):
 
     def _compiled_reference(self, t):
         return None if self._path is None else (self._path, _NO_PATH, t, 0.0)
+
+    def _check_first_time(self, t: float) -> None:
+        """The leader's ``t`` is its trajectory's time: a first step past the trajectory's end
+        (an epoch or uptime clock) would jump the reference to the goal."""
+        end = getattr(self.trajectory, "end_time", math.inf)
+        if t > end:
+            self.faults.clock += 1
+            raise ClockError(
+                f"t = {t!r} s is past the end of the leader's trajectory ({end:g} s): the"
+                " leader's t is its trajectory's time, so step it with the time since the"
+                " task's start (t - t_start)"
+            )
 
     def _reference(self, t, p_o, R_o, xd_o):
         return self.trajectory.evaluate(t)

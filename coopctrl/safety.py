@@ -3,10 +3,12 @@
 A :class:`~coopctrl.controllers.CooperativeController` runs in a user's loop, another simulator
 or a robot driver, where nothing checks its inputs for it. It therefore owns:
 
-* **its clock** (:class:`SafetyLimits` ``max_step_ratio``, ``max_period``): a step time must be
-  finite and later than the last accepted one, by at most ``max_step_ratio`` nominal periods.
-  The period is given to the controller or learned from its first two steps. A refused time
-  raises :class:`~coopctrl.errors.ClockError` and changes nothing.
+* **its clock** (:class:`SafetyLimits` ``max_step_ratio``, ``min_period``, ``max_period``): a
+  step time must be a real number (not a string), finite, fine enough to resolve a period,
+  and later than the last accepted one, by at most ``max_step_ratio`` nominal periods. The
+  period is given to the controller or learned from its first two steps, and must lie in
+  ``[min_period, max_period]``; ``resume(t)`` re-learns a learned one. A refused time raises
+  :class:`~coopctrl.errors.ClockError` and changes nothing.
 * **its sensor checks** (:class:`WristMonitor`), from its own readings and model only:
 
   - a *non-finite* reading (a dropout) or an *implausible* one (a spike: a wrench that some
@@ -46,7 +48,9 @@ class SafetyLimits:
 
     Attributes:
         max_step_ratio: largest accepted time step, in nominal periods (> 1).
-        max_period: largest nominal period a controller learns from its first steps [s].
+        min_period: smallest nominal period a controller is given or learns [s] (two calls
+            closer than this are not a control loop: the second is refused).
+        max_period: largest nominal period a controller is given or learns [s].
         spike_factor: a reading is implausible when some joint ``j`` would need more than
             ``spike_factor (tau_max_j + |g_j| + |(J^T W)_j|)`` to balance it (> 0).
         wrench_bound: optional per-axis bound on ``|F|`` (6,) or a scalar [N, N m], checked in
@@ -63,6 +67,7 @@ class SafetyLimits:
     """
 
     max_step_ratio: float = 5.0
+    min_period: float = 1e-4
     max_period: float = 0.1
     spike_factor: float = 3.0
     wrench_bound: float | np.ndarray | None = None
@@ -75,8 +80,13 @@ class SafetyLimits:
     def __post_init__(self) -> None:
         if positive("max_step_ratio", self.max_step_ratio) <= 1.0:
             raise ConfigurationError(f"max_step_ratio must be > 1, got {self.max_step_ratio!r}")
-        for name in ("max_period", "spike_factor", "hold_time", "stuck_time", "brake_rate"):
+        for name in ("min_period", "max_period", "spike_factor", "hold_time", "stuck_time",
+                     "brake_rate"):  # fmt: skip
             object.__setattr__(self, name, positive(name, getattr(self, name)))
+        if self.min_period >= self.max_period:
+            raise ConfigurationError(
+                f"min_period must be < max_period = {self.max_period!r}, got {self.min_period!r}"
+            )
         for name in ("stuck_tolerance", "moving_speed"):
             object.__setattr__(self, name, nonnegative(name, getattr(self, name)))
         object.__setattr__(self, "max_step_ratio", float(self.max_step_ratio))

@@ -101,13 +101,62 @@ def test_clock_allows_up_to_the_ratio_and_learns_its_period():
     )
     q, v = pin.neutral(hand.model), np.zeros(6)
     F = np.array([0, 0, -3.9, 0, 0, 0.0])
-    ctrl.step(10.0, q, v, F)
+    ctrl.step(1.0, q, v, F)
     with pytest.raises(ClockError, match="max_period"):
-        ctrl.step(10.5, q, v, F)
-    ctrl.step(10.002, q, v, F)
+        ctrl.step(1.5, q, v, F)
+    ctrl.step(1.002, q, v, F)
     assert ctrl.period == pytest.approx(2e-3)
     with pytest.raises(ConfigurationError, match="max_step_ratio"):
         SafetyLimits(max_step_ratio=1.0)
+    with pytest.raises(ConfigurationError, match="min_period must be < max_period"):
+        SafetyLimits(min_period=0.2)
+
+
+def _unclocked_pair():
+    """A leader and a follower built without a period (as in the README's snippet), and what
+    they read at a still hold of the two-youBot scenario."""
+    from coopctrl import ExponentialPerformance
+    from coopctrl.scenarios.youbots3d import team_constants
+
+    setup = build(MOVING, "exact")
+    constants = team_constants(MOVING)
+    robots = [c.robot for c in setup.controllers]
+    perf = ExponentialPerformance([0.5] * 6, [0.01] * 3 + [0.02] * 3, 1.0)
+    estimator = PrescribedPerformanceEstimator(perf, 1.5, c=0.5, n_robots=2)
+    ctrls = [LeaderController(robots[0], constants, 0, setup.trajectory),
+             FollowerController(robots[1], constants, 1, estimator)]  # fmt: skip
+    states = [setup.plant.robot_state(i) for i in range(2)]
+    return ctrls, states, setup.plant.last_wrenches
+
+
+def test_clocks_that_would_brick_or_jump_a_controller_are_refused():
+    """Issue 23: a second call 1 us after the first no longer teaches a 1 us period (the
+    1 kHz steps after it run); a first time of 1e300 is refused; a leader on an epoch clock
+    is refused at its first step instead of jumping to the goal; a string time is refused;
+    resume() learns a learned period again."""
+    ctrls, states, F = _unclocked_pair()
+    leader, follower = ctrls
+    for c in ctrls:
+        with pytest.raises(ClockError, match="too large for its float"):
+            c.step(1e300, *states[c.index], F[c.index])
+        with pytest.raises(ClockError, match="real number"):
+            c.step("0.004", *states[c.index], F[c.index])
+    with pytest.raises(ClockError, match="past the end of the leader's trajectory"):
+        leader.step(1.8e9, *states[0], F[0])
+    follower.step(1.8e9, *states[1], F[1])  # a follower has no trajectory: its clock is its own
+    ctrls, states, F = _unclocked_pair()
+    for c in ctrls:
+        i = c.index
+        c.step(0.0, *states[i], F[i])
+        with pytest.raises(ClockError, match="min_period"):
+            c.step(1e-6, *states[i], F[i])
+        for k in range(1, 200):  # the 1 kHz loop runs: nothing bricked
+            assert np.all(np.isfinite(c.step(k * 1e-3, *states[i], F[i])))
+        assert c.period == pytest.approx(1e-3) and c.faults.clock == 1
+        c.resume(10.0)
+        c.step(10.0008, *states[i], F[i])
+        c.step(10.0016, *states[i], F[i])
+        assert c.period == pytest.approx(8e-4)  # learned again after the jump
 
 
 def test_resume_after_a_real_jump_pauses_the_task():
