@@ -60,6 +60,10 @@ __all__ = [
 ]
 
 
+#: Two grasps closer than this [m] are one point held twice (refused by :class:`TeamConstants`).
+MIN_GRASP_DISTANCE = 1e-3
+
+
 @dataclass(frozen=True)
 class TeamConstants:
     """The constants every robot of the team agrees on before the task (Remark 3).
@@ -93,6 +97,13 @@ class TeamConstants:
         if not isinstance(self.object, RigidObject):
             raise ConfigurationError(f"object must be a RigidObject, got {type(self.object)}")
         grasps = tuple(check_grasp_transform(f"grasps[{i}]", g) for i, g in enumerate(self.grasps))
+        for i, a in enumerate(grasps):
+            for j, b in enumerate(grasps[:i]):
+                if np.linalg.norm(a.translation - b.translation) < MIN_GRASP_DISTANCE:
+                    raise ConfigurationError(
+                        f"grasps[{i}]: at the point of grasps[{j}] (closer than"
+                        f" {MIN_GRASP_DISTANCE * 1e3:g} mm): two hands cannot hold one point"
+                    )
         c = load_shares(self.c)
         if c.size != len(grasps):
             raise ConfigurationError(
@@ -833,6 +844,14 @@ class FollowerController(CooperativeController):
         **options,
     ) -> None:
         self.estimator = check_follower_estimator(estimator, allow_communication)
+        performance = getattr(estimator, "performance", None)
+        for owner, name in ((estimator, "k"), (performance, "rho0"), (performance, "rho_inf")):
+            shape = np.shape(getattr(owner, name, 0.0))
+            if shape not in ((), (6,)):
+                raise DimensionError(
+                    f"estimator: its {name} has shape {shape}; a follower of a 6-D team needs"
+                    " one value for every axis (a scalar) or six"
+                )
         super().__init__(robot, team, index, null_space, **options)
         weight = getattr(estimator, "weight", None)  # an estimator normalised by 1/(1 - w_i)
         if weight is not None:

@@ -90,13 +90,20 @@ class RigidObject:
         self.inertia_body = I
         self.inertia_body_inv = np.linalg.inv(I)
         self.com = np.asarray(com, dtype=float).reshape(3)
+        if box_size is not None:
+            sides = np.asarray(box_size, dtype=float)
+            if sides.shape != (3,) or not np.all(np.isfinite(sides)) or np.any(sides <= 0.0):
+                raise ConfigurationError(f"box_size: three finite sides > 0 [m], got {box_size!r}")
         self.box_size = None if box_size is None else tuple(float(s) for s in box_size)
         self._weight = -self.mass * GRAVITY  # G_o linear part: -m g
 
     @classmethod
     def box(cls, mass: float, size) -> RigidObject:
-        """A uniform box of the given mass [kg] and size (x, y, z) [m]."""
-        a, b, c = (float(s) for s in size)
+        """A uniform box of the given mass [kg] and size (x, y, z) [m], each side > 0."""
+        sides = np.asarray(size, dtype=float)
+        if sides.shape != (3,) or not np.all(np.isfinite(sides)) or np.any(sides <= 0.0):
+            raise ConfigurationError(f"size: three finite sides > 0 [m], got {size!r}")
+        a, b, c = (float(s) for s in sides)
         moments = mass / 12.0 * np.array([b * b + c * c, a * a + c * c, a * a + b * b])
         return cls(mass, moments, box_size=(a, b, c))
 

@@ -455,3 +455,24 @@ def test_the_compiled_step_equals_the_step_through_the_public_interfaces():
     for c in (*compiled, *python):
         assert not c.faults.safe_mode and not c.faults.replaced
     assert np.allclose(compiled[1].estimate[0], python[1].estimate[0], atol=1e-12)
+
+
+def test_constructors_refuse_a_negative_box_two_hands_at_one_point_and_a_one_axis_estimator():
+    """Issue 23: each of these was accepted and gave a team that ran on nonsense."""
+    from coopctrl import DimensionError, ExponentialPerformance, PrescribedPerformanceEstimator
+
+    with pytest.raises(ConfigurationError, match="size: three finite sides > 0"):
+        RigidObject.box(1.0, (-0.3, 0.15, 0.1))
+    with pytest.raises(ConfigurationError, match="box_size: three finite sides > 0"):
+        RigidObject(1.0, [0.1, 0.1, 0.1], box_size=(0.3, 0.0, 0.1))
+    same = [pin.SE3(np.eye(3), np.array([0.1, 0.0, 0.0]))] * 2
+    with pytest.raises(ConfigurationError, match=r"grasps\[1\]: at the point of grasps\[0\]"):
+        TeamConstants(OBJ, same, 20.0, 100.0, [0.5, 0.5])
+    team = TeamConstants(OBJ, _grasps(2), 20.0, 100.0, [0.5, 0.5])
+    one_axis = PrescribedPerformanceEstimator(
+        ExponentialPerformance([0.5], [0.01], 1.0), [1.0], c=0.5, n_robots=2
+    )
+    with pytest.raises(DimensionError, match=r"estimator: its k has shape \(1,\)"):
+        FollowerController(_hands(2)[1], team, 1, one_axis)
+    scalar = PrescribedPerformanceEstimator(ExponentialPerformance(0.5, 0.01, 1.0), 1.0, c=0.5)
+    FollowerController(_hands(2)[1], team, 1, scalar)  # one value for every axis: fine
