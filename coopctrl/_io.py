@@ -19,10 +19,42 @@ def _umask() -> int:
     return mask
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: alive
+        return True
+    return True
+
+
+def _remove_stale(parent: Path, prefix: str) -> None:
+    """Remove what a killed writer left in ``parent``: entries named ``prefix<pid>-...`` (a
+    staging folder, an old result set, a temporary file) whose process ``pid`` is gone."""
+    try:
+        entries = list(parent.iterdir())
+    except OSError:
+        return
+    for entry in entries:
+        name = entry.name
+        if not name.startswith(prefix):
+            continue
+        pid = name[len(prefix) :].split("-", 1)[0]
+        if not pid.isdigit() or _alive(int(pid)):
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
+
+
 def _atomic(path: Path, write) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    prefix = f".{path.name}.tmp-"
+    _remove_stale(path.parent, prefix)
+    fd, tmp = tempfile.mkstemp(prefix=f"{prefix}{os.getpid()}-", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as handle:
             write(handle)
@@ -100,15 +132,20 @@ def check_output_folder(path) -> Path:
 def write_result_set(out_dir, write) -> Path:
     """Write a whole result set: ``write(folder)`` fills a staging folder beside ``out_dir``,
     which then replaces ``out_dir``. A failure on the way (a full disk, a crash in a figure)
-    leaves the previous ``out_dir`` as it was and no staging folder behind."""
+    leaves the previous ``out_dir`` as it was and no staging folder behind; what a killed
+    writer left (its staging folder, the set it was replacing) is removed by the next."""
     out = Path(out_dir)
     out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.staging-", dir=out.parent))
+    _remove_stale(out.parent, f".{out.name}.staging-")
+    if out.exists():
+        _remove_stale(out.parent, f".{out.name}.old-")
+    pid = os.getpid()
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.staging-{pid}-", dir=out.parent))
     try:
         write(staging)
         os.chmod(staging, 0o777 & ~_umask())
         if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-{pid}-", dir=out.parent))
             os.rmdir(old)
             os.replace(out, old)
             try:

@@ -14,6 +14,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 from . import __version__
@@ -200,7 +201,8 @@ def _cmd_team(args) -> int:
 def _cmd_sweep(args) -> int:
     from .scenarios.sweep import check_sweep, run_sweep
 
-    check_sweep(args.scenario, args.runs, args.deviation, args.duration, args.workers, args.plant)
+    check_sweep(args.scenario, args.runs, args.deviation, args.duration, args.workers, args.plant,
+                args.scheduler)  # fmt: skip
     with _running():
         summary = run_sweep(
             args.scenario,
@@ -706,6 +708,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main_thread else None
+    shown = warnings.showwarning
+
+    def one_line(message, category, filename, lineno, file=None, line=None) -> None:
+        text = " ".join(str(message).split())  # no file:line, no source line, one line
+        print(f"coopctrl {args.command}: warning: {text}", file=sys.stderr)
+
+    warnings.showwarning = one_line
     try:
         if getattr(args, "out", None) is not None:
             from ._io import check_output_folder
@@ -735,6 +744,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"coopctrl {args.command}: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
     finally:
+        warnings.showwarning = shown
         if in_main_thread:
             signal.signal(signal.SIGTERM, previous)
 

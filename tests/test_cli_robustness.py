@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import signal
 import subprocess
 import sys
@@ -101,6 +102,30 @@ def test_a_write_that_fails_half_way_keeps_the_previous_set(tmp_path, monkeypatc
     assert main(["paper-1d", "--out", str(out), "--quiet", "--config", str(_short(tmp_path))]) == 1
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".res.")] == []
+
+
+def test_what_a_killed_writer_left_is_removed_by_the_next(tmp_path):
+    """A SIGKILL during a write leaves a hidden staging folder or temporary file; the next
+    write of the same result set removes those of dead processes, and leaves a live
+    writer's."""
+    dead = 2**22 + 12345  # above the default pid_max: no such process
+    while True:
+        try:
+            os.kill(dead, 0)
+        except ProcessLookupError:
+            break
+        dead += 1
+    live = os.getppid()
+    for name in (f".res.staging-{dead}-ab", f".res.staging-{live}-cd", f".res.old-{dead}-ef"):
+        (tmp_path / name).mkdir()
+    (tmp_path / "res").mkdir()
+    for name in (f".m.json.tmp-{dead}-x", f".m.json.tmp-{live}-y"):
+        (tmp_path / name).write_text("torn")
+    _io.write_result_set(tmp_path / "res", lambda folder: (folder / "a").write_text("1"))
+    _io.write_json(tmp_path / "m.json", {"a": 1})
+    left = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("."))
+    assert left == sorted([f".m.json.tmp-{live}-y", f".res.staging-{live}-cd"])
+    assert (tmp_path / "res" / "a").read_text() == "1"
 
 
 def _short(tmp_path: Path) -> Path:
@@ -218,6 +243,45 @@ def test_a_sweep_with_failed_rows_exits_1_and_a_rerun_retries_them(tmp_path, mon
         monkeypatch.setattr(sweep, "_paper_1d_run", healthy)
         assert main(args) == 0
     assert json.loads((out / "summary.json").read_text())["failed"] == 0
+
+
+def test_a_bad_scheduler_is_refused_before_anything_is_written(tmp_path, capsys):
+    """A malformed address is bad input (exit 2), an address where nothing listens a failure
+    (exit 1) found before the folder is made: the corrected command runs into the same one."""
+    out = tmp_path / "sw"
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # closed again: nothing listens there
+    for address, code in (("not-an-address", 2), ("tcp://127.0.0.1:99999", 2),
+                          (f"tcp://127.0.0.1:{port}", 1)):  # fmt: skip
+        args = ["sweep", "paper-1d", "--runs", "1", "--deviation", "0.05", "--scheduler",
+                address, "--out", str(out)]  # fmt: skip
+        assert main(args) == code
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "scheduler" in err[0].lower(), err
+        assert not out.exists()
+
+
+def test_warnings_are_one_line_and_a_long_dt_is_exit_2_everywhere(tmp_path, capsys):
+    """A warning is one ``coopctrl CMD: warning: ...`` line (no file:line, no source line);
+    a period longer than a plant step may be is bad input in every 3-D command."""
+    config = tmp_path / "c.toml"
+    config.write_text("filter_margin = 0.05\nduration = 0.3\n")  # a filter far inside its window
+    main(["youbots-3d", "--config", str(config), "--out", str(tmp_path / "w"), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    warned = [line for line in err if ": warning: " in line]
+    assert warned and all(line.startswith("coopctrl youbots-3d: ") for line in err), err
+    assert "alpha =" in warned[0] and "UserWarning" not in warned[0] and ".py" not in warned[0]
+    config.write_text("dt = 0.05\n")
+    for command in (["youbots-3d"], ["heterogeneous"], ["team", "--robots", "3"]):
+        assert main([*command, "--config", str(config), "--out", str(tmp_path / "x")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "dt: must be in (0, 0.02]" in err[0], err
+    spec = tmp_path / "spec.toml"
+    spec.write_text('scenario = "youbots-3d"\ndt = 0.05\ntracking_tolerance = 0.01\n'
+                    "convergence_time = 3.0\n")  # fmt: skip
+    assert main(["design", "--spec", str(spec), "--out", str(tmp_path / "d")]) == 2
+    assert "dt: must be in (0, 0.02]" in capsys.readouterr().err
 
 
 def test_a_lost_scheduler_is_one_line_exit_1_rows_kept(tmp_path, dask_cluster):

@@ -40,13 +40,14 @@ def test_resume_after_an_interrupted_sweep(tmp_path):
         for seed in (0, 2):
             writer.writerow(sweep_run("paper-1d", seed, 0.05, duration=2.0))
         handle.write("3,0.01,0.0")
-    (out / ".sweep.csv.abc.tmp").write_text("garbage")
+    (out / ".sweep.csv.tmp-999999999-abc").write_text("garbage")  # of a killed sweep
     before = {int(r["seed"]): r for r in read_rows(out / "sweep.csv")}
     assert set(before) == {0, 2}
     summary = run_sweep("paper-1d", 4, 0.05, out, duration=2.0, workers=1)
     rows = {int(r["seed"]): r for r in read_rows(out / "sweep.csv")}
     assert set(rows) == {0, 1, 2, 3} and summary["runs"] == 4
     assert rows[0] == before[0] and rows[2] == before[2]  # done seeds were skipped, not redone
+    assert not (out / ".sweep.csv.tmp-999999999-abc").exists()  # removed by the next write
     again = run_sweep("paper-1d", 4, 0.05, out, duration=2.0)  # nothing left: no cluster
     assert again["runs"] == 4
 

@@ -22,7 +22,7 @@ from ..design import Design, DesignSpec, design_team
 from ..errors import ConfigurationError
 from ..robots import load_robot
 from ..sim.metrics import estimation_errors
-from ..sim.plant import ENGINES, solve_grasp_ik
+from ..sim.plant import ENGINES, MAX_DT, solve_grasp_ik
 from . import teams
 from .youbots3d import Youbots3DConfig, run_one, scenario_geometry, team_constants
 
@@ -49,7 +49,8 @@ class DesignKeys:
 
     scenario: str = option("youbots-3d", "the scenario the design is for: " + ", ".join(SCENARIOS),
                            lambda x: x in SCENARIOS, " or ".join(SCENARIOS))  # fmt: skip
-    dt: float = option(1e-3, "control period [s] (required)", positive, "> 0")
+    dt: float = option(1e-3, "control period [s] (required)", lambda x: 0 < x <= MAX_DT,
+                       f"in (0, {MAX_DT}]")  # fmt: skip
     tracking_tolerance: float = option(
         5e-3, "wanted ultimate bound of the box's position tracking error [m] (required)",
         positive, "> 0",

@@ -20,6 +20,8 @@ import io
 import json
 import math
 import os
+import re
+import socket
 import time
 import traceback
 from pathlib import Path
@@ -256,7 +258,9 @@ _MANIFEST = "manifest.json"
 _LOCK = ".sweep.lock"
 
 
-def check_sweep(scenario, runs, deviation, duration=None, workers=2, plant="pinocchio") -> None:
+def check_sweep(
+    scenario, runs, deviation, duration=None, workers=2, plant="pinocchio", scheduler=None
+) -> None:
     """Validate a sweep's arguments (the checks :func:`run_sweep` makes first).
 
     Raises:
@@ -290,6 +294,40 @@ def check_sweep(scenario, runs, deviation, duration=None, workers=2, plant="pino
         from ..sim.mujoco_plant import import_mujoco
 
         import_mujoco()  # a missing extra is one line now, not a failed row per seed
+    if scheduler is not None:
+        _scheduler_endpoint(scheduler)
+
+
+def _scheduler_endpoint(scheduler) -> tuple[str, int]:
+    """``(host, port)`` of a Dask scheduler address ``tcp://host:port``.
+
+    Raises:
+        ConfigurationError: any other form, or a port outside 1..65535.
+    """
+    match = re.fullmatch(r"tcp://([A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):(\d{1,5})", str(scheduler))
+    if match is None or not 1 <= int(match.group(2)) <= 65535:
+        raise ConfigurationError(
+            f"scheduler: an address tcp://HOST:PORT (port 1 to 65535), got {scheduler!r}"
+        )
+    return match.group(1).strip("[]"), int(match.group(2))
+
+
+def _reach_scheduler(scheduler: str) -> None:
+    """Open and close a TCP connection to the scheduler, before anything is written.
+
+    Raises:
+        ClusterError: nothing answers there within 5 s.
+    """
+    from ..errors import ClusterError
+
+    host, port = _scheduler_endpoint(scheduler)
+    try:
+        socket.create_connection((host, port), timeout=5.0).close()
+    except OSError as exc:
+        raise ClusterError(
+            f"cannot reach the Dask scheduler {scheduler}: {exc.strerror or exc}; nothing was"
+            " written"
+        ) from None
 
 
 @contextlib.contextmanager
@@ -391,7 +429,9 @@ def run_sweep(
         ConfigurationError: bad arguments, a folder another sweep writes or that holds another
             sweep. ClusterError: the Dask scheduler was lost (the rows done are kept).
     """
-    check_sweep(scenario, runs, deviation, duration, workers, plant)
+    check_sweep(scenario, runs, deviation, duration, workers, plant, scheduler)
+    if scheduler is not None:
+        _reach_scheduler(scheduler)
     out = Path(out_dir)
     csv_path = out / "sweep.csv"
     header = columns(scenario)

@@ -45,7 +45,7 @@ from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
 from ..object import RigidObject
 from ..robots import ROBOT_NAMES, load_robot
 from ..sim.metrics import run_metrics
-from ..sim.plant import Plant, make_plant
+from ..sim.plant import MAX_DT, Plant, make_plant
 from ..sim.runner import ClosedChainLog, run_closed_chain
 from ..trajectory import MinimumJerkSE3
 
@@ -81,7 +81,7 @@ class TeamConfig:
     """Settings of the team scenarios (none come from the paper)."""
 
     duration: float = option(12.0, "simulated time [s]", positive, "> 0")
-    dt: float = option(1e-3, "plant step [s]", positive, "> 0")
+    dt: float = option(1e-3, "plant step [s]", lambda x: 0 < x <= MAX_DT, f"in (0, {MAX_DT}]")
     box_mass: float = option(2.0, "box mass [kg]", positive, "> 0")
     box_size: float = option(0.6, "side of the square box top [m]", positive, "> 0")
     box_height: float = option(0.1, "box height [m]", positive, "> 0")

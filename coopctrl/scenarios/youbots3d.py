@@ -43,7 +43,7 @@ from ..robots import load_robot
 from ..safety import SafetyLimits
 from ..sim.closed_chain import WristSensor, perturbed, perturbed_object
 from ..sim.metrics import estimation_errors, run_metrics
-from ..sim.plant import Plant, make_plant
+from ..sim.plant import MAX_DT, Plant, make_plant
 from ..sim.runner import ClosedChainLog, run_closed_chain
 from ..trajectory import MinimumJerkSE3
 from ._report import metrics_table
@@ -101,7 +101,8 @@ class Youbots3DConfig:
     """Settings of the two-youBot scenario (none are given by the paper; see the README)."""
 
     duration: float = option(20.0, "simulated time of each run [s]", positive, "> 0")
-    dt: float = option(1e-3, "plant step and control period [s]", positive, "> 0")
+    dt: float = option(1e-3, "plant step and control period [s]", lambda x: 0 < x <= MAX_DT,
+                       f"in (0, {MAX_DT}]")  # fmt: skip
     box_mass: float = option(0.8, "box mass [kg] (youBot payload 0.5 kg per arm)", positive, "> 0")
     box_x: float = option(0.3, "box length between the grippers [m]", positive, "> 0")
     box_y: float = option(0.15, "box width [m]", positive, "> 0")
