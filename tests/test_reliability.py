@@ -111,3 +111,37 @@ def test_soak_ten_minutes_no_growth_of_drift_or_errors():
     errors = np.linalg.norm(log.errors[:, 0, :3], axis=1)
     assert worst(errors, last) <= 1.5 * worst(errors, first) + 1e-4
     assert np.nanmax(np.abs(log.xi)) < 1.0
+
+
+def test_the_real_time_factor_leaves_out_the_first_step():
+    """The first step compiles the kernels on an empty numba cache (seconds): the run's
+    real-time factor is timed after it. A first step made 1 s slower changes it little."""
+    import time
+
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
+    from coopctrl.sim.metrics import run_metrics
+    from coopctrl.sim.runner import run_closed_chain
+
+    cfg = Youbots3DConfig(duration=0.5)
+
+    calls = []
+
+    def factor(slow_first: bool) -> float:
+        setup = build(cfg, "exact")
+        if slow_first:
+            ctrl = setup.controllers[0]
+            prepare = ctrl.prepare
+
+            def slow(*args):
+                if not calls:
+                    time.sleep(1.0)
+                calls.append(1)
+                return prepare(*args)
+
+            ctrl.prepare = slow
+        log = run_closed_chain(setup.plant, setup.controllers, cfg.duration, setup.sensors)
+        assert not slow_first or len(calls) > 100  # the slow first step was taken
+        return run_metrics(log, setup.trajectory)["realtime_factor"]
+
+    plain = factor(False)
+    assert factor(True) > 0.5 * plain

@@ -57,7 +57,9 @@ class ClosedChainLog:
         loop_gains: each controller's force-loop gain its filter was designed for
             (:func:`~coopctrl.sensing.loop_gain`; ``None`` for instantaneous sensing); filters:
             the controllers' wrench filters at the end of the run.
-        wall_time_s: wall time of the run [s].
+        wall_time_s: wall time of the run after its first step [s] (the first step compiles
+            the kernels on an empty cache), so that ``duration/wall_time_s`` is the real-time
+            factor.
         engine: the plant's engine (``"pinocchio"``, ``"mujoco"``).
         nq_robots: each robot's nq (its ``q_i`` is the next block of ``q``).
         joint_limits: the robots' position limits ``(lower, upper)``, in the layout of the
@@ -285,6 +287,8 @@ def run_closed_chain(
     report = max(1, steps // 100)
     try:
         for k in range(steps + 1):
+            if k == 1:  # the first step compiles what it needs: time the run after it
+                start = time.perf_counter()
             t = k * dt
             reads = np.empty((n, 6))  # NaN for a robot that does not step at k (dividers)
             reads.fill(np.nan)
