@@ -377,3 +377,20 @@ def test_warmup_compiles_the_kernels_once_and_says_so(tmp_path):
     assert subprocess.run(cached, env=env, capture_output=True, text=True).stdout.strip() == "True"
     status, err = _on_a_terminal([*run, str(cfg)], env)
     assert status == 0 and "compiling" not in err, err
+
+
+@pytest.mark.parametrize("plant", ["pinocchio", "mujoco"])
+def test_a_start_no_robot_can_hold_is_bad_input_on_both_engines(tmp_path, capsys, plant):
+    """Issue 23: a 5 m box (its start hold needs several times the youBots' efforts) ran to a
+    sensor fault on one engine and to exit 0 on the other; both now refuse it before running,
+    naming the joint."""
+    if plant == "mujoco":
+        pytest.importorskip("mujoco")
+    config = tmp_path / "c.toml"
+    config.write_text("box_x = 5.0\n")
+    out = tmp_path / "out"
+    args = ["youbots-3d", "--config", str(config), "--out", str(out), "--plant", plant]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "x the effort limit of robot 0's joint leader/arm_joint" in err[0]
+    assert not out.exists()

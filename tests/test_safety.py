@@ -525,3 +525,17 @@ def test_a_refused_second_step_teaches_no_period():
     assert ctrl.period is None
     ctrl.step(0.001, q, v, F)
     assert ctrl.period == pytest.approx(1e-3)
+
+
+def test_a_safe_mode_on_exact_readings_is_named_divergence():
+    """Issue 23: where the wrist readings are exact (the plant's true wrenches, no sensor
+    model), readings the robot's model cannot balance are the physics diverging, not a sensor
+    fault; with a sensor model the same stop is a sensor fault."""
+    strict = SafetyLimits(spike_factor=1e-3)  # every true reading is 'implausible'
+    setup = build(MOVING, "exact", safety=strict)
+    with pytest.raises(SimulationDivergedError, match=r"the run diverged at t = .* exact wrist"):
+        run_closed_chain(setup.plant, setup.controllers, MOVING.duration)
+    setup = build(MOVING, "exact", safety=strict)
+    noisy = [WristSensor(noise_std=1e-9, seed=i) for i in range(2)]
+    with pytest.raises(SensorFaultError, match="stopped the run"):
+        run_closed_chain(setup.plant, setup.controllers, MOVING.duration, noisy)

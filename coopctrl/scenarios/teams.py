@@ -182,6 +182,7 @@ def team_setup(kinds, cfg: TeamConfig, plant: str = "pinocchio"):
     c = payload / payload.sum()
     plant = make_plant(plant, plant_robots, box, grasps, cfg.dt)
     plant.initial_state(start, guesses, shares=c)
+    plant.check_hold_efforts()  # a start no robot can hold is bad input, on every engine
     goal = pin.SE3(
         pin.exp3(np.array([0.0, 0.0, cfg.turn])),
         np.array([cfg.travel_x, cfg.travel_y, height + cfg.lift]),

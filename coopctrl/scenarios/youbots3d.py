@@ -31,7 +31,7 @@ from ..controllers import (
     ObjectFollowingPosture,
     TeamConstants,
 )
-from ..errors import ConfigurationError
+from ..errors import ConfigurationError, CoopCtrlError
 from ..estimation import (
     ExplicitReference,
     ExponentialPerformance,
@@ -404,6 +404,7 @@ def build(
     plant = make_plant(engine, plant_robots, plant_box, grasps, cfg.dt, **plant_options)
     internal = team_constants(cfg).internal_wrench_object_frame().reshape(2, 6)
     plant.initial_state(trajectory.pose(0.0), guesses, [cfg.c_leader, cfg.c_follower], internal)
+    plant.check_hold_efforts()  # a start no robot can hold is bad input, on every engine
     sensing = "ideal" if name == "ideal" else "sampled"
     controllers = [build_controller(cfg, name, i, safety, delay) for i in range(2)]
     return Youbots3DSetup(plant, controllers, sensors, trajectory, sensing)
@@ -442,16 +443,20 @@ def run_one(
     """Build and run one of :data:`RUNS` on the engine ``plant`` with readings ``delay``
     samples old (``observer``: see :func:`~coopctrl.sim.runner.run_closed_chain`)."""
     setup = build(cfg, name, plant=plant, delay=delay, **plant_options)
-    log = run_closed_chain(
-        setup.plant,
-        setup.controllers,
-        cfg.duration,
-        setup.sensors,
-        progress=progress,
-        record_every=cfg.log_every,
-        observer=observer,
-        delays=[delay, delay],
-    )
+    try:
+        log = run_closed_chain(
+            setup.plant,
+            setup.controllers,
+            cfg.duration,
+            setup.sensors,
+            progress=progress,
+            record_every=cfg.log_every,
+            observer=observer,
+            delays=[delay, delay],
+        )
+    except CoopCtrlError as exc:  # which run, on which engine
+        exc.args = (f"run {name!r} on {setup.plant.engine}: {exc}",)
+        raise
     run = Youbots3DRun(name, log, setup.plant, setup.trajectory, {})
     run.metrics = _metrics(cfg, run, setup.sensing)
     return run

@@ -274,6 +274,36 @@ class Plant(ABC):
         self._placed, self.time = True, 0.0
         return self.scene_configuration()
 
+    def hold_effort_ratios(self) -> list[np.ndarray]:
+        """Each robot's ``|tau_j|/limit_j`` (nv_i,) to hold the current state still against
+        :attr:`last_wrenches`: ``tau = g(q) - J^T F_i`` (``J`` at the grasp frame, world axes)."""
+        ratios = []
+        for i, robot in enumerate(self.robots):
+            q, _ = self.robot_state(i)
+            data = robot.model.createData()
+            g = pin.computeGeneralizedGravity(robot.model, data, q)
+            pin.computeJointJacobians(robot.model, data, q)
+            pin.updateFramePlacements(robot.model, data)
+            J = pin.getFrameJacobian(robot.model, data, robot.grasp_frame, pin.LOCAL_WORLD_ALIGNED)
+            ratios.append(np.abs(g - J.T @ self.last_wrenches[i]) / robot.effort_limit)
+        return ratios
+
+    def check_hold_efforts(self) -> None:
+        """Refuse a start that no robot can hold: a joint whose still hold
+        (:meth:`hold_effort_ratios`) needs more than its effort limit.
+
+        Raises:
+            ConfigurationError: naming the robot, the joint and the ratio.
+        """
+        for i, ratio in enumerate(self.hold_effort_ratios()):
+            j = int(np.argmax(ratio))
+            if ratio[j] > 1.0:
+                raise ConfigurationError(
+                    f"the start: holding the object still needs {ratio[j]:.3g} x the effort"
+                    f" limit of robot {i}'s joint {self.robots[i].joint_name(j)}; lighten or"
+                    " shrink the object, or move the grasps"
+                )
+
     def hold_wrenches(self, shares=None, internal=None) -> np.ndarray:
         """The grasp wrenches ``F_i`` (N, 6) that hold the object still at the current pose,
         each hand carrying the share ``s_i`` of the weight as if at the centre of mass:

@@ -169,10 +169,16 @@ def _normalized_error(ctrl) -> np.ndarray:
     return np.full(6, np.nan) if xi is None else xi
 
 
-def _check_faults(controllers, t: float) -> None:
-    """Raise if a controller is in its safe mode."""
+def _check_faults(controllers, sensors, t: float) -> None:
+    """Raise if a controller is in its safe mode: a sensor fault, or, where the readings are
+    exact, the physics the readings show (divergence)."""
     for i, ctrl in enumerate(controllers):
         if ctrl.faults.safe_mode:
+            if type(sensors[i]) is WristSensor and sensors[i].is_exact():  # no sensor model
+                raise SimulationDivergedError(
+                    f"the run diverged at t = {t:.3f} s: robot {i}'s exact wrist readings left"
+                    f" what its model can balance ({ctrl.faults.reason})"
+                )
             raise SensorFaultError(
                 f"robot {i} stopped the run at t = {t:.3f} s: {ctrl.faults.reason}; its"
                 " controller is in its safe mode (holding and braking)"
@@ -306,7 +312,7 @@ def run_closed_chain(
                         late = int(jitters[i].integers(0, jitter + 1)) if jitter else 0
                         reads[i] = sensors[i].read(history[delays[i] + late - 1][i])
                         taus[i] = ctrl.step(t, *plant.robot_state(i), reads[i])
-            _check_faults(controllers, t)
+            _check_faults(controllers, sensors, t)
             grasp_error = plant.grasp_error() if k % check_every == 0 else np.nan
             if k % check_every == 0:
                 _check_divergence(controllers, t, limits, grasp_error)
