@@ -374,6 +374,10 @@ class CooperativeController(ABC):
         #: What the guards have seen (:class:`~coopctrl.safety.Faults`).
         self.faults = Faults()
         self._monitor = WristMonitor(safety, robot.effort_limit, self._weight)
+        limit = np.asarray(robot.model.velocityLimit, dtype=float)
+        self._v_plausible = np.where(
+            np.isfinite(limit) & (limit > 0.0), safety.max_speed_factor * limit, np.inf
+        )
         #: Sampled sensing: the filter of the reading (designed at the first step unless given);
         #: ``None`` for instantaneous sensing.
         self.wrench_filter: WrenchFilter | None = (
@@ -536,6 +540,14 @@ class CooperativeController(ABC):
         """
         t_own = self._check_time(t)
         terms = self.robot.update(q, v)
+        if np.any(np.abs(v) > self._v_plausible):
+            self.faults.nonfinite += 1
+            j = int(np.argmax(np.abs(v) / self._v_plausible))
+            raise NonFiniteInputError(
+                f"v: joint {self.robot.joint_name(j)} at {v[j]:.3g} is beyond"
+                f" {self.safety.max_speed_factor:g} x its velocity limit (SafetyLimits."
+                "max_speed_factor): not a measurement; the step is refused"
+            )
         compiled = self._compiled_reference(t_own)
         reference = compiled
         if compiled is None:  # the reference from Python: a trajectory's or an estimator's

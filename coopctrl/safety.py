@@ -64,6 +64,8 @@ class SafetyLimits:
         moving_speed: the object moves when its speed exceeds this [m/s] or its rate this
             [rad/s].
         brake_rate: damping of the safe mode, per unit inertia [1/s].
+        max_speed_factor: a joint velocity beyond this many times the joint's velocity limit
+            (the model's, where it has one) is not a measurement: the step is refused.
     """
 
     max_step_ratio: float = 5.0
@@ -76,12 +78,13 @@ class SafetyLimits:
     stuck_tolerance: float = 1e-9
     moving_speed: float = 0.01
     brake_rate: float = 10.0
+    max_speed_factor: float = 10.0
 
     def __post_init__(self) -> None:
         if positive("max_step_ratio", self.max_step_ratio) <= 1.0:
             raise ConfigurationError(f"max_step_ratio must be > 1, got {self.max_step_ratio!r}")
         for name in ("min_period", "max_period", "spike_factor", "hold_time", "stuck_time",
-                     "brake_rate"):  # fmt: skip
+                     "brake_rate", "max_speed_factor"):  # fmt: skip
             object.__setattr__(self, name, positive(name, getattr(self, name)))
         if self.min_period >= self.max_period:
             raise ConfigurationError(

@@ -148,3 +148,23 @@ def test_config_api_names_the_key():
     cfg = load_config(Paper1DConfig, {"duration": 20})  # an int where a float is expected
     assert cfg.duration == 20.0 and isinstance(cfg.duration, float)
     assert math.isclose(cfg.c_follower, 0.5)
+
+
+def test_a_lost_sensor_stops_the_1d_run_and_absurd_settings_are_refused(tmp_path, capsys):
+    """Issue 23: 2000 of 2001 readings lost ran to exit 0; a 1e300 m amplitude and a 1e-300 kg
+    object were accepted."""
+    from coopctrl.cli import main
+
+    config = tmp_path / "c.toml"
+    config.write_text("force_dropout_rate = 0.99999\nduration = 2.0\n")
+    assert main(["paper-1d", "--config", str(config), "--out", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err
+    assert "force readings were lost for" in err and "the run stops" in err
+    for key, value in (("amplitude", "1e300"), ("m_object", "1e-300"), ("m_leader", "1e9"),
+                       ("omega", "1e6"), ("offset", "-1e9")):  # fmt: skip
+        config.write_text(f"{key} = {value}\n")
+        assert main(["paper-1d", "--config", str(config), "--out", str(tmp_path / "o")]) == 2
+        assert f"{key}: must be in" in capsys.readouterr().err
+    config.write_text("force_dropout_rate = 0.05\nduration = 2.0\n")  # occasional losses run
+    assert main(["paper-1d", "--config", str(config), "--out", str(tmp_path / "o"),
+                 "--quiet"]) == 0  # fmt: skip

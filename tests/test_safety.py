@@ -539,3 +539,25 @@ def test_a_safe_mode_on_exact_readings_is_named_divergence():
     noisy = [WristSensor(noise_std=1e-9, seed=i) for i in range(2)]
     with pytest.raises(SensorFaultError, match="stopped the run"):
         run_closed_chain(setup.plant, setup.controllers, MOVING.duration, noisy)
+
+
+def test_a_joint_velocity_no_robot_reaches_is_refused():
+    """Issue 23: v = 1e100 gave a 'finite' torque of 6e199 N m. A joint velocity beyond
+    max_speed_factor (10) times the model's velocity limit is refused, naming the joint, and
+    changes nothing; 9 x the limit still steps."""
+    setup, twin, calls = _twin_steps(8)
+    ctrls = setup.controllers
+    _same_future(ctrls, twin, calls[:4])
+    t, states, F = calls[4]
+    for c in ctrls:
+        q, v = states[c.index]
+        fast = v.copy()
+        fast[3] = 11.0 * c.robot.model.velocityLimit[3]
+        with pytest.raises(NonFiniteInputError, match=r"v: joint \w+/arm_joint_1 at .* beyond 10"):
+            c.step(t, q, fast, F[c.index])
+    _same_future(ctrls, twin, calls[4:])
+    c = build(MOVING, "exact").controllers[0]
+    plant = build(MOVING, "exact").plant
+    q, v = plant.robot_state(0)
+    v[3] = 9.0 * c.robot.model.velocityLimit[3]
+    assert np.all(np.isfinite(c.step(0.0, q, v, plant.last_wrenches[0])))

@@ -56,13 +56,18 @@ class Paper1DConfig:
     duration: float = option(20.0, "simulated time of each run [s]", positive, "> 0")
     dt: float = option(1e-3, "sample period and RK4 step [s]", positive, "> 0")
     amplitude: float = option(
-        0.5, "x_dl = offset + amplitude sin(omega t): amplitude [m]", lambda x: x >= 0, ">= 0"
-    )
-    omega: float = option(1.0, "angular frequency of x_dl [rad/s]", lambda x: x >= 0, ">= 0")
-    offset: float = option(0.0, "centre of x_dl [m]")
-    m_object: float = option(2.0, "true object mass [kg]", positive, "> 0")
-    m_leader: float = option(10.0, "true leader mass [kg]", positive, "> 0")
-    m_follower: float = option(10.0, "true follower mass [kg]", positive, "> 0")
+        0.5, "x_dl = offset + amplitude sin(omega t): amplitude [m]",
+        lambda x: 0 <= x <= 100, "in [0, 100]",
+    )  # fmt: skip
+    omega: float = option(1.0, "angular frequency of x_dl [rad/s]", lambda x: 0 <= x <= 100,
+                          "in [0, 100]")  # fmt: skip
+    offset: float = option(0.0, "centre of x_dl [m]", lambda x: abs(x) <= 1e3, "in [-1e3, 1e3]")
+    m_object: float = option(2.0, "true object mass [kg]", lambda x: 1e-3 <= x <= 1e4,
+                             "in [1e-3, 1e4]")  # fmt: skip
+    m_leader: float = option(10.0, "true leader mass [kg]", lambda x: 1e-3 <= x <= 1e4,
+                             "in [1e-3, 1e4]")  # fmt: skip
+    m_follower: float = option(10.0, "true follower mass [kg]", lambda x: 1e-3 <= x <= 1e4,
+                               "in [1e-3, 1e4]")  # fmt: skip
     c_leader: float = option(
         0.5, "leader's load share c_l (paper); c_f = 1 - c_l", lambda x: 0 < x < 1, "in (0, 1)"
     )

@@ -29,7 +29,7 @@ import numpy as np
 
 from .._validation import finite, positive
 from ..control import ImpedanceLaw
-from ..errors import ConfigurationError
+from ..errors import ConfigurationError, SensorFaultError
 from ..estimation import TrajectoryEstimator, check_follower_estimator
 from ..trajectory import Trajectory
 
@@ -184,6 +184,9 @@ class LinePlant:
             [0, 1); the controller then holds its last finite reading over the sample (counted
             in :attr:`LineResult.sensor_faults`).
         seed: seed of the dropouts.
+        hold_time: a robot whose readings are lost for longer than this [s] in a row has lost
+            its sensor: the run stops (:class:`~coopctrl.errors.SensorFaultError`), as the 3-D
+            controllers' safe mode stops theirs (``SafetyLimits.hold_time``).
     """
 
     def __init__(
@@ -194,6 +197,7 @@ class LinePlant:
         force_biases=None,
         dropout_rate: float = 0.0,
         seed: int = 0,
+        hold_time: float = 0.05,
     ) -> None:
         self.m_object = positive("m_object", m_object)
         self.m_robots = [positive(f"m_robots[{i}]", m) for i, m in enumerate(m_robots)]
@@ -212,6 +216,7 @@ class LinePlant:
         if not 0.0 <= self.dropout_rate < 1.0:
             raise ConfigurationError(f"dropout_rate must be in [0, 1), got {dropout_rate!r}")
         self.seed = int(seed)
+        self.hold_time = positive("hold_time", hold_time)
 
     def simulate(
         self,
@@ -237,6 +242,7 @@ class LinePlant:
             ConfigurationError: bad arguments, or a controller whose force loop makes the
                 interaction forces undetermined (``1 + alpha_i s_i = 0``).
             EstimatorBoundsError: a follower's start breaks its estimator's bounds.
+            SensorFaultError: a robot's readings lost for longer than :attr:`hold_time`.
         """
         duration = positive("duration", duration)
         dt = positive("dt", dt)
@@ -302,12 +308,22 @@ class LinePlant:
         sixth = dt / 6.0
         none_dropped = [False] * n
         plan, inv_denom = loop_plan(none_dropped)
+        lost = [0] * n  # readings lost in a row, per robot
+        lost_limit = self.hold_time / dt
         for k in range(steps + 1):
             t = k * dt
             if self.dropout_rate:
                 dropped = [k > 0 and held[i] is not None and rng.random() < self.dropout_rate
                            for i in range(n)]  # fmt: skip
                 faults += dropped
+                lost = [m + 1 if d else 0 for m, d in zip(lost, dropped)]
+                if max(lost) > lost_limit:
+                    i = lost.index(max(lost))
+                    raise SensorFaultError(
+                        f"robot {i}'s force readings were lost for {lost[i] * dt:.3g} s in a row"
+                        f" at t = {t:.3f} s (more than hold_time = {self.hold_time:g} s): its"
+                        " sensor is lost, the run stops"
+                    )
                 plan, inv_denom = loop_plan(dropped)
             else:
                 dropped = none_dropped
