@@ -221,6 +221,7 @@ def _histogram(path: Path, scenario, rows, deviation) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     good = [r for r in rows if str(r["error"]) == ""]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), constrained_layout=True)
@@ -239,13 +240,17 @@ def _histogram(path: Path, scenario, rows, deviation) -> None:
         ax.set_xlabel(key + unit)
         ax.set_ylabel("runs")
         ax.grid(alpha=0.3)
+        # few, short tick labels: tight spreads of small numbers overlapped at full precision
+        ax.locator_params(axis="x", nbins=4)
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(-2, 3), useOffset=True)
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # runs are counted
     xi = [float(r["max_abs_xi"]) for r in good]
     if xi and max(xi) >= 0.5:
         axes[0].axvline(1.0, color="k", ls="--", lw=1.0, label="bound |e/rho| = 1")
     elif xi:
         axes[0].plot([], [], " ", label=f"all below the bound |e/rho| = 1 (max {max(xi):.3g})")
     if xi:
-        axes[0].legend(fontsize=8)
+        axes[0].legend(fontsize=8, loc="best")
     _io.write_figure(path, fig)
     plt.close(fig)
 
@@ -482,6 +487,7 @@ def _run_on_dask(scenario, todo, deviation, duration, plant, scheduler, workers,
                 cluster = LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True,
                     dashboard_address=None,
+                    silence_logs=logging.CRITICAL,  # the workers' own loggers, shutdown included
                 )  # fmt: skip
                 client = Client(cluster)
             else:
