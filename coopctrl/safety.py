@@ -78,7 +78,7 @@ class SafetyLimits:
     stuck_tolerance: float = 1e-9
     moving_speed: float = 0.01
     brake_rate: float = 10.0
-    max_speed_factor: float = 10.0
+    max_speed_factor: float = 100.0
 
     def __post_init__(self) -> None:
         if positive("max_step_ratio", self.max_step_ratio) <= 1.0:

@@ -543,8 +543,9 @@ def test_a_safe_mode_on_exact_readings_is_named_divergence():
 
 def test_a_joint_velocity_no_robot_reaches_is_refused():
     """Issue 23: v = 1e100 gave a 'finite' torque of 6e199 N m. A joint velocity beyond
-    max_speed_factor (10) times the model's velocity limit is refused, naming the joint, and
-    changes nothing; 9 x the limit still steps."""
+    max_speed_factor (100) times the model's velocity limit is refused, naming the joint, and
+    changes nothing; 90 x the limit still steps (a wild simulation is physics: the baseline
+    reaches 10 x)."""
     setup, twin, calls = _twin_steps(8)
     ctrls = setup.controllers
     _same_future(ctrls, twin, calls[:4])
@@ -552,12 +553,12 @@ def test_a_joint_velocity_no_robot_reaches_is_refused():
     for c in ctrls:
         q, v = states[c.index]
         fast = v.copy()
-        fast[3] = 11.0 * c.robot.model.velocityLimit[3]
-        with pytest.raises(NonFiniteInputError, match=r"v: joint \w+/arm_joint_1 at .* beyond 10"):
+        fast[3] = 101.0 * c.robot.model.velocityLimit[3]
+        with pytest.raises(NonFiniteInputError, match=r"v: joint \w+/arm_joint_1 at .* beyond 100"):
             c.step(t, q, fast, F[c.index])
     _same_future(ctrls, twin, calls[4:])
     c = build(MOVING, "exact").controllers[0]
     plant = build(MOVING, "exact").plant
     q, v = plant.robot_state(0)
-    v[3] = 9.0 * c.robot.model.velocityLimit[3]
+    v[3] = 90.0 * c.robot.model.velocityLimit[3]
     assert np.all(np.isfinite(c.step(0.0, q, v, plant.last_wrenches[0])))

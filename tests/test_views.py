@@ -77,3 +77,17 @@ def test_the_camera_frames_the_team_and_follows_the_box(tmp_path):
     # the robots are inside the picture, not cropped at its edges
     assert rows.min() > 5 and rows.max() < img.shape[0] - 5
     assert cols.min() > 5 and cols.max() < img.shape[1] - 5
+    # they stand on a floor: below them the picture is the floor's grey, not the sky's blue
+    # (meshcat's own grid showed only far behind them); the default grid is hidden
+    h, w = img.shape[:2]
+    below = img[int(0.85 * h) :, w // 4 : 3 * w // 4, :3]
+    grey = (np.abs(below[..., 0] - below[..., 2]) < 0.08) & (below[..., 0] > 0.35)
+    assert grey.mean() > 0.95, grey.mean()
+    assert any(c.get("type") == "set_object" and c["path"] == "/meshcat/ground" for c in commands)
+    assert any(
+        c.get("type") == "set_property"
+        and c["path"] == "/Grid"
+        and c.get("property") == "visible"
+        and c["value"] is False
+        for c in commands
+    )

@@ -54,11 +54,30 @@ def _camera(model: pin.Model, visual_model: pin.GeometryModel, q: np.ndarray) ->
 
 
 def _frame_camera(vis, radius: float) -> None:
-    """A three-quarter view from (1.1, -1.5, 1.0) radii off the target (meshcat's camera frame
-    is y-up)."""
+    """A view from above the team, (0.9, -1.3, 1.7) radii off the target, high enough that no
+    robot's base in the foreground hides the others (meshcat's camera frame is y-up)."""
     vis["/Cameras/default/rotated/<object>"].set_property(
-        "position", [1.1 * radius, 1.0 * radius, 1.5 * radius]
+        "position", [0.9 * radius, 1.7 * radius, 1.3 * radius]
     )
+
+
+#: The half-width [m] of the floor drawn under the team.
+GROUND_HALF_WIDTH = 8.0
+
+
+def _ground(vis) -> None:
+    """A floor at z = 0 under the robots, part of the scene so that it moves with it
+    (:func:`_target`); meshcat's own grid is hidden (it showed only far behind the robots,
+    which seemed to float)."""
+    import meshcat.geometry as g
+
+    w = GROUND_HALF_WIDTH
+    vis["/meshcat/ground"].set_object(g.Box([2 * w, 2 * w, 0.002]),
+                                      g.MeshLambertMaterial(color=0xffffff))  # fmt: skip
+    vis["/meshcat/ground"].set_transform(
+        np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -0.0015], [0, 0, 0, 1.0]])
+    )
+    vis["/Grid"].set_property("visible", False)
 
 
 def _target(vis, q_row: np.ndarray) -> None:
@@ -68,7 +87,6 @@ def _target(vis, q_row: np.ndarray) -> None:
     T = np.eye(4)
     T[:2, 3] = -q_row[-7:-5]
     vis["/meshcat"].set_transform(T)
-    vis["/Grid"].set_transform(T)
 
 
 def _viewer(model: pin.Model, visual_model: pin.GeometryModel):
@@ -83,7 +101,7 @@ def _viewer(model: pin.Model, visual_model: pin.GeometryModel):
     viz = MeshcatVisualizer(model, pin.GeometryModel(), visual_model)  # no collision copy
     viz.initViewer(viewer=vis, open=False, loadModel=False)
     viz.loadViewerModel(rootNodeName="coopctrl")
-    vis["/Grid"].set_property("visible", True)
+    _ground(vis)
     return vis, viz
 
 
