@@ -24,8 +24,10 @@ def bench(arms, sizes, n_calls: int) -> dict:
     rows = []
     for arm in arms:
         for n in sizes:
-            # k within every team's sampled edge (two youBots on this ring: 0.12; timing only)
-            cfg = TeamConfig(box_size=0.25 * n + 0.3, box_mass=0.5 * n, k=0.1)
+            # k within every team's sampled edge (two youBots on this ring: 0.12; timing only);
+            # a box each team can hold at the start (youBots: 0.5 kg payload per arm)
+            mass = 0.3 if arm == "youbot" else 0.5 * n
+            cfg = TeamConfig(box_size=0.25 * n + 0.3, box_mass=mass, k=0.1)
             plant, controllers, _, _ = build_team([arm] * n, cfg)
             costs = []
             wrenches = np.zeros((n, 6))

@@ -32,7 +32,7 @@ def _run(args, **kw):
         (["paper-1d", "--config", "{dt50}"], "dt: 50 s is too long"),
         (["paper-1d", "--config", "{K}"], "too long for K"),
         (["youbots-3d", "--config", "{far}"], "needs 1.35 m/s of the bases"),
-        (["heterogeneous", "--config", "{het}"], "dt: must be <= duration"),
+        (["heterogeneous", "--config", "{het}"], "dt: must be in (0, 0.02]"),
         (["paper-1d", "--config", "{binary}"], "is not UTF-8 text"),
         (["paper-1d", "--config", "{utf16}"], "is not UTF-8 text"),
     ],

@@ -191,7 +191,7 @@ def test_bad_shapes_types_and_magnitudes_name_the_argument():
         ((t, q, v.astype(np.float32), F[0]), DimensionError, "v must be .* dtype float32"),
         ((t, q, v, F[0].reshape(6, 1)), DimensionError, r"wrench must be .* shape \(6,\)"),
         ((t, q, v, list(F[0])), DimensionError, "wrench must be .* got list"),
-        ((t, q, np.full(8, 1e160), F[0]), NonFiniteInputError, "not be finite"),
+        ((t, q, np.full(8, 1e160), F[0]), NonFiniteInputError, "beyond 100 x its velocity"),
         ((t, q, v, np.full(6, 1e300)), None, None),  # a spike: held, not an error
     ]
     for args, error, match in cases:

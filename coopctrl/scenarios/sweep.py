@@ -303,16 +303,21 @@ def check_sweep(
         _scheduler_endpoint(scheduler)
 
 
-def _scheduler_endpoint(scheduler) -> tuple[str, int]:
-    """``(host, port)`` of a Dask scheduler address ``tcp://host:port``.
+def _scheduler_endpoint(scheduler) -> tuple[str, int] | None:
+    """``(host, port)`` of a Dask scheduler address ``tcp://host:port`` or ``tls://host:port``;
+    ``None`` for an ``inproc://`` one (a scheduler in this process).
 
     Raises:
         ConfigurationError: any other form, or a port outside 1..65535.
     """
-    match = re.fullmatch(r"tcp://([A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):(\d{1,5})", str(scheduler))
+    if re.fullmatch(r"inproc://\S+", str(scheduler)):
+        return None
+    match = re.fullmatch(r"(?:tcp|tls)://([A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):(\d{1,5})",
+                         str(scheduler))  # fmt: skip
     if match is None or not 1 <= int(match.group(2)) <= 65535:
         raise ConfigurationError(
-            f"scheduler: an address tcp://HOST:PORT (port 1 to 65535), got {scheduler!r}"
+            f"scheduler: an address tcp://HOST:PORT or tls://HOST:PORT (port 1 to 65535), got"
+            f" {scheduler!r}"
         )
     return match.group(1).strip("[]"), int(match.group(2))
 
@@ -325,7 +330,10 @@ def _reach_scheduler(scheduler: str) -> None:
     """
     from ..errors import ClusterError
 
-    host, port = _scheduler_endpoint(scheduler)
+    endpoint = _scheduler_endpoint(scheduler)
+    if endpoint is None:
+        return
+    host, port = endpoint
     try:
         socket.create_connection((host, port), timeout=5.0).close()
     except OSError as exc:
