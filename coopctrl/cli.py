@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
+import re
 import signal
 import sys
 import threading
@@ -272,12 +274,26 @@ def _cmd_compliance(args) -> int:
 
 def _process_config(args):
     from .config import load_config
+    from .scenarios.processes import MAX_DELAY, MAX_PORT, TEAM_NAME
     from .scenarios.youbots3d import Youbots3DConfig
 
-    if args.delay < 1:
-        raise ConfigurationError(f"--delay: the readings' age in steps, >= 1, got {args.delay}")
-    if getattr(args, "jitter", 0) < 0:
-        raise ConfigurationError(f"--jitter: extra steps of age, >= 0, got {args.jitter}")
+    if not 1 <= args.delay <= MAX_DELAY:
+        raise ConfigurationError(
+            f"--delay: the readings' age in steps, 1 to {MAX_DELAY}, got {args.delay}"
+        )
+    if not 0 <= getattr(args, "jitter", 0) <= MAX_DELAY - args.delay:
+        raise ConfigurationError(
+            f"--jitter: extra steps of age, 0 to {MAX_DELAY} - --delay, got {args.jitter}"
+        )
+    if not 1 <= args.port <= MAX_PORT:
+        raise ConfigurationError(
+            f"--port: 1 to {MAX_PORT} (the robots listen on --port + 1 and + 2), got {args.port}"
+        )
+    if not re.fullmatch(TEAM_NAME, args.team):
+        raise ConfigurationError(f"--team: letters, digits, '_' and '-' only, got {args.team!r}")
+    timeout = getattr(args, "idle_timeout", 1.0)
+    if not (math.isfinite(timeout) and 0 < timeout <= 3600):
+        raise ConfigurationError(f"--idle-timeout: in (0, 3600] s, got {timeout!r}")
     overrides = {} if args.duration is None else {"duration": args.duration}
     return load_config(Youbots3DConfig, args.config, **overrides)
 
@@ -285,6 +301,7 @@ def _process_config(args):
 def _cmd_serve_plant(args) -> int:
     from .scenarios.processes import serve_plant
 
+    _die_with_parent()
     cfg = _process_config(args)
     with _running():
         study = serve_plant(cfg, args.team, f"tcp/127.0.0.1:{args.port}", args.out,
@@ -296,6 +313,7 @@ def _cmd_serve_plant(args) -> int:
 
 
 def _cmd_run_robot(args) -> int:
+    _die_with_parent()
     from .config import read_config_file
     from .scenarios.processes import run_robot
     from .scenarios.youbots3d import FOLLOWER_CONSTANTS
@@ -352,14 +370,15 @@ def _cmd_team_processes(args) -> int:
         follower = private / "follower.toml"
         _io.write_text(follower, "".join(f"{k} = {v!r}\n" for k, v in
                                          follower_constants(cfg).items()))  # fmt: skip
+        env = {**os.environ, _PARENT_ENV: str(os.getpid())}  # they end with this process
         server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
                                    "--quiet", "--mode", args.mode, "--delay", str(args.delay),
                                    "--jitter", str(args.jitter), *common, *full],
-                                  stderr=subprocess.PIPE, text=True)  # fmt: skip
+                                  stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
         procs.append(server)
         for i, settings in enumerate((full, ["--config", str(follower)])):
             argv = [*me, "run-robot", "--index", str(i), "--quiet", "--delay", str(robot_delay)]
-            procs.append(subprocess.Popen([*argv, *common, *settings]))
+            procs.append(subprocess.Popen([*argv, *common, *settings], env=env))
         code = _wait_for_server(server, procs[1:])
         if code != 0:
             return code  # the server (or the wait) said why, in one line
@@ -405,7 +424,32 @@ def _wait_for_server(server, robots) -> int:
             return 1
         time.sleep(0.1)
     sys.stderr.write(server.communicate()[1])  # the server's own line, when it failed
+    if server.returncode < 0:  # killed by a signal: it wrote nothing, say it here
+        name = signal.Signals(-server.returncode).name
+        print(f"coopctrl team-processes: failed: the plant server was killed by {name}",
+              file=sys.stderr)  # fmt: skip
+        return 1
     return server.returncode
+
+
+#: Set by team-processes in its children's environment: its pid. A child ends with it.
+_PARENT_ENV = "COOPCTRL_TEAM_PARENT"
+
+
+def _die_with_parent() -> None:
+    """In a process team-processes started: end when it ends, however it ends (a parent-death
+    SIGKILL, Linux: nothing more is computed or written, and no Zenoh thread can hold the
+    process at exit), and at once if it is already gone."""
+    parent = os.environ.get(_PARENT_ENV)
+    if not parent:
+        return
+    with contextlib.suppress(OSError, AttributeError):
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    if os.getppid() != int(parent):  # it died before the signal was armed
+        raise _TerminatedError()
 
 
 def _cmd_warmup(args) -> int:
@@ -632,9 +676,13 @@ def _build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_design)
 
     def process_options(p, with_out: bool):
-        p.add_argument("--team", default="team0", help="the team's name in the keys")
-        p.add_argument("--port", type=int, default=7447, help="the server's port on 127.0.0.1")
-        p.add_argument("--delay", type=int, default=1, help="the readings' age in steps")
+        p.add_argument("--team", default="team0",
+                       help="the team's name in the keys ([A-Za-z0-9_-]+)")  # fmt: skip
+        p.add_argument("--port", type=int, default=7447,
+                       help="the server's port on 127.0.0.1 (1 to 65533); robot i's process"
+                       " listens on port + 1 + i")  # fmt: skip
+        p.add_argument("--delay", type=int, default=1,
+                       help="the readings' age in steps (1 to 20, with --jitter)")  # fmt: skip
         p.add_argument("--duration", type=float, default=None, help="simulated seconds")
         p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
         p.add_argument("--quiet", action="store_true", help="print nothing on success")
@@ -736,7 +784,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"coopctrl {args.command}: interrupted", file=sys.stderr)
         return 130
     except _TerminatedError:
-        print(f"coopctrl {args.command}: terminated", file=sys.stderr)
+        if not os.environ.get(_PARENT_ENV):  # team-processes speaks for the processes it ends
+            print(f"coopctrl {args.command}: terminated", file=sys.stderr)
         return 143
     except Exception as exc:  # a failure, not bad input
         if os.environ.get("COOPCTRL_DEBUG"):

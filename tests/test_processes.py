@@ -140,11 +140,61 @@ def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
     assert rows["t"].size > 10 and np.all(np.isfinite(rows["p_o"]))
 
 
+def test_a_killed_parent_takes_its_team_with_it_and_writes_nothing(tmp_path):
+    """``kill -9`` of team-processes: the server and both robots end within 2 s (a
+    parent-death signal), and nothing is written into --out (they ran to the end and wrote a
+    full result set before)."""
+    team, observer = _team_and_observer(tmp_path, "orphans", 60.0)
+    try:
+        torques = []
+        sub = observer.declare_subscriber(torque_key("orphans", 1), lambda s: torques.append(1))
+        deadline = time.time() + 120
+        while time.time() < deadline and len(torques) < 100:  # running: robots answer
+            time.sleep(0.1)
+        sub.undeclare()
+        assert len(torques) >= 100, "the team did not start"
+    finally:
+        observer.close()
+    children = child_processes(team.pid)
+    assert len(children) == 3, children
+    os.kill(team.pid, signal.SIGKILL)
+    team.wait(timeout=10)
+    time.sleep(2.0)
+    assert not still_running(children), child_processes(team.pid)
+    time.sleep(1.0)
+    assert not (tmp_path / "tp").exists()
+
+
+def test_a_server_killed_by_a_signal_is_one_line(tmp_path):
+    team, observer = _team_and_observer(tmp_path, "killed", 60.0)
+    observer.close()
+    deadline = time.time() + 60
+    while time.time() < deadline and len(child_processes(team.pid)) < 3:
+        time.sleep(0.2)
+    time.sleep(3.0)
+    server = [pid for pid, cmd in child_processes(team.pid).items() if "serve-plant" in cmd]
+    assert len(server) == 1
+    os.kill(server[0], signal.SIGKILL)
+    _, err = team.communicate(timeout=60)
+    lines = [x for x in err.strip().splitlines() if x]
+    assert team.returncode == 1 and len(lines) == 1, (team.returncode, lines)
+    assert "the plant server was killed by SIGKILL" in lines[0]
+
+
 def test_bad_process_input_is_refused(tmp_path):
     from coopctrl import ConfigurationError
     from coopctrl.cli import main
 
     assert main(["run-robot", "--index", "5", "--port", str(_free_port()), "--quiet"]) == 2
+    # bounds up front, one line, before anything starts
+    out = str(tmp_path / "never")
+    for bad in (["--delay", "100000"], ["--jitter", "1000000000"], ["--port", "0"],
+                ["--port", "65535"], ["--port", "99999"], ["--team", "*"], ["--team", "**"],
+                ["--team", "a/b"]):  # fmt: skip
+        started = time.monotonic()
+        assert main(["team-processes", "youbots-3d", "--out", out, *bad]) == 2, bad
+        assert time.monotonic() - started < 5.0 and not Path(out).exists()
+    assert main(["run-robot", "--index", "0", "--idle-timeout", "nan"]) == 2
     # a follower's process takes its offline constants only: the leader's path is refused
     port = str(_free_port())
     path = _config(tmp_path, k=1.5, travel_x=0.5)

@@ -32,6 +32,9 @@ from ..errors import ConfigurationError, CoopCtrlError, SensorFaultError
 __all__ = [
     "PROCESS_SCENARIOS",
     "MODES",
+    "MAX_DELAY",
+    "MAX_PORT",
+    "TEAM_NAME",
     "RobotLostError",
     "zenoh_config",
     "robot_zid",
@@ -48,6 +51,13 @@ PROCESS_SCENARIOS = ("youbots-3d",)
 #: The timing modes of the plant server.
 MODES = ("lockstep", "real-time")
 _STOP = -1.0  # a state message whose step is this ends a robot process
+#: The largest readings' age a process team takes, ``--delay`` + ``--jitter`` [steps] (the
+#: sampled loop's edge is below 1 from 4 steps on: the bound is for the memory and the design).
+MAX_DELAY = 20
+#: The largest server port: robot ``i`` listens on port + 1 + i.
+MAX_PORT = 65533
+#: A team's name: a plain key chunk, no Zenoh wildcards.
+TEAM_NAME = r"[A-Za-z0-9_-]+"
 _SERVER_ZID = "5e"
 
 
