@@ -299,12 +299,13 @@ def _process_config(args):
 
 
 def _cmd_serve_plant(args) -> int:
-    from .scenarios.processes import serve_plant
+    from .scenarios.processes import TeamKeys, serve_plant
 
     _die_with_parent()
     cfg = _process_config(args)
+    keys = TeamKeys.read(args.keys, args.team)
     with _running():
-        study = serve_plant(cfg, args.team, f"tcp/127.0.0.1:{args.port}", args.out,
+        study = serve_plant(cfg, args.team, f"tcp/127.0.0.1:{args.port}", args.out, keys,
                             delay=args.delay, mode=args.mode, jitter=args.jitter)  # fmt: skip
     _write(args.out, study.metrics(), study.write)
     _say(args, study.summary_table())
@@ -315,7 +316,7 @@ def _cmd_serve_plant(args) -> int:
 def _cmd_run_robot(args) -> int:
     _die_with_parent()
     from .config import read_config_file
-    from .scenarios.processes import run_robot
+    from .scenarios.processes import TeamKeys, run_robot
     from .scenarios.youbots3d import FOLLOWER_CONSTANTS
 
     if args.index not in (0, 1):
@@ -333,10 +334,23 @@ def _cmd_run_robot(args) -> int:
                 f" ({', '.join(FOLLOWER_CONSTANTS)})"
             )
     cfg = _process_config(args)
+    keys = TeamKeys.read(args.keys, args.team)
     with _running():
-        steps = run_robot(cfg, args.team, args.index, f"tcp/127.0.0.1:{args.port}", args.delay,
-                          args.idle_timeout)  # fmt: skip
+        steps = run_robot(cfg, args.team, args.index, f"tcp/127.0.0.1:{args.port}", keys,
+                          args.delay, args.idle_timeout)  # fmt: skip
     _say(args, f"robot {args.index}: {steps} steps answered")
+    return 0
+
+
+def _cmd_keys(args) -> int:
+    from .scenarios.processes import TEAM_NAME, TeamKeys
+
+    if not re.fullmatch(TEAM_NAME, args.team):
+        raise ConfigurationError(f"--team: letters, digits, '_' and '-' only, got {args.team!r}")
+    if args.out.exists() and any(args.out.iterdir()):
+        raise ConfigurationError(f"--out: {args.out} exists and is not empty")
+    TeamKeys.generate(args.team).write(args.out)
+    _say(args, f"keys of team {args.team!r} in {args.out} (give it to every process: --keys)")
     return 0
 
 
@@ -347,7 +361,7 @@ def _cmd_team_processes(args) -> int:
     import tempfile
 
     from . import _io
-    from .scenarios.processes import _zenoh
+    from .scenarios.processes import TeamKeys, _zenoh
 
     _zenoh()  # one line naming the extra, before anything starts
     _process_config(args)  # bad input: before anything starts
@@ -366,6 +380,12 @@ def _cmd_team_processes(args) -> int:
     procs = []
     private = Path(tempfile.mkdtemp(prefix="coopctrl-team-"))  # 0700: this user's only
     try:
+        # the team's credentials: given, or fresh for this run (nobody else has them)
+        if args.keys is not None:
+            keys_dir = TeamKeys.read(args.keys, args.team).folder
+        else:
+            keys_dir = TeamKeys.generate(args.team).write(private / "keys").folder
+        common += ["--keys", str(keys_dir)]
         # the follower's process is handed its offline constants only, not the leader's path
         follower = private / "follower.toml"
         _io.write_text(follower, "".join(f"{k} = {v!r}\n" for k, v in
@@ -692,7 +712,7 @@ def _build_parser() -> argparse.ArgumentParser:
     for name, func, what in (
         ("serve-plant", _cmd_serve_plant, "the plant server of a team of robot processes"),
         ("team-processes", _cmd_team_processes,
-         "the plant server and one process per robot over Zenoh, in lockstep"),
+         "the plant server and one process per robot over Zenoh, in lockstep or real time"),
     ):  # fmt: skip
         p = sub.add_parser(
             name,
@@ -708,6 +728,12 @@ def _build_parser() -> argparse.ArgumentParser:
         p.add_argument("--jitter", type=int, default=0,
                        help="each reading up to this many steps older (random)")  # fmt: skip
         process_options(p, with_out=True)
+        keys_help = "the team's keys (a folder from coopctrl keys)"
+        if name == "serve-plant":
+            p.add_argument("--keys", type=Path, required=True, help=keys_help)
+        else:
+            p.add_argument("--keys", type=Path, default=None,
+                           help=keys_help + "; default fresh keys for this run")  # fmt: skip
         p.set_defaults(func=func)
     p = sub.add_parser(
         "run-robot",
@@ -719,7 +745,22 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--idle-timeout", type=float, default=60.0,
                    help="seconds without a sample from the server before giving up")  # fmt: skip
     process_options(p, with_out=False)
+    p.add_argument("--keys", type=Path, required=True,
+                   help="the team's keys (a folder from coopctrl keys)")  # fmt: skip
     p.set_defaults(func=_cmd_run_robot)
+    p = sub.add_parser(
+        "keys",
+        help="make a process team's credentials",
+        description="Write fresh credentials for a team of processes into --out (mode 0700):"
+        " a Zenoh user and password for the plant server and for each robot process, and the"
+        " team's random Zenoh id prefix (keys.json and Zenoh's dictionary.txt, mode 0600). Every"
+        " process of the team is given the folder (--keys); a peer without it cannot connect."
+        " team-processes makes fresh keys for each run unless given some.",
+    )
+    p.add_argument("--team", default="team0", help="the team's name ([A-Za-z0-9_-]+)")
+    p.add_argument("--out", required=True, type=Path, help="the keys' folder (created)")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_keys)
 
     p = sub.add_parser(
         "warmup",

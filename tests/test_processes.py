@@ -20,8 +20,8 @@ from _procs import child_processes, still_running
 zenoh = pytest.importorskip("zenoh")
 
 from coopctrl.scenarios.processes import (  # noqa: E402
+    TeamKeys,
     robot_endpoint,
-    robot_zid,
     state_key,
     torque_key,
     zenoh_config,
@@ -44,19 +44,26 @@ def _config(tmp_path: Path, **values) -> Path:
     return path
 
 
+def _keys(tmp_path: Path, team: str) -> TeamKeys:
+    return TeamKeys.generate(team).write(tmp_path / f"keys-{team}")
+
+
 def _team_and_observer(tmp_path: Path, team: str, duration: float):
-    """``team-processes`` for ``team`` (long enough to look at) and a third Zenoh session
-    connected to its server and both robots."""
+    """``team-processes`` for ``team`` (long enough to look at) and a third Zenoh session, the
+    owner's (the team's keys), connected to its server and both robots."""
     port = _free_port()
     cfg = _config(tmp_path, **{**SHORT, "duration": duration})
+    keys = _keys(tmp_path, team)
     proc = subprocess.Popen(
         [*ME, "team-processes", "youbots-3d", "--out", str(tmp_path / "tp"), "--port",
-         str(port), "--team", team, "--config", str(cfg), "--quiet"],
+         str(port), "--team", team, "--config", str(cfg), "--keys", str(keys.folder), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     server = f"tcp/127.0.0.1:{port}"
     endpoints = [server, robot_endpoint(server, 0), robot_endpoint(server, 1)]
-    return proc, zenoh.open(zenoh_config(connect=endpoints))
+    owner = zenoh_config(keys, None, connect=endpoints, zid=keys.zid_prefix + "ee")
+    proc.keys = keys
+    return proc, zenoh.open(owner)
 
 
 def test_lockstep_processes_reproduce_the_in_process_run(tmp_path):
@@ -86,7 +93,7 @@ def test_each_robot_subscribes_to_its_own_state_only(tmp_path):
             for i in range(2):
                 # the robot's routing table lists every subscription it knows, each with the
                 # sessions that declared it: keep those its own session declared
-                zid = robot_zid(i)
+                zid = team.keys.zid(i)
                 prefix = f"@/{zid}/peer/subscriber/"
                 keys = set()
                 for reply in observer.get(prefix + "**"):
@@ -185,7 +192,8 @@ def test_bad_process_input_is_refused(tmp_path):
     from coopctrl import ConfigurationError
     from coopctrl.cli import main
 
-    assert main(["run-robot", "--index", "5", "--port", str(_free_port()), "--quiet"]) == 2
+    keys = ["--keys", str(_keys(tmp_path, "team0").folder)]
+    assert main(["run-robot", "--index", "5", "--port", str(_free_port()), "--quiet", *keys]) == 2
     # bounds up front, one line, before anything starts
     out = str(tmp_path / "never")
     for bad in (["--delay", "100000"], ["--jitter", "1000000000"], ["--port", "0"],
@@ -194,20 +202,27 @@ def test_bad_process_input_is_refused(tmp_path):
         started = time.monotonic()
         assert main(["team-processes", "youbots-3d", "--out", out, *bad]) == 2, bad
         assert time.monotonic() - started < 5.0 and not Path(out).exists()
-    assert main(["run-robot", "--index", "0", "--idle-timeout", "nan"]) == 2
+    assert main(["run-robot", "--index", "0", "--idle-timeout", "nan", *keys]) == 2
     # a follower's process takes its offline constants only: the leader's path is refused
     port = str(_free_port())
     path = _config(tmp_path, k=1.5, travel_x=0.5)
-    assert main(["run-robot", "--index", "1", "--port", port, "--config", str(path)]) == 2
-    assert main(["run-robot", "--index", "1", "--port", port, "--duration", "2"]) == 2
+    assert main(["run-robot", "--index", "1", "--port", port, "--config", str(path), *keys]) == 2
+    assert main(["run-robot", "--index", "1", "--port", port, "--duration", "2", *keys]) == 2
     with pytest.raises(ConfigurationError, match=r"only tcp/127\.0\.0\.1"):
-        zenoh_config(connect=["tcp/10.0.0.1:7447"])
+        zenoh_config(_keys(tmp_path, "x"), 0, connect=["tcp/10.0.0.1:7447"])
+    # keys: another team's, or readable by others, are refused
+    assert main(["run-robot", "--index", "0", "--team", "other", *keys]) == 2
+    loose = _keys(tmp_path, "loose")
+    os.chmod(loose.folder / "keys.json", 0o644)
+    with pytest.raises(ConfigurationError, match="readable by others"):
+        TeamKeys.read(loose.folder, "loose")
 
 
 def test_no_server_and_a_second_server_end_in_one_line(tmp_path):
     port = _free_port()
+    keys = ["--keys", str(_keys(tmp_path, "team0").folder)]
     alone = subprocess.run(
-        [*ME, "run-robot", "--index", "0", "--port", str(port), "--idle-timeout", "2"],
+        [*ME, "run-robot", "--index", "0", "--port", str(port), "--idle-timeout", "2", *keys],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert alone.returncode == 1
@@ -217,13 +232,13 @@ def test_no_server_and_a_second_server_end_in_one_line(tmp_path):
     ]
     first = subprocess.Popen(
         [*ME, "serve-plant", "youbots-3d", "--out", str(tmp_path / "a"), "--port", str(port),
-         "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+         "--quiet", *keys], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
         time.sleep(6.0)  # up and waiting for its robots
         second = subprocess.run(
             [*ME, "serve-plant", "youbots-3d", "--out", str(tmp_path / "b"), "--port",
-             str(port), "--quiet"], capture_output=True, text=True, timeout=120,
+             str(port), "--quiet", *keys], capture_output=True, text=True, timeout=120,
         )  # fmt: skip
         assert second.returncode == 2, second.stderr
         assert len(second.stderr.strip().splitlines()) == 1 and "--port" in second.stderr
@@ -264,14 +279,15 @@ def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
     [b"", b"\x00" * 5, np.array([0.0, np.nan, 1.0]).tobytes(), np.full(3, np.nan).tobytes()],
     ids=["empty", "not-float64", "wrong-shape", "nan"],
 )
-def test_a_malformed_torque_ends_the_step_in_one_line(payload):
+def test_a_malformed_torque_ends_the_step_in_one_line(payload, tmp_path):
     """A robot that answers with garbage: the server's step refuses it at once, naming the
     robot, and never returns a torque with NaN in it."""
     from coopctrl.scenarios.processes import RemoteController, RobotLostError
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    server = zenoh.open(zenoh_config(listen=[endpoint]))
-    robot = zenoh.open(zenoh_config(connect=[endpoint]))
+    keys = TeamKeys.generate("bad").write(tmp_path / "keys")
+    server = zenoh.open(zenoh_config(keys, None, listen=[endpoint]))
+    robot = zenoh.open(zenoh_config(keys, 0, connect=[endpoint]))
     try:
         remote = RemoteController(server, "bad", 0, nv=2, timeout=10.0)
         reply = robot.declare_publisher(torque_key("bad", 0))
@@ -309,3 +325,94 @@ def test_a_robot_process_that_dies_before_connecting_ends_the_run_soon(tmp_path)
     assert len(lines) == 1 and "robot 1's process ended" in lines[0], lines
     time.sleep(0.5)
     assert not still_running(children)
+
+
+def _outsider(endpoints, keys=None):
+    """A Zenoh peer on the team's ports: with no credentials, or with a made-up password."""
+    config = zenoh.Config()
+    config.insert_json5("mode", '"peer"')
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("scouting/gossip/enabled", "false")
+    config.insert_json5("connect/endpoints", json.dumps(endpoints))
+    if keys is not None:
+        config.insert_json5("transport/auth/usrpwd",
+                            json.dumps({"user": "robot1", "password": "guessed"}))  # fmt: skip
+    return zenoh.open(config)
+
+
+def test_an_outsider_can_neither_read_nor_forge_nor_stop_a_team(tmp_path):
+    """A peer on the same machine with the team's name and ports, without its keys (none, or a
+    guessed password): it receives nothing, and its forged torques, forged states, stop
+    messages and liveliness tokens change nothing: the run's results equal the in-process
+    run's, exit 0."""
+    port = _free_port()
+    out = tmp_path / "tp"
+    keys = _keys(tmp_path, "target")
+    team = subprocess.Popen(
+        [*ME, "team-processes", "youbots-3d", "--out", str(out), "--port", str(port),
+         "--team", "target", "--config", str(_config(tmp_path, **SHORT)), "--keys",
+         str(keys.folder), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    server = f"tcp/127.0.0.1:{port}"
+    endpoints = [server, robot_endpoint(server, 0), robot_endpoint(server, 1)]
+    heard = []
+    readers = [_outsider(endpoints), _outsider(endpoints, keys)]
+    forgers = [_outsider(endpoints), _outsider(endpoints, keys)]
+    try:
+        for peer in readers:  # (a session hears its own puts: readers and forgers differ)
+            peer.declare_subscriber("coopctrl/**", lambda s: heard.append(str(s.key_expr)))
+        for peer in forgers:
+            peer.liveliness().declare_token("coopctrl/target/alive/0")
+        deadline = time.time() + 120
+        while team.poll() is None and time.time() < deadline:
+            for peer in readers:
+                admin = list(peer.get("@/**"))
+                heard.extend(str(r.ok.key_expr) for r in admin if r.ok is not None
+                             and not str(r.ok.key_expr).startswith(f"@/{peer.zid()}"))  # fmt: skip
+            for peer in forgers:
+                for i in range(2):  # forged torques, states, a stop, a 1-byte torque
+                    peer.put(torque_key("target", i), np.full(14, 50.0).tobytes())
+                    peer.put(torque_key("target", i), b"\x00")
+                    peer.put(state_key("target", i), np.array([-1.0]).tobytes())
+                    peer.put(state_key("target", i), np.zeros(22).tobytes())
+            time.sleep(0.02)
+        _, err = team.communicate(timeout=60)
+    finally:
+        for peer in readers + forgers:
+            peer.close()
+    assert team.returncode == 0, err
+    assert heard == []
+    remote = json.loads((out / "metrics.json").read_text())["runs"]["exact"]
+    local = run_one(Youbots3DConfig(**SHORT), "exact").metrics
+    for key in ("max_abs_xi", "tracking_error_final_position", "estimation_error_final_position",
+                "constraint_error_max", "peak_effort_ratio", "peak_wrench_leader"):  # fmt: skip
+        assert remote[key] == pytest.approx(local[key], rel=1e-9, abs=1e-15), key
+
+
+def test_a_robot_built_from_other_settings_is_refused_before_the_first_step(tmp_path):
+    """The handshake: each robot presents what its controller was built from; a follower with
+    another gain (or told another delay) is refused by the server, exit 2, naming the robot and
+    the setting, before any step (it ran to exit 0 with 12 x the tracking error)."""
+    port = _free_port()
+    keys = ["--keys", str(_keys(tmp_path, "team0").folder), "--port", str(port)]
+    server_cfg = _config(tmp_path, **SHORT)
+    follower_cfg = tmp_path / "follower.toml"
+    follower_cfg.write_text("k = 1.5\n")
+    server = subprocess.Popen([*ME, "serve-plant", "youbots-3d", "--out", str(tmp_path / "o"),
+                               "--config", str(server_cfg), "--quiet", *keys],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    robots = [subprocess.Popen([*ME, "run-robot", "--index", "0", "--config", str(server_cfg),
+                                "--idle-timeout", "20", "--quiet", *keys]),
+              subprocess.Popen([*ME, "run-robot", "--index", "1", "--config", str(follower_cfg),
+                                "--idle-timeout", "20", "--quiet", *keys])]  # fmt: skip
+    try:
+        _, err = server.communicate(timeout=120)
+    finally:
+        for r in robots:
+            r.kill()
+            r.wait(timeout=30)
+    lines = [x for x in err.strip().splitlines() if x]
+    assert server.returncode == 2 and len(lines) == 1, (server.returncode, lines)
+    assert "robot 1's controller was built with k = 1.5, the plant server's is 2.0" in lines[0]
+    assert not (tmp_path / "o").exists()

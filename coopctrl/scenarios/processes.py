@@ -12,17 +12,26 @@ to their own robot (``pip install 'coopctrl[processes]'``).
 * ``coopctrl team-processes`` starts the server and one process per robot, and ends them all.
 
 Sessions are Zenoh peers with explicit ``tcp/127.0.0.1`` endpoints and multicast scouting off:
-nothing leaves the loopback interface. Each session's Zenoh id says whose it is (robot ``i``:
-``c0`` + ``i``, the server ``5e``), and its admin space is readable, so a third session can list
-the keys every process subscribes to (the decentralization check of the tests).
+nothing leaves the loopback interface. **Every session authenticates** with the team's offline
+credentials (:class:`TeamKeys`: one Zenoh user and password per process, in a folder only its
+owner can read; ``coopctrl keys`` makes them, ``team-processes`` makes fresh ones for each run):
+a peer without them cannot connect, so it can neither read the team's samples nor forge, stop
+or impersonate anything. Each session's Zenoh id is the team's random prefix and whose it is
+(robot ``i``: ``... + i``, the server ``... + ff``), and its admin space is readable by the
+team, so the owner can list the keys every process subscribes to (the decentralization check of
+the tests).
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import os
+import secrets
+import stat
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -36,8 +45,8 @@ __all__ = [
     "MAX_PORT",
     "TEAM_NAME",
     "RobotLostError",
+    "TeamKeys",
     "zenoh_config",
-    "robot_zid",
     "robot_endpoint",
     "state_key",
     "torque_key",
@@ -51,6 +60,7 @@ PROCESS_SCENARIOS = ("youbots-3d",)
 #: The timing modes of the plant server.
 MODES = ("lockstep", "real-time")
 _STOP = -1.0  # a state message whose step is this ends a robot process
+_SERVER = "server"  # the server's user name and the last byte of its Zenoh id (ff)
 #: The largest readings' age a process team takes, ``--delay`` + ``--jitter`` [steps] (the
 #: sampled loop's edge is below 1 from 4 steps on: the bound is for the memory and the design).
 MAX_DELAY = 20
@@ -58,7 +68,6 @@ MAX_DELAY = 20
 MAX_PORT = 65533
 #: A team's name: a plain key chunk, no Zenoh wildcards.
 TEAM_NAME = r"[A-Za-z0-9_-]+"
-_SERVER_ZID = "5e"
 
 
 class RobotLostError(CoopCtrlError):
@@ -75,9 +84,84 @@ def _zenoh():
     return zenoh
 
 
-def robot_zid(index: int) -> str:
-    """The Zenoh id of robot ``index``'s session (hex)."""
-    return f"c0{index:02x}"
+@dataclass(frozen=True)
+class TeamKeys:
+    """A team's offline credentials: a Zenoh user and password for the server and for each
+    robot process, and the team's random Zenoh id prefix.
+
+    On disk (:meth:`write`, :meth:`read`) a folder of mode ``0700`` holding ``keys.json`` and
+    Zenoh's ``dictionary.txt`` (``user:password`` lines), both ``0600``; :meth:`read` refuses
+    files that anyone but their owner can read.
+
+    Attributes:
+        team: the team's name. passwords: user name -> password (``server``, ``robot0``, ...).
+        zid_prefix: 16 hex digits; a session's id is the prefix and two more of whose it is.
+        folder: where the keys were read from (``None`` before :meth:`write`).
+    """
+
+    team: str
+    passwords: dict
+    zid_prefix: str
+    folder: Path | None = None
+
+    @classmethod
+    def generate(cls, team: str, n_robots: int = 2) -> TeamKeys:
+        """Fresh random credentials for the server and ``n_robots`` robots."""
+        users = [_SERVER] + [f"robot{i}" for i in range(n_robots)]
+        return cls(team, {u: secrets.token_hex(16) for u in users}, secrets.token_hex(8))
+
+    @staticmethod
+    def user(index: int | None) -> str:
+        """The user name of robot ``index`` (``None``: the server)."""
+        return _SERVER if index is None else f"robot{index}"
+
+    def zid(self, index: int | None) -> str:
+        """The Zenoh id of robot ``index``'s session (``None``: the server's)."""
+        return self.zid_prefix + ("ff" if index is None else f"{index:02x}")
+
+    def write(self, folder) -> TeamKeys:
+        """Write the keys into ``folder`` (created ``0700``; the files ``0600``)."""
+        folder = Path(folder)
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        os.chmod(folder, 0o700)
+        body = {"team": self.team, "zid_prefix": self.zid_prefix, "passwords": self.passwords}
+        dictionary = "".join(f"{u}:{p}\n" for u, p in self.passwords.items())
+        for name, text in (("keys.json", json.dumps(body, indent=1)),
+                           ("dictionary.txt", dictionary)):  # fmt: skip
+            path = folder / name
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            with os.fdopen(fd, "w") as handle:
+                handle.write(text)
+            os.chmod(path, 0o600)
+        return TeamKeys(self.team, self.passwords, self.zid_prefix, folder)
+
+    @classmethod
+    def read(cls, folder, team: str) -> TeamKeys:
+        """The keys in ``folder`` for ``team``.
+
+        Raises:
+            ConfigurationError: missing or malformed, another team's, or readable by anyone
+                but their owner.
+        """
+        folder = Path(folder)
+        try:
+            for path in (folder / "keys.json", folder / "dictionary.txt"):
+                mode = os.stat(path).st_mode
+                if mode & (stat.S_IRWXG | stat.S_IRWXO):
+                    raise ConfigurationError(
+                        f"--keys: {path} is readable by others (mode {stat.S_IMODE(mode):o});"
+                        " chmod 600 it, or make new keys with coopctrl keys"
+                    )
+            body = json.loads((folder / "keys.json").read_text())
+            keys = cls(str(body["team"]), dict(body["passwords"]), str(body["zid_prefix"]),
+                       folder)  # fmt: skip
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ConfigurationError(f"--keys: no team keys in {folder} ({exc})") from None
+        if keys.team != team:
+            raise ConfigurationError(
+                f"--keys: the keys in {folder} are team {keys.team!r}'s, not {team!r}'s"
+            )
+        return keys
 
 
 def state_key(team: str, index: int) -> str:
@@ -90,10 +174,23 @@ def torque_key(team: str, index: int) -> str:
     return f"coopctrl/{team}/robot/{index}/torque"
 
 
-def zenoh_config(listen=(), connect=(), zid: str | None = None):
-    """A Zenoh peer configuration on explicit loopback endpoints, multicast scouting off, the
-    admin space readable."""
+def settings_key(team: str, index: int) -> str:
+    """Where robot ``index`` answers with what its controller was built from (the handshake)."""
+    return f"coopctrl/{team}/robot/{index}/settings"
+
+
+def zenoh_config(keys: TeamKeys, who: int | None, listen=(), connect=(), zid: str | None = None):
+    """A Zenoh peer configuration for robot ``who`` of the team (``None``: the server) on
+    explicit loopback endpoints, multicast scouting off, authenticated with the team's keys
+    (a peer connects only with a user and password of the team), the admin space readable;
+    ``zid`` another session id than ``who``'s (a second session of the same user).
+
+    Raises:
+        ConfigurationError: keys not written to a folder, or an endpoint off the loopback.
+    """
     zenoh = _zenoh()
+    if not isinstance(keys, TeamKeys) or keys.folder is None:
+        raise ConfigurationError("keys: the team's TeamKeys, read from (or written to) a folder")
     for endpoint in (*listen, *connect):
         if not endpoint.startswith("tcp/127.0.0.1:"):
             raise ConfigurationError(
@@ -107,8 +204,12 @@ def zenoh_config(listen=(), connect=(), zid: str | None = None):
     config.insert_json5("connect/endpoints", json.dumps(list(connect)))
     config.insert_json5("adminspace/enabled", "true")
     config.insert_json5("adminspace/permissions", '{"read": true, "write": false}')
-    if zid is not None:
-        config.insert_json5("id", json.dumps(zid))
+    config.insert_json5("id", json.dumps(keys.zid(who) if zid is None else zid))
+    user = keys.user(who)
+    config.insert_json5("transport/auth/usrpwd", json.dumps({
+        "user": user, "password": keys.passwords[user],
+        "dictionary_file": str(keys.folder / "dictionary.txt"),
+    }))  # fmt: skip
     return config
 
 
@@ -244,9 +345,9 @@ class _WallClock:
         return self._heard.get(remote.index, time.monotonic())
 
 
-def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60.0,
-                step_timeout: float = 5.0, delay: int = 1, mode: str = "lockstep",
-                jitter: int = 0):  # fmt: skip
+def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
+                robots_timeout: float = 60.0, step_timeout: float = 5.0, delay: int = 1,
+                mode: str = "lockstep", jitter: int = 0):  # fmt: skip
     """Run the exact two-youBot run with the controllers in robot processes and
     write its results into ``out_dir`` (as ``coopctrl youbots-3d`` does, one run).
 
@@ -255,6 +356,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60
         team: the team's name in the keys.
         listen: the server's endpoint, ``tcp/127.0.0.1:<port>``.
         out_dir: where the results go.
+        keys: the team's credentials (:class:`TeamKeys`).
         robots_timeout: how long to wait for the robot processes to come up [s].
         step_timeout: how long a robot may take to answer a step [s].
         delay: the readings' age in steps (the robots must be told the same).
@@ -277,7 +379,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60
     zenoh = _zenoh()
     setup = build(cfg, "exact")
     try:
-        session = zenoh.open(zenoh_config(listen=[listen], zid=_SERVER_ZID))
+        session = zenoh.open(zenoh_config(keys, None, listen=[listen]))
     except Exception as exc:  # zenoh raises its own ZError
         raise ConfigurationError(f"--port: cannot listen on {listen}: {exc}") from None
     remotes = []
@@ -292,6 +394,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, robots_timeout: float = 60
             for i, r in enumerate(setup.plant.robots)
         ]
         _wait_for_robots(session, team, len(remotes), robots_timeout)
+        _handshake(session, team, cfg, delay + jitter + (1 if mode == "real-time" else 0))
         start = time.perf_counter()
         try:
             log = run_closed_chain(
@@ -346,6 +449,35 @@ def _save_partial_log(out: Path, log) -> Path:
     return _io.write_bytes(out.with_name(out.name + ".partial.npz"), buffer.getvalue())
 
 
+def _handshake(session, team: str, cfg, robot_delay: int, timeout: float = 10.0) -> None:
+    """Before the first step: every robot answers with the settings its controller was built
+    from and the readings' age it was told; they must be the server's.
+
+    Raises:
+        ConfigurationError: a robot built from other settings, naming the robot and the first
+            setting that differs. RobotLostError: a robot that does not answer.
+    """
+    from .youbots3d import controller_settings
+
+    for i in range(2):
+        expected = {**controller_settings(cfg, i), "delay": robot_delay}
+        replies = [r.ok for r in session.get(settings_key(team, i), timeout=timeout)
+                   if r.ok is not None]  # fmt: skip
+        if len(replies) != 1:
+            raise RobotLostError(f"robot {i} did not present its settings ({len(replies)} answers)")
+        try:
+            given = json.loads(replies[0].payload.to_string())
+        except ValueError:
+            given = {}
+        for name in sorted(set(expected) | set(given)):
+            if given.get(name) != expected.get(name):
+                raise ConfigurationError(
+                    f"robot {i}'s controller was built with {name} = {given.get(name)!r}, the"
+                    f" plant server's is {expected.get(name)!r}: give every process the same"
+                    " --config and --delay"
+                )
+
+
 def _wait_for_robots(session, team: str, n: int, timeout: float) -> None:
     """Until every robot has declared its liveliness token (its subscriber is up)."""
     deadline = time.monotonic() + timeout
@@ -366,8 +498,9 @@ def robot_endpoint(server: str, index: int) -> str:
 
 
 def run_robot(
-    cfg, team: str, index: int, connect: str, delay: int = 1, idle_timeout: float = 60.0
-) -> int:
+    cfg, team: str, index: int, connect: str, keys: TeamKeys, delay: int = 1,
+    idle_timeout: float = 60.0,
+) -> int:  # fmt: skip
     """Robot ``index``'s process: its controller from the offline constants, subscribed to its
     own state key only, until the server says stop; it also listens on
     :func:`robot_endpoint`. Returns the steps it answered.
@@ -376,15 +509,14 @@ def run_robot(
         RobotLostError: no sample from the server for ``idle_timeout`` seconds (it is not
             there, or it died).
     """
-    from .youbots3d import build_controller
+    from .youbots3d import build_controller, controller_settings
 
     zenoh = _zenoh()
     controller = build_controller(cfg, "exact", index, delay=delay)
     nq, nv = controller.robot.nq, controller.robot.nv
     session = zenoh.open(
-        zenoh_config(listen=[robot_endpoint(connect, index)], connect=[connect],
-                     zid=robot_zid(index))
-    )  # fmt: skip
+        zenoh_config(keys, index, listen=[robot_endpoint(connect, index)], connect=[connect])
+    )
     done = threading.Event()
     answered = [0]
     last = [time.monotonic()]
@@ -411,6 +543,9 @@ def run_robot(
         publisher.put(reply.astype(np.float64).tobytes())
         answered[0] += 1
 
+    settings = json.dumps({**controller_settings(cfg, index), "delay": delay})
+    session.declare_queryable(settings_key(team, index),
+                              lambda query: query.reply(query.key_expr, settings))  # fmt: skip
     session.declare_subscriber(state_key(team, index), on_state)
     token = session.liveliness().declare_token(f"coopctrl/{team}/alive/{index}")
     try:

@@ -59,6 +59,8 @@ __all__ = [
     "build_controller",
     "check_gain",
     "FOLLOWER_CONSTANTS",
+    "LEADER_PATH",
+    "controller_settings",
     "follower_constants",
     "follower_sampled_loop",
     "run_one",
@@ -192,6 +194,18 @@ FOLLOWER_CONSTANTS = (
 def follower_constants(cfg: Youbots3DConfig) -> dict:
     """``cfg``'s :data:`FOLLOWER_CONSTANTS`: all a follower's process is handed."""
     return {name: getattr(cfg, name) for name in FOLLOWER_CONSTANTS}
+
+
+#: The leader's path: what the leader knows beyond the followers' constants.
+LEADER_PATH = ("hold", "travel_x", "travel_y", "turn", "lift", "segment")
+
+
+def controller_settings(cfg: Youbots3DConfig, index: int) -> dict:
+    """The settings robot ``index``'s controller is built from (:func:`build_controller`): a
+    follower's offline constants, and for the leader its path too. What a robot process
+    presents to the plant server before the first step."""
+    names = FOLLOWER_CONSTANTS + (LEADER_PATH if index == 0 else ())
+    return {name: getattr(cfg, name) for name in names}
 
 
 GRIPPER_TILT = 0.4  # rad from vertical, towards the box
