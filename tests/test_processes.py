@@ -399,9 +399,11 @@ def test_a_robot_built_from_other_settings_is_refused_before_the_first_step(tmp_
     server_cfg = _config(tmp_path, **SHORT)
     follower_cfg = tmp_path / "follower.toml"
     follower_cfg.write_text("k = 1.5\n")
-    server = subprocess.Popen([*ME, "serve-plant", "youbots-3d", "--out", str(tmp_path / "o"),
-                               "--config", str(server_cfg), "--quiet", *keys],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    server = subprocess.Popen(
+        [*ME, "serve-plant", "youbots-3d", "--out", str(tmp_path / "o"), "--config",
+         str(server_cfg), "--quiet", *keys],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
     robots = [subprocess.Popen([*ME, "run-robot", "--index", "0", "--config", str(server_cfg),
                                 "--idle-timeout", "20", "--quiet", *keys]),
               subprocess.Popen([*ME, "run-robot", "--index", "1", "--config", str(follower_cfg),
