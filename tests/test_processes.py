@@ -418,3 +418,33 @@ def test_a_robot_built_from_other_settings_is_refused_before_the_first_step(tmp_
     assert server.returncode == 2 and len(lines) == 1, (server.returncode, lines)
     assert "robot 1's controller was built with k = 1.5, the plant server's is 2.0" in lines[0]
     assert not (tmp_path / "o").exists()
+
+
+def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
+    """Real time: the follower's process is killed mid-run. The plant server stops within its
+    watchdog (0.1 s, not the 5 s during which the dead robot's last torque flung the box),
+    naming robot 1, exit 1; the grasps held to the end of the log."""
+    from coopctrl.scenarios.processes import WATCHDOG_S
+
+    port = _free_port()
+    cfg = _config(tmp_path, **{**SHORT, "duration": 30.0, "k": 1.5})
+    team = subprocess.Popen(
+        [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out",
+         str(tmp_path / "tp"), "--port", str(port), "--config", str(cfg), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.time() + 60
+    follower = []
+    while time.time() < deadline and not follower:
+        follower = [p for p, c in child_processes(team.pid).items() if "run-robot --index 1" in c]
+        time.sleep(0.2)
+    time.sleep(4.0)  # mid-run
+    os.kill(follower[0], signal.SIGKILL)
+    _, err = team.communicate(timeout=120)
+    lines = [x for x in err.strip().splitlines() if x]
+    assert team.returncode == 1 and len(lines) == 1, lines
+    assert "robot 1 sent no torque for" in lines[0] and "watchdog 100 ms" in lines[0]
+    silent_ms = float(lines[0].split("robot 1 sent no torque for ")[1].split(" ms")[0])
+    assert 1e3 * WATCHDOG_S <= silent_ms < 1e3 * WATCHDOG_S + 50
+    rows = np.load(tmp_path / "tp.partial.npz")
+    assert np.nanmax(rows["constraint_error"]) < 1e-3

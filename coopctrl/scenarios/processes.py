@@ -66,6 +66,9 @@ _SERVER = "server"  # the server's user name and the last byte of its Zenoh id (
 MAX_DELAY = 20
 #: The largest server port: robot ``i`` listens on port + 1 + i.
 MAX_PORT = 65533
+#: Real time: a robot whose torque has not come for this long [s] is lost and the run stops
+#: (100 periods at 1 kHz; the plant would otherwise apply its last torque on and on).
+WATCHDOG_S = 0.1
 #: A team's name: a plain key chunk, no Zenoh wildcards.
 TEAM_NAME = r"[A-Za-z0-9_-]+"
 
@@ -250,6 +253,8 @@ class RemoteController:
             if sent is not None:
                 self.round_trips.append(now - sent)
             self._reply = data
+            if self.clock is not None:  # the watchdog hears fresh replies only
+                self.clock.heard(self)
             self._ready.notify()
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, wrench: np.ndarray) -> np.ndarray:
@@ -285,9 +290,11 @@ class RemoteController:
             self._pub.put(message.tobytes())
         if reply[0] != self._k - 1:
             self.misses += 1
-        if time.monotonic() - self.clock.last_reply(self) > self.timeout:
+        silent = time.monotonic() - self.clock.last_reply(self)
+        if silent > WATCHDOG_S:
             raise RobotLostError(
-                f"robot {self.index} sent no torque for {self.timeout:g} s (its process ended?)"
+                f"robot {self.index} sent no torque for {1e3 * silent:.0f} ms at step {self._k}"
+                f" (watchdog {1e3 * WATCHDOG_S:g} ms): the run stops (its process ended?)"
             )
         return self._unpack(reply)
 
@@ -299,8 +306,6 @@ class RemoteController:
         n = self.nv
         if reply.shape != (1 + n + 6 + 6 + 1,) or not np.all(np.isfinite(reply[1 : 1 + n])):
             raise RobotLostError(f"robot {self.index} sent a malformed torque for step {self._k}")
-        if self.clock is not None:
-            self.clock.heard(self)
         self._error = reply[1 + n : 7 + n].copy()
         xi = reply[7 + n : 13 + n]
         self._xi = None if np.all(np.isnan(xi)) else xi.copy()
@@ -330,10 +335,13 @@ class _WallClock:
     def __init__(self, dt: float) -> None:
         self.dt, self.start = dt, None
         self._heard: dict[int, float] = {}
+        self._ticking = time.monotonic()
 
     def wait_tick(self, k: int) -> None:
-        if self.start is None:
+        if self.start is None:  # the first tick: the watchdog counts from here
             self.start = time.perf_counter() - k * self.dt
+            self._heard.clear()
+            self._ticking = time.monotonic()
         delay = self.start + k * self.dt - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
@@ -342,7 +350,7 @@ class _WallClock:
         self._heard[remote.index] = time.monotonic()
 
     def last_reply(self, remote) -> float:
-        return self._heard.get(remote.index, time.monotonic())
+        return self._heard.get(remote.index, self._ticking)
 
 
 def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
@@ -358,7 +366,8 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         out_dir: where the results go.
         keys: the team's credentials (:class:`TeamKeys`).
         robots_timeout: how long to wait for the robot processes to come up [s].
-        step_timeout: how long a robot may take to answer a step [s].
+        step_timeout: how long a robot may take to answer a step [s] (lockstep; in real time
+            the watchdog :data:`WATCHDOG_S`).
         delay: the readings' age in steps (the robots must be told the same).
         mode: ``"lockstep"`` (deterministic) or ``"real-time"`` (1 kHz wall clock, the latest
             torque applied: one more step of delay, so tell the robots ``delay + 1``).
