@@ -344,7 +344,9 @@ def test_an_outsider_can_neither_read_nor_forge_nor_stop_a_team(tmp_path):
     """A peer on the same machine with the team's name and ports, without its keys (none, or a
     guessed password): it receives nothing, and its forged torques, forged states, stop
     messages and liveliness tokens change nothing: the run's results equal the in-process
-    run's, exit 0."""
+    run's, exit 0. A second session with robot 1's own keys (an insider) at the server is held
+    to robot 1's keys by the server's access control: it hears nothing of robot 0 and its
+    torques for robot 0 do not pass."""
     port = _free_port()
     out = tmp_path / "tp"
     keys = _keys(tmp_path, "target")
@@ -359,6 +361,8 @@ def test_an_outsider_can_neither_read_nor_forge_nor_stop_a_team(tmp_path):
     heard = []
     readers = [_outsider(endpoints), _outsider(endpoints, keys)]
     forgers = [_outsider(endpoints), _outsider(endpoints, keys)]
+    insider = zenoh.open(zenoh_config(keys, 1, connect=[server], zid=keys.zid_prefix + "dd"))
+    insider.declare_subscriber(state_key("target", 0), lambda s: heard.append("insider"))
     try:
         for peer in readers:  # (a session hears its own puts: readers and forgers differ)
             peer.declare_subscriber("coopctrl/**", lambda s: heard.append(str(s.key_expr)))
@@ -376,10 +380,11 @@ def test_an_outsider_can_neither_read_nor_forge_nor_stop_a_team(tmp_path):
                     peer.put(torque_key("target", i), b"\x00")
                     peer.put(state_key("target", i), np.array([-1.0]).tobytes())
                     peer.put(state_key("target", i), np.zeros(22).tobytes())
+            insider.put(torque_key("target", 0), np.full(14, 50.0).tobytes())
             time.sleep(0.02)
         _, err = team.communicate(timeout=60)
     finally:
-        for peer in readers + forgers:
+        for peer in [*readers, *forgers, insider]:
             peer.close()
     assert team.returncode == 0, err
     assert heard == []

@@ -47,6 +47,7 @@ __all__ = [
     "RobotLostError",
     "TeamKeys",
     "zenoh_config",
+    "server_acl",
     "robot_endpoint",
     "state_key",
     "torque_key",
@@ -213,7 +214,40 @@ def zenoh_config(keys: TeamKeys, who: int | None, listen=(), connect=(), zid: st
         "user": user, "password": keys.passwords[user],
         "dictionary_file": str(keys.folder / "dictionary.txt"),
     }))  # fmt: skip
+    if who is None and zid is None:  # the server authorises what each robot may do
+        config.insert_json5("access_control", json.dumps(server_acl(keys)))
     return config
+
+
+def server_acl(keys: TeamKeys) -> dict:
+    """The plant server's access control (Zenoh's ``access_control``), denying by default:
+    robot ``i`` may publish its own torques, subscribe to its own state, declare its own
+    liveliness token and answer for its own settings; the server sends it its state and asks
+    it for its settings. Nothing else passes, whoever asks (another robot of the team included).
+    """
+    rules, subjects, policies = [], [], []
+    robots = sorted(u for u in keys.passwords if u != _SERVER)
+    for user in robots:
+        i = int(user[len("robot") :])
+        mine = {"state": state_key(keys.team, i), "torque": torque_key(keys.team, i),
+                "settings": settings_key(keys.team, i),
+                "alive": f"coopctrl/{keys.team}/alive/{i}"}  # fmt: skip
+        rules += [
+            {"id": f"{user}_in", "permission": "allow", "flows": ["ingress"],
+             "messages": ["put"], "key_exprs": [mine["torque"]]},
+            {"id": f"{user}_declares", "permission": "allow", "flows": ["ingress"],
+             "messages": ["declare_subscriber", "declare_queryable", "liveliness_token", "reply"],
+             "key_exprs": [mine["state"], mine["settings"], mine["alive"]]},
+            {"id": f"{user}_out", "permission": "allow", "flows": ["egress"],
+             "messages": ["put", "query", "declare_subscriber", "liveliness_query",
+                          "declare_liveliness_subscriber"],
+             "key_exprs": list(mine.values())},
+        ]  # fmt: skip
+        subjects.append({"id": user, "usernames": [user]})
+        policies.append({"id": f"{user}_policy", "subjects": [user],
+                         "rules": [f"{user}_in", f"{user}_declares", f"{user}_out"]})  # fmt: skip
+    return {"enabled": True, "default_permission": "deny", "rules": rules,
+            "subjects": subjects, "policies": policies}  # fmt: skip
 
 
 class RemoteController:
