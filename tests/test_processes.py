@@ -66,6 +66,23 @@ def _team_and_observer(tmp_path: Path, team: str, duration: float):
     return proc, zenoh.open(owner)
 
 
+def _running_team(tmp_path: Path, name: str, torques_seen: int):
+    """A 60 s team-processes run once the owner has seen ``torques_seen`` of the follower's
+    torques (mid-run)."""
+    team, observer = _team_and_observer(tmp_path, name, 60.0)
+    try:
+        torques = []
+        sub = observer.declare_subscriber(torque_key(name, 1), lambda s: torques.append(1))
+        deadline = time.time() + 120
+        while time.time() < deadline and len(torques) < torques_seen:
+            time.sleep(0.1)
+        sub.undeclare()
+        assert len(torques) >= torques_seen, "the follower sent no torques"
+    finally:
+        observer.close()
+    return team
+
+
 def test_lockstep_processes_reproduce_the_in_process_run(tmp_path):
     out = tmp_path / "tp"
     proc = subprocess.run(
@@ -118,17 +135,7 @@ def test_each_robot_subscribes_to_its_own_state_only(tmp_path):
 def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
     """The follower's process is killed mid-run: the server stops with one line naming it,
     exit 1, and no process the command started is left."""
-    team, observer = _team_and_observer(tmp_path, "dies", 60.0)
-    try:
-        torques = []
-        sub = observer.declare_subscriber(torque_key("dies", 1), lambda s: torques.append(1))
-        deadline = time.time() + 120
-        while time.time() < deadline and len(torques) < 200:  # mid-run: it has sent torques
-            time.sleep(0.1)
-        sub.undeclare()
-        assert len(torques) >= 200, "the follower sent no torques"
-    finally:
-        observer.close()
+    team = _running_team(tmp_path, "dies", 200)
     children = child_processes(team.pid)
     follower = [pid for pid, cmd in children.items() if "run-robot --index 1" in cmd]
     assert len(children) == 3 and len(follower) == 1, children
@@ -151,17 +158,7 @@ def test_a_killed_parent_takes_its_team_with_it_and_writes_nothing(tmp_path):
     """``kill -9`` of team-processes: the server and both robots end within 2 s (a
     parent-death signal), and nothing is written into --out (they ran to the end and wrote a
     full result set before)."""
-    team, observer = _team_and_observer(tmp_path, "orphans", 60.0)
-    try:
-        torques = []
-        sub = observer.declare_subscriber(torque_key("orphans", 1), lambda s: torques.append(1))
-        deadline = time.time() + 120
-        while time.time() < deadline and len(torques) < 100:  # running: robots answer
-            time.sleep(0.1)
-        sub.undeclare()
-        assert len(torques) >= 100, "the team did not start"
-    finally:
-        observer.close()
+    team = _running_team(tmp_path, "orphans", 100)
     children = child_processes(team.pid)
     assert len(children) == 3, children
     os.kill(team.pid, signal.SIGKILL)
@@ -453,3 +450,14 @@ def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
     assert 1e3 * WATCHDOG_S <= silent_ms < 1e3 * WATCHDOG_S + 50
     rows = np.load(tmp_path / "tp.partial.npz")
     assert np.nanmax(rows["constraint_error"]) < 1e-3
+
+
+def test_team_keys_make_valid_zenoh_ids_every_time(tmp_path):
+    """A Zenoh id may not start with 0: a fresh prefix never does (one in sixteen did)."""
+    for _ in range(200):
+        keys = TeamKeys.generate("t")
+        for who in (None, 0, 1):
+            zid = keys.zid(who)
+            assert zid[0] != "0" and len(zid) == 18 and int(zid, 16) > 0
+    keys = TeamKeys.generate("t").write(tmp_path / "k")
+    zenoh.open(zenoh_config(keys, None, listen=[f"tcp/127.0.0.1:{_free_port()}"])).close()

@@ -99,7 +99,8 @@ class TeamKeys:
 
     Attributes:
         team: the team's name. passwords: user name -> password (``server``, ``robot0``, ...).
-        zid_prefix: 16 hex digits; a session's id is the prefix and two more of whose it is.
+        zid_prefix: 16 hex digits, the first not 0; a session's id is the prefix and two more
+            of whose it is.
         folder: where the keys were read from (``None`` before :meth:`write`).
     """
 
@@ -112,7 +113,9 @@ class TeamKeys:
     def generate(cls, team: str, n_robots: int = 2) -> TeamKeys:
         """Fresh random credentials for the server and ``n_robots`` robots."""
         users = [_SERVER] + [f"robot{i}" for i in range(n_robots)]
-        return cls(team, {u: secrets.token_hex(16) for u in users}, secrets.token_hex(8))
+        # a Zenoh id is a hex number: no leading zero
+        prefix = secrets.choice("123456789abcdef") + secrets.token_hex(8)[1:]
+        return cls(team, {u: secrets.token_hex(16) for u in users}, prefix)
 
     @staticmethod
     def user(index: int | None) -> str:
@@ -161,6 +164,9 @@ class TeamKeys:
                        folder)  # fmt: skip
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise ConfigurationError(f"--keys: no team keys in {folder} ({exc})") from None
+        if not (len(keys.zid_prefix) == 16 and keys.zid_prefix[0] in "123456789abcdef"
+                and all(ch in "0123456789abcdef" for ch in keys.zid_prefix)):  # fmt: skip
+            raise ConfigurationError(f"--keys: a malformed zid_prefix in {folder}")
         if keys.team != team:
             raise ConfigurationError(
                 f"--keys: the keys in {folder} are team {keys.team!r}'s, not {team!r}'s"
