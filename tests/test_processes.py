@@ -97,6 +97,9 @@ def test_lockstep_processes_reproduce_the_in_process_run(tmp_path):
                 "constraint_error_max", "peak_effort_ratio"):  # fmt: skip
         assert remote[key] == pytest.approx(local[key], rel=1e-9, abs=1e-15), key
     assert remote["processes"]["mode"] == "lockstep"
+    # the robots' own filters, as they report them (were listed as None)
+    assert remote["sensing"]["filter_alpha"] == pytest.approx(local["sensing"]["filter_alpha"])
+    assert remote["sensing"]["loop_gain"] == pytest.approx(local["sensing"]["loop_gain"])
 
 
 def test_each_robot_subscribes_to_its_own_state_only(tmp_path):

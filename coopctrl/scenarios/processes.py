@@ -463,6 +463,9 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
             raise
         run = Youbots3DRun("exact", log, setup.plant, setup.trajectory, {})
         run.metrics = _metrics(cfg, run, "sampled")
+        # the filters are the robots' own: as they report them
+        filters, alphas, gains = _robots_filters(session, team, len(remotes))
+        run.metrics["sensing"].update(filters=filters, filter_alpha=alphas, loop_gain=gains)
         trips = np.concatenate([r.round_trips for r in remotes]) * 1e6
         steps = max(1, round(cfg.duration / cfg.dt))
         run.metrics["processes"] = {
@@ -518,13 +521,31 @@ def _handshake(session, team: str, cfg, robot_delay: int, timeout: float = 10.0)
             given = json.loads(replies[0].payload.to_string())
         except ValueError:
             given = {}
-        for name in sorted(set(expected) | set(given)):
+        for name in sorted(set(expected) | (set(given) - set(_RUN_STATE))):
             if given.get(name) != expected.get(name):
                 raise ConfigurationError(
                     f"robot {i}'s controller was built with {name} = {given.get(name)!r}, the"
                     f" plant server's is {expected.get(name)!r}: give every process the same"
                     " --config and --delay"
                 )
+
+
+#: What a robot's settings answer adds once it runs (not compared by the handshake).
+_RUN_STATE = ("filter", "filter_alpha", "loop_gain")
+
+
+def _robots_filters(session, team: str, n: int) -> tuple[list, list, list]:
+    """Each robot's wrench filter as it reports it (``repr``, ``alpha``, the force-loop gain it
+    was designed for), after the run."""
+    names, alphas, gains = [], [], []
+    for i in range(n):
+        replies = [r.ok for r in session.get(settings_key(team, i), timeout=5.0)
+                   if r.ok is not None]  # fmt: skip
+        answer = json.loads(replies[0].payload.to_string()) if replies else {}
+        names.append(answer.get("filter"))
+        alphas.append(answer.get("filter_alpha"))
+        gains.append(answer.get("loop_gain"))
+    return names, alphas, gains
 
 
 def _wait_for_robots(session, team: str, n: int, timeout: float) -> None:
@@ -592,9 +613,17 @@ def run_robot(
         publisher.put(reply.astype(np.float64).tobytes())
         answered[0] += 1
 
-    settings = json.dumps({**controller_settings(cfg, index), "delay": delay})
-    session.declare_queryable(settings_key(team, index),
-                              lambda query: query.reply(query.key_expr, settings))  # fmt: skip
+    settings = {**controller_settings(cfg, index), "delay": delay}
+
+    def on_settings(query) -> None:  # the handshake, and after the run its filter
+        flt = controller.wrench_filter
+        gain = controller.loop_gain
+        answer = {**settings, "filter": None if flt is None else repr(flt),
+                  "filter_alpha": getattr(flt, "alpha", None),
+                  "loop_gain": None if gain is None else float(gain)}  # fmt: skip
+        query.reply(query.key_expr, json.dumps(answer))
+
+    session.declare_queryable(settings_key(team, index), on_settings)
     session.declare_subscriber(state_key(team, index), on_state)
     token = session.liveliness().declare_token(f"coopctrl/{team}/alive/{index}")
     try:
