@@ -723,20 +723,28 @@ READING_IMPLAUSIBLE = 3
 
 @_jit
 def check_reading(
-    F, previous, J, g, limit, l, weight, factor, bound, tolerance, xd_o, moving_speed
+    F, previous, good, has_good, jump, J, g, limit, l, weight, factor, bound, tolerance, xd_o,
+    moving_speed,
 ):  # fmt: skip
     """Classify a wrist reading ``F`` (6,): one of the ``READING_*`` codes.
 
     Implausible: some joint would need ``|(J^T F)_j| > factor (limit_j + |g_j| + |(J^T W)_j|)``
     to balance it, ``W = [weight; l x weight]`` the whole object's weight at the grasp, or some
-    axis exceeds ``bound`` (6,). Unchanged: ``max |F - previous| <= tolerance`` while the object
-    moves (``|v_o|`` or ``|w_o|`` above ``moving_speed``).
+    axis exceeds ``bound`` (6,), or some axis jumps by more than ``jump`` (6,) from both the
+    last raw reading ``previous`` and the last good one (a lone sample: a step of the true
+    wrench is held one sample, then passes as it no longer jumps from ``previous``).
+    Unchanged: ``max |F - previous| <= tolerance`` while the object moves (``|v_o|`` or
+    ``|w_o|`` above ``moving_speed``).
     """
     for i in range(6):
         if not math.isfinite(F[i]):
             return READING_NONFINITE
         if abs(F[i]) > bound[i]:
             return READING_IMPLAUSIBLE
+    if has_good:
+        for i in range(6):
+            if abs(F[i] - previous[i]) > jump[i] and abs(F[i] - good[i]) > jump[i]:
+                return READING_IMPLAUSIBLE
     W = np.empty(6)
     W[0], W[1], W[2] = weight[0], weight[1], weight[2]
     W[3] = l[1] * weight[2] - l[2] * weight[1]
@@ -807,7 +815,7 @@ CONSTANTS_LAYOUT, CONSTANTS_SIZE = _layout(
     ("D", (6,)), ("K", (6,)), ("c", ()), ("inv_mass", ()), ("inertia", (3, 3)),
     ("inertia_inv", (3, 3)), ("weight", (3,)), ("f_int", (6,)), ("has_f_int", ()),
     ("R_oi_T", (3, 3)), ("l_body", (3,)), ("wrench_bound", (6,)), ("spike_factor", ()),
-    ("stuck_tolerance", ()), ("moving_speed", ()),
+    ("stuck_tolerance", ()), ("moving_speed", ()), ("jump", (6,)),
 )  # fmt: skip
 STEP_LAYOUT, STEP_SIZE = _layout(
     ("R_o", (3, 3)), ("p_o", (3,)), ("xd_o", (6,)), ("l", (3,)), ("p_d", (3,)), ("R_d", (3, 3)),
@@ -827,7 +835,7 @@ ESTIMATE_COMMITTED = ESTIMATE_LAYOUT["new_p_df"][0]
 # Python int it is given, but once for every int64
 _K = [np.int64(o) for o, _ in CONSTANTS_LAYOUT.values()]
 (K_D, K_K, K_C, K_INV_MASS, K_INERTIA, K_INERTIA_INV, K_WEIGHT, K_F_INT, K_HAS_F_INT, K_R_OI_T,
- K_L_BODY, K_BOUND, K_SPIKE, K_TOLERANCE, K_SPEED) = _K  # fmt: skip
+ K_L_BODY, K_BOUND, K_SPIKE, K_TOLERANCE, K_SPEED, K_JUMP) = _K  # fmt: skip
 (S_R_O, S_P_O, S_XD_O, S_L, S_P_D, S_R_D, S_XD_D, S_XDD_D, S_ERROR, S_INV_M_O, S_U0, S_ALPHA,
  S_READING) = (np.int64(o) for o, _ in STEP_LAYOUT.values())  # fmt: skip
 (E_P, E_R, E_XD, E_NEW_P, E_NEW_R, E_NEW_XD, E_SPAN, E_RHO_INF, E_DECAY, E_K, E_INV_1MW,
@@ -973,8 +981,8 @@ def sensed_torque(
     """
     l, xd_o = _v3(s, S_L), _v6(s, S_XD_O)
     code = check_reading(
-        F, previous, J, g, limit, l, _v3(k, K_WEIGHT), k[K_SPIKE], _v6(k, K_BOUND),
-        k[K_TOLERANCE], xd_o, k[K_SPEED],
+        F, previous, good, has_good, _v6(k, K_JUMP), J, g, limit, l, _v3(k, K_WEIGHT),
+        k[K_SPIKE], _v6(k, K_BOUND), k[K_TOLERANCE], xd_o, k[K_SPEED],
     )  # fmt: skip
     source = F
     if code >= READING_NONFINITE:

@@ -362,6 +362,11 @@ class CooperativeController(ABC):
         k["R_oi_T"][:], k["l_body"][:] = self._R_oi_T, self._l_body
         k["wrench_bound"][:], k["spike_factor"][:] = safety.wrench_bound, safety.spike_factor
         k["stuck_tolerance"][:], k["moving_speed"][:] = safety.stuck_tolerance, safety.moving_speed
+        # the jump bound (SafetyLimits.jump_factor): the weight, and the weight at the grasp
+        weight = float(np.linalg.norm(self._weight))
+        lever = float(np.linalg.norm(self._l_body))
+        jump = safety.jump_factor * np.repeat([max(weight, 1.0), max(weight * lever, 0.1)], 3)
+        k["jump"][:] = jump
         self._step = np.zeros(kern.STEP_SIZE)
         v = kern.buffer_views(self._step, kern.STEP_LAYOUT)
         self._R_o, self._p_o, self._xd_o, self._l = v["R_o"], v["p_o"], v["xd_o"], v["l"]
@@ -373,7 +378,7 @@ class CooperativeController(ABC):
         self._tau = None
         #: What the guards have seen (:class:`~coopctrl.safety.Faults`).
         self.faults = Faults()
-        self._monitor = WristMonitor(safety, robot.effort_limit, self._weight)
+        self._monitor = WristMonitor(safety, robot.effort_limit, self._weight, jump)
         limit = np.asarray(robot.model.velocityLimit, dtype=float)
         self._v_plausible = np.where(
             np.isfinite(limit) & (limit > 0.0), safety.max_speed_factor * limit, np.inf

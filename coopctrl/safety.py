@@ -64,6 +64,10 @@ class SafetyLimits:
         moving_speed: the object moves when its speed exceeds this [m/s] or its rate this
             [rad/s].
         brake_rate: damping of the safe mode, per unit inertia [1/s].
+        jump_factor: a reading that jumps, on some axis, by more than this many times the
+            object's weight [N] (force axes) or its weight times the grasp's lever [N m]
+            (torque axes) from both the last reading and the last good one is implausible:
+            a lone wrong sample is held, a step of the true wrench passes one sample late.
         max_speed_factor: a joint velocity beyond this many times the joint's velocity limit
             (the model's, where it has one) is not a measurement: the step is refused.
     """
@@ -78,13 +82,14 @@ class SafetyLimits:
     stuck_tolerance: float = 1e-9
     moving_speed: float = 0.01
     brake_rate: float = 10.0
+    jump_factor: float = 2.0
     max_speed_factor: float = 100.0
 
     def __post_init__(self) -> None:
         if positive("max_step_ratio", self.max_step_ratio) <= 1.0:
             raise ConfigurationError(f"max_step_ratio must be > 1, got {self.max_step_ratio!r}")
         for name in ("min_period", "max_period", "spike_factor", "hold_time", "stuck_time",
-                     "brake_rate", "max_speed_factor"):  # fmt: skip
+                     "brake_rate", "jump_factor", "max_speed_factor"):  # fmt: skip
             object.__setattr__(self, name, positive(name, getattr(self, name)))
         if self.min_period >= self.max_period:
             raise ConfigurationError(
@@ -148,8 +153,11 @@ class WristMonitor:
         weight: the object's holding force ``-m g`` (3,) [N].
     """
 
-    def __init__(self, limits: SafetyLimits, effort_limit: np.ndarray, weight: np.ndarray) -> None:
+    def __init__(
+        self, limits: SafetyLimits, effort_limit: np.ndarray, weight: np.ndarray, jump=np.inf
+    ) -> None:
         self.limits = limits
+        self.jump = np.broadcast_to(np.asarray(jump, dtype=float), (6,)).copy()
         #: The robot's joint effort limits (nv,) [N, N m].
         self.effort_limit = np.array(effort_limit, dtype=float)
         self._weight = np.array(weight, dtype=float)
@@ -197,10 +205,12 @@ class WristMonitor:
             DimensionError: ``wrench`` is not a float array of shape (6,).
         """
         F = self.validated(wrench)
-        lim = self.limits
+        lim, s = self.limits, self._state
+        good = s.previous if s.good is None else s.good
         code = kern.check_reading(
-            F, self._state.previous, terms.J, terms.g, self.effort_limit, l, self._weight,
-            lim.spike_factor, lim.wrench_bound, lim.stuck_tolerance, xd_o, lim.moving_speed,
+            F, s.previous, good, s.good is not None, self.jump, terms.J, terms.g,
+            self.effort_limit, l, self._weight, lim.spike_factor, lim.wrench_bound,
+            lim.stuck_tolerance, xd_o, lim.moving_speed,
         )  # fmt: skip
         return self.classified(F, code, t)
 

@@ -562,3 +562,33 @@ def test_a_joint_velocity_no_robot_reaches_is_refused():
     q, v = plant.robot_state(0)
     v[3] = 90.0 * c.robot.model.velocityLimit[3]
     assert np.all(np.isfinite(c.step(0.0, q, v, plant.last_wrenches[0])))
+
+
+@pytest.mark.parametrize("robot", [0, 1])
+def test_a_lone_plausible_sample_is_held_and_a_true_step_passes_one_sample_late(robot):
+    """Issue 23: one 100 N vertical sample passed the spike check (a joint could balance it)
+    and saturated joints for 24-32 samples (peak effort 2.2). A reading that jumps from both
+    the last reading and the last good one by more than twice the object's weight is held for
+    that sample: on the closed chain no clipped sample; on the controller alone the torques are
+    bit-equal to a twin's that never saw it. A lasting step of 20 N is held once, then passes."""
+    setup = build(MOVING, "exact")
+    sensors = [WristSensor(), WristSensor()]
+    sensors[robot] = FaultySensor("spike", 1200, np.array([0.0, 0.0, 100.0, 0.0, 0.0, 0.0]))
+    log = run_closed_chain(setup.plant, setup.controllers, MOVING.duration, sensors)
+    assert setup.controllers[robot].faults.spikes == 1
+    assert log.saturated == 0 and log.peak_effort_ratio < 1.0
+    # the controller alone at a still hold, against a twin fed the clean reading
+    hold = build(HOLD, "exact")
+    ctrl, twin = hold.controllers[robot], build(HOLD, "exact").controllers[robot]
+    q, v = hold.plant.robot_state(robot)
+    F0 = hold.plant.last_wrenches[robot].copy()
+    up = F0 + np.array([0.0, 0.0, 100.0, 0.0, 0.0, 0.0])
+    for k, F in enumerate([F0] * 5 + [up] + [F0] * 5):
+        assert np.array_equal(ctrl.step(k * 1e-3, q, v, F), twin.step(k * 1e-3, q, v, F0)), k
+    assert ctrl.faults.spikes == 1 and twin.faults.spikes == 0
+    stepped = F0 + np.array([0.0, 0.0, 20.0, 0.0, 0.0, 0.0])
+    torques = [ctrl.step((11 + k) * 1e-3, q, v, stepped) for k in range(3)]
+    held = twin.step(11e-3, q, v, F0)
+    assert np.array_equal(torques[0], held)  # held one sample
+    assert not np.allclose(torques[1], twin.step(12e-3, q, v, F0))  # then it passes
+    assert ctrl.faults.spikes == 2 and not ctrl.faults.safe_mode
