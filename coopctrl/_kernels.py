@@ -972,8 +972,9 @@ def sensed_torque(
     filtered, tau,
 ):  # fmt: skip
     """The torque stage of a controller's step in one call: classify the reading
-    (:func:`check_reading`), use the last good one in place of a bad one, low-pass it
-    (``filtered = state + alpha (F - state)``; ``alpha = 0`` passes it), then (9) into ``tau``.
+    (:func:`check_reading`), low-pass it (``filtered = state + alpha (F - state)``; ``alpha = 0``
+    passes it; a bad reading leaves the filter where it was, unfiltered the last good one is
+    used), then (9) into ``tau``.
 
     Returns:
         The reading's ``READING_*`` code, plus :data:`TORQUE_NONFINITE` when ``tau`` is not
@@ -985,12 +986,16 @@ def sensed_torque(
         k[K_SPIKE], _v6(k, K_BOUND), k[K_TOLERANCE], xd_o, k[K_SPEED],
     )  # fmt: skip
     source = F
+    hold = False
     if code >= READING_NONFINITE:
         if not has_good:
             return code
         source = good
+        hold = filter_alpha > 0.0
     for i in range(6):
-        if filter_alpha > 0.0:
+        if hold:
+            filtered[i] = filter_state[i]
+        elif filter_alpha > 0.0:
             filtered[i] = filter_state[i] + filter_alpha * (source[i] - filter_state[i])
         else:
             filtered[i] = source[i]

@@ -2,8 +2,9 @@
 
 With its default :class:`~coopctrl.SafetyLimits`, the follower finds the sample implausible (no
 joint of a youBot could balance it), holds its last good reading for that step and counts it:
-the box does not notice. With the check switched off (``spike_factor`` and ``wrench_bound``
-huge) the sample goes through the wrench filter into the force loop and the grasps break.
+the box does not notice. With the checks switched off (``spike_factor``, ``wrench_bound`` and
+``jump_factor`` huge) the sample goes through the wrench filter into the force loop and the
+grasps break.
 Writes ``results/spike_recovery.png`` (``docs/figures/`` has a copy); run by the tests.
 """
 
@@ -36,7 +37,7 @@ spike = np.array([0.0, 0.0, 1e6, 0.0, 0.0, 0.0])  # N, at t = 1.5 s, in motion
 logs = {}
 for label, safety in [
     ("checked (default)", None),
-    ("unchecked", SafetyLimits(spike_factor=1e12, wrench_bound=1e12)),
+    ("unchecked", SafetyLimits(spike_factor=1e12, wrench_bound=1e12, jump_factor=1e12)),
 ]:
     setup = build(cfg, "exact", safety)
     sensors = [WristSensor(), SpikeOnce(spike, 1501)]

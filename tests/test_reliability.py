@@ -51,7 +51,9 @@ def test_3d_nan_readings_dropouts_bias_and_spikes_never_give_nan_torques():
     assert np.isnan(log.wrench_read).any()  # the controllers did get NaN readings
     assert all(np.all(np.isfinite(t)) for t in log.tau)
     assert np.nanmax(np.abs(log.xi)) < 1.0
-    assert np.nanmax(log.constraint_error) < 1e-4
+    # grasps intact (measured 1.03e-4 m since a lost reading holds the filter: 9.4e-5 m when
+    # the stale reading was filtered again, with 10 clipped samples instead of 3)
+    assert np.nanmax(log.constraint_error) < 2e-4
 
 
 def test_estimator_at_its_barrier_saturates_warns_once_and_recovers():

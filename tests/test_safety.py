@@ -367,6 +367,35 @@ def test_dropouts_within_the_hold_window_are_ridden_through():
     assert np.nanmax(log.constraint_error) < 1e-4
 
 
+class _EveryOtherLost(WristSensor):
+    """An exact sensor that loses every other reading."""
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.count = 0
+
+    def read(self, wrench):
+        self.count += 1
+        return np.full(6, np.nan) if self.count % 2 == 0 else super().read(wrench)
+
+
+@pytest.mark.parametrize("robot", [0, 1])
+def test_every_other_reading_lost_is_ridden_through_without_clipping(robot):
+    """Issue 23: with every other reading lost the leader clipped 292-660 joint samples: the
+    2-sample-old substitute fed its filter a reading older than it was designed for. A lost or
+    implausible reading now leaves the low-pass filter where it was: no clipped sample, the peak
+    effort of a clean run."""
+    cfg = Youbots3DConfig(duration=8.0, hold=1.0, segment=3.0, travel_x=0.6, travel_y=0.2)
+    clean = build(cfg, "exact")
+    peak = run_closed_chain(clean.plant, clean.controllers, cfg.duration).peak_effort_ratio
+    setup = build(cfg, "exact")
+    sensors = [WristSensor(), WristSensor()]
+    sensors[robot] = _EveryOtherLost()
+    log = run_closed_chain(setup.plant, setup.controllers, cfg.duration, sensors)
+    assert setup.controllers[robot].faults.dropouts == 4000
+    assert log.saturated == 0 and log.peak_effort_ratio < 1.05 * peak
+
+
 # -- the estimator's discretisation ---------------------------------------------------------------
 def test_largest_stable_gain_is_the_edge_of_the_radius_and_tighter_than_euler():
     k_max = largest_stable_gain(0.01, 0.5, 20.0, 100.0, 1e-3)
@@ -457,8 +486,8 @@ def test_the_largest_accepted_gain_is_clean_on_the_two_youbots(monkeypatch):
     sample late through its filter; 3.65 here, against 3.91 for instantaneous readings). The
     largest gain it accepts is clean on the closed chain, on both engines: no clipped joint
     sample, peak effort under the limit and no more ringing than the default k = 2. Just above
-    the margin it is refused at the first step; run anyway, 0.965 of the edge rings at 500 Hz
-    and saturates (measured: 1314 clipped samples, peak effort 1.16)."""
+    the margin it is refused at the first step; run anyway, with the sensor's jump check off too
+    (it holds the ring's samples), 0.965 of the edge rings at 500 Hz and saturates."""
     cfg = Youbots3DConfig(log_every=1)
     edge = _sampled_edge(cfg)
     assert 3.5 < edge < largest_stable_gain(0.01, 0.5, 20.0, 100.0, 1e-3)
@@ -476,9 +505,12 @@ def test_the_largest_accepted_gain_is_clean_on_the_two_youbots(monkeypatch):
     from coopctrl.scenarios import youbots3d
 
     monkeypatch.setattr(youbots3d, "PrescribedPerformanceEstimator", _UncheckedLoop)
-    ringing = run_one(dataclasses.replace(cfg, k=0.965 * edge), "exact")
-    assert ringing.metrics["saturated_samples"] > 100
-    assert _ringing(ringing.log) > 100 * reference
+    # nothing stops it (the sensor's jump check, which holds the ring's samples, off too)
+    setup = build(dataclasses.replace(cfg, k=0.965 * edge), "exact",
+                  safety=SafetyLimits(jump_factor=1e12))  # fmt: skip
+    log = run_closed_chain(setup.plant, setup.controllers, cfg.duration, setup.sensors)
+    assert log.saturated > 100
+    assert _ringing(log) > 100 * reference
 
 
 @pytest.mark.filterwarnings("ignore:follower 1. estimation error at its barrier")
