@@ -534,10 +534,14 @@ def test_a_run_that_breaks_its_grasps_ends_with_an_error():
     setup = build(HOLD, "exact")
     for c in setup.controllers:
         c.wrench_filter = WrenchLowPass(1.0)  # unchecked on purpose: no filter
-    with pytest.raises(SimulationDivergedError, match=r"grasps broke at t = 0\.6") as info:
+    # it ends at the grasps (0.62 s) or, the growing readings held by the jump check and the
+    # filter, at the exact readings no joint can balance (0.74 s): divergence either way
+    ended = r"(grasps broke|the run diverged) at t = 0\.[67]"
+    with pytest.raises(SimulationDivergedError, match=ended) as info:
         run_closed_chain(setup.plant, setup.controllers, 1.0)
     partial = info.value.partial_log  # the rows logged until it broke
-    assert 0.6 <= partial.t[-1] < 0.7 and partial.t.size == partial.p_o.shape[0]
+    assert 0.6 <= partial.t[-1] < 0.8 and partial.t.size == partial.p_o.shape[0]
+    assert np.nanmax(partial.constraint_error) < 0.05  # not metres
     with pytest.raises(ConfigurationError, match="grasp_error"):
         DivergenceLimits(grasp_error=0.0)
 
