@@ -51,6 +51,7 @@ __all__ = [
     "robot_endpoint",
     "state_key",
     "torque_key",
+    "settings_key",
     "RemoteController",
     "serve_plant",
     "run_robot",
@@ -573,7 +574,13 @@ def run_robot(
 ) -> int:  # fmt: skip
     """Robot ``index``'s process: its controller from the offline constants, subscribed to its
     own state key only, until the server says stop; it also listens on
-    :func:`robot_endpoint`. Returns the steps it answered.
+    :func:`robot_endpoint`, and answers on :func:`settings_key` with what its controller was
+    built from (the server's handshake). Returns the steps it answered.
+
+    Args:
+        cfg: the settings (a follower's: its offline constants only). team: the team's name.
+        index: 0 (the leader) or 1. connect: the server's endpoint. keys: the team's
+            :class:`TeamKeys`. delay: its readings' age in steps. idle_timeout: [s].
 
     Raises:
         RobotLostError: no sample from the server for ``idle_timeout`` seconds (it is not
