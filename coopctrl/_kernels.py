@@ -770,6 +770,16 @@ def check_reading(
 
 
 @_jit
+def first_beyond(v, limit):
+    """The first index ``j`` with ``|v_j| > limit_j``, or -1 (the velocity plausibility check
+    of a controller's step)."""
+    for j in range(v.shape[0]):
+        if abs(v[j]) > limit[j]:
+            return j
+    return -1
+
+
+@_jit
 def copy_reading(F, good, previous):
     """``good = previous = F`` (6,): a good reading accepted."""
     for i in range(6):

@@ -545,9 +545,9 @@ class CooperativeController(ABC):
         """
         t_own = self._check_time(t)
         terms = self.robot.update(q, v)
-        if np.any(np.abs(v) > self._v_plausible):
+        j = kern.first_beyond(v, self._v_plausible)
+        if j >= 0:
             self.faults.nonfinite += 1
-            j = int(np.argmax(np.abs(v) / self._v_plausible))
             raise NonFiniteInputError(
                 f"v: joint {self.robot.joint_name(j)} at {v[j]:.3g} is beyond"
                 f" {self.safety.max_speed_factor:g} x its velocity limit (SafetyLimits."

@@ -66,7 +66,8 @@ class SafetyLimits:
         brake_rate: damping of the safe mode, per unit inertia [1/s].
         jump_factor: a reading that jumps, on some axis, by more than this many times the
             object's weight [N] (force axes) or its weight times the grasp's lever [N m]
-            (torque axes) from both the last reading and the last good one is implausible:
+            (torque axes; at least 1 N and 0.1 N m) from both the last reading and the last
+            good one is implausible:
             a lone wrong sample is held, a step of the true wrench passes one sample late.
         max_speed_factor: a joint velocity beyond this many times the joint's velocity limit
             (the model's, where it has one) is not a measurement: the step is refused.

@@ -137,3 +137,17 @@ def test_mujoco_reports_its_reset_as_divergence_at_the_step_that_caused_it(capfd
     assert 0.1 < plant.time < 1.0
     assert np.all(np.diff(heights) <= 1e-9)  # it only fell: no jump back to a reset pose
     assert capfd.readouterr().out == ""
+
+
+def test_the_hold_torques_are_a_static_equilibrium_of_the_closed_chain():
+    """The start check's torques (g - J^T F_hold) hold the team still: the constrained dynamics
+    (Pinocchio's constraintDynamics, another algorithm) give zero accelerations under them, and
+    the same torques minus 1 N m on one joint do not."""
+    plant, start, guesses = _plant("pinocchio")
+    plant.initial_state(start, guesses, shares=[0.5, 0.5])
+    torques = plant.hold_torques()
+    a = plant.accelerations(plant.full_torque(torques))
+    assert np.abs(a).max() < 1e-6
+    torques[1][4] -= 1.0
+    assert np.abs(plant.accelerations(plant.full_torque(torques))).max() > 1e-2
+    assert all(r.max() < 1.0 for r in plant.hold_effort_ratios())

@@ -274,10 +274,10 @@ class Plant(ABC):
         self._placed, self.time = True, 0.0
         return self.scene_configuration()
 
-    def hold_effort_ratios(self) -> list[np.ndarray]:
-        """Each robot's ``|tau_j|/limit_j`` (nv_i,) to hold the current state still against
+    def hold_torques(self) -> list[np.ndarray]:
+        """Each robot's torques (nv_i,) [N, N m] that hold the current state still against
         :attr:`last_wrenches`: ``tau = g(q) - J^T F_i`` (``J`` at the grasp frame, world axes)."""
-        ratios = []
+        out = []
         for i, robot in enumerate(self.robots):
             q, _ = self.robot_state(i)
             data = robot.model.createData()
@@ -285,8 +285,12 @@ class Plant(ABC):
             pin.computeJointJacobians(robot.model, data, q)
             pin.updateFramePlacements(robot.model, data)
             J = pin.getFrameJacobian(robot.model, data, robot.grasp_frame, pin.LOCAL_WORLD_ALIGNED)
-            ratios.append(np.abs(g - J.T @ self.last_wrenches[i]) / robot.effort_limit)
-        return ratios
+            out.append(g - J.T @ self.last_wrenches[i])
+        return out
+
+    def hold_effort_ratios(self) -> list[np.ndarray]:
+        """Each robot's ``|tau_j|/limit_j`` (nv_i,) of :meth:`hold_torques`."""
+        return [np.abs(t) / r.effort_limit for t, r in zip(self.hold_torques(), self.robots)]
 
     def check_hold_efforts(self) -> None:
         """Refuse a start that no robot can hold: a joint whose still hold
