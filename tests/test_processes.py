@@ -464,3 +464,15 @@ def test_team_keys_make_valid_zenoh_ids_every_time(tmp_path):
             assert zid[0] != "0" and len(zid) == 18 and int(zid, 16) > 0
     keys = TeamKeys.generate("t").write(tmp_path / "k")
     zenoh.open(zenoh_config(keys, None, listen=[f"tcp/127.0.0.1:{_free_port()}"])).close()
+
+
+def test_the_keys_command_writes_private_keys_once(tmp_path):
+    from coopctrl.cli import main
+
+    out = tmp_path / "k"
+    assert main(["keys", "--team", "t1", "--out", str(out), "--quiet"]) == 0
+    assert (out.stat().st_mode & 0o777) == 0o700
+    assert all((p.stat().st_mode & 0o777) == 0o600 for p in out.iterdir())
+    assert TeamKeys.read(out, "t1").passwords.keys() == {"server", "robot0", "robot1"}
+    assert main(["keys", "--team", "t1", "--out", str(out)]) == 2  # never overwritten
+    assert main(["keys", "--team", "a*", "--out", str(tmp_path / "k2")]) == 2
