@@ -286,9 +286,7 @@ def _process_config(args):
             f"--jitter: extra steps of age, 0 to {MAX_DELAY} - --delay, got {args.jitter}"
         )
     if not 1 <= args.port <= MAX_PORT:
-        raise ConfigurationError(
-            f"--port: 1 to {MAX_PORT} (the robots listen on --port + 1 and + 2), got {args.port}"
-        )
+        raise ConfigurationError(f"--port: the server's port, 1 to {MAX_PORT}, got {args.port}")
     if not re.fullmatch(TEAM_NAME, args.team):
         raise ConfigurationError(f"--team: letters, digits, '_' and '-' only, got {args.team!r}")
     timeout = getattr(args, "idle_timeout", 1.0)
@@ -699,8 +697,8 @@ def _build_parser() -> argparse.ArgumentParser:
         p.add_argument("--team", default="team0",
                        help="the team's name in the keys ([A-Za-z0-9_-]+)")  # fmt: skip
         p.add_argument("--port", type=int, default=7447,
-                       help="the server's port on 127.0.0.1 (1 to 65533); robot i's process"
-                       " listens on port + 1 + i")  # fmt: skip
+                       help="the server's port on 127.0.0.1 (1 to 65535; the only port the"
+                       " team listens on: the robots connect to it)")  # fmt: skip
         p.add_argument("--delay", type=int, default=1,
                        help="the readings' age in steps (1 to 20, with --jitter)")  # fmt: skip
         p.add_argument("--duration", type=float, default=None, help="simulated seconds")

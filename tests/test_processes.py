@@ -4,6 +4,7 @@ space), and a dead robot process ends the run with one line and nothing left run
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -21,7 +22,7 @@ zenoh = pytest.importorskip("zenoh")
 
 from coopctrl.scenarios.processes import (  # noqa: E402
     TeamKeys,
-    robot_endpoint,
+    settings_key,
     state_key,
     torque_key,
     zenoh_config,
@@ -38,6 +39,23 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _listening_ports(pid: int) -> set[int]:
+    """The TCP ports process ``pid`` listens on (its sockets' inodes in ``/proc/net/tcp*``)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        with contextlib.suppress(OSError):
+            target = os.readlink(fd)
+            if target.startswith("socket:["):
+                inodes.add(target[8:-1])
+    ports = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] == "0A" and fields[9] in inodes:  # 0A: LISTEN
+                ports.add(int(fields[1].rsplit(":", 1)[1], 16))
+    return ports
+
+
 def _config(tmp_path: Path, **values) -> Path:
     path = tmp_path / "cfg.toml"
     path.write_text("".join(f"{k} = {v!r}\n" for k, v in values.items()))
@@ -50,7 +68,7 @@ def _keys(tmp_path: Path, team: str) -> TeamKeys:
 
 def _team_and_observer(tmp_path: Path, team: str, duration: float):
     """``team-processes`` for ``team`` (long enough to look at) and a third Zenoh session, the
-    owner's (the team's keys), connected to its server and both robots."""
+    owner's (the server's keys, another session id), connected to its server."""
     port = _free_port()
     cfg = _config(tmp_path, **{**SHORT, "duration": duration})
     keys = _keys(tmp_path, team)
@@ -59,25 +77,24 @@ def _team_and_observer(tmp_path: Path, team: str, duration: float):
          str(port), "--team", team, "--config", str(cfg), "--keys", str(keys.folder), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    server = f"tcp/127.0.0.1:{port}"
-    endpoints = [server, robot_endpoint(server, 0), robot_endpoint(server, 1)]
-    owner = zenoh_config(keys, None, connect=endpoints, zid=keys.zid_prefix + "ee")
-    proc.keys = keys
+    owner = zenoh_config(keys, None, connect=[f"tcp/127.0.0.1:{port}"],
+                         zid=keys.zid_prefix + "ee")  # fmt: skip
+    proc.keys, proc.port = keys, port
     return proc, zenoh.open(owner)
 
 
-def _running_team(tmp_path: Path, name: str, torques_seen: int):
-    """A 60 s team-processes run once the owner has seen ``torques_seen`` of the follower's
-    torques (mid-run)."""
+def _running_team(tmp_path: Path, name: str, steps_seen: int):
+    """A 60 s team-processes run once the owner has seen ``steps_seen`` of the follower's
+    states (mid-run: the server sends step k + 1 once the robots answered step k)."""
     team, observer = _team_and_observer(tmp_path, name, 60.0)
     try:
-        torques = []
-        sub = observer.declare_subscriber(torque_key(name, 1), lambda s: torques.append(1))
+        states = []
+        sub = observer.declare_subscriber(state_key(name, 1), lambda s: states.append(1))
         deadline = time.time() + 120
-        while time.time() < deadline and len(torques) < torques_seen:
+        while time.time() < deadline and len(states) < steps_seen:
             time.sleep(0.1)
         sub.undeclare()
-        assert len(torques) >= torques_seen, "the follower sent no torques"
+        assert len(states) >= steps_seen, "the run made no steps"
     finally:
         observer.close()
     return team
@@ -103,18 +120,18 @@ def test_lockstep_processes_reproduce_the_in_process_run(tmp_path):
 
 
 def test_each_robot_subscribes_to_its_own_state_only(tmp_path):
-    """Seen from a third Zenoh session: every key each robot process subscribes to."""
+    """Seen from a third Zenoh session: every key each robot process subscribes to (the
+    server's routing table lists every subscription declared to it, with the sessions that
+    declared it; the robots connect to nothing else)."""
     team, observer = _team_and_observer(tmp_path, "check", 30.0)
     try:
         subscriptions: dict[int, set[str]] = {}
         deadline = time.time() + 120
         while time.time() < deadline and len(subscriptions) < 2:
             time.sleep(0.5)
+            prefix = f"@/{team.keys.zid(None)}/peer/subscriber/"
             for i in range(2):
-                # the robot's routing table lists every subscription it knows, each with the
-                # sessions that declared it: keep those its own session declared
                 zid = team.keys.zid(i)
-                prefix = f"@/{zid}/peer/subscriber/"
                 keys = set()
                 for reply in observer.get(prefix + "**"):
                     if reply.ok is None:
@@ -127,6 +144,11 @@ def test_each_robot_subscribes_to_its_own_state_only(tmp_path):
         assert subscriptions == {0: {state_key("check", 0)}, 1: {state_key("check", 1)}}
         children = child_processes(team.pid)
         assert len(children) == 3, children  # the server and two robots
+        # only the server listens: no port of a robot for anyone to connect to
+        listening = {pid: _listening_ports(pid) for pid in children}
+        for pid, command in children.items():
+            robot = "run-robot" in command
+            assert listening[pid] == (set() if robot else {team.port}), (command, listening)
     finally:
         observer.close()
         team.send_signal(signal.SIGTERM)
@@ -197,7 +219,7 @@ def test_bad_process_input_is_refused(tmp_path):
     # bounds up front, one line, before anything starts
     out = str(tmp_path / "never")
     for bad in (["--delay", "100000"], ["--jitter", "1000000000"], ["--port", "0"],
-                ["--port", "65535"], ["--port", "99999"], ["--team", "*"], ["--team", "**"],
+                ["--port", "65536"], ["--port", "99999"], ["--team", "*"], ["--team", "**"],
                 ["--team", "a/b"]):  # fmt: skip
         started = time.monotonic()
         assert main(["team-processes", "youbots-3d", "--out", out, *bad]) == 2, bad
@@ -274,15 +296,41 @@ def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
     assert m["constraint_error_max"] < 1e-3 and m["max_abs_xi"] < 1.0
 
 
+def _reply(k: float, tau=(0.0, 0.0)) -> bytes:
+    """A well-formed torque message of a robot with nv = 2 for step ``k``."""
+    return np.concatenate([[k], tau, np.zeros(6), np.full(6, np.nan), [0.0]]).tobytes()
+
+
 @pytest.mark.parametrize(
-    "payload",
-    [b"", b"\x00" * 5, np.array([0.0, np.nan, 1.0]).tobytes(), np.full(3, np.nan).tobytes()],
-    ids=["empty", "not-float64", "wrong-shape", "nan"],
+    ("replies", "match"),
+    [
+        ([b""], "malformed torque message \\(0 bytes, 128 expected\\)"),
+        ([b"\x00" * 5], "malformed torque message \\(5 bytes"),
+        ([np.array([0.0, np.nan, 1.0]).tobytes()], "malformed torque message \\(24 bytes"),
+        ([np.full(16, np.nan).tobytes()], "malformed torque message \\(128 bytes"),
+        ([_reply(0.5)], "malformed"),
+        ([_reply(0.0, (np.nan, 1.0))], "robot 0 sent a non-finite torque for step 0"),
+        ([_reply(7.0)], "a torque for step 7 at step 0 \\(last answered -1\\): out of seq"),
+        ([_reply(0.0), _reply(0.0)], "a torque for step 0 at step 0 \\(last answered 0\\)"),
+    ],
+    ids=[
+        "empty",
+        "not-float64",
+        "wrong-shape",
+        "nan-step",
+        "fractional-step",
+        "nan-torque",
+        "future-step",
+        "second-answer",
+    ],
 )
-def test_a_malformed_torque_ends_the_step_in_one_line(payload, tmp_path):
-    """A robot that answers with garbage: the server's step refuses it at once, naming the
-    robot, and never returns a torque with NaN in it."""
-    from coopctrl.scenarios.processes import RemoteController, RobotLostError
+def test_a_malformed_or_out_of_sequence_torque_is_a_fault_naming_the_robot(
+    replies, match, tmp_path
+):
+    """A robot that answers with garbage, for another step, or twice (a second sender with its
+    keys): the server's step refuses it at once, naming the robot, and never returns a torque
+    with NaN in it, nor one meant for another step."""
+    from coopctrl.scenarios.processes import ProtocolError, RemoteController
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     keys = TeamKeys.generate("bad").write(tmp_path / "keys")
@@ -290,11 +338,16 @@ def test_a_malformed_torque_ends_the_step_in_one_line(payload, tmp_path):
     robot = zenoh.open(zenoh_config(keys, 0, connect=[endpoint]))
     try:
         remote = RemoteController(server, "bad", 0, nv=2, timeout=10.0)
-        reply = robot.declare_publisher(torque_key("bad", 0))
-        robot.declare_subscriber(state_key("bad", 0), lambda sample: reply.put(payload))
+        publisher = robot.declare_publisher(torque_key("bad", 0))
+        robot.declare_subscriber(state_key("bad", 0),
+                                 lambda sample: [publisher.put(r) for r in replies])  # fmt: skip
         time.sleep(0.5)  # the sessions see each other
-        with pytest.raises(RobotLostError, match="robot 0 sent a malformed torque"):
-            remote.step(0.0, np.zeros(3), np.zeros(2), np.zeros(6))  # (a timeout says "no")
+        started = time.monotonic()
+        with pytest.raises(ProtocolError, match=match):  # (a timeout would say "no torque")
+            for _ in range(3):
+                time.sleep(0.05)  # a second answer has come by the next step
+                remote.step(0.0, np.zeros(3), np.zeros(2), np.zeros(6))
+        assert time.monotonic() - started < 2.0
     finally:
         robot.close()
         server.close()
@@ -344,9 +397,10 @@ def test_an_outsider_can_neither_read_nor_forge_nor_stop_a_team(tmp_path):
     """A peer on the same machine with the team's name and ports, without its keys (none, or a
     guessed password): it receives nothing, and its forged torques, forged states, stop
     messages and liveliness tokens change nothing: the run's results equal the in-process
-    run's, exit 0. A second session with robot 1's own keys (an insider) at the server is held
-    to robot 1's keys by the server's access control: it hears nothing of robot 0 and its
-    torques for robot 0 do not pass."""
+    run's, exit 0. Sessions with robot 1's own keys (an insider) at the server are held to
+    robot 1's keys by the server's access control: they hear nothing of robot 0, and their
+    torques and states for robot 0, a stop for robot 1 and a query of robot 0's settings do
+    not pass. (The robots listen on no port: the server is the only way in.)"""
     port = _free_port()
     out = tmp_path / "tp"
     keys = _keys(tmp_path, "target")
@@ -357,12 +411,14 @@ def test_an_outsider_can_neither_read_nor_forge_nor_stop_a_team(tmp_path):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     server = f"tcp/127.0.0.1:{port}"
-    endpoints = [server, robot_endpoint(server, 0), robot_endpoint(server, 1)]
+    endpoints = [server]  # the robots listen on no port (test_each_robot_subscribes_...)
     heard = []
     readers = [_outsider(endpoints), _outsider(endpoints, keys)]
     forgers = [_outsider(endpoints), _outsider(endpoints, keys)]
     insider = zenoh.open(zenoh_config(keys, 1, connect=[server], zid=keys.zid_prefix + "dd"))
     insider.declare_subscriber(state_key("target", 0), lambda s: heard.append("insider"))
+    insider.declare_subscriber(torque_key("target", 0), lambda s: heard.append("insider"))
+    forger = zenoh.open(zenoh_config(keys, 1, connect=[server], zid=keys.zid_prefix + "dc"))
     try:
         for peer in readers:  # (a session hears its own puts: readers and forgers differ)
             peer.declare_subscriber("coopctrl/**", lambda s: heard.append(str(s.key_expr)))
@@ -380,11 +436,18 @@ def test_an_outsider_can_neither_read_nor_forge_nor_stop_a_team(tmp_path):
                     peer.put(torque_key("target", i), b"\x00")
                     peer.put(state_key("target", i), np.array([-1.0]).tobytes())
                     peer.put(state_key("target", i), np.zeros(22).tobytes())
-            insider.put(torque_key("target", 0), np.full(14, 50.0).tobytes())
+            forger.put(torque_key("target", 0), np.full(14, 50.0).tobytes())
+            forger.put(state_key("target", 0), np.zeros(22).tobytes())
+            forger.put(state_key("target", 1), np.array([-1.0]).tobytes())
+            heard.extend(
+                "insider's query"
+                for r in forger.get(settings_key("target", 0), timeout=0.05)
+                if r.ok is not None
+            )
             time.sleep(0.02)
         _, err = team.communicate(timeout=60)
     finally:
-        for peer in [*readers, *forgers, insider]:
+        for peer in [*readers, *forgers, insider, forger]:
             peer.close()
     assert team.returncode == 0, err
     assert heard == []

@@ -16,10 +16,11 @@ nothing leaves the loopback interface. **Every session authenticates** with the 
 credentials (:class:`TeamKeys`: one Zenoh user and password per process, in a folder only its
 owner can read; ``coopctrl keys`` makes them, ``team-processes`` makes fresh ones for each run):
 a peer without them cannot connect, so it can neither read the team's samples nor forge, stop
-or impersonate anything. Each session's Zenoh id is the team's random prefix and whose it is
-(robot ``i``: ``... + i``, the server ``... + ff``), and its admin space is readable by the
-team, so the owner can list the keys every process subscribes to (the decentralization check of
-the tests).
+or impersonate anything. Only the server listens; the robots connect to it, and its access
+control (:func:`server_acl`) holds each robot's user to that robot's own keys. Each session's
+Zenoh id is the team's random prefix and whose it is (robot ``i``: ``... + i``, the server
+``... + ff``); the owner (the server's user) can read the server's admin space, which lists the
+keys every robot subscribes to (the decentralization check of the tests).
 """
 
 from __future__ import annotations
@@ -45,10 +46,10 @@ __all__ = [
     "MAX_PORT",
     "TEAM_NAME",
     "RobotLostError",
+    "ProtocolError",
     "TeamKeys",
     "zenoh_config",
     "server_acl",
-    "robot_endpoint",
     "state_key",
     "torque_key",
     "settings_key",
@@ -66,8 +67,8 @@ _SERVER = "server"  # the server's user name and the last byte of its Zenoh id (
 #: The largest readings' age a process team takes, ``--delay`` + ``--jitter`` [steps] (the
 #: sampled loop's edge is below 1 from 4 steps on: the bound is for the memory and the design).
 MAX_DELAY = 20
-#: The largest server port: robot ``i`` listens on port + 1 + i.
-MAX_PORT = 65533
+#: The largest server port (the robot processes listen on none: they connect to the server).
+MAX_PORT = 65535
 #: Real time: a robot whose torque has not come for this long [s] is lost and the run stops
 #: (100 periods at 1 kHz; the plant would otherwise apply its last torque on and on).
 WATCHDOG_S = 0.1
@@ -77,6 +78,11 @@ TEAM_NAME = r"[A-Za-z0-9_-]+"
 
 class RobotLostError(CoopCtrlError):
     """A robot process sent no torque in time (it died, or never started): a failure."""
+
+
+class ProtocolError(CoopCtrlError):
+    """A message that breaks the team's protocol (malformed, out of sequence, a second answer
+    for one step): a failure naming the sender, never a silent substitution."""
 
 
 def _zenoh():
@@ -231,6 +237,8 @@ def server_acl(keys: TeamKeys) -> dict:
     robot ``i`` may publish its own torques, subscribe to its own state, declare its own
     liveliness token and answer for its own settings; the server sends it its state and asks
     it for its settings. Nothing else passes, whoever asks (another robot of the team included).
+    The server's own user (the team's owner: whoever holds the server's key) may observe the
+    team's keys and the admin space.
     """
     rules, subjects, policies = [], [], []
     robots = sorted(u for u in keys.passwords if u != _SERVER)
@@ -253,6 +261,13 @@ def server_acl(keys: TeamKeys) -> dict:
         subjects.append({"id": user, "usernames": [user]})
         policies.append({"id": f"{user}_policy", "subjects": [user],
                          "rules": [f"{user}_in", f"{user}_declares", f"{user}_out"]})  # fmt: skip
+    rules.append({"id": "owner", "permission": "allow", "flows": ["ingress", "egress"],
+                  "messages": ["put", "query", "reply", "declare_subscriber", "declare_queryable",
+                               "liveliness_token", "liveliness_query",
+                               "declare_liveliness_subscriber"],
+                  "key_exprs": [f"coopctrl/{keys.team}/**", "@/**"]})  # fmt: skip
+    subjects.append({"id": _SERVER, "usernames": [_SERVER]})
+    policies.append({"id": "owner_policy", "subjects": [_SERVER], "rules": ["owner"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,
             "subjects": subjects, "policies": policies}  # fmt: skip
 
@@ -281,21 +296,43 @@ class RemoteController:
         self._sub = session.declare_subscriber(torque_key(team, index), self._on_torque)
         self._error = np.full(6, np.nan)
         self._xi = None
-        self._k = -1
+        self._k = -1  # the step last sent
+        self._answered = -1  # the step last answered
+        self._fault: str | None = None  # the first protocol break heard
 
     def _on_torque(self, sample) -> None:
-        raw = bytes(sample.payload.to_bytes())
-        data = np.frombuffer(raw, dtype=np.float64) if len(raw) % 8 == 0 else np.empty(0)
-        if data.size == 0 or not np.isfinite(data[0]):
-            data = np.array([np.nan])  # malformed, for no known step: the step refuses it
+        """Zenoh's callback: a reply is taken only if it is well formed and answers a step
+        sent and not yet answered (lockstep: the step pending; real time: any later one than
+        the last answer); anything else is a fault the next :meth:`step` raises."""
         now = time.perf_counter()
+        raw = bytes(sample.payload.to_bytes())
+        size = 8 * (14 + self.nv)  # step, torques, pose error (6), e/rho (6), safe mode
         with self._ready:
-            sent = self._sent.pop(int(data[0]), None) if np.isfinite(data[0]) else None
-            if sent is not None:
-                self.round_trips.append(now - sent)
-            self._reply = data
-            if self.clock is not None:  # the watchdog hears fresh replies only
-                self.clock.heard(self)
+            if self._fault is not None:
+                return
+            data = np.frombuffer(raw, dtype=np.float64) if len(raw) == size else None
+            if data is None or not (np.isfinite(data[0]) and data[0] == int(data[0])):
+                self._fault = (
+                    f"robot {self.index} sent a malformed torque message ({len(raw)} bytes,"
+                    f" {size} expected) at step {self._k}"
+                )
+            else:
+                k = int(data[0])
+                on_time = k == self._k if self.clock is None else k <= self._k
+                if not (on_time and k > self._answered):
+                    self._fault = (
+                        f"robot {self.index} sent a torque for step {k} at step {self._k}"
+                        f" (last answered {self._answered}): out of sequence, or a second"
+                        " sender with its keys"
+                    )
+                else:
+                    self._answered = k
+                    sent = self._sent.pop(k, None)
+                    if sent is not None:
+                        self.round_trips.append(now - sent)
+                    self._reply = data
+                    if self.clock is not None:  # the watchdog hears fresh replies only
+                        self.clock.heard(self)
             self._ready.notify()
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, wrench: np.ndarray) -> np.ndarray:
@@ -311,15 +348,14 @@ class RemoteController:
             self._reply = None
             self._sent[self._k] = time.perf_counter()
             self._pub.put(message.tobytes())
-            while not self._answers(self._k):
+            while self._reply is None and self._fault is None:
                 left = deadline - time.monotonic()
-                if left <= 0 or not self._ready.wait(left):
-                    if self._answers(self._k):
-                        break
+                if left <= 0:
                     raise RobotLostError(
                         f"robot {self.index} sent no torque for step {self._k} within"
                         f" {self.timeout:g} s (its process ended or never started)"
                     )
+                self._ready.wait(left)
             reply = self._reply
         return self._unpack(reply)
 
@@ -339,14 +375,12 @@ class RemoteController:
             )
         return self._unpack(reply)
 
-    def _answers(self, k: int) -> bool:
-        """Whether the last reply is the torque of step ``k`` or a malformed one."""
-        return self._reply is not None and (np.isnan(self._reply[0]) or self._reply[0] == k)
-
     def _unpack(self, reply: np.ndarray) -> np.ndarray:
+        if self._fault is not None:
+            raise ProtocolError(self._fault)
         n = self.nv
-        if reply.shape != (1 + n + 6 + 6 + 1,) or not np.all(np.isfinite(reply[1 : 1 + n])):
-            raise RobotLostError(f"robot {self.index} sent a malformed torque for step {self._k}")
+        if not np.all(np.isfinite(reply[1 : 1 + n])):
+            raise ProtocolError(f"robot {self.index} sent a non-finite torque for step {self._k}")
         self._error = reply[1 + n : 7 + n].copy()
         xi = reply[7 + n : 13 + n]
         self._xi = None if np.all(np.isnan(xi)) else xi.copy()
@@ -561,21 +595,14 @@ def _wait_for_robots(session, team: str, n: int, timeout: float) -> None:
     raise RobotLostError(f"the robot processes of team {team!r} did not come up in {timeout:g} s")
 
 
-def robot_endpoint(server: str, index: int) -> str:
-    """Where robot ``index``'s process listens (the server's port + 1 + index): an observer
-    connects there to read the robot's own admin space (Zenoh does not route admin queries)."""
-    host, port = server.rsplit(":", 1)
-    return f"{host}:{int(port) + 1 + index}"
-
-
 def run_robot(
     cfg, team: str, index: int, connect: str, keys: TeamKeys, delay: int = 1,
     idle_timeout: float = 60.0,
 ) -> int:  # fmt: skip
     """Robot ``index``'s process: its controller from the offline constants, subscribed to its
-    own state key only, until the server says stop; it also listens on
-    :func:`robot_endpoint`, and answers on :func:`settings_key` with what its controller was
-    built from (the server's handshake). Returns the steps it answered.
+    own state key only, until the server says stop; it answers on :func:`settings_key` with
+    what its controller was built from (the server's handshake). It listens on no port: it
+    connects to the server, whose access control is the only way in. Returns the steps it answered.
 
     Args:
         cfg: the settings (a follower's: its offline constants only). team: the team's name.
@@ -591,28 +618,40 @@ def run_robot(
     zenoh = _zenoh()
     controller = build_controller(cfg, "exact", index, delay=delay)
     nq, nv = controller.robot.nq, controller.robot.nv
-    session = zenoh.open(
-        zenoh_config(keys, index, listen=[robot_endpoint(connect, index)], connect=[connect])
-    )
+    session = zenoh.open(zenoh_config(keys, index, connect=[connect]))
     done = threading.Event()
-    answered = [0]
+    answered = [0]  # also the step expected next
+    failure: list[CoopCtrlError] = []
     last = [time.monotonic()]
     publisher = session.declare_publisher(torque_key(team, index))
+    size = 2 + nq + nv + 6  # step, time, q, v, the wrist wrench
 
     def on_state(sample) -> None:
-        data = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)
+        raw = bytes(sample.payload.to_bytes())
         last[0] = time.monotonic()
+        if done.is_set():
+            return
+        data = np.frombuffer(raw, dtype=np.float64) if len(raw) % 8 == 0 else np.empty(0)
         if data.size == 1 and data[0] == _STOP:
             done.set()
             return
-        if data.shape != (2 + nq + nv + 6,):
-            return  # not a sample of this robot: ignored
+        if data.shape != (size,) or data[0] != answered[0]:
+            failure.append(ProtocolError(
+                f"robot {index}: the plant server's state message for step {answered[0]} is"
+                f" {len(raw)} bytes (expected {8 * size}) or for another step"
+                f" ({data[0] if data.size else 'none'}): the process stops"
+            ))  # fmt: skip
+            done.set()
+            return
         k, t = data[0], float(data[1])
         q, v, F = data[2 : 2 + nq].copy(), data[2 + nq : 2 + nq + nv].copy(), data[-6:].copy()
         try:
             tau = controller.step(t, q, v, F)
-        except CoopCtrlError:
-            return  # refused: the server times out on this step and says so
+        except CoopCtrlError as exc:  # refused: the process stops and says why
+            exc.args = (f"robot {index} at step {int(k)}: {exc}",)
+            failure.append(exc)
+            done.set()
+            return
         xi = controller.normalized_error() if hasattr(controller, "normalized_error") else None
         reply = np.concatenate([[k], tau, controller.last_error,
                                 np.full(6, np.nan) if xi is None else xi,
@@ -643,6 +682,8 @@ def run_robot(
     finally:
         token.undeclare()
         session.close()
+    if failure:
+        raise failure[0]
     if controller.faults.safe_mode:
         raise SensorFaultError(f"robot {index}: {controller.faults.reason}")
     return answered[0]
