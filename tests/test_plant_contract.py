@@ -12,7 +12,7 @@ import pytest
 
 from coopctrl import ConfigurationError, DimensionError, SimulationDivergedError
 from coopctrl.robots import load_robot
-from coopctrl.scenarios.youbots3d import Youbots3DConfig, scenario_geometry
+from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, scenario_geometry
 from coopctrl.sim.plant import MAX_DT, Plant, make_plant
 
 
@@ -151,3 +151,28 @@ def test_the_hold_torques_are_a_static_equilibrium_of_the_closed_chain():
     torques[1][4] -= 1.0
     assert np.abs(plant.accelerations(plant.full_torque(torques))).max() > 1e-2
     assert all(r.max() < 1.0 for r in plant.hold_effort_ratios())
+
+
+@pytest.mark.parametrize("engine", ["pinocchio", "mujoco"])
+def test_the_brake_stops_a_moving_team_on_every_engine(engine):
+    """The torques a plant server applies to a silent team (``Plant.brake_torques``): at rest
+    they are the still hold, and applied to the two youBots carrying the box at 0.24 m/s
+    mid-path they stop it (under the effort limits) within 0.2 s, the grasps held."""
+    cfg = Youbots3DConfig(duration=2.0, hold=0.5, segment=1.5, travel_x=0.3, travel_y=0.1)
+    setup = build(cfg, "exact", plant=engine)
+    plant = setup.plant
+    for i, hold in enumerate(plant.hold_torques()):  # at rest: the still hold
+        np.testing.assert_allclose(plant.brake_torques()[i], hold, atol=1e-12)
+    with pytest.raises(ConfigurationError, match="time_constant"):
+        plant.brake_torques(0.0)
+    for _ in range(1250):
+        states = [plant.robot_state(i) for i in range(2)]
+        plant.step([c.step(plant.time, q, v, F) for c, (q, v), F
+                    in zip(setup.controllers, states, plant.last_wrenches)])  # fmt: skip
+    moving = np.linalg.norm(plant.object_twist()[:3])
+    assert moving > 0.2
+    for _ in range(200):
+        plant.step(plant.brake_torques())
+        assert plant.grasp_error() < 1e-3
+    assert np.linalg.norm(plant.object_twist()[:3]) < 0.02 * moving
+    assert max(np.abs(plant.robot_state(i)[1]).max() for i in range(2)) < 0.02

@@ -293,6 +293,7 @@ def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
     timing = m["processes"]
     assert timing["mode"] == "real-time" and len(timing["deadline_misses_per_1000"]) == 2
     assert timing["round_trip_us"]["median"] > 0
+    assert len(timing["braked_steps"]) == 2 and len(timing["longest_silence_ms"]) == 2
     assert m["constraint_error_max"] < 1e-3 and m["max_abs_xi"] < 1.0
 
 
@@ -489,9 +490,10 @@ def test_a_robot_built_from_other_settings_is_refused_before_the_first_step(tmp_
 
 
 def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
-    """Real time: the follower's process is killed mid-run. The plant server stops within its
-    watchdog (0.1 s, not the 5 s during which the dead robot's last torque flung the box),
-    naming robot 1, exit 1; the grasps held to the end of the log."""
+    """Real time: the follower's process is killed mid-run. The plant brakes both robots once
+    a torque is 5 ms late and the server stops within its watchdog (0.1 s, not the 5 s during
+    which the dead robot's last torque flung the box), naming robot 1, exit 1; the grasps held
+    to the end of the log and the box slowed down."""
     from coopctrl.scenarios.processes import WATCHDOG_S
 
     port = _free_port()
@@ -511,11 +513,17 @@ def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
     _, err = team.communicate(timeout=120)
     lines = [x for x in err.strip().splitlines() if x]
     assert team.returncode == 1 and len(lines) == 1, lines
-    assert "robot 1 sent no torque for" in lines[0] and "watchdog 100 ms" in lines[0]
+    assert "robot 1 sent no torque for" in lines[0]
+    assert "braked after 5 ms, watchdog 100 ms" in lines[0]
     silent_ms = float(lines[0].split("robot 1 sent no torque for ")[1].split(" ms")[0])
     assert 1e3 * WATCHDOG_S <= silent_ms < 1e3 * WATCHDOG_S + 50
     rows = np.load(tmp_path / "tp.partial.npz")
     assert np.nanmax(rows["constraint_error"]) < 1e-3
+    # braked from 5 ms on (tests/test_plant_contract.py stops the team with the same torques)
+    t, p = rows["t"], rows["p_o"]
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)
+    braked = speed[t[1:] > t[-1] - WATCHDOG_S]
+    assert speed[-1] < 0.75 * braked.max(), braked
 
 
 def test_team_keys_make_valid_zenoh_ids_every_time(tmp_path):

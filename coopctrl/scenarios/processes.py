@@ -43,6 +43,8 @@ __all__ = [
     "PROCESS_SCENARIOS",
     "MODES",
     "MAX_DELAY",
+    "BRAKE_AFTER_S",
+    "WATCHDOG_S",
     "MAX_PORT",
     "TEAM_NAME",
     "RobotLostError",
@@ -69,8 +71,12 @@ _SERVER = "server"  # the server's user name and the last byte of its Zenoh id (
 MAX_DELAY = 20
 #: The largest server port (the robot processes listen on none: they connect to the server).
 MAX_PORT = 65535
+#: Real time: once a robot's torque has not come for this long [s] (5 periods at 1 kHz) the
+#: plant brakes every robot (:meth:`~coopctrl.sim.plant.Plant.brake_torques`) instead of
+#: applying old torques, until every robot answers again.
+BRAKE_AFTER_S = 0.005
 #: Real time: a robot whose torque has not come for this long [s] is lost and the run stops
-#: (100 periods at 1 kHz; the plant would otherwise apply its last torque on and on).
+#: (braked since :data:`BRAKE_AFTER_S`; the plant would otherwise apply its last torque on).
 WATCHDOG_S = 0.1
 #: A team's name: a plain key chunk, no Zenoh wildcards.
 TEAM_NAME = r"[A-Za-z0-9_-]+"
@@ -281,12 +287,15 @@ class RemoteController:
     wrench_filter = None
 
     def __init__(self, session, team: str, index: int, nv: int, timeout: float,
-                 clock=None) -> None:  # fmt: skip
+                 clock=None, brake=None) -> None:  # fmt: skip
         from ..safety import Faults
 
         self.index, self.nv, self.timeout = index, nv, timeout
         self.clock = clock  # real time: the shared wall clock of the server's ticks
+        self.brake = brake  # real time: () -> every robot's braking torques
+        self.brake_steps = 0
         self.misses = 0
+        self.longest_silence = 0.0  # real time: the longest wait for a fresh torque [s]
         self.round_trips: list[float] = []
         self._sent: dict[int, float] = {}
         self.faults = Faults()
@@ -368,12 +377,18 @@ class RemoteController:
         if reply[0] != self._k - 1:
             self.misses += 1
         silent = time.monotonic() - self.clock.last_reply(self)
+        self.longest_silence = max(self.longest_silence, silent)
         if silent > WATCHDOG_S:
             raise RobotLostError(
                 f"robot {self.index} sent no torque for {1e3 * silent:.0f} ms at step {self._k}"
-                f" (watchdog {1e3 * WATCHDOG_S:g} ms): the run stops (its process ended?)"
+                f" (braked after {1e3 * BRAKE_AFTER_S:g} ms, watchdog {1e3 * WATCHDOG_S:g} ms):"
+                " the run stops (its process ended?)"
             )
-        return self._unpack(reply)
+        torque = self._unpack(reply)
+        if self.brake is not None and self.clock.longest_silence() > BRAKE_AFTER_S:
+            self.brake_steps += 1
+            return self.brake()[self.index]
+        return torque
 
     def _unpack(self, reply: np.ndarray) -> np.ndarray:
         if self._fault is not None:
@@ -407,8 +422,8 @@ class RemoteController:
 class _WallClock:
     """The real-time mode's ticks: step k at ``start + k dt`` of wall time."""
 
-    def __init__(self, dt: float) -> None:
-        self.dt, self.start = dt, None
+    def __init__(self, dt: float, n_robots: int) -> None:
+        self.dt, self.n_robots, self.start = dt, n_robots, None
         self._heard: dict[int, float] = {}
         self._ticking = time.monotonic()
 
@@ -426,6 +441,11 @@ class _WallClock:
 
     def last_reply(self, remote) -> float:
         return self._heard.get(remote.index, self._ticking)
+
+    def longest_silence(self) -> float:
+        """The longest any robot has gone without a fresh torque, now [s]."""
+        heard = (self._heard.get(i, self._ticking) for i in range(self.n_robots))
+        return time.monotonic() - min(heard)
 
 
 def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
@@ -472,9 +492,9 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         if list(session.liveliness().get(f"coopctrl/{team}/server")):
             raise ConfigurationError(f"--team: a plant server for team {team!r} already runs")
         token = session.liveliness().declare_token(f"coopctrl/{team}/server")
-        clock = _WallClock(cfg.dt) if mode == "real-time" else None
+        clock = _WallClock(cfg.dt, len(setup.plant.robots)) if mode == "real-time" else None
         remotes = [
-            RemoteController(session, team, i, r.nv, step_timeout, clock)
+            RemoteController(session, team, i, r.nv, step_timeout, clock, setup.plant.brake_torques)
             for i, r in enumerate(setup.plant.robots)
         ]
         _wait_for_robots(session, team, len(remotes), robots_timeout)
@@ -513,6 +533,8 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
                 "p99": float(np.percentile(trips, 99)),
             },
             "deadline_misses_per_1000": [1000.0 * r.misses / steps for r in remotes],
+            "longest_silence_ms": [1e3 * r.longest_silence for r in remotes],
+            "braked_steps": [r.brake_steps for r in remotes],
         }
         return Youbots3DStudy(cfg, {"exact": run}, time.perf_counter() - start)
     finally:

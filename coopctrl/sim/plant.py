@@ -31,7 +31,7 @@ from ..object import RigidObject, check_grasp_transform, grasp_jacobian
 from ..sharing import load_shares
 
 __all__ = [
-    "ENGINES", "MAX_DT", "Plant", "make_plant", "scene_model", "scene_configuration",
+    "ENGINES", "MAX_DT", "BRAKE_TIME", "Plant", "make_plant", "scene_model", "scene_configuration",
     "solve_grasp_ik",
 ]  # fmt: skip
 
@@ -40,6 +40,8 @@ ENGINES = ("pinocchio", "mujoco")
 #: The longest plant step [s]: rigid grasps make the chain stiff, and the controllers are
 #: designed for periods of a few milliseconds (``SafetyLimits.max_period`` is 0.1 s).
 MAX_DT = 0.02
+#: The braking time constant of :meth:`Plant.brake_torques` [s].
+BRAKE_TIME = 0.02
 
 
 def scene_model(robots, object: RigidObject) -> tuple[pin.Model, pin.GeometryModel]:
@@ -286,6 +288,20 @@ class Plant(ABC):
             pin.updateFramePlacements(robot.model, data)
             J = pin.getFrameJacobian(robot.model, data, robot.grasp_frame, pin.LOCAL_WORLD_ALIGNED)
             out.append(g - J.T @ self.last_wrenches[i])
+        return out
+
+    def brake_torques(self, time_constant: float = BRAKE_TIME) -> list[np.ndarray]:
+        """Each robot's braking torques (nv_i,) [N, N m]: the still hold of
+        :meth:`hold_torques` and joint damping ``diag(M(q)) / time_constant`` that stops each
+        joint in about ``time_constant`` [s]: ``tau = g(q) - J^T F_i - diag(M) v / T``. What a
+        plant applies to a robot whose controller went silent (``coopctrl serve-plant``)."""
+        if not (np.isfinite(time_constant) and time_constant > 0):
+            raise ConfigurationError(f"time_constant must be > 0 [s], got {time_constant!r}")
+        out = []
+        for i, (robot, hold) in enumerate(zip(self.robots, self.hold_torques())):
+            q, v = self.robot_state(i)
+            M = pin.crba(robot.model, robot.model.createData(), q)
+            out.append(hold - np.diag(M) * v / time_constant)
         return out
 
     def hold_effort_ratios(self) -> list[np.ndarray]:
