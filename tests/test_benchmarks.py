@@ -65,3 +65,19 @@ def test_bench_scaling_quick_rows(tmp_path):
     }
     assert all(row["follower_step_us"] > 0 and row["plant_step_us"] > 0 for row in r["rows"])
     assert set(r["follower_growth_first_to_last"]) == {"ur5", "panda", "youbot"}
+
+
+@pytest.mark.slow
+def test_bench_processes_quick_writes_the_round_trips_side_by_side(tmp_path):
+    pytest.importorskip("zenoh")
+    path = tmp_path / "p.json"
+    out = _run("bench_processes.py", "--quick", "--json", str(path))
+    r = json.loads(path.read_text())
+    for key in ("bare_us", "secured_us", "secured_with_law_us"):
+        for pace in ("back_to_back", "at_1khz"):
+            _stats(r[key][pace])
+    assert r["payload_floats"] == {"state": 24, "torque": 22}
+    for mode, pace in (("lockstep", "back_to_back"), ("real_time", "at_1khz")):
+        ratio = r["project_us"][mode]["median"] / r["bare_us"][pace]["median"]
+        assert ratio > 0 and r["project_over_bare"][mode] == pytest.approx(ratio)
+    assert "project_over_bare" in out and r["cpu"] and r["cores"]

@@ -1,0 +1,208 @@
+"""The round trip of one process per robot against a bare Zenoh ping-pong of the same payloads,
+measured in one run on one machine.
+
+* **bare**: two plain Zenoh peers on loopback (no authentication, no access control); the pong
+  process answers each state-sized message (2 + nq + nv + 6 floats) with a torque-sized one
+  (14 + nv floats) at once. Back to back, and paced at 1 kHz.
+* **secured**: the same ping-pong with the team's sessions (:func:`zenoh_config`: user and
+  password, the server's access control).
+* **secured + law**: the pong runs the leader's control step on each message (its own
+  robot's state at the start of the path) and answers with its torques: the robot's work.
+* **project**: ``coopctrl team-processes youbots-3d`` (lockstep: back to back, the plant step
+  between; real time: 1 kHz), its own ``round_trip_us`` (the robot's control law included).
+
+    .venv/bin/python benchmarks/bench_processes.py [--quick] [--json PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import zenoh
+from _timing import _stats, machine, write_json
+
+from coopctrl.robots import load_robot
+from coopctrl.scenarios.processes import TeamKeys, state_key, torque_key, zenoh_config
+
+TEAM = "bench"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _plain(listen=(), connect=()) -> zenoh.Config:
+    config = zenoh.Config()
+    config.insert_json5("mode", '"peer"')
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("scouting/gossip/enabled", "false")
+    config.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    return config
+
+
+def pong(endpoint: str, keys_folder: str, reply_floats: int, law: bool) -> None:
+    """The answering process: each message on robot 0's state key is answered at once (after
+    the leader's control step if ``law``)."""
+    if keys_folder:
+        session = zenoh.open(zenoh_config(TeamKeys.read(keys_folder, TEAM), 0, connect=[endpoint]))
+    else:
+        session = zenoh.open(_plain(connect=[endpoint]))
+    publisher = session.declare_publisher(torque_key(TEAM, 0))
+    reply = np.zeros(reply_floats).tobytes()
+    done = []
+    if law:
+        from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, build_controller
+
+        cfg = Youbots3DConfig()
+        controller = build_controller(cfg, "exact", 0)
+        plant = build(cfg, "exact").plant
+        (q, v), F = plant.robot_state(0), plant.last_wrenches[0]
+        clock = [0.0]
+
+    def answer(sample) -> None:
+        data = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)
+        if data.size == 1:
+            done.append(1)
+        elif law:
+            tau = controller.step(clock[0], q, v, F)
+            clock[0] += cfg.dt
+            out = np.concatenate([[data[0]], tau, controller.last_error, np.full(6, np.nan), [0]])
+            publisher.put(out.tobytes())
+        else:
+            publisher.put(reply)
+
+    session.declare_subscriber(state_key(TEAM, 0), answer)
+    token = session.liveliness().declare_token(f"coopctrl/{TEAM}/alive/0")
+    while not done:
+        time.sleep(0.05)
+    token.undeclare()
+    session.close()
+
+
+def ping_pong(
+    keys: TeamKeys | None, state_floats: int, reply_floats: int, n: int, law: bool = False
+) -> dict:
+    """Round trips [us] back to back and paced at 1 kHz, the answering process in another
+    process; ``keys``: the team's secured sessions, ``None``: plain ones."""
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    if keys is None:
+        session = zenoh.open(_plain(listen=[endpoint]))
+    else:
+        session = zenoh.open(zenoh_config(keys, None, listen=[endpoint]))
+    folder = "" if keys is None else str(keys.folder)
+    child = subprocess.Popen(
+        [sys.executable, __file__, "--pong", endpoint, folder, str(reply_floats), str(int(law))]
+    )
+    try:
+        while not list(session.liveliness().get(f"coopctrl/{TEAM}/alive/0")):
+            time.sleep(0.05)
+        subscriber = session.declare_subscriber(torque_key(TEAM, 0))  # a FIFO channel
+        publisher = session.declare_publisher(state_key(TEAM, 0))
+        message = np.zeros(state_floats)
+        out = {}
+        for name, period in (("back_to_back", 0.0), ("at_1khz", 1e-3)):
+            samples = np.empty(n)
+            start = time.perf_counter()
+            for i in range(-n // 10, n):  # a tenth for warm-up
+                if period:
+                    while time.perf_counter() < start + (i + n // 10) * period:
+                        pass
+                message[0] = i
+                sent = time.perf_counter_ns()
+                publisher.put(message.tobytes())
+                subscriber.recv()
+                if i >= 0:
+                    samples[i] = (time.perf_counter_ns() - sent) / 1e3
+            out[name] = _stats(samples)
+        publisher.put(np.zeros(1).tobytes())
+    finally:
+        child.wait(timeout=30)
+        session.close()
+    return out
+
+
+def project(mode: str, duration: float) -> dict:
+    """``coopctrl team-processes`` on a shortened path: its metrics' round trip [us]."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = Path(tmp) / "cfg.toml"
+        # the real-time loop needs k under its edge (README: processes)
+        cfg.write_text(
+            f"duration = {duration}\nhold = 0.5\nsegment = 1.5\ntravel_x = 0.3\ntravel_y = 0.1\n"
+            + ("k = 1.5\n" if mode == "real-time" else "")
+        )
+        subprocess.run(
+            [sys.executable, "-m", "coopctrl.cli", "team-processes", "youbots-3d", "--mode",
+             mode, "--out", f"{tmp}/out", "--port", str(_free_port()), "--config", str(cfg),
+             "--quiet"],
+            check=True,
+        )  # fmt: skip
+        metrics = json.loads(Path(f"{tmp}/out/metrics.json").read_text())["runs"]["exact"]
+    return metrics["processes"]["round_trip_us"]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer round trips, a shorter run")
+    parser.add_argument("--json", default="results/bench_processes.json", help="where to write")
+    parser.add_argument("--pong", nargs=4, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.pong:
+        pong(args.pong[0], args.pong[1], int(args.pong[2]), args.pong[3] == "1")
+        return
+    robot = load_robot("youbot")
+    state_floats, reply_floats = 2 + robot.nq + robot.nv + 6, 14 + robot.nv
+    n = 500 if args.quick else 5000
+    with tempfile.TemporaryDirectory() as tmp:
+        keys = TeamKeys.generate(TEAM).write(Path(tmp) / "keys")
+        bare = ping_pong(None, state_floats, reply_floats, n)
+        secured = ping_pong(keys, state_floats, reply_floats, n)
+        with_law = ping_pong(keys, state_floats, reply_floats, n, law=True)
+    duration = 2.0 if args.quick else 5.0
+    lockstep, real_time = project("lockstep", duration), project("real-time", duration)
+    result = {
+        **machine(),
+        "payload_floats": {"state": state_floats, "torque": reply_floats},
+        "bare_us": bare,
+        "secured_us": secured,
+        "secured_with_law_us": with_law,
+        "project_us": {"lockstep": lockstep, "real_time": real_time},
+        "project_over_bare": {
+            "lockstep": lockstep["median"] / bare["back_to_back"]["median"],
+            "real_time": real_time["median"] / bare["at_1khz"]["median"],
+        },
+        "project_over_secured_with_law": {
+            "lockstep": lockstep["median"] / with_law["back_to_back"]["median"],
+            "real_time": real_time["median"] / with_law["at_1khz"]["median"],
+        },
+        "secured_over_bare": secured["back_to_back"]["median"] / bare["back_to_back"]["median"],
+    }
+    write_json(args.json, result)
+    for name, value in (("bare back to back", bare["back_to_back"]),
+                        ("bare at 1 kHz", bare["at_1khz"]),
+                        ("secured back to back", secured["back_to_back"]),
+                        ("secured at 1 kHz", secured["at_1khz"]),
+                        ("secured + law b2b", with_law["back_to_back"]),
+                        ("secured + law 1 kHz", with_law["at_1khz"]),
+                        ("project lockstep", lockstep),
+                        ("project real time", real_time)):  # fmt: skip
+        print(f"{name:>22}: {value['median']:7.1f} us median, {value['p99']:7.1f} us p99")
+    for name in ("project_over_bare", "project_over_secured_with_law"):
+        r = result[name]
+        print(f"{name}: lockstep {r['lockstep']:.2f} x, real time {r['real_time']:.2f} x")
+
+
+if __name__ == "__main__":
+    main()
