@@ -32,7 +32,13 @@ import zenoh
 from _timing import _stats, machine, write_json
 
 from coopctrl.robots import load_robot
-from coopctrl.scenarios.processes import TeamKeys, state_key, torque_key, zenoh_config
+from coopctrl.scenarios.processes import (
+    TeamKeys,
+    _peer_config,
+    state_key,
+    torque_key,
+    zenoh_config,
+)
 
 TEAM = "bench"
 
@@ -43,23 +49,13 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _plain(listen=(), connect=()) -> zenoh.Config:
-    config = zenoh.Config()
-    config.insert_json5("mode", '"peer"')
-    config.insert_json5("scouting/multicast/enabled", "false")
-    config.insert_json5("scouting/gossip/enabled", "false")
-    config.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    config.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    return config
-
-
 def pong(endpoint: str, keys_folder: str, reply_floats: int, law: bool) -> None:
     """The answering process: each message on robot 0's state key is answered at once (after
     the leader's control step if ``law``)."""
     if keys_folder:
         session = zenoh.open(zenoh_config(TeamKeys.read(keys_folder, TEAM), 0, connect=[endpoint]))
     else:
-        session = zenoh.open(_plain(connect=[endpoint]))
+        session = zenoh.open(_peer_config(connect=[endpoint]))
     publisher = session.declare_publisher(torque_key(TEAM, 0))
     reply = np.zeros(reply_floats).tobytes()
     done = []
@@ -99,7 +95,7 @@ def ping_pong(
     process; ``keys``: the team's secured sessions, ``None``: plain ones."""
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     if keys is None:
-        session = zenoh.open(_plain(listen=[endpoint]))
+        session = zenoh.open(_peer_config(listen=[endpoint]))
     else:
         session = zenoh.open(zenoh_config(keys, None, listen=[endpoint]))
     folder = "" if keys is None else str(keys.folder)

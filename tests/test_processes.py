@@ -491,7 +491,7 @@ def test_a_robot_built_from_other_settings_is_refused_before_the_first_step(tmp_
 
 def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
     """Real time: the follower's process is killed mid-run. The plant brakes both robots once
-    a torque is 5 ms late and the server stops within its watchdog (0.1 s, not the 5 s during
+    a torque is 20 ms late and the server stops within its watchdog (0.1 s, not the 5 s during
     which the dead robot's last torque flung the box), naming robot 1, exit 1; the grasps held
     to the end of the log and the box slowed down."""
     from coopctrl.scenarios.processes import WATCHDOG_S
@@ -514,12 +514,12 @@ def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
     lines = [x for x in err.strip().splitlines() if x]
     assert team.returncode == 1 and len(lines) == 1, lines
     assert "robot 1 sent no torque for" in lines[0]
-    assert "braked after 5 ms, watchdog 100 ms" in lines[0]
+    assert "braked after 20 ms, watchdog 100 ms" in lines[0]
     silent_ms = float(lines[0].split("robot 1 sent no torque for ")[1].split(" ms")[0])
     assert 1e3 * WATCHDOG_S <= silent_ms < 1e3 * WATCHDOG_S + 50
     rows = np.load(tmp_path / "tp.partial.npz")
     assert np.nanmax(rows["constraint_error"]) < 1e-3
-    # braked from 5 ms on (tests/test_plant_contract.py stops the team with the same torques)
+    # braked from 20 ms on (tests/test_plant_contract.py stops the team with the same torques)
     t, p = rows["t"], rows["p_o"]
     speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)
     braked = speed[t[1:] > t[-1] - WATCHDOG_S]

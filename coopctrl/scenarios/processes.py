@@ -71,10 +71,12 @@ _SERVER = "server"  # the server's user name and the last byte of its Zenoh id (
 MAX_DELAY = 20
 #: The largest server port (the robot processes listen on none: they connect to the server).
 MAX_PORT = 65535
-#: Real time: once a robot's torque has not come for this long [s] (5 periods at 1 kHz) the
+#: Real time: once a robot's torque has not come for this long [s] (20 periods at 1 kHz) the
 #: plant brakes every robot (:meth:`~coopctrl.sim.plant.Plant.brake_torques`) instead of
-#: applying old torques, until every robot answers again.
-BRAKE_AFTER_S = 0.005
+#: applying old torques, until every robot answers again. Normal runs here went up to 8 ms
+#: without a fresh torque, and braking on such a hiccup in mid-motion broke the grasps (a
+#: 2 s run at 5 ms): the brake is for a robot that is gone, not for a late one.
+BRAKE_AFTER_S = 0.02
 #: Real time: a robot whose torque has not come for this long [s] is lost and the run stops
 #: (braked since :data:`BRAKE_AFTER_S`; the plant would otherwise apply its last torque on).
 WATCHDOG_S = 0.1
@@ -202,6 +204,18 @@ def settings_key(team: str, index: int) -> str:
     return f"coopctrl/{team}/robot/{index}/settings"
 
 
+def _peer_config(listen=(), connect=()):
+    """A plain Zenoh peer on these endpoints, scouting off (no credentials: the benchmark's
+    bare ping-pong; :func:`zenoh_config` adds the team's)."""
+    config = _zenoh().Config()
+    config.insert_json5("mode", '"peer"')
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("scouting/gossip/enabled", "false")
+    config.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    return config
+
+
 def zenoh_config(keys: TeamKeys, who: int | None, listen=(), connect=(), zid: str | None = None):
     """A Zenoh peer configuration for robot ``who`` of the team (``None``: the server) on
     explicit loopback endpoints, multicast scouting off, authenticated with the team's keys
@@ -211,7 +225,6 @@ def zenoh_config(keys: TeamKeys, who: int | None, listen=(), connect=(), zid: st
     Raises:
         ConfigurationError: keys not written to a folder, or an endpoint off the loopback.
     """
-    zenoh = _zenoh()
     if not isinstance(keys, TeamKeys) or keys.folder is None:
         raise ConfigurationError("keys: the team's TeamKeys, read from (or written to) a folder")
     for endpoint in (*listen, *connect):
@@ -219,12 +232,7 @@ def zenoh_config(keys: TeamKeys, who: int | None, listen=(), connect=(), zid: st
             raise ConfigurationError(
                 f"endpoint {endpoint!r}: only tcp/127.0.0.1:<port> endpoints are allowed"
             )
-    config = zenoh.Config()
-    config.insert_json5("mode", '"peer"')
-    config.insert_json5("scouting/multicast/enabled", "false")
-    config.insert_json5("scouting/gossip/enabled", "false")
-    config.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    config = _peer_config(listen, connect)
     config.insert_json5("adminspace/enabled", "true")
     config.insert_json5("adminspace/permissions", '{"read": true, "write": false}')
     config.insert_json5("id", json.dumps(keys.zid(who) if zid is None else zid))
@@ -642,7 +650,8 @@ def run_robot(
     nq, nv = controller.robot.nq, controller.robot.nv
     session = zenoh.open(zenoh_config(keys, index, connect=[connect]))
     done = threading.Event()
-    answered = [0]  # also the step expected next
+    answered = [0]
+    last_step = [-1.0]  # the steps grow (by one in lockstep; real time may drop a state)
     failure: list[CoopCtrlError] = []
     last = [time.monotonic()]
     publisher = session.declare_publisher(torque_key(team, index))
@@ -657,14 +666,16 @@ def run_robot(
         if data.size == 1 and data[0] == _STOP:
             done.set()
             return
-        if data.shape != (size,) or data[0] != answered[0]:
+        if data.shape != (size,) or not data[0] > last_step[0] or data[0] != int(data[0]):
             failure.append(ProtocolError(
-                f"robot {index}: the plant server's state message for step {answered[0]} is"
-                f" {len(raw)} bytes (expected {8 * size}) or for another step"
-                f" ({data[0] if data.size else 'none'}): the process stops"
+                f"robot {index}: a state message from the plant server after step"
+                f" {int(last_step[0])} of {len(raw)} bytes (expected {8 * size}) for step"
+                f" {data[0] if data.size else 'none'}: malformed or out of sequence, the"
+                " process stops"
             ))  # fmt: skip
             done.set()
             return
+        last_step[0] = data[0]
         k, t = data[0], float(data[1])
         q, v, F = data[2 : 2 + nq].copy(), data[2 + nq : 2 + nq + nv].copy(), data[-6:].copy()
         try:
