@@ -74,8 +74,8 @@ MAX_PORT = 65535
 #: Real time: once a robot's torque has not come for this long [s] (20 periods at 1 kHz) the
 #: plant brakes every robot (:meth:`~coopctrl.sim.plant.Plant.brake_torques`) instead of
 #: applying old torques, until every robot answers again. Normal runs here went up to 8 ms
-#: without a fresh torque, and braking on such a hiccup in mid-motion broke the grasps (a
-#: 2 s run at 5 ms): the brake is for a robot that is gone, not for a late one.
+#: without a fresh torque, and braking on such hiccups (at 5 ms) likely broke the grasps of a
+#: fast 2 s path in mid-motion once: the brake is for a robot that is gone, not a late one.
 BRAKE_AFTER_S = 0.02
 #: Real time: a robot whose torque has not come for this long [s] is lost and the run stops
 #: (braked since :data:`BRAKE_AFTER_S`; the plant would otherwise apply its last torque on).
