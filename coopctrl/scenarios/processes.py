@@ -666,7 +666,8 @@ def run_robot(
         if data.size == 1 and data[0] == _STOP:
             done.set()
             return
-        if data.shape != (size,) or not data[0] > last_step[0] or data[0] != int(data[0]):
+        k = data[0] if data.shape == (size,) else np.nan
+        if not (np.isfinite(k) and k > last_step[0] and k == int(k)):
             failure.append(ProtocolError(
                 f"robot {index}: a state message from the plant server after step"
                 f" {int(last_step[0])} of {len(raw)} bytes (expected {8 * size}) for step"
@@ -675,8 +676,8 @@ def run_robot(
             ))  # fmt: skip
             done.set()
             return
-        last_step[0] = data[0]
-        k, t = data[0], float(data[1])
+        last_step[0] = k
+        t = float(data[1])
         q, v, F = data[2 : 2 + nq].copy(), data[2 + nq : 2 + nq + nv].copy(), data[-6:].copy()
         try:
             tau = controller.step(t, q, v, F)

@@ -295,8 +295,7 @@ class Plant(ABC):
         :meth:`hold_torques` and joint damping ``diag(M(q)) / time_constant`` that stops each
         joint in about ``time_constant`` [s]: ``tau = g(q) - J^T F_i - diag(M) v / T``. What a
         plant applies to a robot whose controller went silent (``coopctrl serve-plant``)."""
-        if not (np.isfinite(time_constant) and time_constant > 0):
-            raise ConfigurationError(f"time_constant must be > 0 [s], got {time_constant!r}")
+        time_constant = positive("time_constant", time_constant)
         out = []
         for i, (robot, hold) in enumerate(zip(self.robots, self.hold_torques())):
             q, v = self.robot_state(i)
