@@ -366,7 +366,7 @@ def _cmd_team_processes(args) -> int:
     common = ["--team", args.team, "--port", str(args.port)]
     # real time applies the latest torque, one step later: the robots design for delay + 1
     robot_delay = args.delay + args.jitter + (1 if args.mode == "real-time" else 0)
-    from .config import load_config
+    from .config import config_toml, load_config
     from .scenarios.youbots3d import Youbots3DConfig, check_gain, follower_constants
 
     cfg = load_config(Youbots3DConfig, args.config)
@@ -386,8 +386,7 @@ def _cmd_team_processes(args) -> int:
         common += ["--keys", str(keys_dir)]
         # the follower's process is handed its offline constants only, not the leader's path
         follower = private / "follower.toml"
-        _io.write_text(follower, "".join(f"{k} = {v!r}\n" for k, v in
-                                         follower_constants(cfg).items()))  # fmt: skip
+        _io.write_text(follower, config_toml(follower_constants(cfg)))
         env = {**os.environ, _PARENT_ENV: str(os.getpid())}  # they end with this process
         server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
                                    "--quiet", "--mode", args.mode, "--delay", str(args.delay),

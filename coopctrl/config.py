@@ -23,7 +23,8 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 __all__ = [
-    "option", "positive", "load_config", "read_config_file", "describe_config", "check_run_size",
+    "option", "positive", "load_config", "read_config_file", "describe_config", "config_toml",
+    "check_run_size",
 ]  # fmt: skip
 
 T = TypeVar("T")
@@ -34,7 +35,7 @@ def option(default: Any, doc: str, check: Callable[[Any], bool] | None = None, a
 
     Args:
         default: default value; its type is the field's type (an int default accepts ints, a
-            float default accepts ints and floats).
+            float default accepts ints and floats, a tuple default a list of numbers).
         doc: one line with the meaning and the unit.
         check: a predicate a valid value satisfies.
         allowed: the allowed range in words, for error messages (e.g. "> 0").
@@ -64,6 +65,15 @@ def _coerce(cls_name: str, field: dataclasses.Field, value: Any) -> Any:
             value = float(value)
             if not math.isfinite(value):
                 raise ConfigurationError(f"{name}: must be a finite number {allowed}".rstrip())
+    elif isinstance(default, tuple):  # a list of numbers (a TOML array)
+        ok = isinstance(value, (list, tuple)) and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in value
+        )
+        if ok:
+            value = tuple(float(x) for x in value)
+            if not all(math.isfinite(x) for x in value):
+                raise ConfigurationError(f"{name}: must hold finite numbers {allowed}".rstrip())
+        want = "list of numbers"
     else:
         ok = isinstance(value, type(default))
     if not ok:
@@ -146,6 +156,23 @@ def check_run_size(duration: float, dt: float, max_steps: int) -> None:
             f"duration: {duration:g} s at dt = {dt:g} s is {steps:.3g} steps, more than"
             f" max_steps = {max_steps}; set max_steps in the config file to run it"
         )
+
+
+def config_toml(values: Mapping[str, Any]) -> str:
+    """Flat TOML of ``values`` (numbers, booleans, strings, tuples of numbers), one key a line:
+    what :func:`load_config` reads back to the same values."""
+    import json
+
+    def text(v) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            return repr(v)
+        if isinstance(v, tuple):
+            return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+        return json.dumps(str(v))  # a TOML basic string
+
+    return "".join(f"{k} = {text(v)}\n" for k, v in values.items())
 
 
 def describe_config(cls: type, defaults: Mapping[str, Any] | None = None) -> str:

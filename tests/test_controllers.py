@@ -181,7 +181,8 @@ def test_a_youbots_follower_is_built_from_its_offline_constants_only():
         "dt", "box_mass", "box_x", "box_y", "box_z", "c_leader",
         "D_position", "K_position", "D_orientation", "K_orientation",
         "k", "rho0_position", "rho_inf_position", "rho0_orientation", "rho_inf_orientation", "s",
-        "baseline_a", "baseline_b", "squeeze", "filter_margin", "posture_kp", "posture_kd",
+        "baseline_a", "baseline_b", "squeeze", "internal_wrench", "filter_margin", "posture_kp",
+        "posture_kd",
     }  # fmt: skip
     cfg = Youbots3DConfig(squeeze=1.0)
     read = []

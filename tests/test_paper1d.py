@@ -150,6 +150,32 @@ def test_config_api_names_the_key():
     assert math.isclose(cfg.c_follower, 0.5)
 
 
+def test_a_list_key_reads_back_and_bad_lists_name_the_key(tmp_path):
+    """``internal_wrench`` (a TOML array): what ``config_toml`` writes loads back equal; a wrong
+    length, a non-number, NaN, or a squeeze beside it are refused naming the key."""
+    from coopctrl.config import config_toml
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, squeeze_setpoint, team_constants
+
+    grasps = team_constants(Youbots3DConfig()).grasps
+    F_hat = tuple(squeeze_setpoint(grasps, 2.5))
+    cfg = Youbots3DConfig(internal_wrench=F_hat)
+    path = tmp_path / "c.toml"
+    path.write_text(config_toml({"internal_wrench": F_hat, "hold": 2}))
+    back = load_config(Youbots3DConfig, path)
+    assert back.internal_wrench == F_hat and back.hold == 2.0
+    # the same setpoint as the squeeze it came from, in the controllers' constants
+    np.testing.assert_array_equal(
+        team_constants(cfg).internal_wrench,
+        team_constants(Youbots3DConfig(squeeze=2.5)).internal_wrench,
+    )
+    for bad, key in (([1.0, 2.0], "internal_wrench"), (["a"] * 12, "internal_wrench"),
+                     ([float("nan")] * 12, "internal_wrench")):  # fmt: skip
+        with pytest.raises(ConfigurationError, match=rf"^{key}"):
+            load_config(Youbots3DConfig, {"internal_wrench": bad})
+    with pytest.raises(ConfigurationError, match="squeeze, internal_wrench"):
+        load_config(Youbots3DConfig, {"internal_wrench": list(F_hat), "squeeze": 1.0})
+
+
 def test_a_lost_sensor_stops_the_1d_run_and_absurd_settings_are_refused(tmp_path, capsys):
     """Issue 23: 2000 of 2001 readings lost ran to exit 0; a 1e300 m amplitude and a 1e-300 kg
     object were accepted."""

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _io
-from ..config import load_config, option, positive, read_config_file
+from ..config import config_toml, load_config, option, positive, read_config_file
 from ..design import Design, DesignSpec, design_team
 from ..errors import ConfigurationError
 from ..robots import load_robot
@@ -193,13 +193,8 @@ class DesignStudy:
         """The designed scenario settings as a flat TOML file ``--config`` accepts."""
         lines = ["# written by `coopctrl design`: the scenario's settings with the designed"
                  " estimator, for:", f"#   {self.command()}"]  # fmt: skip
-        for f in dataclasses.fields(self.config):
-            value = getattr(self.config, f.name)
-            if isinstance(value, bool):
-                text = "true" if value else "false"
-            else:
-                text = repr(value) if isinstance(value, (int, float)) else f'"{value}"'
-            lines.append(f"{f.name} = {text}")
+        values = {f.name: getattr(self.config, f.name) for f in dataclasses.fields(self.config)}
+        lines.append(config_toml(values).rstrip("\n"))
         return "\n".join(lines) + "\n"
 
     def command(self) -> str:

@@ -577,7 +577,8 @@ def _handshake(session, team: str, cfg, robot_delay: int, timeout: float = 10.0)
     from .youbots3d import controller_settings
 
     for i in range(2):
-        expected = {**controller_settings(cfg, i), "delay": robot_delay}
+        # as the robot's JSON answer carries them (a tuple arrives as a list)
+        expected = json.loads(json.dumps({**controller_settings(cfg, i), "delay": robot_delay}))
         replies = [r.ok for r in session.get(settings_key(team, i), timeout=timeout)
                    if r.ok is not None]  # fmt: skip
         if len(replies) != 1:

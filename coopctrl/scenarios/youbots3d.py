@@ -38,6 +38,7 @@ from ..estimation import (
     KosugeBaseline,
     PrescribedPerformanceEstimator,
 )
+from ..friction import pad_normals
 from ..object import RigidObject
 from ..robots import load_robot
 from ..safety import SafetyLimits
@@ -145,6 +146,10 @@ class Youbots3DConfig:
     squeeze: float = option(0.0, "internal-force setpoint: each hand squeezes the box by this"
                             " force along the line between the grasps [N]",
                             lambda x: x >= 0, ">= 0")  # fmt: skip
+    internal_wrench: tuple = option((), "internal-force setpoint F_hat instead of the squeeze:"
+                                    " 12 numbers, each hand's wrench (object on hand) [N, N m]"
+                                    " in object axes, in the grasp matrix's null space",
+                                    lambda x: len(x) in (0, 12), "empty or 12 numbers")  # fmt: skip
     filter_margin: float = option(0.8, "sampled sensing: filter at this fraction of 2/(1+g)",
                                   lambda x: 0 < x < 1, "in (0, 1)")  # fmt: skip
     posture_kp: float = option(25.0, "null-space posture stiffness [1/s^2]", positive, "> 0")
@@ -162,6 +167,10 @@ class Youbots3DConfig:
                     f"rho_inf_{axis}: must be < rho0_{axis} = {getattr(self, f'rho0_{axis}')}"
                 )
         check_run_size(self.duration, self.dt, self.max_steps)
+        if self.internal_wrench and self.squeeze:
+            raise ConfigurationError(
+                "squeeze, internal_wrench: give one internal-force setpoint, not both"
+            )
         # the bases carry the box: its path must be within their speed (a youBot: 0.8 m/s);
         # each segment goes (travel_x/2, +-travel_y) in the plane
         speed = _MIN_JERK_PEAK * math.hypot(0.5 * self.travel_x, self.travel_y) / self.segment
@@ -187,7 +196,8 @@ FOLLOWER_CONSTANTS = (
     "dt", "box_mass", "box_x", "box_y", "box_z", "c_leader",
     "D_position", "K_position", "D_orientation", "K_orientation",
     "k", "rho0_position", "rho_inf_position", "rho0_orientation", "rho_inf_orientation", "s",
-    "baseline_a", "baseline_b", "squeeze", "filter_margin", "posture_kp", "posture_kd",
+    "baseline_a", "baseline_b", "squeeze", "internal_wrench", "filter_margin", "posture_kp",
+    "posture_kd",
 )  # fmt: skip
 
 
@@ -262,21 +272,21 @@ def squeeze_setpoint(grasps, squeeze: float) -> np.ndarray:
     ``squeeze`` [N] along the line from the grasps' centroid to its grasp, pointing away from
     the object (the ``F_i`` convention: the object pushes each hand outwards, each hand pushes
     the object towards its centre), in object axes."""
-    points = np.array([g.translation for g in grasps])
-    F_hat = np.zeros(6 * len(grasps))
-    for i, p in enumerate(points - points.mean(axis=0)):
-        F_hat[6 * i : 6 * i + 3] = squeeze * p / np.linalg.norm(p)
-    return F_hat
+    F_hat = np.zeros((len(grasps), 6))
+    F_hat[:, :3] = squeeze * pad_normals(grasps)
+    return F_hat.ravel()
 
 
 def team_constants(cfg: Youbots3DConfig) -> TeamConstants:
-    """The offline constants of the scenario: box, grasps, gains, shares and the squeeze."""
+    """The offline constants of the scenario: box, grasps, gains, shares and the internal-force
+    setpoint (``internal_wrench``, or else the ``squeeze``)."""
     box, grasps = _box_and_grasps(cfg)
     D = [cfg.D_position] * 3 + [cfg.D_orientation] * 3
     K = [cfg.K_position] * 3 + [cfg.K_orientation] * 3
     return TeamConstants(
         box, grasps, D=D, K=K, c=[cfg.c_leader, cfg.c_follower],
-        internal_wrench=squeeze_setpoint(grasps, cfg.squeeze),
+        internal_wrench=np.array(cfg.internal_wrench) if cfg.internal_wrench
+        else squeeze_setpoint(grasps, cfg.squeeze),
     )  # fmt: skip
 
 

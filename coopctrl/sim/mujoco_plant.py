@@ -44,11 +44,30 @@ import pinocchio as pin
 from .. import _kernels as kern
 from .._validation import positive
 from ..errors import ConfigurationError, SimulationDivergedError
+from ..friction import FrictionPads, pad_axes, pad_normals
 from ..object import RigidObject
 from ..robot import MobileManipulator
 from .plant import Plant
 
-__all__ = ["GraspCompliance", "MujocoPlant", "import_mujoco", "robot_spec"]
+__all__ = ["GRASPS", "GraspCompliance", "MujocoPlant", "import_mujoco", "robot_spec"]
+
+#: The kinds of grasp of :class:`MujocoPlant`: rigid welds, or pads held on by friction.
+GRASPS = ("weld", "contact")
+
+# The pads' contacts (``grasp="contact"``), chosen by measurement on the two youBots carrying a
+# 0.2 kg box along the youbots-3d path with the setpoint of
+# :func:`~coopctrl.friction.friction_setpoint` (the controllers' force loop at 1 kHz):
+# - MuJoCo's default contact softness (``solref`` 0.02 s, ``solimp`` 0.9-0.95): about 0.4 mm
+#   of compression at a 4 N squeeze, like a firm rubber pad. Stiffer pads (0.002-0.01 s, 0.99)
+#   compress by micrometres, a corner then loses contact at a tilt of 1e-4 rad, and the
+#   on-off corners set a rocking that grew until the grasp broke (at 1.3-4.8 s).
+# - Elliptic cones with ``impratio`` 10 and the no-slip pass: pyramidal cones let a pad creep
+#   about 2 mm/s inside its cone (MuJoCo's soft friction), and without ``impratio`` it still
+#   crept 0.1 mm/s; with both the slip over the whole 16 s path is 0.05 mm.
+PAD_SOLREF = (0.02, 1.0)
+PAD_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
+PAD_IMPRATIO = 10.0
+PAD_NOSLIP_ITERATIONS = 30
 
 
 #: MuJoCo's last warnings: its handler here keeps them instead of printing them on stdout;
@@ -236,6 +255,9 @@ class MujocoPlant(Plant):
         dt: the step [s] (1 kHz by default).
         compliance: the welds' softness (:class:`GraspCompliance`); default the most rigid.
         clip_efforts: clip each robot's torques at its effort limits (and count it).
+        grasp: ``"weld"`` (rigid grasps) or ``"contact"`` (pads held on by friction and the
+            team's squeeze: :class:`FrictionPads`, :meth:`slips`).
+        pads: the pads of ``grasp="contact"`` (default :class:`FrictionPads()`).
     """
 
     engine = "mujoco"
@@ -248,12 +270,20 @@ class MujocoPlant(Plant):
         dt: float = 1e-3,
         compliance: GraspCompliance | None = None,
         clip_efforts: bool = True,
+        grasp: str = "weld",
+        pads: FrictionPads | None = None,
     ) -> None:
         mujoco = import_mujoco()
         super().__init__(robots, object, grasps, dt, clip_efforts)
         self.compliance = compliance or GraspCompliance()
         if not isinstance(self.compliance, GraspCompliance):
             raise ConfigurationError("compliance must be a GraspCompliance")
+        if grasp not in GRASPS:
+            raise ConfigurationError(f"grasp must be one of {', '.join(GRASPS)}, got {grasp!r}")
+        self.grasp = grasp
+        self.pads = pads or FrictionPads()
+        if not isinstance(self.pads, FrictionPads):
+            raise ConfigurationError("pads must be FrictionPads")
         self._mj = mujoco
         spec = mujoco.MjSpec()
         spec.modelname = "coopctrl"
@@ -264,22 +294,29 @@ class MujocoPlant(Plant):
         opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
         opt.tolerance = 1e-12
         opt.iterations = 100
+        if grasp == "contact":
+            opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+            opt.impratio = PAD_IMPRATIO
+            opt.noslip_iterations = PAD_NOSLIP_ITERATIONS
         opt.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
         off = mujoco.mjtDisableBit
-        opt.disableflags = int(
-            off.mjDSBL_CONTACT | off.mjDSBL_LIMIT | off.mjDSBL_FRICTIONLOSS | off.mjDSBL_SPRING
-        )
+        flags = off.mjDSBL_LIMIT | off.mjDSBL_FRICTIONLOSS | off.mjDSBL_SPRING
+        opt.disableflags = int(flags if grasp == "contact" else flags | off.mjDSBL_CONTACT)
         opt.enableflags = int(mujoco.mjtEnableBit.mjENBL_DIAGEXACT)
         layouts = [robot_spec(mujoco, spec, r) for r in self.robots]
         box = spec.worldbody.add_body()
         box.name = "object"
         _set_inertial(box, object.mass, np.zeros(3), object.inertia_body)
         box.add_freejoint().name = "object_free"
+        self._normals_object = pad_normals(self.grasps)  # u_i, object axes
         for i, (grasp, layout) in enumerate(zip(self.grasps, layouts)):
             site = box.add_site()
             site.name = f"object_grasp_{i}"
             site.pos = grasp.translation.tolist()
             site.quat = _quat_wxyz(grasp.rotation)
+            if self.grasp == "contact":
+                self._add_pads(spec, box, grasp, self._normals_object[i], layout)
+                continue
             weld = spec.add_equality()
             weld.name = f"grasp_{i}"
             weld.type = mujoco.mjtEq.mjEQ_WELD
@@ -316,6 +353,42 @@ class MujocoPlant(Plant):
         self._wrenches = np.zeros((self.n_robots, 6))
         self.set_configuration([pin.neutral(r.model) for r in self.robots], pin.SE3.Identity())
         self._placed = False  # a neutral pose is not a grasp: initial_state places the team
+
+    def _add_pads(self, spec, box, grasp: pin.SE3, u: np.ndarray, layout: dict) -> None:
+        """The tab on the object and the pad on the hand of one grasp (:class:`FrictionPads`),
+        touching in the plane through the grasp point normal to ``u``: the pad is four spheres
+        of diameter ``thickness`` at the corners of its square, so that it touches the tab at
+        exactly four points (the cone of :class:`~coopctrl.friction.ContactWrenchCone`); a
+        box-on-box pair gave two points that jumped from edge to edge of the pad."""
+        mj, pads = self._mj, self.pads
+        radius = 0.5 * pads.thickness
+        n, t1, t2 = pad_axes(u).T  # object axes
+        tab = (
+            box,
+            grasp.translation - radius * n,
+            pad_axes(u),
+            [radius] + [1.5 * pads.half_size] * 2,
+        )
+        geoms = [("tab", *tab, mj.mjtGeom.mjGEOM_BOX)]
+        hand_body = spec.body(layout["site"] + "_ft")  # its frame is the grasp's
+        for k, (a, b) in enumerate(((-1, -1), (-1, 1), (1, -1), (1, 1))):
+            centre = radius * n + pads.half_size * (a * t1 + b * t2)
+            geoms.append((f"pad{k}", hand_body, grasp.rotation.T @ centre, np.eye(3), [radius],
+                          mj.mjtGeom.mjGEOM_SPHERE))  # fmt: skip
+        for name, body, centre, rotation, size, kind in geoms:
+            geom = body.add_geom()
+            geom.name = f"{layout['site']}_{name}"
+            geom.type = kind
+            geom.size = size + [0.0] * (3 - len(size))
+            geom.pos = [float(c) for c in centre]
+            geom.quat = _quat_wxyz(rotation)
+            geom.friction = [pads.mu, 0.0, 0.0]
+            geom.condim = 3
+            geom.solref, geom.solimp = list(PAD_SOLREF), list(PAD_SOLIMP)
+            geom.margin, geom.gap = 0.0, 0.0
+            # pads touch tabs only (contype & conaffinity), never each other
+            geom.contype, geom.conaffinity = (2, 1) if name == "tab" else (1, 2)
+            geom.density = 0.0
 
     # -- state -------------------------------------------------------------------------------
     def set_configuration(self, q_robots, object_pose: pin.SE3) -> None:
@@ -392,11 +465,32 @@ class MujocoPlant(Plant):
             out[i, 3:] = -R @ d.sensordata[t_adr : t_adr + 3]
         return out
 
+    def _grasp_wrenches(self) -> np.ndarray:
+        """``F_i`` (N, 6) at the last evaluation: the welds' constraint forces, or with pads
+        the wrist sensors (the pad's contact wrench; the sensor body is massless)."""
+        return self._weld_wrenches() if self.grasp == "weld" else self.sensor_wrenches()
+
+    def slips(self) -> np.ndarray:
+        """How far each hand has slid on the object (N, 2): the grasp site's offset from its
+        site on the object in the contact plane [m] (the part along ``u_i``, the pads'
+        compression, left out), and the angle between the two sites' frames [rad]. With
+        welds, the welds' drift."""
+        d = self.data
+        R_o = self.object_pose().rotation
+        out = np.empty((self.n_robots, 2))
+        for i, (a, b) in enumerate(zip(self._grasp_sites, self._object_sites)):
+            offset = d.site_xpos[a] - d.site_xpos[b]
+            u = R_o @ self._normals_object[i]
+            out[i, 0] = np.linalg.norm(offset - u * (u @ offset))
+            R_ab = d.site_xmat[a].reshape(3, 3).T @ d.site_xmat[b].reshape(3, 3)
+            out[i, 1] = math.acos(max(-1.0, min(1.0, 0.5 * (np.trace(R_ab) - 1.0))))
+        return out
+
     def wrenches_for(self, torques) -> np.ndarray:
         """``F_i`` (N, 6) at the current state with these torques, without stepping."""
         self.data.qfrc_applied[: self._limit.size] = self.full_torque(torques)
         self._mj.mj_forward(self.model, self.data)
-        return self._weld_wrenches()
+        return self._grasp_wrenches()
 
     def _advance(self, tau: np.ndarray) -> np.ndarray:
         d = self.data
@@ -411,7 +505,7 @@ class MujocoPlant(Plant):
                 f"the MuJoCo plant diverged at t = {self.time + self.dt:.4f} s (MuJoCo found"
                 f" huge or non-finite accelerations and reset the simulation{said})"
             )
-        F = self._weld_wrenches()  # the constraint forces of the step just taken
+        F = self._grasp_wrenches()  # the constraint forces of the step just taken
         if not (math.isfinite(d.qacc.dot(d.qacc)) and math.isfinite(F[0, 0])):
             raise SimulationDivergedError("the MuJoCo plant diverged (non-finite accelerations)")
         return F
