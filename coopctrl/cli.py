@@ -272,6 +272,36 @@ def _cmd_compliance(args) -> int:
     return 0
 
 
+def _cmd_grasp_friction(args) -> int:
+    from .config import load_config
+    from .scenarios.youbots3d import Youbots3DConfig
+    from .sim.mujoco_plant import import_mujoco
+
+    import_mujoco()  # one line naming the extra, before anything runs
+    from .scenarios.grasp_friction import SETPOINTS, STUDY_DEFAULTS, run_grasp_friction
+
+    overrides = {} if args.duration is None else {"duration": args.duration}
+    cfg = load_config(Youbots3DConfig, args.config, defaults=STUDY_DEFAULTS, **overrides)
+    if cfg.squeeze or cfg.internal_wrench:
+        raise ConfigurationError(
+            "squeeze, internal_wrench: grasp-friction sets the internal-force setpoint itself"
+        )
+    if not args.mu or any(not (0 < mu < 10) for mu in args.mu):
+        raise ConfigurationError(f"--mu: friction coefficients in (0, 10), got {args.mu}")
+    if not 0 <= args.margin < 1:
+        raise ConfigurationError(f"--margin: in [0, 1), got {args.margin}")
+    if not 0 < args.pad_half_size <= 0.1:
+        raise ConfigurationError(f"--pad-half-size: in (0, 0.1] m, got {args.pad_half_size}")
+    bar = _PercentBar(len(args.mu) * len(SETPOINTS) + 1, "grasp-friction", args.quiet)
+    with _running(bar):
+        study = run_grasp_friction(cfg, args.mu, args.pad_half_size, args.margin,
+                                   progress=lambda name, fraction: bar(fraction, name))  # fmt: skip
+    _write(args.out, study.metrics(), study.write)
+    _say(args, study.summary_table())
+    _say(args, f"{len(study.rows) + 1} runs in {study.wall_time_s:.1f} s; results in {args.out}")
+    return 0
+
+
 def _process_config(args):
     from .config import load_config
     from .scenarios.processes import MAX_DELAY, MAX_PORT, TEAM_NAME
@@ -665,6 +695,29 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     _add_run_options(p, duration_default=20.0, plant=False)
     p.set_defaults(func=_cmd_compliance)
+
+    p = sub.add_parser(
+        "grasp-friction",
+        help="beyond the paper: the two youBots carry the box by friction, over mu and setpoints",
+        description="Run the exact two-youBot run on MuJoCo with frictional pads (four contact"
+        " points each, elliptic cones) for each friction coefficient of --mu and three"
+        " internal-force setpoints (none; a rule-of-thumb squeeze 2 c m g / mu; the friction"
+        " QP's setpoint, which keeps each hand's wrench inside its pad's friction cone along the"
+        " leader's path with --margin, the followers' disagreement at rho_inf and the arms'"
+        " effort limits), then the rigid weld; write metrics.json (per run: mu, setpoint,"
+        " squeeze, slip_max_m, held, tracking and estimation errors, peak effort),"
+        " grasp_friction.md and grasp_friction.png into --out. Needs the mujoco extra. Config"
+        " keys: those of youbots-3d (box_mass defaults to 0.15 kg here; squeeze and"
+        " internal_wrench are the study's).",
+    )
+    _add_run_options(p, duration_default=20.0, plant=False)
+    p.add_argument("--mu", type=float, nargs="+", default=[0.3, 0.45, 0.6, 0.8, 1.0],
+                   help="friction coefficients (default 0.3 0.45 0.6 0.8 1.0)")  # fmt: skip
+    p.add_argument("--margin", type=float, default=0.2,
+                   help="the QP's margin: cones this much narrower (default 0.2)")  # fmt: skip
+    p.add_argument("--pad-half-size", type=float, default=0.02,
+                   help="the pads' half width [m] (default 0.02)")  # fmt: skip
+    p.set_defaults(func=_cmd_grasp_friction)
 
     from .scenarios.design import DesignKeys
 

@@ -50,13 +50,16 @@ import pinocchio as pin
 from .controllers import FollowerController, ObjectFollowingPosture, TeamConstants
 from .errors import ConfigurationError
 from .estimation import STABLE_GAIN_MARGIN, ExponentialPerformance, PrescribedPerformanceEstimator
+from .friction import JointEfforts
 from .ik import solve_grasp_ik
 from .object import GRAVITY, grasp_jacobian
 from .robot import MobileManipulator
 from .sharing import impedance_weight
 from .trajectory import SE3Trajectory
 
-__all__ = ["DesignSpec", "Design", "design_team", "UNCERTIFIED", "XI_TARGET"]
+__all__ = [
+    "DesignSpec", "Design", "design_team", "path_joint_efforts", "UNCERTIFIED", "XI_TARGET",
+]  # fmt: skip
 
 #: The normalized error ``|e/rho|`` Theorem 2 must keep the estimator under along the
 #: trajectory: the smallest gain that does so is the design's lower end for ``k``.
@@ -177,12 +180,23 @@ def _sampled_times(trajectory: SE3Trajectory, step: float = 0.05) -> np.ndarray:
     return np.arange(0.0, end + 1.0 + step, step)
 
 
-def _predicted_efforts(robots, object, grasps, q_start, trajectory, c, F_int_obj, times):
-    """Each robot's ``|tau|/limit`` (T, nv) along its grasp IK on the path (module docstring,
-    item 3): ``tau = rnea(q, qd, qdd) - J^T F_i``, ``F_i = F_int_i - J_oi^-T c_i (M_o xdd_o +
-    C_o xd_o + G_o)`` in world axes, ``qd, qdd`` by central differences of the IK."""
+def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times):
+    """Each robot's joint torques along its grasp IK on the path, as functions of its block of
+    the internal wrench (module docstring, item 3): at each instant ``tau = rnea(q, qd, qdd) -
+    J^T F_i`` with ``F_i = R_o F_hat_i - J_oi^-T c_i (M_o xdd_o + C_o xd_o + G_o)`` (world
+    axes), ``qd, qdd`` by central differences of the IK.
+
+    Args:
+        robots: the robot models. object: the object. grasps: the grasps ``T_oi``.
+        q_start: each robot's configuration at the start (the IK's first guess).
+        trajectory: the object's path. c: the load shares. times: the instants [s] (evenly
+            spaced).
+
+    Returns:
+        Per robot, one :class:`~coopctrl.friction.JointEfforts` per instant.
+    """
     poses = [trajectory.evaluate(float(t)) for t in times]
-    ratios = []
+    out = []
     for i, (robot, grasp) in enumerate(zip(robots, grasps)):
         model, data = robot.model, robot.model.createData()
         qs, guess = [], np.asarray(q_start[i], dtype=float)
@@ -190,7 +204,7 @@ def _predicted_efforts(robots, object, grasps, q_start, trajectory, c, F_int_obj
             guess = solve_grasp_ik(robot, pin.SE3(R, p) * grasp, guess)
             qs.append(guess)
         h = times[1] - times[0]
-        out = np.zeros((len(times), robot.nv))
+        efforts = []
         for n, (_, R, xd, xdd) in enumerate(poses):
             a, b = max(n - 1, 0), min(n + 1, len(times) - 1)
             q = qs[n]
@@ -204,16 +218,23 @@ def _predicted_efforts(robots, object, grasps, q_start, trajectory, c, F_int_obj
             f_obj = np.concatenate([object.mass * (xdd[:3] - GRAVITY),
                                     I_w @ xdd[3:] + np.cross(w, I_w @ w)])  # fmt: skip
             J_oi = grasp_jacobian(R @ grasp.translation)
-            F = -c[i] * np.linalg.solve(J_oi.T, f_obj)
-            F[:3] += R @ F_int_obj[i, :3]
-            F[3:] += R @ F_int_obj[i, 3:]
+            F_share = -c[i] * np.linalg.solve(J_oi.T, f_obj)
             tau = pin.rnea(model, data, q, qd, qdd)
             pin.computeJointJacobians(model, data, q)
             pin.updateFramePlacements(model, data)
             J = pin.getFrameJacobian(model, data, robot.grasp_frame, pin.LOCAL_WORLD_ALIGNED)
-            out[n] = np.abs(tau - J.T @ F) / robot.effort_limit
-        ratios.append(out)
-    return ratios
+            efforts.append(JointEfforts(tau - J.T @ F_share, -J.T @ np.kron(np.eye(2), R),
+                                        robot.effort_limit))  # fmt: skip
+        out.append(efforts)
+    return out
+
+
+def _predicted_efforts(robots, object, grasps, q_start, trajectory, c, F_int_obj, times):
+    """Each robot's ``|tau|/limit`` (T, nv) along the path with the internal wrench
+    ``F_int_obj`` (N, 6) (:func:`path_joint_efforts`)."""
+    efforts = path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times)
+    return [np.array([np.abs(e.offset + e.per_wrench @ F_int_obj[i]) / e.limit for e in mine])
+            for i, mine in enumerate(efforts)]  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,7 @@ __all__ = [
     "FrictionConeError",
     "FrictionPads",
     "FrictionSetpoint",
+    "JointEfforts",
     "disagreement_bound",
     "friction_setpoint",
     "object_wrenches",
@@ -187,6 +188,40 @@ class FrictionSetpoint:
     times: np.ndarray
 
 
+@dataclass(frozen=True)
+class JointEfforts:
+    """One robot's joint torques as an affine function of its block of the internal wrench,
+    ``tau = offset + per_wrench @ F_hat_i``, and their limits ``|tau| <= limit`` (e.g. the still
+    hold at the start: :meth:`~coopctrl.sim.plant.Plant.hold_joint_efforts`).
+
+    Attributes:
+        offset: (nv,) the torques without an internal wrench [N, N m].
+        per_wrench: (nv, 6) their change per unit of ``F_hat_i`` (object axes).
+        limit: (nv,) the effort limits (> 0).
+    """
+
+    offset: np.ndarray
+    per_wrench: np.ndarray
+    limit: np.ndarray
+
+    def __post_init__(self) -> None:
+        offset = np.asarray(self.offset, dtype=float)
+        per_wrench = np.asarray(self.per_wrench, dtype=float)
+        limit = np.asarray(self.limit, dtype=float)
+        nv = offset.size
+        if offset.shape != (nv,) or per_wrench.shape != (nv, 6) or limit.shape != (nv,):
+            raise ConfigurationError(
+                f"efforts: offset (nv,), per_wrench (nv, 6), limit (nv,), got {offset.shape},"
+                f" {per_wrench.shape}, {limit.shape}"
+            )
+        if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(per_wrench))) or not np.all(
+            limit > 0
+        ):
+            raise ConfigurationError("efforts: finite torques and limits > 0")
+        for name, value in (("offset", offset), ("per_wrench", per_wrench), ("limit", limit)):
+            object.__setattr__(self, name, value)
+
+
 def _hand_shares(grasps, shares, w_o: np.ndarray) -> np.ndarray:
     """``c_i J_oi^-T w_o`` (K, N, 6): each hand's share of ``w_o`` about its grasp point."""
     out = np.empty((w_o.shape[0], len(grasps), 6))
@@ -205,7 +240,7 @@ def _solve(G: np.ndarray, A_rows: np.ndarray, b_rows: np.ndarray):
     qp = proxqp.dense.QP(n, G.shape[0], A_rows.shape[0])
     qp.settings.eps_abs = 1e-10
     qp.settings.eps_rel = 0.0
-    qp.settings.max_iter = 5000
+    qp.settings.max_iter = 500
     qp.init(
         np.eye(n), np.zeros(n), G, np.zeros(G.shape[0]), A_rows, b_rows, np.full(len(b_rows), 1e20)
     )
@@ -284,6 +319,7 @@ def friction_setpoint(
     duration: float | None = None,
     samples: int = 200,
     spread=None,
+    efforts=None,
 ) -> FrictionSetpoint:
     """The smallest internal wrench that keeps every pad inside its friction cone along the
     leader's path, with a margin (module docstring). An offline constant: it is computed
@@ -300,6 +336,10 @@ def friction_setpoint(
         spread: how far each hand's wrench may stray from its share (N, 6), about its grasp
             point in object axes [N, N m], kept inside the cone at its worst (e.g.
             :func:`disagreement_bound`); default none.
+        efforts: per hand a :class:`JointEfforts`, or a sequence of them (instants of the
+            path: :func:`~coopctrl.design.path_joint_efforts`): the setpoint keeps every one
+            within its limits (with opposed pads any friction is reached by squeezing harder;
+            the arms' effort limits are what bound it). Default: unbounded.
 
     Raises:
         FrictionConeError: no setpoint exists; names the hands whose cones bind and how much
@@ -326,13 +366,24 @@ def friction_setpoint(
     spread = np.zeros((c.size, 6)) if spread is None else np.asarray(spread, dtype=float)
     if spread.shape != (c.size, 6) or not np.all(np.isfinite(spread)) or np.any(spread < 0):
         raise ConfigurationError(f"spread must be a finite ({c.size}, 6) array >= 0")
+    if efforts is not None:
+        efforts = [[e] if isinstance(e, JointEfforts) else list(e) for e in efforts]
+        if len(efforts) != c.size or not all(
+            mine and all(isinstance(e, JointEfforts) for e in mine) for mine in efforts
+        ):
+            raise ConfigurationError(
+                f"efforts: per hand ({c.size}) a JointEfforts or a sequence of them"
+            )
     normals = pad_normals(grasps)
     G = grasp_matrix([g.translation for g in grasps])
+    A_effort, b_effort, hand_effort = _effort_rows(efforts, c.size)
 
     def attempt(scale: float):
         cones = [ContactWrenchCone(u, scale * pads.mu, scale * pads.half_size) for u in normals]
         A, b, hand = _constraints(cones, needs, spread)
-        return _solve(G, A, b), A, b, hand
+        A, b = np.vstack([A, A_effort]), np.concatenate([b, b_effort])
+        # the hand of each row; an effort row's is marked negative (-1 - hand)
+        return _solve(G, A, b), A, b, np.concatenate([hand, -1 - hand_effort])
 
     sigma = 1.0 - margin
     x = attempt(sigma)[0]
@@ -340,6 +391,24 @@ def friction_setpoint(
         _refuse(attempt, sigma, pads, margin)
     squeeze = np.array([normals[i] @ x[6 * i : 6 * i + 3] for i in range(len(grasps))])
     return FrictionSetpoint(x, squeeze, float(margin), times)
+
+
+def _effort_rows(efforts, n: int):
+    """``A x >= b`` of ``-limit <= offset + per_wrench F_hat_i <= limit`` for every robot."""
+    if efforts is None:
+        return np.zeros((0, 6 * n)), np.zeros(0), np.zeros(0, dtype=int)
+    A, b, hand = [], [], []
+    for i, mine in enumerate(efforts):
+        P = np.vstack([e.per_wrench for e in mine])
+        offset = np.concatenate([e.offset for e in mine])
+        limit = np.concatenate([e.limit for e in mine])
+        for sign in (1.0, -1.0):  # sign (offset + P x) <= limit
+            rows = np.zeros((limit.size, 6 * n))
+            rows[:, 6 * i : 6 * i + 6] = -sign * P
+            A.append(rows)
+            b.append(sign * offset - limit)
+            hand += [i] * limit.size
+    return np.vstack(A), np.concatenate(b), np.array(hand)
 
 
 #: The widest cone (as a multiple of the pad's) a refusal looks for a setpoint in.
@@ -355,20 +424,30 @@ def _refuse(attempt, sigma: float, pads: FrictionPads, margin: float):
         lo, hi = hi, 2.0 * hi
         if hi > _WIDEST_SCALE:
             raise FrictionConeError(
-                f"pads: no internal-force setpoint keeps the hands inside their friction cones,"
-                f" even {_WIDEST_SCALE:g} x wider: the grasps cannot hold this object by"
-                " friction alone"
+                f"pads: no internal-force setpoint keeps the hands inside their friction cones"
+                f" and their joints within their effort limits, even with cones"
+                f" {_WIDEST_SCALE:g} x wider: the arms cannot hold this object still by"
+                " friction; lighten it or move the grasps"
             )
     while hi - lo > 1e-3 * sigma:
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if attempt(mid)[0] is not None else (mid, hi)
     x, A, b, hand = attempt(hi)
-    slack = A @ x - b
-    binding = sorted({int(h) for h in hand[slack <= slack.min() + 1e-6 * (1.0 + np.abs(b).max())]})
+    slack = (A @ x - b) / np.maximum(1.0, np.abs(A).sum(axis=1))
+    tight = slack <= 1e-6
+    binding = sorted({int(h) for h in hand[tight & (hand >= 0)]})
+    at_limit = sorted({int(-1 - h) for h in hand[tight & (hand < 0)]})
     need = hi / sigma
+    limits = (
+        f"; robot{'s' if len(at_limit) > 1 else ''} {', '.join(map(str, at_limit))} at an"
+        " effort limit there"
+        if at_limit
+        else ""
+    )
     raise FrictionConeError(
         f"pads: no internal-force setpoint keeps hand{'s' if len(binding) > 1 else ''}"
         f" {', '.join(map(str, binding))} inside the friction cone (mu = {pads.mu}, pad half"
-        f" size {pads.half_size} m) with margin {margin}: the cone must be {need:.2f} x wider"
-        f" (mu >= {need * pads.mu:.3g} with a pad {need:.2f} x larger), or the path slower"
+        f" size {pads.half_size} m) with margin {margin}: it needs cones {need:.3g} x wider"
+        f" (mu >= {need * pads.mu:.3g} with pads {need:.3g} x larger{limits}), a lighter"
+        " object or a slower path"
     )

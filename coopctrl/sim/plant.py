@@ -26,6 +26,7 @@ import pinocchio as pin
 from .. import _kernels as kern
 from .._validation import positive
 from ..errors import ConfigurationError, DimensionError, SimulationDivergedError
+from ..friction import JointEfforts
 from ..ik import solve_grasp_ik
 from ..object import RigidObject, check_grasp_transform, grasp_jacobian
 from ..sharing import load_shares
@@ -288,6 +289,25 @@ class Plant(ABC):
             pin.updateFramePlacements(robot.model, data)
             J = pin.getFrameJacobian(robot.model, data, robot.grasp_frame, pin.LOCAL_WORLD_ALIGNED)
             out.append(g - J.T @ self.last_wrenches[i])
+        return out
+
+    def hold_joint_efforts(self, shares=None) -> list[JointEfforts]:
+        """Each robot's still-hold torques at the current state as a function of its internal
+        wrench (object axes), with its effort limits, for
+        :func:`~coopctrl.friction.friction_setpoint`: ``tau = g(q) - J^T (F_i + R_o F_hat_i)``
+        with ``F_i`` the hold of :meth:`hold_wrenches` (``shares``) without internal force."""
+        F = self.hold_wrenches(shares)
+        R = self.object_pose().rotation
+        out = []
+        for i, robot in enumerate(self.robots):
+            q, _ = self.robot_state(i)
+            data = robot.model.createData()
+            g = pin.computeGeneralizedGravity(robot.model, data, q)
+            pin.computeJointJacobians(robot.model, data, q)
+            pin.updateFramePlacements(robot.model, data)
+            J = pin.getFrameJacobian(robot.model, data, robot.grasp_frame, pin.LOCAL_WORLD_ALIGNED)
+            to_world = np.kron(np.eye(2), R)  # blkdiag(R_o, R_o)
+            out.append(JointEfforts(g - J.T @ F[i], -J.T @ to_world, robot.effort_limit))
         return out
 
     def brake_torques(self, time_constant: float = BRAKE_TIME) -> list[np.ndarray]:

@@ -15,6 +15,7 @@ __all__ = [
     "team_figures",
     "crosscheck_figure",
     "compliance_figure",
+    "grasp_friction_figure",
     "certificate_figure",
     "close_figure",
 ]
@@ -399,6 +400,49 @@ def compliance_figure(rows: list[dict]) -> Figure:
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
+    return fig
+
+
+def grasp_friction_figure(rows: list[dict], weld: dict, box_mass: float) -> Figure:
+    """The frictional-grasp study: each setpoint's largest slip and tracking error against
+    ``mu``, the weld beside them.
+
+    Args:
+        rows: :attr:`~coopctrl.scenarios.grasp_friction.GraspFrictionStudy.rows` (SI units).
+        weld: the weld's row. box_mass: [kg], for the title.
+    """
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    fig.suptitle(f"Two youBots carry a {box_mass:g} kg box by friction (MuJoCo pads, exact run)")
+    setpoints = list(dict.fromkeys(r["setpoint"] for r in rows))
+    for n, setpoint in enumerate(setpoints):
+        mine = [r for r in rows if r["setpoint"] == setpoint]
+        color = f"C{n}"
+        for ax, key in ((axes[0], "slip_max_m"), (axes[1], "tracking_error_max_position_m")):
+            held = [r for r in mine if r["held"] and r[key] is not None]
+            dropped = [r for r in mine if not r["held"] and r[key] is not None]
+            if held:
+                ax.plot([r["mu"] for r in held], [1e3 * r[key] for r in held], "o-",
+                        color=color, label=f"{setpoint}: carried")  # fmt: skip
+            if dropped:
+                ax.plot([r["mu"] for r in dropped], [1e3 * r[key] for r in dropped], "x",
+                        color=color, ms=9, mew=2,
+                        label=f"{setpoint}: dropped (its slip until then)")  # fmt: skip
+            for r in mine:
+                if r["refused"]:
+                    ax.axvline(r["mu"], color=color, ls=":", lw=1)
+    axes[0].axhline(1.0, color="k", ls="--", lw=0.8, label="1 mm")
+    axes[0].set(xlabel="friction coefficient mu", ylabel="largest slip of a hand [mm]",
+                yscale="log", ylim=(0.05, 100),
+                title="slip (dotted: no setpoint within the effort limits)")  # fmt: skip
+    if weld["tracking_error_max_position_m"] is not None:
+        w = 1e3 * weld["tracking_error_max_position_m"]
+        axes[1].axhline(w, color="k", lw=1, label="weld (rigid)")
+        axes[1].axhline(2 * w, color="k", ls="--", lw=0.8, label="2 x weld")
+    axes[1].set(xlabel="friction coefficient mu", ylabel="largest tracking error [mm]",
+                title="tracking error of the runs that carried the box")  # fmt: skip
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right", ncol=2)
     return fig
 
 

@@ -1,0 +1,110 @@
+"""MuJoCo's frictional grasps (``MujocoPlant(grasp="contact")``) and the grasp-friction study,
+on the loop that runs: the exact controllers at 1 kHz, sampled and filtered readings."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from coopctrl import ConfigurationError
+from coopctrl.friction import FrictionPads, pad_axes
+from coopctrl.scenarios.grasp_friction import design_friction_setpoint
+from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, run_one
+from coopctrl.sim.runner import run_closed_chain
+
+mujoco = pytest.importorskip("mujoco")
+
+#: A short path: a still hold, then a small motion.
+SHORT = {"duration": 2.0, "hold": 1.0, "segment": 1.5, "travel_x": 0.2, "travel_y": 0.05,
+         "turn": 0.1, "lift": 0.01, "box_mass": 0.15}  # fmt: skip
+
+
+def _with_setpoint(cfg: Youbots3DConfig, mu: float) -> Youbots3DConfig:
+    sp = design_friction_setpoint(cfg, FrictionPads(mu=mu))
+    return dataclasses.replace(cfg, internal_wrench=tuple(sp.internal_wrench))
+
+
+def _pad_contacts(plant):
+    """``(hand, contact, sign)`` of every contact on a pad: ``sign`` turns the force MuJoCo
+    reports (geom1 on geom2) into the force on the pad."""
+    m, d = plant.model, plant.data
+    hands = {m.site(s).name: i for i, s in enumerate(plant._grasp_sites)}
+    for c in range(d.ncon):
+        con = d.contact[c]
+        for geom, sign in ((con.geom1, -1.0), (con.geom2, 1.0)):
+            prefix, _, part = m.geom(geom).name.rpartition("_")
+            if part.startswith("pad"):
+                yield hands[prefix], c, sign
+
+
+def _contact_wrench_on_hands(plant) -> np.ndarray:
+    """``F_i`` (N, 6) summed from MuJoCo's contacts (``mj_contactForce``): the force the tab
+    exerts on each pad point, world axes, torque about the grasp point."""
+    d = plant.data
+    out = np.zeros((plant.n_robots, 6))
+    f = np.zeros(6)
+    for i, c, sign in _pad_contacts(plant):
+        mujoco.mj_contactForce(plant.model, d, c, f)
+        force = sign * d.contact[c].frame.reshape(3, 3).T @ f[:3]  # rows: normal, tangents
+        arm = d.contact[c].pos - d.site_xpos[plant._grasp_sites[i]]
+        out[i] += np.r_[force, np.cross(arm, force)]
+    return out
+
+
+def test_the_wrist_readings_are_the_pads_contact_forces_at_four_corners():
+    """The still hold under the exact controllers with the friction QP's setpoint: every pad
+    touches at its four corners; the wrist F/T readings equal the contact forces summed from
+    ``mj_contactForce`` (an independent path), and their normal parts are the squeeze."""
+    cfg = _with_setpoint(Youbots3DConfig(**SHORT), 0.6)
+    pads = FrictionPads(mu=0.6)
+    setup = build(cfg, "exact", plant="mujoco", grasp="contact", pads=pads)
+    plant = setup.plant
+    run_closed_chain(plant, setup.controllers, 0.3, setup.sensors, delays=[1, 1])
+    F = plant.last_wrenches
+    np.testing.assert_allclose(F, _contact_wrench_on_hands(plant), atol=1e-8)
+    R = plant.object_pose().rotation
+    corners = {i: [] for i in range(plant.n_robots)}
+    for i, c, _ in _pad_contacts(plant):
+        _, t1, t2 = (R @ pad_axes(plant._normals_object[i])).T
+        arm = plant.data.contact[c].pos - plant.data.site_xpos[plant._grasp_sites[i]]
+        corners[i].append(tuple(np.round([arm @ t1, arm @ t2], 4) / pads.half_size))
+    for i in corners:
+        assert sorted(corners[i]) == [(-1, -1), (-1, 1), (1, -1), (1, 1)], corners[i]
+        u = R @ plant._normals_object[i]
+        squeeze = np.asarray(cfg.internal_wrench)[6 * i : 6 * i + 3] @ plant._normals_object[i]
+        np.testing.assert_allclose(F[i, :3] @ u, squeeze, rtol=0.02)  # pushed outwards
+
+
+def test_the_friction_setpoint_holds_and_carries_the_box_without_slip():
+    """The exact controllers on the contact plant: the box held still then moved; the pads
+    settle by about 0.1 mm in the first 20 ms as they compress (they start untouched), then
+    slip by less than 0.02 mm more; the same run with no internal force drops it at once."""
+    cfg = Youbots3DConfig(**SHORT)
+    slips, times = [], []
+
+    def watch(plant, t, q):
+        slips.append(plant.slips().max(axis=0))
+        times.append(t)
+
+    run = run_one(_with_setpoint(cfg, 0.6), "exact", plant="mujoco", observer=watch,
+                  grasp="contact", pads=FrictionPads(mu=0.6))  # fmt: skip
+    slips, times = np.array(slips), np.array(times)
+    assert slips[:, 0].max() < 2e-4 and slips[:, 1].max() < 5e-3, slips.max(axis=0)
+    settled = slips[np.searchsorted(times, 0.1), 0]
+    assert slips[:, 0].max() - settled < 2e-5, (settled, slips[:, 0].max())
+    assert np.linalg.norm(run.tracking_errors()[:, :3], axis=1).max() < 0.02
+    with pytest.raises(Exception, match=r"grasps broke at t = 0\.0"):
+        run_one(cfg, "exact", plant="mujoco", grasp="contact", pads=FrictionPads(mu=0.6))
+
+
+def test_slips_are_zero_on_welds_and_the_contact_options_are_checked():
+    cfg = Youbots3DConfig(**SHORT)
+    setup = build(cfg, "exact", plant="mujoco")
+    run_closed_chain(setup.plant, setup.controllers, 0.05, setup.sensors, delays=[1, 1])
+    assert setup.plant.slips().max() < 1e-6
+    with pytest.raises(ConfigurationError, match="grasp must be one of weld, contact"):
+        build(cfg, "exact", plant="mujoco", grasp="glue")
+    with pytest.raises(ConfigurationError, match="pads must be FrictionPads"):
+        build(cfg, "exact", plant="mujoco", grasp="contact", pads=0.6)
