@@ -26,6 +26,7 @@ from .errors import (
     CoopCtrlError,
     DimensionError,
     EstimatorBoundsError,
+    FrictionConeError,
     InfeasibleQPError,
     NonFiniteInputError,
     SensorFaultError,
@@ -43,6 +44,17 @@ from .estimation import (
     PrescribedPerformanceEstimator,
     TrajectoryEstimator,
     largest_stable_gain,
+)
+from .friction import (
+    ContactWrenchCone,
+    FrictionPads,
+    FrictionSetpoint,
+    JointEfforts,
+    disagreement_bound,
+    friction_setpoint,
+    object_wrenches,
+    pad_axes,
+    pad_normals,
 )
 from .grasp import InternalForceQP, grasp_matrix, internal_force_projector, internal_forces
 from .object import RigidObject, grasp_drift, grasp_jacobian
@@ -73,6 +85,7 @@ __all__ = [
     "NonFiniteInputError",
     "EstimatorBoundsError",
     "InfeasibleQPError",
+    "FrictionConeError",
     "UnknownNameError",
     "UnknownRobotError",
     "UnknownFrameError",
@@ -110,6 +123,16 @@ __all__ = [
     "internal_force_projector",
     "internal_forces",
     "InternalForceQP",
+    # frictional grasps
+    "FrictionPads",
+    "ContactWrenchCone",
+    "pad_normals",
+    "pad_axes",
+    "object_wrenches",
+    "disagreement_bound",
+    "JointEfforts",
+    "FrictionSetpoint",
+    "friction_setpoint",
     # controllers
     "TeamConstants",
     "grasp_frame_inertia",

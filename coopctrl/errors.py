@@ -49,6 +49,12 @@ class InfeasibleQPError(CoopCtrlError):
     """The internal-force QP has no solution (bounds incompatible with ``G F = 0``)."""
 
 
+class FrictionConeError(InfeasibleQPError):
+    """No internal-force setpoint keeps every hand inside its friction cone with the margin
+    asked for (and its joints within their limits): names the hands and how much wider their
+    cones would have to be."""
+
+
 class UnknownNameError(CoopCtrlError, KeyError):
     """A name (of a robot, a frame, a scenario) is not one coopctrl knows."""
 

@@ -37,7 +37,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._validation import positive
-from .errors import ConfigurationError, InfeasibleQPError
+from .errors import ConfigurationError, FrictionConeError
 from .grasp import grasp_matrix
 from .object import RigidObject
 from .sharing import load_shares
@@ -45,7 +45,6 @@ from .trajectory import SE3Trajectory
 
 __all__ = [
     "ContactWrenchCone",
-    "FrictionConeError",
     "FrictionPads",
     "FrictionSetpoint",
     "JointEfforts",
@@ -58,11 +57,6 @@ __all__ = [
 
 #: A solution breaking ``G x = 0`` or a face by more than this (relative) is not one.
 _FEASIBILITY_TOLERANCE = 1e-7
-
-
-class FrictionConeError(InfeasibleQPError):
-    """No internal-force setpoint keeps every hand inside its friction cone with the margin
-    asked for: names the hand and how much wider its cone would have to be."""
 
 
 @dataclass(frozen=True)
@@ -274,12 +268,13 @@ def disagreement_bound(object: RigidObject, grasps, shares, K, rho, leader: int 
     are off by ``rho`` (N, 6), about each grasp point in object axes [N, N m].
 
     With exact models, (13)-(17) give hand ``i`` the wrench on the object ``c_i (M_o xdd_o +
-    b_o) - J_oi^T F_hat_i + (1 + c_i) M_o (xdd_o - xdd_cmd,i)`` (referred to the centre of mass;
-    docs/design.md), with ``xdd_o = sum_j w_j xdd_cmd,j``: the robots' commanded accelerations
-    (17) differ by ``K (x_dj - x_di)`` and the derivatives' terms. This bound keeps the first
-    term only, with each follower's estimate within ``rho`` of the leader's ``x_dl`` per axis (the
-    prescribed performance, eq. 23, at its steady ``rho_inf``; the leader's own error is zero):
-    ``|dev_i| <= (1 + c_i) |M_o| K sum_j w_j |x_dj - x_di|``, moved to the grasp point.
+    b_o) - J_oi^T F_hat_i + (1 + c_i) M_o (xdd_o - xdd_cmd,i)`` (referred to the centre of
+    mass; docs/design.md Sec. 7), with ``xdd_o = sum_j w_j xdd_cmd,j``: the robots' commanded
+    accelerations (17) differ by ``K (x_dj - x_di)`` and the derivatives' terms. This bound
+    keeps the first term only, with each follower's estimate within ``rho`` of the leader's
+    ``x_dl`` per axis (the prescribed performance, eq. 23, at its steady ``rho_inf``; the
+    leader's own error is zero): ``|dev_i| <= (1 + c_i) |M_o| K sum_j w_j |x_dj - x_di|``,
+    moved to the grasp point.
 
     Args:
         object: the object. grasps: the grasps ``T_oi``. shares: ``c_i`` of (16).
@@ -338,8 +333,8 @@ def friction_setpoint(
             :func:`disagreement_bound`); default none.
         efforts: per hand a :class:`JointEfforts`, or a sequence of them (instants of the
             path: :func:`~coopctrl.design.path_joint_efforts`): the setpoint keeps every one
-            within its limits (with opposed pads any friction is reached by squeezing harder;
-            the arms' effort limits are what bound it). Default: unbounded.
+            within its limits, ``spread`` included (with opposed pads any friction is reached
+            by squeezing harder; the arms' effort limits are what bound it). Default: unbounded.
 
     Raises:
         FrictionConeError: no setpoint exists; names the hands whose cones bind and how much
@@ -376,7 +371,7 @@ def friction_setpoint(
             )
     normals = pad_normals(grasps)
     G = grasp_matrix([g.translation for g in grasps])
-    A_effort, b_effort, hand_effort = _effort_rows(efforts, c.size)
+    A_effort, b_effort, hand_effort = _effort_rows(efforts, c.size, spread)
 
     def attempt(scale: float):
         cones = [ContactWrenchCone(u, scale * pads.mu, scale * pads.half_size) for u in normals]
@@ -393,15 +388,17 @@ def friction_setpoint(
     return FrictionSetpoint(x, squeeze, float(margin), times)
 
 
-def _effort_rows(efforts, n: int):
-    """``A x >= b`` of ``-limit <= offset + per_wrench F_hat_i <= limit`` for every robot."""
+def _effort_rows(efforts, n: int, spread: np.ndarray):
+    """``A x >= b`` of ``-limit <= offset + per_wrench (F_hat_i + d) <= limit`` for every robot
+    and every deviation ``d`` of the hand's wrench within the box ``spread_i`` (it loads the
+    joints too: ``|per_wrench| spread_i`` off each limit)."""
     if efforts is None:
         return np.zeros((0, 6 * n)), np.zeros(0), np.zeros(0, dtype=int)
     A, b, hand = [], [], []
     for i, mine in enumerate(efforts):
         P = np.vstack([e.per_wrench for e in mine])
         offset = np.concatenate([e.offset for e in mine])
-        limit = np.concatenate([e.limit for e in mine])
+        limit = np.concatenate([e.limit for e in mine]) - np.abs(P) @ spread[i]
         for sign in (1.0, -1.0):  # sign (offset + P x) <= limit
             rows = np.zeros((limit.size, 6 * n))
             rows[:, 6 * i : 6 * i + 6] = -sign * P

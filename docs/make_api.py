@@ -20,6 +20,8 @@ MODULES = (
     "coopctrl.estimation",
     "coopctrl.object",
     "coopctrl.grasp",
+    "coopctrl.friction",
+    "coopctrl.design",
     "coopctrl.sharing",
     "coopctrl.trajectory",
     "coopctrl.sensing",
@@ -39,6 +41,7 @@ MODULES = (
     "coopctrl.scenarios.sweep",
     "coopctrl.scenarios.crosscheck",
     "coopctrl.scenarios.compliance",
+    "coopctrl.scenarios.grasp_friction",
     "coopctrl.scenarios.processes",
 )
 

@@ -16,6 +16,8 @@ cp "$out/youbots-3d/estimators.png" docs/figures/youbots3d_estimators.png
 cp results/crosscheck/crosscheck.png docs/figures/mujoco_crosscheck.png
 .venv/bin/coopctrl compliance --out results/compliance --quiet
 cp results/compliance/compliance.png docs/figures/mujoco_compliance.png
+.venv/bin/coopctrl grasp-friction --out results/grasp-friction --quiet
+cp results/grasp-friction/grasp_friction.png docs/figures/grasp_friction.png
 if command -v chromium >/dev/null 2>&1; then
     profile=$(mktemp -d)
     chromium --headless --no-sandbox --disable-gpu --use-gl=swiftshader --enable-unsafe-swiftshader \

@@ -1,7 +1,7 @@
 """Frictional grasps: a pad's contact wrench cone and the friction-cone setpoint QP, each
 against something independent (the cone's generators by non-negative least squares, Coulomb's
-law and the centre of pressure in closed form, a second QP solver, finite differences of the
-path, brute force over the disagreement's corners)."""
+law and the centre of pressure in closed form, the QP's optimality conditions outside the
+solver, finite differences of the path, brute force over the disagreement's corners)."""
 
 from __future__ import annotations
 
@@ -12,12 +12,11 @@ import pinocchio as pin
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from scipy.optimize import minimize, nnls
+from scipy.optimize import nnls
 
-from coopctrl import ConfigurationError, InfeasibleQPError, grasp_matrix
+from coopctrl import ConfigurationError, FrictionConeError, InfeasibleQPError, grasp_matrix
 from coopctrl.friction import (
     ContactWrenchCone,
-    FrictionConeError,
     FrictionPads,
     disagreement_bound,
     friction_setpoint,
@@ -121,31 +120,33 @@ def test_the_setpoint_keeps_every_hand_in_its_narrowed_cone_along_the_path(mu):
         assert (worst <= 1e-7) == must_hold, (scale, worst)
 
 
-def test_the_setpoint_is_the_smallest_a_second_solver_finds():
-    """SLSQP (scipy) on the same problem, from the QP's answer perturbed, ends at the same
-    squeeze norm."""
+def test_the_setpoint_is_the_smallest_by_its_optimality_conditions():
+    """KKT, checked outside the solver: the setpoint meets every face, and ``2 F_hat`` is a
+    non-negative combination of the binding faces plus a multiple of ``G``'s rows (NNLS), so
+    no smaller internal wrench meets them."""
     box, grasps, trajectory, spread = _youbots(travel_x=0.6, travel_y=0.2, segment=3.0)
-    pads = FrictionPads(mu=0.6)
-    sp = friction_setpoint(box, grasps, trajectory, [0.5, 0.5], pads, spread=spread, samples=40)
+    sp = friction_setpoint(box, grasps, trajectory, [0.5, 0.5], FrictionPads(mu=0.6),
+                           spread=spread, samples=40)  # fmt: skip
+    x = sp.internal_wrench
     W0 = _contact_wrenches(box, grasps, trajectory, sp.times, np.zeros(12), [0.5, 0.5])
-    cones = [ContactWrenchCone(u, 0.8 * 0.6, 0.8 * 0.02) for u in pad_normals(grasps)]
+    rows, need = [], []
+    for i, u in enumerate(pad_normals(grasps)):
+        cone = ContactWrenchCone(u, 0.8 * 0.6, 0.8 * 0.02)
+        block = np.zeros((cone.faces.shape[0], 12))
+        block[:, 6 * i : 6 * i + 6] = cone.faces
+        rows.append(block)
+        need.append((W0[:, i] @ cone.faces.T).max(axis=0) + np.abs(cone.faces) @ spread[i])
+    A, b = np.vstack(rows), np.concatenate(need)
+    slack = A @ x - b
+    assert slack.min() > -1e-7
+    active = A[slack < 1e-6]
+    assert active.shape[0] > 0
     G = grasp_matrix([g.translation for g in grasps])
-
-    def faces_margin(x):  # >= 0 where every hand is inside
-        rows = []
-        for i, cone in enumerate(cones):
-            need = (W0[:, i] @ cone.faces.T).max(axis=0) + np.abs(cone.faces) @ spread[i]
-            rows.append(cone.faces @ x[6 * i : 6 * i + 6] - need)
-        return np.concatenate(rows)
-
-    start = sp.internal_wrench * 1.3 + 0.01
-    result = minimize(lambda x: x @ x, start, jac=lambda x: 2 * x, method="SLSQP",
-                      constraints=[{"type": "eq", "fun": lambda x: G @ x},
-                                   {"type": "ineq", "fun": faces_margin}],
-                      options={"ftol": 1e-14, "maxiter": 500})  # fmt: skip
-    assert result.success, result.message
-    assert faces_margin(sp.internal_wrench).min() > -1e-7
-    np.testing.assert_allclose(sp.internal_wrench @ sp.internal_wrench, result.fun, rtol=1e-5)
+    basis = np.hstack([active.T, G.T, -G.T])  # lambda >= 0 on the faces, nu free
+    _, residual = nnls(basis, 2 * x)
+    assert residual < 1e-6 * np.linalg.norm(x), residual
+    # and a setpoint scaled down breaks a face: it is not slack
+    assert (A @ (0.99 * x) - b).min() < 0
 
 
 def _start_efforts(cfg):

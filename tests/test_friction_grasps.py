@@ -4,6 +4,9 @@ on the loop that runs: the exact controllers at 1 kHz, sampled and filtered read
 from __future__ import annotations
 
 import dataclasses
+import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -108,3 +111,64 @@ def test_slips_are_zero_on_welds_and_the_contact_options_are_checked():
         build(cfg, "exact", plant="mujoco", grasp="glue")
     with pytest.raises(ConfigurationError, match="pads must be FrictionPads"):
         build(cfg, "exact", plant="mujoco", grasp="contact", pads=0.6)
+
+
+def test_the_study_runs_from_the_cli_and_meets_its_bars(tmp_path):
+    """``coopctrl grasp-friction`` on a short path at the grid's ends: where the QP has a
+    setpoint the box is carried with under 1 mm of slip and a tracking error within 2 x the
+    weld's; without a setpoint it drops at the lowest mu; a refusal says why; the set is
+    written whole."""
+    config = tmp_path / "short.toml"
+    config.write_text("duration = 5.0\nhold = 1.0\nsegment = 2.0\ntravel_x = 0.3\n"
+                      "travel_y = 0.05\nturn = 0.2\nlift = 0.02\n")  # fmt: skip
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "coopctrl.cli", "grasp-friction", "--mu", "0.3", "1.0",
+         "--config", str(config), "--out", str(out), "--quiet"],
+        capture_output=True, text=True, check=False, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == [
+        "grasp_friction.md", "grasp_friction.png", "metrics.json"]  # fmt: skip
+    metrics = json.loads((out / "metrics.json").read_text())
+    rows, weld = metrics["runs"], metrics["weld"]
+    assert [(r["mu"], r["setpoint"]) for r in rows] == [
+        (mu, s) for mu in (0.3, 1.0) for s in ("none", "rule of thumb", "friction QP")]  # fmt: skip
+    for r in rows:
+        assert {"mu", "setpoint", "slip_max_m", "held", "tracking_error_max_position_m",
+                "estimation_error_max_position_m", "peak_effort_ratio"} <= set(r)  # fmt: skip
+    assert metrics["config"]["box_mass"] == 0.15  # the study's own default
+    none_low = rows[0]
+    assert not none_low["held"] and none_low["broke_at_s"] < 0.2
+    qp = [r for r in rows if r["setpoint"] == "friction QP"]
+    assert any(r["held"] for r in qp)
+    for r in qp:
+        if r["refused"]:
+            assert "effort limit" in r["refused"] and r["slip_max_m"] is None
+            continue
+        assert r["held"] and r["slip_max_m"] < 1e-3, r
+        assert r["tracking_error_max_position_m"] < 2 * weld["tracking_error_max_position_m"]
+    assert weld["held"] and weld["slip_max_m"] < 1e-6
+
+
+@pytest.mark.parametrize(
+    ("args", "key"),
+    [(["--mu", "0"], "--mu"), (["--margin", "1"], "--margin"),
+     (["--pad-half-size", "0.5"], "--pad-half-size")],
+)  # fmt: skip
+def test_bad_study_arguments_exit_2_with_one_line(tmp_path, args, key):
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "coopctrl.cli", "grasp-friction", "--out", str(out), *args]
+    proc = subprocess.run(command, capture_output=True, text=True, check=False)
+    assert proc.returncode == 2 and key in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_the_study_sets_the_setpoint_itself(tmp_path):
+    config = tmp_path / "c.toml"
+    config.write_text("squeeze = 2.0\n")
+    proc = subprocess.run([sys.executable, "-m", "coopctrl.cli", "grasp-friction", "--out",
+                           str(tmp_path / "o"), "--config", str(config)],
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    assert proc.returncode == 2 and "error: squeeze, internal_wrench" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1

@@ -5,7 +5,12 @@
 * :mod:`~coopctrl.scenarios.youbots3d`: two youBots carry a box in 3-D (Fig. 10);
 * :mod:`~coopctrl.scenarios.teams`: heterogeneous robots and teams of N;
 * :mod:`~coopctrl.scenarios.sweep`: seeded Monte-Carlo sweeps on Dask;
-* :mod:`~coopctrl.scenarios.crosscheck`: one scenario on both engines, side by side.
+* :mod:`~coopctrl.scenarios.crosscheck`: one scenario on both engines, side by side;
+* :mod:`~coopctrl.scenarios.compliance`: MuJoCo's welds from soft to rigid;
+* :mod:`~coopctrl.scenarios.grasp_friction`: grippers that hold by friction, and the internal
+  force that keeps them from slipping;
+* :mod:`~coopctrl.scenarios.design`: a team designed from a specification, with a certificate;
+* :mod:`~coopctrl.scenarios.processes`: one process per robot over Zenoh.
 """
 
 from __future__ import annotations

@@ -28,8 +28,8 @@ import numpy as np
 
 from .. import _io
 from ..design import path_joint_efforts
-from ..errors import ConfigurationError, SimulationDivergedError
-from ..friction import FrictionConeError, FrictionPads, disagreement_bound, friction_setpoint
+from ..errors import ConfigurationError, FrictionConeError, SimulationDivergedError
+from ..friction import FrictionPads, disagreement_bound, friction_setpoint
 from .youbots3d import Youbots3DConfig, build, run_one, scenario_geometry
 
 __all__ = [
@@ -178,7 +178,7 @@ class GraspFrictionStudy:
             return "-" if x is None else format(x, fmt)
 
         lines = [
-            "| mu | setpoint | squeeze [N] | slip max [mm] | held | tracking max [mm] |"
+            "| mu | setpoint | squeeze [N] | slip max [mm] / [mrad] | held | tracking max [mm] |"
             " estimation max [mm] | peak effort |",
             "|---|---|---|---|---|---|---|---|",
         ]
@@ -189,12 +189,13 @@ class GraspFrictionStudy:
                 held = "refused"
             else:
                 held = f"no (broke at {num(r['broke_at_s'], '.2f')} s)"
-            slip = None if r.get("refused") else 1e3 * r["slip_max_m"]
+            slip = "-" if r.get("refused") else (
+                f"{1e3 * r['slip_max_m']:.3g} / {1e3 * r['slip_angle_max_rad']:.3g}")  # fmt: skip
             track = r["tracking_error_max_position_m"]
             est = r["estimation_error_max_position_m"]
             lines.append(
                 f"| {num(r['mu'], '.2f')} | {r['setpoint']} | {num(r['squeeze_N'], '.2f')} |"
-                f" {num(slip, '.3g')} | {held} | {num(track and 1e3 * track, '.3g')} |"
+                f" {slip} | {held} | {num(track and 1e3 * track, '.3g')} |"
                 f" {num(est and 1e3 * est, '.3g')} | {num(r['peak_effort_ratio'], '.2f')} |"
             )
         return "\n".join(lines)
