@@ -8,15 +8,16 @@ the object, about the grasp point in object axes, is the cone spanned by Coulomb
 the pad's four corners (:class:`ContactWrenchCone`)::
 
     w_c = sum_kj lambda_kj [e_j; (p_k - p_i) x e_j],   lambda_kj >= 0,
-    e_j in {-u_i +- mu t_1, -u_i +- mu t_2}  (MuJoCo's pyramidal cone, condim 3)
+    e_j in {-u_i +- mu t_1, -u_i +- mu t_2}
 
-which bounds the friction (``|f_t1| + |f_t2| <= mu f_n``), the centre of pressure (inside the
-pad) and the torsion together. Its faces ``A w_c <= 0`` come from the generators offline.
+which bounds the friction (``|f_t1| + |f_t2| <= mu f_n``, inscribed in the circular cone of
+MuJoCo's pads), the centre of pressure (inside the pad) and the torsion together. Its faces
+``A w_c <= 0`` come from the generators offline.
 
 With the load shared as in (15), hand ``i`` exerts on the object its share of the wrench the
 object's motion needs plus the internal wrench: ``w_c,i = c_i J_oi^-T w_o - F_hat_i`` (object
 axes; ``F_hat`` in the convention of ``F``, the object on the hand). The shares alone do not
-fit a pad: each hand's share of the weight, moved from the centre of mass to a grasp above it,
+fit a pad: each hand's share of the weight, moved from the centre of mass to a grasp beside it,
 carries a moment ``c_i l_i x m g`` a pad can only give by its centre of pressure.
 :func:`friction_setpoint` finds the constant ``F_hat`` (an offline constant, as in Remark 1)::
 
@@ -25,7 +26,10 @@ carries a moment ``c_i l_i x m g`` a pad can only give by its centre of pressure
 
 over samples ``t_k`` of the leader's path, with the cone of a pad ``sigma = 1 - margin``
 smaller (friction ``sigma mu``, pad ``sigma`` times as wide). Because ``F_hat`` is constant,
-the samples enter only through ``max_k A_i w_o(t_k)``: one row per face and hand.
+the samples enter only through ``max_k A_i w_o(t_k)``: one row per face and hand. Two more
+terms make it hold on the loop that runs: a box of deviations of each hand's wrench from its
+share (the followers' disagreement, :func:`disagreement_bound`) kept inside the cone at its
+worst, and the arms' joint torques (:class:`JointEfforts`) within their limits.
 """
 
 from __future__ import annotations
@@ -111,7 +115,7 @@ class ContactWrenchCone:
     """The wrenches (about the pad's centre, object axes) a pad pressed along ``-u`` can exert.
 
     Args:
-        u: the pad's outward normal ``u_i`` (3,), object axes (unit).
+        u: the pad's outward normal ``u_i`` (3,), object axes (normalised here).
         mu: friction coefficient.
         half_size: the pad's half width [m].
 
@@ -124,7 +128,10 @@ class ContactWrenchCone:
     def __init__(self, u, mu: float, half_size: float) -> None:
         positive("mu", mu)
         positive("half_size", half_size)
-        n, t1, t2 = pad_axes(u).T
+        u = np.asarray(u, dtype=float)
+        if u.shape != (3,) or not np.all(np.isfinite(u)) or np.linalg.norm(u) < 1e-9:
+            raise ConfigurationError(f"u must be a finite nonzero 3-vector, got {u!r}")
+        n, t1, t2 = pad_axes(u / np.linalg.norm(u)).T
         corners = [half_size * (a * t1 + b * t2) for a in (-1, 1) for b in (-1, 1)]
         edges = [-n + s * mu * t for t in (t1, t2) for s in (-1, 1)]
         gens = [np.concatenate([e, np.cross(p, e)]) for p in corners for e in edges]

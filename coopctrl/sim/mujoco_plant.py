@@ -19,18 +19,24 @@ at ``T_oi``. A weld in MuJoCo is a soft constraint, a spring-damper of time cons
 (``solimp``): :class:`GraspCompliance`. The default is as rigid as MuJoCo allows (``solref =
 (0.002, 1)``, ``solimp`` 0.9999: grasp drift in nanometres); :meth:`GraspCompliance.mujoco_default`
 is MuJoCo's own weld (``(0.02, 1)``, 0.9/0.95, compliant: sub-millimetre and tens of mrad).
+With ``grasp="contact"`` there are no welds: each hand holds the object by friction, a pad of four
+spheres at the corners of a square (:class:`~coopctrl.friction.FrictionPads`) pressed on a box tab
+of the object by the team's internal force alone; contacts then are on, between pads and tabs
+only, with elliptic cones, ``impratio`` 10 and the no-slip pass (:data:`PAD_SOLREF` and the
+measurements beside it), and :meth:`MujocoPlant.slips` says how far each hand slid.
 
 **Solver** (``MujocoPlant`` arguments, fixed): semi-implicit Euler (``mjINT_EULER``) at ``dt``
 like the Pinocchio plant; Newton solver, tolerance 1e-12, 100 iterations; dense constraint
 Jacobian; ``diagexact`` (the exact diagonal of the constraint inertia in the regulariser: the
-default approximation gave a 1.4 % wrench error on the light box); contacts, joint limits,
-friction loss and passive springs off (the Pinocchio plant has none).
+default approximation gave a 1.4 % wrench error on the light box); contacts (but the pads'),
+joint limits, friction loss and passive springs off (the Pinocchio plant has none).
 
 **Wrenches.** ``F_i`` comes from the weld's constraint force: its six ``efc`` rows ``J_e``,
 ``f_e`` give the generalized force ``J_e^T f_e`` the weld applies on the object's free joint
 (force in world axes, torque in body axes about the CoM); negated, rotated to world axes and moved
 to the grasp point it is ``F_i`` (compiled, :func:`coopctrl._kernels.weld_wrench`). A test checks
-it from the robot side (``J_i^T F_i`` is the weld's generalized force on robot i).
+it from the robot side (``J_i^T F_i`` is the weld's generalized force on robot i). With pads,
+``F_i`` is the wrist sensor's reading: the pads' contact forces (a test sums ``mj_contactForce``).
 """
 
 from __future__ import annotations
@@ -256,7 +262,7 @@ class MujocoPlant(Plant):
         compliance: the welds' softness (:class:`GraspCompliance`); default the most rigid.
         clip_efforts: clip each robot's torques at its effort limits (and count it).
         grasp: ``"weld"`` (rigid grasps) or ``"contact"`` (pads held on by friction and the
-            team's squeeze: :class:`FrictionPads`, :meth:`slips`).
+            team's squeeze: :class:`~coopctrl.friction.FrictionPads`, :meth:`slips`).
         pads: the pads of ``grasp="contact"`` (default :class:`FrictionPads()`).
     """
 
@@ -355,7 +361,7 @@ class MujocoPlant(Plant):
         self._placed = False  # a neutral pose is not a grasp: initial_state places the team
 
     def _add_pads(self, spec, box, grasp: pin.SE3, u: np.ndarray, layout: dict) -> None:
-        """The tab on the object and the pad on the hand of one grasp (:class:`FrictionPads`),
+        """The tab on the object and the pad on the hand of one grasp (``FrictionPads``),
         touching in the plane through the grasp point normal to ``u``: the pad is four spheres
         of diameter ``thickness`` at the corners of its square, so that it touches the tab at
         exactly four points (the cone of :class:`~coopctrl.friction.ContactWrenchCone`); a
