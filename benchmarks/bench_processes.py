@@ -6,10 +6,13 @@ measured in one run on one machine.
   (14 + nv floats) at once. Back to back, and paced at 1 kHz.
 * **secured**: the same ping-pong with the team's sessions (:func:`zenoh_config`: user and
   password, the server's access control).
+* **secured over TLS**: the same over mutual TLS with the team's certificates (what a LAN
+  takes; here on loopback).
 * **secured + law**: the pong runs the leader's control step on each message (its own
   robot's state at the start of the path) and answers with its torques: the robot's work.
 * **project**: ``coopctrl team-processes youbots-3d`` (lockstep: back to back, the plant step
-  between; real time: 1 kHz), its own ``round_trip_us`` (the robot's control law included).
+  between; real time: 1 kHz; lockstep over TLS), its own ``round_trip_us`` (the robot's
+  control law included).
 
     .venv/bin/python benchmarks/bench_processes.py [--quick] [--json PATH]
 """
@@ -33,6 +36,7 @@ from _timing import _stats, machine, write_json
 
 from coopctrl.robots import load_robot
 from coopctrl.scenarios.processes import (
+    LOOPBACK_HOSTS,
     TeamKeys,
     _peer_config,
     state_key,
@@ -89,11 +93,13 @@ def pong(endpoint: str, keys_folder: str, reply_floats: int, law: bool) -> None:
 
 
 def ping_pong(
-    keys: TeamKeys | None, state_floats: int, reply_floats: int, n: int, law: bool = False
-) -> dict:
+    keys: TeamKeys | None, state_floats: int, reply_floats: int, n: int, law: bool = False,
+    tls: bool = False,
+) -> dict:  # fmt: skip
     """Round trips [us] back to back and paced at 1 kHz, the answering process in another
-    process; ``keys``: the team's secured sessions, ``None``: plain ones."""
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    process; ``keys``: the team's secured sessions (over mutual TLS with ``tls``), ``None``:
+    plain ones."""
+    endpoint = f"{'tls' if tls else 'tcp'}/127.0.0.1:{_free_port()}"
     if keys is None:
         session = zenoh.open(_peer_config(listen=[endpoint]))
     else:
@@ -130,19 +136,20 @@ def ping_pong(
     return out
 
 
-def project(mode: str, duration: float) -> dict:
-    """``coopctrl team-processes`` on a shortened path: its metrics' round trip [us]."""
+def project(mode: str, duration: float, tls: bool = False) -> dict:
+    """``coopctrl team-processes`` on a shortened path (over TLS with ``tls``): its metrics'
+    round trip [us]."""
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "cfg.toml"
         # the real-time loop needs k under its edge (README: processes)
         cfg.write_text(
             f"duration = {duration}\nhold = 0.5\nsegment = 1.5\ntravel_x = 0.3\ntravel_y = 0.1\n"
-            + ("k = 1.5\n" if mode == "real-time" else "")
+            + ("k = 1.0\n" if mode == "real-time" else "")
         )
         subprocess.run(
             [sys.executable, "-m", "coopctrl.cli", "team-processes", "youbots-3d", "--mode",
              mode, "--out", f"{tmp}/out", "--port", str(_free_port()), "--config", str(cfg),
-             "--quiet"],
+             "--quiet", *(["--tls"] if tls else [])],
             check=True,
         )  # fmt: skip
         metrics = json.loads(Path(f"{tmp}/out/metrics.json").read_text())["runs"]["exact"]
@@ -162,19 +169,26 @@ def main() -> None:
     state_floats, reply_floats = 2 + robot.nq + robot.nv + 6, 14 + robot.nv
     n = 500 if args.quick else 5000
     with tempfile.TemporaryDirectory() as tmp:
-        keys = TeamKeys.generate(TEAM).write(Path(tmp) / "keys")
+        keys = TeamKeys.generate(TEAM, tls_hosts=LOOPBACK_HOSTS).write(Path(tmp) / "keys")
         bare = ping_pong(None, state_floats, reply_floats, n)
         secured = ping_pong(keys, state_floats, reply_floats, n)
+        secured_tls = ping_pong(keys, state_floats, reply_floats, n, tls=True)
         with_law = ping_pong(keys, state_floats, reply_floats, n, law=True)
     duration = 2.0 if args.quick else 5.0
     lockstep, real_time = project("lockstep", duration), project("real-time", duration)
+    lockstep_tls = project("lockstep", duration, tls=True)
     result = {
         **machine(),
         "payload_floats": {"state": state_floats, "torque": reply_floats},
         "bare_us": bare,
         "secured_us": secured,
+        "secured_tls_us": secured_tls,
         "secured_with_law_us": with_law,
-        "project_us": {"lockstep": lockstep, "real_time": real_time},
+        "project_us": {
+            "lockstep": lockstep,
+            "real_time": real_time,
+            "lockstep_tls": lockstep_tls,
+        },
         "project_over_bare": {
             "lockstep": lockstep["median"] / bare["back_to_back"]["median"],
             "real_time": real_time["median"] / bare["at_1khz"]["median"],
@@ -190,10 +204,13 @@ def main() -> None:
                         ("bare at 1 kHz", bare["at_1khz"]),
                         ("secured back to back", secured["back_to_back"]),
                         ("secured at 1 kHz", secured["at_1khz"]),
+                        ("secured TLS b2b", secured_tls["back_to_back"]),
+                        ("secured TLS 1 kHz", secured_tls["at_1khz"]),
                         ("secured + law b2b", with_law["back_to_back"]),
                         ("secured + law 1 kHz", with_law["at_1khz"]),
                         ("project lockstep", lockstep),
-                        ("project real time", real_time)):  # fmt: skip
+                        ("project real time", real_time),
+                        ("project lockstep TLS", lockstep_tls)):  # fmt: skip
         print(f"{name:>22}: {value['median']:7.1f} us median, {value['p99']:7.1f} us p99")
     for name in ("project_over_bare", "project_over_secured_with_law"):
         r = result[name]

@@ -326,14 +326,32 @@ def _process_config(args):
     return load_config(Youbots3DConfig, args.config, **overrides)
 
 
+def _team_endpoint(args, keys, host: str) -> str:
+    """The server's endpoint for ``host``: TCP on the loopback, TLS with ``--tls`` or off it
+    (the keys must have certificates naming ``host``)."""
+    from .scenarios.processes import endpoint, is_loopback
+
+    tls = args.tls or not is_loopback(host)
+    point = endpoint(host, args.port, tls)
+    if tls:
+        keys.tls_files(keys.user(None))  # the keys have certificates
+        if host not in keys.tls["hosts"]:
+            raise ConfigurationError(
+                f"--listen/--connect {host}: the team's server certificate names"
+                f" {', '.join(keys.tls['hosts'])} only; make keys with coopctrl keys --host {host}"
+            )
+    return point
+
+
 def _cmd_serve_plant(args) -> int:
     from .scenarios.processes import TeamKeys, serve_plant
 
     _die_with_parent()
     cfg = _process_config(args)
     keys = TeamKeys.read(args.keys, args.team)
+    listen = _team_endpoint(args, keys, args.listen)
     with _running():
-        study = serve_plant(cfg, args.team, f"tcp/127.0.0.1:{args.port}", args.out, keys,
+        study = serve_plant(cfg, args.team, listen, args.out, keys,
                             delay=args.delay, mode=args.mode, jitter=args.jitter)  # fmt: skip
     _write(args.out, study.metrics(), study.write)
     _say(args, study.summary_table())
@@ -363,8 +381,9 @@ def _cmd_run_robot(args) -> int:
             )
     cfg = _process_config(args)
     keys = TeamKeys.read(args.keys, args.team)
+    connect = _team_endpoint(args, keys, args.connect)
     with _running():
-        steps = run_robot(cfg, args.team, args.index, f"tcp/127.0.0.1:{args.port}", keys,
+        steps = run_robot(cfg, args.team, args.index, connect, keys,
                           args.delay, args.idle_timeout)  # fmt: skip
     _say(args, f"robot {args.index}: {steps} steps answered")
     return 0
@@ -377,8 +396,13 @@ def _cmd_keys(args) -> int:
         raise ConfigurationError(f"--team: letters, digits, '_' and '-' only, got {args.team!r}")
     if args.out.exists() and any(args.out.iterdir()):
         raise ConfigurationError(f"--out: {args.out} exists and is not empty")
-    TeamKeys.generate(args.team).write(args.out)
-    _say(args, f"keys of team {args.team!r} in {args.out} (give it to every process: --keys)")
+    try:
+        keys = TeamKeys.generate(args.team, tls_hosts=args.host)
+    except ConfigurationError as exc:
+        raise ConfigurationError(f"--host: {exc}") from None
+    keys.write(args.out)
+    _say(args, f"keys of team {args.team!r} in {args.out}, the server's certificate for"
+               f" {', '.join(keys.tls['hosts'])} (give it to every process: --keys)")  # fmt: skip
     return 0
 
 
@@ -393,14 +417,18 @@ def _cmd_team_processes(args) -> int:
 
     _zenoh()  # one line naming the extra, before anything starts
     _process_config(args)  # bad input: before anything starts
-    common = ["--team", args.team, "--port", str(args.port)]
-    # real time applies the latest torque, one step later: the robots design for delay + 1
-    robot_delay = args.delay + args.jitter + (1 if args.mode == "real-time" else 0)
+    from .scenarios.processes import LOOPBACK_HOSTS, endpoint, is_loopback, robot_delay
+
+    tls = args.tls or not is_loopback(args.listen)
+    endpoint(args.listen, args.port, tls)  # a malformed host: before anything starts
+    common = ["--team", args.team, "--port", str(args.port)] + (["--tls"] if tls else [])
+    # real time applies the latest torque, a step or two late: the robots design for it
+    designed = robot_delay(args.delay, args.jitter, args.mode)
     from .config import config_toml, load_config
     from .scenarios.youbots3d import Youbots3DConfig, check_gain, follower_constants
 
     cfg = load_config(Youbots3DConfig, args.config)
-    check_gain(cfg, robot_delay)  # exit 2, not a dead robot
+    check_gain(cfg, designed)  # exit 2, not a dead robot
     full = [] if args.duration is None else ["--duration", str(args.duration)]
     if args.config is not None:
         full += ["--config", str(args.config)]
@@ -410,21 +438,25 @@ def _cmd_team_processes(args) -> int:
     try:
         # the team's credentials: given, or fresh for this run (nobody else has them)
         if args.keys is not None:
-            keys_dir = TeamKeys.read(args.keys, args.team).folder
+            keys = TeamKeys.read(args.keys, args.team)
         else:
-            keys_dir = TeamKeys.generate(args.team).write(private / "keys").folder
-        common += ["--keys", str(keys_dir)]
+            hosts = [*LOOPBACK_HOSTS, args.listen] if tls else None
+            keys = TeamKeys.generate(args.team, tls_hosts=hosts).write(private / "keys")
+        _team_endpoint(args, keys, args.listen)  # certificates naming the host, with TLS
+        common += ["--keys", str(keys.folder)]
         # the follower's process is handed its offline constants only, not the leader's path
         follower = private / "follower.toml"
         _io.write_text(follower, config_toml(follower_constants(cfg)))
         env = {**os.environ, _PARENT_ENV: str(os.getpid())}  # they end with this process
         server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
                                    "--quiet", "--mode", args.mode, "--delay", str(args.delay),
-                                   "--jitter", str(args.jitter), *common, *full],
+                                   "--jitter", str(args.jitter), "--listen", args.listen,
+                                   *common, *full],
                                   stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
         procs.append(server)
         for i, settings in enumerate((full, ["--config", str(follower)])):
-            argv = [*me, "run-robot", "--index", str(i), "--quiet", "--delay", str(robot_delay)]
+            argv = [*me, "run-robot", "--index", str(i), "--quiet", "--delay", str(designed),
+                    "--connect", args.listen]  # fmt: skip
             procs.append(subprocess.Popen([*argv, *common, *settings], env=env))
         code = _wait_for_server(server, procs[1:])
         if code != 0:
@@ -749,8 +781,11 @@ def _build_parser() -> argparse.ArgumentParser:
         p.add_argument("--team", default="team0",
                        help="the team's name in the keys ([A-Za-z0-9_-]+)")  # fmt: skip
         p.add_argument("--port", type=int, default=7447,
-                       help="the server's port on 127.0.0.1 (1 to 65535; the only port the"
-                       " team listens on: the robots connect to it)")  # fmt: skip
+                       help="the server's port (1 to 65535; the only port the team listens"
+                       " on: the robots connect to it)")  # fmt: skip
+        p.add_argument("--tls", action="store_true",
+                       help="mutual TLS with the team's certificates on the loopback too (off"
+                       " the loopback it is always on)")  # fmt: skip
         p.add_argument("--delay", type=int, default=1,
                        help="the readings' age in steps (1 to 20, with --jitter)")  # fmt: skip
         p.add_argument("--duration", type=float, default=None, help="simulated seconds")
@@ -778,6 +813,10 @@ def _build_parser() -> argparse.ArgumentParser:
         p.add_argument("--jitter", type=int, default=0,
                        help="each reading up to this many steps older (random)")  # fmt: skip
         process_options(p, with_out=True)
+        p.add_argument("--listen", default="127.0.0.1",
+                       help="the server's address (default 127.0.0.1; any other is served"
+                       " over mutual TLS only, and the keys' server certificate must name"
+                       " it)")  # fmt: skip
         keys_help = "the team's keys (a folder from coopctrl keys)"
         if name == "serve-plant":
             p.add_argument("--keys", type=Path, required=True, help=keys_help)
@@ -795,6 +834,11 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--idle-timeout", type=float, default=60.0,
                    help="seconds without a sample from the server before giving up")  # fmt: skip
     process_options(p, with_out=False)
+    p.add_argument(
+        "--connect",
+        default="127.0.0.1",
+        help="the server's address (default 127.0.0.1; any other over mutual TLS)",
+    )
     p.add_argument("--keys", type=Path, required=True,
                    help="the team's keys (a folder from coopctrl keys)")  # fmt: skip
     p.set_defaults(func=_cmd_run_robot)
@@ -802,12 +846,18 @@ def _build_parser() -> argparse.ArgumentParser:
         "keys",
         help="make a process team's credentials",
         description="Write fresh credentials for a team of processes into --out (mode 0700):"
-        " a Zenoh user and password for the plant server and for each robot process, and the"
-        " team's random Zenoh id prefix (keys.json and Zenoh's dictionary.txt, mode 0600). Every"
-        " process of the team is given the folder (--keys); a peer without it cannot connect."
-        " team-processes makes fresh keys for each run unless given some.",
+        " a Zenoh user and password for the plant server and for each robot process, the"
+        " team's random Zenoh id prefix (keys.json and Zenoh's dictionary.txt), and TLS"
+        " certificates signed by an authority of the team's own whose key is then dropped (ca.pem;"
+        " server.pem naming the --host addresses; robot<i>.pem, client authentication only; each"
+        " with its -key.pem), every file mode 0600. Every process of the team is given the folder"
+        " (--keys); a peer without it cannot connect. team-processes makes fresh keys for each"
+        " run unless given some.",
     )
     p.add_argument("--team", default="team0", help="the team's name ([A-Za-z0-9_-]+)")
+    p.add_argument("--host", nargs="+", default=["localhost", "127.0.0.1"],
+                   help="the names or addresses the server listens on, for its certificate"
+                   " (default localhost 127.0.0.1)")  # fmt: skip
     p.add_argument("--out", required=True, type=Path, help="the keys' folder (created)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_keys)

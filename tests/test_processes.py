@@ -231,7 +231,7 @@ def test_bad_process_input_is_refused(tmp_path):
     path = _config(tmp_path, k=1.5, travel_x=0.5)
     assert main(["run-robot", "--index", "1", "--port", port, "--config", str(path), *keys]) == 2
     assert main(["run-robot", "--index", "1", "--port", port, "--duration", "2", *keys]) == 2
-    with pytest.raises(ConfigurationError, match=r"only tcp/127\.0\.0\.1"):
+    with pytest.raises(ConfigurationError, match=r"tcp/ on the loopback"):
         zenoh_config(_keys(tmp_path, "x"), 0, connect=["tcp/10.0.0.1:7447"])
     # keys: another team's, or readable by others, are refused
     assert main(["run-robot", "--index", "0", "--team", "other", *keys]) == 2
@@ -271,8 +271,8 @@ def test_no_server_and_a_second_server_end_in_one_line(tmp_path):
 
 
 def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
-    """1 kHz wall clock: the latest torque is applied (the robots design for one more step of
-    delay, where the sampled loop's edge is k = 1.97: k = 1.5); the run stays stable and reports
+    """1 kHz wall clock: the latest torque is applied (the robots design for two more steps of
+    delay, where the sampled loop's edge is k = 1.19: k = 1); the run stays stable and reports
     deadline misses and round trips (not asserted: they are the machine's). The default k = 2
     is refused before anything starts (exit 2, one line)."""
     refused = subprocess.run(
@@ -285,7 +285,7 @@ def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
     out = tmp_path / "rt"
     proc = subprocess.run(
         [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out", str(out),
-         "--port", str(_free_port()), "--config", str(_config(tmp_path, **SHORT, k=1.5)),
+         "--port", str(_free_port()), "--config", str(_config(tmp_path, **SHORT, k=1.0)),
          "--quiet"],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
@@ -382,8 +382,9 @@ def test_a_robot_process_that_dies_before_connecting_ends_the_run_soon(tmp_path)
     assert not still_running(children)
 
 
-def _outsider(endpoints, keys=None):
-    """A Zenoh peer on the team's ports: with no credentials, or with a made-up password."""
+def _outsider_config(endpoints, keys=None):
+    """A Zenoh peer's configuration on the team's ports: with no credentials, or with a
+    made-up password."""
     config = zenoh.Config()
     config.insert_json5("mode", '"peer"')
     config.insert_json5("scouting/multicast/enabled", "false")
@@ -392,7 +393,12 @@ def _outsider(endpoints, keys=None):
     if keys is not None:
         config.insert_json5("transport/auth/usrpwd",
                             json.dumps({"user": "robot1", "password": "guessed"}))  # fmt: skip
-    return zenoh.open(config)
+    return config
+
+
+def _outsider(endpoints, keys=None):
+    """A Zenoh peer on the team's ports (:func:`_outsider_config`)."""
+    return zenoh.open(_outsider_config(endpoints, keys))
 
 
 def test_an_outsider_can_neither_read_nor_forge_nor_stop_a_team(tmp_path):
@@ -498,7 +504,8 @@ def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
     from coopctrl.scenarios.processes import WATCHDOG_S
 
     port = _free_port()
-    cfg = _config(tmp_path, **{**SHORT, "duration": 30.0, "k": 1.5})
+    # moving from 0.5 s to 8.5 s: still moving when killed, whatever the start-up took
+    cfg = _config(tmp_path, **{**SHORT, "segment": 4.0, "duration": 30.0, "k": 1.0})
     team = subprocess.Popen(
         [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out",
          str(tmp_path / "tp"), "--port", str(port), "--config", str(cfg), "--quiet"],
@@ -616,3 +623,125 @@ def test_a_robot_stops_on_a_malformed_or_out_of_sequence_state(steps, answered, 
     assert len(raised) == 1 and isinstance(raised[0], ProtocolError), raised
     assert re.search(match, str(raised[0])), str(raised[0])
     assert len(torques) == answered
+
+
+def test_team_keys_carry_a_private_authority_and_narrow_certificates(tmp_path):
+    """``coopctrl keys --host``: every certificate is signed by the team's own authority,
+    whose key is not kept; the server's names the hosts given; a robot's serves client
+    authentication only (it cannot pose as the server) under its user's name; every file is
+    0600 and read back whole."""
+    from cryptography import x509
+    from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+
+    from coopctrl.cli import main
+
+    out = tmp_path / "k"
+    assert main(["keys", "--team", "lan", "--out", str(out), "--host", "10.0.0.7",
+                 "robot-base.local", "--quiet"]) == 0  # fmt: skip
+    files = [f"{u}{e}" for u in ("server", "robot0", "robot1") for e in (".pem", "-key.pem")]
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["keys.json", "dictionary.txt", "ca.pem", *files]
+    )
+    assert all((p.stat().st_mode & 0o777) == 0o600 for p in out.iterdir())
+    keys = TeamKeys.read(out, "lan")
+    assert keys.tls["hosts"] == ["10.0.0.7", "robot-base.local"]
+    ca = x509.load_pem_x509_certificate((out / "ca.pem").read_bytes())
+    for user in ("server", "robot0", "robot1"):
+        cert = x509.load_pem_x509_certificate((out / f"{user}.pem").read_bytes())
+        cert.verify_directly_issued_by(ca)
+        assert cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value == user
+        usage = cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value
+        if user == "server":
+            names = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+            assert [str(n.value) for n in names] == ["10.0.0.7", "robot-base.local"]
+        else:
+            assert list(usage) == [ExtendedKeyUsageOID.CLIENT_AUTH]
+    assert main(["keys", "--team", "lan", "--out", str(tmp_path / "k2"), "--host", "a b"]) == 2
+
+
+def test_off_the_loopback_a_team_talks_tls_only(tmp_path, capsys):
+    """An endpoint off the loopback is TLS or refused; TLS needs keys with certificates that
+    name the server's address; bad addresses are refused, exit 2 in one line."""
+    from coopctrl import ConfigurationError
+    from coopctrl.cli import main
+    from coopctrl.scenarios.processes import endpoint
+
+    assert endpoint("127.0.0.1", 7447, False) == "tcp/127.0.0.1:7447"
+    assert endpoint("192.168.1.4", 7447, True) == "tls/192.168.1.4:7447"
+    assert endpoint("::1", 7447, True) == "tls/[::1]:7447"
+    with pytest.raises(ConfigurationError, match="TLS only"):
+        endpoint("192.168.1.4", 7447, False)
+    plain = TeamKeys.generate("p").write(tmp_path / "plain")
+    with pytest.raises(ConfigurationError, match="no TLS certificates"):
+        zenoh_config(plain, 0, connect=["tls/127.0.0.1:7447"])
+    with pytest.raises(ConfigurationError, match="tcp/ on the loopback"):
+        zenoh_config(plain, 0, connect=["tcp/192.168.1.4:7447"])
+    tls = TeamKeys.generate("t", tls_hosts=["localhost", "127.0.0.1"]).write(tmp_path / "tls")
+    for argv, says in (
+        (["--connect", "192.0.2.1", "--keys", str(tls.folder), "--team", "t"], "names localhost"),
+        (["--connect", "192.0.2.1", "--keys", str(plain.folder), "--team", "p"], "no TLS"),
+        (["--connect", "not a host", "--keys", str(tls.folder), "--team", "t"], "host"),
+    ):
+        assert main(["run-robot", "--index", "1", "--quiet", *argv]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and says in err[0], err
+
+
+def test_over_tls_the_team_runs_bit_equal_and_strangers_hear_nothing(tmp_path):
+    """``team-processes --tls``: mutual TLS with the team's certificates on top of its
+    passwords and access control. The results equal the in-process run's; the owner's own
+    TLS session hears the run (so hearing nothing below means something); a peer with the
+    team's passwords but another authority's certificate, and a plain TCP peer, hear nothing
+    and change nothing."""
+    port = _free_port()
+    out = tmp_path / "tp"
+    keys = TeamKeys.generate("sealed", tls_hosts=["localhost", "127.0.0.1"]).write(
+        tmp_path / "keys"
+    )
+    stranger = TeamKeys.generate("sealed", tls_hosts=["localhost", "127.0.0.1"])
+    stranger = TeamKeys("sealed", keys.passwords, keys.zid_prefix, stranger.tls).write(
+        tmp_path / "stranger"
+    )  # the right passwords, another authority's certificates
+    team = subprocess.Popen(
+        [*ME, "team-processes", "youbots-3d", "--out", str(out), "--port", str(port), "--tls",
+         "--team", "sealed", "--config", str(_config(tmp_path, **SHORT)), "--keys",
+         str(keys.folder), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    server = f"tls/127.0.0.1:{port}"
+    heard, owner_heard = [], []
+    peers = []
+    try:
+        time.sleep(1.0)  # the server listens
+        owner = zenoh.open(zenoh_config(keys, None, connect=[server], zid=keys.zid_prefix + "ee"))
+        owner.declare_subscriber(state_key("sealed", 1), lambda s: owner_heard.append(1))
+        peers.append(owner)
+        strangers = [  # each twice: a listener and a forger (a session hears its own puts)
+            lambda n: zenoh_config(stranger, 1, connect=[server], zid=keys.zid_prefix + f"d{n}"),
+            lambda n: zenoh_config(stranger, None, connect=[server],
+                                   zid=keys.zid_prefix + f"c{n}"),
+            lambda n: _outsider_config([f"tcp/127.0.0.1:{port}"]),
+        ]  # fmt: skip
+        forgers = []
+        for make in strangers:
+            listener = zenoh.open(make(0))
+            listener.declare_subscriber("coopctrl/**", lambda s: heard.append(str(s.key_expr)))
+            forgers.append(zenoh.open(make(1)))
+            peers += [listener, forgers[-1]]
+        deadline = time.time() + 120
+        while team.poll() is None and time.time() < deadline:
+            for peer in forgers:
+                peer.put(torque_key("sealed", 0), np.full(14, 50.0).tobytes())
+                peer.put(state_key("sealed", 1), np.array([-1.0]).tobytes())
+            time.sleep(0.02)
+        _, err = team.communicate(timeout=60)
+    finally:
+        for peer in peers:
+            peer.close()
+    assert team.returncode == 0, err
+    assert heard == [] and len(owner_heard) > 100
+    remote = json.loads((out / "metrics.json").read_text())["runs"]["exact"]
+    local = run_one(Youbots3DConfig(**SHORT), "exact").metrics
+    for key in ("max_abs_xi", "tracking_error_final_position", "estimation_error_final_position",
+                "constraint_error_max", "peak_effort_ratio", "peak_wrench_leader"):  # fmt: skip
+        assert remote[key] == pytest.approx(local[key], rel=1e-9, abs=1e-15), key

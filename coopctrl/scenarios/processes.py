@@ -28,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import secrets
 import stat
 import threading
@@ -43,13 +44,18 @@ __all__ = [
     "PROCESS_SCENARIOS",
     "MODES",
     "MAX_DELAY",
+    "REAL_TIME_EXTRA_DELAY",
+    "robot_delay",
     "BRAKE_AFTER_S",
     "WATCHDOG_S",
     "MAX_PORT",
     "TEAM_NAME",
+    "LOOPBACK_HOSTS",
     "RobotLostError",
     "ProtocolError",
     "TeamKeys",
+    "endpoint",
+    "is_loopback",
     "zenoh_config",
     "server_acl",
     "state_key",
@@ -82,6 +88,17 @@ BRAKE_AFTER_S = 0.02
 WATCHDOG_S = 0.1
 #: A team's name: a plain key chunk, no Zenoh wildcards.
 TEAM_NAME = r"[A-Za-z0-9_-]+"
+#: Real time applies each robot's latest torque at the next tick (one step late) and, when a
+#: torque misses its tick, the one before: the robots design their filters for readings this
+#: many steps older than ``--delay`` + ``--jitter`` (:func:`robot_delay`). Measured on this
+#: 2-core machine (fast paths of 2 and 5 s): designed for one more step, 2 of 10 and 7 of 11
+#: runs broke their grasps (the squeeze between the hands grew from t = 1.2 s); for two more
+#: (the follower's gain then under 0.9 of its loop's edge, 1.19: k = 1), 0 of 9 and 0 of 3.
+REAL_TIME_EXTRA_DELAY = 2
+#: The names the server's TLS certificate carries unless told others (``coopctrl keys --host``).
+LOOPBACK_HOSTS = ("localhost", "127.0.0.1")
+#: How long a team's TLS certificates are valid [days].
+CERTIFICATE_DAYS = 365
 
 
 class RobotLostError(CoopCtrlError):
@@ -103,34 +120,152 @@ def _zenoh():
     return zenoh
 
 
+def robot_delay(delay: int, jitter: int, mode: str) -> int:
+    """The readings' age [steps] the robots design for: ``delay + jitter``, and in real time
+    :data:`REAL_TIME_EXTRA_DELAY` more."""
+    return delay + jitter + (REAL_TIME_EXTRA_DELAY if mode == "real-time" else 0)
+
+
+def _certificates(team: str, users, hosts) -> dict:
+    """A team's TLS material: a certificate authority of its own, whose key is dropped once it
+    has signed (nobody can add a member later), a server certificate naming ``hosts`` (which
+    also serves the owner's own client sessions) and one client certificate per robot user
+    (client authentication only, so a robot cannot pose as the server; its common name the
+    user). EC P-256 keys, PEM text."""
+    import datetime
+    import ipaddress
+
+    try:
+        from cryptography import x509
+        from cryptography.hazmat.primitives import hashes, serialization
+        from cryptography.hazmat.primitives.asymmetric import ec
+        from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+    except ImportError:
+        raise ConfigurationError(
+            "TLS keys need the cryptography package: pip install 'coopctrl[processes]'"
+        ) from None
+
+    def name(text: str):
+        return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, text)])
+
+    def pem(key) -> str:
+        return key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                                 serialization.NoEncryption()).decode()  # fmt: skip
+
+    now = datetime.datetime.now(datetime.timezone.utc)
+    life = (now - datetime.timedelta(minutes=5), now + datetime.timedelta(days=CERTIFICATE_DAYS))
+    ca_key = ec.generate_private_key(ec.SECP256R1())
+    ca_name = name(f"coopctrl team {team}")
+
+    def builder(subject, public_key):
+        return (x509.CertificateBuilder().subject_name(subject).issuer_name(ca_name)
+                .public_key(public_key).serial_number(x509.random_serial_number())
+                .not_valid_before(life[0]).not_valid_after(life[1]))  # fmt: skip
+
+    def usage(**allowed):
+        names = ("digital_signature", "content_commitment", "key_encipherment",
+                 "data_encipherment", "key_agreement", "key_cert_sign", "crl_sign",
+                 "encipher_only", "decipher_only")  # fmt: skip
+        return x509.KeyUsage(**{n: allowed.get(n, False) for n in names})
+
+    ca = (builder(ca_name, ca_key.public_key())
+          .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
+          .add_extension(usage(key_cert_sign=True, crl_sign=True), critical=True)
+          .sign(ca_key, hashes.SHA256()))  # fmt: skip
+    out = {"ca": ca.public_bytes(serialization.Encoding.PEM).decode(), "hosts": list(hosts),
+           "certificates": {}}  # fmt: skip
+    for user in users:
+        key = ec.generate_private_key(ec.SECP256R1())
+        b = (builder(name(user), key.public_key())
+             .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+             .add_extension(usage(digital_signature=True), critical=True))  # fmt: skip
+        if user == _SERVER:
+            alt = []
+            for host in hosts:
+                try:
+                    alt.append(x509.IPAddress(ipaddress.ip_address(host)))
+                except ValueError:
+                    alt.append(x509.DNSName(host))
+            # it serves the team, and the owner's own sessions connect with it
+            b = (b.add_extension(x509.SubjectAlternativeName(alt), critical=False)
+                 .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH,
+                                                       ExtendedKeyUsageOID.CLIENT_AUTH]),
+                                critical=False))  # fmt: skip
+        else:
+            b = b.add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.CLIENT_AUTH]),
+                                critical=False)  # fmt: skip
+        cert = b.sign(ca_key, hashes.SHA256())
+        out["certificates"][user] = [cert.public_bytes(serialization.Encoding.PEM).decode(),
+                                     pem(key)]  # fmt: skip
+    return out
+
+
+def _check_host(host: str) -> str:
+    """``host`` as a listen or connect address: an IP address or a DNS name."""
+    import ipaddress
+
+    try:
+        return str(ipaddress.ip_address(host))
+    except ValueError:
+        pass
+    if not re.fullmatch(r"(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,62}[A-Za-z0-9])?"
+                        r"(\.[A-Za-z0-9]([A-Za-z0-9-]{0,62}[A-Za-z0-9])?)*", host):  # fmt: skip
+        raise ConfigurationError(f"host: an IP address or a DNS name, got {host!r}")
+    return host
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is this machine's loopback interface (``localhost``, ``127.x``, ``::1``)."""
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
 @dataclass(frozen=True)
 class TeamKeys:
     """A team's offline credentials: a Zenoh user and password for the server and for each
-    robot process, and the team's random Zenoh id prefix.
+    robot process, the team's random Zenoh id prefix and, for TLS, a certificate per process
+    signed by the team's own authority.
 
-    On disk (:meth:`write`, :meth:`read`) a folder of mode ``0700`` holding ``keys.json`` and
-    Zenoh's ``dictionary.txt`` (``user:password`` lines), both ``0600``; :meth:`read` refuses
-    files that anyone but their owner can read.
+    On disk (:meth:`write`, :meth:`read`) a folder of mode ``0700`` holding ``keys.json``,
+    Zenoh's ``dictionary.txt`` (``user:password`` lines) and with TLS ``ca.pem``,
+    ``<user>.pem`` and ``<user>-key.pem``, all ``0600``; :meth:`read` refuses files that anyone
+    but their owner can read.
 
     Attributes:
         team: the team's name. passwords: user name -> password (``server``, ``robot0``, ...).
         zid_prefix: 16 hex digits, the first not 0; a session's id is the prefix and two more
             of whose it is.
+        tls: the TLS material (:func:`_certificates`: the authority's certificate, the hosts the
+            server's names, each user's certificate and key), or ``None`` (loopback TCP only).
         folder: where the keys were read from (``None`` before :meth:`write`).
     """
 
     team: str
     passwords: dict
     zid_prefix: str
+    tls: dict | None = None
     folder: Path | None = None
 
     @classmethod
-    def generate(cls, team: str, n_robots: int = 2) -> TeamKeys:
-        """Fresh random credentials for the server and ``n_robots`` robots."""
+    def generate(cls, team: str, n_robots: int = 2, tls_hosts=None) -> TeamKeys:
+        """Fresh random credentials for the server and ``n_robots`` robots; with
+        ``tls_hosts`` (the names or addresses the server listens on) TLS certificates too."""
         users = [_SERVER] + [f"robot{i}" for i in range(n_robots)]
         # a Zenoh id is a hex number: no leading zero
         prefix = secrets.choice("123456789abcdef") + secrets.token_hex(8)[1:]
-        return cls(team, {u: secrets.token_hex(16) for u in users}, prefix)
+        tls = None
+        if tls_hosts is not None:
+            hosts = list(dict.fromkeys(_check_host(h) for h in tls_hosts))
+            if not hosts:
+                raise ConfigurationError("tls_hosts: at least one name for the server")
+            tls = _certificates(team, users, hosts)
+        return cls(team, {u: secrets.token_hex(16) for u in users}, prefix, tls)
 
     @staticmethod
     def user(index: int | None) -> str:
@@ -141,21 +276,34 @@ class TeamKeys:
         """The Zenoh id of robot ``index``'s session (``None``: the server's)."""
         return self.zid_prefix + ("ff" if index is None else f"{index:02x}")
 
+    def tls_files(self, user: str) -> tuple[Path, Path, Path]:
+        """The authority's certificate, ``user``'s certificate and its key, on disk."""
+        if self.tls is None or self.folder is None:
+            raise ConfigurationError(
+                "--tls: these keys have no TLS certificates; make keys with coopctrl keys"
+            )
+        return self.folder / "ca.pem", self.folder / f"{user}.pem", self.folder / f"{user}-key.pem"
+
     def write(self, folder) -> TeamKeys:
         """Write the keys into ``folder`` (created ``0700``; the files ``0600``)."""
         folder = Path(folder)
         folder.mkdir(mode=0o700, parents=True, exist_ok=True)
         os.chmod(folder, 0o700)
-        body = {"team": self.team, "zid_prefix": self.zid_prefix, "passwords": self.passwords}
+        body = {"team": self.team, "zid_prefix": self.zid_prefix, "passwords": self.passwords,
+                "tls_hosts": None if self.tls is None else self.tls["hosts"]}  # fmt: skip
         dictionary = "".join(f"{u}:{p}\n" for u, p in self.passwords.items())
-        for name, text in (("keys.json", json.dumps(body, indent=1)),
-                           ("dictionary.txt", dictionary)):  # fmt: skip
+        files = {"keys.json": json.dumps(body, indent=1), "dictionary.txt": dictionary}
+        if self.tls is not None:
+            files["ca.pem"] = self.tls["ca"]
+            for user, (cert, key) in self.tls["certificates"].items():
+                files[f"{user}.pem"], files[f"{user}-key.pem"] = cert, key
+        for name, text in files.items():
             path = folder / name
             fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
             with os.fdopen(fd, "w") as handle:
                 handle.write(text)
             os.chmod(path, 0o600)
-        return TeamKeys(self.team, self.passwords, self.zid_prefix, folder)
+        return TeamKeys(self.team, self.passwords, self.zid_prefix, self.tls, folder)
 
     @classmethod
     def read(cls, folder, team: str) -> TeamKeys:
@@ -167,16 +315,28 @@ class TeamKeys:
         """
         folder = Path(folder)
         try:
-            for path in (folder / "keys.json", folder / "dictionary.txt"):
+            body = json.loads((folder / "keys.json").read_text())
+            users = list(body["passwords"])
+            hosts = body.get("tls_hosts")
+            paths = [folder / "keys.json", folder / "dictionary.txt"]
+            if hosts is not None:
+                paths += [folder / "ca.pem"]
+                paths += [folder / f"{u}{ext}" for u in users for ext in (".pem", "-key.pem")]
+            for path in paths:
                 mode = os.stat(path).st_mode
                 if mode & (stat.S_IRWXG | stat.S_IRWXO):
                     raise ConfigurationError(
                         f"--keys: {path} is readable by others (mode {stat.S_IMODE(mode):o});"
                         " chmod 600 it, or make new keys with coopctrl keys"
                     )
-            body = json.loads((folder / "keys.json").read_text())
+            tls = None
+            if hosts is not None:
+                tls = {"ca": (folder / "ca.pem").read_text(), "hosts": [str(h) for h in hosts],
+                       "certificates": {u: [(folder / f"{u}.pem").read_text(),
+                                            (folder / f"{u}-key.pem").read_text()]
+                                        for u in users}}  # fmt: skip
             keys = cls(str(body["team"]), dict(body["passwords"]), str(body["zid_prefix"]),
-                       folder)  # fmt: skip
+                       tls, folder)  # fmt: skip
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise ConfigurationError(f"--keys: no team keys in {folder} ({exc})") from None
         if not (len(keys.zid_prefix) == 16 and keys.zid_prefix[0] in "123456789abcdef"
@@ -187,6 +347,18 @@ class TeamKeys:
                 f"--keys: the keys in {folder} are team {keys.team!r}'s, not {team!r}'s"
             )
         return keys
+
+
+def endpoint(host: str, port: int, tls: bool) -> str:
+    """The server's Zenoh endpoint: ``tcp/<host>:<port>`` on the loopback, ``tls/...`` with
+    TLS (which any other interface requires)."""
+    host = _check_host(host)
+    if not tls and not is_loopback(host):
+        raise ConfigurationError(
+            f"--listen/--connect {host}: off the loopback a team talks over TLS only (--tls)"
+        )
+    address = f"[{host}]" if ":" in host else host
+    return f"{'tls' if tls else 'tcp'}/{address}:{port}"
 
 
 def state_key(team: str, index: int) -> str:
@@ -218,19 +390,28 @@ def _peer_config(listen=(), connect=()):
 
 def zenoh_config(keys: TeamKeys, who: int | None, listen=(), connect=(), zid: str | None = None):
     """A Zenoh peer configuration for robot ``who`` of the team (``None``: the server) on
-    explicit loopback endpoints, multicast scouting off, authenticated with the team's keys
-    (a peer connects only with a user and password of the team), the admin space readable;
-    ``zid`` another session id than ``who``'s (a second session of the same user).
+    explicit endpoints (:func:`endpoint`: TCP on the loopback, or TLS), multicast scouting off,
+    authenticated with the team's keys (a peer connects only with a user and password of the
+    team, and over TLS only with a certificate of the team's authority: mutual TLS, the
+    server's name checked), the admin space readable; ``zid`` another session id than
+    ``who``'s (a second session of the same user).
 
     Raises:
-        ConfigurationError: keys not written to a folder, or an endpoint off the loopback.
+        ConfigurationError: keys not written to a folder, a TCP endpoint off the loopback, or a
+            TLS endpoint with keys that have no certificates.
     """
     if not isinstance(keys, TeamKeys) or keys.folder is None:
         raise ConfigurationError("keys: the team's TeamKeys, read from (or written to) a folder")
-    for endpoint in (*listen, *connect):
-        if not endpoint.startswith("tcp/127.0.0.1:"):
+    tls = False
+    for point in (*listen, *connect):
+        kind, _, address = point.partition("/")
+        host = address.rpartition(":")[0].strip("[]")
+        if kind == "tls":
+            tls = True
+            keys.tls_files(_SERVER)  # the keys have certificates
+        elif kind != "tcp" or not is_loopback(host):
             raise ConfigurationError(
-                f"endpoint {endpoint!r}: only tcp/127.0.0.1:<port> endpoints are allowed"
+                f"endpoint {point!r}: tcp/ on the loopback, or tls/ (mutual TLS) elsewhere"
             )
     config = _peer_config(listen, connect)
     config.insert_json5("adminspace/enabled", "true")
@@ -241,18 +422,27 @@ def zenoh_config(keys: TeamKeys, who: int | None, listen=(), connect=(), zid: st
         "user": user, "password": keys.passwords[user],
         "dictionary_file": str(keys.folder / "dictionary.txt"),
     }))  # fmt: skip
+    if tls:
+        ca, cert, key = keys.tls_files(user)
+        side = "listen" if who is None and zid is None else "connect"
+        config.insert_json5("transport/link/tls", json.dumps({
+            "root_ca_certificate": str(ca), f"{side}_certificate": str(cert),
+            f"{side}_private_key": str(key), "enable_mtls": True,
+            "verify_name_on_connect": True,
+        }))  # fmt: skip
     if who is None and zid is None:  # the server authorises what each robot may do
-        config.insert_json5("access_control", json.dumps(server_acl(keys)))
+        config.insert_json5("access_control", json.dumps(server_acl(keys, tls)))
     return config
 
 
-def server_acl(keys: TeamKeys) -> dict:
+def server_acl(keys: TeamKeys, tls: bool = False) -> dict:
     """The plant server's access control (Zenoh's ``access_control``), denying by default:
     robot ``i`` may publish its own torques, subscribe to its own state, declare its own
     liveliness token and answer for its own settings; the server sends it its state and asks
     it for its settings. Nothing else passes, whoever asks (another robot of the team included).
     The server's own user (the team's owner: whoever holds the server's key) may observe the
-    team's keys and the admin space.
+    team's keys and the admin space. Over TLS a subject is a user *and* its certificate's
+    common name (``tls``).
     """
     rules, subjects, policies = [], [], []
     robots = sorted(u for u in keys.passwords if u != _SERVER)
@@ -272,7 +462,8 @@ def server_acl(keys: TeamKeys) -> dict:
                           "declare_liveliness_subscriber"],
              "key_exprs": list(mine.values())},
         ]  # fmt: skip
-        subjects.append({"id": user, "usernames": [user]})
+        subjects.append({"id": user, "usernames": [user],
+                         **({"cert_common_names": [user]} if tls else {})})  # fmt: skip
         policies.append({"id": f"{user}_policy", "subjects": [user],
                          "rules": [f"{user}_in", f"{user}_declares", f"{user}_out"]})  # fmt: skip
     rules.append({"id": "owner", "permission": "allow", "flows": ["ingress", "egress"],
@@ -280,7 +471,8 @@ def server_acl(keys: TeamKeys) -> dict:
                                "liveliness_token", "liveliness_query",
                                "declare_liveliness_subscriber"],
                   "key_exprs": [f"coopctrl/{keys.team}/**", "@/**"]})  # fmt: skip
-    subjects.append({"id": _SERVER, "usernames": [_SERVER]})
+    subjects.append({"id": _SERVER, "usernames": [_SERVER],
+                     **({"cert_common_names": [_SERVER]} if tls else {})})  # fmt: skip
     policies.append({"id": "owner_policy", "subjects": [_SERVER], "rules": ["owner"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,
             "subjects": subjects, "policies": policies}  # fmt: skip
@@ -473,9 +665,8 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
             the watchdog :data:`WATCHDOG_S`).
         delay: the readings' age in steps (the robots must be told the same).
         mode: ``"lockstep"`` (deterministic) or ``"real-time"`` (1 kHz wall clock, the latest
-            torque applied: one more step of delay, so tell the robots ``delay + 1``).
-        jitter: each reading up to this many steps older still (random, seeded): tell the
-            robots ``delay + jitter`` (+1 in real time).
+            torque applied: tell the robots :func:`robot_delay`).
+        jitter: each reading up to this many steps older still (random, seeded).
 
     Returns:
         The study (one run, ``exact``).
@@ -506,7 +697,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
             for i, r in enumerate(setup.plant.robots)
         ]
         _wait_for_robots(session, team, len(remotes), robots_timeout)
-        _handshake(session, team, cfg, delay + jitter + (1 if mode == "real-time" else 0))
+        _handshake(session, team, cfg, robot_delay(delay, jitter, mode))
         start = time.perf_counter()
         try:
             log = run_closed_chain(
