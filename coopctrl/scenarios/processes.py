@@ -11,8 +11,10 @@ to their own robot (``pip install 'coopctrl[processes]'``).
   torques (with its pose error, ``e/rho`` and fault flag, for the server's log).
 * ``coopctrl team-processes`` starts the server and one process per robot, and ends them all.
 
-Sessions are Zenoh peers with explicit ``tcp/127.0.0.1`` endpoints and multicast scouting off:
-nothing leaves the loopback interface. **Every session authenticates** with the team's offline
+Sessions are Zenoh peers with explicit endpoints and multicast scouting off: by default
+``tcp/127.0.0.1``, so nothing leaves the loopback interface; any other address only over mutual
+TLS with the team's certificates (:func:`endpoint`, :meth:`TeamKeys.generate` with
+``tls_hosts``; ``--tls`` on the loopback too). **Every session authenticates** with the team's offline
 credentials (:class:`TeamKeys`: one Zenoh user and password per process, in a folder only its
 owner can read; ``coopctrl keys`` makes them, ``team-processes`` makes fresh ones for each run):
 a peer without them cannot connect, so it can neither read the team's samples nor forge, stop
