@@ -14,15 +14,15 @@ to their own robot (``pip install 'coopctrl[processes]'``).
 Sessions are Zenoh peers with explicit endpoints and multicast scouting off: by default
 ``tcp/127.0.0.1``, so nothing leaves the loopback interface; any other address only over mutual
 TLS with the team's certificates (:func:`endpoint`, :meth:`TeamKeys.generate` with
-``tls_hosts``; ``--tls`` on the loopback too). **Every session authenticates** with the team's offline
-credentials (:class:`TeamKeys`: one Zenoh user and password per process, in a folder only its
-owner can read; ``coopctrl keys`` makes them, ``team-processes`` makes fresh ones for each run):
-a peer without them cannot connect, so it can neither read the team's samples nor forge, stop
-or impersonate anything. Only the server listens; the robots connect to it, and its access
-control (:func:`server_acl`) holds each robot's user to that robot's own keys. Each session's
-Zenoh id is the team's random prefix and whose it is (robot ``i``: ``... + i``, the server
-``... + ff``); the owner (the server's user) can read the server's admin space, which lists the
-keys every robot subscribes to (the decentralization check of the tests).
+``tls_hosts``; ``--tls`` on the loopback too). **Every session authenticates** with the team's
+offline credentials (:class:`TeamKeys`: one Zenoh user and password per process, in a folder
+only its owner can read; ``coopctrl keys`` makes them, ``team-processes`` makes fresh ones for
+each run): a peer without them cannot connect, so it can neither read the team's samples nor
+forge, stop or impersonate anything. Only the server listens; the robots connect to it, and its
+access control (:func:`server_acl`) holds each robot's user to that robot's own keys. Each
+session's Zenoh id is the team's random prefix and whose it is (robot ``i``: ``... + i``, the
+server ``... + ff``); the owner (the server's user) can read the server's admin space, which
+lists the keys every robot subscribes to (the decentralization check of the tests).
 """
 
 from __future__ import annotations
