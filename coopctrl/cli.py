@@ -282,10 +282,6 @@ def _cmd_grasp_friction(args) -> int:
 
     overrides = {} if args.duration is None else {"duration": args.duration}
     cfg = load_config(Youbots3DConfig, args.config, defaults=STUDY_DEFAULTS, **overrides)
-    if cfg.squeeze or cfg.internal_wrench:
-        raise ConfigurationError(
-            "squeeze, internal_wrench: grasp-friction sets the internal-force setpoint itself"
-        )
     if not args.mu or any(not (0 < mu < 10) for mu in args.mu):
         raise ConfigurationError(f"--mu: friction coefficients in (0, 10), got {args.mu}")
     if not 0 <= args.margin < 1:

@@ -277,17 +277,23 @@ class Plant(ABC):
         self._placed, self.time = True, 0.0
         return self.scene_configuration()
 
+    def _gravity_and_jacobian(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Robot ``i``'s ``g(q)`` and grasp-frame Jacobian (world axes) at the current state."""
+        robot = self.robots[i]
+        q, _ = self.robot_state(i)
+        data = robot.model.createData()
+        g = pin.computeGeneralizedGravity(robot.model, data, q)
+        pin.computeJointJacobians(robot.model, data, q)
+        pin.updateFramePlacements(robot.model, data)
+        return g, pin.getFrameJacobian(robot.model, data, robot.grasp_frame,
+                                       pin.LOCAL_WORLD_ALIGNED)  # fmt: skip
+
     def hold_torques(self) -> list[np.ndarray]:
         """Each robot's torques (nv_i,) [N, N m] that hold the current state still against
         :attr:`last_wrenches`: ``tau = g(q) - J^T F_i`` (``J`` at the grasp frame, world axes)."""
         out = []
-        for i, robot in enumerate(self.robots):
-            q, _ = self.robot_state(i)
-            data = robot.model.createData()
-            g = pin.computeGeneralizedGravity(robot.model, data, q)
-            pin.computeJointJacobians(robot.model, data, q)
-            pin.updateFramePlacements(robot.model, data)
-            J = pin.getFrameJacobian(robot.model, data, robot.grasp_frame, pin.LOCAL_WORLD_ALIGNED)
+        for i in range(self.n_robots):
+            g, J = self._gravity_and_jacobian(i)
             out.append(g - J.T @ self.last_wrenches[i])
         return out
 
@@ -297,16 +303,10 @@ class Plant(ABC):
         :func:`~coopctrl.friction.friction_setpoint`: ``tau = g(q) - J^T (F_i + R_o F_hat_i)``
         with ``F_i`` the hold of :meth:`hold_wrenches` (``shares``) without internal force."""
         F = self.hold_wrenches(shares)
-        R = self.object_pose().rotation
+        to_world = np.kron(np.eye(2), self.object_pose().rotation)  # blkdiag(R_o, R_o)
         out = []
         for i, robot in enumerate(self.robots):
-            q, _ = self.robot_state(i)
-            data = robot.model.createData()
-            g = pin.computeGeneralizedGravity(robot.model, data, q)
-            pin.computeJointJacobians(robot.model, data, q)
-            pin.updateFramePlacements(robot.model, data)
-            J = pin.getFrameJacobian(robot.model, data, robot.grasp_frame, pin.LOCAL_WORLD_ALIGNED)
-            to_world = np.kron(np.eye(2), R)  # blkdiag(R_o, R_o)
+            g, J = self._gravity_and_jacobian(i)
             out.append(JointEfforts(g - J.T @ F[i], -J.T @ to_world, robot.effort_limit))
         return out
 
