@@ -377,6 +377,10 @@ def _cmd_run_robot(args) -> int:
             )
     cfg = _process_config(args)
     keys = TeamKeys.read(args.keys, args.team)
+    if keys.user(args.index) not in keys.passwords:
+        raise ConfigurationError(
+            f"--keys: these are {', '.join(keys.passwords)}'s keys, not robot{args.index}'s"
+        )
     connect = _team_endpoint(args, keys, args.connect)
     with _running():
         steps = run_robot(cfg, args.team, args.index, connect, keys,
@@ -396,9 +400,10 @@ def _cmd_keys(args) -> int:
         keys = TeamKeys.generate(args.team, tls_hosts=args.host)
     except ConfigurationError as exc:
         raise ConfigurationError(f"--host: {exc}") from None
-    keys.write(args.out)
-    _say(args, f"keys of team {args.team!r} in {args.out}, the server's certificate for"
-               f" {', '.join(keys.tls['hosts'])} (give it to every process: --keys)")  # fmt: skip
+    keys.write_per_process(args.out)
+    _say(args, f"keys of team {args.team!r} in {args.out}: server/ for the plant server (the"
+               f" whole team's; its certificate names {', '.join(keys.tls['hosts'])}), robot<i>/"
+               " for robot i's process only (--keys)")  # fmt: skip
     return 0
 
 
@@ -432,14 +437,19 @@ def _cmd_team_processes(args) -> int:
     procs = []
     private = Path(tempfile.mkdtemp(prefix="coopctrl-team-"))  # 0700: this user's only
     try:
-        # the team's credentials: given, or fresh for this run (nobody else has them)
-        if args.keys is not None:
-            keys = TeamKeys.read(args.keys, args.team)
-        else:
+        # the team's credentials: given (the whole team's, or one folder per process), or
+        # fresh for this run (nobody else has them); each process is handed its own
+        if args.keys is None:
             hosts = [*LOOPBACK_HOSTS, args.listen] if tls else None
-            keys = TeamKeys.generate(args.team, tls_hosts=hosts).write(private / "keys")
+            root = TeamKeys.generate(args.team, tls_hosts=hosts).write_per_process(private / "keys")
+        else:
+            root = args.keys
+        split = (Path(root) / "server" / "keys.json").exists()
+        folders = [Path(root) / u if split else Path(root) for u in ("server", "robot0", "robot1")]
+        keys = TeamKeys.read(folders[0], args.team)
+        for folder in folders[1:]:
+            TeamKeys.read(folder, args.team)  # bad keys: before anything starts
         _team_endpoint(args, keys, args.listen)  # certificates naming the host, with TLS
-        common += ["--keys", str(keys.folder)]
         # the follower's process is handed its offline constants only, not the leader's path
         follower = private / "follower.toml"
         _io.write_text(follower, config_toml(follower_constants(cfg)))
@@ -447,12 +457,12 @@ def _cmd_team_processes(args) -> int:
         server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
                                    "--quiet", "--mode", args.mode, "--delay", str(args.delay),
                                    "--jitter", str(args.jitter), "--listen", args.listen,
-                                   *common, *full],
+                                   "--keys", str(folders[0]), *common, *full],
                                   stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
         procs.append(server)
         for i, settings in enumerate((full, ["--config", str(follower)])):
             argv = [*me, "run-robot", "--index", str(i), "--quiet", "--delay", str(designed),
-                    "--connect", args.listen]  # fmt: skip
+                    "--connect", args.listen, "--keys", str(folders[1 + i])]  # fmt: skip
             procs.append(subprocess.Popen([*argv, *common, *settings], env=env))
         code = _wait_for_server(server, procs[1:])
         if code != 0:
@@ -843,12 +853,14 @@ def _build_parser() -> argparse.ArgumentParser:
         help="make a process team's credentials",
         description="Write fresh credentials for a team of processes into --out (mode 0700):"
         " a Zenoh user and password for the plant server and for each robot process, the"
-        " team's random Zenoh id prefix (keys.json and Zenoh's dictionary.txt), and TLS"
-        " certificates signed by an authority of the team's own whose key is then dropped (ca.pem;"
-        " server.pem naming the --host addresses; robot<i>.pem, client authentication only; each"
-        " with its -key.pem), every file mode 0600. Every process of the team is given the folder"
-        " (--keys); a peer without it cannot connect. team-processes makes fresh keys for each"
-        " run unless given some.",
+        " team's random Zenoh id prefix (keys.json; the server's Zenoh dictionary.txt), and TLS"
+        " certificates signed by an authority of the team's own whose key is then dropped"
+        " (ca.pem; server.pem naming the --host addresses; robot<i>.pem, client authentication"
+        " only; each with its -key.pem), every file mode 0600, one folder per process: server/"
+        " (the whole team's, what the plant server checks everyone with) and robot<i>/ (robot"
+        " i's password, certificate and key only). Give each process its own folder (--keys;"
+        " team-processes takes --out itself); a peer without them cannot connect. team-processes"
+        " makes fresh keys for each run unless given some.",
     )
     p.add_argument("--team", default="team0", help="the team's name ([A-Za-z0-9_-]+)")
     p.add_argument("--host", nargs="+", default=["localhost", "127.0.0.1"],

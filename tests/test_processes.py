@@ -547,14 +547,28 @@ def test_team_keys_make_valid_zenoh_ids_every_time(tmp_path):
     zenoh.open(zenoh_config(keys, None, listen=[f"tcp/127.0.0.1:{_free_port()}"])).close()
 
 
-def test_the_keys_command_writes_private_keys_once(tmp_path):
+def test_the_keys_command_writes_each_process_its_own_private_keys_once(tmp_path, capsys):
+    """``coopctrl keys``: one 0700 folder per process, every file 0600; the server's holds the
+    whole team (it checks everyone's password), a robot's only its own password, certificate
+    and key; a robot's folder is refused for another robot, and the root for any process."""
     from coopctrl.cli import main
 
     out = tmp_path / "k"
     assert main(["keys", "--team", "t1", "--out", str(out), "--quiet"]) == 0
-    assert (out.stat().st_mode & 0o777) == 0o700
-    assert all((p.stat().st_mode & 0o777) == 0o600 for p in out.iterdir())
-    assert TeamKeys.read(out, "t1").passwords.keys() == {"server", "robot0", "robot1"}
+    assert sorted(p.name for p in out.iterdir()) == ["robot0", "robot1", "server"]
+    for folder in [out, *out.iterdir()]:
+        assert (folder.stat().st_mode & 0o777) == 0o700
+    assert all((p.stat().st_mode & 0o777) == 0o600 for d in out.iterdir() for p in d.iterdir())
+    assert TeamKeys.read(out / "server", "t1").passwords.keys() == {"server", "robot0", "robot1"}
+    robot1 = TeamKeys.read(out / "robot1", "t1")
+    assert robot1.passwords.keys() == {"robot1"} and robot1.tls["certificates"].keys() == {"robot1"}
+    assert sorted(p.name for p in (out / "robot1").iterdir()) == [
+        "ca.pem", "keys.json", "robot1-key.pem", "robot1.pem"]  # fmt: skip
+    capsys.readouterr()
+    assert main(["run-robot", "--index", "0", "--team", "t1", "--keys", str(out / "robot1")]) == 2
+    assert "these are robot1's keys, not robot0's" in capsys.readouterr().err
+    assert main(["run-robot", "--index", "0", "--team", "t1", "--keys", str(out)]) == 2
+    assert "one folder per process" in capsys.readouterr().err
     assert main(["keys", "--team", "t1", "--out", str(out)]) == 2  # never overwritten
     assert main(["keys", "--team", "a*", "--out", str(tmp_path / "k2")]) == 2
 
@@ -628,8 +642,7 @@ def test_a_robot_stops_on_a_malformed_or_out_of_sequence_state(steps, answered, 
 def test_team_keys_carry_a_private_authority_and_narrow_certificates(tmp_path):
     """``coopctrl keys --host``: every certificate is signed by the team's own authority,
     whose key is not kept; the server's names the hosts given; a robot's serves client
-    authentication only (it cannot pose as the server) under its user's name; every file is
-    0600 and read back whole."""
+    authentication only (it cannot pose as the server) under its user's name."""
     from cryptography import x509
     from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
@@ -639,15 +652,15 @@ def test_team_keys_carry_a_private_authority_and_narrow_certificates(tmp_path):
     assert main(["keys", "--team", "lan", "--out", str(out), "--host", "10.0.0.7",
                  "robot-base.local", "--quiet"]) == 0  # fmt: skip
     files = [f"{u}{e}" for u in ("server", "robot0", "robot1") for e in (".pem", "-key.pem")]
-    assert sorted(p.name for p in out.iterdir()) == sorted(
+    assert sorted(p.name for p in (out / "server").iterdir()) == sorted(
         ["keys.json", "dictionary.txt", "ca.pem", *files]
     )
-    assert all((p.stat().st_mode & 0o777) == 0o600 for p in out.iterdir())
-    keys = TeamKeys.read(out, "lan")
+    keys = TeamKeys.read(out / "server", "lan")
     assert keys.tls["hosts"] == ["10.0.0.7", "robot-base.local"]
-    ca = x509.load_pem_x509_certificate((out / "ca.pem").read_bytes())
+    ca = x509.load_pem_x509_certificate((out / "server" / "ca.pem").read_bytes())
     for user in ("server", "robot0", "robot1"):
-        cert = x509.load_pem_x509_certificate((out / f"{user}.pem").read_bytes())
+        assert (out / user / "ca.pem").read_bytes() == (out / "server" / "ca.pem").read_bytes()
+        cert = x509.load_pem_x509_certificate((out / user / f"{user}.pem").read_bytes())
         cert.verify_directly_issued_by(ca)
         assert cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value == user
         usage = cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value
@@ -688,16 +701,18 @@ def test_off_the_loopback_a_team_talks_tls_only(tmp_path, capsys):
 
 
 def test_over_tls_the_team_runs_bit_equal_and_strangers_hear_nothing(tmp_path):
-    """``team-processes --tls``: mutual TLS with the team's certificates on top of its
-    passwords and access control. The results equal the in-process run's; the owner's own
+    """``team-processes --tls`` with ``coopctrl keys``' folders (each process its own):
+    mutual TLS with the team's certificates on top of its passwords and access control. The
+    results equal the in-process run's; the owner's own
     TLS session hears the run (so hearing nothing below means something); a peer with the
     team's passwords but another authority's certificate, and a plain TCP peer, hear nothing
     and change nothing."""
     port = _free_port()
     out = tmp_path / "tp"
-    keys = TeamKeys.generate("sealed", tls_hosts=["localhost", "127.0.0.1"]).write(
-        tmp_path / "keys"
-    )
+    from coopctrl.cli import main
+
+    assert main(["keys", "--team", "sealed", "--out", str(tmp_path / "keys"), "--quiet"]) == 0
+    keys = TeamKeys.read(tmp_path / "keys" / "server", "sealed")  # the owner's
     stranger = TeamKeys.generate("sealed", tls_hosts=["localhost", "127.0.0.1"])
     stranger = TeamKeys("sealed", keys.passwords, keys.zid_prefix, stranger.tls).write(
         tmp_path / "stranger"
@@ -705,7 +720,7 @@ def test_over_tls_the_team_runs_bit_equal_and_strangers_hear_nothing(tmp_path):
     team = subprocess.Popen(
         [*ME, "team-processes", "youbots-3d", "--out", str(out), "--port", str(port), "--tls",
          "--team", "sealed", "--config", str(_config(tmp_path, **SHORT)), "--keys",
-         str(keys.folder), "--quiet"],
+         str(tmp_path / "keys"), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     server = f"tls/127.0.0.1:{port}"

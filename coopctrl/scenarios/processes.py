@@ -235,9 +235,11 @@ class TeamKeys:
     signed by the team's own authority.
 
     On disk (:meth:`write`, :meth:`read`) a folder of mode ``0700`` holding ``keys.json``,
-    Zenoh's ``dictionary.txt`` (``user:password`` lines) and with TLS ``ca.pem``,
-    ``<user>.pem`` and ``<user>-key.pem``, all ``0600``; :meth:`read` refuses files that anyone
-    but their owner can read.
+    with the server's Zenoh's ``dictionary.txt`` (``user:password`` lines) and with TLS
+    ``ca.pem``, ``<user>.pem`` and ``<user>-key.pem``, all ``0600``; :meth:`read` refuses files
+    that anyone but their owner can read. A folder holds the whole team (the server's view,
+    which any process may use on one machine) or one robot's own (:meth:`member`,
+    :meth:`write_per_process`).
 
     Attributes:
         team: the team's name. passwords: user name -> password (``server``, ``robot0``, ...).
@@ -278,6 +280,30 @@ class TeamKeys:
         """The Zenoh id of robot ``index``'s session (``None``: the server's)."""
         return self.zid_prefix + ("ff" if index is None else f"{index:02x}")
 
+    def member(self, user: str) -> TeamKeys:
+        """What the process of ``user`` needs and nothing more: its own password, and with TLS
+        the authority's certificate and its own certificate and key (not yet on disk). The
+        server's view is the whole team (it checks everyone's password)."""
+        if user not in self.passwords:
+            raise ConfigurationError(f"user: one of {', '.join(self.passwords)}, got {user!r}")
+        if user == _SERVER:
+            return TeamKeys(self.team, self.passwords, self.zid_prefix, self.tls)
+        tls = None
+        if self.tls is not None:
+            tls = {**self.tls, "certificates": {user: self.tls["certificates"][user]}}
+        return TeamKeys(self.team, {user: self.passwords[user]}, self.zid_prefix, tls)
+
+    def write_per_process(self, folder) -> Path:
+        """Write each process's keys into its own subfolder of ``folder`` (:meth:`member`):
+        ``server/`` (the whole team) and ``robot<i>/`` (robot ``i``'s own), so that each machine
+        is given only its own. Returns ``folder``."""
+        folder = Path(folder)
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        os.chmod(folder, 0o700)
+        for user in self.passwords:
+            self.member(user).write(folder / user)
+        return folder
+
     def tls_files(self, user: str) -> tuple[Path, Path, Path]:
         """The authority's certificate, ``user``'s certificate and its key, on disk."""
         if self.tls is None or self.folder is None:
@@ -293,8 +319,9 @@ class TeamKeys:
         os.chmod(folder, 0o700)
         body = {"team": self.team, "zid_prefix": self.zid_prefix, "passwords": self.passwords,
                 "tls_hosts": None if self.tls is None else self.tls["hosts"]}  # fmt: skip
-        dictionary = "".join(f"{u}:{p}\n" for u, p in self.passwords.items())
-        files = {"keys.json": json.dumps(body, indent=1), "dictionary.txt": dictionary}
+        files = {"keys.json": json.dumps(body, indent=1)}
+        if _SERVER in self.passwords:  # the listener checks everyone's password
+            files["dictionary.txt"] = "".join(f"{u}:{p}\n" for u, p in self.passwords.items())
         if self.tls is not None:
             files["ca.pem"] = self.tls["ca"]
             for user, (cert, key) in self.tls["certificates"].items():
@@ -320,7 +347,9 @@ class TeamKeys:
             body = json.loads((folder / "keys.json").read_text())
             users = list(body["passwords"])
             hosts = body.get("tls_hosts")
-            paths = [folder / "keys.json", folder / "dictionary.txt"]
+            paths = [folder / "keys.json"]
+            if _SERVER in users:
+                paths.append(folder / "dictionary.txt")
             if hosts is not None:
                 paths += [folder / "ca.pem"]
                 paths += [folder / f"{u}{ext}" for u in users for ext in (".pem", "-key.pem")]
@@ -340,6 +369,11 @@ class TeamKeys:
             keys = cls(str(body["team"]), dict(body["passwords"]), str(body["zid_prefix"]),
                        tls, folder)  # fmt: skip
         except (OSError, ValueError, KeyError, TypeError) as exc:
+            if (folder / _SERVER / "keys.json").exists():
+                raise ConfigurationError(
+                    f"--keys: {folder} holds one folder per process: give this process its"
+                    f" own ({folder / _SERVER} or {folder / 'robot<i>'})"
+                ) from None
             raise ConfigurationError(f"--keys: no team keys in {folder} ({exc})") from None
         if not (len(keys.zid_prefix) == 16 and keys.zid_prefix[0] in "123456789abcdef"
                 and all(ch in "0123456789abcdef" for ch in keys.zid_prefix)):  # fmt: skip
@@ -420,10 +454,14 @@ def zenoh_config(keys: TeamKeys, who: int | None, listen=(), connect=(), zid: st
     config.insert_json5("adminspace/permissions", '{"read": true, "write": false}')
     config.insert_json5("id", json.dumps(keys.zid(who) if zid is None else zid))
     user = keys.user(who)
-    config.insert_json5("transport/auth/usrpwd", json.dumps({
-        "user": user, "password": keys.passwords[user],
-        "dictionary_file": str(keys.folder / "dictionary.txt"),
-    }))  # fmt: skip
+    if user not in keys.passwords:
+        raise ConfigurationError(
+            f"--keys: these are {', '.join(keys.passwords)}'s keys, not {user}'s"
+        )
+    usrpwd = {"user": user, "password": keys.passwords[user]}
+    if _SERVER in keys.passwords:  # the team's whole keys: a listener checks the others'
+        usrpwd["dictionary_file"] = str(keys.folder / "dictionary.txt")
+    config.insert_json5("transport/auth/usrpwd", json.dumps(usrpwd))
     if tls:
         ca, cert, key = keys.tls_files(user)
         side = "listen" if who is None and zid is None else "connect"
