@@ -368,14 +368,11 @@ class MujocoPlant(Plant):
         box-on-box pair gave two points that jumped from edge to edge of the pad."""
         mj, pads = self._mj, self.pads
         radius = 0.5 * pads.thickness
-        n, t1, t2 = pad_axes(u).T  # object axes
-        tab = (
-            box,
-            grasp.translation - radius * n,
-            pad_axes(u),
-            [radius] + [1.5 * pads.half_size] * 2,
-        )
-        geoms = [("tab", *tab, mj.mjtGeom.mjGEOM_BOX)]
+        axes = pad_axes(u)  # object axes
+        n, t1, t2 = axes.T
+        tab_size = [radius, 1.5 * pads.half_size, 1.5 * pads.half_size]  # half sizes
+        geoms = [("tab", box, grasp.translation - radius * n, axes, tab_size,
+                  mj.mjtGeom.mjGEOM_BOX)]  # fmt: skip
         hand_body = spec.body(layout["site"] + "_ft")  # its frame is the grasp's
         for k, (a, b) in enumerate(((-1, -1), (-1, 1), (1, -1), (1, 1))):
             centre = radius * n + pads.half_size * (a * t1 + b * t2)
