@@ -295,6 +295,7 @@ def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
     assert timing["mode"] == "real-time" and len(timing["deadline_misses_per_1000"]) == 2
     assert timing["round_trip_us"]["median"] > 0
     assert len(timing["braked_steps"]) == 2 and len(timing["longest_silence_ms"]) == 2
+    assert len(timing["brake_started_s"]) == 2  # None where a robot never braked
     assert m["constraint_error_max"] < 1e-3 and m["max_abs_xi"] < 1.0
 
 
@@ -504,35 +505,48 @@ def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
     from coopctrl.scenarios.processes import WATCHDOG_S
 
     port = _free_port()
-    # moving from 0.5 s to 8.5 s: still moving when killed, whatever the start-up took
-    cfg = _config(tmp_path, **{**SHORT, "segment": 4.0, "duration": 30.0, "k": 1.0})
+    # the first segment runs from 0.5 s to 8.5 s, fastest at 4.5 s (a waypoint between them is a
+    # stop); the follower is killed once the owner has seen its state of t = 3 s
+    cfg = _config(tmp_path, **{**SHORT, "segment": 8.0, "duration": 30.0, "k": 1.0})
+    keys = _keys(tmp_path, "brake")
     team = subprocess.Popen(
         [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out",
-         str(tmp_path / "tp"), "--port", str(port), "--config", str(cfg), "--quiet"],
+         str(tmp_path / "tp"), "--port", str(port), "--team", "brake", "--keys",
+         str(keys.folder), "--config", str(cfg), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    deadline = time.time() + 60
-    follower = []
-    while time.time() < deadline and not follower:
+    owner = zenoh.open(zenoh_config(keys, None, connect=[f"tcp/127.0.0.1:{port}"],
+                                    zid=keys.zid_prefix + "ee"))  # fmt: skip
+    seen = [0.0]  # the latest simulated time of the follower's states
+    owner.declare_subscriber(state_key("brake", 1), lambda s: seen.__setitem__(
+        0, float(np.frombuffer(bytes(s.payload.to_bytes()), dtype=np.float64)[1])))  # fmt: skip
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and seen[0] < 3.0:
+            time.sleep(0.05)
+        assert seen[0] >= 3.0, "the run made no progress"
         follower = [p for p, c in child_processes(team.pid).items() if "run-robot --index 1" in c]
-        time.sleep(0.2)
-    time.sleep(4.0)  # mid-run
-    os.kill(follower[0], signal.SIGKILL)
+        os.kill(follower[0], signal.SIGKILL)
+    finally:
+        owner.close()
     _, err = team.communicate(timeout=120)
     lines = [x for x in err.strip().splitlines() if x]
     assert team.returncode == 1 and len(lines) == 1, lines
     assert "robot 1 sent no torque for" in lines[0]
-    assert "braked after 20 ms, watchdog 100 ms" in lines[0]
+    assert re.search(r"braked after 20 ms since t = [0-9.]+ s, watchdog 100 ms", lines[0])
     silent_ms = float(lines[0].split("robot 1 sent no torque for ")[1].split(" ms")[0])
     assert 1e3 * WATCHDOG_S <= silent_ms < 1e3 * WATCHDOG_S + 50
     rows = np.load(tmp_path / "tp.partial.npz")
     assert np.nanmax(rows["constraint_error"]) < 1e-3
-    # braked from 20 ms on, so for the last 80 ms or less of wall time: the box decelerates
-    # (measured: 0.83-0.84 of its peak; tests/test_plant_contract.py checks that the same
-    # torques stop the team within 0.2 s)
+    # the brake began within the watchdog's last 80 ms of the log (a simulated step took
+    # about a wall-clock one), and from then on the box decelerates (measured: 0.83-0.84 of
+    # its peak; tests/test_plant_contract.py checks that the same torques stop the team
+    # within 0.2 s)
+    started = float(lines[0].split("since t = ")[1].split(" s")[0])
     t, p = rows["t"], rows["p_o"]
+    assert t[-1] - WATCHDOG_S - 0.02 <= started <= t[-1] + 0.01, (started, t[-1])
     speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)
-    braked = speed[t[1:] > t[-1] - WATCHDOG_S]
+    braked = speed[t[1:] >= started - 0.01]
     assert speed[-1] < 0.9 * braked.max(), braked
 
 

@@ -532,8 +532,9 @@ class RemoteController:
 
         self.index, self.nv, self.timeout = index, nv, timeout
         self.clock = clock  # real time: the shared wall clock of the server's ticks
-        self.brake = brake  # real time: () -> every robot's braking torques
+        self.brake = brake  # real time: _TickBrake, every robot's braking torques of a tick
         self.brake_steps = 0
+        self.brake_started: float | None = None  # real time: the first braked step's time [s]
         self.misses = 0
         self.longest_silence = 0.0  # real time: the longest wait for a fresh torque [s]
         self.round_trips: list[float] = []
@@ -619,15 +620,18 @@ class RemoteController:
         silent = time.monotonic() - self.clock.last_reply(self)
         self.longest_silence = max(self.longest_silence, silent)
         if silent > WATCHDOG_S:
+            since = "" if self.brake_started is None else f" since t = {self.brake_started:.3f} s"
             raise RobotLostError(
                 f"robot {self.index} sent no torque for {1e3 * silent:.0f} ms at step {self._k}"
-                f" (braked after {1e3 * BRAKE_AFTER_S:g} ms, watchdog {1e3 * WATCHDOG_S:g} ms):"
-                " the run stops (its process ended?)"
+                f" (braked after {1e3 * BRAKE_AFTER_S:g} ms{since}, watchdog"
+                f" {1e3 * WATCHDOG_S:g} ms): the run stops (its process ended?)"
             )
         torque = self._unpack(reply)
         if self.brake is not None and self.clock.longest_silence() > BRAKE_AFTER_S:
             self.brake_steps += 1
-            return self.brake()[self.index]
+            if self.brake_started is None:
+                self.brake_started = float(message[1])
+            return self.brake(self._k)[self.index]
         return torque
 
     def _unpack(self, reply: np.ndarray) -> np.ndarray:
@@ -657,6 +661,19 @@ class RemoteController:
         """End the robot process."""
         with contextlib.suppress(Exception):
             self._pub.put(np.array([_STOP]).tobytes())
+
+
+class _TickBrake:
+    """Every robot's braking torques (:meth:`~coopctrl.sim.plant.Plant.brake_torques`) of a
+    tick, computed once for all the robots that brake in it."""
+
+    def __init__(self, plant) -> None:
+        self.plant, self._k, self._torques = plant, None, None
+
+    def __call__(self, k: int) -> list[np.ndarray]:
+        if k != self._k:
+            self._k, self._torques = k, self.plant.brake_torques()
+        return self._torques
 
 
 class _WallClock:
@@ -732,10 +749,9 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
             raise ConfigurationError(f"--team: a plant server for team {team!r} already runs")
         token = session.liveliness().declare_token(f"coopctrl/{team}/server")
         clock = _WallClock(cfg.dt, len(setup.plant.robots)) if mode == "real-time" else None
-        remotes = [
-            RemoteController(session, team, i, r.nv, step_timeout, clock, setup.plant.brake_torques)
-            for i, r in enumerate(setup.plant.robots)
-        ]
+        brake = _TickBrake(setup.plant)
+        remotes = [RemoteController(session, team, i, r.nv, step_timeout, clock, brake)
+                   for i, r in enumerate(setup.plant.robots)]  # fmt: skip
         _wait_for_robots(session, team, len(remotes), robots_timeout)
         _handshake(session, team, cfg, robot_delay(delay, jitter, mode))
         start = time.perf_counter()
@@ -774,6 +790,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
             "deadline_misses_per_1000": [1000.0 * r.misses / steps for r in remotes],
             "longest_silence_ms": [1e3 * r.longest_silence for r in remotes],
             "braked_steps": [r.brake_steps for r in remotes],
+            "brake_started_s": [r.brake_started for r in remotes],
         }
         return Youbots3DStudy(cfg, {"exact": run}, time.perf_counter() - start)
     finally:
