@@ -40,6 +40,17 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _wait_listening(port: int, timeout: float = 60.0) -> None:
+    """Until something accepts TCP connections on 127.0.0.1:``port``."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.05)
+    raise AssertionError(f"nothing listens on port {port}")
+
+
 def _listening_ports(pid: int) -> set[int]:
     """The TCP ports process ``pid`` listens on (its sockets' inodes in ``/proc/net/tcp*``)."""
     inodes = set()
@@ -741,7 +752,7 @@ def test_over_tls_the_team_runs_bit_equal_and_strangers_hear_nothing(tmp_path):
     heard, owner_heard = [], []
     peers = []
     try:
-        time.sleep(1.0)  # the server listens
+        _wait_listening(port)  # (a TLS session that finds no listener retries only later)
         owner = zenoh.open(zenoh_config(keys, None, connect=[server], zid=keys.zid_prefix + "ee"))
         owner.declare_subscriber(state_key("sealed", 1), lambda s: owner_heard.append(1))
         peers.append(owner)
