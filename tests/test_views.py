@@ -51,9 +51,17 @@ def test_every_robot_of_a_team_is_drawn(tmp_path, command, prefixes):
         drawn = [p for p in objects if f"/{prefix}" in p]
         # every link of the robot's model is in the scene (arm meshes or capsules, the base)
         assert len(drawn) == robot.visual_model.ngeoms >= 5, (prefix, len(drawn))
-    img = screenshot(page, tmp_path / "shot.png")
+    # the screenshot catches the looping animation at a frame of its own choosing, and some
+    # frames hide most of a robot (102-850 pixels of the UR5 in 5 of 9 shots of one page on
+    # this machine, 5000-26000 in the others): each robot must show in one of three shots
+    shown = np.zeros(len(prefixes), dtype=int)
+    for shot in range(3):
+        img = screenshot(page, tmp_path / f"shot{shot}.png")
+        shown = np.maximum(shown, [_near(img, PALETTE[i]) for i in range(len(prefixes))])
+        if np.all(shown > 300):
+            break
     for i in range(len(prefixes)):
-        assert _near(img, PALETTE[i]) > 300, f"robot {i} ({prefixes[i]}) is not on the screen"
+        assert shown[i] > 300, f"robot {i} ({prefixes[i]}) is not on the screen"
 
 
 def test_the_camera_frames_the_team_and_follows_the_box(tmp_path):
