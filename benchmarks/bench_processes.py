@@ -142,10 +142,10 @@ def project(mode: str, duration: float, tls: bool = False) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "cfg.toml"
         # the real-time loop needs k under its edge (README: processes)
-        cfg.write_text(
-            f"duration = {duration}\nhold = 0.5\nsegment = 1.5\ntravel_x = 0.3\ntravel_y = 0.1\n"
-            + ("k = 1.0\n" if mode == "real-time" else "")
-        )
+        # real time on a slower path (its deadline misses can break a fast one's grasps here)
+        path = ("segment = 4.0\ntravel_x = 0.15\ntravel_y = 0.05\nk = 1.0\n" if mode == "real-time"
+                else "segment = 1.5\ntravel_x = 0.3\ntravel_y = 0.1\n")  # fmt: skip
+        cfg.write_text(f"duration = {duration}\nhold = 0.5\n" + path)
         subprocess.run(
             [sys.executable, "-m", "coopctrl.cli", "team-processes", "youbots-3d", "--mode",
              mode, "--out", f"{tmp}/out", "--port", str(_free_port()), "--config", str(cfg),

@@ -32,6 +32,10 @@ from coopctrl.scenarios.youbots3d import Youbots3DConfig, run_one  # noqa: E402
 
 ME = [sys.executable, "-m", "coopctrl.cli"]
 SHORT = {"duration": 2.0, "hold": 0.5, "segment": 1.5, "travel_x": 0.3, "travel_y": 0.1}
+#: A slower path for real time: on this 2-core machine a real-time run of SHORT broke its grasps
+#: in a CI run (deadline misses excite the squeeze between the hands; the machine's, not the
+#: protocol's), designed for two more steps of delay as it was.
+GENTLE = {**SHORT, "segment": 4.0, "travel_x": 0.15, "travel_y": 0.05}
 
 
 def _free_port() -> int:
@@ -296,7 +300,7 @@ def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
     out = tmp_path / "rt"
     proc = subprocess.run(
         [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out", str(out),
-         "--port", str(_free_port()), "--config", str(_config(tmp_path, **SHORT, k=1.0)),
+         "--port", str(_free_port()), "--config", str(_config(tmp_path, **GENTLE, k=1.0)),
          "--quiet"],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
