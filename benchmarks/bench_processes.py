@@ -138,7 +138,8 @@ def ping_pong(
 
 def project(mode: str, duration: float, tls: bool = False) -> dict:
     """``coopctrl team-processes`` on a shortened path (over TLS with ``tls``): its metrics'
-    round trip [us]."""
+    round trip [us]. A real-time run that fails (a machine that cannot answer within the
+    millisecond breaks the grasps) is reported as ``{"failed": its line}``; lockstep must pass."""
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "cfg.toml"
         # the real-time loop needs k under its edge (README: processes)
@@ -146,12 +147,14 @@ def project(mode: str, duration: float, tls: bool = False) -> dict:
         path = ("segment = 4.0\ntravel_x = 0.15\ntravel_y = 0.05\nk = 1.0\n" if mode == "real-time"
                 else "segment = 1.5\ntravel_x = 0.3\ntravel_y = 0.1\n")  # fmt: skip
         cfg.write_text(f"duration = {duration}\nhold = 0.5\n" + path)
-        subprocess.run(
+        run = subprocess.run(
             [sys.executable, "-m", "coopctrl.cli", "team-processes", "youbots-3d", "--mode",
              mode, "--out", f"{tmp}/out", "--port", str(_free_port()), "--config", str(cfg),
              "--quiet", *(["--tls"] if tls else [])],
-            check=True,
+            capture_output=True, text=True, check=mode != "real-time",
         )  # fmt: skip
+        if run.returncode != 0:
+            return {"failed": run.stderr.strip().splitlines()[-1]}
         metrics = json.loads(Path(f"{tmp}/out/metrics.json").read_text())["runs"]["exact"]
     return metrics["processes"]["round_trip_us"]
 
@@ -191,11 +194,11 @@ def main() -> None:
         },
         "project_over_bare": {
             "lockstep": lockstep["median"] / bare["back_to_back"]["median"],
-            "real_time": real_time["median"] / bare["at_1khz"]["median"],
+            "real_time": _ratio(real_time, bare["at_1khz"]),
         },
         "project_over_secured_with_law": {
             "lockstep": lockstep["median"] / with_law["back_to_back"]["median"],
-            "real_time": real_time["median"] / with_law["at_1khz"]["median"],
+            "real_time": _ratio(real_time, with_law["at_1khz"]),
         },
         "secured_over_bare": secured["back_to_back"]["median"] / bare["back_to_back"]["median"],
     }
@@ -211,10 +214,19 @@ def main() -> None:
                         ("project lockstep", lockstep),
                         ("project real time", real_time),
                         ("project lockstep TLS", lockstep_tls)):  # fmt: skip
-        print(f"{name:>22}: {value['median']:7.1f} us median, {value['p99']:7.1f} us p99")
+        if "failed" in value:
+            print(f"{name:>22}: failed: {value['failed']}")
+        else:
+            print(f"{name:>22}: {value['median']:7.1f} us median, {value['p99']:7.1f} us p99")
     for name in ("project_over_bare", "project_over_secured_with_law"):
         r = result[name]
-        print(f"{name}: lockstep {r['lockstep']:.2f} x, real time {r['real_time']:.2f} x")
+        rt = "failed" if r["real_time"] is None else f"{r['real_time']:.2f} x"
+        print(f"{name}: lockstep {r['lockstep']:.2f} x, real time {rt}")
+
+
+def _ratio(project_us: dict, reference_us: dict) -> float | None:
+    """The project's median over the reference's, ``None`` for a failed run."""
+    return None if "failed" in project_us else project_us["median"] / reference_us["median"]
 
 
 if __name__ == "__main__":

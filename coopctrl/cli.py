@@ -348,7 +348,8 @@ def _cmd_serve_plant(args) -> int:
     listen = _team_endpoint(args, keys, args.listen)
     with _running():
         study = serve_plant(cfg, args.team, listen, args.out, keys,
-                            delay=args.delay, mode=args.mode, jitter=args.jitter)  # fmt: skip
+                            delay=args.delay, mode=args.mode, jitter=args.jitter,
+                            slowdown=args.slowdown)  # fmt: skip
     _write(args.out, study.metrics(), study.write)
     _say(args, study.summary_table())
     _say(args, f"served team {args.team!r} in {study.wall_time_s:.1f} s; results in {args.out}")
@@ -418,7 +419,15 @@ def _cmd_team_processes(args) -> int:
 
     _zenoh()  # one line naming the extra, before anything starts
     _process_config(args)  # bad input: before anything starts
-    from .scenarios.processes import LOOPBACK_HOSTS, endpoint, is_loopback, robot_delay
+    from .scenarios.processes import (
+        LOOPBACK_HOSTS,
+        check_slowdown,
+        endpoint,
+        is_loopback,
+        robot_delay,
+    )
+
+    check_slowdown(args.slowdown, args.mode)
 
     tls = args.tls or not is_loopback(args.listen)
     endpoint(args.listen, args.port, tls)  # a malformed host: before anything starts
@@ -457,6 +466,7 @@ def _cmd_team_processes(args) -> int:
         server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
                                    "--quiet", "--mode", args.mode, "--delay", str(args.delay),
                                    "--jitter", str(args.jitter), "--listen", args.listen,
+                                   "--slowdown", str(args.slowdown),
                                    "--keys", str(folders[0]), *common, *full],
                                   stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
         procs.append(server)
@@ -816,6 +826,11 @@ def _build_parser() -> argparse.ArgumentParser:
         p.add_argument("scenario", choices=("youbots-3d",), help="the scenario")
         p.add_argument("--mode", choices=("lockstep", "real-time"), default="lockstep",
                        help="lockstep (deterministic) or real-time (1 kHz wall clock)")  # fmt: skip
+        p.add_argument("--slowdown", type=float, default=1.0,
+                       help="real time only: a step every SLOWDOWN ms of wall time (1 to 100;"
+                       " default 1, the 1 kHz clock), for a machine whose round trips do not"
+                       " fit in a millisecond (the brake and the watchdog count simulated"
+                       " time)")  # fmt: skip
         p.add_argument("--jitter", type=int, default=0,
                        help="each reading up to this many steps older (random)")  # fmt: skip
         process_options(p, with_out=True)

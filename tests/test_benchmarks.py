@@ -78,6 +78,11 @@ def test_bench_processes_quick_writes_the_round_trips_side_by_side(tmp_path):
             _stats(r[key][pace])
     assert r["payload_floats"] == {"state": 24, "torque": 22}
     for mode, pace in (("lockstep", "back_to_back"), ("real_time", "at_1khz")):
+        if mode == "real_time" and "failed" in r["project_us"][mode]:
+            # a machine that cannot answer within the millisecond: said, not hidden
+            assert "coopctrl" in r["project_us"][mode]["failed"]
+            assert r["project_over_bare"][mode] is None and "failed" in out
+            continue
         ratio = r["project_us"][mode]["median"] / r["bare_us"][pace]["median"]
         assert ratio > 0 and r["project_over_bare"][mode] == pytest.approx(ratio)
     assert "project_over_bare" in out and r["cpu"] and r["cores"]

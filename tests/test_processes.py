@@ -36,6 +36,12 @@ SHORT = {"duration": 2.0, "hold": 0.5, "segment": 1.5, "travel_x": 0.3, "travel_
 #: in a CI run (deadline misses excite the squeeze between the hands; the machine's, not the
 #: protocol's), designed for two more steps of delay as it was.
 GENTLE = {**SHORT, "segment": 4.0, "travel_x": 0.15, "travel_y": 0.05}
+#: Real time in the tests runs a step every 4 ms of wall time: on a loaded day this 2-core VM's
+#: bare Zenoh ping-pong took 584 us (124 us on another), the project's round trip 1.1-1.5 ms,
+#: and at 1 kHz 650 of 1000 ticks missed their torque and 3 of 3 runs broke their grasps. The
+#: tests check the mechanism (latest torque, brake, watchdog, all in simulated time); the
+#: benchmark measures the 1 kHz clock.
+SLOWDOWN = ["--slowdown", "4"]
 
 
 def _free_port() -> int:
@@ -236,7 +242,8 @@ def test_bad_process_input_is_refused(tmp_path):
     out = str(tmp_path / "never")
     for bad in (["--delay", "100000"], ["--jitter", "1000000000"], ["--port", "0"],
                 ["--port", "65536"], ["--port", "99999"], ["--team", "*"], ["--team", "**"],
-                ["--team", "a/b"]):  # fmt: skip
+                ["--team", "a/b"], ["--slowdown", "4"], ["--mode", "real-time", "--slowdown",
+                "0.5"], ["--mode", "real-time", "--slowdown", "nan"]):  # fmt: skip
         started = time.monotonic()
         assert main(["team-processes", "youbots-3d", "--out", out, *bad]) == 2, bad
         assert time.monotonic() - started < 5.0 and not Path(out).exists()
@@ -301,13 +308,14 @@ def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
     proc = subprocess.run(
         [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out", str(out),
          "--port", str(_free_port()), "--config", str(_config(tmp_path, **GENTLE, k=1.0)),
-         "--quiet"],
+         "--quiet", *SLOWDOWN],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     m = json.loads((out / "metrics.json").read_text())["runs"]["exact"]
     timing = m["processes"]
     assert timing["mode"] == "real-time" and len(timing["deadline_misses_per_1000"]) == 2
+    assert timing["slowdown"] == 4.0
     assert timing["round_trip_us"]["median"] > 0
     assert len(timing["braked_steps"]) == 2 and len(timing["longest_silence_ms"]) == 2
     assert len(timing["brake_started_s"]) == 2  # None where a robot never braked
@@ -527,19 +535,26 @@ def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
     team = subprocess.Popen(
         [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out",
          str(tmp_path / "tp"), "--port", str(port), "--team", "brake", "--keys",
-         str(keys.folder), "--config", str(cfg), "--quiet"],
+         str(keys.folder), "--config", str(cfg), "--quiet", *SLOWDOWN],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     owner = zenoh.open(zenoh_config(keys, None, connect=[f"tcp/127.0.0.1:{port}"],
                                     zid=keys.zid_prefix + "ee"))  # fmt: skip
     seen = [0.0]  # the latest simulated time of the follower's states
-    owner.declare_subscriber(state_key("brake", 1), lambda s: seen.__setitem__(
-        0, float(np.frombuffer(bytes(s.payload.to_bytes()), dtype=np.float64)[1])))  # fmt: skip
+
+    def _on_state(sample) -> None:
+        message = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)
+        if message.size > 1:  # the server's one-number stop has no time
+            seen[0] = float(message[1])
+
+    owner.declare_subscriber(state_key("brake", 1), _on_state)
     try:
         deadline = time.time() + 120
-        while time.time() < deadline and seen[0] < 3.0:
+        while time.time() < deadline and seen[0] < 3.0 and team.poll() is None:
             time.sleep(0.05)
-        assert seen[0] >= 3.0, "the run made no progress"
+        if seen[0] < 3.0:
+            team.kill()
+            raise AssertionError(f"the run ended at t = {seen[0]} s: {team.communicate()[1]}")
         follower = [p for p, c in child_processes(team.pid).items() if "run-robot --index 1" in c]
         os.kill(follower[0], signal.SIGKILL)
     finally:
@@ -549,8 +564,10 @@ def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
     assert team.returncode == 1 and len(lines) == 1, lines
     assert "robot 1 sent no torque for" in lines[0]
     assert re.search(r"braked after 20 ms since t = [0-9.]+ s, watchdog 100 ms", lines[0])
+    wall_ms = float(lines[0].split(" ms (")[1].split(" ms of wall time)")[0])
     silent_ms = float(lines[0].split("robot 1 sent no torque for ")[1].split(" ms")[0])
     assert 1e3 * WATCHDOG_S <= silent_ms < 1e3 * WATCHDOG_S + 50
+    assert wall_ms == pytest.approx(4 * silent_ms, abs=4)  # the silence in simulated time
     rows = np.load(tmp_path / "tp.partial.npz")
     assert np.nanmax(rows["constraint_error"]) < 1e-3
     # the brake began within the watchdog's last 80 ms of the log (a simulated step took

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import re
 import secrets
@@ -45,9 +46,11 @@ from ..errors import ConfigurationError, CoopCtrlError, SensorFaultError
 __all__ = [
     "PROCESS_SCENARIOS",
     "MODES",
+    "MAX_SLOWDOWN",
     "MAX_DELAY",
     "REAL_TIME_EXTRA_DELAY",
     "robot_delay",
+    "check_slowdown",
     "BRAKE_AFTER_S",
     "WATCHDOG_S",
     "MAX_PORT",
@@ -88,6 +91,10 @@ BRAKE_AFTER_S = 0.02
 #: Real time: a robot whose torque has not come for this long [s] is lost and the run stops
 #: (braked since :data:`BRAKE_AFTER_S`; the plant would otherwise apply its last torque on).
 WATCHDOG_S = 0.1
+#: Real time may run slowed down up to this many times (a step every ``slowdown`` ms of wall
+#: time, for a machine that cannot answer within a millisecond; the brake and the watchdog
+#: count simulated time, so they keep their meaning).
+MAX_SLOWDOWN = 100.0
 #: A team's name: a plain key chunk, no Zenoh wildcards.
 TEAM_NAME = r"[A-Za-z0-9_-]+"
 #: Real time applies each robot's latest torque at the next tick (one step late) and, when a
@@ -127,6 +134,15 @@ def robot_delay(delay: int, jitter: int, mode: str) -> int:
     """The readings' age [steps] the robots design for: ``delay + jitter``, and in real time
     :data:`REAL_TIME_EXTRA_DELAY` more."""
     return delay + jitter + (REAL_TIME_EXTRA_DELAY if mode == "real-time" else 0)
+
+
+def check_slowdown(slowdown: float, mode: str) -> None:
+    """Raise :class:`ConfigurationError` (naming ``--slowdown``) unless ``slowdown`` is in
+    [1, :data:`MAX_SLOWDOWN`], and 1 in lockstep (which has no clock to slow)."""
+    if not (math.isfinite(slowdown) and 1.0 <= slowdown <= MAX_SLOWDOWN):
+        raise ConfigurationError(f"--slowdown: 1 to {MAX_SLOWDOWN:g}, got {slowdown!r}")
+    if mode != "real-time" and slowdown != 1.0:
+        raise ConfigurationError("--slowdown: real time only (lockstep has no clock)")
 
 
 def _certificates(team: str, users, hosts) -> dict:
@@ -618,13 +634,15 @@ class RemoteController:
             self._pub.put(message.tobytes())
         if reply[0] != self._k - 1:
             self.misses += 1
-        silent = time.monotonic() - self.clock.last_reply(self)
+        silent = self.clock.silence(self)
         self.longest_silence = max(self.longest_silence, silent)
         if silent > WATCHDOG_S:
             since = "" if self.brake_started is None else f" since t = {self.brake_started:.3f} s"
+            slowed = self.clock.slowdown
+            wall = "" if slowed == 1.0 else f" ({1e3 * silent * slowed:.0f} ms of wall time)"
             raise RobotLostError(
-                f"robot {self.index} sent no torque for {1e3 * silent:.0f} ms at step {self._k}"
-                f" (braked after {1e3 * BRAKE_AFTER_S:g} ms{since}, watchdog"
+                f"robot {self.index} sent no torque for {1e3 * silent:.0f} ms{wall} at step"
+                f" {self._k} (braked after {1e3 * BRAKE_AFTER_S:g} ms{since}, watchdog"
                 f" {1e3 * WATCHDOG_S:g} ms): the run stops (its process ended?)"
             )
         torque = self._unpack(reply)
@@ -678,37 +696,44 @@ class _TickBrake:
 
 
 class _WallClock:
-    """The real-time mode's ticks: step k at ``start + k dt`` of wall time."""
+    """The real-time mode's ticks: step k at ``start + k dt slowdown`` of wall time. Silences
+    are told in simulated time (wall time over ``slowdown``)."""
 
-    def __init__(self, dt: float, n_robots: int) -> None:
-        self.dt, self.n_robots, self.start = dt, n_robots, None
+    def __init__(self, dt: float, n_robots: int, slowdown: float = 1.0) -> None:
+        self.period, self.n_robots, self.slowdown, self.start = (
+            dt * slowdown,
+            n_robots,
+            slowdown,
+            None,
+        )
         self._heard: dict[int, float] = {}
         self._ticking = time.monotonic()
 
     def wait_tick(self, k: int) -> None:
         if self.start is None:  # the first tick: the watchdog counts from here
-            self.start = time.perf_counter() - k * self.dt
+            self.start = time.perf_counter() - k * self.period
             self._heard.clear()
             self._ticking = time.monotonic()
-        delay = self.start + k * self.dt - time.perf_counter()
+        delay = self.start + k * self.period - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
 
     def heard(self, remote) -> None:
         self._heard[remote.index] = time.monotonic()
 
-    def last_reply(self, remote) -> float:
-        return self._heard.get(remote.index, self._ticking)
+    def silence(self, remote) -> float:
+        """How long ``remote`` has gone without a fresh torque, now [simulated s]."""
+        return (time.monotonic() - self._heard.get(remote.index, self._ticking)) / self.slowdown
 
     def longest_silence(self) -> float:
-        """The longest any robot has gone without a fresh torque, now [s]."""
+        """The longest any robot has gone without a fresh torque, now [simulated s]."""
         heard = (self._heard.get(i, self._ticking) for i in range(self.n_robots))
-        return time.monotonic() - min(heard)
+        return (time.monotonic() - min(heard)) / self.slowdown
 
 
 def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
                 robots_timeout: float = 60.0, step_timeout: float = 5.0, delay: int = 1,
-                mode: str = "lockstep", jitter: int = 0):  # fmt: skip
+                mode: str = "lockstep", jitter: int = 0, slowdown: float = 1.0):  # fmt: skip
     """Run the exact two-youBot run with the controllers in robot processes and
     write its results into ``out_dir`` (as ``coopctrl youbots-3d`` does, one run).
 
@@ -725,6 +750,9 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         mode: ``"lockstep"`` (deterministic) or ``"real-time"`` (1 kHz wall clock, the latest
             torque applied: tell the robots :func:`robot_delay`).
         jitter: each reading up to this many steps older still (random, seeded).
+        slowdown: real time only: a step every ``slowdown * dt`` of wall time (1 to
+            :data:`MAX_SLOWDOWN`; 1 is the 1 kHz wall clock), for a machine whose round trips
+            do not fit in a period. The brake and the watchdog count simulated time.
 
     Returns:
         The study (one run, ``exact``).
@@ -737,6 +765,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
 
     if mode not in MODES:
         raise ConfigurationError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    check_slowdown(slowdown, mode)
     zenoh = _zenoh()
     setup = build(cfg, "exact")
     try:
@@ -749,7 +778,8 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         if list(session.liveliness().get(f"coopctrl/{team}/server")):
             raise ConfigurationError(f"--team: a plant server for team {team!r} already runs")
         token = session.liveliness().declare_token(f"coopctrl/{team}/server")
-        clock = _WallClock(cfg.dt, len(setup.plant.robots)) if mode == "real-time" else None
+        n = len(setup.plant.robots)
+        clock = _WallClock(cfg.dt, n, slowdown) if mode == "real-time" else None
         brake = _TickBrake(setup.plant)
         remotes = [RemoteController(session, team, i, r.nv, step_timeout, clock, brake)
                    for i, r in enumerate(setup.plant.robots)]  # fmt: skip
@@ -784,6 +814,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
             "mode": mode,
             "delay": delay,
             "jitter": jitter,
+            "slowdown": slowdown,
             "round_trip_us": {
                 "median": float(np.median(trips)),
                 "p99": float(np.percentile(trips, 99)),
