@@ -12,6 +12,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -180,17 +181,35 @@ def test_each_robot_subscribes_to_its_own_state_only(tmp_path):
 
 
 def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
-    """The follower's process is killed mid-run: the server stops with one line naming it,
-    exit 1, and no process the command started is left."""
+    """The follower's process is killed mid-run: its Zenoh session closes, the server stops at
+    once (not after its 5 s step timeout) with one line naming it, exit 1, and no process the
+    command started is left. An impostor holding the dead robot's keys and its Zenoh id, ready
+    to answer for it, does not keep the run going."""
     team = _running_team(tmp_path, "dies", 200)
     children = child_processes(team.pid)
     follower = [pid for pid, cmd in children.items() if "run-robot --index 1" in cmd]
     assert len(children) == 3 and len(follower) == 1, children
+    killed = time.monotonic()
     os.kill(follower[0], signal.SIGKILL)
-    _, err = team.communicate(timeout=120)
+    server = f"tcp/127.0.0.1:{team.port}"
+    impostor = zenoh.open(zenoh_config(team.keys, 1, connect=[server]))
+    reply = impostor.declare_publisher(torque_key("dies", 1))
+
+    def answer(sample) -> None:  # a well-formed torque of zeros for each state
+        k = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)[0]
+        reply.put(np.concatenate([[k], np.zeros(8 + 6), np.full(6, np.nan), [0.0]]).tobytes())
+
+    impostor.declare_subscriber(state_key("dies", 1), answer)
+    impostor.liveliness().declare_token("coopctrl/dies/alive/1")
+    try:
+        _, err = team.communicate(timeout=120)
+    finally:
+        impostor.close()
+    assert time.monotonic() - killed < 4.0  # the step timeout is 5 s
     assert team.returncode == 1, err
     lines = [x for x in err.strip().splitlines() if x]
-    assert len(lines) == 1 and "robot 1 sent no torque" in lines[0], lines
+    assert len(lines) == 1, lines
+    assert "robot 1's process left the team (its Zenoh session closed)" in lines[0], lines
     time.sleep(0.5)
     assert not still_running(children)
     assert not (tmp_path / "tp").exists()  # no result set from a failed run, but its log
@@ -521,10 +540,11 @@ def test_a_robot_built_from_other_settings_is_refused_before_the_first_step(tmp_
 
 
 def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
-    """Real time: the follower's process is killed mid-run. The plant brakes both robots once
-    a torque is 20 ms late and the server stops within its watchdog (0.1 s, not the 5 s during
-    which the dead robot's last torque flung the box), naming robot 1, exit 1; the grasps held
-    to the end of the log and the box slowed down."""
+    """Real time: the follower's process hangs mid-run (SIGSTOP: its session stays open, its
+    torques stop). The plant brakes both robots once a torque is 20 ms late and the server
+    stops within its watchdog (0.1 s, not the 5 s during which a dead robot's last torque
+    flung the box), naming robot 1, exit 1; the grasps held to the end of the log and the box
+    slowed down. (A robot whose process ends is lost at once: its session closes.)"""
     from coopctrl.scenarios.processes import WATCHDOG_S
 
     port = _free_port()
@@ -556,10 +576,14 @@ def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
             team.kill()
             raise AssertionError(f"the run ended at t = {seen[0]} s: {team.communicate()[1]}")
         follower = [p for p, c in child_processes(team.pid).items() if "run-robot --index 1" in c]
-        os.kill(follower[0], signal.SIGKILL)
+        os.kill(follower[0], signal.SIGSTOP)
+        # resumed long after the watchdog (0.4 s of wall time), to end as the command ends it
+        resume = threading.Timer(3.0, os.kill, (follower[0], signal.SIGCONT))
+        resume.start()
     finally:
         owner.close()
     _, err = team.communicate(timeout=120)
+    resume.join()
     lines = [x for x in err.strip().splitlines() if x]
     assert team.returncode == 1 and len(lines) == 1, lines
     assert "robot 1 sent no torque for" in lines[0]

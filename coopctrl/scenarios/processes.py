@@ -566,6 +566,7 @@ class RemoteController:
         self._k = -1  # the step last sent
         self._answered = -1  # the step last answered
         self._fault: str | None = None  # the first protocol break heard
+        self._left: str | None = None  # why the robot's process is gone (its token dropped)
 
     def _on_torque(self, sample) -> None:
         """Zenoh's callback: a reply is taken only if it is well formed and answers a step
@@ -602,10 +603,29 @@ class RemoteController:
                         self.clock.heard(self)
             self._ready.notify()
 
+    def left(self) -> None:
+        """The robot's liveliness token is gone: its process ended (or its session closed).
+        The next step raises :class:`RobotLostError`, a waiting one at once; whoever answers
+        for it after (a process holding its keys) is not heard."""
+        with self._ready:
+            if self._left is None:
+                self._left = (
+                    f"robot {self.index}'s process left the team (its Zenoh session closed)"
+                    f" at step {self._k}: the run stops"
+                )
+            self._ready.notify()
+
     def step(self, t: float, q: np.ndarray, v: np.ndarray, wrench: np.ndarray) -> np.ndarray:
         """Send the sample of step k and return the robot's torque: for step k (lockstep), or
         in real time the latest one received by the tick (for step k-1 when on time; an older
-        one is a deadline miss)."""
+        one is a deadline miss).
+
+        Raises:
+            RobotLostError: the robot's process left the team, or sent no torque in time.
+            ProtocolError: it sent a malformed or out-of-sequence torque.
+        """
+        if self._left is not None:
+            raise RobotLostError(self._left)
         self._k += 1
         message = np.concatenate([[self._k, t], q, v, wrench]).astype(np.float64)
         if self.clock is not None and self._k > 0:
@@ -616,6 +636,8 @@ class RemoteController:
             self._sent[self._k] = time.perf_counter()
             self._pub.put(message.tobytes())
             while self._reply is None and self._fault is None:
+                if self._left is not None:
+                    raise RobotLostError(self._left)
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise RobotLostError(
@@ -785,6 +807,14 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
                    for i, r in enumerate(setup.plant.robots)]  # fmt: skip
         _wait_for_robots(session, team, len(remotes), robots_timeout)
         _handshake(session, team, cfg, robot_delay(delay, jitter, mode))
+
+        def on_alive(sample) -> None:  # a robot's token dropped: its process is gone
+            if sample.kind == zenoh.SampleKind.DELETE:
+                i = str(sample.key_expr).rsplit("/", 1)[1]
+                if i.isdigit() and int(i) < len(remotes):
+                    remotes[int(i)].left()
+
+        watch = session.liveliness().declare_subscriber(f"coopctrl/{team}/alive/*", on_alive)
         start = time.perf_counter()
         try:
             log = run_closed_chain(
@@ -824,6 +854,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
             "braked_steps": [r.brake_steps for r in remotes],
             "brake_started_s": [r.brake_started for r in remotes],
         }
+        watch.undeclare()
         return Youbots3DStudy(cfg, {"exact": run}, time.perf_counter() - start)
     finally:
         for r in remotes:
@@ -971,7 +1002,12 @@ def run_robot(
         reply = np.concatenate([[k], tau, controller.last_error,
                                 np.full(6, np.nan) if xi is None else xi,
                                 [float(controller.faults.safe_mode)]])  # fmt: skip
-        publisher.put(reply.astype(np.float64).tobytes())
+        try:
+            publisher.put(reply.astype(np.float64).tobytes())
+        except Exception:  # zenoh's ZError: the session closed under a late callback
+            if done.is_set():
+                return
+            raise
         answered[0] += 1
 
     settings = {**controller_settings(cfg, index), "delay": delay}
@@ -995,6 +1031,7 @@ def run_robot(
                     f" {idle_timeout:g} s (it is not running, or it died)"
                 )
     finally:
+        done.set()  # callbacks still running under the closing session answer no more
         token.undeclare()
         session.close()
     if failure:
