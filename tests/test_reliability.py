@@ -116,34 +116,31 @@ def test_soak_ten_minutes_no_growth_of_drift_or_errors():
 
 
 def test_the_real_time_factor_leaves_out_the_first_step():
-    """The first step compiles the kernels on an empty numba cache (seconds): the run's
-    real-time factor is timed after it. A first step made 1 s slower changes it little."""
+    """The run's wall time (and its real-time factor) is timed after the first step, which
+    does one-off work: a first step made 1 s slower is left out of it (whatever the machine's
+    speed: the test measures what was left out, not how fast the rest ran)."""
     import time
 
     from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
     from coopctrl.sim.metrics import run_metrics
     from coopctrl.sim.runner import run_closed_chain
 
-    cfg = Youbots3DConfig(duration=0.5)
-
+    cfg = Youbots3DConfig(duration=0.2)
+    setup = build(cfg, "exact")
+    ctrl = setup.controllers[0]
+    prepare = ctrl.prepare
     calls = []
 
-    def factor(slow_first: bool) -> float:
-        setup = build(cfg, "exact")
-        if slow_first:
-            ctrl = setup.controllers[0]
-            prepare = ctrl.prepare
+    def slow(*args):
+        if not calls:
+            time.sleep(1.0)
+        calls.append(1)
+        return prepare(*args)
 
-            def slow(*args):
-                if not calls:
-                    time.sleep(1.0)
-                calls.append(1)
-                return prepare(*args)
-
-            ctrl.prepare = slow
-        log = run_closed_chain(setup.plant, setup.controllers, cfg.duration, setup.sensors)
-        assert not slow_first or len(calls) > 100  # the slow first step was taken
-        return run_metrics(log, setup.trajectory)["realtime_factor"]
-
-    plain = factor(False)
-    assert factor(True) > 0.5 * plain
+    ctrl.prepare = slow
+    start = time.perf_counter()
+    log = run_closed_chain(setup.plant, setup.controllers, cfg.duration, setup.sensors)
+    elapsed = time.perf_counter() - start
+    assert len(calls) > 100  # the slow first step was taken, and the others
+    assert elapsed - log.wall_time_s >= 1.0  # the first step's second is not in the wall time
+    assert run_metrics(log, setup.trajectory)["realtime_factor"] == cfg.duration / log.wall_time_s
