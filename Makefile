@@ -6,11 +6,12 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test lint bench figures docs notebooks clean
 
-$(STAMP): pyproject.toml
+# the install builds the C++ control core (coopctrl._core); an edit of cpp/ rebuilds it
+$(STAMP): pyproject.toml CMakeLists.txt $(wildcard cpp/*)
+	@command -v c++ >/dev/null 2>&1 || { echo "coopctrl builds a C++17 core: install a C++ compiler (Debian: apt-get install g++)" >&2; exit 2; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev,mujoco,processes]'
-	$(VENV)/bin/coopctrl warmup
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -35,6 +36,5 @@ bench: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check . && $(VENV)/bin/ruff format --check .
 
-clean:  # results, build files, and numba's cache of compiled kernels
+clean:  # results and build files (the C++ core's build folder)
 	rm -rf results build *.egg-info
-	find coopctrl -name '*.nbi' -delete -o -name '*.nbc' -delete

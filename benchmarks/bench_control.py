@@ -6,7 +6,7 @@ cold and warm), a full leader and a full follower step; the Pinocchio floor for 
 state (``computeAllTerms`` + ``Lambda`` from Pinocchio's constraint Cholesky); the closed-chain
 plant step and the real-time factor of the two-youBot 3-D simulation with both controllers at
 1 kHz; the wall time of the whole ``paper-1d`` study; what a new process pays before its first
-step (import, and loading or compiling the numba kernels).
+step (importing coopctrl against importing numpy and pinocchio, the first steps).
 
     .venv/bin/python benchmarks/bench_control.py [--quick] [--robot youbot] [--json PATH]
     .venv/bin/python benchmarks/bench_control.py --compare A.json B.json
@@ -86,32 +86,35 @@ follower.step(0.0, q, v, wrench)
 t2 = time.perf_counter()
 print(json.dumps({{"import_s": t1 - t0, "first_steps_s": t2 - t1}}))
 """
+_BASE_IMPORT = """
+import json, time
+t0 = time.perf_counter()
+import numpy, pinocchio
+print(json.dumps({"import_s": time.perf_counter() - t0}))
+"""
 
 
 def startup(robot_name: str) -> dict:
-    """What a new process pays before its first step: importing coopctrl, then building a leader
-    and a follower and stepping each once, which loads the compiled kernels from numba's cache
-    (``cached``; numba initialises itself at the first compiled call) or compiles them
-    (``cold``: an empty cache directory)."""
-    import os
+    """What a new process pays before its first step (medians of five processes): importing
+    coopctrl (and, for scale, numpy and pinocchio alone), then building a leader and a follower
+    and stepping each once (nothing compiles at first use: the core is built at installation)."""
     import subprocess
-    import tempfile
 
     code = _FIRST_STEP.format(here=str(Path(__file__).resolve().parent), robot=robot_name)
 
-    def run(env=None):
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                             check=True, env=env)  # fmt: skip
+    def run(source: str) -> dict:
+        out = subprocess.run([sys.executable, "-c", source], capture_output=True, text=True,
+                             check=True)  # fmt: skip
         return json.loads(out.stdout.strip().splitlines()[-1])
 
-    run()  # make sure the regular cache is filled
-    cached = [run() for _ in range(3)]
-    with tempfile.TemporaryDirectory() as cache:
-        cold = run({**os.environ, "NUMBA_CACHE_DIR": cache})
+    runs = [run(code) for _ in range(5)]
+    base = float(np.median([run(_BASE_IMPORT)["import_s"] for _ in range(5)]))
+    imported = float(np.median([r["import_s"] for r in runs]))
     return {
-        "import_s": float(np.median([c["import_s"] for c in cached])),
-        "first_steps_cached_s": float(np.median([c["first_steps_s"] for c in cached])),
-        "first_steps_cold_s": cold["first_steps_s"],
+        "import_s": imported,
+        "import_numpy_pinocchio_s": base,
+        "import_over_numpy_pinocchio": imported / base,
+        "first_steps_s": float(np.median([r["first_steps_s"] for r in runs])),
     }
 
 
@@ -215,17 +218,16 @@ def bench(robot_name: str, quick: bool) -> dict:
 
 #: The targets of the step-speed work: (quantity, bar, unit); ratios are to the floor.
 BARS = (
-    ("leader_over_floor", 1.6, "x floor"),
-    ("follower_over_floor", 1.8, "x floor"),
-    ("sim_ms_over_floor", 7.0, "x floor"),
-    ("first_steps_cached_s", 5.0, "s"),
-    ("import_s", 0.5, "s"),
+    ("leader_over_floor", 1.2, "x floor"),
+    ("follower_over_floor", 1.3, "x floor"),
+    ("sim_ms_over_floor", 5.0, "x floor"),
+    ("first_steps_s", 1.0, "s"),
+    ("import_over_numpy_pinocchio", 1.5, "x import numpy, pinocchio"),
 )
 
 
 def bars(result: dict) -> dict:
-    """Each target with the measured value and whether it is met (the first compiled step is
-    timed with the kernels cached: ``make`` compiles them at installation, ``coopctrl warmup``)."""
+    """Each target with the measured value and whether it is met."""
     values = {**result, **result["startup"]}
     return {key: {"bar": bar, "unit": unit, "value": values[key], "met": values[key] <= bar}
             for key, bar, unit in BARS}  # fmt: skip
@@ -279,9 +281,9 @@ def main(argv=None) -> int:
     )
     print(f"paper-1d ({result['paper_1d_duration_s']:g} s runs) {result['paper_1d_s']:.2f} s")
     s = result["startup"]
-    print(f"new process: import {s['import_s']:.2f} s, building + stepping a leader and a follower"
-          f" {s['first_steps_cached_s']:.2f} s (compiled code cached),"
-          f" {s['first_steps_cold_s']:.2f} s (compiling)")  # fmt: skip
+    print(f"new process: import {s['import_s']:.2f} s ({s['import_over_numpy_pinocchio']:.2f} x"
+          f" numpy and pinocchio's {s['import_numpy_pinocchio_s']:.2f} s), building + stepping a"
+          f" leader and a follower {s['first_steps_s']:.2f} s")  # fmt: skip
     for key, b in result["bars"].items():
         print(f"bar {key:<22} {b['value']:8.3g} <= {b['bar']:g} {b['unit']}:"
               f" {'met' if b['met'] else 'NOT met'}")  # fmt: skip

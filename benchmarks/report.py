@@ -56,19 +56,19 @@ def table(control: dict, scaling: dict | None) -> str:
         s = control["startup"]
         rows += [
             "",
-            f"A new process: `import coopctrl` {s['import_s']:.2f} s; building a leader and a"
-            f" follower and stepping each once {s['first_steps_cached_s']:.2f} s with the"
-            " compiled kernels in numba's cache (numba initialises itself at the first compiled"
-            f" call), {s['first_steps_cold_s']:.1f} s when it compiles them (the first run on a"
-            " machine).",
+            f"A new process: `import coopctrl` {s['import_s']:.2f} s"
+            f" ({s['import_over_numpy_pinocchio']:.2f} x `import numpy, pinocchio`,"
+            f" {s['import_numpy_pinocchio_s']:.2f} s); building a leader and a follower and"
+            f" stepping each once {s['first_steps_s']:.2f} s (nothing compiles at first use).",
         ]
     if "bars" in control:
         rows += ["", "| target | bar | measured | met |", "|---|---|---|---|"]
         labels = {"leader_over_floor": "leader step / floor",
                   "follower_over_floor": "follower step / floor",
                   "sim_ms_over_floor": "a simulated ms (two youBots) / floor",
-                  "first_steps_cached_s": "first steps after installation [s]",
-                  "import_s": "`import coopctrl` [s]"}  # fmt: skip
+                  "first_steps_s": "first steps of a new process [s]",
+                  "import_over_numpy_pinocchio":
+                      "`import coopctrl` / `import numpy, pinocchio`"}  # fmt: skip
         for key, b in control["bars"].items():
             rows.append(f"| {labels.get(key, key)} | <= {b['bar']:g} | {b['value']:.3g} |"
                         f" {'yes' if b['met'] else 'no'} |")  # fmt: skip

@@ -75,23 +75,12 @@ def _on_sigterm(signum, frame):
     raise _TerminatedError
 
 
-#: whether this command should say, once, that it compiles the kernels (set by main: on a
-#: terminal, not --quiet; said when the run starts, so bad input stays one line)
-_notice: dict[str, bool] = {}
-
-
 @contextlib.contextmanager
 def _running(bar=None):
     """The run phase of a command: its input was valid, so a coopctrl error raised from here on
     (a controller refusing a state, an estimator at its limits, a divergence) is a failure of
     the run, exit 1; only a configuration found impossible while building (an unreachable
     grasp, an unstable estimator gain) stays bad input, exit 2."""
-    if _notice.pop("compile", False):
-        from .scenarios.warmup import kernels_cached
-
-        if not kernels_cached():
-            print("coopctrl: compiling the control kernels for this machine first (10-35 s,"
-                  " once; `coopctrl warmup` does it up front)", file=sys.stderr)  # fmt: skip
     try:
         yield
     except (SimulationDivergedError, SensorFaultError, ClusterError, ConfigurationError):
@@ -547,14 +536,6 @@ def _die_with_parent() -> None:
         raise _TerminatedError()
 
 
-def _cmd_warmup(args) -> int:
-    from .scenarios.warmup import compile_kernels
-
-    seconds = compile_kernels(progress=not args.quiet)
-    _say(args, f"compiled and cached in {seconds:.1f} s")
-    return 0
-
-
 def _cmd_demo(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
@@ -886,16 +867,6 @@ def _build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_keys)
 
     p = sub.add_parser(
-        "warmup",
-        help="compile the control kernels once for this machine (make does it at install)",
-        description="Compile coopctrl's numba kernels by one short run of each kind of work and"
-        " cache them on disk, printing a line per stage; later processes load them in about"
-        " 0.3 s. Any command compiles what it needs by itself; this does it up front.",
-    )
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
-    p.set_defaults(func=_cmd_warmup)
-
-    p = sub.add_parser(
         "demo",
         help="run the default demo (every scenario with its defaults) into --out",
         description="Run every scenario with its default settings, each into a subfolder.",
@@ -932,11 +903,6 @@ def main(argv: list[str] | None = None) -> int:
             from ._io import check_output_folder
 
             args.out = check_output_folder(args.out)  # before anything runs
-        _notice["compile"] = (
-            args.command not in ("paper-1d", "warmup")  # the 1-D laws compile in a second
-            and not getattr(args, "quiet", False)
-            and sys.stderr.isatty()
-        )
         return args.func(args)
     except (SimulationDivergedError, SensorFaultError, ClusterError, _RunFailedError) as exc:
         print(f"coopctrl {args.command}: failed: {exc}", file=sys.stderr)

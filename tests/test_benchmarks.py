@@ -40,7 +40,8 @@ def test_bench_control_quick_writes_every_key_and_compares(tmp_path):
         assert r[f"{role}_over_floor"] > 0
     assert r["realtime_factor"] > 0 and r["paper_1d_s"] > 0
     assert r["sim_ms_us"] > 0 and r["sim_ms_over_floor"] == r["sim_ms_us"] / r["floor_us"]["median"]
-    assert set(r["startup"]) == {"import_s", "first_steps_cached_s", "first_steps_cold_s"}
+    assert set(r["startup"]) == {"import_s", "import_numpy_pinocchio_s",
+                                 "import_over_numpy_pinocchio", "first_steps_s"}  # fmt: skip
     for key, b in r["bars"].items():  # each target with its value, whatever this machine gives
         assert b["met"] == (b["value"] <= b["bar"]) and b["bar"] > 0, key
     compared = _run("bench_control.py", "--compare", str(path), str(path))

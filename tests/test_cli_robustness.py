@@ -331,54 +331,6 @@ def test_help_lists_the_defaults_the_command_runs_with(command, capsys):
         assert line.split()[1] == repr(getattr(used, f.name)), (f.name, line)
 
 
-def _on_a_terminal(args, env) -> tuple[int, str]:
-    """Run the console script with its stderr on a pseudo-terminal: (exit status, stderr)."""
-    import pty
-
-    master, slave = pty.openpty()
-    with subprocess.Popen(COOPCTRL + args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                          stderr=slave, env=env) as proc:  # fmt: skip
-        os.close(slave)
-        chunks = []
-        while True:
-            try:
-                chunk = os.read(master, 65536)
-            except OSError:  # the terminal closed with the process
-                break
-            if not chunk:
-                break
-            chunks.append(chunk)
-        code = proc.wait(timeout=600)
-    os.close(master)
-    return code, b"".join(chunks).decode(errors="replace")
-
-
-def test_warmup_compiles_the_kernels_once_and_says_so(tmp_path):
-    """On an empty numba cache a run on a terminal says it compiles first (once, when the run
-    starts; bad input stays one line, and a run whose stderr is not a terminal says nothing);
-    ``coopctrl warmup`` compiles with a line per stage, and afterwards the kernels count as
-    cached and nothing more is said."""
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
-    code = "from coopctrl.scenarios.warmup import kernels_cached; print(kernels_cached())"
-    cached = [sys.executable, "-c", code]
-    assert subprocess.run(cached, env=env, capture_output=True, text=True).stdout.strip() == "False"
-    cfg = tmp_path / "short.toml"
-    cfg.write_text("duration = 0.05\nhold = 0.02\n")
-    bad = tmp_path / "bad.toml"
-    bad.write_text("duration = -1.0\n")
-    run = ["heterogeneous", "--out", str(tmp_path / "h"), "--config"]
-    status, err = _on_a_terminal([*run, str(bad)], env)
-    assert status == 2 and "compiling" not in err and len(err.strip().splitlines()) == 1, err
-    status, err = _on_a_terminal([*run, str(cfg)], env)
-    assert status == 0 and err.count("compiling the control kernels for this machine") == 1, err
-    warm = _run(["warmup"], env=env)
-    assert warm.returncode == 0, warm.stderr
-    assert "[1/" in warm.stderr and "compiled and cached in" in warm.stdout
-    assert subprocess.run(cached, env=env, capture_output=True, text=True).stdout.strip() == "True"
-    status, err = _on_a_terminal([*run, str(cfg)], env)
-    assert status == 0 and "compiling" not in err, err
-
-
 @pytest.mark.parametrize("plant", ["pinocchio", "mujoco"])
 def test_a_start_no_robot_can_hold_is_bad_input_on_both_engines(tmp_path, capsys, plant):
     """Issue 23: a 5 m box (its start hold needs several times the youBots' efforts) ran to a

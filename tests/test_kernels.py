@@ -3,10 +3,6 @@ maps, numpy's linear algebra, the law on floats against the same law on arrays."
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
-
-import numba
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -235,18 +231,24 @@ def test_planar_base_reference_follows_the_object(seed, turns):
     assert np.all(v_ref[3:] == 0.0) and np.all(q_ref[3:] == q[3:])
 
 
-def test_every_compiled_function_lives_in_kernels():
-    """numba keys its on-disk cache on the file a function is defined in: compiled code in
-    another module could call a stale copy of a kernel. Keep all of it in coopctrl._kernels."""
-    found = []
-    for info in pkgutil.walk_packages(coopctrl.__path__, "coopctrl."):
-        module = importlib.import_module(info.name)
-        for name, obj in vars(module).items():
-            if isinstance(obj, numba.core.registry.CPUDispatcher):
-                home = obj.py_func.__module__
-                if home != "coopctrl._kernels":
-                    found.append(f"{info.name}.{name} (defined in {home})")
-    assert not found, found
+def test_the_compiled_core_refuses_what_would_write_out_of_bounds():
+    """The C++ core checks the buffers it is handed: a vector where a matrix is expected, a
+    step buffer shorter than its layout or a generic law's vectors of different lengths raise,
+    naming what was expected, instead of reading or writing past an array."""
+    with pytest.raises(ValueError, match="a matrix expected"):
+        kern.pose_error(np.zeros(3), np.zeros(9), np.zeros(3), np.eye(3), np.zeros(6))
+    with pytest.raises(ValueError, match="6 entries expected, got 3"):
+        kern.pose_error(np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), np.zeros(3))
+    short = np.zeros(kern.STEP_SIZE - 1)
+    constants = np.zeros(kern.CONSTANTS_SIZE)
+    with pytest.raises(ValueError, match=f"the step buffer: {kern.STEP_SIZE}"):
+        kern.cooperative_prepare(short, constants, np.zeros(0), np.zeros(0), 0.0, 1e-3,
+                                 np.eye(3), np.zeros(3), np.zeros(6), np.eye(6), np.zeros(6),
+                                 np.zeros(6))  # fmt: skip
+    with pytest.raises(ValueError, match="vectors of different lengths: 6 and 3"):
+        kern.commanded_acceleration(np.zeros(6), np.zeros(3), 0.0, 0.0, 1.0, 1.0)
+    with pytest.raises(TypeError, match="a number or a float64 array"):
+        kern.commanded_acceleration("x", 0.0, 0.0, 0.0, 1.0, 1.0)
 
 
 @pytest.mark.parametrize("name", coopctrl.ROBOT_NAMES)

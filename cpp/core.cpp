@@ -1,0 +1,332 @@
+// coopctrl._core: the compiled control core's Python bindings (private; coopctrl/_kernels.py
+// names what Python uses). Arrays are numpy arrays of float64, any strides, written in place
+// where a function has outputs; the generic laws take numbers or arrays and return the same.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/pair.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+
+#include <algorithm>
+#include <string>
+
+#include "kernels.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using coopctrl::Index;
+using coopctrl::Mat;
+using coopctrl::Value;
+using coopctrl::Vec;
+
+namespace {
+
+using Array = nb::ndarray<double, nb::device::cpu>;
+using Ints = nb::ndarray<const std::int64_t, nb::device::cpu, nb::ndim<2>>;
+
+Vec vec_of(const Array& a) {
+  if (a.ndim() != 1) {
+    throw nb::value_error(("a vector expected, got " + std::to_string(a.ndim()) +
+                           " dimensions").c_str());
+  }
+  return {a.data(), static_cast<Index>(a.shape(0)), static_cast<Index>(a.stride(0))};
+}
+
+/// A vector of n entries (at least n with `at_least`), else ValueError naming `what`.
+Vec vec_of(const Array& a, Index n, const char* what = "a vector", bool at_least = false) {
+  const Vec v = vec_of(a);
+  if (at_least ? v.n < n : v.n != n) {
+    throw nb::value_error((std::string(what) + ": " + std::to_string(n) + " entries expected, got " +
+                           std::to_string(v.n)).c_str());
+  }
+  return v;
+}
+
+Mat mat_of(const Array& a) {
+  if (a.ndim() != 2) {
+    throw nb::value_error(("a matrix expected, got " + std::to_string(a.ndim()) +
+                           " dimensions").c_str());
+  }
+  return {a.data(), static_cast<Index>(a.shape(0)), static_cast<Index>(a.shape(1)),
+          static_cast<Index>(a.stride(0)), static_cast<Index>(a.stride(1))};
+}
+
+/// An r x c matrix, else ValueError.
+Mat mat_of(const Array& a, Index r, Index c) {
+  const Mat m = mat_of(a);
+  if (m.r != r || m.c != c) {
+    throw nb::value_error(("a " + std::to_string(r) + " x " + std::to_string(c) +
+                           " matrix expected, got " + std::to_string(m.r) + " x " +
+                           std::to_string(m.c)).c_str());
+  }
+  return m;
+}
+
+coopctrl::JointTable joints_of(const Ints& a) {
+  if (a.shape(1) != 3) throw nb::value_error("a joint table has rows [index in q, index in v, kind]");
+  return {a.data(), static_cast<Index>(a.shape(0)), static_cast<Index>(a.stride(0)),
+          static_cast<Index>(a.stride(1))};
+}
+
+/// A generic law's operand: a Python number or a float64 array of 0, 1 or 2 dimensions.
+Value value_of(nb::handle h) {
+  if (PyFloat_Check(h.ptr()) || PyLong_Check(h.ptr())) {
+    return Value::number(PyFloat_AsDouble(h.ptr()));
+  }
+  nb::ndarray<const double, nb::device::cpu> a;
+  if (!nb::try_cast(h, a)) {
+    throw nb::type_error("a number or a float64 array expected");
+  }
+  if (a.ndim() == 0) return Value::number(a.data()[0]);
+  if (a.ndim() == 1) {
+    Value out = Value::vector(static_cast<Index>(a.shape(0)));
+    for (Index i = 0; i < out.rows; ++i) out[i] = a.data()[i * a.stride(0)];
+    return out;
+  }
+  if (a.ndim() == 2) {
+    Value out = Value::matrix(static_cast<Index>(a.shape(0)), static_cast<Index>(a.shape(1)));
+    for (Index i = 0; i < out.rows; ++i) {
+      for (Index j = 0; j < out.cols; ++j) out(i, j) = a.data()[i * a.stride(0) + j * a.stride(1)];
+    }
+    return out;
+  }
+  throw nb::value_error("a number, a vector or a matrix expected");
+}
+
+/// A generic law's result: a Python float for a number, else a new numpy array.
+nb::object python_of(const Value& v) {
+  if (v.ndim == 0) return nb::float_(v.at(0));
+  const size_t n = static_cast<size_t>(v.size());
+  double* buffer = new double[n];
+  std::copy(v.data(), v.data() + n, buffer);
+  nb::capsule owner(buffer, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+  size_t shape[2] = {static_cast<size_t>(v.rows), static_cast<size_t>(v.cols)};
+  return nb::cast(nb::ndarray<nb::numpy, double>(buffer, static_cast<size_t>(v.ndim), shape, owner));
+}
+
+template <size_t N>
+nb::list fields_of(const coopctrl::Field (&fields)[N]) {
+  nb::list out;
+  for (const auto& f : fields) {
+    nb::tuple shape = f.rows == 0 ? nb::make_tuple()
+                      : f.cols == 0 ? nb::make_tuple(f.rows)
+                                    : nb::make_tuple(f.rows, f.cols);
+    out.append(nb::make_tuple(f.name, shape));
+  }
+  return out;
+}
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+  namespace k = coopctrl;
+  m.doc() = "The compiled control core of coopctrl (private: use coopctrl._kernels).";
+
+  // the generic laws (13)-(17), (22)-(23): numbers or arrays
+  m.def("commanded_acceleration", [](nb::handle error, nb::handle xd_o, nb::handle xd_d,
+                                     nb::handle xdd_d, nb::handle D, nb::handle K) {
+    return python_of(k::commanded_acceleration(value_of(error), value_of(xd_o), value_of(xd_d),
+                                               value_of(xdd_d), value_of(D), value_of(K)));
+  });
+  m.def("object_acceleration", [](nb::handle xdd_cmd, nb::handle wrench_obj,
+                                  nb::handle wrench_int_obj, nb::handle inv_M_o,
+                                  nb::handle bias_o, double c) {
+    return python_of(k::object_acceleration(value_of(xdd_cmd), value_of(wrench_obj),
+                                            value_of(wrench_int_obj), value_of(inv_M_o),
+                                            value_of(bias_o), c));
+  });
+  m.def("task_wrench", [](nb::handle V, nb::handle wrench, nb::handle Lambda, nb::handle J_oi,
+                          nb::handle drift_ee, nb::handle bias_ee) {
+    return python_of(k::task_wrench(value_of(V), value_of(wrench), value_of(Lambda),
+                                    value_of(J_oi), value_of(drift_ee), value_of(bias_ee)));
+  });
+  m.def("task_wrench_offset",
+        [](nb::handle error, nb::handle xd_o, nb::handle xd_d, nb::handle xdd_d, nb::handle D,
+           nb::handle K, double c, nb::handle wrench_int_obj, nb::handle inv_M_o,
+           nb::handle bias_o, nb::handle Lambda, nb::handle J_oi, nb::handle drift_ee,
+           nb::handle bias_ee) {
+          return python_of(k::task_wrench_offset(
+              value_of(error), value_of(xd_o), value_of(xd_d), value_of(xdd_d), value_of(D),
+              value_of(K), c, value_of(wrench_int_obj), value_of(inv_M_o), value_of(bias_o),
+              value_of(Lambda), value_of(J_oi), value_of(drift_ee), value_of(bias_ee)));
+        });
+  m.def("wrench_feedthrough", [](nb::handle Lambda, nb::handle J_oi, nb::handle inv_M_o) {
+    return python_of(k::wrench_feedthrough(value_of(Lambda), value_of(J_oi), value_of(inv_M_o)));
+  });
+  m.def("exponential_performance", [](nb::handle span, nb::handle rho_inf, double s,
+                                      nb::handle t) {
+    auto [rho, rate] = k::exponential_performance(value_of(span), value_of(rho_inf), s,
+                                                  value_of(t));
+    return nb::make_tuple(python_of(rho), python_of(rate));
+  });
+  m.def("prescribed_performance_rates", [](nb::handle error, nb::handle xd_o, nb::handle rho,
+                                           nb::handle rho_rate, nb::handle gain,
+                                           double inv_one_minus_w, double xi_max) {
+    const k::Rates r = k::prescribed_performance_rates(value_of(error), value_of(xd_o),
+                                                       value_of(rho), value_of(rho_rate),
+                                                       value_of(gain), inv_one_minus_w, xi_max);
+    return nb::make_tuple(python_of(r.xd), python_of(r.xdd), r.peak);
+  });
+
+  // SO(3), poses, the object and the grasp
+  m.def("log3_of_product_bt", [](Array A, Array B, Array out, Index offset) {
+    k::log3_of_product_bt(mat_of(A), mat_of(B), vec_of(out), offset);
+  });
+  m.def("exp3_times", [](Array w, Array R, Array out) {
+    const Vec wv = vec_of(w);
+    const double w3[3] = {wv[0], wv[1], wv[2]};
+    k::exp3_times(w3, mat_of(R), mat_of(out));
+  });
+  m.def("geodesic_point", [](Array p_a, Array R_a, Array d, double s, double ds, double dds,
+                             Array p, Array R, Array xd, Array xdd) {
+    k::geodesic_point(vec_of(p_a), mat_of(R_a), vec_of(d), s, ds, dds, vec_of(p), mat_of(R),
+                      vec_of(xd), vec_of(xdd));
+  });
+  m.def("pose_error", [](Array p_o, Array R_o, Array p_d, Array R_d, Array out) {
+    k::pose_error(vec_of(p_o, 3), mat_of(R_o, 3, 3), vec_of(p_d, 3), mat_of(R_d, 3, 3),
+                  vec_of(out, 6));
+  });
+  m.def("grasp_jacobian", [](Array l, Array out) { k::grasp_jacobian(vec_of(l), mat_of(out)); });
+  m.def("grasp_drift", [](Array l, Array w, Array out) {
+    k::grasp_drift(vec_of(l), vec_of(w), vec_of(out));
+  });
+  m.def("object_inverse_inertia", [](Array R, double inv_mass, Array inertia_body_inv,
+                                     Array out) {
+    k::object_inverse_inertia(mat_of(R), inv_mass, mat_of(inertia_body_inv), mat_of(out));
+  });
+  m.def("object_bias", [](Array R, Array w, Array inertia_body, Array weight, Array out) {
+    k::object_bias(mat_of(R), vec_of(w), mat_of(inertia_body), vec_of(weight), vec_of(out));
+  });
+  m.def("object_state", [](Array R_i, Array p_i, Array twist_i, Array R_oi_T, Array l_body,
+                           Array R_o, Array p_o, Array xd_o, Array l) {
+    k::object_state(mat_of(R_i), vec_of(p_i), vec_of(twist_i), mat_of(R_oi_T), vec_of(l_body),
+                    mat_of(R_o), vec_of(p_o), vec_of(xd_o), vec_of(l));
+  });
+  m.def("se3_euler_step", [](Array p, Array R, Array twist, double dt, Array p_out,
+                             Array R_out) {
+    k::se3_euler_step(vec_of(p), mat_of(R), vec_of(twist), dt, vec_of(p_out), mat_of(R_out));
+  });
+  m.def("min_jerk_point", [](Array path, double t, Array p, Array R, Array xd, Array xdd) {
+    k::min_jerk_point(vec_of(path), t, vec_of(p), mat_of(R), vec_of(xd), vec_of(xdd));
+  });
+
+  // task-space terms (8), the torque map (9), postures
+  m.def("task_space_terms", [](Array q, Array v, Array M, Array J, Array nle, Array g,
+                               Array dJv, double rcond_min, double damping, Array work,
+                               Array Lambda, Array JbarT, Array mu, Array p, Array twist) {
+    const Mat inertia = mat_of(M);
+    const Index nv = inertia.r;
+    if (inertia.c != nv) throw nb::value_error("M: a square matrix expected");
+    const Mat scratch = mat_of(work);
+    if (scratch.r < 2 * nv + 12 || scratch.c < std::max<Index>(nv, 6)) {
+      throw nb::value_error("work: (2 nv + 12, max(nv, 6)) expected (task_space_work)");
+    }
+    return k::task_space_terms(vec_of(q), vec_of(v, nv, "v"), inertia, mat_of(J, 6, nv),
+                               vec_of(nle, nv, "nle"), vec_of(g, nv, "g"), vec_of(dJv, 6),
+                               rcond_min, damping, scratch, mat_of(Lambda, 6, 6),
+                               mat_of(JbarT, 6, nv), vec_of(mu, 6), vec_of(p, 6),
+                               vec_of(twist, 6));
+  });
+  m.def("null_space_torque", [](Array h, Array M, Array v, Array q_error, Array v_ref,
+                                double kp, double kd, Array out) {
+    k::null_space_torque(vec_of(h), mat_of(M), vec_of(v), vec_of(q_error), vec_of(v_ref), kp,
+                         kd, vec_of(out));
+  });
+  m.def("planar_base_reference", [](Array p_o, Array R_o, Array xd_o, Array q,
+                                    Array base_in_object, Array q_ref, Array v_ref) {
+    k::planar_base_reference(vec_of(p_o, 3), mat_of(R_o, 3, 3), vec_of(xd_o, 6), vec_of(q),
+                             vec_of(base_in_object, 3), vec_of(q_ref), vec_of(v_ref));
+  });
+  m.def("joint_torque", [](Array J, Array JbarT, Array U, Array tau_in, Array out) {
+    k::joint_torque(mat_of(J), mat_of(JbarT), vec_of(U), vec_of(tau_in), vec_of(out));
+  });
+  m.def("reading_torque", [](Array J, Array JbarT, Array U0, Array alpha, Array F,
+                             Array tau_in, Array out) {
+    k::reading_torque(mat_of(J), mat_of(JbarT), vec_of(U0), mat_of(alpha), vec_of(F),
+                      vec_of(tau_in), vec_of(out));
+  });
+  m.def("configuration_difference", [](Ints joints, Array q0, Array q1, Array out) {
+    k::configuration_difference(joints_of(joints), vec_of(q0), vec_of(q1), vec_of(out));
+  });
+  m.def("object_following_posture",
+        [](Array p_o, Array R_o, Array xd_o, Array q, Array v, Array h, Array M,
+           Array base_in_object, Ints joints, double kp, double kd, Array q_ref, Array v_ref,
+           Array error, Array out) {
+          k::object_following_posture(vec_of(p_o), mat_of(R_o), vec_of(xd_o), vec_of(q),
+                                      vec_of(v), vec_of(h), mat_of(M), vec_of(base_in_object),
+                                      joints_of(joints), kp, kd, vec_of(q_ref), vec_of(v_ref),
+                                      vec_of(error), vec_of(out));
+        });
+
+  // a controller's step in few crossings, its guards
+  m.def("cooperative_prepare", [](Array s, Array constants, Array path, Array e, double t,
+                                  double dt, Array R_i, Array p_i, Array twist_i, Array Lambda,
+                                  Array mu, Array p) {
+    const Vec estimate = vec_of(e);
+    if (estimate.n != 0) vec_of(e, k::size_of(k::ESTIMATE_FIELDS), "the estimate buffer", true);
+    if (vec_of(path).n % k::PATH_ROW != 0) throw nb::value_error("path: rows of PATH_ROW entries");
+    return k::cooperative_prepare(
+        vec_of(s, k::size_of(k::STEP_FIELDS), "the step buffer", true),
+        vec_of(constants, k::size_of(k::CONSTANTS_FIELDS), "the constants buffer", true),
+        vec_of(path), estimate, t, dt, mat_of(R_i, 3, 3), vec_of(p_i, 3), vec_of(twist_i, 6),
+        mat_of(Lambda, 6, 6), vec_of(mu, 6), vec_of(p, 6));
+  });
+  m.def("sensed_torque", [](Array F, Array s, Array constants, Array previous, Array good,
+                            bool has_good, Array J, Array g, Array limit, Array JbarT,
+                            Array tau_in, Array filter_state, double filter_alpha,
+                            Array filtered, Array tau) {
+    const Mat jacobian = mat_of(J);
+    const Index nv = jacobian.c;
+    if (jacobian.r != 6) throw nb::value_error("J: a 6 x nv matrix expected");
+    return k::sensed_torque(
+        vec_of(F, 6), vec_of(s, k::size_of(k::STEP_FIELDS), "the step buffer", true),
+        vec_of(constants, k::size_of(k::CONSTANTS_FIELDS), "the constants buffer", true),
+        vec_of(previous, 6), vec_of(good, 6), has_good, jacobian, vec_of(g, nv, "g"),
+        vec_of(limit, nv, "limit"), mat_of(JbarT, 6, nv), vec_of(tau_in, nv, "tau_in"),
+        vec_of(filter_state, 6), filter_alpha, vec_of(filtered, 6), vec_of(tau, nv, "tau"));
+  });
+  m.def("check_reading", [](Array F, Array previous, Array good, bool has_good, Array jump,
+                            Array J, Array g, Array limit, Array l, Array weight, double factor,
+                            Array bound, double tolerance, Array xd_o, double moving_speed) {
+    return k::check_reading(vec_of(F), vec_of(previous), vec_of(good), has_good, vec_of(jump),
+                            mat_of(J), vec_of(g), vec_of(limit), vec_of(l), vec_of(weight),
+                            factor, vec_of(bound), tolerance, vec_of(xd_o), moving_speed);
+  });
+  m.def("first_beyond", [](Array v, Array limit) {
+    return k::first_beyond(vec_of(v), vec_of(limit));
+  });
+  m.def("copy_reading", [](Array F, Array good, Array previous) {
+    k::copy_reading(vec_of(F), vec_of(good), vec_of(previous));
+  });
+  m.def("hold_torque", [](Array J, Array M, Array g, Array v, Array l, Array f_o, double brake,
+                          Array out) {
+    k::hold_torque(mat_of(J), mat_of(M), vec_of(g), vec_of(v), vec_of(l), vec_of(f_o), brake,
+                   vec_of(out));
+  });
+
+  // the plants
+  m.def("grasp_wrench", [](Array R_joint, Array R_in_joint, Array lam, Array out) {
+    k::grasp_wrench(mat_of(R_joint), mat_of(R_in_joint), vec_of(lam), vec_of(out));
+  });
+  m.def("effort_limits", [](Array tau, Array limit, bool clip) {
+    return k::effort_limits(vec_of(tau), vec_of(limit), clip);
+  });
+  m.def("weld_wrenches", [](Array efc_J, Array efc_force, Index obj_dof, Array R,
+                            Array offsets_body, Array out) {
+    k::weld_wrenches(mat_of(efc_J), vec_of(efc_force), obj_dof, mat_of(R), mat_of(offsets_body),
+                     mat_of(out));
+  });
+
+  // the buffers' layouts and the codes
+  m.attr("CONSTANTS_FIELDS") = fields_of(k::CONSTANTS_FIELDS);
+  m.attr("STEP_FIELDS") = fields_of(k::STEP_FIELDS);
+  m.attr("ESTIMATE_FIELDS") = fields_of(k::ESTIMATE_FIELDS);
+  m.attr("PATH_ROW") = k::PATH_ROW;
+  m.attr("READING_OK") = k::READING_OK;
+  m.attr("READING_UNCHANGED") = k::READING_UNCHANGED;
+  m.attr("READING_NONFINITE") = k::READING_NONFINITE;
+  m.attr("READING_IMPLAUSIBLE") = k::READING_IMPLAUSIBLE;
+  m.attr("TORQUE_NONFINITE") = k::TORQUE_NONFINITE;
+  m.attr("JOINT_VECTOR") = k::JOINT_VECTOR;
+  m.attr("JOINT_CIRCLE") = k::JOINT_CIRCLE;
+}
