@@ -1,5 +1,5 @@
 # coopctrl's compiled control core (coopctrl._core), built by `pip install -e .` through
-# scikit-build-core with nanobind. Plain C++17 loops, no other dependency.
+# scikit-build-core with nanobind; numpy's C API for the arrays. Plain C++17 loops.
 cmake_minimum_required(VERSION 3.18)
 project(coopctrl_core LANGUAGES CXX)
 
@@ -14,9 +14,13 @@ execute_process(
   COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
   OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
 find_package(nanobind CONFIG REQUIRED)
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -c "import numpy; print(numpy.get_include())"
+  OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE numpy_INCLUDE_DIR)
 
 # NOMINSIZE: nanobind optimises for size (-Os) by default, which slows small loops down;
 # NB_STATIC: nanobind's runtime linked in, one shared object to install
 nanobind_add_module(_core NOMINSIZE NB_STATIC cpp/core.cpp)
+target_include_directories(_core PRIVATE "${numpy_INCLUDE_DIR}")
 target_compile_options(_core PRIVATE -Wall -Wextra)
 install(TARGETS _core LIBRARY DESTINATION coopctrl)

@@ -97,16 +97,21 @@ print(json.dumps({"import_s": time.perf_counter() - t0}))
 def startup(robot_name: str) -> dict:
     """What a new process pays before its first step (medians of five processes): importing
     coopctrl (and, for scale, numpy and pinocchio alone), then building a leader and a follower
-    and stepping each once (nothing compiles at first use: the core is built at installation)."""
+    and stepping each once (nothing compiles at first use: the core is built at installation).
+    Python's bytecode cache is on, as in a user's environment (``PYTHONDONTWRITEBYTECODE``
+    unset; a first process writes it), so the import times modules, not their compilation."""
+    import os
     import subprocess
 
     code = _FIRST_STEP.format(here=str(Path(__file__).resolve().parent), robot=robot_name)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
     def run(source: str) -> dict:
         out = subprocess.run([sys.executable, "-c", source], capture_output=True, text=True,
-                             check=True)  # fmt: skip
+                             check=True, env=env)  # fmt: skip
         return json.loads(out.stdout.strip().splitlines()[-1])
 
+    run(code)  # writes the bytecode cache
     runs = [run(code) for _ in range(5)]
     base = float(np.median([run(_BASE_IMPORT)["import_s"] for _ in range(5)]))
     imported = float(np.median([r["import_s"] for r in runs]))

@@ -14,7 +14,7 @@ robot's hand feels referred to the object's centre of mass and ``b_o = C_o xd_o 
 
 In 1-D every matrix is a number (``J_oi = 1``, ``Lambda`` = the robot mass, ``b_o = 0`` on a
 horizontal line) and the law runs on floats; in 6-D on numpy arrays. The equations are written
-once, in :mod:`coopctrl._kernels`, which numba compiles for either.
+once, in the C++ core (:mod:`coopctrl._kernels`), which takes either.
 
 ``U`` is affine in the measured wrench ``F``: ``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I``
 (:meth:`ImpedanceLaw.wrench_feedthrough`), the gain of the force loop of docs/design.md Sec. 4.

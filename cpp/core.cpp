@@ -7,8 +7,12 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
+
 #include <algorithm>
 #include <string>
+#include <type_traits>
 
 #include "kernels.hpp"
 
@@ -19,10 +23,57 @@ using coopctrl::Mat;
 using coopctrl::Value;
 using coopctrl::Vec;
 
+namespace coopctrl_bind {
+
+/// A numpy array of T (0 to 2 dimensions, any strides; writable unless T is const) seen through
+/// numpy's C API: a few nanoseconds a crossing, where nanobind's DLPack import of an ndarray
+/// costs a quarter of a microsecond (measured here), and a step passes about forty arrays.
+template <typename T, int TypeNum>
+class NumpyArray {
+ public:
+  bool load(PyObject* o) noexcept {
+    if (!PyArray_Check(o)) return false;
+    auto* a = reinterpret_cast<PyArrayObject*>(o);
+    if (PyArray_TYPE(a) != TypeNum || PyArray_NDIM(a) > 2) return false;
+    if (!std::is_const_v<T> && !PyArray_ISWRITEABLE(a)) return false;
+    ndim_ = PyArray_NDIM(a);
+    data_ = static_cast<T*>(PyArray_DATA(a));
+    for (int i = 0; i < ndim_; ++i) {
+      const npy_intp stride = PyArray_STRIDE(a, i);
+      if (stride % static_cast<npy_intp>(sizeof(T)) != 0) return false;
+      shape_[i] = PyArray_DIM(a, i);
+      stride_[i] = stride / static_cast<npy_intp>(sizeof(T));
+    }
+    return true;
+  }
+  T* data() const { return data_; }
+  int ndim() const { return ndim_; }
+  Index shape(int i) const { return shape_[i]; }
+  Index stride(int i) const { return stride_[i]; }
+
+ private:
+  T* data_ = nullptr;
+  int ndim_ = 0;
+  Index shape_[2] = {0, 0};
+  Index stride_[2] = {0, 0};
+};
+
+}  // namespace coopctrl_bind
+
+namespace nanobind::detail {
+template <typename T, int TypeNum>
+struct type_caster<coopctrl_bind::NumpyArray<T, TypeNum>> {
+  using Array = coopctrl_bind::NumpyArray<T, TypeNum>;
+  NB_TYPE_CASTER(Array, const_name("numpy.ndarray"))
+  bool from_python(handle src, uint8_t, cleanup_list*) noexcept { return value.load(src.ptr()); }
+  static handle from_cpp(const Value&, rv_policy, cleanup_list*) noexcept { return nullptr; }
+};
+}  // namespace nanobind::detail
+
 namespace {
 
-using Array = nb::ndarray<double, nb::device::cpu>;
-using Ints = nb::ndarray<const std::int64_t, nb::device::cpu, nb::ndim<2>>;
+using Array = coopctrl_bind::NumpyArray<double, NPY_DOUBLE>;
+using Ints = coopctrl_bind::NumpyArray<const std::int64_t, NPY_INT64>;
 
 Vec vec_of(const Array& a) {
   if (a.ndim() != 1) {
@@ -63,7 +114,7 @@ Mat mat_of(const Array& a, Index r, Index c) {
 }
 
 coopctrl::JointTable joints_of(const Ints& a) {
-  if (a.shape(1) != 3) throw nb::value_error("a joint table has rows [index in q, index in v, kind]");
+  if (a.ndim() != 2 || a.shape(1) != 3) throw nb::value_error("a joint table has rows [index in q, index in v, kind]");
   return {a.data(), static_cast<Index>(a.shape(0)), static_cast<Index>(a.stride(0)),
           static_cast<Index>(a.stride(1))};
 }
@@ -73,9 +124,9 @@ Value value_of(nb::handle h) {
   if (PyFloat_Check(h.ptr()) || PyLong_Check(h.ptr())) {
     return Value::number(PyFloat_AsDouble(h.ptr()));
   }
-  nb::ndarray<const double, nb::device::cpu> a;
-  if (!nb::try_cast(h, a)) {
-    throw nb::type_error("a number or a float64 array expected");
+  coopctrl_bind::NumpyArray<const double, NPY_DOUBLE> a;
+  if (!a.load(h.ptr())) {
+    throw nb::type_error("a number or a float64 array (at most 2-D) expected");
   }
   if (a.ndim() == 0) return Value::number(a.data()[0]);
   if (a.ndim() == 1) {
@@ -121,6 +172,7 @@ nb::list fields_of(const coopctrl::Field (&fields)[N]) {
 NB_MODULE(_core, m) {
   namespace k = coopctrl;
   m.doc() = "The compiled control core of coopctrl (private: use coopctrl._kernels).";
+  if (_import_array() < 0) throw nb::python_error();  // numpy's C API
 
   // the generic laws (13)-(17), (22)-(23): numbers or arrays
   m.def("commanded_acceleration", [](nb::handle error, nb::handle xd_o, nb::handle xd_d,

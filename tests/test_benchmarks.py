@@ -54,7 +54,7 @@ def test_bench_control_quick_writes_every_key_and_compares(tmp_path):
         sys.path.remove(str(BENCH))
     table = report.table(r, None)
     assert "| leader step |" in table and "x real time" in table and "x the floor" in table
-    assert "| leader step / floor | <= 1.6 |" in table
+    assert "| leader step / floor | <= 1.2 |" in table
 
 
 def test_bench_scaling_quick_rows(tmp_path):
