@@ -87,8 +87,8 @@ Vec vec_of(const Array& a) {
 Vec vec_of(const Array& a, Index n, const char* what = "a vector", bool at_least = false) {
   const Vec v = vec_of(a);
   if (at_least ? v.n < n : v.n != n) {
-    throw nb::value_error((std::string(what) + ": " + std::to_string(n) + " entries expected, got " +
-                           std::to_string(v.n)).c_str());
+    throw nb::value_error((std::string(what) + ": " + std::to_string(n) +
+                           " entries expected, got " + std::to_string(v.n)).c_str());
   }
   return v;
 }
@@ -114,7 +114,9 @@ Mat mat_of(const Array& a, Index r, Index c) {
 }
 
 coopctrl::JointTable joints_of(const Ints& a) {
-  if (a.ndim() != 2 || a.shape(1) != 3) throw nb::value_error("a joint table has rows [index in q, index in v, kind]");
+  if (a.ndim() != 2 || a.shape(1) != 3) {
+    throw nb::value_error("a joint table has rows [index in q, index in v, kind]");
+  }
   return {a.data(), static_cast<Index>(a.shape(0)), static_cast<Index>(a.stride(0)),
           static_cast<Index>(a.stride(1))};
 }
@@ -152,7 +154,8 @@ nb::object python_of(const Value& v) {
   std::copy(v.data(), v.data() + n, buffer);
   nb::capsule owner(buffer, [](void* p) noexcept { delete[] static_cast<double*>(p); });
   size_t shape[2] = {static_cast<size_t>(v.rows), static_cast<size_t>(v.cols)};
-  return nb::cast(nb::ndarray<nb::numpy, double>(buffer, static_cast<size_t>(v.ndim), shape, owner));
+  return nb::cast(
+      nb::ndarray<nb::numpy, double>(buffer, static_cast<size_t>(v.ndim), shape, owner));
 }
 
 template <size_t N>

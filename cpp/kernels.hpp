@@ -489,7 +489,7 @@ inline void object_state(const Mat& R_i, const Vec& p_i, const Vec& twist_i, con
   xd_o[5] = wz;
 }
 
-// -- task-space terms (8) and the torque map (9) ---------------------------------------------------
+// -- task-space terms (8) and the torque map (9) --------------------------------------------------
 
 /// Lower Cholesky factor of A into L; false if A is not positive definite.
 inline bool cholesky(const Mat& A, const Mat& L) {
@@ -603,7 +603,8 @@ inline int task_space_terms(const Vec& q, const Vec& v, const Mat& M, const Mat&
     status = 1;
   }
   if (status == 1) {
-    const double shift = damping * (A(0, 0) + A(1, 1) + A(2, 2) + A(3, 3) + A(4, 4) + A(5, 5)) / 6.0;
+    const double trace = A(0, 0) + A(1, 1) + A(2, 2) + A(3, 3) + A(4, 4) + A(5, 5);
+    const double shift = damping * trace / 6.0;
     for (int i = 0; i < 6; ++i) A(i, i) += shift;
     if (!cholesky(A, L_A)) return -1;
     spd_inverse(L_A, Lambda);
@@ -748,7 +749,7 @@ inline void se3_euler_step(const Vec& p, const Mat& R, const Vec& twist, double 
   exp3_times(w, R, R_out);
 }
 
-// -- the closed-chain plant (coopctrl.sim) ---------------------------------------------------------
+// -- the closed-chain plant (coopctrl.sim) --------------------------------------------------------
 
 /// out = [R f; R tau] with R = R_joint R_in_joint: a constraint wrench lam, in the grasp frame's
 /// axes, carried to world axes.
@@ -784,10 +785,11 @@ inline std::pair<double, Index> effort_limits(const Vec& tau, const Vec& limit, 
   return {peak, over};
 }
 
-// -- a controller's guards (coopctrl.safety) -------------------------------------------------------
+// -- a controller's guards (coopctrl.safety) ------------------------------------------------------
 
 constexpr int READING_OK = 0;
-constexpr int READING_UNCHANGED = 1;  // plausible, within the tolerance of the previous one, while moving
+// plausible, within the tolerance of the previous one, while the object moves
+constexpr int READING_UNCHANGED = 1;
 constexpr int READING_NONFINITE = 2;
 constexpr int READING_IMPLAUSIBLE = 3;
 
@@ -1095,7 +1097,7 @@ inline void object_following_posture(const Vec& p_o, const Mat& R_o, const Vec& 
   null_space_torque(h, M, v, error, v_ref, kp, kd, out);
 }
 
-// -- the MuJoCo plant (coopctrl.sim.mujoco_plant) --------------------------------------------------
+// -- the MuJoCo plant (coopctrl.sim.mujoco_plant) -------------------------------------------------
 
 /// F_i (N, 6) from N welds' constraint rows (the first 6N rows of efc, in order): weld i's
 /// generalized force on the object's free joint g = J_e^T f_e restricted to its six dofs

@@ -346,3 +346,28 @@ def test_a_start_no_robot_can_hold_is_bad_input_on_both_engines(tmp_path, capsys
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "x the effort limit of robot 0's joint leader/arm_joint" in err[0]
     assert not out.exists()
+
+
+def test_without_a_compiler_the_installation_says_what_to_install(tmp_path):
+    """``make`` builds the C++ core: on a machine without a C++ compiler it stops before
+    creating anything, exit status non-zero, with one line of its own naming what to install
+    (make adds its own "Error 2" line)."""
+    import shutil
+
+    root = Path(__file__).resolve().parent.parent
+    for name in ("Makefile", "pyproject.toml", "CMakeLists.txt"):
+        shutil.copy(root / name, tmp_path / name)
+    shutil.copytree(root / "cpp", tmp_path / "cpp")
+    make = shutil.which("make")
+    assert make is not None
+    empty = tmp_path / "no-tools"
+    empty.mkdir()
+    proc = subprocess.run([make, "-s", "-C", str(tmp_path), ".venv/.installed"],
+                          capture_output=True, text=True, timeout=60,
+                          env={"PATH": str(empty)})  # fmt: skip
+    assert proc.returncode != 0
+    ours = [line for line in proc.stderr.splitlines() if not line.startswith("make")]
+    assert ours == [
+        "coopctrl builds a C++17 core: install a C++ compiler (Debian: apt-get install g++)"
+    ], proc.stderr
+    assert not (tmp_path / ".venv").exists()
