@@ -722,12 +722,9 @@ class _WallClock:
     are told in simulated time (wall time over ``slowdown``)."""
 
     def __init__(self, dt: float, n_robots: int, slowdown: float = 1.0) -> None:
-        self.period, self.n_robots, self.slowdown, self.start = (
-            dt * slowdown,
-            n_robots,
-            slowdown,
-            None,
-        )
+        self.period = dt * slowdown  # wall time of a step [s]
+        self.n_robots, self.slowdown = n_robots, slowdown
+        self.start: float | None = None
         self._heard: dict[int, float] = {}
         self._ticking = time.monotonic()
 
