@@ -121,29 +121,37 @@ coopctrl::JointTable joints_of(const Ints& a) {
           static_cast<Index>(a.stride(1))};
 }
 
-/// A generic law's operand: a Python number or a float64 array of 0, 1 or 2 dimensions.
-Value value_of(nb::handle h) {
-  if (PyFloat_Check(h.ptr()) || PyLong_Check(h.ptr())) {
-    return Value::number(PyFloat_AsDouble(h.ptr()));
-  }
-  coopctrl_bind::NumpyArray<const double, NPY_DOUBLE> a;
-  if (!a.load(h.ptr())) {
-    throw nb::type_error("a number or a float64 array (at most 2-D) expected");
-  }
+Value value_of_array(const coopctrl_bind::NumpyArray<const double, NPY_DOUBLE>& a) {
   if (a.ndim() == 0) return Value::number(a.data()[0]);
   if (a.ndim() == 1) {
     Value out = Value::vector(static_cast<Index>(a.shape(0)));
     for (Index i = 0; i < out.rows; ++i) out[i] = a.data()[i * a.stride(0)];
     return out;
   }
-  if (a.ndim() == 2) {
-    Value out = Value::matrix(static_cast<Index>(a.shape(0)), static_cast<Index>(a.shape(1)));
-    for (Index i = 0; i < out.rows; ++i) {
-      for (Index j = 0; j < out.cols; ++j) out(i, j) = a.data()[i * a.stride(0) + j * a.stride(1)];
-    }
-    return out;
+  Value out = Value::matrix(static_cast<Index>(a.shape(0)), static_cast<Index>(a.shape(1)));
+  for (Index i = 0; i < out.rows; ++i) {
+    for (Index j = 0; j < out.cols; ++j) out(i, j) = a.data()[i * a.stride(0) + j * a.stride(1)];
   }
-  throw nb::value_error("a number, a vector or a matrix expected");
+  return out;
+}
+
+/// A generic law's operand: a Python number, or anything numpy reads as numbers in 0 to 2
+/// dimensions (a float64 array is read in place; an integer array or a list is converted).
+Value value_of(nb::handle h) {
+  if (PyFloat_Check(h.ptr()) || PyLong_Check(h.ptr())) {
+    return Value::number(PyFloat_AsDouble(h.ptr()));
+  }
+  coopctrl_bind::NumpyArray<const double, NPY_DOUBLE> a;
+  if (a.load(h.ptr())) return value_of_array(a);
+  PyObject* converted = PyArray_FROMANY(h.ptr(), NPY_DOUBLE, 0, 2, NPY_ARRAY_CARRAY_RO);
+  if (converted == nullptr || !a.load(converted)) {
+    PyErr_Clear();
+    Py_XDECREF(converted);
+    throw nb::type_error("a number or an array of numbers (at most 2-D) expected");
+  }
+  Value out = value_of_array(a);
+  Py_DECREF(converted);
+  return out;
 }
 
 /// A generic law's result: a Python float for a number, else a new numpy array.

@@ -793,7 +793,14 @@ constexpr int READING_UNCHANGED = 1;
 constexpr int READING_NONFINITE = 2;
 constexpr int READING_IMPLAUSIBLE = 3;
 
-/// Classify a wrist reading F: one of the READING_* codes (see coopctrl/_kernels.py).
+/// Classify a wrist reading F (6,): one of the READING_* codes.
+///
+/// Implausible: some joint would need |(J^T F)_j| > factor (limit_j + |g_j| + |(J^T W)_j|) to
+/// balance it, W = [weight; l x weight] the whole object's weight at the grasp, or some axis
+/// exceeds `bound`, or some axis jumps by more than `jump` from both the last raw reading
+/// `previous` and the last good one (a lone sample: a step of the true wrench is held one
+/// sample, then passes as it no longer jumps from `previous`). Unchanged:
+/// max |F - previous| <= tolerance while the object moves (|v_o| or |w_o| above moving_speed).
 inline int check_reading(const Vec& F, const Vec& previous, const Vec& good, bool has_good,
                          const Vec& jump, const Mat& J, const Vec& g, const Vec& limit,
                          const Vec& l, const Vec& weight, double factor, const Vec& bound,

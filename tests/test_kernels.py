@@ -247,8 +247,11 @@ def test_the_compiled_core_refuses_what_would_write_out_of_bounds():
                                  np.zeros(6))  # fmt: skip
     with pytest.raises(ValueError, match="vectors of different lengths: 6 and 3"):
         kern.commanded_acceleration(np.zeros(6), np.zeros(3), 0.0, 0.0, 1.0, 1.0)
-    with pytest.raises(TypeError, match="a number or a float64 array"):
+    with pytest.raises(TypeError, match="a number or an array of numbers"):
         kern.commanded_acceleration("x", 0.0, 0.0, 0.0, 1.0, 1.0)
+    # integer arrays and lists are read as numbers, as numbers are
+    got = kern.commanded_acceleration(np.arange(3), [0.0, 1.0, 2.0], 0.0, 0.0, 1.0, np.ones(3))
+    assert np.array_equal(got, -2.0 * np.arange(3.0))
 
 
 @pytest.mark.parametrize("name", coopctrl.ROBOT_NAMES)

@@ -656,7 +656,7 @@ class RemoteController:
             self._pub.put(message.tobytes())
         if reply[0] != self._k - 1:
             self.misses += 1
-        silent = self.clock.silence(self)
+        silent = self.clock.silence(self.index)
         self.longest_silence = max(self.longest_silence, silent)
         if silent > WATCHDOG_S:
             since = "" if self.brake_started is None else f" since t = {self.brake_started:.3f} s"
@@ -740,14 +740,13 @@ class _WallClock:
     def heard(self, remote) -> None:
         self._heard[remote.index] = time.monotonic()
 
-    def silence(self, remote) -> float:
-        """How long ``remote`` has gone without a fresh torque, now [simulated s]."""
-        return (time.monotonic() - self._heard.get(remote.index, self._ticking)) / self.slowdown
+    def silence(self, index: int) -> float:
+        """How long robot ``index`` has gone without a fresh torque, now [simulated s]."""
+        return (time.monotonic() - self._heard.get(index, self._ticking)) / self.slowdown
 
     def longest_silence(self) -> float:
         """The longest any robot has gone without a fresh torque, now [simulated s]."""
-        heard = (self._heard.get(i, self._ticking) for i in range(self.n_robots))
-        return (time.monotonic() - min(heard)) / self.slowdown
+        return max(self.silence(i) for i in range(self.n_robots))
 
 
 def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
