@@ -1,5 +1,6 @@
 # coopctrl's compiled control core (coopctrl._core), built by `pip install -e .` through
-# scikit-build-core with nanobind; numpy's C API for the arrays. Plain C++17 loops.
+# scikit-build-core with nanobind; numpy's C API for the arrays. Plain C++17 loops, and one unit
+# (cpp/robot.cpp) with Pinocchio's algorithms, which the pin wheel ships compiled.
 cmake_minimum_required(VERSION 3.18)
 project(coopctrl_core LANGUAGES CXX)
 
@@ -20,7 +21,32 @@ execute_process(
 
 # NOMINSIZE: nanobind optimises for size (-Os) by default, which slows small loops down;
 # NB_STATIC: nanobind's runtime linked in, one shared object to install
-nanobind_add_module(_core NOMINSIZE NB_STATIC cpp/core.cpp)
+# Pinocchio from the pin wheel's prefix (cmeel.prefix: headers, libpinocchio_default with the
+# algorithms instantiated for double, boost.python, which holds pinocchio's Python types) and
+# Eigen's headers from cmeel-eigen in the same prefix; both are build requirements.
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -c
+          "import pathlib, pinocchio; print(pathlib.Path(pinocchio.__file__).resolve().parents[4])"
+  OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE cmeel_PREFIX RESULT_VARIABLE found_pinocchio)
+if(NOT found_pinocchio EQUAL 0 OR NOT EXISTS "${cmeel_PREFIX}/include/eigen3/Eigen/Core")
+  message(FATAL_ERROR "coopctrl's core needs the pin and cmeel-eigen wheels in its build"
+                      " environment (pip install pin cmeel-eigen)")
+endif()
+set(boost_python "boost_python${Python_VERSION_MAJOR}${Python_VERSION_MINOR}")
+
+# NOMINSIZE: nanobind optimises for size (-Os) by default, which slows small loops down (and
+# header-only Pinocchio 8 x); NB_STATIC: nanobind's runtime linked in, one shared object
+nanobind_add_module(_core NOMINSIZE NB_STATIC cpp/core.cpp cpp/robot.cpp)
 target_include_directories(_core PRIVATE "${numpy_INCLUDE_DIR}")
+# only robot.cpp sees Pinocchio, boost and Eigen: the other units build in seconds
+set_source_files_properties(cpp/robot.cpp PROPERTIES
+  INCLUDE_DIRECTORIES "${cmeel_PREFIX}/include;${cmeel_PREFIX}/include/eigen3"
+  COMPILE_DEFINITIONS "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION;BOOST_MPL_LIMIT_LIST_SIZE=30;\
+BOOST_MPL_LIMIT_VECTOR_SIZE=30;BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS;\
+BOOST_FUSION_INVOKE_MAX_ARITY=12")
+target_link_libraries(_core PRIVATE "${cmeel_PREFIX}/lib/libpinocchio_default.so"
+                                    "${cmeel_PREFIX}/lib/lib${boost_python}.so")
 target_compile_options(_core PRIVATE -Wall -Wextra)
+# at run time the libraries of the environment's own pin wheel (site-packages/cmeel.prefix)
+set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib")
 install(TARGETS _core LIBRARY DESTINATION coopctrl)

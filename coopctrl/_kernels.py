@@ -4,7 +4,9 @@ Every equation of the control step that is not a Pinocchio algorithm is written 
 ``cpp/kernels.hpp``, and bound here from :mod:`coopctrl._core`: the impedance law (13)-(17), the
 estimator (22)-(23), the task-space terms (8) from ``M`` and ``J``, the object's dynamics (11)
 and grasp kinematics (5)-(7), SO(3) logarithm and exponential, the joint-torque map (9), the
-reading checks and the plants' small maps. The public classes
+reading checks and the plants' small maps. Pinocchio's algorithms run in C++ too, on the model
+and data of the Python objects (:class:`RobotTerms`: one crossing for a robot's terms). The
+public classes
 (:class:`~coopctrl.control.ImpedanceLaw`, :class:`~coopctrl.estimation.
 PrescribedPerformanceEstimator`, :class:`~coopctrl.robot.MobileManipulator`,
 :class:`~coopctrl.object.RigidObject`, the controllers) validate their parameters and call these
@@ -23,6 +25,7 @@ instead of thirty arrays.
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin  # before the core: it registers the Model and Data the core reads
 
 from ._core import (  # noqa: F401 - re-exported for the package
     CONSTANTS_FIELDS,
@@ -30,12 +33,14 @@ from ._core import (  # noqa: F401 - re-exported for the package
     JOINT_CIRCLE,
     JOINT_VECTOR,
     PATH_ROW,
+    PINOCCHIO_VERSION,
     READING_IMPLAUSIBLE,
     READING_NONFINITE,
     READING_OK,
     READING_UNCHANGED,
     STEP_FIELDS,
     TORQUE_NONFINITE,
+    RobotTerms,
     check_reading,
     commanded_acceleration,
     configuration_difference,
@@ -71,6 +76,12 @@ from ._core import (  # noqa: F401 - re-exported for the package
     weld_wrenches,
     wrench_feedthrough,
 )
+
+if pin.__version__ != PINOCCHIO_VERSION:  # the core shares Pinocchio's Model and Data types
+    raise ImportError(
+        f"coopctrl's compiled core was built against Pinocchio {PINOCCHIO_VERSION}, but this"
+        f" environment has {pin.__version__}: reinstall coopctrl (pip install -e .)"
+    )
 
 
 def _layout(fields):

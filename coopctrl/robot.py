@@ -20,7 +20,6 @@ from .errors import ConfigurationError, DimensionError, NonFiniteInputError, Unk
 
 __all__ = ["MobileManipulator", "TaskSpaceTerms"]
 
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _FLOAT = np.dtype(np.float64)
 
 
@@ -129,15 +128,20 @@ class MobileManipulator:
         self.singular_rcond = 1e-7
         self.damping = 1e-4
         self.singular_steps = 0
-        self._work = kern.task_space_work(model.nv)
         self._q_shape, self._v_shape = (model.nq,), (model.nv,)
         t = self.terms
         # views of Pinocchio's data (its storage never moves) and arrays filled at each update
         t.M, t.h, t.g = self.data.M, self.data.nle, self.data.g
         t.pose = self.data.oMf[self.grasp_frame]
         t.rotation, t.translation = t.pose.rotation, t.pose.translation
+        t.J, t.dJv = np.zeros((6, model.nv)), np.zeros(6)
         t.Lambda, t.JbarT = np.zeros((6, 6)), np.zeros((6, model.nv))
         t.mu, t.p, t.twist = np.zeros(6), np.zeros(6), np.zeros(6)
+        # Pinocchio's pass and (8) in one compiled call, writing into the arrays above
+        self._core = kern.RobotTerms(
+            model, self.data, self.grasp_frame, t.J, t.dJv, t.Lambda, t.JbarT, t.mu, t.p,
+            t.twist, kern.task_space_work(model.nv),
+        )  # fmt: skip
 
     @property
     def nq(self) -> int:
@@ -179,9 +183,11 @@ class MobileManipulator:
     def update(self, q: np.ndarray, v: np.ndarray) -> TaskSpaceTerms:
         """Compute the task-space terms (8) at the grasp frame for the state ``(q, v)``.
 
-        One ``computeAllTerms`` (M, h, g, joint Jacobians, and the zero-acceleration kinematics
-        whose frame acceleration is the classical drift ``dJ v``), then one compiled call: a
-        Cholesky factorisation of ``M`` (for ``M^-1 J^T``) and one of the 6 x 6 ``J M^-1 J^T``
+        One compiled call (:class:`coopctrl._kernels.RobotTerms`) on this robot's Pinocchio
+        model and data: ``computeAllTerms`` (M, h, g, joint Jacobians, and the
+        zero-acceleration kinematics whose frame acceleration is the classical drift ``dJ v``),
+        the frame's Jacobian, drift and placement, then a Cholesky factorisation of ``M`` (for
+        ``M^-1 J^T``) and one of the 6 x 6 ``J M^-1 J^T``
         (:func:`coopctrl._kernels.task_space_terms`); no explicit inverse of ``M``.
 
         Args:
@@ -194,7 +200,7 @@ class MobileManipulator:
         Raises:
             DimensionError: wrong sizes. NonFiniteInputError: NaN or inf in ``q`` or ``v``.
         """
-        model, data, fid, t = self.model, self.data, self.grasp_frame, self.terms
+        t = self.terms
         if not (
             q.__class__ is np.ndarray
             and v.__class__ is np.ndarray
@@ -204,14 +210,8 @@ class MobileManipulator:
             and v.dtype == _FLOAT
         ):
             self.check_state(q, v)  # raises the DimensionError that says which
-        pin.computeAllTerms(model, data, q, v)
+        status = self._core.update(q, v, self.singular_rcond, self.damping)
         t.q, t.v = q, v
-        t.J = pin.getFrameJacobian(model, data, fid, _LWA)  # also places data.oMf[fid]
-        t.dJv = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector
-        status = kern.task_space_terms(
-            q, v, t.M, t.J, t.h, t.g, t.dJv, self.singular_rcond, self.damping, self._work,
-            t.Lambda, t.JbarT, t.mu, t.p, t.twist,
-        )  # fmt: skip
         if status < 0:
             if status == -2:
                 raise NonFiniteInputError("q and v must be finite")

@@ -15,6 +15,7 @@
 #include <type_traits>
 
 #include "kernels.hpp"
+#include "robot.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -73,6 +74,7 @@ struct type_caster<coopctrl_bind::NumpyArray<T, TypeNum>> {
 namespace {
 
 using Array = coopctrl_bind::NumpyArray<double, NPY_DOUBLE>;
+using ConstArray = coopctrl_bind::NumpyArray<const double, NPY_DOUBLE>;
 using Ints = coopctrl_bind::NumpyArray<const std::int64_t, NPY_INT64>;
 
 Vec vec_of(const Array& a) {
@@ -177,6 +179,80 @@ nb::list fields_of(const coopctrl::Field (&fields)[N]) {
   }
   return out;
 }
+
+/// A robot's task-space terms (8) in one crossing: Pinocchio's pass (robot.cpp) and
+/// task_space_terms on arrays bound once. Holds the Python objects it writes into.
+class RobotTerms {
+ public:
+  RobotTerms(nb::handle model, nb::handle data, Index frame, nb::handle J, nb::handle dJv,
+             nb::handle Lambda, nb::handle JbarT, nb::handle mu, nb::handle p,
+             nb::handle twist, nb::handle work)
+      : robot_(model.ptr(), data.ptr(), frame),
+        owners_{nb::borrow(model), nb::borrow(data), nb::borrow(J),     nb::borrow(dJv),
+                nb::borrow(Lambda), nb::borrow(JbarT), nb::borrow(mu), nb::borrow(p),
+                nb::borrow(twist),  nb::borrow(work)},
+        q_(static_cast<size_t>(robot_.nq())),
+        v_(static_cast<size_t>(robot_.nv())) {
+    const Index nv = robot_.nv();
+    J_ = bound_matrix(J, 6, nv, "J");
+    dJv_ = bound_vector(dJv, 6, "dJv");
+    Lambda_ = bound_matrix(Lambda, 6, 6, "Lambda");
+    JbarT_ = bound_matrix(JbarT, 6, nv, "JbarT");
+    mu_ = bound_vector(mu, 6, "mu");
+    p_ = bound_vector(p, 6, "p");
+    twist_ = bound_vector(twist, 6, "twist");
+    work_ = mat_of(load(work, "work"));
+    if (work_.r < 2 * nv + 12 || work_.c < std::max<Index>(nv, 6)) {
+      throw nb::value_error("work: (2 nv + 12, max(nv, 6)) expected (task_space_work)");
+    }
+  }
+
+  /// task_space_terms' status: 0 regular, 1 damped, -1 M not positive definite, -2 q or v
+  /// not finite (then nothing is computed).
+  int update(ConstArray q, ConstArray v, double rcond_min, double damping) {
+    const Vec qv = copied(q, q_, "q"), vv = copied(v, v_, "v");
+    if (!(coopctrl::all_finite(qv) && coopctrl::all_finite(vv))) return -2;
+    robot_.compute_terms(q_.data(), v_.data(), J_, dJv_);
+    return coopctrl::task_space_terms(qv, vv, robot_.M(), J_, robot_.nle(), robot_.g(), dJv_,
+                               rcond_min, damping, work_, Lambda_, JbarT_, mu_, p_, twist_);
+  }
+
+ private:
+  static Array load(nb::handle o, const char* what) {
+    Array a;
+    if (!a.load(o.ptr())) {
+      throw nb::type_error((std::string(what) + ": a writable float64 numpy array").c_str());
+    }
+    return a;
+  }
+  static Mat bound_matrix(nb::handle o, Index r, Index c, const char* what) {
+    const Array a = load(o, what);
+    if (a.ndim() != 2 || a.shape(0) != r || a.shape(1) != c) {
+      throw nb::value_error((std::string(what) + ": " + std::to_string(r) + " x " +
+                             std::to_string(c) + " expected").c_str());
+    }
+    return mat_of(a);
+  }
+  static Vec bound_vector(nb::handle o, Index n, const char* what) {
+    return vec_of(load(o, what), n, what);
+  }
+  /// `a` (n entries) copied into the contiguous `buffer`, which Pinocchio reads.
+  static Vec copied(const ConstArray& a, std::vector<double>& buffer, const char* what) {
+    const Index n = static_cast<Index>(buffer.size());
+    if (a.ndim() != 1 || a.shape(0) != n) {
+      throw nb::value_error((std::string(what) + ": " + std::to_string(n) +
+                             " entries expected").c_str());
+    }
+    for (Index i = 0; i < n; ++i) buffer[i] = a.data()[i * a.stride(0)];
+    return {buffer.data(), n, 1};
+  }
+
+  coopctrl::PinocchioRobot robot_;
+  nb::object owners_[10];
+  std::vector<double> q_, v_;
+  Mat J_, Lambda_, JbarT_, work_;
+  Vec dJv_, mu_, p_, twist_;
+};
 
 }  // namespace
 
@@ -290,6 +366,12 @@ NB_MODULE(_core, m) {
                                mat_of(JbarT, 6, nv), vec_of(mu, 6), vec_of(p, 6),
                                vec_of(twist, 6));
   });
+  nb::class_<RobotTerms>(m, "RobotTerms")
+      .def(nb::init<nb::handle, nb::handle, Index, nb::handle, nb::handle, nb::handle,
+                    nb::handle, nb::handle, nb::handle, nb::handle, nb::handle>(),
+           "model"_a, "data"_a, "frame"_a, "J"_a, "dJv"_a, "Lambda"_a, "JbarT"_a, "mu"_a,
+           "p"_a, "twist"_a, "work"_a)
+      .def("update", &RobotTerms::update, "q"_a, "v"_a, "rcond_min"_a, "damping"_a);
   m.def("null_space_torque", [](Array h, Array M, Array v, Array q_error, Array v_ref,
                                 double kp, double kd, Array out) {
     k::null_space_torque(vec_of(h), mat_of(M), vec_of(v), vec_of(q_error), vec_of(v_ref), kp,
@@ -392,4 +474,5 @@ NB_MODULE(_core, m) {
   m.attr("TORQUE_NONFINITE") = k::TORQUE_NONFINITE;
   m.attr("JOINT_VECTOR") = k::JOINT_VECTOR;
   m.attr("JOINT_CIRCLE") = k::JOINT_CIRCLE;
+  m.attr("PINOCCHIO_VERSION") = coopctrl::pinocchio_version();
 }

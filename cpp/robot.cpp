@@ -1,0 +1,88 @@
+// The control core's only unit with Pinocchio: its algorithms come instantiated in the pin
+// wheel's libpinocchio_default (PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION), and Python's model
+// and data are reached through boost.python's registry, which pinocchio's bindings fill.
+#include "robot.hpp"
+
+#include <boost/python.hpp>
+#include <pinocchio/algorithm/compute-all-terms.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+
+#include <stdexcept>
+#include <string>
+
+namespace coopctrl {
+
+namespace bp = boost::python;
+
+const char* pinocchio_version() { return PINOCCHIO_VERSION; }
+
+struct PinocchioRobot::Impl {
+  const pinocchio::Model* model;
+  pinocchio::Data* data;
+  pinocchio::FrameIndex frame;
+  pinocchio::Data::Matrix6x J;
+};
+
+namespace {
+
+template <typename T>
+T& extract_reference(PyObject* o, const char* what) {
+  bp::object object{bp::handle<>(bp::borrowed(o))};
+  bp::extract<T&> extracted(object);
+  if (!extracted.check()) {
+    throw std::invalid_argument(std::string(what) + ": a Pinocchio " + what + " expected");
+  }
+  return extracted();
+}
+
+}  // namespace
+
+PinocchioRobot::PinocchioRobot(PyObject* model, PyObject* data, Index frame)
+    : impl_(new Impl) {
+  impl_->model = &extract_reference<pinocchio::Model>(model, "model");
+  impl_->data = &extract_reference<pinocchio::Data>(data, "data");
+  const auto& m = *impl_->model;
+  if (frame < 0 || static_cast<std::size_t>(frame) >= m.frames.size()) {
+    throw std::invalid_argument("frame: not a frame index of the model");
+  }
+  if (impl_->data->M.rows() != m.nv || impl_->data->oMf.size() != m.frames.size()) {
+    throw std::invalid_argument("data: not the data of this model");
+  }
+  impl_->frame = static_cast<pinocchio::FrameIndex>(frame);
+  impl_->J = pinocchio::Data::Matrix6x::Zero(6, m.nv);
+}
+
+PinocchioRobot::~PinocchioRobot() = default;
+
+Index PinocchioRobot::nq() const { return impl_->model->nq; }
+Index PinocchioRobot::nv() const { return impl_->model->nv; }
+
+void PinocchioRobot::compute_terms(const double* q, const double* v, const Mat& J,
+                                   const Vec& dJv) {
+  const auto& model = *impl_->model;
+  auto& data = *impl_->data;
+  using ConstRef = Eigen::Ref<const Eigen::VectorXd>;
+  const Eigen::Map<const Eigen::VectorXd> q_map(q, model.nq), v_map(v, model.nv);
+  pinocchio::computeAllTerms(model, data, ConstRef(q_map), ConstRef(v_map));
+  data.M.triangularView<Eigen::StrictlyLower>() =
+      data.M.transpose().triangularView<Eigen::StrictlyLower>();
+  constexpr auto lwa = pinocchio::LOCAL_WORLD_ALIGNED;
+  pinocchio::getFrameJacobian(model, data, impl_->frame, lwa, impl_->J);  // places oMf[frame]
+  for (int i = 0; i < 6; ++i) {
+    for (Index k = 0; k < model.nv; ++k) J(i, k) = impl_->J(i, k);
+  }
+  const auto drift = pinocchio::getFrameClassicalAcceleration(model, data, impl_->frame, lwa);
+  for (int i = 0; i < 3; ++i) {
+    dJv[i] = drift.linear()[i];
+    dJv[i + 3] = drift.angular()[i];
+  }
+}
+
+Mat PinocchioRobot::M() const {
+  auto& M = impl_->data->M;
+  return {M.data(), M.rows(), M.cols(), 1, M.outerStride()};
+}
+Vec PinocchioRobot::nle() const { return {impl_->data->nle.data(), impl_->data->nle.size(), 1}; }
+Vec PinocchioRobot::g() const { return {impl_->data->g.data(), impl_->data->g.size(), 1}; }
+
+}  // namespace coopctrl
