@@ -28,6 +28,7 @@ import numpy as np
 import pinocchio as pin  # before the core: it registers the Model and Data the core reads
 
 from ._core import (  # noqa: F401 - re-exported for the package
+    CLOCK_FIELDS,
     CONSTANTS_FIELDS,
     ESTIMATE_FIELDS,
     JOINT_CIRCLE,
@@ -40,6 +41,7 @@ from ._core import (  # noqa: F401 - re-exported for the package
     READING_UNCHANGED,
     STEP_FIELDS,
     TORQUE_NONFINITE,
+    ControlStep,
     RobotTerms,
     check_reading,
     commanded_acceleration,
@@ -96,6 +98,7 @@ def _layout(fields):
 CONSTANTS_LAYOUT, CONSTANTS_SIZE = _layout(CONSTANTS_FIELDS)
 STEP_LAYOUT, STEP_SIZE = _layout(STEP_FIELDS)
 ESTIMATE_LAYOUT, ESTIMATE_SIZE = _layout(ESTIMATE_FIELDS)
+CLOCK_LAYOUT, CLOCK_SIZE = _layout(CLOCK_FIELDS)
 #: [p_df, R_df, xd_df] come first, the proposal next, as long
 ESTIMATE_COMMITTED = ESTIMATE_LAYOUT["new_p_df"][0]
 

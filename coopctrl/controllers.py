@@ -30,7 +30,12 @@ import pinocchio as pin
 
 from . import _kernels as kern
 from ._validation import positive, positive_vector
-from .control import ImpedanceLaw, _default_null_space_torque, wrench_to_torque
+from .control import (
+    DEFAULT_NULL_DAMPING,
+    ImpedanceLaw,
+    _default_null_space_torque,
+    wrench_to_torque,
+)
 from .errors import ClockError, ConfigurationError, DimensionError, NonFiniteInputError
 from .estimation import (
     ExponentialPerformance,
@@ -229,6 +234,10 @@ class ObjectFollowingPosture(NullSpaceTask):
 
 
 SENSING_MODES = ("sampled", "instantaneous")
+# the clock buffer's fields (kern.CLOCK_LAYOUT)
+_T_LAST, _OFFSET, _LONGEST, _T0, _PEAK = (
+    kern.CLOCK_LAYOUT[name][0] for name in ("t_last", "offset", "longest", "t0", "peak")
+)
 _NO_PATH = np.empty(0)  # no minimum-jerk path, no compiled estimate
 
 
@@ -333,6 +342,7 @@ class CooperativeController(ABC):
         self.object = team.object
         self.index = index
         self.law = ImpedanceLaw(team.D, team.K, float(team.c[index]))
+        self._compiled_step = None
         self.null_space = null_space or DampedNullSpace()
         self.sensing = sensing
         self.safety = safety
@@ -374,32 +384,56 @@ class CooperativeController(ABC):
         self._error, self._inv_M_o, self._U0 = v["error"], v["inv_M_o"], v["U0"]
         self._alpha, self._reading = v["alpha"], v["reading"]
         self._tau_in = np.zeros(robot.nv)
+        self._nv = robot.nv
         self._pending = None
         self._tau = None
         #: What the guards have seen (:class:`~coopctrl.safety.Faults`).
         self.faults = Faults()
         self._monitor = WristMonitor(safety, robot.effort_limit, self._weight, jump)
         limit = np.asarray(robot.model.velocityLimit, dtype=float)
-        self._v_plausible = np.where(
-            np.isfinite(limit) & (limit > 0.0), safety.max_speed_factor * limit, np.inf
-        )
-        #: Sampled sensing: the filter of the reading (designed at the first step unless given);
-        #: ``None`` for instantaneous sensing.
-        self.wrench_filter: WrenchFilter | None = (
+        with np.errstate(over="ignore"):  # a huge limit (a model's "none") bounds nothing
+            self._v_plausible = np.where(
+                np.isfinite(limit) & (limit > 0.0), safety.max_speed_factor * limit, np.inf
+            )
+        self.wrench_filter = (
             wrench_filter if isinstance(wrench_filter, WrenchFilter) else None
         )
         self._alpha_asked = None if isinstance(wrench_filter, WrenchFilter) else wrench_filter
         self._filter_proposed: WrenchFilter | None = None
         #: Sampled sensing: the force-loop gain ``g`` the filter was designed for.
         self.loop_gain: float | None = None
-        # the clock: last accepted time (the controller's own), nominal period, offset of
-        # resume(); a period given here is checked like a learned one
-        self._t_last: float | None = None
+        # the clock in one buffer (kern.CLOCK_LAYOUT, which the compiled step reads and
+        # advances): the last accepted time (the controller's own, NaN before the first), the
+        # offset of resume(), the longest step allowed; the nominal period; a period given here
+        # is checked like a learned one
+        self._clock = np.full(kern.CLOCK_SIZE, np.nan)
+        self._clock[kern.CLOCK_LAYOUT["offset"][0]] = 0.0
         self._period: float | None = None
-        self._clock_offset = 0.0
+        #: the compiled regular step (:meth:`_refresh_compiled_step`), ``None`` when the state
+        #: or the configuration is not one it takes; ``_compiled_key`` is what it was built on
+        self._compiled_step = self._compiled_key = self._compiled_built = None
         self._period_given = period is not None
         if period is not None:
             self._set_period(positive("period", period))
+
+    @property
+    def null_space(self) -> NullSpaceTask:
+        """The self-motion task (:class:`NullSpaceTask`)."""
+        return self._null_space
+
+    @null_space.setter
+    def null_space(self, task: NullSpaceTask) -> None:
+        self._null_space, self._compiled_step = task, None
+
+    @property
+    def wrench_filter(self) -> WrenchFilter | None:
+        """Sampled sensing: the filter of the reading (designed at the first step unless given);
+        ``None`` for instantaneous sensing."""
+        return self._wrench_filter
+
+    @wrench_filter.setter
+    def wrench_filter(self, flt: WrenchFilter | None) -> None:
+        self._wrench_filter, self._compiled_step = flt, None
 
     # -- the clock ------------------------------------------------------------------------------
     @property
@@ -407,10 +441,26 @@ class CooperativeController(ABC):
         """The nominal control period [s] (given, or learned from the first two steps)."""
         return self._period
 
-    def _set_period(self, period: float) -> None:
-        self._validate_period(period)
+    @property
+    def _t_last(self) -> float | None:
+        """The last accepted step time (the controller's own clock), or ``None``."""
+        t = self._clock[_T_LAST]
+        return None if t != t else float(t)
+
+    @_t_last.setter
+    def _t_last(self, t: float) -> None:
+        self._clock[_T_LAST] = t
+
+    @property
+    def _clock_offset(self) -> float:
+        return float(self._clock[_OFFSET])
+
+    def _set_period(self, period: float | None) -> None:
+        if period is not None:
+            self._validate_period(period)
+            self._monitor.period_known(period)
         self._period = period
-        self._monitor.period_known(period)
+        self._clock[_LONGEST] = np.nan if period is None else self.safety.max_step_ratio * period
 
     def _validate_period(self, period: float) -> None:
         if period > self.safety.max_period:
@@ -493,9 +543,10 @@ class CooperativeController(ABC):
             raise ClockError("resume(t) needs an accepted step first")
         if isinstance(t, bool) or not isinstance(t, numbers.Real) or not math.isfinite(t):
             raise ClockError(f"t must be a finite real number [s], got {t!r}")
-        self._clock_offset = float(t) - self._t_last
+        self._clock[_OFFSET] = float(t) - self._t_last
         if not self._period_given:
-            self._period = None
+            self._set_period(None)
+        self._compiled_step = None
 
     # -- object state from this robot's own grasp ------------------------------------------
     def object_state(self, terms):
@@ -627,6 +678,7 @@ class CooperativeController(ABC):
         if self.wrench_filter is not None and self.wrench_filter.state is not None:
             flt.reset(self.wrench_filter.state)
         self.wrench_filter, self.filter_margin = flt, float(margin)
+        self._compiled_step = None  # rebuilt for the new filter at the next commit
         return flt
 
     def _design_filter(self, margin: float, alpha) -> WrenchLowPass:
@@ -743,6 +795,56 @@ class CooperativeController(ABC):
             self.wrench_filter = self._filter_proposed
         self._commit_reference()
         self._tau = None
+        self._refresh_compiled_step()
+
+    def _refresh_compiled_step(self) -> None:
+        """Build (or keep) the compiled regular step when the controller's state and
+        configuration are ones it takes: the period known, a good reading and no run of bad or
+        unchanged ones, no safe mode, a built-in reference (:meth:`_compiled_reference`), a
+        :class:`DampedNullSpace` or a started :class:`ObjectFollowingPosture`, no filter or a
+        started :class:`~coopctrl.sensing.WrenchLowPass`. Else ``None``: every step takes the
+        Python path."""
+        self._compiled_step, key = None, None
+        monitor, flt, ns = self._monitor, self.wrench_filter, self.null_space
+        good = monitor.last_good
+        reference = self._compiled_reference_tables()
+        if self._period is None or self.faults.safe_mode or reference is None or not monitor.steady:
+            return
+        if self.sensing == "sampled":
+            if type(flt) is not WrenchLowPass or flt.state is None:
+                return
+            filter_state, alpha = flt.state, flt.alpha
+        else:
+            filter_state, alpha = self._reading, 0.0
+        if type(ns) is DampedNullSpace:
+            posture = (None, None, None, None, None, 0.0, DEFAULT_NULL_DAMPING)
+        elif type(ns) is ObjectFollowingPosture and ns._q_ref is not None:
+            posture = (ns._joints, ns._base_in_object, ns._q_ref, ns._v_ref, ns._error, ns.kp,
+                       ns.kd)  # fmt: skip
+        else:
+            return
+        key = (filter_state, alpha, good, ns, *posture)
+        if self._compiled_key is not None and all(
+            a is b for a, b in zip(key, self._compiled_key)
+        ):
+            self._compiled_step = self._compiled_built
+            return
+        path, estimate = reference
+        self._compiled_built = kern.ControlStep(
+            self.robot._core, self._step, self._constants, path, estimate, self._clock,
+            self._v_plausible, self._tau_in, monitor.previous, good, monitor.effort_limit,
+            filter_state, alpha, *posture,
+        )  # fmt: skip
+        self._compiled_step, self._compiled_key = self._compiled_built, key
+
+    def _compiled_reference_tables(self):
+        """``(path, estimate)`` of the built-in reference the compiled step evaluates, or
+        ``None`` (a user's trajectory or estimator)."""
+        return None
+
+    def _compiled_step_taken(self, t: float) -> None:
+        """After the compiled step took a step at the controller's time ``t``."""
+        self._pending = (t, self.robot.terms, self._tau_in)
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, wrench: np.ndarray) -> np.ndarray:
         """One control step on this robot's own measurements.
@@ -759,6 +861,12 @@ class CooperativeController(ABC):
             ClockError, DimensionError, NonFiniteInputError: the step is refused and the
                 controller is left as it was before the call.
         """
+        compiled = self._compiled_step
+        if compiled is not None:  # a regular step in one compiled call (else the Python path)
+            tau = np.empty(self._nv)
+            if compiled.step(t, q, v, wrench, tau) == 0:
+                self._compiled_step_taken(self._clock.item(_T_LAST))
+                return tau
         self.prepare(t, q, v)
         tau = self.torque(wrench)
         self.commit()
@@ -768,6 +876,7 @@ class CooperativeController(ABC):
         """Leave the safe mode (once its cause is mended); the counts are kept."""
         self.faults.safe_mode, self.faults.reason = False, ""
         self._monitor.clear()
+        self._refresh_compiled_step()
 
     @property
     def last_error(self) -> np.ndarray:
@@ -802,6 +911,9 @@ class LeaderController(CooperativeController):
 
     def _compiled_reference(self, t):
         return None if self._path is None else (self._path, _NO_PATH, t, 0.0)
+
+    def _compiled_reference_tables(self):
+        return None if self._path is None else (self._path, _NO_PATH)
 
     def _check_first_time(self, t: float) -> None:
         """The leader's ``t`` is its trajectory's time: a first step past the trajectory's end
@@ -891,8 +1003,6 @@ class FollowerController(CooperativeController):
         #: from Python through its interface
         self.compiled_estimator = _fill_compiled_estimator(estimator, e)
         self._started = False
-        self._t0: float | None = None
-        self._t_prev: float | None = None
         self._aux = self._aux_rate = None
         self._proposed = None  # (t, t0, aux, aux_rate, barrier, peak) of the prepared step
         #: Steps at which the estimator met its barrier (``|e_j/rho_j| >= xi_max``, clipped).
@@ -949,10 +1059,26 @@ class FollowerController(CooperativeController):
         """The current estimate ``(p_df, R_df)`` of the leader's desired pose, or ``None``."""
         return (self._p_df.copy(), self._R_df.copy()) if self._started else None
 
+    @property
+    def _t0(self) -> float | None:
+        """The estimate's start time (the controller's own clock), or ``None``."""
+        t = self._clock[_T0]
+        return None if t != t else float(t)
+
     def _compiled_reference(self, t):
         if not (self.compiled_estimator and self._started):
             return None
-        return _NO_PATH, self._estimate, t - self._t0, t - self._t_prev
+        return _NO_PATH, self._estimate, t - self._t0, t - self._t_last
+
+    def _compiled_reference_tables(self):
+        ok = self.compiled_estimator and self._started
+        return (_NO_PATH, self._estimate) if ok else None
+
+    def _compiled_step_taken(self, t):
+        super()._compiled_step_taken(t)
+        peak = self._clock.item(_PEAK)
+        self.estimator.last_max_abs_xi = peak
+        self._proposed = (t, self._clock.item(_T0), None, None, False, peak)
 
     def _compiled_reference_done(self, t, peak):
         self.estimator.last_max_abs_xi = peak
@@ -977,7 +1103,7 @@ class FollowerController(CooperativeController):
             aux = est.initial_aux(xd_o.copy()) if est.has_aux else None
         else:  # advance from the last committed step
             t0 = self._t0
-            dt = t - self._t_prev
+            dt = t - self._t_last
             kern.se3_euler_step(self._p_df, self._R_df, self._xd_df, dt, p_df, R_df)
             aux = None if self._aux_rate is None else self._aux + dt * self._aux_rate
         error = np.empty(6)
@@ -1002,7 +1128,8 @@ class FollowerController(CooperativeController):
             self.barrier_events += 1
         n = kern.ESTIMATE_COMMITTED
         self._estimate[:n] = self._estimate[n : 2 * n]  # the proposal becomes the estimate
-        self._t0, self._t_prev, self._aux, self._aux_rate = t0, t, aux, aux_rate
+        self._clock[_T0] = t0
+        self._aux, self._aux_rate = aux, aux_rate
         self._started = True
 
     def normalized_error(self) -> np.ndarray | None:

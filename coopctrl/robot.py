@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import _kernels as kern
+from ._validation import nonnegative, positive
 from .errors import ConfigurationError, DimensionError, NonFiniteInputError, UnknownFrameError
 
 __all__ = ["MobileManipulator", "TaskSpaceTerms"]
@@ -121,12 +122,6 @@ class MobileManipulator:
             raise DimensionError(f"q_home must have shape ({model.nq},), got {q_home.shape}")
         self.q_home = pin.normalize(model, q_home)  # unit (cos, sin) of continuous joints
         self.terms = TaskSpaceTerms()
-        #: ``J M^-1 J^T`` is near singular when its Cholesky factorisation fails or its
-        #: reciprocal 1-norm condition number falls below this: ``Lambda`` is then
-        #: ``(J M^-1 J^T + d tr/6 I)^-1`` with ``d = damping`` (a damped least-squares
-        #: inverse), ``terms.singular`` is set and the state counted in ``singular_steps``.
-        self.singular_rcond = 1e-7
-        self.damping = 1e-4
         self.singular_steps = 0
         self._q_shape, self._v_shape = (model.nq,), (model.nv,)
         t = self.terms
@@ -142,6 +137,29 @@ class MobileManipulator:
             model, self.data, self.grasp_frame, t.J, t.dJv, t.Lambda, t.JbarT, t.mu, t.p,
             t.twist, kern.task_space_work(model.nv),
         )  # fmt: skip
+        self.singular_rcond = 1e-7
+        self.damping = 1e-4
+
+    @property
+    def singular_rcond(self) -> float:
+        """``J M^-1 J^T`` is near singular when its Cholesky factorisation fails or its
+        reciprocal 1-norm condition number falls below this: ``Lambda`` is then
+        ``(J M^-1 J^T + d tr/6 I)^-1`` with ``d =`` :attr:`damping` (a damped least-squares
+        inverse), ``terms.singular`` is set and the state counted in ``singular_steps``."""
+        return self._core.rcond_min
+
+    @singular_rcond.setter
+    def singular_rcond(self, value: float) -> None:
+        self._core.rcond_min = nonnegative("singular_rcond", value)
+
+    @property
+    def damping(self) -> float:
+        """The damping ``d`` of ``Lambda`` at a near-singular state (:attr:`singular_rcond`)."""
+        return self._core.damping
+
+    @damping.setter
+    def damping(self, value: float) -> None:
+        self._core.damping = positive("damping", value)
 
     @property
     def nq(self) -> int:
@@ -210,7 +228,7 @@ class MobileManipulator:
             and v.dtype == _FLOAT
         ):
             self.check_state(q, v)  # raises the DimensionError that says which
-        status = self._core.update(q, v, self.singular_rcond, self.damping)
+        status = self._core.update(q, v)
         t.q, t.v = q, v
         if status < 0:
             if status == -2:

@@ -183,6 +183,13 @@ class WristMonitor:
         return self._state.good
 
     @property
+    def steady(self) -> bool:
+        """Whether the last reading was good and no run of bad or unchanged ones is under way
+        (the compiled regular step then takes the checks on)."""
+        s = self._state
+        return s.good is not None and not s.bad_run and not s.unchanged_run
+
+    @property
     def previous(self) -> np.ndarray:
         """The last finite raw reading (6,) (NaN before the first); the stuck check's reference."""
         return self._state.previous

@@ -73,6 +73,7 @@ struct type_caster<coopctrl_bind::NumpyArray<T, TypeNum>> {
 
 namespace {
 
+namespace k = coopctrl;
 using Array = coopctrl_bind::NumpyArray<double, NPY_DOUBLE>;
 using ConstArray = coopctrl_bind::NumpyArray<const double, NPY_DOUBLE>;
 using Ints = coopctrl_bind::NumpyArray<const std::int64_t, NPY_INT64>;
@@ -180,78 +181,226 @@ nb::list fields_of(const coopctrl::Field (&fields)[N]) {
   return out;
 }
 
+/// A float64 numpy array bound for the lifetime of the object that holds it (the reference is
+/// kept): TypeError unless writable float64 of at most 2 dimensions.
+struct Bound {
+  nb::object owner;
+  Array array;
+  Bound() = default;
+  Bound(nb::handle o, const char* what) : owner(nb::borrow(o)) {
+    if (!array.load(o.ptr())) {
+      throw nb::type_error((std::string(what) + ": a writable float64 numpy array").c_str());
+    }
+  }
+  Vec vector(Index n, const char* what) const { return vec_of(array, n, what); }
+  Vec vector() const { return vec_of(array); }
+  Mat matrix(Index r, Index c, const char* what) const {
+    const Mat m = mat_of(array);
+    if (m.r != r || m.c != c) {
+      throw nb::value_error((std::string(what) + ": " + std::to_string(r) + " x " +
+                             std::to_string(c) + " expected").c_str());
+    }
+    return m;
+  }
+};
+
+/// `a` (n entries) copied into the contiguous `buffer`, which Pinocchio reads; false when `o`
+/// is not a float64 numpy vector of that size.
+bool copy_state(PyObject* o, std::vector<double>& buffer) {
+  ConstArray a;
+  const Index n = static_cast<Index>(buffer.size());
+  if (!a.load(o) || a.ndim() != 1 || a.shape(0) != n) return false;
+  for (Index i = 0; i < n; ++i) buffer[i] = a.data()[i * a.stride(0)];
+  return true;
+}
+
 /// A robot's task-space terms (8) in one crossing: Pinocchio's pass (robot.cpp) and
-/// task_space_terms on arrays bound once. Holds the Python objects it writes into.
+/// task_space_terms, written into arrays bound once (MobileManipulator.terms).
 class RobotTerms {
  public:
   RobotTerms(nb::handle model, nb::handle data, Index frame, nb::handle J, nb::handle dJv,
              nb::handle Lambda, nb::handle JbarT, nb::handle mu, nb::handle p,
              nb::handle twist, nb::handle work)
       : robot_(model.ptr(), data.ptr(), frame),
-        owners_{nb::borrow(model), nb::borrow(data), nb::borrow(J),     nb::borrow(dJv),
-                nb::borrow(Lambda), nb::borrow(JbarT), nb::borrow(mu), nb::borrow(p),
-                nb::borrow(twist),  nb::borrow(work)},
+        owners_{nb::borrow(model), nb::borrow(data)},
         q_(static_cast<size_t>(robot_.nq())),
-        v_(static_cast<size_t>(robot_.nv())) {
+        v_(static_cast<size_t>(robot_.nv())),
+        J_(J, "J"), dJv_(dJv, "dJv"), Lambda_(Lambda, "Lambda"), JbarT_(JbarT, "JbarT"),
+        mu_(mu, "mu"), p_(p, "p"), twist_(twist, "twist"), work_(work, "work") {
     const Index nv = robot_.nv();
-    J_ = bound_matrix(J, 6, nv, "J");
-    dJv_ = bound_vector(dJv, 6, "dJv");
-    Lambda_ = bound_matrix(Lambda, 6, 6, "Lambda");
-    JbarT_ = bound_matrix(JbarT, 6, nv, "JbarT");
-    mu_ = bound_vector(mu, 6, "mu");
-    p_ = bound_vector(p, 6, "p");
-    twist_ = bound_vector(twist, 6, "twist");
-    work_ = mat_of(load(work, "work"));
-    if (work_.r < 2 * nv + 12 || work_.c < std::max<Index>(nv, 6)) {
+    J_.matrix(6, nv, "J");
+    JbarT_.matrix(6, nv, "JbarT");
+    Lambda_.matrix(6, 6, "Lambda");
+    dJv_.vector(6, "dJv");
+    mu_.vector(6, "mu");
+    p_.vector(6, "p");
+    twist_.vector(6, "twist");
+    const Mat scratch = mat_of(work_.array);
+    if (scratch.r < 2 * nv + 12 || scratch.c < std::max<Index>(nv, 6)) {
       throw nb::value_error("work: (2 nv + 12, max(nv, 6)) expected (task_space_work)");
     }
   }
 
-  /// task_space_terms' status: 0 regular, 1 damped, -1 M not positive definite, -2 q or v
-  /// not finite (then nothing is computed).
-  int update(ConstArray q, ConstArray v, double rcond_min, double damping) {
-    const Vec qv = copied(q, q_, "q"), vv = copied(v, v_, "v");
-    if (!(coopctrl::all_finite(qv) && coopctrl::all_finite(vv))) return -2;
-    robot_.compute_terms(q_.data(), v_.data(), J_, dJv_);
-    return coopctrl::task_space_terms(qv, vv, robot_.M(), J_, robot_.nle(), robot_.g(), dJv_,
-                               rcond_min, damping, work_, Lambda_, JbarT_, mu_, p_, twist_);
+  /// task_space_terms' status at (q, v): 0 regular, 1 damped, -1 M not positive definite, -2
+  /// q or v not finite (nothing is computed then); ValueError for arrays of the wrong size.
+  int update(nb::handle q, nb::handle v) {
+    if (!(copy_state(q.ptr(), q_) && copy_state(v.ptr(), v_))) {
+      throw nb::value_error("q, v: float64 numpy vectors of sizes (nq,), (nv,) expected");
+    }
+    return compute();
+  }
+
+  /// update() on the state already copied by load(); the core's own steps call it.
+  bool load(PyObject* q, PyObject* v) { return copy_state(q, q_) && copy_state(v, v_); }
+  int compute() {
+    const Vec q = k::vec(q_.data(), robot_.nq()), v = k::vec(v_.data(), robot_.nv());
+    if (!(coopctrl::all_finite(q) && coopctrl::all_finite(v))) return -2;
+    robot_.compute_terms(q_.data(), v_.data(), J(), dJv_.vector());
+    return coopctrl::task_space_terms(q, v, M(), J(), h(), g(), dJv_.vector(), rcond_min,
+                                      damping, mat_of(work_.array), Lambda(), JbarT(),
+                                      mu_.vector(), p_.vector(), twist());
+  }
+
+  Index nv() const { return robot_.nv(); }
+  Vec q() { return k::vec(q_.data(), robot_.nq()); }
+  Vec v() { return k::vec(v_.data(), robot_.nv()); }
+  Mat M() const { return robot_.M(); }
+  Vec h() const { return robot_.nle(); }
+  Vec g() const { return robot_.g(); }
+  Mat rotation() const { return robot_.rotation(); }
+  Vec translation() const { return robot_.translation(); }
+  Mat J() const { return mat_of(J_.array); }
+  Mat JbarT() const { return mat_of(JbarT_.array); }
+  Mat Lambda() const { return mat_of(Lambda_.array); }
+  Vec mu() const { return mu_.vector(); }
+  Vec p() const { return p_.vector(); }
+  Vec twist() const { return twist_.vector(); }
+
+  double rcond_min = 1e-7;  // MobileManipulator.singular_rcond
+  double damping = 1e-4;    // MobileManipulator.damping
+
+ private:
+  coopctrl::PinocchioRobot robot_;
+  nb::object owners_[2];
+  std::vector<double> q_, v_;
+  Bound J_, dJv_, Lambda_, JbarT_, mu_, p_, twist_, work_;
+};
+
+/// A controller's regular step in one crossing: the clock, the robot's terms, the velocity
+/// check, cooperative_prepare, the null-space torque, sensed_torque, and the commit of the
+/// clock, the reading, the filter and the estimate. It takes only what the controller's
+/// Python path would accept without a word: anything else (a refused time, a damped or
+/// refused state, a barrier, a reading that is not READING_OK, a torque that is not finite)
+/// returns NOT_TAKEN before anything is committed, and the controller's Python path takes the
+/// step from the start (coopctrl/controllers.py, CooperativeController.step).
+class ControlStep {
+ public:
+  static constexpr int TAKEN = 0, NOT_TAKEN = 1;
+
+  ControlStep(nb::handle robot, nb::handle s, nb::handle constants, nb::handle path,
+              nb::handle estimate, nb::handle clock, nb::handle v_plausible,
+              nb::handle tau_in, nb::handle previous, nb::handle good, nb::handle limit,
+              nb::handle filter_state, double alpha, nb::handle joints,
+              nb::handle base_in_object, nb::handle q_ref, nb::handle v_ref, nb::handle error,
+              double kp, double kd)
+      : robot_owner_(nb::borrow(robot)), robot_(nb::cast<RobotTerms&>(robot)),
+        s_(s, "s"), k_(constants, "constants"), path_(path, "path"), e_(estimate, "estimate"),
+        clock_(clock, "clock"), v_plausible_(v_plausible, "v_plausible"),
+        tau_in_(tau_in, "tau_in"), previous_(previous, "previous"), good_(good, "good"),
+        limit_(limit, "limit"), filter_(filter_state, "filter_state"), alpha_(alpha),
+        kp_(kp), kd_(kd),
+        zero_(static_cast<size_t>(robot_.nv()), 0.0) {
+    const Index nv = robot_.nv();
+    s_.vector(k::size_of(k::STEP_FIELDS), "the step buffer");
+    k_.vector(k::size_of(k::CONSTANTS_FIELDS), "the constants buffer");
+    if (path_.vector().n % k::PATH_ROW != 0) throw nb::value_error("path: rows of PATH_ROW");
+    const Index ne = e_.vector().n;
+    if (ne != 0) e_.vector(k::size_of(k::ESTIMATE_FIELDS), "the estimate buffer");
+    clock_.vector(k::size_of(k::CLOCK_FIELDS), "the clock");
+    v_plausible_.vector(nv, "v_plausible");
+    tau_in_.vector(nv, "tau_in");
+    previous_.vector(6, "previous");
+    good_.vector(6, "good");
+    limit_.vector(nv, "limit");
+    filter_.vector(6, "filter_state");
+    if (!joints.is_none()) {  // an ObjectFollowingPosture's arrays, else DampedNullSpace
+      if (!joints_.load(joints.ptr())) throw nb::type_error("joints: an int64 joint table");
+      joints_owner_ = nb::borrow(joints);
+      if (joints_of(joints_).rows != nv) throw nb::value_error("joints: one row per dof");
+      base_in_object_ = Bound(base_in_object, "base_in_object");
+      q_ref_ = Bound(q_ref, "q_ref");
+      v_ref_ = Bound(v_ref, "v_ref");
+      error_ = Bound(error, "error");
+      base_in_object_.vector(3, "base_in_object");
+      q_ref_.vector(robot_.q().n, "q_ref");
+      v_ref_.vector(nv, "v_ref");
+      error_.vector(nv, "error");
+    }
+  }
+
+  int step(nb::handle time, nb::handle q, nb::handle v, nb::handle wrench, Array tau_out) {
+    if (!PyFloat_Check(time.ptr())) return NOT_TAKEN;  // Python's path says what t must be
+    const Vec c = clock_.vector();
+    const double t_own = PyFloat_AS_DOUBLE(time.ptr()) - c[k::C_OFFSET];
+    const double dt = t_own - c[k::C_T_LAST];
+    if (!(std::isfinite(t_own) && dt > 0.0 && dt <= c[k::C_LONGEST])) return NOT_TAKEN;
+    ConstArray F;
+    if (!(F.load(wrench.ptr()) && F.ndim() == 1 && F.shape(0) == 6)) return NOT_TAKEN;
+    const Index nv = robot_.nv();
+    const Vec tau = vec_of(tau_out, nv, "tau");
+    if (!robot_.load(q.ptr(), v.ptr()) || robot_.compute() != 0) return NOT_TAKEN;
+    const Vec vel = robot_.v();
+    if (k::first_beyond(vel, v_plausible_.vector()) >= 0) return NOT_TAKEN;
+    const Vec s = s_.vector(), kv = k_.vector(), e = e_.vector();
+    const bool follower = e.n > 0;
+    const double peak = k::cooperative_prepare(
+        s, kv, path_.vector(), e, follower ? t_own - c[k::C_T0] : t_own, follower ? dt : 0.0,
+        robot_.rotation(), robot_.translation(), robot_.twist(), robot_.Lambda(), robot_.mu(),
+        robot_.p());
+    if (follower && peak >= e[k::E(k::E_XI_MAX)]) return NOT_TAKEN;
+    const Vec tau_in = tau_in_.vector();
+    if (joints_.data() == nullptr) {  // DampedNullSpace: h - d M v
+      const Vec zero = k::vec(zero_.data(), nv);
+      k::null_space_torque(robot_.h(), robot_.M(), vel, zero, zero, kp_, kd_, tau_in);
+    } else {  // ObjectFollowingPosture
+      k::object_following_posture(
+          k::v3(s, k::S(k::S_P_O)), k::m3(s, k::S(k::S_R_O)), k::v6(s, k::S(k::S_XD_O)),
+          robot_.q(), vel, robot_.h(), robot_.M(), base_in_object_.vector(), joints_of(joints_),
+          kp_, kd_, q_ref_.vector(), v_ref_.vector(), error_.vector(), tau_in);
+    }
+    const Vec Fv{const_cast<double*>(F.data()), 6, F.stride(0)};
+    const Vec filtered = k::v6(s, k::S(k::S_READING));
+    const bool lowpass = alpha_ > 0.0;
+    const int code = k::sensed_torque(Fv, s, kv, previous_.vector(), good_.vector(), true,
+                                      robot_.J(), robot_.g(), limit_.vector(), robot_.JbarT(),
+                                      tau_in, lowpass ? filter_.vector() : Fv, alpha_,
+                                      filtered, tau);
+    if (code != k::READING_OK) return NOT_TAKEN;
+    // the commit: what CooperativeController.commit does after a regular step
+    k::copy_reading(Fv, good_.vector(), previous_.vector());
+    if (lowpass) {
+      const Vec state = filter_.vector();
+      for (int i = 0; i < 6; ++i) state[i] = filtered[i];
+    }
+    if (follower) {
+      const Index n = k::E(k::E_NEW_P);  // the committed estimate, then the proposal
+      for (Index i = 0; i < n; ++i) e[i] = e[n + i];
+      c[k::C_PEAK] = peak;
+    }
+    c[k::C_T_LAST] = t_own;
+    return TAKEN;
   }
 
  private:
-  static Array load(nb::handle o, const char* what) {
-    Array a;
-    if (!a.load(o.ptr())) {
-      throw nb::type_error((std::string(what) + ": a writable float64 numpy array").c_str());
-    }
-    return a;
-  }
-  static Mat bound_matrix(nb::handle o, Index r, Index c, const char* what) {
-    const Array a = load(o, what);
-    if (a.ndim() != 2 || a.shape(0) != r || a.shape(1) != c) {
-      throw nb::value_error((std::string(what) + ": " + std::to_string(r) + " x " +
-                             std::to_string(c) + " expected").c_str());
-    }
-    return mat_of(a);
-  }
-  static Vec bound_vector(nb::handle o, Index n, const char* what) {
-    return vec_of(load(o, what), n, what);
-  }
-  /// `a` (n entries) copied into the contiguous `buffer`, which Pinocchio reads.
-  static Vec copied(const ConstArray& a, std::vector<double>& buffer, const char* what) {
-    const Index n = static_cast<Index>(buffer.size());
-    if (a.ndim() != 1 || a.shape(0) != n) {
-      throw nb::value_error((std::string(what) + ": " + std::to_string(n) +
-                             " entries expected").c_str());
-    }
-    for (Index i = 0; i < n; ++i) buffer[i] = a.data()[i * a.stride(0)];
-    return {buffer.data(), n, 1};
-  }
-
-  coopctrl::PinocchioRobot robot_;
-  nb::object owners_[10];
-  std::vector<double> q_, v_;
-  Mat J_, Lambda_, JbarT_, work_;
-  Vec dJv_, mu_, p_, twist_;
+  nb::object robot_owner_;
+  RobotTerms& robot_;
+  Bound s_, k_, path_, e_, clock_, v_plausible_, tau_in_, previous_, good_, limit_, filter_;
+  double alpha_;
+  Bound base_in_object_, q_ref_, v_ref_, error_;
+  Ints joints_;
+  nb::object joints_owner_;
+  double kp_, kd_;
+  std::vector<double> zero_;
 };
 
 }  // namespace
@@ -371,7 +520,19 @@ NB_MODULE(_core, m) {
                     nb::handle, nb::handle, nb::handle, nb::handle, nb::handle>(),
            "model"_a, "data"_a, "frame"_a, "J"_a, "dJv"_a, "Lambda"_a, "JbarT"_a, "mu"_a,
            "p"_a, "twist"_a, "work"_a)
-      .def("update", &RobotTerms::update, "q"_a, "v"_a, "rcond_min"_a, "damping"_a);
+      .def("update", &RobotTerms::update, "q"_a, "v"_a)
+      .def_rw("rcond_min", &RobotTerms::rcond_min)
+      .def_rw("damping", &RobotTerms::damping);
+  nb::class_<ControlStep>(m, "ControlStep")
+      .def(nb::init<nb::handle, nb::handle, nb::handle, nb::handle, nb::handle, nb::handle,
+                    nb::handle, nb::handle, nb::handle, nb::handle, nb::handle, nb::handle,
+                    double, nb::handle, nb::handle, nb::handle, nb::handle, nb::handle, double,
+                    double>(),
+           "robot"_a, "s"_a, "constants"_a, "path"_a, "estimate"_a, "clock"_a,
+           "v_plausible"_a, "tau_in"_a, "previous"_a, "good"_a, "limit"_a, "filter_state"_a,
+           "alpha"_a, "joints"_a.none(), "base_in_object"_a.none(), "q_ref"_a.none(),
+           "v_ref"_a.none(), "error"_a.none(), "kp"_a, "kd"_a)
+      .def("step", &ControlStep::step, "t"_a, "q"_a, "v"_a, "wrench"_a, "tau"_a);
   m.def("null_space_torque", [](Array h, Array M, Array v, Array q_error, Array v_ref,
                                 double kp, double kd, Array out) {
     k::null_space_torque(vec_of(h), mat_of(M), vec_of(v), vec_of(q_error), vec_of(v_ref), kp,
@@ -466,6 +627,7 @@ NB_MODULE(_core, m) {
   m.attr("CONSTANTS_FIELDS") = fields_of(k::CONSTANTS_FIELDS);
   m.attr("STEP_FIELDS") = fields_of(k::STEP_FIELDS);
   m.attr("ESTIMATE_FIELDS") = fields_of(k::ESTIMATE_FIELDS);
+  m.attr("CLOCK_FIELDS") = fields_of(k::CLOCK_FIELDS);
   m.attr("PATH_ROW") = k::PATH_ROW;
   m.attr("READING_OK") = k::READING_OK;
   m.attr("READING_UNCHANGED") = k::READING_UNCHANGED;

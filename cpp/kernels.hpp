@@ -906,6 +906,10 @@ constexpr Field ESTIMATE_FIELDS[] = {
     {"new_R_df", 3, 3},  {"new_xd_df", 6, 0}, {"rho_span", 6, 0}, {"rho_inf", 6, 0},
     {"rho_decay", 0, 0}, {"k", 6, 0},       {"inv_one_minus_w", 0, 0}, {"xi_max", 0, 0},
 };
+// a controller's clock (NaN where not yet known) and the last estimate's max |xi|
+constexpr Field CLOCK_FIELDS[] = {
+    {"t_last", 0, 0}, {"offset", 0, 0}, {"longest", 0, 0}, {"t0", 0, 0}, {"peak", 0, 0},
+};
 
 template <size_t N>
 constexpr Index offset_of(const Field (&fields)[N], size_t index) {
@@ -935,6 +939,7 @@ enum EstimateField : size_t {
 
 constexpr Index K(ConstantsField f) { return offset_of(CONSTANTS_FIELDS, f); }
 constexpr Index S(StepField f) { return offset_of(STEP_FIELDS, f); }
+enum ClockField : size_t { C_T_LAST, C_OFFSET, C_LONGEST, C_T0, C_PEAK };
 constexpr Index E(EstimateField f) { return offset_of(ESTIMATE_FIELDS, f); }
 
 constexpr int PATH_ROW = 20;  // a minimum-jerk path row: [t_start, T, p_a (3), R_a (3 x 3), d (6)]

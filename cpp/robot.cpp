@@ -83,6 +83,13 @@ Mat PinocchioRobot::M() const {
   return {M.data(), M.rows(), M.cols(), 1, M.outerStride()};
 }
 Vec PinocchioRobot::nle() const { return {impl_->data->nle.data(), impl_->data->nle.size(), 1}; }
+Mat PinocchioRobot::rotation() const {
+  auto& R = impl_->data->oMf[impl_->frame].rotation();
+  return {R.data(), 3, 3, 1, 3};
+}
+Vec PinocchioRobot::translation() const {
+  return {impl_->data->oMf[impl_->frame].translation().data(), 3, 1};
+}
 Vec PinocchioRobot::g() const { return {impl_->data->g.data(), impl_->data->g.size(), 1}; }
 
 }  // namespace coopctrl

@@ -36,6 +36,9 @@ class PinocchioRobot {
   Mat M() const;
   Vec nle() const;
   Vec g() const;
+  /// The frame's placement in data.oMf: rotation (3, 3) and translation (3,).
+  Mat rotation() const;
+  Vec translation() const;
 
  private:
   struct Impl;
