@@ -395,9 +395,7 @@ class CooperativeController(ABC):
             self._v_plausible = np.where(
                 np.isfinite(limit) & (limit > 0.0), safety.max_speed_factor * limit, np.inf
             )
-        self.wrench_filter = (
-            wrench_filter if isinstance(wrench_filter, WrenchFilter) else None
-        )
+        self.wrench_filter = wrench_filter if isinstance(wrench_filter, WrenchFilter) else None
         self._alpha_asked = None if isinstance(wrench_filter, WrenchFilter) else wrench_filter
         self._filter_proposed: WrenchFilter | None = None
         #: Sampled sensing: the force-loop gain ``g`` the filter was designed for.
@@ -412,6 +410,9 @@ class CooperativeController(ABC):
         #: the compiled regular step (:meth:`_refresh_compiled_step`), ``None`` when the state
         #: or the configuration is not one it takes; ``_compiled_key`` is what it was built on
         self._compiled_step = self._compiled_key = self._compiled_built = None
+        #: Steps taken in one compiled call (:meth:`step` on a regular step of a built-in
+        #: configuration); the others went through the Python path.
+        self.compiled_steps = 0
         self._period_given = period is not None
         if period is not None:
             self._set_period(positive("period", period))
@@ -824,9 +825,7 @@ class CooperativeController(ABC):
         else:
             return
         key = (filter_state, alpha, good, ns, *posture)
-        if self._compiled_key is not None and all(
-            a is b for a, b in zip(key, self._compiled_key)
-        ):
+        if self._compiled_key is not None and all(a is b for a, b in zip(key, self._compiled_key)):
             self._compiled_step = self._compiled_built
             return
         path, estimate = reference
@@ -845,6 +844,7 @@ class CooperativeController(ABC):
     def _compiled_step_taken(self, t: float) -> None:
         """After the compiled step took a step at the controller's time ``t``."""
         self._pending = (t, self.robot.terms, self._tau_in)
+        self.compiled_steps += 1
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, wrench: np.ndarray) -> np.ndarray:
         """One control step on this robot's own measurements.

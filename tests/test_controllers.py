@@ -453,6 +453,9 @@ def test_the_compiled_step_equals_the_step_through_the_public_interfaces():
         F = plant.step(taus)
     assert np.linalg.norm(plant.object_twist()[:3]) > 1e-3  # in motion
     assert worst < 1e-9, worst
+    n = round(cfg.duration / cfg.dt)
+    assert [c.compiled_steps for c in compiled] == [n - 1] * 2  # all but the first
+    assert [c.compiled_steps for c in python] == [0, 0]
     for c in (*compiled, *python):
         assert not c.faults.safe_mode and not c.faults.replaced
     assert np.allclose(compiled[1].estimate[0], python[1].estimate[0], atol=1e-12)
@@ -477,3 +480,57 @@ def test_constructors_refuse_a_negative_box_two_hands_at_one_point_and_a_one_axi
         FollowerController(_hands(2)[1], team, 1, one_axis)
     scalar = PrescribedPerformanceEstimator(ExponentialPerformance(0.5, 0.01, 1.0), 1.0, c=0.5)
     FollowerController(_hands(2)[1], team, 1, scalar)  # one value for every axis: fine
+
+
+def test_the_one_call_step_equals_the_three_phase_step_through_faults():
+    """``step`` takes a regular step in one compiled call and hands any other to the Python
+    path before changing anything; ``prepare``, ``torque``, ``commit`` always take the Python
+    path. Fed the same closed-loop inputs with a dropout, a spike, a run of stuck readings, a
+    refused time and a state beyond the velocity limits, both give the same torques bit for
+    bit, the same faults and the same estimate, and the one-call step is taken on the regular
+    steps between the faults."""
+    from coopctrl.errors import ClockError
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
+
+    cfg = Youbots3DConfig(duration=0.5, hold=0.05, segment=1.5, travel_x=0.3, travel_y=0.1)
+    one, three = build(cfg, "exact"), build(cfg, "exact")
+    plant, n = one.plant, round(cfg.duration / cfg.dt)
+
+    def three_phase(c, t, q, v, F):
+        c.prepare(t, q, v)
+        tau = c.torque(F)
+        c.commit()
+        return tau
+
+    F, stuck = plant.last_wrenches.copy(), None
+    for k in range(n):
+        t, states = k * cfg.dt, [plant.robot_state(i) for i in range(2)]
+        reads = F.copy()
+        if k == 100:
+            reads[1][:] = np.nan  # a dropout
+        if k == 150:
+            reads[0] *= 40.0  # a spike
+        if k == 200:
+            stuck = reads[1].copy()
+        if 200 < k < 205:
+            reads[1] = stuck  # the same reading while the object moves
+        if k == 250:  # a refused time and an impossible velocity change nothing
+            for c3, c1 in zip(three.controllers, one.controllers):
+                for step in (c1.step, lambda *a, c=c3: three_phase(c, *a)):
+                    with pytest.raises(ClockError):
+                        step(t - 0.5, *states[0], reads[0])
+            fast = states[1][1] * 0.0 + 1e3
+            with pytest.raises(NonFiniteInputError):
+                one.controllers[1].step(t, states[1][0], fast, reads[1])
+            with pytest.raises(NonFiniteInputError):
+                three_phase(three.controllers[1], t, states[1][0], fast, reads[1])
+        taus = [c.step(t, *states[i], reads[i]) for i, c in enumerate(one.controllers)]
+        for i, c in enumerate(three.controllers):
+            assert np.array_equal(three_phase(c, t, *states[i], reads[i]), taus[i]), (k, i)
+        F = plant.step(taus)
+    for c1, c3 in zip(one.controllers, three.controllers):
+        assert c1.faults == c3.faults
+        assert c3.compiled_steps == 0 and c1.compiled_steps > 0.9 * n
+    assert one.controllers[1].faults.dropouts == 1 and one.controllers[0].faults.spikes == 1
+    assert one.controllers[1].faults.nonfinite == 1 and one.controllers[0].faults.clock == 1
+    assert np.array_equal(one.controllers[1].estimate[0], three.controllers[1].estimate[0])

@@ -249,6 +249,15 @@ def test_the_compiled_core_refuses_what_would_write_out_of_bounds():
         kern.commanded_acceleration(np.zeros(6), np.zeros(3), 0.0, 0.0, 1.0, 1.0)
     with pytest.raises(TypeError, match="a number or an array of numbers"):
         kern.commanded_acceleration("x", 0.0, 0.0, 0.0, 1.0, 1.0)
+    with pytest.raises(ValueError, match="model: a Pinocchio model expected"):
+        kern.RobotTerms(object(), object(), 0, *([np.zeros(6)] * 7), np.zeros((30, 9)))
+    robot = coopctrl.load_robot("youbot")
+    other = pin.buildSampleModelManipulator()
+    with pytest.raises(ValueError, match="data: not the data of this model"):
+        kern.RobotTerms(robot.model, other.createData(), 0, *([np.zeros(6)] * 7),
+                        np.zeros((30, 9)))  # fmt: skip
+    with pytest.raises(ValueError, match="q, v: float64 numpy vectors"):
+        robot._core.update(np.zeros(3), np.zeros(robot.nv))
     # integer arrays and lists are read as numbers, as numbers are
     got = kern.commanded_acceleration(np.arange(3), [0.0, 1.0, 2.0], 0.0, 0.0, 1.0, np.ones(3))
     assert np.array_equal(got, -2.0 * np.arange(3.0))
@@ -279,3 +288,16 @@ def test_joint_table_refuses_a_joint_it_cannot_difference():
     model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
     with pytest.raises(ConfigurationError, match="'ball'"):
         joint_table(model)
+
+
+def test_the_core_refuses_a_pinocchio_release_it_was_not_built_against():
+    """The core shares Pinocchio's Model and Data types with the pin wheel it was built against:
+    under another release coopctrl does not import, and says why and what to do."""
+    import subprocess
+    import sys
+
+    code = "import pinocchio; pinocchio.__version__ = '0.0.1'; import coopctrl"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode != 0
+    assert f"built against Pinocchio {pin.__version__}" in out.stderr
+    assert "has 0.0.1: reinstall coopctrl" in out.stderr

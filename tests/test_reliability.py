@@ -141,6 +141,7 @@ def test_the_real_time_factor_leaves_out_the_first_step():
     start = time.perf_counter()
     log = run_closed_chain(setup.plant, setup.controllers, cfg.duration, setup.sensors)
     elapsed = time.perf_counter() - start
-    assert len(calls) > 100  # the slow first step was taken, and the others
+    # the slow first step was taken, and the others (in the compiled step once it is built)
+    assert calls and len(calls) + ctrl.compiled_steps > 100
     assert elapsed - log.wall_time_s >= 1.0  # the first step's second is not in the wall time
     assert run_metrics(log, setup.trajectory)["realtime_factor"] == cfg.duration / log.wall_time_s

@@ -66,6 +66,27 @@ def test_jacobian_is_the_derivative_of_the_grasp_pose(name, seed):
 
 @settings(max_examples=12)
 @given(name=robot_names, seed=seeds)
+def test_the_compiled_pinocchio_pass_is_the_python_bindings_pass(name, seed):
+    """``update`` runs Pinocchio in C++ on the robot's own model and data (one crossing); the
+    same algorithms called through Pinocchio's Python bindings on a second data give the same
+    M (both triangles: C++ fills the upper one only), h, g, frame Jacobian, drift and
+    placement, bit for bit."""
+    robot = ROBOTS[name]
+    q, v = _state(robot, seed)
+    terms = robot.update(q, v)
+    model, data, frame = robot.model, robot.model.createData(), robot.grasp_frame
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    pin.computeAllTerms(model, data, q, v)
+    assert np.array_equal(terms.M, data.M) and np.array_equal(terms.M, terms.M.T)
+    assert np.array_equal(terms.h, data.nle) and np.array_equal(terms.g, data.g)
+    assert np.array_equal(terms.J, pin.getFrameJacobian(model, data, frame, lwa))
+    assert np.array_equal(terms.dJv, pin.getFrameClassicalAcceleration(model, data, frame, lwa))
+    assert np.array_equal(terms.pose.homogeneous, data.oMf[frame].homogeneous)
+    assert np.allclose(terms.twist, terms.J @ v, rtol=1e-12, atol=1e-12)
+
+
+@settings(max_examples=12)
+@given(name=robot_names, seed=seeds)
 def test_drift_is_the_time_derivative_of_J_v(name, seed):
     robot = ROBOTS[name]
     q, v = _state(robot, seed)
