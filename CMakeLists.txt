@@ -1,6 +1,7 @@
 # coopctrl's compiled control core (coopctrl._core), built by `pip install -e .` through
-# scikit-build-core with nanobind; numpy's C API for the arrays. Plain C++17 loops, and one unit
-# (cpp/robot.cpp) with Pinocchio's algorithms, which the pin wheel ships compiled.
+# scikit-build-core with nanobind; numpy's C API for the arrays. Plain C++17 loops, and two units
+# (cpp/robot.cpp, cpp/closed_chain.cpp) with Pinocchio's algorithms, which the pin wheel ships
+# compiled.
 cmake_minimum_required(VERSION 3.18)
 project(coopctrl_core LANGUAGES CXX)
 
@@ -36,10 +37,10 @@ set(boost_python "boost_python${Python_VERSION_MAJOR}${Python_VERSION_MINOR}")
 
 # NOMINSIZE: nanobind optimises for size (-Os) by default, which slows small loops down (and
 # header-only Pinocchio 8 x); NB_STATIC: nanobind's runtime linked in, one shared object
-nanobind_add_module(_core NOMINSIZE NB_STATIC cpp/core.cpp cpp/robot.cpp)
+nanobind_add_module(_core NOMINSIZE NB_STATIC cpp/core.cpp cpp/robot.cpp cpp/closed_chain.cpp)
 target_include_directories(_core PRIVATE "${numpy_INCLUDE_DIR}")
-# only robot.cpp sees Pinocchio, boost and Eigen: the other units build in seconds
-set_source_files_properties(cpp/robot.cpp PROPERTIES
+# only these see Pinocchio, boost and Eigen: core.cpp builds in seconds
+set_source_files_properties(cpp/robot.cpp cpp/closed_chain.cpp PROPERTIES
   INCLUDE_DIRECTORIES "${cmeel_PREFIX}/include;${cmeel_PREFIX}/include/eigen3"
   COMPILE_DEFINITIONS "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION;BOOST_MPL_LIMIT_LIST_SIZE=30;\
 BOOST_MPL_LIMIT_VECTOR_SIZE=30;BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS;\

@@ -403,6 +403,54 @@ class ControlStep {
   std::vector<double> zero_;
 };
 
+/// The closed-chain plant's step on its own state arrays q (nq,), v (nv,) and accelerations
+/// a (nv,), written in place (robot.hpp, ClosedChain).
+class ClosedChainDynamics {
+ public:
+  ClosedChainDynamics(nb::handle model, nb::handle data, nb::handle constraint_models,
+                      nb::handle constraint_datas, nb::handle settings, nb::handle q,
+                      nb::handle v, nb::handle a)
+      : chain_(model.ptr(), data.ptr(), constraint_models.ptr(), constraint_datas.ptr(),
+               settings.ptr()),
+        owners_{nb::borrow(model), nb::borrow(data), nb::borrow(constraint_models),
+                nb::borrow(constraint_datas), nb::borrow(settings)},
+        q_(q, "q"), v_(v, "v"), a_(a, "a") {
+    q_.vector(chain_.nq(), "q");
+    v_.vector(chain_.nv(), "v");
+    a_.vector(chain_.nv(), "a");
+    tau_.resize(static_cast<size_t>(chain_.nv()));
+  }
+
+  /// The accelerations (into a) and each grasp's wrench (into wrenches, (n, 6)) for the
+  /// torques tau (nv,) at the current state; whether the accelerations are finite.
+  bool evaluate(nb::handle tau, Array wrenches) {
+    if (!copy_state(tau.ptr(), tau_)) throw nb::value_error("tau: a float64 (nv,) vector");
+    const Mat F = mat_of(wrenches, chain_.n_constraints(), 6);
+    const Vec q = contiguous(q_), v = contiguous(v_), a = contiguous(a_);
+    return chain_.evaluate(q.p, v.p, tau_.data(), a, F);
+  }
+
+  /// evaluate, then (when the accelerations are finite) the semi-implicit Euler step
+  /// v += dt a, q = q (+) dt v; whether it stepped.
+  bool step(nb::handle tau, double dt, Array wrenches) {
+    if (!evaluate(tau, wrenches)) return false;
+    chain_.integrate(q_.vector(), v_.vector(), a_.vector(), dt);
+    return true;
+  }
+
+ private:
+  static Vec contiguous(const Bound& b) {
+    const Vec x = b.vector();
+    if (x.s != 1) throw nb::value_error("the plant's state arrays must be contiguous");
+    return x;
+  }
+
+  coopctrl::ClosedChain chain_;
+  nb::object owners_[5];
+  Bound q_, v_, a_;
+  std::vector<double> tau_;
+};
+
 }  // namespace
 
 NB_MODULE(_core, m) {
@@ -523,6 +571,13 @@ NB_MODULE(_core, m) {
       .def("update", &RobotTerms::update, "q"_a, "v"_a)
       .def_rw("rcond_min", &RobotTerms::rcond_min)
       .def_rw("damping", &RobotTerms::damping);
+  nb::class_<ClosedChainDynamics>(m, "ClosedChainDynamics")
+      .def(nb::init<nb::handle, nb::handle, nb::handle, nb::handle, nb::handle, nb::handle,
+                    nb::handle, nb::handle>(),
+           "model"_a, "data"_a, "constraint_models"_a, "constraint_datas"_a, "settings"_a,
+           "q"_a, "v"_a, "a"_a)
+      .def("evaluate", &ClosedChainDynamics::evaluate, "tau"_a, "wrenches"_a)
+      .def("step", &ClosedChainDynamics::step, "tau"_a, "dt"_a, "wrenches"_a);
   nb::class_<ControlStep>(m, "ControlStep")
       .def(nb::init<nb::handle, nb::handle, nb::handle, nb::handle, nb::handle, nb::handle,
                     nb::handle, nb::handle, nb::handle, nb::handle, nb::handle, nb::handle,

@@ -45,4 +45,34 @@ class PinocchioRobot {
   std::unique_ptr<Impl> impl_;
 };
 
+/// The closed-chain plant's dynamics: robots and a free object in one Pinocchio model, joined
+/// by 6-D rigid constraints (Python's RigidConstraintModel vector, its data and proximal
+/// settings, borrowed like PinocchioRobot's).
+class ClosedChain {
+ public:
+  ClosedChain(PyObject* model, PyObject* data, PyObject* constraint_models,
+              PyObject* constraint_datas, PyObject* settings);
+  ~ClosedChain();
+  ClosedChain(const ClosedChain&) = delete;
+  ClosedChain& operator=(const ClosedChain&) = delete;
+
+  Index nq() const;
+  Index nv() const;
+  Index n_constraints() const;
+
+  /// constraintDynamics at (q, v, tau): the accelerations into a (nv,), and into wrenches
+  /// (n, 6) each grasp's F_i, the wrench the object exerts on the hand, [force; torque about
+  /// the grasp origin] in world axes (grasp_wrench of the constraint's force). Whether a is
+  /// finite.
+  bool evaluate(const double* q, const double* v, const double* tau, const Vec& a,
+                const Mat& wrenches);
+
+  /// The semi-implicit Euler step after evaluate: v += dt a, q = q (+) dt v, in place.
+  void integrate(const Vec& q, const Vec& v, const Vec& a, double dt);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
 }  // namespace coopctrl
