@@ -41,6 +41,7 @@ from ._core import (  # noqa: F401 - re-exported for the package
     READING_UNCHANGED,
     STEP_FIELDS,
     TORQUE_NONFINITE,
+    ClosedChainDynamics,
     ControlStep,
     RobotTerms,
     check_reading,

@@ -52,7 +52,9 @@ ClosedChain::ClosedChain(PyObject* model, PyObject* data, PyObject* constraint_m
     throw std::invalid_argument("constraint_datas: one per constraint model");
   }
   for (const auto& cm : *d.constraints) {
-    if (cm.size() != 6) throw std::invalid_argument("constraint_models: 6-D constraints only");
+    if (cm.type != pinocchio::CONTACT_6D) {
+      throw std::invalid_argument("constraint_models: 6-D constraints only");
+    }
   }
   d.q.resize(d.model->nq);
   d.q_next.resize(d.model->nq);

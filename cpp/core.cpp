@@ -422,9 +422,16 @@ class ClosedChainDynamics {
   }
 
   /// The accelerations (into a) and each grasp's wrench (into wrenches, (n, 6)) for the
-  /// torques tau (nv,) at the current state; whether the accelerations are finite.
+  /// torques tau at the current state: the robots' (their dofs come first in the model) or
+  /// the whole model's; the rest, the object's, are zero. Whether the accelerations are finite.
   bool evaluate(nb::handle tau, Array wrenches) {
-    if (!copy_state(tau.ptr(), tau_)) throw nb::value_error("tau: a float64 (nv,) vector");
+    ConstArray given;
+    if (!given.load(tau.ptr()) || given.ndim() != 1 || given.shape(0) > chain_.nv()) {
+      throw nb::value_error("tau: a float64 vector of at most nv entries");
+    }
+    for (Index i = 0; i < chain_.nv(); ++i) {
+      tau_[i] = i < given.shape(0) ? given.data()[i * given.stride(0)] : 0.0;
+    }
     const Mat F = mat_of(wrenches, chain_.n_constraints(), 6);
     const Vec q = contiguous(q_), v = contiguous(v_), a = contiguous(a_);
     return chain_.evaluate(q.p, v.p, tau_.data(), a, F);

@@ -82,6 +82,37 @@ def test_passive_chain_conserves_kinetic_energy():
     assert plant.grasp_error() < 1e-5
 
 
+def test_the_compiled_plant_step_is_the_python_bindings_step():
+    """The plant's step runs Pinocchio in C++ on its own model, data and constraints; the same
+    step through Pinocchio's Python bindings (constraintDynamics on a second data, the
+    constraint's force carried to world axes, v += dt a, q = q (+) dt v) gives the same state
+    and wrenches, bit for bit, from a moving state."""
+    setup = build(Youbots3DConfig(duration=0.3), "exact")
+    plant = setup.plant
+    rng = np.random.default_rng(3)
+    torques = [0.3 * rng.normal(size=r.nv) for r in plant.robots]  # within the effort limits
+    plant.set_state(plant.q, rng.uniform(-0.05, 0.05, plant.model.nv))
+    q, v, tau = plant.q.copy(), plant.v.copy(), plant.full_torque(torques)
+    model, data = plant.model, plant.model.createData()
+    datas = pin.StdVec_RigidConstraintData()
+    for cm in plant.constraint_models:
+        datas.append(cm.createData())
+    pin.initConstraintDynamics(model, data, plant.constraint_models, datas)
+    prox = pin.ProximalSettings(1e-12, 1e-12, 1e-8, 20)
+    a = pin.constraintDynamics(model, data, q, v, tau, plant.constraint_models, datas, prox)
+    wrenches = []
+    for i, cm in enumerate(plant.constraint_models):
+        R = data.oMi[cm.joint1_id].rotation @ cm.joint1_placement.rotation
+        lam = data.lambda_c[6 * i : 6 * i + 6]
+        wrenches.append(np.concatenate([R @ lam[:3], R @ lam[3:]]))
+    v_next = v + plant.dt * a
+    q_next = pin.integrate(model, q, plant.dt * v_next)
+    F = plant.step(torques)
+    assert plant.saturated == 0
+    assert np.array_equal(plant.v, v_next) and np.array_equal(plant.q, q_next)
+    assert np.allclose(F, wrenches, rtol=1e-13, atol=1e-12)
+
+
 def test_constraint_wrench_matches_robot_alone_inverse_dynamics():
     """F_i from lambda_c equals what robot i's own dynamics say: J^T F = M a + h - tau."""
     setup = build(Youbots3DConfig(duration=0.3), "exact")

@@ -196,21 +196,19 @@ class ClosedChainPlant(Plant):
             )
             self.constraint_models.append(cm)
             self._grasp_frames.append(frame)
-        # pinocchio copies a Frame at every model.frames[f]: keep what the step needs, the
-        # parent joint's world rotation (a view of the data, updated by every evaluation) and
-        # the frame's rotation in that joint
-        self._grasp_frame_rotations = [
-            (self.data.oMi[model.frames[f].parentJoint].rotation,
-             model.frames[f].placement.rotation.copy())
-            for f in self._grasp_frames
-        ]  # fmt: skip
         self.constraint_datas = pin.StdVec_RigidConstraintData()
         for cm in self.constraint_models:
             self.constraint_datas.append(cm.createData())
         pin.initConstraintDynamics(model, self.data, self.constraint_models, self.constraint_datas)
         self._prox = pin.ProximalSettings(1e-12, 1e-12, 1e-8, 20)
-        self.tau = np.zeros(model.nv)
-        self._lambda = np.zeros(6 * self.n_robots)
+        # the state, written in place by the compiled step (constraintDynamics, the grasps'
+        # wrenches, the semi-implicit Euler step in one call on this model and data)
+        self.q, self.v, self._a = np.zeros(model.nq), np.zeros(model.nv), np.zeros(model.nv)
+        self._wrenches = np.zeros((self.n_robots, 6))  # of the last evaluation
+        self._dynamics = kern.ClosedChainDynamics(
+            model, self.data, self.constraint_models, self.constraint_datas, self._prox,
+            self.q, self.v, self._a,
+        )  # fmt: skip
         self.set_state(pin.neutral(model))
         self._placed = False  # a neutral pose is not a grasp: initial_state places the team
 
@@ -218,10 +216,14 @@ class ClosedChainPlant(Plant):
     def set_state(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
         """Set the whole state (nq,), (nv,) of :attr:`model`; :attr:`last_wrenches` become the
         still hold's (:meth:`hold_wrenches`)."""
-        if q.shape != (self.model.nq,):
-            raise DimensionError(f"q must have shape ({self.model.nq},), got {q.shape}")
-        self.q = np.array(q, dtype=float)
-        self.v = np.zeros(self.model.nv) if v is None else np.array(v, dtype=float)
+        q = np.asarray(q, dtype=float)
+        v = np.zeros(self.model.nv) if v is None else np.asarray(v, dtype=float)
+        if q.shape != (self.model.nq,) or v.shape != (self.model.nv,):
+            raise DimensionError(
+                f"q, v must have shapes ({self.model.nq},), ({self.model.nv},), got {q.shape},"
+                f" {v.shape}"
+            )
+        self.q[:], self.v[:] = q, v
         self.last_wrenches = self.hold_wrenches()
         self._placed = True
 
@@ -261,29 +263,17 @@ class ClosedChainPlant(Plant):
         return tau
 
     def accelerations(self, tau_full: np.ndarray) -> np.ndarray:
-        """Joint accelerations for the whole torque vector at the current state (fills the
-        constraint wrenches)."""
-        a = pin.constraintDynamics(
-            self.model,
-            self.data,
-            self.q,
-            self.v,
-            tau_full,
-            self.constraint_models,
-            self.constraint_datas,
-            self._prox,
-        )
-        self._lambda = self.data.lambda_c.copy()
-        return a
+        """Joint accelerations (nv,) for the whole torque vector at the current state
+        (``pin.constraintDynamics``, compiled; the constraint wrenches are kept for
+        :meth:`wrenches`)."""
+        self._dynamics.evaluate(np.asarray(tau_full, dtype=float), self._wrenches)
+        return self._a.copy()
 
     def wrenches(self) -> np.ndarray:
         """``F_i`` (N, 6): the wrench the object exerts on each end effector at the last
-        evaluation, ``[force; torque about the grasp origin]``, world axes."""
-        out = np.empty((self.n_robots, 6))
-        lam = self._lambda
-        for i, (R_joint, R_in_joint) in enumerate(self._grasp_frame_rotations):
-            kern.grasp_wrench(R_joint, R_in_joint, lam[6 * i : 6 * i + 6], out[i])
-        return out
+        evaluation, ``[force; torque about the grasp origin]``, world axes: the constraint's
+        force on the hand (:func:`coopctrl._kernels.grasp_wrench`)."""
+        return self._wrenches.copy()
 
     def wrenches_for(self, torques) -> np.ndarray:
         """``F_i`` (N, 6) at the current state with these torques, without stepping."""
@@ -291,13 +281,12 @@ class ClosedChainPlant(Plant):
         return self.wrenches()
 
     def _advance(self, tau: np.ndarray) -> np.ndarray:
-        self.tau = tau
-        a = self.accelerations(tau)
-        F = self.wrenches()
-        if not math.isfinite(a.dot(a)):
+        """One compiled call: the accelerations and wrenches at the current state, then
+        ``v += dt a``, ``q = q (+) dt v`` (unchanged when the accelerations are not finite)."""
+        F = np.empty((self.n_robots, 6))
+        if not self._dynamics.step(tau, self.dt, F):
             raise SimulationDivergedError("the closed chain diverged (non-finite accelerations)")
-        self.v = self.v + self.dt * a
-        self.q = pin.integrate(self.model, self.q, self.dt * self.v)
+        self._wrenches[:] = F
         return F
 
     def grasp_error(self) -> float:

@@ -31,6 +31,8 @@ from ..ik import solve_grasp_ik
 from ..object import RigidObject, check_grasp_transform, grasp_jacobian
 from ..sharing import load_shares
 
+_FLOAT = np.dtype(np.float64)
+
 __all__ = [
     "ENGINES", "MAX_DT", "BRAKE_TIME", "Plant", "make_plant", "scene_model", "scene_configuration",
     "solve_grasp_ik",
@@ -146,6 +148,8 @@ class Plant(ABC):
 
     def _index(self, i) -> int:
         """``i`` as a robot index, or :class:`~coopctrl.errors.ConfigurationError`."""
+        if i.__class__ is int and 0 <= i < len(self.robots):
+            return i
         if (
             isinstance(i, bool)
             or not isinstance(i, (int, np.integer))
@@ -199,7 +203,7 @@ class Plant(ABC):
             raise ConfigurationError(
                 "step: the plant is not placed yet; call initial_state (or set_configuration)"
             )
-        tau = self.full_torque(torques)
+        tau = Plant.full_torque(self, torques)  # the robots' (a plant may add its own dofs)
         peak, over = kern.effort_limits(tau, self._limit, self.clip_efforts)
         self.peak_effort_ratio = max(self.peak_effort_ratio, peak)
         if self.clip_efforts:
@@ -225,8 +229,9 @@ class Plant(ABC):
             )
         tau = np.empty(self._limit.size)
         for i, (sl, t) in enumerate(zip(self._v_slices, torques)):
-            t = np.asarray(t, dtype=float)
-            if t.shape != (sl.stop - sl.start,):
+            if not (t.__class__ is np.ndarray and t.dtype == _FLOAT and t.ndim == 1):
+                t = np.asarray(t, dtype=float)
+            if t.ndim != 1 or t.shape[0] != sl.stop - sl.start:
                 raise DimensionError(
                     f"torques[{i}]: robot {i} takes shape ({sl.stop - sl.start},), got {t.shape}"
                 )
