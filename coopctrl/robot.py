@@ -140,6 +140,19 @@ class MobileManipulator:
         self.singular_rcond = 1e-7
         self.damping = 1e-4
 
+    def __reduce__(self):
+        """Pickled (and deep-copied) as what builds it: a new robot with its own data and
+        compiled terms, the same settings."""
+        frame = self.model.frames[self.grasp_frame].name
+        args = (self.model, frame, self.name, self.visual_model, self.q_home)
+        state = {"singular_rcond": self.singular_rcond, "damping": self.damping,
+                 "singular_steps": self.singular_steps}  # fmt: skip
+        return (type(self), args, state)
+
+    def __setstate__(self, state: dict) -> None:
+        for name, value in state.items():
+            setattr(self, name, value)
+
     @property
     def singular_rcond(self) -> float:
         """``J M^-1 J^T`` is near singular when its Cholesky factorisation fails or its

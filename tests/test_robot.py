@@ -302,3 +302,22 @@ def test_appended_model_equals_the_same_robot_from_one_urdf(name):
         )
         J2 = pin.computeFrameJacobian(single, d2, q, tool, pin.LOCAL_WORLD_ALIGNED)
         assert np.abs(J1 - J2).max() < 1e-12
+
+
+def test_a_robot_pickles_and_copies_as_a_new_robot_with_its_own_compiled_terms():
+    """A robot binds its Pinocchio data to the compiled core; pickled or deep-copied it is
+    built again (its own data and core, the same settings), and both compute the same terms
+    without touching each other's."""
+    import copy
+    import pickle
+
+    robot = ROBOTS["youbot"]
+    robot.damping = 2e-4
+    q, v = _state(robot, 5)
+    for other in (pickle.loads(pickle.dumps(robot)), copy.deepcopy(robot)):
+        assert other.data is not robot.data and other.damping == 2e-4
+        M = robot.update(q, v).Lambda.copy()
+        other.update(pin.neutral(other.model), np.zeros(other.nv))
+        assert np.array_equal(robot.terms.Lambda, M)
+        assert np.array_equal(other.update(q, v).Lambda, M)
+    robot.damping = 1e-4
