@@ -998,13 +998,14 @@ class FollowerController(CooperativeController):
         e = kern.buffer_views(self._estimate, kern.ESTIMATE_LAYOUT)
         self._p_df, self._R_df, self._xd_df = e["p_df"], e["R_df"], e["xd_df"]
         self._new = (e["new_p_df"], e["new_R_df"], e["new_xd_df"])
+        self._xi = e["xi"]  # e/rho of a step the compiled estimator took
         #: whether the compiled step evaluates the estimator (a prescribed-performance
         #: estimator with an exponential performance function, six axes); else it is called
         #: from Python through its interface
         self.compiled_estimator = _fill_compiled_estimator(estimator, e)
         self._started = False
         self._aux = self._aux_rate = None
-        self._proposed = None  # (t, t0, aux, aux_rate, barrier, peak) of the prepared step
+        self._proposed = None  # (t, t0, aux, aux_rate, barrier, peak, compiled) of the step
         #: Steps at which the estimator met its barrier (``|e_j/rho_j| >= xi_max``, clipped).
         self.barrier_events = 0
         self._xi_max = getattr(estimator, "xi_max", None)  # prescribed-performance estimators
@@ -1078,11 +1079,11 @@ class FollowerController(CooperativeController):
         super()._compiled_step_taken(t)
         peak = self._clock.item(_PEAK)
         self.estimator.last_max_abs_xi = peak
-        self._proposed = (t, self._clock.item(_T0), None, None, False, peak)
+        self._proposed = (t, self._clock.item(_T0), None, None, False, peak, True)
 
     def _compiled_reference_done(self, t, peak):
         self.estimator.last_max_abs_xi = peak
-        self._proposed = (t, self._t0, None, None, peak >= self._xi_max, peak)
+        self._proposed = (t, self._t0, None, None, peak >= self._xi_max, peak, True)
 
     def _reference(self, t, p_o, R_o, xd_o):
         est = self.estimator
@@ -1112,11 +1113,11 @@ class FollowerController(CooperativeController):
         xd_new[:] = xd_df
         peak = est.last_max_abs_xi if self._xi_max is not None else 0.0
         barrier = self._xi_max is not None and peak >= self._xi_max
-        self._proposed = (t, t0, aux, aux_rate, barrier, peak)
+        self._proposed = (t, t0, aux, aux_rate, barrier, peak, False)
         return p_df, R_df, xd_df, xdd_df
 
     def _commit_reference(self) -> None:
-        t, t0, aux, aux_rate, barrier, peak = self._proposed
+        t, t0, aux, aux_rate, barrier, peak, _ = self._proposed
         if barrier:
             if self.barrier_events == 0:
                 warnings.warn(
@@ -1136,5 +1137,7 @@ class FollowerController(CooperativeController):
         """``xi = e/rho`` (6,) of the last prepared step (prescribed-performance estimators)."""
         if self._proposed is None or not hasattr(self.estimator, "normalized_error"):
             return None
+        if self._proposed[6]:  # computed by the compiled estimate, as the estimator would
+            return self._xi.copy()
         t, t0 = self._proposed[:2]
         return self.estimator.normalized_error(t - t0, self.last_error)

@@ -251,19 +251,20 @@ inline std::pair<Value, Value> exponential_performance(const Value& span, const 
 /// (22)-(23) per axis with the barrier saturation: xi = e/rho with e = error/(1 - w);
 /// (22) xd = 2k artanh(xi); (23) xdd = 2k (ed - xi rhod)/(rho (1 - xi^2)) with
 /// ed = (xd_o - xd)/(1 - w); on an axis with |xi| >= xi_max the law uses xi clipped and its
-/// acceleration is zero. Returns (xd, xdd, max |xi| unclipped).
+/// acceleration is zero. Returns (xd, xdd, max |xi| unclipped, xi unclipped).
 struct Rates {
   Value xd, xdd;
   double peak;
+  Value xi;  // e/rho unclipped
 };
 
 inline Rates prescribed_performance_rates(const Value& error, const Value& xd_o,
                                           const Value& rho, const Value& rho_rate,
                                           const Value& k, double inv_one_minus_w,
                                           double xi_max) {
-  Rates out{elementwise({&error, &xd_o, &rho, &rho_rate, &k}), Value(), 0.0};
+  Rates out{elementwise({&error, &xd_o, &rho, &rho_rate, &k}), Value(), 0.0, Value()};
   out.xdd = out.xd;
-  Value xi_raw = out.xd;
+  Value& xi_raw = out.xi = out.xd;
   for (Index i = 0; i < out.xd.size(); ++i) {
     const double raw = error.at(i) * inv_one_minus_w / rho.at(i);
     xi_raw[i] = raw;
@@ -905,6 +906,7 @@ constexpr Field ESTIMATE_FIELDS[] = {
     {"p_df", 3, 0},      {"R_df", 3, 3},    {"xd_df", 6, 0},     {"new_p_df", 3, 0},
     {"new_R_df", 3, 3},  {"new_xd_df", 6, 0}, {"rho_span", 6, 0}, {"rho_inf", 6, 0},
     {"rho_decay", 0, 0}, {"k", 6, 0},       {"inv_one_minus_w", 0, 0}, {"xi_max", 0, 0},
+    {"xi", 6, 0},  // the step's e/rho, unclipped (FollowerController.normalized_error)
 };
 // a controller's clock (NaN where not yet known) and the last estimate's max |xi|
 constexpr Field CLOCK_FIELDS[] = {
@@ -934,7 +936,7 @@ enum StepField : size_t {
 };
 enum EstimateField : size_t {
   E_P, E_R, E_XD, E_NEW_P, E_NEW_R, E_NEW_XD, E_SPAN, E_RHO_INF, E_DECAY, E_K, E_INV_1MW,
-  E_XI_MAX
+  E_XI_MAX, E_XI
 };
 
 constexpr Index K(ConstantsField f) { return offset_of(CONSTANTS_FIELDS, f); }
@@ -998,6 +1000,7 @@ inline double prescribed_performance_reference(const Vec& s, const Vec& e, doubl
     xd_new[i] = xd.at(i);
     xd_d[i] = xd.at(i);
     xdd_d[i] = xdd.at(i);
+    e[E(E_XI) + i] = rates.xi.at(i);
   }
   for (int i = 0; i < 3; ++i) {
     p_d[i] = p_new[i];

@@ -534,3 +534,24 @@ def test_the_one_call_step_equals_the_three_phase_step_through_faults():
     assert one.controllers[1].faults.dropouts == 1 and one.controllers[0].faults.spikes == 1
     assert one.controllers[1].faults.nonfinite == 1 and one.controllers[0].faults.clock == 1
     assert np.array_equal(one.controllers[1].estimate[0], three.controllers[1].estimate[0])
+
+
+def test_the_compiled_estimates_normalized_error_is_the_estimators():
+    """A follower whose estimate the compiled step computes reports the ``e/rho`` that step
+    computed; it is what the estimator's own ``normalized_error`` gives at that step, to the
+    bit, on a run in motion."""
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
+
+    cfg = Youbots3DConfig(duration=0.4, hold=0.05, segment=1.5, travel_x=0.3, travel_y=0.1)
+    setup = build(cfg, "exact")
+    plant, follower = setup.plant, setup.controllers[1]
+    F, peak = plant.last_wrenches.copy(), 0.0
+    for k in range(round(cfg.duration / cfg.dt)):
+        states = [plant.robot_state(i) for i in range(2)]
+        taus = [c.step(k * cfg.dt, *states[i], F[i]) for i, c in enumerate(setup.controllers)]
+        t, t0 = follower._proposed[:2]
+        expected = follower.estimator.normalized_error(t - t0, follower.last_error)
+        assert np.array_equal(follower.normalized_error(), expected), k
+        peak = max(peak, np.max(np.abs(expected)))
+        F = plant.step(taus)
+    assert follower.compiled_steps > 300 and peak > 1e-3

@@ -76,6 +76,7 @@ PROCESS_SCENARIOS = ("youbots-3d",)
 #: The timing modes of the plant server.
 MODES = ("lockstep", "real-time")
 _STOP = -1.0  # a state message whose step is this ends a robot process
+_STOP_MESSAGE = np.array([_STOP]).tobytes()
 _SERVER = "server"  # the server's user name and the last byte of its Zenoh id (ff)
 #: The largest readings' age a process team takes, ``--delay`` + ``--jitter`` [steps] (the
 #: sampled loop's edge is below 1 from 4 steps on: the bound is for the memory and the design).
@@ -701,7 +702,7 @@ class RemoteController:
     def stop(self) -> None:
         """End the robot process."""
         with contextlib.suppress(Exception):
-            self._pub.put(np.array([_STOP]).tobytes())
+            self._pub.put(_STOP_MESSAGE)
 
 
 class _TickBrake:
@@ -964,42 +965,48 @@ def run_robot(
     last = [time.monotonic()]
     publisher = session.declare_publisher(torque_key(team, index))
     size = 2 + nq + nv + 6  # step, time, q, v, the wrist wrench
+    has_xi = hasattr(controller, "normalized_error")
 
     def on_state(sample) -> None:
-        raw = bytes(sample.payload.to_bytes())
+        raw = sample.payload.to_bytes()
         last[0] = time.monotonic()
         if done.is_set():
             return
-        data = np.frombuffer(raw, dtype=np.float64) if len(raw) % 8 == 0 else np.empty(0)
-        if data.size == 1 and data[0] == _STOP:
+        if raw == _STOP_MESSAGE:
             done.set()
             return
-        k = data[0] if data.shape == (size,) else np.nan
-        if not (np.isfinite(k) and k > last_step[0] and k == int(k)):
+        k = math.nan
+        if len(raw) == 8 * size:  # one copy, which q, v and F are views of
+            data = np.frombuffer(raw, dtype=np.float64).copy()
+            k = data.item(0)
+        if not (math.isfinite(k) and k > last_step[0] and k == int(k)):
+            whole = len(raw) % 8 == 0 and len(raw) > 0
+            first = np.frombuffer(raw[:8], dtype=np.float64)[0] if whole else "none"
             failure.append(ProtocolError(
                 f"robot {index}: a state message from the plant server after step"
                 f" {int(last_step[0])} of {len(raw)} bytes (expected {8 * size}) for step"
-                f" {data[0] if data.size else 'none'}: malformed or out of sequence, the"
-                " process stops"
+                f" {first}: malformed or out of sequence, the process stops"
             ))  # fmt: skip
             done.set()
             return
         last_step[0] = k
-        t = float(data[1])
-        q, v, F = data[2 : 2 + nq].copy(), data[2 + nq : 2 + nq + nv].copy(), data[-6:].copy()
+        q, v, F = data[2 : 2 + nq], data[2 + nq : 2 + nq + nv], data[-6:]
         try:
-            tau = controller.step(t, q, v, F)
+            tau = controller.step(data.item(1), q, v, F)
         except CoopCtrlError as exc:  # refused: the process stops and says why
             exc.args = (f"robot {index} at step {int(k)}: {exc}",)
             failure.append(exc)
             done.set()
             return
-        xi = controller.normalized_error() if hasattr(controller, "normalized_error") else None
-        reply = np.concatenate([[k], tau, controller.last_error,
-                                np.full(6, np.nan) if xi is None else xi,
-                                [float(controller.faults.safe_mode)]])  # fmt: skip
+        reply = np.empty(14 + nv)  # step, torques, pose error, e/rho (NaN: none), safe mode
+        reply[0] = k
+        reply[1 : 1 + nv] = tau
+        reply[1 + nv : 7 + nv] = controller.last_error
+        xi = controller.normalized_error() if has_xi else None
+        reply[7 + nv : 13 + nv] = np.nan if xi is None else xi
+        reply[-1] = float(controller.faults.safe_mode)
         try:
-            publisher.put(reply.astype(np.float64).tobytes())
+            publisher.put(reply.tobytes())
         except Exception:  # zenoh's ZError: the session closed under a late callback
             if done.is_set():
                 return
