@@ -112,8 +112,7 @@ class MobileManipulator:
             raise UnknownFrameError(
                 f"grasp_frame {grasp_frame!r} is not in the model; frames: {names}"
             )
-        self.model = model
-        self.data = model.createData()
+        self._model, self._data = model, model.createData()  # the compiled core binds both
         self.name = name
         self.visual_model = visual_model
         self.grasp_frame = model.getFrameId(grasp_frame)
@@ -173,6 +172,16 @@ class MobileManipulator:
     @damping.setter
     def damping(self, value: float) -> None:
         self._core.damping = positive("damping", value)
+
+    @property
+    def model(self) -> pin.Model:
+        """The Pinocchio model (read-only: the compiled core is bound to it)."""
+        return self._model
+
+    @property
+    def data(self) -> pin.Data:
+        """The Pinocchio data :meth:`update` writes (read-only, likewise)."""
+        return self._data
 
     @property
     def nq(self) -> int:

@@ -321,3 +321,5 @@ def test_a_robot_pickles_and_copies_as_a_new_robot_with_its_own_compiled_terms()
         assert np.array_equal(robot.terms.Lambda, M)
         assert np.array_equal(other.update(q, v).Lambda, M)
     robot.damping = 1e-4
+    with pytest.raises(AttributeError):  # the core is bound to them: no silent rebinding
+        robot.data = robot.model.createData()
