@@ -97,7 +97,6 @@ class Value {
   static constexpr Index kInline = 36;
   Value(int dims, Index r, Index c) : ndim(dims), rows(r), cols(c) {
     if (size() > kInline) heap_.assign(static_cast<size_t>(size()), 0.0);
-    std::fill(inline_, inline_ + kInline, 0.0);
   }
   double inline_[kInline] = {0.0};
   std::vector<double> heap_;
