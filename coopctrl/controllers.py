@@ -846,6 +846,17 @@ class CooperativeController(ABC):
         self._pending = (t, self.robot.terms, self._tau_in)
         self.compiled_steps += 1
 
+    def _answer_message(self, message: bytes, after_step: float):
+        """A robot process's answer to the plant server's state message of a step after
+        ``after_step`` in one compiled call (``ControlStep.answer``, which reads and writes the
+        process protocol's layouts), or ``None``: the process then takes the message through
+        :meth:`step` and its own checks."""
+        compiled = self._compiled_step
+        answer = None if compiled is None else compiled.answer(message, after_step)
+        if answer is not None:
+            self._compiled_step_taken(self._clock.item(_T_LAST))
+        return answer
+
     def step(self, t: float, q: np.ndarray, v: np.ndarray, wrench: np.ndarray) -> np.ndarray:
         """One control step on this robot's own measurements.
 

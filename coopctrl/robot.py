@@ -32,8 +32,8 @@ class TaskSpaceTerms:
     copy what you keep. ``M``, ``h`` and ``g`` are views of the robot's Pinocchio data.
 
     Attributes:
-        q: configuration (nq,) [m, rad]; the array passed to ``update``.
-        v: joint velocity (nv,) [m/s, rad/s]; the array passed to ``update``.
+        q: configuration (nq,) [m, rad]: a copy of the one passed to ``update``.
+        v: joint velocity (nv,) [m/s, rad/s]: a copy of the one passed to ``update``.
         M: joint-space inertia (nv, nv) [kg, kg m, kg m^2].
         h: nonlinear effects ``C(q, v) v + g(q)`` (nv,) [N, N m].
         g: gravity torques ``g(q)`` (nv,) [N, N m].
@@ -128,13 +128,14 @@ class MobileManipulator:
         t.M, t.h, t.g = self.data.M, self.data.nle, self.data.g
         t.pose = self.data.oMf[self.grasp_frame]
         t.rotation, t.translation = t.pose.rotation, t.pose.translation
+        t.q, t.v = np.zeros(model.nq), np.zeros(model.nv)
         t.J, t.dJv = np.zeros((6, model.nv)), np.zeros(6)
         t.Lambda, t.JbarT = np.zeros((6, 6)), np.zeros((6, model.nv))
         t.mu, t.p, t.twist = np.zeros(6), np.zeros(6), np.zeros(6)
         # Pinocchio's pass and (8) in one compiled call, writing into the arrays above
         self._core = kern.RobotTerms(
-            model, self.data, self.grasp_frame, t.J, t.dJv, t.Lambda, t.JbarT, t.mu, t.p,
-            t.twist, kern.task_space_work(model.nv),
+            model, self.data, self.grasp_frame, t.q, t.v, t.J, t.dJv, t.Lambda, t.JbarT, t.mu,
+            t.p, t.twist, kern.task_space_work(model.nv),
         )  # fmt: skip
         self.singular_rcond = 1e-7
         self.damping = 1e-4
@@ -251,7 +252,6 @@ class MobileManipulator:
         ):
             self.check_state(q, v)  # raises the DimensionError that says which
         status = self._core.update(q, v)
-        t.q, t.v = q, v
         if status < 0:
             if status == -2:
                 raise NonFiniteInputError("q and v must be finite")

@@ -11,6 +11,8 @@
 #include <numpy/arrayobject.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstring>
 #include <string>
 #include <type_traits>
 
@@ -204,30 +206,32 @@ struct Bound {
   }
 };
 
-/// `a` (n entries) copied into the contiguous `buffer`, which Pinocchio reads; false when `o`
-/// is not a float64 numpy vector of that size.
-bool copy_state(PyObject* o, std::vector<double>& buffer) {
+/// `o` copied into the contiguous `to`; false when `o` is not a float64 numpy vector of its
+/// size.
+bool copy_state(PyObject* o, const Vec& to) {
   ConstArray a;
-  const Index n = static_cast<Index>(buffer.size());
-  if (!a.load(o) || a.ndim() != 1 || a.shape(0) != n) return false;
-  for (Index i = 0; i < n; ++i) buffer[i] = a.data()[i * a.stride(0)];
+  if (!a.load(o) || a.ndim() != 1 || a.shape(0) != to.n) return false;
+  for (Index i = 0; i < to.n; ++i) to[i] = a.data()[i * a.stride(0)];
   return true;
 }
 
-/// A robot's task-space terms (8) in one crossing: Pinocchio's pass (robot.cpp) and
-/// task_space_terms, written into arrays bound once (MobileManipulator.terms).
+/// A robot's task-space terms (8) in one crossing: a copy of the state (into q, v), Pinocchio's
+/// pass (robot.cpp) and task_space_terms, written into arrays bound once
+/// (MobileManipulator.terms).
 class RobotTerms {
  public:
-  RobotTerms(nb::handle model, nb::handle data, Index frame, nb::handle J, nb::handle dJv,
-             nb::handle Lambda, nb::handle JbarT, nb::handle mu, nb::handle p,
-             nb::handle twist, nb::handle work)
+  RobotTerms(nb::handle model, nb::handle data, Index frame, nb::handle q, nb::handle v,
+             nb::handle J, nb::handle dJv, nb::handle Lambda, nb::handle JbarT, nb::handle mu,
+             nb::handle p, nb::handle twist, nb::handle work)
       : robot_(model.ptr(), data.ptr(), frame),
         owners_{nb::borrow(model), nb::borrow(data)},
-        q_(static_cast<size_t>(robot_.nq())),
-        v_(static_cast<size_t>(robot_.nv())),
-        J_(J, "J"), dJv_(dJv, "dJv"), Lambda_(Lambda, "Lambda"), JbarT_(JbarT, "JbarT"),
+        q_(q, "q"), v_(v, "v"), J_(J, "J"), dJv_(dJv, "dJv"), Lambda_(Lambda, "Lambda"),
+        JbarT_(JbarT, "JbarT"),
         mu_(mu, "mu"), p_(p, "p"), twist_(twist, "twist"), work_(work, "work") {
     const Index nv = robot_.nv();
+    if (q_.vector(robot_.nq(), "q").s != 1 || v_.vector(nv, "v").s != 1) {
+      throw nb::value_error("q, v: contiguous arrays expected (Pinocchio reads them)");
+    }
     J_.matrix(6, nv, "J");
     JbarT_.matrix(6, nv, "JbarT");
     Lambda_.matrix(6, 6, "Lambda");
@@ -244,26 +248,32 @@ class RobotTerms {
   /// task_space_terms' status at (q, v): 0 regular, 1 damped, -1 M not positive definite, -2
   /// q or v not finite (nothing is computed then); ValueError for arrays of the wrong size.
   int update(nb::handle q, nb::handle v) {
-    if (!(copy_state(q.ptr(), q_) && copy_state(v.ptr(), v_))) {
+    if (!load(q.ptr(), v.ptr())) {
       throw nb::value_error("q, v: float64 numpy vectors of sizes (nq,), (nv,) expected");
     }
     return compute();
   }
 
-  /// update() on the state already copied by load(); the core's own steps call it.
-  bool load(PyObject* q, PyObject* v) { return copy_state(q, q_) && copy_state(v, v_); }
+  /// update() on the state already copied by load() or set_state(); the core's steps call it.
+  bool load(PyObject* q, PyObject* v) {
+    return copy_state(q, this->q()) && copy_state(v, this->v());
+  }
+  void set_state(const double* q, const double* v) {
+    std::copy(q, q + robot_.nq(), this->q().p);
+    std::copy(v, v + robot_.nv(), this->v().p);
+  }
   int compute() {
-    const Vec q = k::vec(q_.data(), robot_.nq()), v = k::vec(v_.data(), robot_.nv());
+    const Vec q = this->q(), v = this->v();
     if (!(coopctrl::all_finite(q) && coopctrl::all_finite(v))) return -2;
-    robot_.compute_terms(q_.data(), v_.data(), J(), dJv_.vector());
+    robot_.compute_terms(q.p, v.p, J(), dJv_.vector());
     return coopctrl::task_space_terms(q, v, M(), J(), h(), g(), dJv_.vector(), rcond_min,
                                       damping, mat_of(work_.array), Lambda(), JbarT(),
                                       mu_.vector(), p_.vector(), twist());
   }
 
   Index nv() const { return robot_.nv(); }
-  Vec q() { return k::vec(q_.data(), robot_.nq()); }
-  Vec v() { return k::vec(v_.data(), robot_.nv()); }
+  Vec q() const { return q_.vector(); }
+  Vec v() const { return v_.vector(); }
   Mat M() const { return robot_.M(); }
   Vec h() const { return robot_.nle(); }
   Vec g() const { return robot_.g(); }
@@ -282,8 +292,7 @@ class RobotTerms {
  private:
   coopctrl::PinocchioRobot robot_;
   nb::object owners_[2];
-  std::vector<double> q_, v_;
-  Bound J_, dJv_, Lambda_, JbarT_, mu_, p_, twist_, work_;
+  Bound q_, v_, J_, dJv_, Lambda_, JbarT_, mu_, p_, twist_, work_;
 };
 
 /// A controller's regular step in one crossing: the clock, the robot's terms, the velocity
@@ -340,15 +349,54 @@ class ControlStep {
 
   int step(nb::handle time, nb::handle q, nb::handle v, nb::handle wrench, Array tau_out) {
     if (!PyFloat_Check(time.ptr())) return NOT_TAKEN;  // Python's path says what t must be
-    const Vec c = clock_.vector();
-    const double t_own = PyFloat_AS_DOUBLE(time.ptr()) - c[k::C_OFFSET];
-    const double dt = t_own - c[k::C_T_LAST];
-    if (!(std::isfinite(t_own) && dt > 0.0 && dt <= c[k::C_LONGEST])) return NOT_TAKEN;
     ConstArray F;
     if (!(F.load(wrench.ptr()) && F.ndim() == 1 && F.shape(0) == 6)) return NOT_TAKEN;
+    if (!robot_.load(q.ptr(), v.ptr())) return NOT_TAKEN;
+    const Vec Fv{const_cast<double*>(F.data()), 6, F.stride(0)};
+    return take(PyFloat_AS_DOUBLE(time.ptr()), Fv, vec_of(tau_out, robot_.nv(), "tau"));
+  }
+
+  /// The answer of a robot process (coopctrl.scenarios.processes) to the plant server's state
+  /// message [step, t, q, v, F] (float64 bytes) of a step after `after_step`, when this step
+  /// takes it: (the answer [step, tau, pose error, e/rho (NaN for the leader), safe mode 0] as
+  /// float64 bytes, step). None for a message of another size or step, or a step not taken:
+  /// the process then takes the message through Python, which says what is wrong.
+  nb::object answer(nb::handle message, double after_step) {
+    const Index nq = robot_.q().n, nv = robot_.nv();
+    const Index n = 2 + nq + nv + 6;
+    PyObject* raw = message.ptr();
+    if (!PyBytes_Check(raw) || PyBytes_GET_SIZE(raw) != 8 * n) return nb::none();
+    message_.resize(static_cast<size_t>(n));
+    std::memcpy(message_.data(), PyBytes_AS_STRING(raw), static_cast<size_t>(8 * n));
+    const double step = message_[0];
+    if (!(std::isfinite(step) && step > after_step && step == std::floor(step))) {
+      return nb::none();
+    }
+    robot_.set_state(&message_[2], &message_[2 + nq]);
+    answer_.resize(static_cast<size_t>(14 + nv));
+    const Vec F = k::vec(&message_[2 + nq + nv], 6), tau = k::vec(&answer_[1], nv);
+    if (take(message_[1], F, tau) != TAKEN) return nb::none();
+    answer_[0] = step;
+    const Vec error = k::v6(s_.vector(), k::S(k::S_ERROR)), e = e_.vector();
+    for (int i = 0; i < 6; ++i) {
+      answer_[1 + nv + i] = error[i];
+      answer_[7 + nv + i] = e.n > 0 ? e[k::E(k::E_XI) + i] : std::nan("");
+    }
+    answer_[13 + nv] = 0.0;  // not in the safe mode: this step does not run in it
+    return nb::make_tuple(nb::bytes(answer_.data(), 8 * answer_.size()), step);
+  }
+
+ private:
+  /// The regular step at time t (the controller's clock plus its offset) on the state
+  /// robot_ holds (loaded, not computed) and the reading F, into tau; TAKEN and committed, or
+  /// NOT_TAKEN with nothing committed.
+  int take(double t, const Vec& F, const Vec& tau) {
+    const Vec c = clock_.vector();
+    const double t_own = t - c[k::C_OFFSET];
+    const double dt = t_own - c[k::C_T_LAST];
+    if (!(std::isfinite(t_own) && dt > 0.0 && dt <= c[k::C_LONGEST])) return NOT_TAKEN;
     const Index nv = robot_.nv();
-    const Vec tau = vec_of(tau_out, nv, "tau");
-    if (!robot_.load(q.ptr(), v.ptr()) || robot_.compute() != 0) return NOT_TAKEN;
+    if (robot_.compute() != 0) return NOT_TAKEN;
     const Vec vel = robot_.v();
     if (k::first_beyond(vel, v_plausible_.vector()) >= 0) return NOT_TAKEN;
     const Vec s = s_.vector(), kv = k_.vector(), e = e_.vector();
@@ -368,16 +416,15 @@ class ControlStep {
           robot_.q(), vel, robot_.h(), robot_.M(), base_in_object_.vector(), joints_of(joints_),
           kp_, kd_, q_ref_.vector(), v_ref_.vector(), error_.vector(), tau_in);
     }
-    const Vec Fv{const_cast<double*>(F.data()), 6, F.stride(0)};
     const Vec filtered = k::v6(s, k::S(k::S_READING));
     const bool lowpass = alpha_ > 0.0;
-    const int code = k::sensed_torque(Fv, s, kv, previous_.vector(), good_.vector(), true,
+    const int code = k::sensed_torque(F, s, kv, previous_.vector(), good_.vector(), true,
                                       robot_.J(), robot_.g(), limit_.vector(), robot_.JbarT(),
-                                      tau_in, lowpass ? filter_.vector() : Fv, alpha_,
+                                      tau_in, lowpass ? filter_.vector() : F, alpha_,
                                       filtered, tau);
     if (code != k::READING_OK) return NOT_TAKEN;
     // the commit: what CooperativeController.commit does after a regular step
-    k::copy_reading(Fv, good_.vector(), previous_.vector());
+    k::copy_reading(F, good_.vector(), previous_.vector());
     if (lowpass) {
       const Vec state = filter_.vector();
       for (int i = 0; i < 6; ++i) state[i] = filtered[i];
@@ -391,7 +438,6 @@ class ControlStep {
     return TAKEN;
   }
 
- private:
   nb::object robot_owner_;
   RobotTerms& robot_;
   Bound s_, k_, path_, e_, clock_, v_plausible_, tau_in_, previous_, good_, limit_, filter_;
@@ -400,7 +446,7 @@ class ControlStep {
   Ints joints_;
   nb::object joints_owner_;
   double kp_, kd_;
-  std::vector<double> zero_;
+  std::vector<double> zero_, message_, answer_;
 };
 
 /// The closed-chain plant's step on its own state arrays q (nq,), v (nv,) and accelerations
@@ -572,9 +618,10 @@ NB_MODULE(_core, m) {
   });
   nb::class_<RobotTerms>(m, "RobotTerms")
       .def(nb::init<nb::handle, nb::handle, Index, nb::handle, nb::handle, nb::handle,
-                    nb::handle, nb::handle, nb::handle, nb::handle, nb::handle>(),
-           "model"_a, "data"_a, "frame"_a, "J"_a, "dJv"_a, "Lambda"_a, "JbarT"_a, "mu"_a,
-           "p"_a, "twist"_a, "work"_a)
+                    nb::handle, nb::handle, nb::handle, nb::handle, nb::handle, nb::handle,
+                    nb::handle>(),
+           "model"_a, "data"_a, "frame"_a, "q"_a, "v"_a, "J"_a, "dJv"_a, "Lambda"_a,
+           "JbarT"_a, "mu"_a, "p"_a, "twist"_a, "work"_a)
       .def("update", &RobotTerms::update, "q"_a, "v"_a)
       .def_rw("rcond_min", &RobotTerms::rcond_min)
       .def_rw("damping", &RobotTerms::damping);
@@ -594,7 +641,8 @@ NB_MODULE(_core, m) {
            "v_plausible"_a, "tau_in"_a, "previous"_a, "good"_a, "limit"_a, "filter_state"_a,
            "alpha"_a, "joints"_a.none(), "base_in_object"_a.none(), "q_ref"_a.none(),
            "v_ref"_a.none(), "error"_a.none(), "kp"_a, "kd"_a)
-      .def("step", &ControlStep::step, "t"_a, "q"_a, "v"_a, "wrench"_a, "tau"_a);
+      .def("step", &ControlStep::step, "t"_a, "q"_a, "v"_a, "wrench"_a, "tau"_a)
+      .def("answer", &ControlStep::answer, "message"_a, "after_step"_a);
   m.def("null_space_torque", [](Array h, Array M, Array v, Array q_error, Array v_ref,
                                 double kp, double kd, Array out) {
     k::null_space_torque(vec_of(h), mat_of(M), vec_of(v), vec_of(q_error), vec_of(v_ref), kp,

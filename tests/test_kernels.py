@@ -250,11 +250,11 @@ def test_the_compiled_core_refuses_what_would_write_out_of_bounds():
     with pytest.raises(TypeError, match="a number or an array of numbers"):
         kern.commanded_acceleration("x", 0.0, 0.0, 0.0, 1.0, 1.0)
     with pytest.raises(ValueError, match="model: a Pinocchio model expected"):
-        kern.RobotTerms(object(), object(), 0, *([np.zeros(6)] * 7), np.zeros((30, 9)))
+        kern.RobotTerms(object(), object(), 0, *([np.zeros(6)] * 9), np.zeros((30, 9)))
     robot = coopctrl.load_robot("youbot")
     other = pin.buildSampleModelManipulator()
     with pytest.raises(ValueError, match="data: not the data of this model"):
-        kern.RobotTerms(robot.model, other.createData(), 0, *([np.zeros(6)] * 7),
+        kern.RobotTerms(robot.model, other.createData(), 0, *([np.zeros(6)] * 9),
                         np.zeros((30, 9)))  # fmt: skip
     with pytest.raises(ValueError, match="q, v: float64 numpy vectors"):
         robot._core.update(np.zeros(3), np.zeros(robot.nv))

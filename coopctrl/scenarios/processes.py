@@ -975,6 +975,24 @@ def run_robot(
         if raw == _STOP_MESSAGE:
             done.set()
             return
+        answer = controller._answer_message(raw, last_step[0])  # a regular step, in one call
+        if answer is not None:
+            reply, last_step[0] = answer
+        else:  # anything else, through the controller's step and the checks below
+            reply = python_answer(raw)
+            if reply is None:
+                return
+        try:
+            publisher.put(reply)
+        except Exception:  # zenoh's ZError: the session closed under a late callback
+            if done.is_set():
+                return
+            raise
+        answered[0] += 1
+
+    def python_answer(raw: bytes) -> bytes | None:
+        """The answer to a state message through the controller's step, or ``None`` after a
+        failure (recorded; the process stops)."""
         k = math.nan
         if len(raw) == 8 * size:  # one copy, which q, v and F are views of
             data = np.frombuffer(raw, dtype=np.float64).copy()
@@ -1005,13 +1023,7 @@ def run_robot(
         xi = controller.normalized_error() if has_xi else None
         reply[7 + nv : 13 + nv] = np.nan if xi is None else xi
         reply[-1] = float(controller.faults.safe_mode)
-        try:
-            publisher.put(reply.tobytes())
-        except Exception:  # zenoh's ZError: the session closed under a late callback
-            if done.is_set():
-                return
-            raise
-        answered[0] += 1
+        return reply.tobytes()
 
     settings = {**controller_settings(cfg, index), "delay": delay}
 
