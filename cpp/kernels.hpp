@@ -129,9 +129,10 @@ inline Value apply(const Value& A, const Value& x) {
     throw std::invalid_argument("a matrix times a vector of its column count expected");
   }
   Value out = Value::vector(A.rows);
+  const double *a = A.data(), *xs = x.data();  // row-major, fetched once
   for (Index i = 0; i < A.rows; ++i) {
     double s = 0.0;
-    for (Index j = 0; j < A.cols; ++j) s += A(i, j) * x.at(j);
+    for (Index j = 0; j < A.cols; ++j) s += a[i * A.cols + j] * xs[j];
     out[i] = s;
   }
   return out;
@@ -144,11 +145,13 @@ inline Value matmul(const Value& A, const Value& B) {
     throw std::invalid_argument("two numbers or two conforming matrices expected");
   }
   Value out = Value::matrix(A.rows, B.cols);
+  const double *a = A.data(), *b = B.data();  // row-major, fetched once
+  double* o = out.data();
   for (Index i = 0; i < A.rows; ++i) {
     for (Index r = 0; r < A.cols; ++r) {
-      const double a = A(i, r);
-      if (a != 0.0) {
-        for (Index j = 0; j < B.cols; ++j) out(i, j) += a * B(r, j);
+      const double air = a[i * A.cols + r];
+      if (air != 0.0) {
+        for (Index j = 0; j < B.cols; ++j) o[i * B.cols + j] += air * b[r * B.cols + j];
       }
     }
   }
@@ -162,11 +165,13 @@ inline Value matmul_bt(const Value& A, const Value& B) {
     throw std::invalid_argument("two numbers or two matrices with as many columns expected");
   }
   Value out = Value::matrix(A.rows, B.rows);
+  const double *a = A.data(), *b = B.data();  // row-major, fetched once
+  double* o = out.data();
   for (Index i = 0; i < A.rows; ++i) {
     for (Index j = 0; j < B.rows; ++j) {
       double s = 0.0;
-      for (Index r = 0; r < A.cols; ++r) s += A(i, r) * B(j, r);
-      out(i, j) = s;
+      for (Index r = 0; r < A.cols; ++r) s += a[i * A.cols + r] * b[j * B.cols + r];
+      o[i * B.rows + j] = s;
     }
   }
   return out;
