@@ -5,21 +5,23 @@ Every equation of the control step that is not a Pinocchio algorithm is written 
 estimator (22)-(23), the task-space terms (8) from ``M`` and ``J``, the object's dynamics (11)
 and grasp kinematics (5)-(7), SO(3) logarithm and exponential, the joint-torque map (9), the
 reading checks and the plants' small maps. Pinocchio's algorithms run in C++ too, on the model
-and data of the Python objects (:class:`RobotTerms`: one crossing for a robot's terms). The
-public classes
-(:class:`~coopctrl.control.ImpedanceLaw`, :class:`~coopctrl.estimation.
-PrescribedPerformanceEstimator`, :class:`~coopctrl.robot.MobileManipulator`,
-:class:`~coopctrl.object.RigidObject`, the controllers) validate their parameters and call these
-functions.
+and data of the Python objects. Three classes bind a caller's arrays once and take a whole
+step in one crossing: :class:`RobotTerms` (a robot's terms (8), ``MobileManipulator.update``),
+:class:`ControlStep` (a controller's regular step, ``CooperativeController.step``, and a robot
+process's answer to a state message) and :class:`ClosedChainDynamics` (the closed-chain plant's
+step). The public classes (:class:`~coopctrl.control.ImpedanceLaw`,
+:class:`~coopctrl.estimation.PrescribedPerformanceEstimator`,
+:class:`~coopctrl.robot.MobileManipulator`, :class:`~coopctrl.object.RigidObject`, the
+controllers, the plants) validate their parameters and call these.
 
 The laws are generic: an operand is a number or a numpy array (numbers broadcast), and the
 result is a float when every operand is a number (the 1-D study), else an array (6-D). The other
 functions write into the float64 arrays they are given (any strides).
 
-A controller keeps its constants in one float64 buffer and its step's arrays in another; the
-layouts below (defined in C++, where the step reads them) name the slices, and Python takes
-views of the same slices (:func:`buffer_views`), so a compiled call takes a handful of buffers
-instead of thirty arrays.
+A controller keeps its constants in one float64 buffer, its step's arrays in another and its
+clock in a third; the layouts below (defined in C++, where the step reads them) name the
+slices, and Python takes views of the same slices (:func:`buffer_views`), so a compiled call
+takes a handful of buffers instead of thirty arrays.
 """
 
 from __future__ import annotations
