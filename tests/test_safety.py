@@ -525,6 +525,7 @@ def test_estimator_gain_above_the_idealised_edge_is_refused_at_construction():
 
 
 # -- divergence detection -------------------------------------------------------------------------
+@pytest.mark.filterwarnings("ignore:follower 1. estimation error at its barrier:UserWarning")
 def test_a_run_that_breaks_its_grasps_ends_with_an_error():
     """The reading used unfiltered, one sample late (what a controller without its own filter
     design did): the run stops with SimulationDivergedError, never a log with metres of
