@@ -20,8 +20,6 @@ execute_process(
   COMMAND "${Python_EXECUTABLE}" -c "import numpy; print(numpy.get_include())"
   OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE numpy_INCLUDE_DIR)
 
-# NOMINSIZE: nanobind optimises for size (-Os) by default, which slows small loops down;
-# NB_STATIC: nanobind's runtime linked in, one shared object to install
 # Pinocchio from the pin wheel's prefix (cmeel.prefix: headers, libpinocchio_default with the
 # algorithms instantiated for double, boost.python, which holds pinocchio's Python types) and
 # Eigen's headers from cmeel-eigen in the same prefix; both are build requirements.

@@ -342,7 +342,6 @@ class CooperativeController(ABC):
         self.object = team.object
         self.index = index
         self.law = ImpedanceLaw(team.D, team.K, float(team.c[index]))
-        self._compiled_step = None
         self.null_space = null_space or DampedNullSpace()
         self.sensing = sensing
         self.safety = safety
@@ -569,11 +568,23 @@ class CooperativeController(ABC):
     def _reference(self, t: float, p_o, R_o, xd_o):
         """``(p_d, R_d, xd_d, xdd_d)`` this controller tracks at its time ``t``."""
 
-    def _compiled_reference(self, t: float):
-        """``(path, estimate, t, dt)`` for :func:`~coopctrl._kernels.cooperative_prepare` when
-        the compiled step evaluates the reference itself (a built-in trajectory or estimator),
-        else ``None``: :meth:`_reference` computes it in Python."""
+    def _compiled_reference_tables(self):
+        """``(path, estimate)``: the built-in reference the compiled kernels evaluate (a
+        minimum-jerk path's table, or a follower's estimate buffer; the other empty), or
+        ``None`` (a user's trajectory or estimator): :meth:`_reference` computes it in Python."""
         return None
+
+    def _compiled_reference(self, t: float):
+        """``(path, estimate, t, dt)`` for :func:`~coopctrl._kernels.cooperative_prepare` at the
+        controller's time ``t`` (a path at ``t``; an estimate ``t - t0`` after its start,
+        ``t - t_last`` after the last step), or ``None``."""
+        tables = self._compiled_reference_tables()
+        if tables is None:
+            return None
+        path, estimate = tables
+        if estimate.size == 0:
+            return path, estimate, t, 0.0
+        return path, estimate, t - self._clock.item(_T0), t - self._clock.item(_T_LAST)
 
     def _compiled_reference_done(self, t: float, peak: float) -> None:  # noqa: B027 - hook
         """After the compiled step evaluated the reference (an estimator's ``max |xi|`` is
@@ -801,11 +812,11 @@ class CooperativeController(ABC):
     def _refresh_compiled_step(self) -> None:
         """Build (or keep) the compiled regular step when the controller's state and
         configuration are ones it takes: the period known, a good reading and no run of bad or
-        unchanged ones, no safe mode, a built-in reference (:meth:`_compiled_reference`), a
+        unchanged ones, no safe mode, a built-in reference (:meth:`_compiled_reference_tables`), a
         :class:`DampedNullSpace` or a started :class:`ObjectFollowingPosture`, no filter or a
         started :class:`~coopctrl.sensing.WrenchLowPass`. Else ``None``: every step takes the
         Python path."""
-        self._compiled_step, key = None, None
+        self._compiled_step = None
         monitor, flt, ns = self._monitor, self.wrench_filter, self.null_space
         good = monitor.last_good
         reference = self._compiled_reference_tables()
@@ -835,11 +846,6 @@ class CooperativeController(ABC):
             filter_state, alpha, *posture,
         )  # fmt: skip
         self._compiled_step, self._compiled_key = self._compiled_built, key
-
-    def _compiled_reference_tables(self):
-        """``(path, estimate)`` of the built-in reference the compiled step evaluates, or
-        ``None`` (a user's trajectory or estimator)."""
-        return None
 
     def _compiled_step_taken(self, t: float) -> None:
         """After the compiled step took a step at the controller's time ``t``."""
@@ -919,9 +925,6 @@ class LeaderController(CooperativeController):
         self.trajectory = trajectory
         # a built-in minimum-jerk path is evaluated inside the compiled step
         self._path = trajectory.path_table if type(trajectory) is MinimumJerkSE3 else None
-
-    def _compiled_reference(self, t):
-        return None if self._path is None else (self._path, _NO_PATH, t, 0.0)
 
     def _compiled_reference_tables(self):
         return None if self._path is None else (self._path, _NO_PATH)
@@ -1076,11 +1079,6 @@ class FollowerController(CooperativeController):
         """The estimate's start time (the controller's own clock), or ``None``."""
         t = self._clock[_T0]
         return None if t != t else float(t)
-
-    def _compiled_reference(self, t):
-        if not (self.compiled_estimator and self._started):
-            return None
-        return _NO_PATH, self._estimate, t - self._t0, t - self._t_last
 
     def _compiled_reference_tables(self):
         ok = self.compiled_estimator and self._started

@@ -1,18 +1,15 @@
 // The closed-chain plant's Pinocchio unit: constraintDynamics and integrate, instantiated in
 // the pin wheel's libpinocchio_default, on the Python plant's own model, data and constraints.
-#include <boost/python.hpp>
 #include <pinocchio/algorithm/constrained-dynamics.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
 
 #include <stdexcept>
-#include <string>
 #include <vector>
 
+#include "pinocchio_objects.hpp"
 #include "robot.hpp"
 
 namespace coopctrl {
-
-namespace bp = boost::python;
 
 struct ClosedChain::Impl {
   using Constraints = std::vector<pinocchio::RigidConstraintModel>;
@@ -25,28 +22,16 @@ struct ClosedChain::Impl {
   Eigen::VectorXd q, v, tau, q_next;
 };
 
-namespace {
-
-template <typename T>
-T& extract_reference(PyObject* o, const char* what) {
-  bp::object object{bp::handle<>(bp::borrowed(o))};
-  bp::extract<T&> extracted(object);
-  if (!extracted.check()) throw std::invalid_argument(std::string(what) + ": not Pinocchio's");
-  return extracted();
-}
-
-}  // namespace
-
 ClosedChain::ClosedChain(PyObject* model, PyObject* data, PyObject* constraint_models,
                          PyObject* constraint_datas, PyObject* settings)
     : impl_(new Impl) {
   auto& d = *impl_;
-  d.model = &extract_reference<pinocchio::Model>(model, "model");
-  d.data = &extract_reference<pinocchio::Data>(data, "data");
-  d.constraints = &extract_reference<Impl::Constraints>(constraint_models, "constraint_models");
+  d.model = &pinocchio_object<pinocchio::Model>(model, "model");
+  d.data = &pinocchio_object<pinocchio::Data>(data, "data");
+  d.constraints = &pinocchio_object<Impl::Constraints>(constraint_models, "constraint_models");
   d.constraint_datas =
-      &extract_reference<Impl::ConstraintDatas>(constraint_datas, "constraint_datas");
-  d.settings = &extract_reference<pinocchio::ProximalSettings>(settings, "settings");
+      &pinocchio_object<Impl::ConstraintDatas>(constraint_datas, "constraint_datas");
+  d.settings = &pinocchio_object<pinocchio::ProximalSettings>(settings, "settings");
   if (d.data->M.rows() != d.model->nv) throw std::invalid_argument("data: not of this model");
   if (d.constraints->size() != d.constraint_datas->size()) {
     throw std::invalid_argument("constraint_datas: one per constraint model");

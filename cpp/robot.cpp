@@ -1,18 +1,16 @@
-// The control core's only unit with Pinocchio: its algorithms come instantiated in the pin
-// wheel's libpinocchio_default (PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION), and Python's model
-// and data are reached through boost.python's registry, which pinocchio's bindings fill.
+// A robot's Pinocchio pass, one of the core's two units with Pinocchio (closed_chain.cpp is
+// the other): its algorithms come instantiated in the pin wheel's libpinocchio_default
+// (PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION), on the C++ objects behind Python's model and data.
 #include "robot.hpp"
 
-#include <boost/python.hpp>
 #include <pinocchio/algorithm/compute-all-terms.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 
 #include <stdexcept>
-#include <string>
+
+#include "pinocchio_objects.hpp"
 
 namespace coopctrl {
-
-namespace bp = boost::python;
 
 const char* pinocchio_version() { return PINOCCHIO_VERSION; }
 
@@ -23,24 +21,10 @@ struct PinocchioRobot::Impl {
   pinocchio::Data::Matrix6x J;
 };
 
-namespace {
-
-template <typename T>
-T& extract_reference(PyObject* o, const char* what) {
-  bp::object object{bp::handle<>(bp::borrowed(o))};
-  bp::extract<T&> extracted(object);
-  if (!extracted.check()) {
-    throw std::invalid_argument(std::string(what) + ": a Pinocchio " + what + " expected");
-  }
-  return extracted();
-}
-
-}  // namespace
-
 PinocchioRobot::PinocchioRobot(PyObject* model, PyObject* data, Index frame)
     : impl_(new Impl) {
-  impl_->model = &extract_reference<pinocchio::Model>(model, "model");
-  impl_->data = &extract_reference<pinocchio::Data>(data, "data");
+  impl_->model = &pinocchio_object<pinocchio::Model>(model, "model");
+  impl_->data = &pinocchio_object<pinocchio::Data>(data, "data");
   const auto& m = *impl_->model;
   if (frame < 0 || static_cast<std::size_t>(frame) >= m.frames.size()) {
     throw std::invalid_argument("frame: not a frame index of the model");

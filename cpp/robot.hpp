@@ -1,6 +1,7 @@
-// A Pinocchio robot seen by the control core: the C++ model and data behind a Python
-// pin.Model and pin.Data, and the one Pinocchio pass of a control step. Pinocchio's headers
-// stay in robot.cpp, so the rest of the core compiles without them.
+// What the control core asks of Pinocchio: a robot's pass of a control step (robot.cpp) and the
+// closed-chain plant's step (closed_chain.cpp), on the C++ objects behind Python's pin.Model,
+// pin.Data and constraints. Pinocchio's headers stay in those two units, so the rest of the
+// core compiles without them.
 #pragma once
 
 #include <Python.h>

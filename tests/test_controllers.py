@@ -531,6 +531,8 @@ def test_the_one_call_step_equals_the_three_phase_step_through_faults():
     for c1, c3 in zip(one.controllers, three.controllers):
         assert c1.faults == c3.faults
         assert c3.compiled_steps == 0 and c1.compiled_steps > 0.9 * n
+        # the first step and each fault (and the step after it) went through Python
+        assert c1.compiled_steps <= n - 3
     assert one.controllers[1].faults.dropouts == 1 and one.controllers[0].faults.spikes == 1
     assert one.controllers[1].faults.nonfinite == 1 and one.controllers[0].faults.clock == 1
     assert np.array_equal(one.controllers[1].estimate[0], three.controllers[1].estimate[0])
