@@ -280,7 +280,8 @@ def _cmd_grasp_friction(args) -> int:
     bar = _PercentBar(len(args.mu) * len(SETPOINTS) + 1, "grasp-friction", args.quiet)
     with _running(bar):
         study = run_grasp_friction(cfg, args.mu, args.pad_half_size, args.margin,
-                                   progress=lambda name, fraction: bar(fraction, name))  # fmt: skip
+                                   progress=lambda name, fraction: bar(fraction, name),
+                                   hands=args.hands)  # fmt: skip
     _write(args.out, study.metrics(), study.write)
     _say(args, study.summary_table())
     _say(args, f"{len(study.rows) + 1} runs in {study.wall_time_s:.1f} s; results in {args.out}")
@@ -728,24 +729,29 @@ def _build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "grasp-friction",
         help="beyond the paper: the two youBots carry the box by friction, over mu and setpoints",
-        description="Run the exact two-youBot run on MuJoCo with frictional pads (four contact"
-        " points each, elliptic cones) for each friction coefficient of --mu and three"
-        " internal-force setpoints (none; a rule-of-thumb squeeze 2 c m g / mu; the friction"
-        " QP's setpoint, which keeps each hand's wrench inside its pad's friction cone along the"
-        " leader's path with --margin, the followers' disagreement at rho_inf and the arms'"
-        " effort limits), then the rigid weld; write metrics.json (per run: mu, setpoint,"
-        " squeeze, slip_max_m, held, tracking and estimation errors, peak effort),"
+        description="Run the exact two-youBot run on MuJoCo with frictional grasps for each"
+        " friction coefficient of --mu and three internal-force setpoints (none; a rule of"
+        " thumb, 2 c m g / mu of pressing force; the friction QP's setpoint, which keeps each"
+        " hand's wrench inside its pads' friction cones along the leader's path with --margin,"
+        " the followers' disagreement at rho_inf and the arms' effort limits), then the rigid"
+        " weld. --hands gripper (default): two-finger grippers, a pad on each face of a tab,"
+        " the fingers closed with the setpoint's grip; --hands pads: one pad per hand pressed"
+        " on by the arms' squeeze (pads of four contact points, elliptic cones). Write"
+        " metrics.json (per run: mu, setpoint, grip_N, squeeze_N, slip_max_m, held, tracking"
+        " and estimation errors, peak effort),"
         " grasp_friction.md and grasp_friction.png into --out. Needs the mujoco extra. Config"
         " keys: those of youbots-3d (box_mass defaults to 0.15 kg here; squeeze and"
         " internal_wrench are the study's).",
     )
     _add_run_options(p, duration_default=20.0, plant=False)
-    p.add_argument("--mu", type=float, nargs="+", default=[0.3, 0.45, 0.6, 0.8, 1.0],
-                   help="friction coefficients (default 0.3 0.45 0.6 0.8 1.0)")  # fmt: skip
+    p.add_argument("--mu", type=float, nargs="+", default=[0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0],
+                   help="friction coefficients (default 0.1 0.2 0.3 0.45 0.6 0.8 1.0)")  # fmt: skip
     p.add_argument("--margin", type=float, default=0.2,
                    help="the QP's margin: cones this much narrower (default 0.2)")  # fmt: skip
     p.add_argument("--pad-half-size", type=float, default=0.02,
                    help="the pads' half width [m] (default 0.02)")  # fmt: skip
+    p.add_argument("--hands", choices=("gripper", "pads"), default="gripper",
+                   help="two-finger grippers (default) or one pad per hand")  # fmt: skip
     p.set_defaults(func=_cmd_grasp_friction)
 
     from .scenarios.design import DesignKeys

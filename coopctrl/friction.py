@@ -14,6 +14,12 @@ which bounds the friction (``|f_t1| + |f_t2| <= mu f_n``, inscribed in the circu
 MuJoCo's pads), the centre of pressure (inside the pad) and the torsion together. Its faces
 ``A w_c <= 0`` come from the generators offline.
 
+A two-finger gripper (``FrictionPads(grip=...)``) holds a tab of the object between two such
+pads, normals ``u_i`` and ``-u_i``, its fingers pressing with ``g`` each. The rows of
+:meth:`FrictionPads.hand_faces` give each pad half the hand's wrench plus the grip (``f/2 -+ g
+u``), so that a hand's wrench must satisfy ``A w_c <= g b``: linear in ``(w_c, g)``, and the
+grip becomes a variable of the QP below (``x = [F_hat; g]``, ``0 <= g <= pads.grip``).
+
 With the load shared as in (15), hand ``i`` exerts on the object its share of the wrench the
 object's motion needs plus the internal wrench: ``w_c,i = c_i J_oi^-T w_o - F_hat_i`` (object
 axes; ``F_hat`` in the convention of ``F``, the object on the hand). The shares alone do not
@@ -21,8 +27,9 @@ fit a pad: each hand's share of the weight, moved from the centre of mass to a g
 carries a moment ``c_i l_i x m g`` a pad can only give by its centre of pressure.
 :func:`friction_setpoint` finds the constant ``F_hat`` (an offline constant, as in Remark 1)::
 
-    min ||F_hat||^2   s.t.   G F_hat = 0,
-                             A_i(sigma) (c_i J_oi^-T w_o(t_k) - F_hat_i) <= 0   for all i, k
+    min ||F_hat||^2 + g^2   s.t.   G F_hat = 0,
+                                   A_i(sigma) (c_i J_oi^-T w_o(t_k) - F_hat_i) <= g b_i(sigma)
+                                   for all i, k   (g = 0, b = 0 without fingers)
 
 over samples ``t_k`` of the leader's path, with the cone of a pad ``sigma = 1 - margin``
 smaller (friction ``sigma mu``, pad ``sigma`` times as wide). Because ``F_hat`` is constant,
@@ -40,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ._validation import positive
+from ._validation import nonnegative, positive
 from .errors import ConfigurationError, FrictionConeError
 from .grasp import grasp_matrix
 from .object import RigidObject
@@ -67,20 +74,66 @@ _FEASIBILITY_TOLERANCE = 1e-7
 class FrictionPads:
     """The flat square pads by which the hands hold the object.
 
+    Two kinds of hand: with ``grip=None`` one pad per hand, on the outer face of a tab of the
+    object, pressed on by the team's internal force alone (the arms squeeze); with a ``grip``,
+    a two-finger gripper per hand, a pad on each face of the tab, its fingers closed on it with
+    ``grip`` newtons each (the fingers held at their closed position, like the youBot's
+    gripper: :class:`~coopctrl.sim.mujoco_plant.MujocoPlant` calibrates how far they close).
+    To :func:`friction_setpoint` a gripper's ``grip`` is the most its fingers may press; the
+    setpoint says how much they should (:attr:`FrictionSetpoint.grip`).
+
     Attributes:
         mu: the friction coefficient of pad on object (Coulomb, > 0).
         half_size: the pad's half width along each tangent [m].
         thickness: of the pad (and of the tab it presses on, in the MuJoCo plant) [m].
+        grip: each finger's closing force on the tab [N] (>= 0; 0: the fingers touch it
+            and no more), or ``None``: no fingers.
     """
 
     mu: float = 0.6
     half_size: float = 0.02
     thickness: float = 0.01
+    grip: float | None = None
 
     def __post_init__(self) -> None:
         positive("mu", self.mu)
         positive("half_size", self.half_size)
         positive("thickness", self.thickness)
+        if self.grip is not None:
+            nonnegative("grip", self.grip)
+
+    def hand_faces(self, u, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """The wrenches ``w`` (about the grasp point, object axes) a hand can exert on the
+        object through its pads when its fingers press with ``g`` [N]: ``A w <= g b``, rows
+        ``A`` (m, 6) and ``b`` (m,).
+
+        One pad (``grip=None``): its :class:`ContactWrenchCone`, ``b = 0``. A gripper: the
+        outer pad (normal ``u``, on the tab's face through the grasp point) and the inner one
+        (normal ``-u``, a tab's thickness ``d`` inward) each carry half the hand's wrench plus
+        the grip, ``f_o,i = f/2 -+ g u``, ``m_o,i = m/2 + (d/4) u x f`` about each pad's centre
+        (the two pads' normal forces ``g -+ u.f/2`` sum to the fingers' ``2 g`` whatever the
+        arm pushes), and each stays in its pad's cone. That is one way of sharing the wrench
+        between the pads, so the rows are sufficient, not necessary: the pads' couple of
+        opposite tangential forces is left to the margin.
+
+        Args:
+            u: the outer pad's normal ``u_i`` (3,), object axes.
+            scale: the cone's friction and pad size times this (a margin: ``1 - margin``).
+        """
+        u = np.asarray(u, dtype=float) / np.linalg.norm(u)
+        outer = ContactWrenchCone(u, scale * self.mu, scale * self.half_size)
+        if self.grip is None:
+            return outer.faces, np.zeros(outer.faces.shape[0])
+        inner = ContactWrenchCone(-u, scale * self.mu, scale * self.half_size)
+        ux = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+        half = np.zeros((6, 6))  # the pad's wrench per unit of the hand's
+        half[:3, :3] = half[3:, 3:] = 0.5 * np.eye(3)
+        half[3:, :3] = 0.25 * self.thickness * ux
+        rows, per_grip = [], []
+        for cone, sign in ((outer, -1.0), (inner, 1.0)):  # the grip presses along -u, +u
+            rows.append(cone.faces @ half)
+            per_grip.append(-sign * (cone.faces[:, :3] @ u))
+        return np.vstack(rows), np.concatenate(per_grip)
 
 
 def pad_normals(grasps) -> np.ndarray:
@@ -181,12 +234,16 @@ class FrictionSetpoint:
         squeeze: each hand's normal force from ``F_hat`` alone (N,) [N] (``u_i . F_hat_i``).
         margin: the margin it was designed with (the cone of a pad ``1 - margin`` smaller).
         times: the instants of the path it holds at (K,) [s].
+        grip: with grippers, how hard their fingers should press [N] (the QP's, which
+            minimises ``||F_hat||^2 + grip^2``; at most the pads' ``grip``):
+            ``FrictionPads(..., grip=setpoint.grip)``; ``None`` without fingers.
     """
 
     internal_wrench: np.ndarray
     squeeze: np.ndarray
     margin: float
     times: np.ndarray
+    grip: float | None = None
 
 
 @dataclass(frozen=True)
@@ -242,6 +299,7 @@ def _solve(G: np.ndarray, A_rows: np.ndarray, b_rows: np.ndarray):
     qp.settings.eps_abs = 1e-10
     qp.settings.eps_rel = 0.0
     qp.settings.max_iter = 500
+    qp.settings.max_iter_in = 100  # an infeasible problem took 10 min with the default 1500
     qp.init(
         np.eye(n), np.zeros(n), G, np.zeros(G.shape[0]), A_rows, b_rows, np.full(len(b_rows), 1e20)
     )
@@ -256,17 +314,20 @@ def _solve(G: np.ndarray, A_rows: np.ndarray, b_rows: np.ndarray):
     return x if ok else None
 
 
-def _constraints(cones, needs, spread):
-    """Rows ``A x >= b`` of every hand's cone: ``a . F_hat_i >= max_k a . share_i(t_k) +
-    |a| . spread_i`` (the worst deviation within the box ``spread_i``, (N, 6))."""
-    n = len(cones)
+def _constraints(hands, needs, spread, columns: int):
+    """Rows ``A x >= b`` of every hand's pads ``a . w <= g c`` (:meth:`FrictionPads.hand_faces`)
+    for ``w = share_i(t_k) - F_hat_i``, ``x = [F_hat; g]`` (``columns`` wide; no ``g`` without
+    fingers, where ``c = 0``): ``a . F_hat_i + c g >= max_k a . share_i(t_k) + |a| .
+    spread_i`` (the worst deviation within the box ``spread_i``, (N, 6))."""
     A, b, hand = [], [], []
-    for i, cone in enumerate(cones):
-        rows = np.zeros((cone.faces.shape[0], 6 * n))
-        rows[:, 6 * i : 6 * i + 6] = cone.faces
+    for i, (faces, per_grip) in enumerate(hands):
+        rows = np.zeros((faces.shape[0], columns))
+        rows[:, 6 * i : 6 * i + 6] = faces
+        if columns > 6 * len(hands):
+            rows[:, -1] = per_grip
         A.append(rows)
-        b.append((needs[:, i, :] @ cone.faces.T).max(axis=0) + np.abs(cone.faces) @ spread[i])
-        hand += [i] * cone.faces.shape[0]
+        b.append((needs[:, i, :] @ faces.T).max(axis=0) + np.abs(faces) @ spread[i])
+        hand += [i] * faces.shape[0]
     return np.vstack(A), np.concatenate(b), np.array(hand)
 
 
@@ -323,15 +384,17 @@ def friction_setpoint(
     spread=None,
     efforts=None,
 ) -> FrictionSetpoint:
-    """The smallest internal wrench that keeps every pad inside its friction cone along the
-    leader's path, with a margin (module docstring). An offline constant: it is computed
-    from the path before the run, and a follower is handed it as it is handed its share.
+    """The smallest internal wrench (and with grippers the grip) that keeps every pad inside its
+    friction cone along the leader's path, with a margin (module docstring). An offline
+    constant: it is computed from the path before the run, and a follower is handed it as it
+    is handed its share.
 
     Args:
         object: the object. grasps: the grasps ``T_oi``.
         trajectory: the leader's path ``x_dl(t)``.
         shares: the load shares ``c_i`` of (16).
-        pads: the pads (:class:`FrictionPads`).
+        pads: the pads (:class:`FrictionPads`); a gripper's ``grip`` is the most its
+            fingers may press, the setpoint's ``grip`` what they should.
         margin: in [0, 1): design for a cone ``1 - margin`` smaller in friction and size.
         duration: the path is sampled on ``[0, duration]`` [s]; default its ``end_time``.
         samples: how many instants of the path to keep inside the cones (>= 2).
@@ -377,37 +440,48 @@ def friction_setpoint(
                 f"efforts: per hand ({c.size}) a JointEfforts or a sequence of them"
             )
     normals = pad_normals(grasps)
-    G = grasp_matrix([g.translation for g in grasps])
-    A_effort, b_effort, hand_effort = _effort_rows(efforts, c.size, spread)
+    fingers = pads.grip is not None
+    columns = 6 * c.size + int(fingers)  # x = [F_hat; g]: the grip is the QP's with fingers
+    G = np.zeros((6, columns))
+    G[:, : 6 * c.size] = grasp_matrix([g.translation for g in grasps])
+    A_effort, b_effort, hand_effort = _effort_rows(efforts, spread, columns)
 
-    def attempt(scale: float):
-        cones = [ContactWrenchCone(u, scale * pads.mu, scale * pads.half_size) for u in normals]
-        A, b, hand = _constraints(cones, needs, spread)
+    def attempt(scale: float, strongest: float | None = pads.grip):
+        hands = [pads.hand_faces(u, scale) for u in normals]
+        A, b, hand = _constraints(hands, needs, spread, columns)
         A, b = np.vstack([A, A_effort]), np.concatenate([b, b_effort])
         # the hand of each row; an effort row's is marked negative (-1 - hand)
-        return _solve(G, A, b), A, b, np.concatenate([hand, -1 - hand_effort])
+        hand = np.concatenate([hand, -1 - hand_effort])
+        if fingers:  # 0 <= g <= strongest (no upper bound: None), marked as robot N's
+            A_grip = np.zeros((2, columns))
+            A_grip[:, -1] = (1.0, -1.0)
+            bound = -1e20 if strongest is None else -strongest
+            A, b = np.vstack([A, A_grip]), np.concatenate([b, (0.0, bound)])
+            hand = np.concatenate([hand, (-1 - c.size, -1 - c.size)])
+        return _solve(G, A, b), A, b, hand
 
     sigma = 1.0 - margin
     x = attempt(sigma)[0]
     if x is None:
         _refuse(attempt, sigma, pads, margin)
     squeeze = np.array([normals[i] @ x[6 * i : 6 * i + 3] for i in range(len(grasps))])
-    return FrictionSetpoint(x, squeeze, float(margin), times)
+    grip = float(max(x[-1], 0.0)) if fingers else None
+    return FrictionSetpoint(x[: 6 * c.size], squeeze, float(margin), times, grip)
 
 
-def _effort_rows(efforts, n: int, spread: np.ndarray):
+def _effort_rows(efforts, spread: np.ndarray, columns: int):
     """``A x >= b`` of ``-limit <= offset + per_wrench (F_hat_i + d) <= limit`` for every robot
     and every deviation ``d`` of the hand's wrench within the box ``spread_i`` (it loads the
     joints too: ``|per_wrench| spread_i`` off each limit)."""
     if efforts is None:
-        return np.zeros((0, 6 * n)), np.zeros(0), np.zeros(0, dtype=int)
+        return np.zeros((0, columns)), np.zeros(0), np.zeros(0, dtype=int)
     A, b, hand = [], [], []
     for i, mine in enumerate(efforts):
         P = np.vstack([e.per_wrench for e in mine])
         offset = np.concatenate([e.offset for e in mine])
         limit = np.concatenate([e.limit for e in mine]) - np.abs(P) @ spread[i]
         for sign in (1.0, -1.0):  # sign (offset + P x) <= limit
-            rows = np.zeros((limit.size, 6 * n))
+            rows = np.zeros((limit.size, columns))
             rows[:, 6 * i : 6 * i + 6] = -sign * P
             A.append(rows)
             b.append(sign * offset - limit)
@@ -439,8 +513,9 @@ def _refuse(attempt, sigma: float, pads: FrictionPads, margin: float):
     x, A, b, hand = attempt(hi)
     slack = (A @ x - b) / np.maximum(1.0, np.abs(A).sum(axis=1))
     tight = slack <= 1e-6
+    n = int(hand.max()) + 1  # the hands; the grip's rows are marked as a robot n's
     binding = sorted({int(h) for h in hand[tight & (hand >= 0)]})
-    at_limit = sorted({int(-1 - h) for h in hand[tight & (hand < 0)]})
+    at_limit = sorted({int(-1 - h) for h in hand[tight & (hand < 0)]} - {n})
     need = hi / sigma
     limits = (
         f"; robot{'s' if len(at_limit) > 1 else ''} {', '.join(map(str, at_limit))} at an"
@@ -448,6 +523,8 @@ def _refuse(attempt, sigma: float, pads: FrictionPads, margin: float):
         if at_limit
         else ""
     )
+    if pads.grip is not None and attempt(sigma, strongest=None)[0] is not None:
+        limits += f"; or fingers that press harder than their strongest grip ({pads.grip:g} N)"
     raise FrictionConeError(
         f"pads: no internal-force setpoint keeps hand{'s' if len(binding) > 1 else ''}"
         f" {', '.join(map(str, binding))} inside the friction cone (mu = {pads.mu}, pad half"

@@ -149,6 +149,76 @@ def test_the_setpoint_is_the_smallest_by_its_optimality_conditions():
     assert (A @ (0.99 * x) - b).min() < 0
 
 
+def _skew(v):
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+@given(seed=seeds)
+def test_a_grippers_rows_are_its_two_pads_sharing_the_hands_wrench(seed):
+    """A gripper's rows ``A w <= g b`` against the two pads written out: the outer pad (normal
+    u, on the tab's face through the grasp point) and the inner one (normal -u, a thickness
+    inward) take ``f/2 -+ g u`` and equal moments about their centres, summing to ``w`` about
+    the grasp point (checked with the cross products); the rows say "held" exactly when NNLS
+    finds both pads' wrenches in their own cones."""
+    rng = np.random.default_rng(seed)
+    u = rng.normal(size=3)
+    u /= np.linalg.norm(u)
+    pads = FrictionPads(mu=rng.uniform(0.2, 1.2), half_size=rng.uniform(0.01, 0.03),
+                        thickness=rng.uniform(0.005, 0.02), grip=rng.uniform(0.5, 5.0))  # fmt: skip
+    A, b = pads.hand_faces(u)
+    outer = ContactWrenchCone(u, pads.mu, pads.half_size)
+    inner = ContactWrenchCone(-u, pads.mu, pads.half_size)
+    p_inner = -pads.thickness * u  # the inner pad's centre from the grasp point
+    agreed = 0
+    for _ in range(40):
+        g = rng.uniform(0.0, 4.0)
+        w = rng.normal(size=6) * np.r_[1.0, 1.0, 1.0, 0.02, 0.02, 0.02] * g
+        f, m = w[:3], w[3:]
+        f_o, f_i = f / 2 - g * u, f / 2 + g * u
+        m_pad = 0.5 * (m - np.cross(p_inner, f_i))  # each pad's moment about its centre
+        np.testing.assert_allclose(f_o + f_i, f)
+        np.testing.assert_allclose(2 * m_pad + np.cross(p_inner, f_i), m)
+        assert np.isclose(-u @ f_o + u @ f_i, 2 * g)  # the fingers' normal forces: 2 g in all
+        rows = A @ w - g * b
+        if abs(rows.max()) < 1e-6:  # on a face: a rounding apart
+            continue
+        by_pads = _inside_by_generators(outer, np.r_[f_o, m_pad]) and _inside_by_generators(
+            inner, np.r_[f_i, m_pad]
+        )
+        assert (rows.max() < 0) == by_pads
+        agreed += 1
+    assert agreed > 20
+    A1, b1 = FrictionPads(mu=pads.mu, half_size=pads.half_size).hand_faces(u)  # one pad
+    np.testing.assert_array_equal(A1, outer.faces)
+    assert not b1.any()
+
+
+def test_a_grippers_setpoint_keeps_both_pads_in_their_cones_with_its_grip():
+    """The 0.2 kg box on the youbots-3d path held by grippers: the QP gives a grip within the
+    fingers' strongest and an internal wrench; every sample's wrench split between the two
+    pads (at every corner of the disagreement box) lies in the narrowed cones of both; the
+    same grip 2 % weaker breaks a face (the grip is not slack); fingers weaker than it are
+    refused, naming them."""
+    box, grasps, trajectory, spread = _youbots()
+    args = (box, grasps, trajectory, [0.5, 0.5])
+    pads = FrictionPads(mu=0.3, grip=10.0)
+    sp = friction_setpoint(*args, pads, spread=spread, samples=60)
+    assert 0.5 < sp.grip < 10.0
+    G = grasp_matrix([g.translation for g in grasps])
+    assert np.abs(G @ sp.internal_wrench).max() < 1e-9
+    W = _contact_wrenches(box, grasps, trajectory, sp.times, sp.internal_wrench, [0.5, 0.5])
+    for grip, must_hold in ((sp.grip, True), (0.98 * sp.grip, False)):
+        worst = -np.inf
+        for i, u in enumerate(pad_normals(grasps)):
+            A, b = pads.hand_faces(u, scale=0.8)
+            for signs in itertools.product((-1, 1), repeat=6):
+                worst = max(worst, np.max(A @ (W[:, i] + np.array(signs) * spread[i]).T
+                                          - grip * b[:, None]))  # fmt: skip
+        assert (worst <= 1e-7) == must_hold, (grip, worst)
+    with pytest.raises(FrictionConeError, match=r"press harder than their strongest grip \(1 N\)"):
+        friction_setpoint(*args, FrictionPads(mu=0.3, grip=1.0), spread=spread, samples=60)
+
+
 def _start_efforts(cfg):
     from coopctrl.scenarios.youbots3d import build
 

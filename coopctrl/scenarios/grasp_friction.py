@@ -1,17 +1,23 @@
 """Beyond the paper: grippers that hold by friction. The two youBots carry the box along the
-youbots-3d path on MuJoCo with frictional pads (:class:`~coopctrl.sim.mujoco_plant.MujocoPlant`
+youbots-3d path on MuJoCo with frictional grasps (:class:`~coopctrl.sim.mujoco_plant.MujocoPlant`
 ``grasp="contact"``) over a grid of friction coefficients ``mu`` and three internal-force
 setpoints, beside the rigid weld for reference.
 
-The setpoints (Remark 1's ``F_hat``, an offline constant every robot is handed):
+Two kinds of hand (:class:`~coopctrl.friction.FrictionPads`): ``"gripper"`` (the default, the
+youBot's two-finger gripper: a pad on each face of a tab, the fingers closed on it) and
+``"pads"`` (one pad per hand pressed on by the arms). The setpoints (Remark 1's ``F_hat``, and
+a gripper's closing force, offline constants every robot is handed):
 
-- ``none``: no internal force, the paper's setting. Nothing presses a pad on: the box falls.
-- ``rule of thumb``: each hand squeezes along the line between the grasps by twice what its
-  share of the weight needs by friction, ``2 c_i m g / mu`` (a setpoint one would pick by hand;
-  it ignores the moment each hand's share carries about its grasp).
+- ``none``: no internal force, the paper's setting: a gripper's fingers touch the tab and no
+  more; a pad has nothing pressing it on.
+- ``rule of thumb``: twice what each hand's share of the weight needs by friction, ``2 c_i m g
+  / mu`` of pressing force: shared by a gripper's two fingers (``c_i m g / mu`` each), or the
+  arms' squeeze along the line between the grasps. One would pick it by hand; it ignores the
+  moment each hand's share carries about its grasp.
 - ``friction QP``: :func:`~coopctrl.friction.friction_setpoint` along the leader's path, with
   a margin, the followers' disagreement bound (:func:`~coopctrl.friction.disagreement_bound`
-  at the estimator's ``rho_inf``) and the arms' effort limits at the start.
+  at the estimator's ``rho_inf``) and the arms' effort limits along it; with grippers it also
+  gives the fingers' force (at most :data:`STRONGEST_GRIP`).
 
 The controllers and the runner are the rigid-grasp ones, unchanged: the followers still learn
 nothing online but from their own sensors.
@@ -33,7 +39,9 @@ from ..friction import FrictionPads, disagreement_bound, friction_setpoint
 from .youbots3d import Youbots3DConfig, build, run_one, scenario_geometry
 
 __all__ = [
+    "HANDS",
     "MU_GRID",
+    "STRONGEST_GRIP",
     "SETPOINTS",
     "STUDY_DEFAULTS",
     "GraspFrictionStudy",
@@ -42,9 +50,14 @@ __all__ = [
 ]
 
 #: The friction coefficients of the study.
-MU_GRID = (0.3, 0.45, 0.6, 0.8, 1.0)
+MU_GRID = (0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0)
 #: The internal-force setpoints of the study (module docstring).
 SETPOINTS = ("none", "rule of thumb", "friction QP")
+#: The kinds of hand of the study (module docstring).
+HANDS = ("gripper", "pads")
+#: The most a gripper's finger may press in the friction QP [N] (a bound of the study's, not a
+#: datasheet's).
+STRONGEST_GRIP = 10.0
 #: The study's own defaults of youbots-3d keys: a 0.15 kg box. The default 0.8 kg box cannot
 #: be held by friction at all: its still hold alone takes 0.74 of joint 4's effort limit, and
 #: every newton of squeeze adds about 0.09 of it.
@@ -87,7 +100,7 @@ def design_friction_setpoint(cfg: Youbots3DConfig, pads: FrictionPads, margin: f
 
 
 def _rule_of_thumb(cfg: Youbots3DConfig, mu: float) -> float:
-    """``2 max_i c_i m g / mu`` [N]."""
+    """``2 max_i c_i m g / mu`` [N]: the pressing force of a hand."""
     return RULE_OF_THUMB_SAFETY * max(_shares(cfg)) * cfg.box_mass * 9.81 / mu
 
 
@@ -157,12 +170,14 @@ class GraspFrictionStudy:
     rows: list[dict]
     weld: dict
     wall_time_s: float
+    hands: str = "gripper"
 
     def metrics(self) -> dict:
         """What ``metrics.json`` holds."""
         return {
             "runs": self.rows,
             "weld": self.weld,
+            "hands": self.hands,
             "mu_grid": self.mu_grid,
             "pad_half_size_m": self.half_size,
             "margin": self.margin,
@@ -171,15 +186,17 @@ class GraspFrictionStudy:
         }
 
     def summary_table(self) -> str:
-        """The study's table (Markdown): per run, the squeeze, the slip, whether the box was
-        carried, and the errors and effort where it was."""
+        """The study's table (Markdown): per run, the pressing force (a gripper's fingers',
+        or the arms' squeeze), the slip, whether the box was carried, and the errors and
+        effort where it was."""
 
         def num(x, fmt):
             return "-" if x is None else format(x, fmt)
 
+        gripper = self.hands == "gripper"
         lines = [
-            "| mu | setpoint | squeeze [N] | slip max [mm] / [mrad] | held | tracking max [mm] |"
-            " estimation max [mm] | peak effort |",
+            f"| mu | setpoint | {'grip' if gripper else 'squeeze'} [N] | slip max [mm] / [mrad]"
+            " | held | tracking max [mm] | estimation max [mm] | peak effort |",
             "|---|---|---|---|---|---|---|---|",
         ]
         for r in [*self.rows, self.weld]:
@@ -193,8 +210,9 @@ class GraspFrictionStudy:
                 f"{1e3 * r['slip_max_m']:.3g} / {1e3 * r['slip_angle_max_rad']:.3g}")  # fmt: skip
             track = r["tracking_error_max_position_m"]
             est = r["estimation_error_max_position_m"]
+            force = r["grip_N"] if gripper and r["mu"] is not None else r["squeeze_N"]
             lines.append(
-                f"| {num(r['mu'], '.2f')} | {r['setpoint']} | {num(r['squeeze_N'], '.2f')} |"
+                f"| {num(r['mu'], '.2f')} | {r['setpoint']} | {num(force, '.2f')} |"
                 f" {slip} | {held} | {num(track and 1e3 * track, '.3g')} |"
                 f" {num(est and 1e3 * est, '.3g')} | {num(r['peak_effort_ratio'], '.2f')} |"
             )
@@ -209,7 +227,7 @@ class GraspFrictionStudy:
             _io.write_json(out / "metrics.json", self.metrics()),
             _io.write_text(out / "grasp_friction.md", self.summary_table() + "\n"),
         ]
-        fig = grasp_friction_figure(self.rows, self.weld, self.config.box_mass)
+        fig = grasp_friction_figure(self.rows, self.weld, self.config.box_mass, self.hands)
         written.append(_io.write_figure(out / "grasp_friction.png", fig))
         close_figure(fig)
         return written
@@ -221,6 +239,7 @@ def run_grasp_friction(
     half_size: float = 0.02,
     margin: float = MARGIN,
     progress=None,
+    hands: str = "gripper",
 ) -> GraspFrictionStudy:
     """Run the study: per ``mu`` of ``mu_grid`` and setpoint of :data:`SETPOINTS` one exact run
     on MuJoCo's contact plant, then the weld with no internal force.
@@ -232,6 +251,7 @@ def run_grasp_friction(
         half_size: the pads' half width [m].
         margin: the friction QP's margin.
         progress: optional ``progress(label, fraction)``.
+        hands: ``"gripper"`` or ``"pads"`` (:data:`HANDS`, module docstring).
 
     Raises:
         ConfigurationError: an empty grid or a bad value.
@@ -241,41 +261,49 @@ def run_grasp_friction(
         raise ConfigurationError(
             "squeeze, internal_wrench: the study sets the internal-force setpoint itself"
         )
+    if hands not in HANDS:
+        raise ConfigurationError(f"hands: one of {', '.join(HANDS)}, got {hands!r}")
     grid = [float(mu) for mu in mu_grid]
     if not grid or any(not mu > 0 for mu in grid):
         raise ConfigurationError(f"mu_grid: friction coefficients > 0, got {list(mu_grid)!r}")
+    gripper = hands == "gripper"
     start = time.perf_counter()
     rows = []
     for mu in grid:
-        pads = FrictionPads(mu=mu, half_size=half_size)
+        pads = FrictionPads(mu=mu, half_size=half_size, grip=STRONGEST_GRIP if gripper else None)
         for setpoint in SETPOINTS:
             label = f"mu {mu:g}, {setpoint}"
             cb = None if progress is None else (lambda f, n=label: progress(n, f))
-            row = {"mu": mu, "setpoint": setpoint, "refused": None}
-            if setpoint == "none":
-                run_cfg, squeeze = cfg, 0.0
+            row = {"mu": mu, "setpoint": setpoint, "refused": None, "grip_N": None}
+            run_cfg, squeeze, grip = cfg, 0.0, 0.0
+            if setpoint == "rule of thumb" and gripper:
+                grip = 0.5 * _rule_of_thumb(cfg, mu)  # each finger's
             elif setpoint == "rule of thumb":
                 squeeze = _rule_of_thumb(cfg, mu)
                 run_cfg = dataclasses.replace(cfg, squeeze=squeeze)
-            else:
+            elif setpoint == "friction QP":
                 try:
                     sp = design_friction_setpoint(cfg, pads, margin)
                 except FrictionConeError as exc:
                     rows.append({**row, **_refused(str(exc))})
                     continue
-                squeeze = float(sp.squeeze.max())
+                squeeze, grip = float(sp.squeeze.max()), sp.grip
                 run_cfg = dataclasses.replace(cfg, internal_wrench=tuple(sp.internal_wrench))
             row["squeeze_N"] = squeeze
+            run_pads = pads
+            if gripper:
+                row["grip_N"] = grip
+                run_pads = dataclasses.replace(pads, grip=grip)
             try:
-                row.update(_run(run_cfg, cb, grasp="contact", pads=pads))
+                row.update(_run(run_cfg, cb, grasp="contact", pads=run_pads))
             except ConfigurationError as exc:  # a start the arms cannot hold (effort limits)
                 row.update(_refused(str(exc)))
             rows.append(row)
     cb = None if progress is None else (lambda f: progress("weld", f))
-    weld = {"mu": None, "setpoint": "weld (rigid)", "squeeze_N": 0.0, "refused": None,
-            **_run(cfg, cb)}  # fmt: skip
+    weld = {"mu": None, "setpoint": "weld (rigid)", "squeeze_N": 0.0, "grip_N": None,
+            "refused": None, **_run(cfg, cb)}  # fmt: skip
     return GraspFrictionStudy(cfg, grid, half_size, margin, rows, weld,
-                              time.perf_counter() - start)  # fmt: skip
+                              time.perf_counter() - start, hands)  # fmt: skip
 
 
 def _refused(reason: str) -> dict:

@@ -346,6 +346,8 @@ class MujocoPlant(Plant):
         if self._obj_v != self._limit.size:
             raise ConfigurationError("internal: the object's dofs must follow the robots'")
         self._grasp_sites = [m.site(layout["site"]).id for layout in layouts]
+        if self.grasp == "contact":
+            self._index_pads(layouts)
         self._sensor_adr = [
             tuple(
                 int(m.sensor_adr[m.sensor(f"{layout['site']}_{k}").id]) for k in ("force", "torque")
@@ -361,11 +363,13 @@ class MujocoPlant(Plant):
         self._placed = False  # a neutral pose is not a grasp: initial_state places the team
 
     def _add_pads(self, spec, box, grasp: pin.SE3, u: np.ndarray, layout: dict) -> None:
-        """The tab on the object and the pad on the hand of one grasp (``FrictionPads``),
-        touching in the plane through the grasp point normal to ``u``: the pad is four spheres
-        of diameter ``thickness`` at the corners of its square, so that it touches the tab at
-        exactly four points (the cone of :class:`~coopctrl.friction.ContactWrenchCone`); a
-        box-on-box pair gave two points that jumped from edge to edge of the pad."""
+        """The tab on the object and the pads on the hand of one grasp (``FrictionPads``). The
+        tab's outer face is the plane through the grasp point normal to ``u``; a pad is four
+        spheres of diameter ``thickness`` at the corners of its square, so that it touches the
+        tab at exactly four points (the cone of :class:`~coopctrl.friction.ContactWrenchCone`;
+        a box-on-box pair gave two points that jumped from edge to edge of the pad). A gripper
+        (``grip``) has a second pad on the tab's inner face; both close on the tab by the depth
+        :meth:`_close_fingers` sets."""
         mj, pads = self._mj, self.pads
         radius = 0.5 * pads.thickness
         axes = pad_axes(u)  # object axes
@@ -374,10 +378,13 @@ class MujocoPlant(Plant):
         geoms = [("tab", box, grasp.translation - radius * n, axes, tab_size,
                   mj.mjtGeom.mjGEOM_BOX)]  # fmt: skip
         hand_body = spec.body(layout["site"] + "_ft")  # its frame is the grasp's
-        for k, (a, b) in enumerate(((-1, -1), (-1, 1), (1, -1), (1, 1))):
-            centre = radius * n + pads.half_size * (a * t1 + b * t2)
-            geoms.append((f"pad{k}", hand_body, grasp.rotation.T @ centre, np.eye(3), [radius],
-                          mj.mjtGeom.mjGEOM_SPHERE))  # fmt: skip
+        faces = (("pad", radius), ("finger", -3.0 * radius))
+        faces = faces if pads.grip is not None else faces[:1]
+        for pad, offset in faces:
+            for k, (a, b) in enumerate(((-1, -1), (-1, 1), (1, -1), (1, 1))):
+                centre = offset * n + pads.half_size * (a * t1 + b * t2)
+                geoms.append((f"{pad}{k}", hand_body, grasp.rotation.T @ centre, np.eye(3),
+                              [radius], mj.mjtGeom.mjGEOM_SPHERE))  # fmt: skip
         for name, body, centre, rotation, size, kind in geoms:
             geom = body.add_geom()
             geom.name = f"{layout['site']}_{name}"
@@ -392,6 +399,69 @@ class MujocoPlant(Plant):
             # pads touch tabs only (contype & conaffinity), never each other
             geom.contype, geom.conaffinity = (2, 1) if name == "tab" else (1, 2)
             geom.density = 0.0
+
+    def _index_pads(self, layouts) -> None:
+        """Each hand's pad geoms (ids, their positions on the hand before closing, the side of
+        the tab they press from: +1 outer, -1 inner) and the tabs' ids."""
+        m = self.model
+        self._pad_geoms, self._pad_sides, self._pad_pos, self._pad_normals_hand = [], [], [], []
+        for i, layout in enumerate(layouts):
+            ids, sides = [], []
+            for pad, side in (("pad", 1.0), ("finger", -1.0)):
+                for k in range(4):
+                    name = f"{layout['site']}_{pad}{k}"
+                    if self.pads.grip is not None or pad == "pad":
+                        ids.append(m.geom(name).id)
+                        sides.append(side)
+            self._pad_geoms.append(np.array(ids))
+            self._pad_sides.append(np.array(sides))
+            self._pad_pos.append(m.geom_pos[ids].copy())
+            self._pad_normals_hand.append(self.grasps[i].rotation.T @ self._normals_object[i])
+        self._hand_of_geom = {int(g): i for i, ids in enumerate(self._pad_geoms) for g in ids}
+        self._side_of_geom = {
+            int(g): s for ids, sides in zip(self._pad_geoms, self._pad_sides)
+            for g, s in zip(ids, sides)
+        }  # fmt: skip
+
+    def pad_normal_forces(self) -> np.ndarray:
+        """Each hand's pads' normal forces on the tab at the last evaluation (N, 2) [N]: the
+        outer pad's and the inner pad's (a gripper's second finger; 0 without one)."""
+        d, m = self.data, self.model
+        out = np.zeros((self.n_robots, 2))
+        force = np.zeros(6)
+        for k in range(d.ncon):
+            contact = d.contact[k]
+            for geom in (int(contact.geom1), int(contact.geom2)):
+                hand = self._hand_of_geom.get(geom)
+                if hand is not None:
+                    self._mj.mj_contactForce(m, d, k, force)
+                    out[hand, 0 if self._side_of_geom[geom] > 0 else 1] += force[0]
+        return out
+
+    def _close_fingers(self) -> None:
+        """Close each gripper on its tab so that its fingers press with ``pads.grip`` each at
+        the configuration just set: the depth the pads move in by (half from each side) is
+        found by bisection on MuJoCo's contact forces (the pads' compliance is MuJoCo's soft
+        contact, so the depth is about 0.1 mm a newton). A hand whose pads do not reach its
+        tab (not at its grasp) is left open."""
+        grip = self.pads.grip
+        n = self.n_robots
+        deepest = 0.5 * self.pads.thickness  # a sphere's radius: never through the tab
+        lo, hi = np.zeros(n), np.full(n, deepest)
+        for _ in range(40):
+            depth = 0.5 * (lo + hi)
+            self._set_finger_depths(depth)
+            self._mj.mj_forward(self.model, self.data)
+            squeezed = self.pad_normal_forces().mean(axis=1) > grip
+            hi, lo = np.where(squeezed, depth, hi), np.where(squeezed, lo, depth)
+        reached = hi < deepest
+        self._set_finger_depths(np.where(reached, 0.5 * (lo + hi), 0.0))
+        self._mj.mj_forward(self.model, self.data)
+
+    def _set_finger_depths(self, depth: np.ndarray) -> None:
+        for i in range(self.n_robots):
+            shift = 0.5 * depth[i] * self._pad_sides[i][:, None] * self._pad_normals_hand[i]
+            self.model.geom_pos[self._pad_geoms[i]] = self._pad_pos[i] - shift
 
     # -- state -------------------------------------------------------------------------------
     def set_configuration(self, q_robots, object_pose: pin.SE3) -> None:
@@ -411,6 +481,8 @@ class MujocoPlant(Plant):
         d.qpos[self._obj_q : self._obj_q + 3] = object_pose.translation
         d.qpos[self._obj_q + 3 : self._obj_q + 7] = _quat_wxyz(object_pose.rotation)
         self._mj.mj_forward(self.model, d)
+        if self.grasp == "contact" and self.pads.grip is not None:
+            self._close_fingers()
         self.last_wrenches = self.hold_wrenches()
         self._placed = True
 

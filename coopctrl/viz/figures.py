@@ -403,21 +403,26 @@ def compliance_figure(rows: list[dict]) -> Figure:
     return fig
 
 
-def grasp_friction_figure(rows: list[dict], weld: dict, box_mass: float) -> Figure:
-    """The frictional-grasp study: each setpoint's largest slip and tracking error against
-    ``mu``, the weld beside them.
+def grasp_friction_figure(
+    rows: list[dict], weld: dict, box_mass: float, hands: str = "gripper"
+) -> Figure:
+    """The frictional-grasp study: each setpoint's largest slip (along the contact plane and
+    in rotation) and tracking error against ``mu``, the weld beside them.
 
     Args:
         rows: :attr:`~coopctrl.scenarios.grasp_friction.GraspFrictionStudy.rows` (SI units).
         weld: the weld's row. box_mass: [kg], for the title.
+        hands: ``"gripper"`` or ``"pads"``, for the title.
     """
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
-    fig.suptitle(f"Two youBots carry a {box_mass:g} kg box by friction (MuJoCo pads, exact run)")
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), constrained_layout=True)
+    how = "two-finger grippers" if hands == "gripper" else "pads pressed on by the arms"
+    fig.suptitle(f"Two youBots carry a {box_mass:g} kg box by friction ({how}; MuJoCo, exact run)")
     setpoints = list(dict.fromkeys(r["setpoint"] for r in rows))
+    keys = ("slip_max_m", "slip_angle_max_rad", "tracking_error_max_position_m")
     for n, setpoint in enumerate(setpoints):
         mine = [r for r in rows if r["setpoint"] == setpoint]
         color = f"C{n}"
-        for ax, key in ((axes[0], "slip_max_m"), (axes[1], "tracking_error_max_position_m")):
+        for ax, key in zip(axes, keys):
             held = [r for r in mine if r["held"] and r[key] is not None]
             dropped = [r for r in mine if not r["held"] and r[key] is not None]
             if held:
@@ -431,14 +436,16 @@ def grasp_friction_figure(rows: list[dict], weld: dict, box_mass: float) -> Figu
                 if r["refused"]:
                     ax.axvline(r["mu"], color=color, ls=":", lw=1)
     axes[0].axhline(1.0, color="k", ls="--", lw=0.8, label="1 mm")
-    axes[0].set(xlabel="friction coefficient mu", ylabel="largest slip of a hand [mm]",
-                yscale="log", ylim=(0.05, 100),
-                title="slip (dotted: no setpoint within the effort limits)")  # fmt: skip
+    axes[0].set(xlabel="friction coefficient mu", ylabel="largest slide of a hand [mm]",
+                yscale="log", ylim=(0.01, 100),
+                title="slide on the box (dotted: no setpoint)")  # fmt: skip
+    axes[1].set(xlabel="friction coefficient mu", ylabel="largest rotation of a hand [mrad]",
+                yscale="log", ylim=(0.1, 1000), title="rotation on the box")  # fmt: skip
     if weld["tracking_error_max_position_m"] is not None:
         w = 1e3 * weld["tracking_error_max_position_m"]
-        axes[1].axhline(w, color="k", lw=1, label="weld (rigid)")
-        axes[1].axhline(2 * w, color="k", ls="--", lw=0.8, label="2 x weld")
-    axes[1].set(xlabel="friction coefficient mu", ylabel="largest tracking error [mm]",
+        axes[2].axhline(w, color="k", lw=1, label="weld (rigid)")
+        axes[2].axhline(2 * w, color="k", ls="--", lw=0.8, label="2 x weld")
+    axes[2].set(xlabel="friction coefficient mu", ylabel="largest tracking error [mm]",
                 title="tracking error of the runs that carried the box")  # fmt: skip
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
