@@ -7,6 +7,7 @@ import dataclasses
 import json
 import subprocess
 import sys
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -38,7 +39,7 @@ def _pad_contacts(plant):
         con = d.contact[c]
         for geom, sign in ((con.geom1, -1.0), (con.geom2, 1.0)):
             prefix, _, part = m.geom(geom).name.rpartition("_")
-            if part.startswith("pad"):
+            if part.startswith(("pad", "finger")):
                 yield hands[prefix], c, sign
 
 
@@ -102,6 +103,35 @@ def test_the_friction_setpoint_holds_and_carries_the_box_without_slip():
         run_one(cfg, "exact", plant="mujoco", grasp="contact", pads=FrictionPads(mu=0.6))
 
 
+def test_a_gripper_closes_with_its_grip_and_its_wrist_reads_both_pads():
+    """Grippers (``FrictionPads(grip=...)``) under the exact controllers, held still with the
+    QP's setpoint: each hand's two pads touch the tab at four corners each; at the start the
+    fingers press with the grip asked for (the calibrated closing); during the hold the two
+    pads' normal forces still sum to twice the grip (what the QP's rows assume) and differ by
+    the push along ``u`` the wrist reads; the wrist readings equal the contact forces summed
+    from ``mj_contactForce``; the box does not slip."""
+    cfg = Youbots3DConfig(**SHORT)
+    sp = design_friction_setpoint(cfg, FrictionPads(mu=0.4, grip=10.0))
+    pads = FrictionPads(mu=0.4, grip=sp.grip)
+    run_cfg = dataclasses.replace(cfg, internal_wrench=tuple(sp.internal_wrench))
+    setup = build(run_cfg, "exact", plant="mujoco", grasp="contact", pads=pads)
+    plant = setup.plant
+    np.testing.assert_allclose(plant.pad_normal_forces().mean(axis=1), sp.grip, rtol=1e-6)
+    run_closed_chain(plant, setup.controllers, 0.3, setup.sensors, delays=[1, 1])
+    F = plant.last_wrenches
+    np.testing.assert_allclose(F, _contact_wrench_on_hands(plant), atol=1e-8)
+    touching = Counter(i for i, _, _ in _pad_contacts(plant))  # one contact per sphere
+    assert touching == {0: 8, 1: 8}
+    normal = plant.pad_normal_forces()
+    R = plant.object_pose().rotation
+    for i in range(plant.n_robots):
+        np.testing.assert_allclose(normal[i].sum(), 2 * sp.grip, rtol=0.05)
+        u = R @ plant._normals_object[i]
+        # F is the object on the hand: the hand's push on the object along u is -F . u
+        np.testing.assert_allclose(normal[i, 1] - normal[i, 0], -F[i, :3] @ u, atol=1e-4)
+    assert plant.slips()[:, 0].max() < 2e-4
+
+
 def test_slips_are_zero_on_welds_and_the_contact_options_are_checked():
     cfg = Youbots3DConfig(**SHORT)
     setup = build(cfg, "exact", plant="mujoco")
@@ -114,16 +144,15 @@ def test_slips_are_zero_on_welds_and_the_contact_options_are_checked():
 
 
 def test_the_study_runs_from_the_cli_and_meets_its_bars(tmp_path):
-    """``coopctrl grasp-friction`` on a short path at the grid's ends: where the QP has a
-    setpoint the box is carried with under 1 mm of slip and a tracking error within 2 x the
-    weld's; without a setpoint it drops at the lowest mu; a refusal says why; the set is
-    written whole."""
+    """``coopctrl grasp-friction`` (grippers) on a short path at the grid's ends: where the QP
+    has a setpoint the box is carried with under 1 mm of slip and a tracking error within 2 x
+    the weld's; without a setpoint it drops at the lowest mu; the set is written whole."""
     config = tmp_path / "short.toml"
     config.write_text("duration = 5.0\nhold = 1.0\nsegment = 2.0\ntravel_x = 0.3\n"
                       "travel_y = 0.05\nturn = 0.2\nlift = 0.02\n")  # fmt: skip
     out = tmp_path / "out"
     proc = subprocess.run(
-        [sys.executable, "-m", "coopctrl.cli", "grasp-friction", "--mu", "0.3", "1.0",
+        [sys.executable, "-m", "coopctrl.cli", "grasp-friction", "--mu", "0.1", "1.0",
          "--config", str(config), "--out", str(out), "--quiet"],
         capture_output=True, text=True, check=False, timeout=600,
     )  # fmt: skip
@@ -133,19 +162,19 @@ def test_the_study_runs_from_the_cli_and_meets_its_bars(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     rows, weld = metrics["runs"], metrics["weld"]
     assert [(r["mu"], r["setpoint"]) for r in rows] == [
-        (mu, s) for mu in (0.3, 1.0) for s in ("none", "rule of thumb", "friction QP")]  # fmt: skip
+        (mu, s) for mu in (0.1, 1.0) for s in ("none", "rule of thumb", "friction QP")]  # fmt: skip
     for r in rows:
-        assert {"mu", "setpoint", "slip_max_m", "held", "tracking_error_max_position_m",
-                "estimation_error_max_position_m", "peak_effort_ratio"} <= set(r)  # fmt: skip
+        assert {"mu", "setpoint", "grip_N", "squeeze_N", "slip_max_m", "held",
+                "tracking_error_max_position_m", "estimation_error_max_position_m",
+                "peak_effort_ratio"} <= set(r)  # fmt: skip
     assert metrics["config"]["box_mass"] == 0.15  # the study's own default
+    assert metrics["hands"] == "gripper"
     none_low = rows[0]
+    assert none_low["grip_N"] == 0.0
     assert not none_low["held"] and none_low["broke_at_s"] < 0.2
     qp = [r for r in rows if r["setpoint"] == "friction QP"]
-    assert any(r["held"] for r in qp)
     for r in qp:
-        if r["refused"]:
-            assert "effort limit" in r["refused"] and r["slip_max_m"] is None
-            continue
+        assert 0 < r["grip_N"] <= 10.0
         assert r["held"] and r["slip_max_m"] < 1e-3, r
         assert r["tracking_error_max_position_m"] < 2 * weld["tracking_error_max_position_m"]
     assert weld["held"] and weld["slip_max_m"] < 1e-6
@@ -154,7 +183,7 @@ def test_the_study_runs_from_the_cli_and_meets_its_bars(tmp_path):
 @pytest.mark.parametrize(
     ("args", "key"),
     [(["--mu", "0"], "--mu"), (["--margin", "1"], "--margin"),
-     (["--pad-half-size", "0.5"], "--pad-half-size")],
+     (["--pad-half-size", "0.5"], "--pad-half-size"), (["--hands", "glue"], "--hands")],
 )  # fmt: skip
 def test_bad_study_arguments_exit_2_with_one_line(tmp_path, args, key):
     out = tmp_path / "out"
