@@ -329,5 +329,8 @@ def test_bad_arguments_name_what_is_allowed():
         friction_setpoint(box, grasps, trajectory, [0.2, 0.3, 0.5], pads)
     with pytest.raises(ConfigurationError, match=r"^mu"):
         FrictionPads(mu=0.0)
+    for grip in (-1.0, float("nan"), "strong"):
+        with pytest.raises(ConfigurationError, match=r"^grip"):
+            FrictionPads(grip=grip)
     with pytest.raises(ConfigurationError, match="centroid"):
         pad_normals([pin.SE3.Identity(), pin.SE3.Identity()])

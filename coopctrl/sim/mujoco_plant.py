@@ -19,11 +19,14 @@ at ``T_oi``. A weld in MuJoCo is a soft constraint, a spring-damper of time cons
 (``solimp``): :class:`GraspCompliance`. The default is as rigid as MuJoCo allows (``solref =
 (0.002, 1)``, ``solimp`` 0.9999: grasp drift in nanometres); :meth:`GraspCompliance.mujoco_default`
 is MuJoCo's own weld (``(0.02, 1)``, 0.9/0.95, compliant: sub-millimetre and tens of mrad).
-With ``grasp="contact"`` there are no welds: each hand holds the object by friction, a pad of four
-spheres at the corners of a square (:class:`~coopctrl.friction.FrictionPads`) pressed on a box tab
-of the object by the team's internal force alone; contacts then are on, between pads and tabs
-only, with elliptic cones, ``impratio`` 10 and the no-slip pass (:data:`PAD_SOLREF` and the
-measurements beside it), and :meth:`MujocoPlant.slips` says how far each hand slid.
+With ``grasp="contact"`` there are no welds: each hand holds a box tab of the object by friction
+through pads of four spheres at the corners of a square (:class:`~coopctrl.friction.FrictionPads`):
+a two-finger gripper's two pads, one on each face of the tab, its fingers rigid on the hand and
+closed past the tab by the depth that makes each press with ``grip`` (calibrated when the team
+is placed), or one pad on the tab's outer face pressed on by the team's internal force alone;
+contacts then are on, between pads and tabs only, with elliptic cones, ``impratio`` 10 and the
+no-slip pass (:data:`PAD_SOLREF` and the measurements beside it), and :meth:`MujocoPlant.slips`
+says how far each hand slid.
 
 **Solver** (``MujocoPlant`` arguments, fixed): semi-implicit Euler (``mjINT_EULER``) at ``dt``
 like the Pinocchio plant; Newton solver, tolerance 1e-12, 100 iterations; dense constraint
@@ -261,8 +264,9 @@ class MujocoPlant(Plant):
         dt: the step [s] (1 kHz by default).
         compliance: the welds' softness (:class:`GraspCompliance`); default the most rigid.
         clip_efforts: clip each robot's torques at its effort limits (and count it).
-        grasp: ``"weld"`` (rigid grasps) or ``"contact"`` (pads held on by friction and the
-            team's squeeze: :class:`~coopctrl.friction.FrictionPads`, :meth:`slips`).
+        grasp: ``"weld"`` (rigid grasps) or ``"contact"`` (pads held on by friction, closed
+            by grippers or pressed by the team's squeeze: :class:`~coopctrl.friction.
+            FrictionPads`, :meth:`slips`, :meth:`pad_normal_forces`).
         pads: the pads of ``grasp="contact"`` (default :class:`FrictionPads()`).
     """
 
