@@ -510,6 +510,10 @@ NB_MODULE(_core, m) {
   namespace k = coopctrl;
   m.doc() = "The compiled control core of coopctrl (private: use coopctrl._kernels).";
   if (_import_array() < 0) throw nb::python_error();  // numpy's C API
+  // A process that exits while a Zenoh callback or a daemon thread still holds a robot (a
+  // command's error exit) would otherwise print nanobind's "leaked instance" list after its
+  // one-line error: the interpreter's teardown does not collect them, the OS does.
+  nb::set_leak_warnings(false);
 
   // the generic laws (13)-(17), (22)-(23): numbers or arrays
   m.def("commanded_acceleration", [](nb::handle error, nb::handle xd_o, nb::handle xd_d,

@@ -3,6 +3,9 @@ maps, numpy's linear algebra, the law on floats against the same law on arrays."
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -301,3 +304,18 @@ def test_the_core_refuses_a_pinocchio_release_it_was_not_built_against():
     assert out.returncode != 0
     assert f"built against Pinocchio {pin.__version__}" in out.stderr
     assert "has 0.0.1: reinstall coopctrl" in out.stderr
+
+
+def test_a_process_ending_with_a_robot_still_held_prints_nothing():
+    """A command that exits while something still holds a robot (a Zenoh callback, a daemon
+    thread) ends with its own line only: nanobind's list of "leaked" core objects, which the
+    interpreter's teardown leaves to the OS, is not printed after it (it made a one-line error
+    of `serve-plant` twenty lines long)."""
+    code = (
+        "import threading, time\n"
+        "from coopctrl.robots import load_robot\n"
+        "robot = load_robot('youbot')\n"
+        "threading.Thread(target=lambda r=robot: time.sleep(100), daemon=True).start()\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr[-500:]

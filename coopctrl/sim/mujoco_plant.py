@@ -405,18 +405,15 @@ class MujocoPlant(Plant):
             geom.density = 0.0
 
     def _index_pads(self, layouts) -> None:
-        """Each hand's pad geoms (ids, their positions on the hand before closing, the side of
-        the tab they press from: +1 outer, -1 inner) and the tabs' ids."""
+        """Each hand's pad geoms: their ids, their positions on the hand before closing, the
+        side of the tab they press from (+1 outer, -1 inner), and the outer pad's normal."""
         m = self.model
+        faces = (("pad", 1.0), ("finger", -1.0))
+        faces = faces if self.pads.grip is not None else faces[:1]
         self._pad_geoms, self._pad_sides, self._pad_pos, self._pad_normals_hand = [], [], [], []
         for i, layout in enumerate(layouts):
-            ids, sides = [], []
-            for pad, side in (("pad", 1.0), ("finger", -1.0)):
-                for k in range(4):
-                    name = f"{layout['site']}_{pad}{k}"
-                    if self.pads.grip is not None or pad == "pad":
-                        ids.append(m.geom(name).id)
-                        sides.append(side)
+            ids = [m.geom(f"{layout['site']}_{pad}{k}").id for pad, _ in faces for k in range(4)]
+            sides = [side for _, side in faces for _ in range(4)]
             self._pad_geoms.append(np.array(ids))
             self._pad_sides.append(np.array(sides))
             self._pad_pos.append(m.geom_pos[ids].copy())
