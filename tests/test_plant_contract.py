@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from coopctrl import ConfigurationError, DimensionError, SimulationDivergedError
+from coopctrl import ConfigurationError, DimensionError, FrictionPads, SimulationDivergedError
 from coopctrl.robots import load_robot
 from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, scenario_geometry
 from coopctrl.sim.plant import MAX_DT, Plant, make_plant
@@ -54,7 +54,7 @@ class FreeArms(Plant):
         return np.zeros((self.n_robots, 6))
 
 
-ENGINES = ["pinocchio", "mujoco", "free-arms"]
+ENGINES = ["pinocchio", "mujoco", "mujoco-grippers", "free-arms"]
 
 
 def _plant(engine, robots=None, dt=1e-3):
@@ -62,6 +62,10 @@ def _plant(engine, robots=None, dt=1e-3):
     robots = robots or [load_robot("youbot", "a/"), load_robot("youbot", "b/")]
     if engine == "free-arms":
         plant = FreeArms(robots, box, grasps, dt)
+    elif engine == "mujoco-grippers":  # frictional grasps: two-finger grippers
+        pytest.importorskip("mujoco")
+        plant = make_plant("mujoco", robots, box, grasps, dt, grasp="contact",
+                           pads=FrictionPads(mu=0.6, grip=3.0))  # fmt: skip
     else:
         if engine == "mujoco":
             pytest.importorskip("mujoco")
