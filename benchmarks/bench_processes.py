@@ -1,9 +1,11 @@
 """The round trip of one process per robot against a bare Zenoh ping-pong of the same payloads,
 measured in one run on one machine.
 
-* **bare**: two plain Zenoh peers on loopback (no authentication, no access control); the pong
-  process answers each state-sized message (2 + nq + nv + 6 floats) with a torque-sized one
-  (14 + nv floats) at once. Back to back, and paced at 1 kHz.
+* **bare**: two plain Zenoh peers on loopback (no authentication, no access control, Zenoh's
+  defaults); the pong process answers each state-sized message (2 + nq + nv + 6 floats) with a
+  torque-sized one (14 + nv floats) at once. Back to back, and paced at 1 kHz.
+* **bare, low latency**: the same with Zenoh's low-latency transport, which the team's
+  sessions use (:func:`zenoh_config`).
 * **secured**: the same ping-pong with the team's sessions (:func:`zenoh_config`: user and
   password, the server's access control).
 * **secured over TLS**: the same over mutual TLS with the team's certificates (what a LAN
@@ -53,13 +55,13 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def pong(endpoint: str, keys_folder: str, reply_floats: int, law: bool) -> None:
+def pong(endpoint: str, keys_folder: str, reply_floats: int, law: bool, low_latency: bool) -> None:
     """The answering process: each message on robot 0's state key is answered at once (after
     the leader's control step if ``law``)."""
     if keys_folder:
         session = zenoh.open(zenoh_config(TeamKeys.read(keys_folder, TEAM), 0, connect=[endpoint]))
     else:
-        session = zenoh.open(_peer_config(connect=[endpoint]))
+        session = zenoh.open(_peer_config(connect=[endpoint], low_latency=low_latency))
     publisher = session.declare_publisher(torque_key(TEAM, 0))
     reply = np.zeros(reply_floats).tobytes()
     done = []
@@ -94,19 +96,28 @@ def pong(endpoint: str, keys_folder: str, reply_floats: int, law: bool) -> None:
 
 def ping_pong(
     keys: TeamKeys | None, state_floats: int, reply_floats: int, n: int, law: bool = False,
-    tls: bool = False,
+    tls: bool = False, low_latency: bool = False,
 ) -> dict:  # fmt: skip
     """Round trips [us] back to back and paced at 1 kHz, the answering process in another
     process; ``keys``: the team's secured sessions (over mutual TLS with ``tls``), ``None``:
-    plain ones."""
+    plain ones (with Zenoh's low-latency transport if ``low_latency``)."""
     endpoint = f"{'tls' if tls else 'tcp'}/127.0.0.1:{_free_port()}"
     if keys is None:
-        session = zenoh.open(_peer_config(listen=[endpoint]))
+        session = zenoh.open(_peer_config(listen=[endpoint], low_latency=low_latency))
     else:
         session = zenoh.open(zenoh_config(keys, None, listen=[endpoint]))
     folder = "" if keys is None else str(keys.folder)
     child = subprocess.Popen(
-        [sys.executable, __file__, "--pong", endpoint, folder, str(reply_floats), str(int(law))]
+        [
+            sys.executable,
+            __file__,
+            "--pong",
+            endpoint,
+            folder,
+            str(reply_floats),
+            str(int(law)),
+            str(int(low_latency)),
+        ]
     )
     try:
         while not list(session.liveliness().get(f"coopctrl/{TEAM}/alive/0")):
@@ -163,10 +174,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer round trips, a shorter run")
     parser.add_argument("--json", default="results/bench_processes.json", help="where to write")
-    parser.add_argument("--pong", nargs=4, help=argparse.SUPPRESS)
+    parser.add_argument("--pong", nargs=5, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.pong:
-        pong(args.pong[0], args.pong[1], int(args.pong[2]), args.pong[3] == "1")
+        pong(
+            args.pong[0], args.pong[1], int(args.pong[2]), args.pong[3] == "1", args.pong[4] == "1"
+        )
         return
     robot = load_robot("youbot")
     state_floats, reply_floats = 2 + robot.nq + robot.nv + 6, 14 + robot.nv
@@ -174,6 +187,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         keys = TeamKeys.generate(TEAM, tls_hosts=LOOPBACK_HOSTS).write(Path(tmp) / "keys")
         bare = ping_pong(None, state_floats, reply_floats, n)
+        bare_low_latency = ping_pong(None, state_floats, reply_floats, n, low_latency=True)
         secured = ping_pong(keys, state_floats, reply_floats, n)
         secured_tls = ping_pong(keys, state_floats, reply_floats, n, tls=True)
         with_law = ping_pong(keys, state_floats, reply_floats, n, law=True)
@@ -184,6 +198,7 @@ def main() -> None:
         **machine(),
         "payload_floats": {"state": state_floats, "torque": reply_floats},
         "bare_us": bare,
+        "bare_low_latency_us": bare_low_latency,
         "secured_us": secured,
         "secured_tls_us": secured_tls,
         "secured_with_law_us": with_law,
@@ -196,6 +211,10 @@ def main() -> None:
             "lockstep": lockstep["median"] / bare["back_to_back"]["median"],
             "real_time": _ratio(real_time, bare["at_1khz"]),
         },
+        "project_over_bare_low_latency": {
+            "lockstep": lockstep["median"] / bare_low_latency["back_to_back"]["median"],
+            "real_time": _ratio(real_time, bare_low_latency["at_1khz"]),
+        },
         "project_over_secured_with_law": {
             "lockstep": lockstep["median"] / with_law["back_to_back"]["median"],
             "real_time": _ratio(real_time, with_law["at_1khz"]),
@@ -205,6 +224,8 @@ def main() -> None:
     write_json(args.json, result)
     for name, value in (("bare back to back", bare["back_to_back"]),
                         ("bare at 1 kHz", bare["at_1khz"]),
+                        ("bare low latency b2b", bare_low_latency["back_to_back"]),
+                        ("bare low latency 1 kHz", bare_low_latency["at_1khz"]),
                         ("secured back to back", secured["back_to_back"]),
                         ("secured at 1 kHz", secured["at_1khz"]),
                         ("secured TLS b2b", secured_tls["back_to_back"]),
@@ -218,7 +239,11 @@ def main() -> None:
             print(f"{name:>22}: failed: {value['failed']}")
         else:
             print(f"{name:>22}: {value['median']:7.1f} us median, {value['p99']:7.1f} us p99")
-    for name in ("project_over_bare", "project_over_secured_with_law"):
+    for name in (
+        "project_over_bare",
+        "project_over_bare_low_latency",
+        "project_over_secured_with_law",
+    ):
         r = result[name]
         rt = "failed" if r["real_time"] is None else f"{r['real_time']:.2f} x"
         print(f"{name}: lockstep {r['lockstep']:.2f} x, real time {rt}")

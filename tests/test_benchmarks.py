@@ -74,7 +74,7 @@ def test_bench_processes_quick_writes_the_round_trips_side_by_side(tmp_path):
     path = tmp_path / "p.json"
     out = _run("bench_processes.py", "--quick", "--json", str(path))
     r = json.loads(path.read_text())
-    for key in ("bare_us", "secured_us", "secured_with_law_us"):
+    for key in ("bare_us", "bare_low_latency_us", "secured_us", "secured_with_law_us"):
         for pace in ("back_to_back", "at_1khz"):
             _stats(r[key][pace])
     assert r["payload_floats"] == {"state": 24, "torque": 22}

@@ -430,15 +430,21 @@ def settings_key(team: str, index: int) -> str:
     return f"coopctrl/{team}/robot/{index}/settings"
 
 
-def _peer_config(listen=(), connect=()):
+def _peer_config(listen=(), connect=(), low_latency: bool = False):
     """A plain Zenoh peer on these endpoints, scouting off (no credentials: the benchmark's
-    bare ping-pong; :func:`zenoh_config` adds the team's)."""
+    bare ping-pong; :func:`zenoh_config` adds the team's); ``low_latency``: Zenoh's
+    low-latency transport (QoS off, which it needs; the team uses no priorities), the team's:
+    a bare ping-pong of the team's payloads answered in 107-108 us with it, 122-134 us
+    without."""
     config = _zenoh().Config()
     config.insert_json5("mode", '"peer"')
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("scouting/gossip/enabled", "false")
     config.insert_json5("listen/endpoints", json.dumps(list(listen)))
     config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    if low_latency:
+        config.insert_json5("transport/unicast/lowlatency", "true")
+        config.insert_json5("transport/unicast/qos/enabled", "false")
     return config
 
 
@@ -467,7 +473,7 @@ def zenoh_config(keys: TeamKeys, who: int | None, listen=(), connect=(), zid: st
             raise ConfigurationError(
                 f"endpoint {point!r}: tcp/ on the loopback, or tls/ (mutual TLS) elsewhere"
             )
-    config = _peer_config(listen, connect)
+    config = _peer_config(listen, connect, low_latency=True)
     config.insert_json5("adminspace/enabled", "true")
     config.insert_json5("adminspace/permissions", '{"read": true, "write": false}')
     config.insert_json5("id", json.dumps(keys.zid(who) if zid is None else zid))
