@@ -7,7 +7,7 @@ measured in one run on one machine.
 * **bare, low latency**: the same with Zenoh's low-latency transport, which the team's
   sessions use (:func:`zenoh_config`).
 * **secured**: the same ping-pong with the team's sessions (:func:`zenoh_config`: user and
-  password, the server's access control).
+  password, the server's access control, the low-latency transport).
 * **secured over TLS**: the same over mutual TLS with the team's certificates (what a LAN
   takes; here on loopback).
 * **secured + law**: the pong runs the leader's control step on each message (its own
@@ -107,18 +107,8 @@ def ping_pong(
     else:
         session = zenoh.open(zenoh_config(keys, None, listen=[endpoint]))
     folder = "" if keys is None else str(keys.folder)
-    child = subprocess.Popen(
-        [
-            sys.executable,
-            __file__,
-            "--pong",
-            endpoint,
-            folder,
-            str(reply_floats),
-            str(int(law)),
-            str(int(low_latency)),
-        ]
-    )
+    child = subprocess.Popen([sys.executable, __file__, "--pong", endpoint, folder,
+                              str(reply_floats), str(int(law)), str(int(low_latency))])  # fmt: skip
     try:
         while not list(session.liveliness().get(f"coopctrl/{TEAM}/alive/0")):
             time.sleep(0.05)
@@ -177,9 +167,8 @@ def main() -> None:
     parser.add_argument("--pong", nargs=5, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.pong:
-        pong(
-            args.pong[0], args.pong[1], int(args.pong[2]), args.pong[3] == "1", args.pong[4] == "1"
-        )
+        endpoint, folder, floats, law, low_latency = args.pong
+        pong(endpoint, folder, int(floats), law == "1", low_latency == "1")
         return
     robot = load_robot("youbot")
     state_floats, reply_floats = 2 + robot.nq + robot.nv + 6, 14 + robot.nv
