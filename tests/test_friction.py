@@ -157,9 +157,9 @@ def _skew(v):
 def test_a_grippers_rows_are_its_two_pads_sharing_the_hands_wrench(seed):
     """A gripper's rows ``A w <= g b`` against the two pads written out: the outer pad (normal
     u, on the tab's face through the grasp point) and the inner one (normal -u, a thickness
-    inward) take ``f/2 -+ g u`` and equal moments about their centres, summing to ``w`` about
-    the grasp point (checked with the cross products); the rows say "held" exactly when NNLS
-    finds both pads' wrenches in their own cones."""
+    inward) take ``f/2 -+ g u`` and equal moments about their centres, the inner pad's moment
+    from the hand's by its lever's cross product; the rows say "held" exactly when NNLS finds
+    both pads' wrenches in their own cones (the generators, not the faces)."""
     rng = np.random.default_rng(seed)
     u = rng.normal(size=3)
     u /= np.linalg.norm(u)
@@ -176,9 +176,6 @@ def test_a_grippers_rows_are_its_two_pads_sharing_the_hands_wrench(seed):
         f, m = w[:3], w[3:]
         f_o, f_i = f / 2 - g * u, f / 2 + g * u
         m_pad = 0.5 * (m - np.cross(p_inner, f_i))  # each pad's moment about its centre
-        np.testing.assert_allclose(f_o + f_i, f)
-        np.testing.assert_allclose(2 * m_pad + np.cross(p_inner, f_i), m)
-        assert np.isclose(-u @ f_o + u @ f_i, 2 * g)  # the fingers' normal forces: 2 g in all
         rows = A @ w - g * b
         if abs(rows.max()) < 1e-6:  # on a face: a rounding apart
             continue

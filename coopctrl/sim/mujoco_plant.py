@@ -418,11 +418,12 @@ class MujocoPlant(Plant):
             self._pad_sides.append(np.array(sides))
             self._pad_pos.append(m.geom_pos[ids].copy())
             self._pad_normals_hand.append(self.grasps[i].rotation.T @ self._normals_object[i])
-        self._hand_of_geom = {int(g): i for i, ids in enumerate(self._pad_geoms) for g in ids}
-        self._side_of_geom = {
-            int(g): s for ids, sides in zip(self._pad_geoms, self._pad_sides)
-            for g, s in zip(ids, sides)
-        }  # fmt: skip
+        # each pad geom's hand and column of pad_normal_forces (0 outer, 1 inner)
+        self._pad_of_geom = {
+            int(g): (i, 0 if side > 0 else 1)
+            for i, (ids, sides) in enumerate(zip(self._pad_geoms, self._pad_sides))
+            for g, side in zip(ids, sides)
+        }
 
     def pad_normal_forces(self) -> np.ndarray:
         """Each hand's pads' normal forces on the tab at the last evaluation (N, 2) [N]: the
@@ -433,10 +434,10 @@ class MujocoPlant(Plant):
         for k in range(d.ncon):
             contact = d.contact[k]
             for geom in (int(contact.geom1), int(contact.geom2)):
-                hand = self._hand_of_geom.get(geom)
-                if hand is not None:
+                pad = self._pad_of_geom.get(geom)
+                if pad is not None:
                     self._mj.mj_contactForce(m, d, k, force)
-                    out[hand, 0 if self._side_of_geom[geom] > 0 else 1] += force[0]
+                    out[pad] += force[0]
         return out
 
     def _close_fingers(self) -> None:
