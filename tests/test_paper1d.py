@@ -194,3 +194,28 @@ def test_a_lost_sensor_stops_the_1d_run_and_absurd_settings_are_refused(tmp_path
     config.write_text("force_dropout_rate = 0.05\nduration = 2.0\n")  # occasional losses run
     assert main(["paper-1d", "--config", str(config), "--out", str(tmp_path / "o"),
                  "--quiet"]) == 0  # fmt: skip
+
+
+def test_a_run_whose_process_dies_or_fails_ends_the_study_and_leaves_no_process(monkeypatch):
+    """The runs in worker processes: a worker that dies without a result is an error naming
+    the run and its exit code, a run that raises raises its error in the parent, and either
+    way no worker is left running (the pool used before hung in CI after a failed run)."""
+    import multiprocessing
+    import os
+
+    from coopctrl import CoopCtrlError
+    from coopctrl.scenarios import paper1d
+
+    cfg = paper1d.Paper1DConfig(duration=0.2)
+    monkeypatch.setattr(paper1d, "_run_one", lambda *args: os._exit(3))
+    with pytest.raises(CoopCtrlError, match=r"run's process ended without a result \(exit code 3"):
+        paper1d.run_paper_1d(cfg, workers=2)
+    assert multiprocessing.active_children() == []
+
+    def fail(cfg, estimator, model, dev):
+        raise ConfigurationError(f"{estimator} {model}: refused")
+
+    monkeypatch.setattr(paper1d, "_run_one", fail)
+    with pytest.raises(ConfigurationError, match="refused"):
+        paper1d.run_paper_1d(cfg, workers=2)
+    assert multiprocessing.active_children() == []

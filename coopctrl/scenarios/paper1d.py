@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import multiprocessing
+import multiprocessing.connection
 import os
 import time
 from dataclasses import dataclass
@@ -27,7 +28,7 @@ import numpy as np
 from .. import _io
 from ..config import check_run_size, option, positive
 from ..control import ImpedanceLaw
-from ..errors import ConfigurationError
+from ..errors import ConfigurationError, CoopCtrlError
 from ..estimation import (
     ExplicitReference,
     ExponentialPerformance,
@@ -290,6 +291,60 @@ def _end_with_parent() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the CLI's handler, inherited by fork
 
 
+def _run_in_child(send, cfg: Paper1DConfig, estimator: str, model: str, dev: dict) -> None:
+    """A worker process: one run, its result (or its error) sent back through ``send``."""
+    _end_with_parent()
+    try:
+        send.send((True, _run_one(cfg, estimator, model, dev)))
+    except BaseException as exc:  # any: the parent raises it
+        send.send((False, exc))
+    finally:
+        send.close()
+
+
+def _in_processes(cfg: Paper1DConfig, jobs, dev: dict, workers: int, progress) -> dict:
+    """The runs of ``jobs`` in forked processes, at most ``workers`` at once, each answering
+    through its own pipe: ``{job index: run}``. The first failure is raised; on any exit (a
+    signal included) the processes still running are killed, so none outlives the study.
+    (A ``multiprocessing.Pool`` was used before: its ``terminate()`` after a failed run hung
+    for good in one CI run, waiting for a queue lock an idle worker held as it was killed.)"""
+    context = multiprocessing.get_context("fork")  # the runs share nothing but cfg
+    waiting, running, done = list(enumerate(jobs)), {}, {}
+    try:
+        while waiting or running:
+            while waiting and len(running) < workers:
+                index, (estimator, model) = waiting.pop(0)
+                receive, send = context.Pipe(duplex=False)
+                process = context.Process(target=_run_in_child, daemon=True,
+                                          args=(send, cfg, estimator, model, dev))  # fmt: skip
+                process.start()
+                send.close()
+                running[receive] = (index, process)
+            for receive in multiprocessing.connection.wait(list(running)):
+                index, process = running.pop(receive)
+                try:
+                    ok, result = receive.recv()
+                except EOFError:
+                    process.join()
+                    raise CoopCtrlError(
+                        f"the {' '.join(jobs[index])} run's process ended without a result"
+                        f" (exit code {process.exitcode})"
+                    ) from None
+                finally:
+                    receive.close()
+                process.join()
+                if not ok:
+                    raise result
+                done[index] = result
+                if progress is not None:
+                    progress(result.name)
+    finally:
+        for _, process in running.values():
+            process.kill()
+            process.join()
+    return done
+
+
 def run_paper_1d(
     config: Paper1DConfig | None = None, progress=None, workers: int | None = None
 ) -> Paper1DStudy:
@@ -319,18 +374,7 @@ def run_paper_1d(
             if progress is not None:
                 progress(run.name)
     else:
-        context = multiprocessing.get_context("fork")  # the runs share nothing but cfg
-        pool = context.Pool(workers, initializer=_end_with_parent)
-        try:
-            pending = [pool.apply_async(_run_one, (cfg, e, m, dev)) for e, m in jobs]
-            for job in pending:
-                run = job.get()
-                runs[run.name] = run
-                if progress is not None:
-                    progress(run.name)
-            pool.close()
-        finally:
-            pool.terminate()  # on any exit, a signal included: no worker outlives the study
-            pool.join()
+        done = _in_processes(cfg, jobs, dev, workers, progress)
+        runs = {done[i].name: done[i] for i in range(len(jobs))}  # in the jobs' order
     wall = time.perf_counter() - start
     return Paper1DStudy(cfg, runs, dev, wall)
