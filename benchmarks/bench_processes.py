@@ -10,8 +10,10 @@ measured in one run on one machine.
   password, the server's access control, the low-latency transport).
 * **secured over TLS**: the same over mutual TLS with the team's certificates (what a LAN
   takes; here on loopback).
-* **secured + law**: the pong runs the leader's control step on each message (its own
-  robot's state at the start of the path) and answers with its torques: the robot's work.
+* **secured + law**: the pong answers each message as a robot process does, in the leader's
+  one compiled call (``ControlStep.answer``: its own robot's state at the start of the path,
+  the step number and time advancing), and times that call: the robot's work, woken by a
+  message (``law_us``), and back to back in one process (``law_us``'s ``warm``).
 * **project**: ``coopctrl team-processes youbots-3d`` (lockstep: back to back, the plant step
   between; real time: 1 kHz; lockstep over TLS), its own ``round_trip_us`` (the robot's
   control law included).
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import socket
 import subprocess
 import sys
@@ -34,7 +37,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import zenoh
-from _timing import _stats, machine, write_json
+from _timing import _stats, machine, time_calls, write_json
 
 from coopctrl.robots import load_robot
 from coopctrl.scenarios.processes import (
@@ -55,34 +58,31 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def pong(endpoint: str, keys_folder: str, reply_floats: int, law: bool, low_latency: bool) -> None:
-    """The answering process: each message on robot 0's state key is answered at once (after
-    the leader's control step if ``law``)."""
+def pong(endpoint: str, keys_folder: str, reply_floats: int, law: bool, low_latency: bool,
+         law_times: str) -> None:  # fmt: skip
+    """The answering process: each message on robot 0's state key is answered at once (if
+    ``law``, by the leader's compiled step, whose durations [us] go to ``law_times``)."""
     if keys_folder:
         session = zenoh.open(zenoh_config(TeamKeys.read(keys_folder, TEAM), 0, connect=[endpoint]))
     else:
         session = zenoh.open(_peer_config(connect=[endpoint], low_latency=low_latency))
     publisher = session.declare_publisher(torque_key(TEAM, 0))
     reply = np.zeros(reply_floats).tobytes()
-    done = []
+    done, durations = [], []
     if law:
-        from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, build_controller
-
-        cfg = Youbots3DConfig()
-        controller = build_controller(cfg, "exact", 0)
-        plant = build(cfg, "exact").plant
-        (q, v), F = plant.robot_state(0), plant.last_wrenches[0]
-        clock = [0.0]
+        controller, message, dt = _leader_at_start()
 
     def answer(sample) -> None:
-        data = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)
-        if data.size == 1:
+        raw = sample.payload.to_bytes()
+        if len(raw) == 8:
             done.append(1)
         elif law:
-            tau = controller.step(clock[0], q, v, F)
-            clock[0] += cfg.dt
-            out = np.concatenate([[data[0]], tau, controller.last_error, np.full(6, np.nan), [0]])
-            publisher.put(out.tobytes())
+            message[0] += 1.0
+            message[1] += dt
+            start = time.perf_counter_ns()
+            torque_message, _ = controller._answer_message(message.tobytes(), message[0] - 1.0)
+            durations.append(time.perf_counter_ns() - start)
+            publisher.put(torque_message)
         else:
             publisher.put(reply)
 
@@ -92,6 +92,33 @@ def pong(endpoint: str, keys_folder: str, reply_floats: int, law: bool, low_late
         time.sleep(0.05)
     token.undeclare()
     session.close()
+    if law:
+        np.save(law_times, np.array(durations) / 1e3)
+
+
+def _leader_at_start():
+    """The two-youBot leader after its first step (so that the next ones take its compiled
+    call), the state message of that step as the plant server packs it, and the period [s]."""
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, build_controller
+
+    cfg = Youbots3DConfig()
+    controller = build_controller(cfg, "exact", 0)
+    plant = build(cfg, "exact").plant
+    (q, v), F = plant.robot_state(0), plant.last_wrenches[0]
+    controller.step(0.0, q, v, F)
+    return controller, np.concatenate([[0.0, 0.0], q, v, F]), cfg.dt
+
+
+def law_warm(n: int) -> dict:
+    """The leader's compiled call [us] back to back in this process (warm caches)."""
+    controller, message, dt = _leader_at_start()
+
+    def call() -> None:
+        message[0] += 1.0
+        message[1] += dt
+        controller._answer_message(message.tobytes(), message[0] - 1.0)
+
+    return time_calls(call, n=n, warmup=n // 10)
 
 
 def ping_pong(
@@ -100,15 +127,18 @@ def ping_pong(
 ) -> dict:  # fmt: skip
     """Round trips [us] back to back and paced at 1 kHz, the answering process in another
     process; ``keys``: the team's secured sessions (over mutual TLS with ``tls``), ``None``:
-    plain ones (with Zenoh's low-latency transport if ``low_latency``)."""
+    plain ones (with Zenoh's low-latency transport if ``low_latency``); with ``law``, also
+    ``"law_us"``: the durations of the pong's control steps [us], both ways paced."""
     endpoint = f"{'tls' if tls else 'tcp'}/127.0.0.1:{_free_port()}"
     if keys is None:
         session = zenoh.open(_peer_config(listen=[endpoint], low_latency=low_latency))
     else:
         session = zenoh.open(zenoh_config(keys, None, listen=[endpoint]))
     folder = "" if keys is None else str(keys.folder)
+    law_times = Path(tempfile.mkdtemp()) / "law_us.npy"
     child = subprocess.Popen([sys.executable, __file__, "--pong", endpoint, folder,
-                              str(reply_floats), str(int(law)), str(int(low_latency))])  # fmt: skip
+                              str(reply_floats), str(int(law)), str(int(low_latency)),
+                              str(law_times)])  # fmt: skip
     try:
         while not list(session.liveliness().get(f"coopctrl/{TEAM}/alive/0")):
             time.sleep(0.05)
@@ -134,6 +164,12 @@ def ping_pong(
     finally:
         child.wait(timeout=30)
         session.close()
+    try:
+        if law:  # each pace's warm-up (a tenth), then its n round trips
+            durations = np.load(law_times).reshape(2, -1)[:, -n:]
+            out["law_us"] = {"back_to_back": _stats(durations[0]), "at_1khz": _stats(durations[1])}
+    finally:
+        shutil.rmtree(law_times.parent)
     return out
 
 
@@ -164,11 +200,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer round trips, a shorter run")
     parser.add_argument("--json", default="results/bench_processes.json", help="where to write")
-    parser.add_argument("--pong", nargs=5, help=argparse.SUPPRESS)
+    parser.add_argument("--pong", nargs=6, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.pong:
-        endpoint, folder, floats, law, low_latency = args.pong
-        pong(endpoint, folder, int(floats), law == "1", low_latency == "1")
+        endpoint, folder, floats, law, low_latency, law_times = args.pong
+        pong(endpoint, folder, int(floats), law == "1", low_latency == "1", law_times)
         return
     robot = load_robot("youbot")
     state_floats, reply_floats = 2 + robot.nq + robot.nv + 6, 14 + robot.nv
@@ -180,6 +216,7 @@ def main() -> None:
         secured = ping_pong(keys, state_floats, reply_floats, n)
         secured_tls = ping_pong(keys, state_floats, reply_floats, n, tls=True)
         with_law = ping_pong(keys, state_floats, reply_floats, n, law=True)
+    law = {**with_law.pop("law_us"), "warm": law_warm(n)}
     duration = 2.0 if args.quick else 5.0
     lockstep, real_time = project("lockstep", duration), project("real-time", duration)
     lockstep_tls = project("lockstep", duration, tls=True)
@@ -191,6 +228,7 @@ def main() -> None:
         "secured_us": secured,
         "secured_tls_us": secured_tls,
         "secured_with_law_us": with_law,
+        "law_us": law,
         "project_us": {
             "lockstep": lockstep,
             "real_time": real_time,
@@ -221,6 +259,9 @@ def main() -> None:
                         ("secured TLS 1 kHz", secured_tls["at_1khz"]),
                         ("secured + law b2b", with_law["back_to_back"]),
                         ("secured + law 1 kHz", with_law["at_1khz"]),
+                        ("its law, b2b", law["back_to_back"]),
+                        ("its law, 1 kHz", law["at_1khz"]),
+                        ("the law, warm", law["warm"]),
                         ("project lockstep", lockstep),
                         ("project real time", real_time),
                         ("project lockstep TLS", lockstep_tls)):  # fmt: skip

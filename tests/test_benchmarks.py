@@ -77,6 +77,9 @@ def test_bench_processes_quick_writes_the_round_trips_side_by_side(tmp_path):
     for key in ("bare_us", "bare_low_latency_us", "secured_us", "secured_with_law_us"):
         for pace in ("back_to_back", "at_1khz"):
             _stats(r[key][pace])
+    for pace in ("back_to_back", "at_1khz", "warm"):  # the robot's step, in the pong and alone
+        _stats(r["law_us"][pace])
+    assert r["law_us"]["at_1khz"]["n"] == r["secured_with_law_us"]["at_1khz"]["n"]
     assert r["payload_floats"] == {"state": 24, "torque": 22}
     for mode, pace in (("lockstep", "back_to_back"), ("real_time", "at_1khz")):
         if mode == "real_time" and "failed" in r["project_us"][mode]:
