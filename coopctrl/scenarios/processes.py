@@ -683,15 +683,17 @@ class RemoteController:
         return torque
 
     def _unpack(self, reply: np.ndarray) -> np.ndarray:
+        # checked on a list of floats: np.all on 8 values costs 5-7 us here, math 0.5 us
         if self._fault is not None:
             raise ProtocolError(self._fault)
         n = self.nv
-        if not np.all(np.isfinite(reply[1 : 1 + n])):
+        values = reply.tolist()
+        if not all(map(math.isfinite, values[1 : 1 + n])):
             raise ProtocolError(f"robot {self.index} sent a non-finite torque for step {self._k}")
         self._error = reply[1 + n : 7 + n].copy()
-        xi = reply[7 + n : 13 + n]
-        self._xi = None if np.all(np.isnan(xi)) else xi.copy()
-        self.faults.safe_mode = bool(reply[-1])
+        no_xi = all(map(math.isnan, values[7 + n : 13 + n]))
+        self._xi = None if no_xi else reply[7 + n : 13 + n].copy()
+        self.faults.safe_mode = bool(values[-1])
         if self.faults.safe_mode:
             self.faults.reason = "the robot process reported its safe mode"
         return reply[1 : 1 + n].copy()
