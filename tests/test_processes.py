@@ -400,6 +400,57 @@ def test_a_malformed_or_out_of_sequence_torque_is_a_fault_naming_the_robot(
         server.close()
 
 
+def test_in_real_time_the_server_steps_after_the_answers_with_the_torques_of_the_tick(tmp_path):
+    """Real time: the last robot's step returns once every robot has answered the tick's
+    state (so that the server's plant step does not compete with theirs), or at half a period
+    after the tick for a robot that does not answer; the torque it returns is still the one
+    it had at the tick (the answer to the step before), never the answer it waited for."""
+    from coopctrl.scenarios.processes import RemoteController, _WallClock
+
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    keys = TeamKeys.generate("tick").write(tmp_path / "keys")
+    server = zenoh.open(zenoh_config(keys, None, listen=[endpoint]))
+    robots = [zenoh.open(zenoh_config(keys, i, connect=[endpoint])) for i in range(2)]
+    silent = threading.Event()  # robot 1 stops answering
+    try:
+        clock = _WallClock(1e-3, 2, slowdown=20.0)  # a step every 20 ms of wall time
+        remotes = [RemoteController(server, "tick", i, nv=2, timeout=10.0, clock=clock)
+                   for i in range(2)]  # fmt: skip
+        assert clock.remotes == remotes
+
+        def answerer(i, publisher):
+            def answer(sample) -> None:
+                k = np.frombuffer(sample.payload.to_bytes(), dtype=np.float64)[0]
+                if i == 1 and silent.is_set():
+                    return
+                time.sleep(0.004)  # a fifth of a period: after the states of the tick are out
+                publisher.put(_reply(k, (k, 10.0 * i + k)))
+
+            return answer
+
+        for i, robot in enumerate(robots):
+            publisher = robot.declare_publisher(torque_key("tick", i))
+            robot.declare_subscriber(state_key("tick", i), answerer(i, publisher))
+        time.sleep(0.5)  # the sessions see each other
+        q, v, F = np.zeros(3), np.zeros(2), np.zeros(6)
+        for k in range(6):
+            torques = [remote.step(k * 1e-3, q, v, F) for remote in remotes]
+            assert all(remote._answered == k for remote in remotes)  # waited for both
+            before = max(k - 1, 0)  # lockstep at step 0; then the answer to the step before
+            assert torques[0].tolist() == [before, before]
+            assert torques[1].tolist() == [before, 10.0 + before]
+        silent.set()
+        torques = [remote.step(6e-3, q, v, F) for remote in remotes]
+        after_tick = time.perf_counter() - (clock.start + 6 * clock.period)
+        assert remotes[0]._answered == 6 and remotes[1]._answered == 5  # it did not wait on
+        assert after_tick >= clock.SETTLE * clock.period  # until half a period after the tick
+        assert torques[1].tolist() == [5.0, 15.0]
+    finally:
+        for robot in robots:
+            robot.close()
+        server.close()
+
+
 def test_a_robot_process_that_dies_before_connecting_ends_the_run_soon(tmp_path):
     """Robot 1's process is killed as it starts (before it can connect): the command does not
     wait out the server's minute for the robots but stops within its grace, naming robot 1,

@@ -556,6 +556,8 @@ class RemoteController:
 
         self.index, self.nv, self.timeout = index, nv, timeout
         self.clock = clock  # real time: the shared wall clock of the server's ticks
+        if clock is not None:
+            clock.remotes.append(self)
         self.brake = brake  # real time: _TickBrake, every robot's braking torques of a tick
         self.brake_steps = 0
         self.brake_started: float | None = None  # real time: the first braked step's time [s]
@@ -679,8 +681,20 @@ class RemoteController:
             self.brake_steps += 1
             if self.brake_started is None:
                 self.brake_started = float(message[1])
-            return self.brake(self._k)[self.index]
+            torque = self.brake(self._k)[self.index]
+        if self.index == len(self.clock.remotes) - 1:  # the tick's states are all out
+            self.clock.settle(self._k)
         return torque
+
+    def wait_answer(self, k: int, deadline: float) -> None:
+        """Real time: wait until the robot has answered step ``k`` (or faulted, or left) or
+        until ``deadline`` [s, ``time.perf_counter``], whichever comes first."""
+        with self._ready:
+            while self._answered < k and self._fault is None and self._left is None:
+                left = deadline - time.perf_counter()
+                if left <= 0:
+                    return
+                self._ready.wait(left)
 
     def _unpack(self, reply: np.ndarray) -> np.ndarray:
         # checked on a list of floats: np.all on 8 values costs 5-7 us here, math 0.5 us
@@ -728,11 +742,20 @@ class _TickBrake:
 
 class _WallClock:
     """The real-time mode's ticks: step k at ``start + k dt slowdown`` of wall time. Silences
-    are told in simulated time (wall time over ``slowdown``)."""
+    are told in simulated time (wall time over ``slowdown``).
+
+    Once a tick's states are out, the server waits for the robots' answers, up to
+    :data:`SETTLE` of a period, before it steps the plant (:meth:`settle`): the torques it
+    applies are still the ones it had at the tick, but its own step no longer competes with
+    the robots' for the machine's cores when they share one host."""
+
+    #: The share of a period after a tick the server may wait for the robots' answers.
+    SETTLE = 0.5
 
     def __init__(self, dt: float, n_robots: int, slowdown: float = 1.0) -> None:
         self.period = dt * slowdown  # wall time of a step [s]
         self.n_robots, self.slowdown = n_robots, slowdown
+        self.remotes: list[RemoteController] = []  # the robots that tick on this clock
         self.start: float | None = None
         self._heard: dict[int, float] = {}
         self._ticking = time.monotonic()
@@ -745,6 +768,13 @@ class _WallClock:
         delay = self.start + k * self.period - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
+
+    def settle(self, k: int) -> None:
+        """Wait until every robot has answered step ``k``, at most until :data:`SETTLE` of a
+        period after its tick."""
+        deadline = self.start + (k + self.SETTLE) * self.period
+        for remote in self.remotes:
+            remote.wait_answer(k, deadline)
 
     def heard(self, remote) -> None:
         self._heard[remote.index] = time.monotonic()
