@@ -5,7 +5,8 @@ to their own robot (``pip install 'coopctrl[processes]'``).
   each robot ``i``, publishes that robot's sensor sample on ``coopctrl/<team>/robot/<i>/state``
   (step, time, ``q_i``, ``v_i``, the wrist wrench ``d`` steps old) and takes its torques from
   ``coopctrl/<team>/robot/<i>/torque``. Lockstep: step k+1 waits for every robot's torque of
-  step k, so a run is deterministic (and equals the in-process run to the bit).
+  step k, so a run is deterministic (and equals the in-process run to the bit). Real time: a
+  wall clock's ticks, each robot's latest torque applied (:class:`_WallClock`).
 * **A robot process** (:func:`run_robot`, ``coopctrl run-robot``) builds its controller from the
   offline constants only, subscribes to its own state key and nothing else, and publishes its
   torques (with its pose error, ``e/rho`` and fault flag, for the server's log).
