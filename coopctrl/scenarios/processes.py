@@ -683,11 +683,11 @@ class RemoteController:
             if self.brake_started is None:
                 self.brake_started = float(message[1])
             torque = self.brake(self._k)[self.index]
-        if self.index == len(self.clock.remotes) - 1:  # the tick's states are all out
+        if self is self.clock.remotes[-1]:  # the last robot of the tick: its states are out
             self.clock.settle(self._k)
         return torque
 
-    def wait_answer(self, k: int, deadline: float) -> None:
+    def _wait_answer(self, k: int, deadline: float) -> None:
         """Real time: wait until the robot has answered step ``k`` (or faulted, or left) or
         until ``deadline`` [s, ``time.perf_counter``], whichever comes first."""
         with self._ready:
@@ -746,7 +746,7 @@ class _WallClock:
     are told in simulated time (wall time over ``slowdown``).
 
     Once a tick's states are out, the server waits for the robots' answers, up to
-    :data:`SETTLE` of a period, before it steps the plant (:meth:`settle`): the torques it
+    :attr:`SETTLE` of a period, before it steps the plant (:meth:`settle`): the torques it
     applies are still the ones it had at the tick, but its own step no longer competes with
     the robots' for the machine's cores when they share one host."""
 
@@ -771,11 +771,11 @@ class _WallClock:
             time.sleep(delay)
 
     def settle(self, k: int) -> None:
-        """Wait until every robot has answered step ``k``, at most until :data:`SETTLE` of a
+        """Wait until every robot has answered step ``k``, at most until :attr:`SETTLE` of a
         period after its tick."""
         deadline = self.start + (k + self.SETTLE) * self.period
         for remote in self.remotes:
-            remote.wait_answer(k, deadline)
+            remote._wait_answer(k, deadline)
 
     def heard(self, remote) -> None:
         self._heard[remote.index] = time.monotonic()
