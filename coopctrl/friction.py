@@ -125,10 +125,9 @@ class FrictionPads:
         if self.grip is None:
             return outer.faces, np.zeros(outer.faces.shape[0])
         inner = ContactWrenchCone(-u, scale * self.mu, scale * self.half_size)
-        ux = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
         half = np.zeros((6, 6))  # the pad's wrench per unit of the hand's
         half[:3, :3] = half[3:, 3:] = 0.5 * np.eye(3)
-        half[3:, :3] = 0.25 * self.thickness * ux
+        half[3:, :3] = 0.25 * self.thickness * pin.skew(u)
         rows, per_grip = [], []
         for cone, sign in ((outer, -1.0), (inner, 1.0)):  # the grip presses along -u, +u
             rows.append(cone.faces @ half)

@@ -149,10 +149,6 @@ def test_the_setpoint_is_the_smallest_by_its_optimality_conditions():
     assert (A @ (0.99 * x) - b).min() < 0
 
 
-def _skew(v):
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 @given(seed=seeds)
 def test_a_grippers_rows_are_its_two_pads_sharing_the_hands_wrench(seed):
     """A gripper's rows ``A w <= g b`` against the two pads written out: the outer pad (normal

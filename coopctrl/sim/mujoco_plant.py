@@ -382,9 +382,8 @@ class MujocoPlant(Plant):
         geoms = [("tab", box, grasp.translation - radius * n, axes, tab_size,
                   mj.mjtGeom.mjGEOM_BOX)]  # fmt: skip
         hand_body = spec.body(layout["site"] + "_ft")  # its frame is the grasp's
-        faces = (("pad", radius), ("finger", -3.0 * radius))
-        faces = faces if pads.grip is not None else faces[:1]
-        for pad, offset in faces:
+        for pad, side in self._pad_faces():
+            offset = radius if side > 0 else -3.0 * radius  # the inner one: past the tab
             for k, (a, b) in enumerate(((-1, -1), (-1, 1), (1, -1), (1, 1))):
                 centre = offset * n + pads.half_size * (a * t1 + b * t2)
                 geoms.append((f"{pad}{k}", hand_body, grasp.rotation.T @ centre, np.eye(3),
@@ -404,12 +403,17 @@ class MujocoPlant(Plant):
             geom.contype, geom.conaffinity = (2, 1) if name == "tab" else (1, 2)
             geom.density = 0.0
 
+    def _pad_faces(self) -> tuple[tuple[str, float], ...]:
+        """Each hand's pads: their geoms' name and the side of the tab they press from (+1 the
+        outer face; -1 the inner, a gripper's second finger)."""
+        faces = (("pad", 1.0), ("finger", -1.0))
+        return faces if self.pads.grip is not None else faces[:1]
+
     def _index_pads(self, layouts) -> None:
         """Each hand's pad geoms: their ids, their positions on the hand before closing, the
         side of the tab they press from (+1 outer, -1 inner), and the outer pad's normal."""
         m = self.model
-        faces = (("pad", 1.0), ("finger", -1.0))
-        faces = faces if self.pads.grip is not None else faces[:1]
+        faces = self._pad_faces()
         self._pad_geoms, self._pad_sides, self._pad_pos, self._pad_normals_hand = [], [], [], []
         for i, layout in enumerate(layouts):
             ids = [m.geom(f"{layout['site']}_{pad}{k}").id for pad, _ in faces for k in range(4)]
