@@ -44,7 +44,7 @@ from .estimation import (
     check_follower_estimator,
 )
 from .grasp import internal_force_projector
-from .loop import SampledLoop
+from .loop import SampledLoop, hold_wrenches
 from .object import RigidObject, check_grasp_transform, grasp_jacobian
 from .robot import MobileManipulator, joint_table
 from .safety import Faults, SafetyLimits, WristMonitor
@@ -354,7 +354,8 @@ class CooperativeController(ABC):
         self._R_oi_T = grasp.rotation.T.copy()  # object axes in grasp axes
         self._l_body = grasp.translation.copy()  # grasp origin from the CoM, object axes
         # J_oi^T F_int is constant in object axes: [f; tau + l_b x f] of the object-frame block
-        f_int = team.internal_wrench_object_frame()[6 * index : 6 * index + 6]
+        self._team_f_int = team.internal_wrench_object_frame().reshape(-1, 6)  # object axes
+        f_int = self._team_f_int[index]
         self._f_int_obj_body = grasp_jacobian(self._l_body).T @ f_int
         self._has_f_int = bool(np.any(self._f_int_obj_body))
         self._inv_mass = 1.0 / team.object.mass
@@ -1066,8 +1067,16 @@ class FollowerController(CooperativeController):
         return SampledLoop(
             tuple(Lambdas), tuple(J_ois), np.linalg.inv(self._inv_M_o), np.asarray(self._team_c),
             np.broadcast_to(self.law.D, (6,)), np.broadcast_to(self.law.K, (6,)), float(period),
-            (self.index,), rho_inf, alphas, self.delay,
+            (self.index,), rho_inf, alphas, self.delay, self._hold_wrenches(J_ois),
         )  # fmt: skip
+
+    def _hold_wrenches(self, J_ois) -> np.ndarray:
+        """Every hand's wrench at a still hold (world axes) as this robot sees the object at
+        the prepared state, from the offline constants: (15) at rest
+        (:func:`~coopctrl.loop.hold_wrenches`)."""
+        R_o = self._prepared()[1].pose.rotation @ self._R_oi_T
+        F_int = np.hstack([self._team_f_int[:, :3] @ R_o.T, self._team_f_int[:, 3:] @ R_o.T])
+        return hold_wrenches(J_ois, self._team_c, self.object.mass, F_int)
 
     @property
     def estimate(self) -> tuple[np.ndarray, np.ndarray] | None:

@@ -41,13 +41,19 @@ naming the item and the best achievable value.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 
-from .controllers import FollowerController, ObjectFollowingPosture, TeamConstants
+from .controllers import (
+    FollowerController,
+    LeaderController,
+    ObjectFollowingPosture,
+    TeamConstants,
+)
 from .errors import ConfigurationError
 from .estimation import STABLE_GAIN_MARGIN, ExponentialPerformance, PrescribedPerformanceEstimator
 from .friction import JointEfforts
@@ -55,15 +61,24 @@ from .ik import solve_grasp_ik
 from .object import GRAVITY, grasp_jacobian
 from .robot import MobileManipulator
 from .sharing import impedance_weight
-from .trajectory import SE3Trajectory
+from .sim.modes import Mode
+from .trajectory import MinimumJerkSE3, SE3Trajectory
 
 __all__ = [
-    "DesignSpec", "Design", "design_team", "path_joint_efforts", "UNCERTIFIED", "XI_TARGET",
+    "DesignSpec", "Design", "design_team", "path_configurations", "path_joint_efforts",
+    "check_joint_limits", "model_modes", "closed_chain_modes", "ORACLE_DURATION",
+    "ORACLE_TOLERANCE", "UNCERTIFIED", "XI_TARGET",
 ]  # fmt: skip
 
 #: The normalized error ``|e/rho|`` Theorem 2 must keep the estimator under along the
 #: trajectory: the smallest gain that does so is the design's lower end for ``k``.
 XI_TARGET = 0.5
+
+#: The closed chain's still hold of the oracle (:func:`closed_chain_modes`) [s].
+ORACLE_DURATION = 25.0
+#: The largest difference [1/s] between the linearised loop's slowest rate and the closed
+#: chain's for the certificate to hold.
+ORACLE_TOLERANCE = 0.02
 
 #: What the certificate does not cover.
 UNCERTIFIED = (
@@ -101,6 +116,11 @@ class DesignSpec:
         filter_margin: the wrench filter at this fraction of its stable edge.
         effort_allowance: the predicted peak effort is the inverse dynamics' times ``1 +``
             this, for the transients.
+        delay_max: the readings' largest age in samples (>= ``delay``; default ``delay``):
+            the loop is certified for every age from ``delay`` to this one, and the
+            controllers designed for the largest (their filter's edge).
+        joint_margin: a path whose grasp inverse kinematics comes closer than this to a
+            joint's position limit is refused [rad or m].
     """
 
     dt: float
@@ -111,6 +131,8 @@ class DesignSpec:
     rho0: float = 0.5
     filter_margin: float = 0.8
     effort_allowance: float = 0.1
+    delay_max: int | None = None
+    joint_margin: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("dt", "tracking_tolerance", "convergence_time", "rho0"):
@@ -122,10 +144,22 @@ class DesignSpec:
             raise ConfigurationError(f"tracking_tolerance_orientation must be > 0, got {tol_r!r}")
         if isinstance(self.delay, bool) or not isinstance(self.delay, int) or self.delay < 1:
             raise ConfigurationError(f"delay must be an integer >= 1 (samples), got {self.delay!r}")
+        top = self.delay if self.delay_max is None else self.delay_max
+        if isinstance(top, bool) or not isinstance(top, int) or top < self.delay:
+            raise ConfigurationError(
+                f"delay_max must be an integer >= delay ({self.delay}) [samples], got {top!r}"
+            )
+        if not (math.isfinite(self.joint_margin) and self.joint_margin >= 0.0):
+            raise ConfigurationError(f"joint_margin must be >= 0, got {self.joint_margin!r}")
         if not 0.0 <= self.effort_allowance < 10.0:
             raise ConfigurationError(
                 f"effort_allowance must be in [0, 10), got {self.effort_allowance!r}"
             )
+
+    @property
+    def delays(self) -> range:
+        """The readings' ages the certificate covers [samples]."""
+        return range(self.delay, (self.delay if self.delay_max is None else self.delay_max) + 1)
 
     @property
     def tolerances(self) -> np.ndarray:
@@ -169,6 +203,14 @@ def _group_max(values: np.ndarray) -> np.ndarray:
     return np.array([v[..., :3].max(), v[..., 3:].max()])
 
 
+def _group_norm_max(values: np.ndarray) -> np.ndarray:
+    """Per axis group (position, orientation) the largest norm over three axes of the rows of
+    a (T, 6) array: the measure of the bounds and the measured errors."""
+    v = np.asarray(values)
+    return np.array([np.linalg.norm(v[:, :3], axis=1).max(),
+                     np.linalg.norm(v[:, 3:], axis=1).max()])  # fmt: skip
+
+
 def _per_axis(groups) -> np.ndarray:
     return np.repeat(np.asarray(groups, dtype=float), 3)
 
@@ -180,7 +222,59 @@ def _sampled_times(trajectory: SE3Trajectory, step: float = 0.05) -> np.ndarray:
     return np.arange(0.0, end + 1.0 + step, step)
 
 
-def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times):
+def path_configurations(robots, grasps, q_start, trajectory, times) -> list[np.ndarray]:
+    """Each robot's configuration (T, nq) along its grasp inverse kinematics on the path at
+    ``times`` [s], each solve started from the one before (``q_start`` at the first)."""
+    out = []
+    for robot, grasp, q in zip(robots, grasps, q_start):
+        guess, qs = np.asarray(q, dtype=float), []
+        for t in times:
+            guess = solve_grasp_ik(robot, trajectory.pose(float(t)) * grasp, guess)
+            qs.append(guess)
+        out.append(np.array(qs))
+    return out
+
+
+def check_joint_limits(robots, configurations, times, margin: float) -> np.ndarray:
+    """Each robot's closest approach (nq,) to its joints' position limits along the path
+    [rad or m] (joints without finite limits, and unbounded revolute joints: ``inf``).
+
+    Raises:
+        ConfigurationError: a path that comes within ``margin`` of a limit, naming the robot,
+            the joint, the time and the distance.
+    """
+    closest = []
+    for i, (robot, qs) in enumerate(zip(robots, configurations)):
+        model = robot.model
+        lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+        one_coordinate = np.zeros(model.nq, dtype=bool)  # not the (cos, sin) of a free turn
+        for joint in model.joints[1:]:
+            if joint.nq == joint.nv == 1:
+                one_coordinate[joint.idx_q] = True
+        bounded = one_coordinate & np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 1e3)
+        distance = np.where(bounded, np.minimum(qs - lo, hi - qs), np.inf)
+        closest.append(distance.min(axis=0))
+        n, j = np.unravel_index(int(np.argmin(distance)), distance.shape)
+        if distance[n, j] < margin:
+            joint = _joint_of_coordinate(robot.model, int(j))
+            raise ConfigurationError(
+                f"joint limits: robot {i}'s joint {joint} comes {distance[n, j]:.3g} from its"
+                f" position limit at t = {times[n]:.2f} s along the path's grasp inverse"
+                f" kinematics (joint_margin {margin:g}); move the path, the start or the grasps"
+            )
+    return closest
+
+
+def _joint_of_coordinate(model: pin.Model, index_q: int) -> str:
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        if joint.idx_q <= index_q < joint.idx_q + joint.nq:
+            return model.names[j]
+    return f"q[{index_q}]"
+
+
+def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times,
+                       configurations=None):  # fmt: skip
     """Each robot's joint torques along its grasp IK on the path, as functions of its block of
     the internal wrench (module docstring, item 3): at each instant ``tau = rnea(q, qd, qdd) -
     J^T F_i`` with ``F_i = R_o F_hat_i - J_oi^-T c_i (M_o xdd_o + C_o xd_o + G_o)`` (world
@@ -191,18 +285,19 @@ def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times):
         q_start: each robot's configuration at the start (the IK's first guess).
         trajectory: the object's path. c: the load shares. times: the instants [s] (evenly
             spaced).
+        configurations: the IK along the path at ``times`` if known
+            (:func:`path_configurations`).
 
     Returns:
         Per robot, one :class:`~coopctrl.friction.JointEfforts` per instant.
     """
     poses = [trajectory.evaluate(float(t)) for t in times]
+    if configurations is None:
+        configurations = path_configurations(robots, grasps, q_start, trajectory, times)
     out = []
     for i, (robot, grasp) in enumerate(zip(robots, grasps)):
         model, data = robot.model, robot.model.createData()
-        qs, guess = [], np.asarray(q_start[i], dtype=float)
-        for p, R, _, _ in poses:
-            guess = solve_grasp_ik(robot, pin.SE3(R, p) * grasp, guess)
-            qs.append(guess)
+        qs = configurations[i]
         h = times[1] - times[0]
         efforts = []
         for n, (_, R, xd, xdd) in enumerate(poses):
@@ -229,14 +324,6 @@ def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times):
     return out
 
 
-def _predicted_efforts(robots, object, grasps, q_start, trajectory, c, F_int_obj, times):
-    """Each robot's ``|tau|/limit`` (T, nv) along the path with the internal wrench
-    ``F_int_obj`` (N, 6) (:func:`path_joint_efforts`)."""
-    efforts = path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times)
-    return [np.array([np.abs(e.offset + e.per_wrench @ F_int_obj[i]) / e.limit for e in mine])
-            for i, mine in enumerate(efforts)]  # fmt: skip
-
-
 @dataclass(frozen=True)
 class _Estimator:
     """One pass of the estimator's design for a given ``rho_inf`` (:func:`design_team`)."""
@@ -248,9 +335,14 @@ class _Estimator:
     direction: np.ndarray
     sigma: float
     edge: float
-    edges_own: list
+    edges: list
     flt: object
-    loop: object
+    loops: list
+    alphas: np.ndarray
+
+    def team_loops(self) -> list:
+        """``(t, delay, loop)`` of the team's loop (every follower estimating)."""
+        return [(t, d, loop) for t, d, who, loop in self.loops if who == "team"]
 
 
 class _UnreachableError(Exception):
@@ -276,9 +368,16 @@ def _best_tolerance(attempt, tol: np.ndarray, largest: float) -> np.ndarray | No
     return tol * hi
 
 
-def _estimator(robots, team, q_start, spec, rho_inf_g, speed, followers) -> _Estimator:
+def _estimator(robots, team, points, spec, rho_inf_g, drive, followers) -> _Estimator:
     """``s`` from the convergence time, the smallest ``k`` of Theorem 2 for ``XI_TARGET``, the
-    sampled loops' edge along it, and the chosen ``k`` (module docstring, item 1)."""
+    sampled loops' edge along it, and the chosen ``k`` (module docstring, item 1).
+
+    Args:
+        points: the linearisation points ``(t, q per robot)``, the start first (where the
+            followers design their filters, as at their first step).
+        drive: the bound of (26)'s drive without its ``xi rhod`` term, per axis group: the
+            path's speed plus the lag's rate over ``w_l``.
+    """
     if np.any(rho_inf_g >= spec.rho0):
         raise ConfigurationError(
             f"rho0 = {spec.rho0:g} must exceed rho_inf = {rho_inf_g.max():.4g} (from the "
@@ -286,32 +385,74 @@ def _estimator(robots, team, q_start, spec, rho_inf_g, speed, followers) -> _Est
         )
     # s: rho(T) - rho_inf = 0.1 rho_inf at the convergence time
     s = float(np.max(np.log(10.0 * (spec.rho0 - rho_inf_g) / rho_inf_g))) / spec.convergence_time
-    U = speed + s * (spec.rho0 - rho_inf_g)  # Theorem 2's bound of the drive of (26)
+    U = drive + s * (spec.rho0 - rho_inf_g)  # Theorem 2's bound of the drive of (26)
     # the smallest k (one for every axis) keeping |e/rho| <= XI_TARGET on every axis
     k_xi = np.full(2, U.max() / (2.0 * math.atanh(XI_TARGET)))
     rho_inf, rho0, c = _per_axis(rho_inf_g), np.full(6, spec.rho0), np.asarray(team.c)
-    # the sampled loop as each follower builds it at its first step (itself estimating: the
-    # loop by which it refuses a gain), and the team's, every follower estimating
-    # (a tiny k at construction: the gain is what is being designed)
+    # the sampled loop as each follower builds it (itself estimating: the loop by which it
+    # refuses a gain), and the team's, every follower estimating, at every point and age of
+    # the readings; the filters are designed at the start, as at the first step (a tiny k at
+    # construction: the gain is what is being designed)
     direction = _per_axis(k_xi)
-    own, filters = [], []
-    for i in followers:
-        follower = _follower(robots[i], team, i, rho0, rho_inf, s, np.full(6, 1e-9), c, spec)
-        follower.prepare(0.0, np.asarray(q_start[i], dtype=float), np.zeros(robots[i].nv))
-        filters.append(follower.design_wrench_filter())
-        own.append(follower.sampled_loop(spec.dt, filters[-1].alpha))
-    loop = replace(own[0], followers=followers)
-    edges_own = [x.gain_edge(direction) for x in own]  # raises if no gain is stable
-    sigma_edge = min(loop.gain_edge(direction), *edges_own)
+    filters, loops = {}, []
+    for t, qs in points:
+        own = []
+        for i in followers:
+            follower = _follower(robots[i], team, i, rho0, rho_inf, s, np.full(6, 1e-9), c, spec)
+            follower.prepare(0.0, np.asarray(qs[i], dtype=float), np.zeros(robots[i].nv))
+            if i not in filters:
+                filters[i] = follower.design_wrench_filter()
+            own.append(follower.sampled_loop(spec.dt, filters[i].alpha))
+        # the team's loop with every robot's own task-space inertia there (the designer knows
+        # them; a follower assumes the others are like itself unless they were shared)
+        Lambdas = tuple(robots[j].update(np.asarray(q, dtype=float), np.zeros(robots[j].nv))
+                        .Lambda.copy() for j, q in enumerate(qs))  # fmt: skip
+        if 0 not in filters:  # the leader's own filter, designed at its first step too
+            leader = _leader(robots[0], team, spec, None)
+            leader.prepare(0.0, np.asarray(qs[0], dtype=float), np.zeros(robots[0].nv))
+            filters[0] = leader.design_wrench_filter()
+        alphas = np.array([filters[j].alpha for j in range(len(qs))])
+        team_loop = replace(own[0], followers=followers, Lambdas=Lambdas, alpha=alphas)
+        for d in spec.delays:
+            for who, x in [("team", team_loop),
+                           *((f"follower {i}", o) for i, o in zip(followers, own))]:  # fmt: skip
+                loops.append((t, d, who, replace(x, delay=d)))
+    edges = [(loop.gain_edge(direction), t, d, who) for t, d, who, loop in loops]  # raises
+    sigma_edge, t_edge, d_edge, who_edge = min(edges)
     k_max = STABLE_GAIN_MARGIN * sigma_edge * direction
     if np.any(direction > k_max):
         raise _UnreachableError(
             f"the trajectory needs k >= {k_xi[0]:.4g} to keep |e/rho| <= {XI_TARGET} (Theorem"
-            f" 2), the sampled loop accepts at most {k_max[0]:.4g}"
+            f" 2), the sampled loop accepts at most {k_max[0]:.4g} (its edge: the {who_edge}"
+            f" loop at t = {t_edge:.2f} s, readings {d_edge} samples old)"
         )
     sigma = min(max(1.0, 0.5 * sigma_edge), STABLE_GAIN_MARGIN * sigma_edge)
-    return _Estimator(sigma * direction, s, U, k_xi, direction, sigma, sigma_edge, edges_own,
-                      filters[0], loop)  # fmt: skip
+    return _Estimator(sigma * direction, s, U, k_xi, direction, sigma, sigma_edge, edges,
+                      filters[followers[0]], loops, alphas)  # fmt: skip
+
+
+def _linearisation_points(times: np.ndarray, trajectory: SE3Trajectory) -> list[int]:
+    """Indices into ``times`` of the loop's linearisation points: the start, then a third, two
+    thirds and the end of the motion (from ``start_time``, where the trajectory has one)."""
+    begin = float(getattr(trajectory, "start_time", 0.0))
+    end = float(trajectory.end_time)
+    wanted = [0.0] + [begin + f * (end - begin) for f in (1 / 3, 2 / 3, 1.0)]
+    return sorted({int(np.argmin(np.abs(times - t))) for t in wanted})
+
+
+def _lag(est: _Estimator, reference: np.ndarray, w, followers, dt: float):
+    """The sampled loop's lag ``x_o - sum_i w_i x_di`` behind the weighted references along
+    the path (the ``Delta x_bar`` of (20), (31)), the largest over the readings' ages, and its
+    rate: per axis group the largest norm over three axes [m, rad; /s]."""
+    lag, rate = np.zeros(2), np.zeros(2)
+    for t, _d, loop in est.team_loops():
+        if t != est.loops[0][0]:
+            continue  # driven from the start's still hold
+        x_o, x_df = loop.reference_response(est.k, reference)
+        delta = x_o - np.einsum("i,tij->tj", w[list(followers)], x_df) - w[0] * reference[:, :6]
+        lag = np.maximum(lag, _group_norm_max(delta))
+        rate = np.maximum(rate, _group_norm_max(np.gradient(delta, dt, axis=0)))
+    return lag, rate
 
 
 def _reference_samples(trajectory: SE3Trajectory, dt: float) -> np.ndarray:
@@ -367,11 +508,16 @@ def design_team(
     times = _sampled_times(trajectory)
     speed = _group_max([trajectory.evaluate(float(t))[2] for t in times])
     reference = _reference_samples(trajectory, spec.dt)
+    configurations = path_configurations(robots, grasps, q_start, trajectory, times)
+    closest_to_limits = check_joint_limits(robots, configurations, times, spec.joint_margin)
+    points = [(float(times[m]), [qs[m] for qs in configurations])
+              for m in _linearisation_points(times, trajectory)]  # fmt: skip
 
     def attempt(tol):
         # rho_inf: Corollary 2's ultimate bound (c_f + 1)/3 rho_inf per axis, its norm over
-        # three axes, at the tolerance less the sampled loop's lag (a second pass, once known)
-        lag = np.zeros(2)
+        # three axes, at the tolerance less the sampled loop's lag (a second pass, once known);
+        # the lag's rate enters (26)'s drive
+        lag = lag_rate = np.zeros(2)
         for _ in range(2):
             room = tol - lag / w[0]
             if np.any(room <= 0.0):
@@ -380,15 +526,14 @@ def design_team(
                     " weighted references along this path"
                 )
             rho_inf_g = room / (a_track * math.sqrt(3.0))
-            est = _estimator(robots, team, q_start, spec, rho_inf_g, speed, followers)
-            x_o, x_df = est.loop.reference_response(est.k, reference)
-            lag = _group_max(x_o - np.einsum("i,tij->tj", w[list(followers)], x_df)
-                             - w[0] * reference[:, :6])  # fmt: skip
-        return rho_inf_g, est, lag
+            drive = speed + lag_rate / w[0]
+            est = _estimator(robots, team, points, spec, rho_inf_g, drive, followers)
+            lag, lag_rate = _lag(est, reference, w, followers, spec.dt)
+        return rho_inf_g, est, lag, lag_rate
 
     tol = spec.tolerances
     try:
-        rho_inf_g, est, lag = attempt(tol)
+        rho_inf_g, est, lag, lag_rate = attempt(tol)
     except _UnreachableError as exc:
         # the search ends where rho_inf would reach 0.9 rho0
         largest = float(np.min(0.9 * spec.rho0 * a_track * math.sqrt(3.0) / tol))
@@ -400,10 +545,11 @@ def design_team(
             f" achievable tolerance is {reachable} (or a shorter dt, a slower or"
             " shorter-converging spec)"
         ) from None
-    k, s, flt, loop, sigma, sigma_edge = est.k, est.s, est.flt, est.loop, est.sigma, est.edge
+    k, s, flt, sigma, sigma_edge = est.k, est.s, est.flt, est.sigma, est.edge
+    loop = est.team_loops()[0][2]  # the team's at the start, the readings' first age
     rho_inf, rho0 = _per_axis(rho_inf_g), np.full(6, spec.rho0)
     direction = est.direction
-    edge, edges_own = sigma_edge * direction, est.edges_own
+    edge = sigma_edge * direction
     eps_bar = est.U / (sigma * est.k_xi)  # (29) with eps(0) = 0
     xi_bar = np.tanh(0.5 * eps_bar)  # (30) with eps(0) = 0
     # |e| <= xi_bar rho(t) for all t: from the convergence time on, rho(T) bounds rho(t)
@@ -413,7 +559,10 @@ def design_team(
     est_ult, est_after = lag / w[0] + a_est * e_ult, lag / w[0] + a_est * e_after
     # effort along the path
     F_int_obj = team.internal_wrench_object_frame().reshape(n, 6)
-    ratios = _predicted_efforts(robots, object, grasps, q_start, trajectory, c, F_int_obj, times)
+    efforts = path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times,
+                                 configurations)  # fmt: skip
+    ratios = [np.array([np.abs(e.offset + e.per_wrench @ F_int_obj[i]) / e.limit for e in mine])
+              for i, mine in enumerate(efforts)]  # fmt: skip
     peak_joint = [r.max(axis=0) * (1.0 + spec.effort_allowance) for r in ratios]
     peak = float(max(p.max() for p in peak_joint))
     if peak > 1.0:
@@ -428,6 +577,14 @@ def design_team(
     scales = np.linspace(0.05, 1.2, 47) * sigma_edge
     radius = np.array([loop.radius(x * direction) for x in scales])
     radius_curve = (scales * direction[0], radius)
+    # the slowest mode of the team's loop at every point and age, and the oracle's
+    slowest = []
+    for t, d, team_loop in est.team_loops():
+        mode = model_modes(team_loop, k)[0]
+        slowest.append({"t": t, "delay": d, "rate": mode.rate, "frequency": mode.frequency})
+    design = Design(team, k, rho0, rho_inf, s, float(flt.alpha), float(flt.gain), {},
+                    radius_curve, (times, ratios))  # fmt: skip
+    oracle = _oracle(robots, team, trajectory, points, design, spec, slowest, est.alphas)
     certificate = {
         "gains": {
             "D": D.tolist(),
@@ -444,16 +601,27 @@ def design_team(
         "filter": {
             "alpha": float(flt.alpha),
             "loop_gain": float(flt.gain),
-            "delay": spec.delay,
+            "delay": spec.delays[-1],
         },
         "edge": {
             "k": edge.tolist(),
             "k_instantaneous_readings": (
                 replace(loop, alpha=None).gain_edge(direction) * direction
             ).tolist(),
-            "k_each_follower_alone": [(e * direction).tolist() for e in edges_own],
-            "radius_at_k": loop.radius(k),
+            "k_without_static_load": (
+                replace(loop, hold_wrenches=None).gain_edge(direction) * direction
+            ).tolist(),
+            "loops": [
+                {"t": t, "delay": d, "loop": who, "k": (e * direction).tolist()}
+                for e, t, d, who in est.edges
+            ],
+            "radius_at_k": max(x.radius(k) for _t, _d, _w, x in est.loops),
             "fraction_of_edge": float(sigma / sigma_edge),
+        },
+        "modes": {
+            "slowest": max(slowest, key=lambda m: m["rate"]),
+            "along_path": slowest,
+            "oracle": oracle,
         },
         "margin": STABLE_GAIN_MARGIN,
         "predicted": {
@@ -484,13 +652,122 @@ def design_team(
         },
         "uncertified": list(UNCERTIFIED),
     }
-    return Design(team, k, rho0, rho_inf, s, float(flt.alpha), float(flt.gain), certificate,
-                  radius_curve, (times, ratios))  # fmt: skip
+    certificate["predicted"]["sampled_loop_lag_rate"] = lag_rate.tolist()
+    certificate["predicted"]["closest_to_joint_limits"] = [x.tolist() for x in closest_to_limits]
+    certificate["spec"]["delay_max"] = spec.delays[-1]
+    certificate["spec"]["joint_margin"] = spec.joint_margin
+    certificate["spec"]["path_end"] = float(trajectory.end_time)
+    design.certificate = certificate
+    return design
 
 
-def _follower(robot, team, index, rho0, rho_inf, s, k, c, spec) -> FollowerController:
+def _oracle(robots, team, trajectory, points, design, spec, slowest, alphas) -> list[dict]:
+    """The closed chain's slowest mode at the start and at the path's end, beside the
+    linearised loop's, at the readings' largest age (:func:`closed_chain_modes`).
+
+    Raises:
+        ConfigurationError: the two disagree by more than :data:`ORACLE_TOLERANCE`, naming
+            both (the model does not describe the loop that runs: nothing is certified).
+    """
+    from .sim.modes import dominant_modes
+
+    delay = spec.delays[-1]
+    checked = []
+    for t, q in (points[0], points[-1]):
+        model = next(m for m in slowest if m["t"] == t and m["delay"] == delay)
+        pose = trajectory.pose(t)
+        estimator = (design.k, design.rho0, design.rho_inf, design.s)
+        measured = dominant_modes(
+            closed_chain_modes(robots, team, q, pose, estimator, spec, delay, alphas)
+        )
+        if not measured:
+            raise ConfigurationError(f"the oracle's closed chain did not move at t = {t:.2f} s")
+        plant = measured[0]
+        row = {"t": t, "delay": delay, "model": {"rate": model["rate"], "frequency":
+               model["frequency"]}, "closed_chain": plant.as_dict(),
+               "agree": abs(plant.rate - model["rate"]) <= ORACLE_TOLERANCE}  # fmt: skip
+        if not row["agree"]:
+            raise ConfigurationError(
+                f"the linearised loop and the closed chain disagree at t = {t:.2f} s (readings"
+                f" {delay} samples old): the model's slowest mode {model['rate']:+.3f}/s at"
+                f" {model['frequency']:.2f} Hz, the closed chain's {plant.rate:+.3f}/s at"
+                f" {plant.frequency:.2f} Hz (tolerance {ORACLE_TOLERANCE:g}/s); nothing is"
+                " certified"
+            )
+        checked.append(row)
+    return checked
+
+
+def _follower(robot, team, index, rho0, rho_inf, s, k, c, spec, alpha=None):
     perf = ExponentialPerformance(rho0, rho_inf, s)
     estimator = PrescribedPerformanceEstimator(perf, k, c=float(c[index]), n_robots=len(c))
     return FollowerController(robot, team, index, estimator, ObjectFollowingPosture(),
-                              period=spec.dt, delay=spec.delay,
+                              period=spec.dt, delay=spec.delays[-1], wrench_filter=alpha,
                               filter_margin=spec.filter_margin)  # fmt: skip
+
+
+def _leader(robot, team, spec, alpha, path=None) -> LeaderController:
+    """The leader on ``path`` (default: held still at the identity; its filter design does not
+    depend on it)."""
+    path = MinimumJerkSE3([pin.SE3.Identity()] * 2, [1.0]) if path is None else path
+    return LeaderController(robot, team, 0, path, ObjectFollowingPosture(), period=spec.dt,
+                            delay=spec.delays[-1], wrench_filter=alpha,
+                            filter_margin=spec.filter_margin)  # fmt: skip
+
+
+def model_modes(loop, k) -> list[Mode]:
+    """The linearised loop's modes at the gains ``k``, slowest first (one of each conjugate
+    pair): ``s = ln(lambda)/dt`` for each eigenvalue of :meth:`SampledLoop.matrix`."""
+    s = np.log(np.linalg.eigvals(loop.matrix(k)).astype(complex)) / loop.dt
+    found = {(round(float(x.real), 9), round(abs(float(x.imag)) / (2 * math.pi), 9)) for x in s}
+    return [Mode(r, f, 1.0) for r, f in sorted(found, key=lambda m: -m[0])]
+
+
+def closed_chain_modes(robots, team, q, pose: pin.SE3, estimator, spec: DesignSpec, delay: int,
+                       alphas=None, duration: float = ORACLE_DURATION) -> list[Mode]:  # fmt: skip
+    """The oracle: the modes of the team's closed loop as the code runs it (the Pinocchio
+    closed chain, the wrist readings ``delay`` samples old, the designed filters and
+    estimators, both controllers' compiled steps) at a still hold at ``pose``.
+
+    The followers start at ``rho = 1.1 rho_inf`` (the loop is linearised at ``rho_inf``), the
+    leader's reference makes a small excursion (``0.3 rho_inf`` on every axis, world axes, 0.5
+    s) and holds; the object's motion after it gives the modes (:func:`~coopctrl.sim.modes.
+    fit_modes`), the largest first.
+
+    Args:
+        robots: the models (copied for the plant and for each controller).
+        q: each robot's configuration at the hold (its grasp at ``pose``).
+        pose: the object's pose at the hold.
+        estimator: the followers' ``(k, rho0, rho_inf, s)`` (each (6,) but ``s`` [1/s]);
+            ``rho0`` is not used (above).
+        spec: the specification (period, filter margin, the controllers' delay).
+        delay: the readings' age in samples.
+        alphas: each robot's wrench filter (N,), as designed at the start; default each
+            designs its own at its first step, at this hold.
+        duration: the simulated hold [s].
+    """
+    from .sim import ClosedChainPlant, run_closed_chain
+    from .sim.modes import fit_modes, object_motion
+
+    n = len(robots)
+    plant = ClosedChainPlant([copy.deepcopy(r) for r in robots], team.object, team.grasps,
+                             dt=spec.dt)  # fmt: skip
+    plant.initial_state(pose, q, team.c, team.internal_wrench_object_frame().reshape(n, 6))
+    k, _rho0, rho_inf, s = estimator
+    rho_inf = np.broadcast_to(np.asarray(rho_inf, dtype=float), (6,))
+    # the loop is linearised at rho = rho_inf: start there (rho0 = 1.1 rho_inf), and keep
+    # |e/rho| small with an excursion of 0.3 rho_inf on every axis
+    rho0 = 1.1 * rho_inf
+    step = 0.3 * rho_inf * np.array([1.0, -1.0, 1.0, 1.0, -1.0, 1.0])
+    excursion = pin.SE3(pin.exp3(step[3:]), step[:3]) * pose
+    path = MinimumJerkSE3([pose, excursion, pose], [0.25, 0.25], start_time=0.1)
+    believed = [copy.deepcopy(r) for r in robots]
+    alphas = [None] * n if alphas is None else [float(a) for a in alphas]
+    leader = _leader(believed[0], team, spec, alphas[0], path)
+    c = np.asarray(team.c)
+    followers = [_follower(believed[i], team, i, rho0, rho_inf, s, k, c, spec, alphas[i])
+                 for i in range(1, n)]  # fmt: skip
+    log = run_closed_chain(plant, [leader, *followers], duration, delays=[delay] * n,
+                           record_every=max(1, round(0.005 / spec.dt)))  # fmt: skip
+    t, y = object_motion(log, path.end_time + 1.0)
+    return fit_modes(t, y)

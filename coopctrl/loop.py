@@ -24,10 +24,28 @@ the loop as run: the filtered, late readings lag the accelerations, and the esti
 update (``Gamma dt`` is 0.8 at the youBots' defaults) puts ``x_df`` and the derivatives (23)
 hands the impedance law out of step.
 
-Perturbations only: gravity, the internal-force setpoint and the bias terms are constants at a
-still hold and drop out. With instantaneous readings (``alpha = None``) steps 1 and 4 collapse
-into the paper's ``xdd_o = sum_i w_i xdd_cmd_i`` (19); the loop's spectral radius is then
-:func:`~coopctrl.estimation.estimator_loop_radius` of its worst axis (a test checks it).
+**The static load.** At a still hold every hand carries a wrench ``F_h,i`` (its share of the
+weight and its internal-force setpoint, world axes), and it does not drop out of the
+linearisation once readings are late. When the object turns by ``dtheta`` its grasp points
+turn with it, so the hold forces' moment about the centre of mass changes by ``S_i dtheta``,
+``S_i = [f_h,i]x [l_i]x`` (``dJ_oi^T F_h,i``, rotational rows), and the internal setpoint,
+constant in object axes, turns with the box as each robot sees it: ``J_oi^T F_int,i`` changes by
+``-[g_i]x dtheta`` per block, ``g_i = J_oi^T F_h,i + c_i G_o`` (``G_o = -sum_j J_oj^T F_h,j`` at
+the hold). Step 3 then reads ``U_i = -Ff_i + Lambda_i J_oi V_i`` with
+``V_i = (1 + c_i) xdd_cmd_i + M_o^-1 (J_oi^T Ff_i + (S_i + Q_i) dtheta)``, ``Q_i dtheta =
+[g_i,f x dtheta; g_i,t x dtheta]``, and step 4 ``M_tot xdd_o = sum_i (J_oi^T U_i - S_i dtheta)``.
+The controller's ``S_i dtheta`` is computed now from a reading ``d`` samples old, the object's
+from the true wrench now: with instantaneous readings they cancel, and so do the ``Q_i``
+(``sum_i J_oi^T F_int,i = 0`` at every pose), leaving (19); with late ones they do not, and a
+lightly damped sideways/roll/yaw mode of two youBots holding a box grows where the loop without
+them decays. Pass the hold wrenches (``hold_wrenches``, :func:`hold_wrenches`) to keep them;
+``None`` is the loop without a static load (no gravity, no squeeze).
+
+With instantaneous readings (``alpha = None``) steps 1 and 4 collapse into the paper's
+``xdd_o = sum_i w_i xdd_cmd_i`` (19); the loop's spectral radius is then
+:func:`~coopctrl.estimation.estimator_loop_radius` of its worst axis (a test checks it). The
+bias terms (``mu_i``, ``p_i``, ``C_o``) are quadratic in the velocities or compensated by each
+robot with its own ``q`` and drop out.
 """
 
 from __future__ import annotations
@@ -36,11 +54,33 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from .errors import ConfigurationError
+from .object import GRAVITY
 from .sharing import impedance_weight
 
-__all__ = ["SampledLoop"]
+__all__ = ["SampledLoop", "hold_wrenches"]
+
+
+def hold_wrenches(J_ois, c, mass: float, internal_wrenches=None) -> np.ndarray:
+    """The wrenches ``F_h,i`` (N, 6) on the hands at a still hold, world axes [N, N m]: each
+    robot's share of the weight and its internal-force setpoint, (15) at rest,
+    ``F_h,i = F_int,i - c_i J_oi^-T G_o`` with ``G_o = [-m g; 0]``.
+
+    Args:
+        J_ois: each grasp's ``J_oi`` (6, 6) at the hold.
+        c: the load shares (N,).
+        mass: the object's mass [kg].
+        internal_wrenches: each hand's internal-force setpoint ``F_int,i`` in world axes (N, 6)
+            (torque about its grasp point), or ``None`` for none.
+    """
+    G_o = np.concatenate([-mass * GRAVITY, np.zeros(3)])
+    out = np.zeros((len(J_ois), 6)) if internal_wrenches is None else np.array(
+        internal_wrenches, dtype=float)  # fmt: skip
+    for i, J in enumerate(J_ois):
+        out[i] -= c[i] * np.linalg.solve(J.T, G_o)
+    return out
 
 
 @dataclass(frozen=True)
@@ -61,6 +101,9 @@ class SampledLoop:
         alpha: the wrench filter's coefficient of each robot (N,), or ``None`` for the paper's
             instantaneous readings.
         delay: the readings' age in samples, >= 1 (sampled readings only).
+        hold_wrenches: the wrenches on the hands at the hold (N, 6), world axes [N, N m]
+            (:func:`hold_wrenches`): the static load's terms (module docstring); ``None``
+            leaves them out (a loop without gravity or squeeze).
     """
 
     Lambdas: tuple
@@ -74,11 +117,18 @@ class SampledLoop:
     rho_inf: np.ndarray
     alpha: np.ndarray | None = None
     delay: int = 1
+    hold_wrenches: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.Lambdas)
         if len(self.J_ois) != n or np.shape(self.c) != (n,):
             raise ConfigurationError("Lambdas, J_ois and c must have one entry per robot")
+        if self.hold_wrenches is not None:
+            F_h = np.asarray(self.hold_wrenches, dtype=float)
+            if F_h.shape != (n, 6) or not np.all(np.isfinite(F_h)):
+                raise ConfigurationError(
+                    f"hold_wrenches must be {n} finite wrenches (N, 6), got shape {F_h.shape}"
+                )
         if self.alpha is not None and np.shape(self.alpha) != (n,):
             raise ConfigurationError(f"alpha must have one coefficient per robot ({n},)")
         if isinstance(self.delay, bool) or not isinstance(self.delay, int) or self.delay < 1:
@@ -98,6 +148,25 @@ class SampledLoop:
     def n_robots(self) -> int:
         return len(self.Lambdas)
 
+    def static_load_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(S, Q)`` (N, 6, 3): per robot, the object's and the controller's first-order terms
+        in the object's rotation ``dtheta`` (module docstring): ``S_i = dJ_oi^T F_h,i`` (the
+        hold forces' moment about the turning grasp points, rotational rows) and ``Q_i`` (the
+        internal setpoint turning with the box). Zero without ``hold_wrenches``."""
+        n = self.n_robots
+        S, Q = np.zeros((n, 6, 3)), np.zeros((n, 6, 3))
+        if self.hold_wrenches is None:
+            return S, Q
+        F_h = np.asarray(self.hold_wrenches, dtype=float)
+        moments = np.array([J.T @ F for J, F in zip(self.J_ois, F_h)])  # J_oi^T F_h,i
+        G_o = -moments.sum(axis=0)
+        for i, J in enumerate(self.J_ois):
+            l_cross = -J[:3, 3:]  # J_oi = [[I, -[l]x], [0, I]]
+            S[i, 3:] = pin.skew(F_h[i, :3]) @ l_cross
+            g = moments[i] + self.c[i] * G_o  # J_oi^T F_int,i
+            Q[i, :3], Q[i, 3:] = pin.skew(g[:3]), pin.skew(g[3:])
+        return S, Q
+
     def _sizes(self) -> tuple[int, int, int]:
         n, nf = self.n_robots, len(self.followers)
         filtered = 0 if self.alpha is None else 6 * n * (1 + self.delay)
@@ -112,24 +181,14 @@ class SampledLoop:
         """
         _n, _nf, size = self._sizes()
         gain = np.broadcast_to(np.asarray(k, dtype=float), (6,))
-        A = np.empty((size, size))
-        for j in range(size):
-            z = np.zeros(size)
-            z[j] = 1.0
-            A[:, j] = self._step(z, gain)
-        return A
+        return self._step(np.eye(size), gain, np.zeros((18, size)))
 
     def input_matrix(self, k) -> np.ndarray:
         """``B`` (size, 18) of ``z[k+1] = A z[k] + B u[k]``: the state's response to the
         leader's reference ``u = (x_dl, xd_dl, xdd_dl)`` (the robots that do not estimate)."""
         _n, _nf, size = self._sizes()
         gain = np.broadcast_to(np.asarray(k, dtype=float), (6,))
-        B = np.empty((size, 18))
-        for j in range(18):
-            u = np.zeros(18)
-            u[j] = 1.0
-            B[:, j] = self._step(np.zeros(size), gain, u)
-        return B
+        return self._step(np.zeros((size, 18)), gain, np.eye(18))
 
     def reference_response(self, k, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The loop from rest driven by the leader's reference samples.
@@ -153,43 +212,49 @@ class SampledLoop:
             states[t] = z
         return states[:, :6], states[:, 12 : 12 + 6 * nf].reshape(u.shape[0], nf, 6)
 
-    def _step(self, z: np.ndarray, k: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
-        n, nf, size = self._sizes()
-        dt, D, K, c = self.dt, self.D, self.K, self.c
+    def _step(self, z: np.ndarray, k: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One sample of the loop for the states ``z`` (size, m) and references ``u`` (18, m),
+        column by column (the map is linear)."""
+        n, nf, _size = self._sizes()
+        dt, c = self.dt, self.c
+        D, K = self.D[:, None], self.K[:, None]
         x_o, xd_o = z[:6], z[6:12]
-        x_df = z[12 : 12 + 6 * nf].reshape(nf, 6)
-        out = np.zeros(size)
-        # references: the leader's u (zero: fixed), each follower's (22)-(23) linearised
-        x_d, xd_d, xdd_d = np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
-        if u is not None:
-            leaders = [i for i in range(n) if i not in self.followers]
-            x_d[leaders], xd_d[leaders], xdd_d[leaders] = u[:6], u[6:12], u[12:]
+        out = np.zeros_like(z)
+        # references: the leader's u, each follower's (22)-(23) linearised
+        x_d, xd_d, xdd_d = (np.zeros((n, 6, z.shape[1])) for _ in range(3))
+        for i in range(n):
+            if i not in self.followers:
+                x_d[i], xd_d[i], xdd_d[i] = u[:6], u[6:12], u[12:]
         for f, i in enumerate(self.followers):
-            gamma = 2.0 * k / ((1.0 - impedance_weight(c[i], n)) * self.rho_inf)
-            x_d[i] = x_df[f]
-            xd_d[i] = gamma * (x_o - x_df[f])
+            gamma = (2.0 * k / ((1.0 - impedance_weight(c[i], n)) * self.rho_inf))[:, None]
+            x_df = z[12 + 6 * f : 18 + 6 * f]
+            x_d[i] = x_df
+            xd_d[i] = gamma * (x_o - x_df)
             xdd_d[i] = gamma * (xd_o - xd_d[i])
-            out[12 + 6 * f : 18 + 6 * f] = x_df[f] + dt * xd_d[i]
-        xdd_cmd = xdd_d - D * (xd_o - xd_d) - K * (x_o - x_d)  # (17), one row per robot
+            out[12 + 6 * f : 18 + 6 * f] = x_df + dt * xd_d[i]
+        xdd_cmd = xdd_d - D * (xd_o - xd_d) - K * (x_o - x_d)  # (17), one block per robot
         if self.alpha is None:  # instantaneous readings: (19)
             w = np.array([impedance_weight(ci, n) for ci in c])
-            xdd_o = w @ xdd_cmd
+            xdd_o = np.einsum("i,ijm->jm", w, xdd_cmd)
         else:
             base = 12 + 6 * nf
             block = 6 * (1 + self.delay)
             inv_M_o = np.linalg.inv(self.M_o)
             M_tot = self.M_o.copy()
-            rhs = np.zeros(6)
+            rhs = np.zeros_like(x_o)
             U = []
+            S, Q = self.static_load_terms()
+            theta = x_o[3:]
             for i, (Lam, J) in enumerate(zip(self.Lambdas, self.J_ois)):
                 s = base + block * i
                 Ff, history = z[s : s + 6], z[s + 6 : s + block]
                 reading = history[-6:]  # F[k - d]
                 Ff = (1.0 - self.alpha[i]) * Ff + self.alpha[i] * reading
-                U_i = -Ff + Lam @ J @ ((1.0 + c[i]) * xdd_cmd[i] + inv_M_o @ J.T @ Ff)
+                moment = J.T @ Ff + (S[i] + Q[i]) @ theta  # the controller's, from its reading
+                U_i = -Ff + Lam @ J @ ((1.0 + c[i]) * xdd_cmd[i] + inv_M_o @ moment)
                 U.append(U_i)
                 M_tot += J.T @ Lam @ J
-                rhs += J.T @ U_i
+                rhs += J.T @ U_i - S[i] @ theta  # the object's, from the true wrench
                 out[s : s + 6] = Ff
                 out[s + 12 : s + block] = history[:-6]  # older readings move one place
             xdd_o = np.linalg.solve(M_tot, rhs)

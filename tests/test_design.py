@@ -37,7 +37,7 @@ scenario = "youbots-3d"
 dt = 0.001
 tracking_tolerance = 0.008
 convergence_time = 2.0
-verify_duration = 12.0
+
 hold = 2.0
 segment = 4.5
 travel_x = 1.0
@@ -75,23 +75,24 @@ travel_x = 0.6
 travel_y = -0.3
 turn = -0.3
 """,
-    # three robots (beyond the paper), a looser tolerance
+    # three robots (beyond the paper), a looser tolerance, a level path (the scenario's lift
+    # takes a Kinova elbow within 0.07 rad of its limit: refused, test below)
     "team": """
 scenario = "team"
 robots = 3
 dt = 0.001
 tracking_tolerance = 0.015
 convergence_time = 2.0
-verify_duration = 12.0
+lift = 0.0
 """,
-    # the youBots at 500 Hz on readings two samples old, backwards
+    # the youBots at 500 Hz on readings two samples old, backwards (25 mm was certified before
+    # the static load entered the loop, and its grasps broke after 43.5 s of still hold)
     "youbots-3d": """
 scenario = "youbots-3d"
 dt = 0.002
 delay = 2
-tracking_tolerance = 0.025
+tracking_tolerance = 0.04
 convergence_time = 2.5
-verify_duration = 14.0
 hold = 2.5
 segment = 5.0
 travel_x = -1.2
@@ -113,11 +114,19 @@ def test_designs_of_every_scenario_hold_on_both_plants(tmp_path, scenario):
     study = run_design(keys, cfg)
     lag = study.design.certificate["predicted"]["sampled_loop_lag"]
     assert 0 < lag[0] < keys.tracking_tolerance  # the sampled loop lags the references
+    cert = study.design.certificate
+    assert all(row["agree"] for row in cert["modes"]["oracle"])
+    hold = study.verify_duration() - cert["spec"]["path_end"]
+    assert hold >= 60.0 and hold >= 3.0 / abs(cert["modes"]["slowest"]["rate"])
     study.verify()
     assert study.failures() == []
     for rows in study.verified.values():
         assert rows["saturated_samples"]["measured"] == 0
         assert rows["tracking_error_after_convergence_position"]["measured"] > 0
+        # the still hold's slowest mode decays, within the tolerance of the certified one
+        decay = rows["decay_rate"]
+        assert decay["measured"] < 0 and decay["within"]
+        assert not any(key.endswith("_final_position") for key in rows)
     path = tmp_path / "config.toml"
     path.write_text(study.config_toml())
     if scenario == "youbots-3d":
@@ -243,3 +252,41 @@ def test_the_command_writes_the_certificate_config_and_figure(tmp_path):
     assert (out / "certificate.png").stat().st_size > 10_000
     cfg = load_config(Youbots3DConfig, out / "config.toml")
     assert cfg.k == pytest.approx(cert["estimator"]["k"][0])
+
+
+def test_a_path_that_nears_a_joint_limit_is_refused_naming_it(tmp_path):
+    """The team scenario's own path lifts the box 5 cm: the Kinova's elbow comes within 0.07 rad
+    of its limit along the grasp IK, which a margin of 0.1 rad refuses (joint, time,
+    distance); a margin of 0.05 rad accepts it and the certificate says how close it came."""
+    text = UNSEEN["team"].replace("lift = 0.0", "lift = 0.05")
+    keys, cfg = read_spec(_spec(tmp_path, text))
+    with pytest.raises(ConfigurationError, match=r"joint limits: robot 2's joint \S*joint_3 "
+                       r"comes 0.0\d+ from its position limit at t = \d"):  # fmt: skip
+        run_design(keys, cfg)
+    keys, cfg = read_spec(_spec(tmp_path, text + "joint_margin = 0.05\n"))
+    closest = run_design(keys, cfg).design.certificate["predicted"]["closest_to_joint_limits"]
+    assert 0.05 < min(min(c) for c in closest) < 0.1
+
+
+def test_a_delay_range_is_certified_at_its_worst_age(tmp_path):
+    """delay 1 to 3: the loops of every age along the path are in the certificate, the edge is
+    the lowest of them (the age-3 loop's), the filter designed for 3, and the delay-3 design
+    alone has the same edge."""
+    base = """
+scenario = "youbots-3d"
+dt = 0.001
+tracking_tolerance = 0.02
+convergence_time = 2.5
+"""
+    keys, cfg = read_spec(_spec(tmp_path, base + "delay = 1\ndelay_max = 3\n"))
+    cert = run_design(keys, cfg).design.certificate
+    ages = {row["delay"] for row in cert["edge"]["loops"]}
+    assert ages == {1, 2, 3} and cert["filter"]["delay"] == 3
+    worst = min(cert["edge"]["loops"], key=lambda row: row["k"][0])
+    assert worst["delay"] == 3 and cert["edge"]["k"] == worst["k"]
+    keys3, cfg3 = read_spec(_spec(tmp_path, base + "delay = 3\n"))
+    assert run_design(keys3, cfg3).design.certificate["edge"]["k"] == pytest.approx(
+        cert["edge"]["k"]
+    )
+    with pytest.raises(ConfigurationError, match="delay_max: must be 0 or >= delay"):
+        read_spec(_spec(tmp_path, base + "delay = 2\ndelay_max = 1\n"))

@@ -111,3 +111,84 @@ def test_the_lag_behind_the_weighted_references_against_the_closed_chain():
     instantaneous = replace(loop, alpha=None)
     speed = np.linalg.norm(reference[:, 6:9], axis=1).max()
     assert lag(instantaneous, 0.02) < cfg.dt * speed < 0.3 * lag(instantaneous, cfg.k)
+
+
+def test_the_static_load_terms_against_finite_differences():
+    """S_i is the derivative of the hold forces' moment J_oi^T F_h,i about the centre of mass as
+    the grasp points turn with the object (F_h fixed in the world); Q_i is minus that of the
+    internal setpoint's, which turns with the object; both by central differences of the
+    rotated geometry, with the hold wrenches of (15) at rest and a squeeze in the null space."""
+    from coopctrl.grasp import grasp_matrix, internal_force_projector
+    from coopctrl.loop import hold_wrenches
+
+    rng = np.random.default_rng(4)
+    Lambdas, J_ois, M_o = _team(rng, n=3)
+    c = np.array([0.5, 0.3, 0.2])
+    arms = [-np.array([J[2, 4], J[0, 5], J[1, 3]]) for J in J_ois]  # l from J_oi's -[l]x
+    F_int = (internal_force_projector(grasp_matrix(arms)) @ rng.normal(size=18)).reshape(3, 6)
+    F_h = hold_wrenches(J_ois, c, 0.8, F_int)
+    loop = SampledLoop(Lambdas, J_ois, M_o, c, D, K, 1e-3, (1, 2), RHO, np.full(3, 0.02), 1, F_h)
+    S, Q = loop.static_load_terms()
+    h = 1e-6
+    for i, l in enumerate(arms):
+        for j in range(3):
+            moments = []
+            for sign in (1.0, -1.0):
+                R = pin.exp3(sign * h * np.eye(3)[j])
+                J = grasp_jacobian(R @ l)
+                F_turned = np.concatenate([R @ F_int[i, :3], R @ F_int[i, 3:]])
+                moments.append((J.T @ F_h[i], J.T @ F_turned))
+            dS = (moments[0][0] - moments[1][0]) / (2 * h)
+            dQ = -(moments[0][1] - moments[1][1]) / (2 * h)
+            assert np.allclose(S[i][:, j], dS, atol=1e-6)
+            assert np.allclose(Q[i][:, j], dQ, atol=1e-6)
+    # the hold: the wrenches carry the weight, the squeeze cancels (sum J_oi^T F_h,i = -G_o)
+    total = sum(J.T @ F for J, F in zip(J_ois, F_h))
+    assert np.allclose(total, [0, 0, -0.8 * 9.81, 0, 0, 0], atol=1e-9)
+    with pytest.raises(ConfigurationError, match="hold_wrenches must be 3 finite wrenches"):
+        SampledLoop(Lambdas, J_ois, M_o, c, D, K, 1e-3, (1,), RHO, None, 1, F_h[:2])
+
+
+@pytest.mark.parametrize(
+    ("dt", "delay", "k"), [(2e-3, 2, 0.4), (1e-3, 3, 0.9), (1e-3, 2, 1.0), (1e-3, 1, 2.0)]
+)
+def test_the_loop_with_the_static_load_predicts_the_closed_chain(monkeypatch, dt, delay, k):
+    """Two youBots held still, excited, then left alone: the slowest mode fitted from the
+    closed chain's box motion is the static-load loop's within 0.02/s and 5 % in frequency,
+    growing or decaying. The first two gains are above the static-load loop's edge and below
+    the edge of the loop without it (0.30 and 0.55 at 500 Hz, readings two samples old; 0.70
+    and 1.19 at 1 kHz, three samples): they grow where that loop said they decay."""
+    from dataclasses import replace
+
+    from coopctrl import FollowerController, load_robot
+    from coopctrl.design import DesignSpec, _follower, closed_chain_modes, model_modes
+    from coopctrl.ik import solve_grasp_ik
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, scenario_geometry, team_constants
+    from coopctrl.sim.modes import dominant_modes
+
+    cfg = Youbots3DConfig(dt=dt)
+    _box, grasps, guesses, trajectory = scenario_geometry(cfg)
+    robots = [load_robot("youbot", "leader/"), load_robot("youbot", "follower/")]
+    team = team_constants(cfg)
+    pose = trajectory.pose(0.0)
+    q = [solve_grasp_ik(r, pose * g, x) for r, g, x in zip(robots, grasps, guesses)]
+    spec = DesignSpec(dt=dt, tracking_tolerance=0.02, convergence_time=3.0, delay=delay)
+    rho0, rho_inf = np.full(6, 0.5), RHO
+    follower = _follower(robots[1], team, 1, rho0, rho_inf, 1.0, np.full(6, 1e-9), team.c, spec)
+    follower.prepare(0.0, q[1], np.zeros(robots[1].nv))
+    alpha = follower.design_wrench_filter().alpha
+    loop = follower.sampled_loop(dt, alpha)
+    predicted = model_modes(loop, k)[0]
+    without = model_modes(replace(loop, hold_wrenches=None), k)[0]
+    # let the follower take a gain its own (static-load) loop would refuse
+    monkeypatch.setattr(FollowerController, "_hold_wrenches", lambda self, J_ois: None)
+    estimator = (np.full(6, k), rho0, rho_inf, 1.0)
+    # a growing loop leaves the linear range: 10 s of it
+    duration = 10.0 if predicted.rate > 0 else 25.0
+    fitted = closed_chain_modes(robots, team, q, pose, estimator, spec, delay, [alpha] * 2,
+                                duration)  # fmt: skip
+    measured = dominant_modes(fitted)[0]
+    assert measured.rate == pytest.approx(predicted.rate, abs=0.02)
+    assert measured.frequency == pytest.approx(predicted.frequency, rel=0.05)
+    if predicted.rate > 0:
+        assert without.rate < 0  # what the certificate said before

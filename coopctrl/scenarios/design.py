@@ -18,10 +18,11 @@ import numpy as np
 
 from .. import _io
 from ..config import config_toml, load_config, option, positive, read_config_file
-from ..design import Design, DesignSpec, design_team
+from ..design import ORACLE_TOLERANCE, Design, DesignSpec, design_team
 from ..errors import ConfigurationError
 from ..robots import load_robot
 from ..sim.metrics import estimation_errors
+from ..sim.modes import dominant_modes, fit_modes, object_motion
 from ..sim.plant import ENGINES, MAX_DT, solve_grasp_ik
 from . import teams
 from .youbots3d import Youbots3DConfig, run_one, scenario_geometry, team_constants
@@ -72,8 +73,16 @@ class DesignKeys:
         0.1, "predicted peak effort = inverse dynamics x (1 + this)",
         lambda x: 0 <= x < 10, "in [0, 10)",
     )  # fmt: skip
-    verify_duration: float = option(20.0, "--verify: simulated time of each run [s]", positive,
-                                    "> 0")  # fmt: skip
+    verify_hold: float = option(
+        60.0, "--verify: the still hold after the path [s]; longer when the slowest certified"
+        " mode needs it to decay by e^-3", positive, "> 0",
+    )  # fmt: skip
+    delay_max: int = option(0, f"the readings' largest age in samples (delay to {MAX_DELAY});"
+                            " certified for every age from delay to this one; 0: delay",
+                            lambda x: 0 <= x <= MAX_DELAY, f"in [0, {MAX_DELAY}]")  # fmt: skip
+    joint_margin: float = option(0.1, "refuse a path whose grasp IK comes closer than this to a"
+                                 " joint's position limit [rad or m]", lambda x: x >= 0,
+                                 ">= 0")  # fmt: skip
 
 
 def read_spec(path) -> tuple[DesignKeys, object]:
@@ -97,16 +106,27 @@ def read_spec(path) -> tuple[DesignKeys, object]:
         raise ConfigurationError(f"{chosen[0]}: chosen by the design, not a specification key")
     if keys.scenario != "team" and "robots" in values:
         raise ConfigurationError(f"robots: only the team scenario takes it ({keys.scenario})")
-    if keys.scenario != "youbots-3d" and keys.delay != 1:
+    if keys.delay_max and keys.delay_max < keys.delay:
         raise ConfigurationError(
-            f"delay: the {keys.scenario} scenario reads one sample late (1), got {keys.delay}"
+            f"delay_max: must be 0 or >= delay ({keys.delay}), got {keys.delay_max}"
         )
+    for name in ("delay", "delay_max"):
+        if keys.scenario != "youbots-3d" and getattr(keys, name) > 1:
+            raise ConfigurationError(
+                f"{name}: the {keys.scenario} scenario reads one sample late (1), got"
+                f" {getattr(keys, name)}"
+            )
     scenario = {k: v for k, v in values.items() if k not in design_fields}
     scenario["dt"] = keys.dt
     if keys.scenario == "youbots-3d":
         return keys, load_config(Youbots3DConfig, scenario)
     defaults = teams.HETEROGENEOUS_DEFAULTS if keys.scenario == "heterogeneous" else None
     return keys, load_config(teams.TeamConfig, scenario, defaults=defaults)
+
+
+def _verified_delay(keys: DesignKeys) -> int:
+    """The readings' age of the verifying runs: the largest certified."""
+    return max(keys.delay, keys.delay_max)
 
 
 def _kinds(keys: DesignKeys) -> tuple[str, ...]:
@@ -117,17 +137,20 @@ def _kinds(keys: DesignKeys) -> tuple[str, ...]:
 
 def _measured(keys: DesignKeys, cfg, engine: str, progress) -> dict:
     """The designed team's run on ``engine``: the metrics the certificate predicts (for a
-    team, the worst follower's), and the largest errors from the convergence time on."""
+    team, the worst follower's), the largest errors from the convergence time on, and the
+    slowest mode of the still hold after the path."""
     if keys.scenario == "youbots-3d":
-        run = run_one(cfg, "exact", progress, plant=engine, delay=keys.delay)
+        run = run_one(cfg, "exact", progress, plant=engine, delay=_verified_delay(keys))
         m = dict(run.metrics)
     else:
         run = teams._run(_kinds(keys), cfg, 0, progress, engine)
         m = dict(run.metrics)
-        for key in ("estimation_error_final_position", "estimation_error_final_orientation",
-                    "max_abs_xi"):  # fmt: skip
-            m[key] = max(f[key] for f in m["followers"])
+        m["max_abs_xi"] = max(f["max_abs_xi"] for f in m["followers"])
     log = run.log
+    hold = run.trajectory.end_time + 2.0
+    modes = dominant_modes(fit_modes(*object_motion(log, hold)))
+    m["decay_rate"] = modes[0].rate if modes else float("-inf")
+    m["decay_frequency"] = modes[0].frequency if modes else 0.0
     after = log.t >= keys.convergence_time
     track = log.errors[after, 0]
     est = np.concatenate([estimation_errors(log, run.trajectory, i)[after]
@@ -149,15 +172,23 @@ class DesignStudy:
     design: Design
     verified: dict
 
+    def verify_duration(self) -> float:
+        """The simulated time of each verifying run [s]: the path, then a still hold of
+        ``verify_hold`` and at least long enough for the slowest certified mode to decay by
+        ``e^-3`` (``3/|rate|``)."""
+        rate = self.design.certificate["modes"]["slowest"]["rate"]
+        end = self.design.certificate["spec"]["path_end"]
+        return end + max(self.keys.verify_hold, 3.0 / abs(rate)) + 2.0
+
     def verify(self, progress=None) -> dict:
-        """Run the designed team (exact model) on every engine; measured beside predicted."""
-        cfg = dataclasses.replace(self.config, duration=self.keys.verify_duration)
-        predicted = self.design.certificate["predicted"]
+        """Run the designed team (exact model) on every engine for :meth:`verify_duration`:
+        the measured errors from the convergence time on, ``|e/rho|``, the peak effort and the
+        still hold's slowest mode beside their predictions."""
+        cfg = dataclasses.replace(self.config, duration=self.verify_duration())
+        predicted = dict(self.design.certificate["predicted"])
+        slowest = self.design.certificate["modes"]["slowest"]["rate"]
+        predicted["decay_rate"] = min(slowest + ORACLE_TOLERANCE, 0.0)
         pairs = {
-            "tracking_error_final_position": "tracking_error_ultimate_m",
-            "tracking_error_final_orientation": "tracking_error_ultimate_rad",
-            "estimation_error_final_position": "estimation_error_ultimate_m",
-            "estimation_error_final_orientation": "estimation_error_ultimate_rad",
             "tracking_error_after_convergence_position": "tracking_error_after_convergence_m",
             "tracking_error_after_convergence_orientation": "tracking_error_after_convergence_rad",
             "estimation_error_after_convergence_position": "estimation_error_after_convergence_m",
@@ -166,6 +197,7 @@ class DesignStudy:
             ),
             "max_abs_xi": "max_abs_xi",
             "peak_effort_ratio": "peak_effort_ratio",
+            "decay_rate": "decay_rate",
         }
         for engine in ENGINES:
             cb = None if progress is None else (lambda f, e=engine: progress(e, f))
@@ -202,8 +234,9 @@ class DesignStudy:
         k = self.keys
         if k.scenario == "team":
             return f"coopctrl team --robots {k.robots} --config config.toml --out DIR"
-        if k.scenario == "youbots-3d" and k.delay > 1:
-            return f"coopctrl team-processes youbots-3d --delay {k.delay} --config config.toml"
+        if k.scenario == "youbots-3d" and _verified_delay(k) > 1:
+            return (f"coopctrl team-processes youbots-3d --delay {_verified_delay(k)} --config"
+                    " config.toml")  # fmt: skip
         return f"coopctrl {k.scenario} --config config.toml --out DIR"
 
     def write(self, out_dir) -> list[Path]:
@@ -280,6 +313,8 @@ def run_design(keys: DesignKeys, cfg) -> DesignStudy:
         rho0=keys.rho0,
         filter_margin=cfg.filter_margin,
         effort_allowance=keys.effort_allowance,
+        delay_max=keys.delay_max or None,
+        joint_margin=keys.joint_margin,
     )
     design = design_team(robots, team, q_start, trajectory, spec)
     return DesignStudy(keys, _designed_config(keys, cfg, design), design, {})

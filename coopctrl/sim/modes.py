@@ -1,0 +1,124 @@
+"""The modes of a run, fitted from its log: how fast the loop as run decays or grows.
+
+A linearised loop (:class:`~coopctrl.loop.SampledLoop`) predicts each mode's rate ``Re(s)``
+[1/s] and frequency ``|Im(s)|/(2 pi)`` [Hz], ``s = ln(lambda)/dt`` for an eigenvalue ``lambda``
+of its transition matrix. :func:`fit_modes` measures the same from a run's object motion (its
+position and rotation vector) during a still hold, by dynamic mode decomposition of a delay
+embedding: a least-squares linear map from ``lags`` past samples to the next, whose eigenvalues
+are the modes the motion shows. It is the closed chain's answer (the code as it runs: plant,
+sensors, delays, filters, controllers), which a model can be checked against.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ConfigurationError
+
+__all__ = ["Mode", "fit_modes", "object_motion", "dominant_modes"]
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One mode: ``rate`` [1/s] (``Re(s)``: > 0 grows), ``frequency`` [Hz] (>= 0) and its
+    ``amplitude`` in the fitted signal at the window's start (normalised units)."""
+
+    rate: float
+    frequency: float
+    amplitude: float
+
+    def as_dict(self) -> dict:
+        return {"rate": self.rate, "frequency": self.frequency, "amplitude": self.amplitude}
+
+
+def object_motion(log, start: float, end: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The object's position and rotation vector (T, 6) [m, rad] in a log's window, relative to
+    its pose at the window's start (world axes), with the times (T,) [s]."""
+    end = log.t[-1] if end is None else end
+    rows = (log.t >= start) & (log.t <= end)
+    if np.count_nonzero(rows) < 2:
+        raise ConfigurationError(f"object_motion: no rows of the log in [{start:g}, {end:g}] s")
+    R0 = log.R_o[rows][0]
+    rot = np.array([pin.log3(R @ R0.T) for R in log.R_o[rows]])
+    return log.t[rows], np.hstack([log.p_o[rows] - log.p_o[rows][0], rot])
+
+
+def fit_modes(
+    t: np.ndarray, signal: np.ndarray, step: float = 0.01, lags: int = 10, rank: int = 16
+) -> list[Mode]:
+    """The modes of ``signal`` (T, m) sampled at the evenly spaced times ``t`` (T,) [s], the
+    largest at the window's start first.
+
+    Each channel is centred and scaled to unit spread, resampled every ``step`` [s] (a mode
+    faster than ``1/(2 step)`` Hz folds back; a still hold's slow modes are far below), and
+    embedded with ``lags`` past samples; a constant row takes the offset of the hold. The map
+    from each embedded sample to the next is fitted by least squares on ``rank`` singular
+    directions (exact dynamic mode decomposition).
+
+    Raises:
+        ConfigurationError: too few samples for the embedding, or a signal that does not move.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(signal, dtype=float)
+    if y.ndim != 2 or y.shape[0] != t.size:
+        raise ConfigurationError(f"signal must be (T, m) with T = {t.size} rows, got {y.shape}")
+    h = float(t[1] - t[0])
+    every = max(1, round(step / h))
+    y, h = y[::every], h * every
+    if y.shape[0] < 4 * lags:
+        raise ConfigurationError(
+            f"fit_modes: {y.shape[0]} samples after resampling at {h:g} s; at least {4 * lags}"
+        )
+    y = y - y.mean(axis=0)
+    spread = y.std(axis=0)
+    moving = spread > 1e-12 * max(spread.max(), 1e-300)
+    if not np.any(spread > 0.0):
+        raise ConfigurationError("fit_modes: the signal does not move")
+    y = y[:, moving] / spread[moving]
+    rows = y.shape[0]
+    H = np.hstack([y[lags - 1 - j : rows - j] for j in range(lags)])  # y_k, y_k-1, ...
+    X = np.vstack([H[:-1].T, np.ones(rows - lags)])
+    X_next = np.vstack([H[1:].T, np.ones(rows - lags)])
+    U, S, Vt = np.linalg.svd(X, full_matrices=False)
+    r = int(min(rank, np.count_nonzero(S[0] * 1e-10 < S)))
+    U, S, Vt = U[:, :r], S[:r], Vt[:r]
+    A = U.T @ X_next @ Vt.T / S
+    eigenvalues, W = np.linalg.eig(A)
+    modes_shape = U @ W
+    b = np.linalg.lstsq(modes_shape, X[:, 0], rcond=None)[0]
+    amplitude = np.abs(b) * np.linalg.norm(modes_shape, axis=0)
+    s = np.log(eigenvalues.astype(complex)) / h
+    found = [Mode(float(si.real), abs(float(si.imag)) / (2.0 * math.pi), float(a))
+             for si, a in zip(s, amplitude)]  # fmt: skip
+    return sorted(found, key=lambda m: -m.amplitude)
+
+
+def dominant_modes(modes: list[Mode], share: float = 0.05) -> list[Mode]:
+    """The modes with at least ``share`` of the largest amplitude, slowest first, one of each
+    conjugate pair, without the offset (the constant of the hold: rate and frequency 0) and
+    without the quadratic harmonics of another (rate ``2 r`` at 0 or ``2 f`` Hz for a mode of
+    rate ``r`` and frequency ``f``: the loop's nonlinear terms on a growing mode, not a mode)."""
+    top = max((m.amplitude for m in modes), default=0.0)
+    kept, seen = [], set()
+    for m in modes:
+        key = (round(m.rate, 9), round(m.frequency, 9))
+        if m.amplitude < share * top or key in seen or (abs(m.rate) < 1e-6 and m.frequency < 1e-6):
+            continue
+        seen.add(key)
+        kept.append(m)
+
+    def harmonic(m: Mode, of: Mode) -> bool:
+        close = abs(m.rate - 2.0 * of.rate) <= 0.05 * abs(of.rate) + 1e-3
+        twice = 0.05 * of.frequency + 1e-3
+        return (
+            of.frequency > 0
+            and close
+            and (m.frequency < twice or abs(m.frequency - 2.0 * of.frequency) < twice)
+        )
+
+    modes_only = [m for m in kept if not any(harmonic(m, o) for o in kept if o is not m)]
+    return sorted(modes_only, key=lambda m: -m.rate)
