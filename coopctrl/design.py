@@ -8,12 +8,21 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
 
 1. **The sampled loop's edge.** The estimator gains are placed on the loop the controllers run
    (:class:`~coopctrl.loop.SampledLoop`: readings ``delay`` samples late through the designed
-   filter, the estimate's explicit update, the object), built by the follower itself at its
-   first step (:meth:`~coopctrl.controllers.FollowerController.sampled_loop`), the same
-   computation by which a follower refuses a gain. ``k`` is at most
-   :data:`~coopctrl.estimation.STABLE_GAIN_MARGIN` of that edge.
+   filter, the estimate's explicit update, the object, and the static load: the hold forces'
+   moment about the turning grasp points), built by the follower itself at its first step
+   (:meth:`~coopctrl.controllers.FollowerController.sampled_loop`), the same computation by
+   which a follower refuses a gain, and the team's with every robot's own inertia, at still
+   holds at the start, a third, two thirds and the end of the path, for every readings' age
+   from ``delay`` to ``delay_max``. ``k`` is at most
+   :data:`~coopctrl.estimation.STABLE_GAIN_MARGIN` of the lowest edge. **The oracle**
+   (:func:`closed_chain_modes`): the Pinocchio closed chain with the designed controllers is
+   excited at still holds at the start and at the path's end and its slowest mode fitted; the
+   design is refused when it is more than :data:`ORACLE_TOLERANCE` from the model's.
+   A path whose grasp inverse kinematics comes within ``joint_margin`` of a joint's limit is
+   refused (:func:`check_joint_limits`).
 2. **The paper's bounds for that choice.** Theorem 2 with (29)-(30): with ``U_j`` bounding
-   ``|xd_dl_j| + |xi_j rhod_j|`` (the trajectory's speed plus ``s (rho_0 - rho_inf)``; the
+   ``|xd_dl_j| + 3 |dDelta_j/dt|/(c_l + 1) + |xi_j rhod_j|`` (the trajectory's speed, the
+   sampled loop's lag rate over ``w_l`` as (26) has it, plus ``s (rho_0 - rho_inf)``; the
    start is at rest on the path with ``x_df(0) = x_o(0)``, so ``e(0) = 0`` and the transient of
    (19) is zero), ``eps_bar = U_j/k_j`` and ``|e_j| <= xi_bar rho_j(t)``, ``xi_bar =
    tanh(eps_bar/2)``. Corollary 1 (31) and Corollary 2 then bound the estimation error by
@@ -82,20 +91,24 @@ ORACLE_TOLERANCE = 0.02
 
 #: What the certificate does not cover.
 UNCERTIFIED = (
-    "model errors: the bounds assume the controllers' inertial parameters are the plant's",
+    "model errors: the bounds and the edge assume the controllers' inertial parameters are the"
+    " plant's (a 5 mm design measured above its bounds from 4 % link mass and inertia error)",
+    "readings older than delay_max, and readings whose age varies within the range (jitter)",
     "sensor noise, bias, dropouts and spikes of the wrist readings",
     "Theorem 2 and its corollaries are continuous-time results: on the sampled loop they are"
     " verified by simulation (--verify), not proved",
-    "the loop's edge is that of the loop linearised at the start's still hold; the "
-    "configuration changes along the path",
-    "joint position limits and the null-space motion along the path (the effort prediction "
-    "follows the grasp inverse kinematics, not the posture task)",
+    "the loop's edge is that of the loop linearised at still holds at the start, a third, two"
+    " thirds and the end of the path (the oracle checks the start and the end), not at speed",
+    "the null-space motion along the path (the effort prediction and the joint-limit check"
+    " follow the grasp inverse kinematics, not the posture task)",
+    "the predicted peak effort is the path's, times 1 + effort_allowance: not a bound of the"
+    " transients' and the estimation errors' wrench (measured 1.03-1.38 x on fast paths)",
     "the sampled loop's lag behind the weighted references (sampled_loop_lag) is that of the "
     "loop linearised at the start, driven by the path: measured within 20 % in position on the "
     "youBots; its orientation part is under-predicted (up to 4 x), which Theorem 2's margin "
     "covered in every verified case",
-    "readings whose age varies (jitter) and teams of more than two robots (the paper proves N = 2;"
-    " the N-robot bounds here follow the same steps)",
+    "teams of more than two robots (the paper proves N = 2; the N-robot bounds here follow the"
+    " same steps)",
 )
 
 
@@ -653,7 +666,9 @@ def design_team(
         "uncertified": list(UNCERTIFIED),
     }
     certificate["predicted"]["sampled_loop_lag_rate"] = lag_rate.tolist()
-    certificate["predicted"]["closest_to_joint_limits"] = [x.tolist() for x in closest_to_limits]
+    certificate["predicted"]["closest_to_joint_limits"] = [  # null: a joint without limits
+        [float(v) if math.isfinite(v) else None for v in x] for x in closest_to_limits
+    ]
     certificate["spec"]["delay_max"] = spec.delays[-1]
     certificate["spec"]["joint_margin"] = spec.joint_margin
     certificate["spec"]["path_end"] = float(trajectory.end_time)

@@ -265,7 +265,7 @@ def test_a_path_that_nears_a_joint_limit_is_refused_naming_it(tmp_path):
         run_design(keys, cfg)
     keys, cfg = read_spec(_spec(tmp_path, text + "joint_margin = 0.05\n"))
     closest = run_design(keys, cfg).design.certificate["predicted"]["closest_to_joint_limits"]
-    assert 0.05 < min(min(c) for c in closest) < 0.1
+    assert 0.05 < min(v for c in closest for v in c if v is not None) < 0.1
 
 
 def test_a_delay_range_is_certified_at_its_worst_age(tmp_path):
