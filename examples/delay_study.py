@@ -4,8 +4,9 @@ Each controller is told the age of its wrist reading (``delay``, in samples) and
 low-pass for the force loop read that late (``coopctrl.sensing.stable_filter_bound``); the
 runner feeds it readings that old. The slower filter lags the impedance loop and lowers the
 edge of the estimator gain (the follower's sampled loop, ``FollowerController.sampled_loop``:
-k = 3.65, 1.97, 1.19, 0.99, 0.93 for 1-5 ms); the default k = 2 is refused from 2 ms on, so each
-run uses k = min(2, 0.85 of its edge). The runs that still fail stop with their reason.
+k = 3.64, 1.45, 0.70, 0.43, 0.32 for 1-5 ms, the static load included); the default k = 2 is
+refused from 2 ms on, so each run uses k = min(2, 0.85 of its edge). The runs that still fail
+stop with their reason.
 Writes ``results/delay_study.png`` (``docs/figures/`` has a copy); run by the tests.
 """
 
