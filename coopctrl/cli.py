@@ -589,6 +589,8 @@ def _cmd_design(args) -> int:
     from .scenarios.design import read_spec, run_design
 
     keys, cfg = read_spec(args.spec)  # validated before anything is written
+    if args.workers < 1:
+        raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
     study = run_design(keys, cfg)
     if args.verify:
         from .sim.mujoco_plant import import_mujoco
@@ -597,6 +599,8 @@ def _cmd_design(args) -> int:
         bar = _PercentBar(2, "design --verify", args.quiet)
         with _running(bar):
             study.verify(progress=lambda engine, fraction: bar(fraction, engine))
+        if study.is_robust():
+            study.verify_monte_carlo(args.scheduler, args.workers, progress=not args.quiet)
     _write(args.out, study.design.certificate, study.write)
     _say(args, study.summary())
     failures = study.failures()
@@ -765,9 +769,14 @@ def _build_parser() -> argparse.ArgumentParser:
         "and its corollaries, the predicted peak effort, what is not certified), config.toml "
         "(the scenario's settings with the designed estimator, for the scenario's --config; "
         "its first lines say the command) and certificate.png into --out. --verify runs the "
-        "designed team on both plants and writes verify.json, measured beside predicted "
-        "(exit 1 if a measured value exceeds its prediction). A spec that cannot be met is "
-        "refused naming the best achievable value (exit 2).",
+        "designed team on both plants, the path then a still hold of at least verify_hold "
+        "seconds, and writes verify.json, measured beside predicted (exit 1 if a measured value "
+        "exceeds its prediction, or the hold's slowest mode grows or decays slower than "
+        "certified); with model_error, payload_error or delay_max it also runs the scenario "
+        "approach's Monte-Carlo over that set on Dask (N >= ln(1/beta)/ln(1/(1 - eps)) runs "
+        "for risk eps and confidence 1 - beta: 135 for 0.05 and 0.999) and writes "
+        "monte_carlo.json (exit 1 on any violation). A spec that cannot be met is refused "
+        "naming the best achievable value (exit 2).",
         epilog="Design keys (required: scenario, dt, tracking_tolerance, convergence_time; "
         "default, meaning):\n" + describe_config(DesignKeys) + "\n\nEvery other key is a "
         "setting of the scenario (coopctrl youbots-3d --help, coopctrl team --help) except the "
@@ -777,6 +786,11 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spec", required=True, type=Path, help="the specification (flat TOML)")
     p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
     p.add_argument("--verify", action="store_true", help="run the design on both plants")
+    p.add_argument("--scheduler", default=None,
+                   help="--verify's Monte-Carlo: a Dask scheduler (tcp://host:port); default"
+                   " in-process")  # fmt: skip
+    p.add_argument("--workers", type=int, default=2,
+                   help="--verify's Monte-Carlo: LocalCluster workers (default 2)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_design)
 

@@ -67,7 +67,7 @@ from .errors import ConfigurationError
 from .estimation import STABLE_GAIN_MARGIN, ExponentialPerformance, PrescribedPerformanceEstimator
 from .friction import JointEfforts
 from .ik import solve_grasp_ik
-from .object import GRAVITY, grasp_jacobian
+from .object import GRAVITY, RigidObject, grasp_jacobian
 from .robot import MobileManipulator
 from .sharing import impedance_weight
 from .sim.modes import Mode
@@ -82,6 +82,9 @@ __all__ = [
 #: The normalized error ``|e/rho|`` Theorem 2 must keep the estimator under along the
 #: trajectory: the smallest gain that does so is the design's lower end for ``k``.
 XI_TARGET = 0.5
+
+#: The seed of a specification's model set (:func:`model_set`).
+MODEL_SET_SEED = 0
 
 #: The closed chain's still hold of the oracle (:func:`closed_chain_modes`) [s].
 ORACLE_DURATION = 25.0
@@ -134,6 +137,10 @@ class DesignSpec:
             controllers designed for the largest (their filter's edge).
         joint_margin: a path whose grasp inverse kinematics comes closer than this to a
             joint's position limit is refused [rad or m].
+        model_error: the plant's link masses, rotational inertias and centres of mass may
+            each be off by up to this fraction of the controllers' (:func:`model_set`).
+        payload_error: the object's mass and inertia likewise.
+        model_samples: random plants of the set beside its two vertices.
     """
 
     dt: float
@@ -146,6 +153,9 @@ class DesignSpec:
     effort_allowance: float = 0.1
     delay_max: int | None = None
     joint_margin: float = 0.1
+    model_error: float = 0.0
+    payload_error: float = 0.0
+    model_samples: int = 8
 
     def __post_init__(self) -> None:
         for name in ("dt", "tracking_tolerance", "convergence_time", "rho0"):
@@ -161,6 +171,18 @@ class DesignSpec:
         if isinstance(top, bool) or not isinstance(top, int) or top < self.delay:
             raise ConfigurationError(
                 f"delay_max must be an integer >= delay ({self.delay}) [samples], got {top!r}"
+            )
+        for name in ("model_error", "payload_error"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 <= value < 0.5):
+                raise ConfigurationError(f"{name} must be in [0, 0.5) (a fraction), got {value!r}")
+        if (
+            isinstance(self.model_samples, bool)
+            or not isinstance(self.model_samples, int)
+            or not (0 <= self.model_samples <= 64)
+        ):
+            raise ConfigurationError(
+                f"model_samples must be an integer in [0, 64], got {self.model_samples!r}"
             )
         if not (math.isfinite(self.joint_margin) and self.joint_margin >= 0.0):
             raise ConfigurationError(f"joint_margin must be >= 0, got {self.joint_margin!r}")
@@ -310,21 +332,11 @@ def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times,
     out = []
     for i, (robot, grasp) in enumerate(zip(robots, grasps)):
         model, data = robot.model, robot.model.createData()
-        qs = configurations[i]
-        h = times[1] - times[0]
         efforts = []
-        for n, (_, R, xd, xdd) in enumerate(poses):
-            a, b = max(n - 1, 0), min(n + 1, len(times) - 1)
-            q = qs[n]
-            qd = pin.difference(model, qs[a], qs[b]) / ((b - a) * h)
-            qdd = (pin.difference(model, q, qs[b]) - pin.difference(model, qs[a], q)) / h**2
-            if a == n or b == n:
-                qdd[:] = 0.0
+        states = _path_derivatives(model, configurations[i], times)
+        for (q, qd, qdd), (_, R, xd, xdd) in zip(states, poses):
             # the wrench (15) asks of this hand at the path's state, world axes
-            w = xd[3:]
-            I_w = R @ object.inertia_body @ R.T
-            f_obj = np.concatenate([object.mass * (xdd[:3] - GRAVITY),
-                                    I_w @ xdd[3:] + np.cross(w, I_w @ w)])  # fmt: skip
+            f_obj = _object_wrench(object, R, xd, xdd)
             J_oi = grasp_jacobian(R @ grasp.translation)
             F_share = -c[i] * np.linalg.solve(J_oi.T, f_obj)
             tau = pin.rnea(model, data, q, qd, qdd)
@@ -335,6 +347,94 @@ def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times,
                                         robot.effort_limit))  # fmt: skip
         out.append(efforts)
     return out
+
+
+def _path_derivatives(model: pin.Model, qs: np.ndarray, times: np.ndarray) -> list[tuple]:
+    """``(q, qd, qdd)`` at each of ``times`` (evenly spaced) from the configurations ``qs``
+    by central differences (one-sided at the ends, with zero acceleration)."""
+    h, last, out = times[1] - times[0], len(times) - 1, []
+    for n, q in enumerate(qs):
+        a, b = max(n - 1, 0), min(n + 1, last)
+        qd = pin.difference(model, qs[a], qs[b]) / ((b - a) * h)
+        qdd = (pin.difference(model, q, qs[b]) - pin.difference(model, qs[a], q)) / h**2
+        if a == n or b == n:
+            qdd[:] = 0.0
+        out.append((q, qd, qdd))
+    return out
+
+
+def _object_wrench(object, R, xd, xdd) -> np.ndarray:
+    """``M_o xdd_o + C_o xd_o + G_o`` (11) at a pose's rotation and twist (world axes)."""
+    w = xd[3:]
+    I_w = R @ object.inertia_body @ R.T
+    torque = I_w @ xdd[3:] + pin.skew(w) @ I_w @ w
+    return np.concatenate([object.mass * (xdd[:3] - GRAVITY), torque])
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """One member of a specification's model set: the plant's robots and object (what the
+    plant is, where the controllers believe the nominal models)."""
+
+    robots: tuple
+    object: RigidObject
+    label: str
+
+
+def model_set(robots, object, spec: DesignSpec) -> list[PlantModel]:
+    """The plants a robust design is certified over (:attr:`DesignSpec.model_error`,
+    ``payload_error``): the two vertices (every link's mass, rotational inertia and centre of
+    mass, and the object's mass and inertia, all at ``1 + x`` or all at ``1 - x``), then
+    ``model_samples`` plants with each factor uniform in ``1 +- x`` (seed
+    :data:`MODEL_SET_SEED`: a verification's Monte-Carlo draws other seeds). Empty for an exact
+    model."""
+    from .sim.closed_chain import perturbed, perturbed_object
+
+    x, y = spec.model_error, spec.payload_error
+    if x == 0.0 and y == 0.0:
+        return []
+    out = [PlantModel(tuple(perturbed(r, x, None, com=True, sign=sign) for r in robots),
+                      perturbed_object(object, y, None, sign), f"vertex {sign:+g}")
+           for sign in (1.0, -1.0)]  # fmt: skip
+    rng = np.random.default_rng(MODEL_SET_SEED)
+    for j in range(spec.model_samples):
+        plant_robots = tuple(perturbed(r, x, rng, com=True) for r in robots)
+        out.append(PlantModel(plant_robots, perturbed_object(object, y, rng), f"sample {j}"))
+    return out
+
+
+def _plant_loop(loop, model: PlantModel, qs, R_o):
+    """``loop`` (the controllers' model at configurations ``qs``, object rotation ``R_o``) on
+    the plant ``model``: its task-space inertias, object inertia and hold wrenches."""
+    Lambdas = tuple(r.update(np.asarray(q, dtype=float), np.zeros(r.nv)).Lambda.copy()
+                    for r, q in zip(model.robots, qs))  # fmt: skip
+    M_o = np.zeros((6, 6))
+    M_o[:3, :3] = model.object.mass * np.eye(3)
+    M_o[3:, 3:] = R_o @ model.object.inertia_body @ R_o.T
+    return loop.on_plant(Lambdas, M_o)
+
+
+def _model_disturbance(robots, object, model: PlantModel, configurations, times, trajectory,
+                       samples: np.ndarray) -> np.ndarray:  # fmt: skip
+    """What the plant ``model`` leaves of the terms the controllers compensate along the path,
+    as the wrenches of :meth:`~coopctrl.loop.SampledLoop.disturbance_matrix` (T, 6 (N + 1))
+    at the times ``samples`` [s] (linear between the path's ``times``): on robot ``i``
+    ``-Jbar_i^T (rnea_plant - rnea_believed)(q, qd, qdd)`` along its grasp IK (gravity, bias
+    and inertia), on the object ``-(plant - believed)`` of (11) along the path."""
+    n = len(robots)
+    d = np.zeros((len(times), 6 * (n + 1)))
+    for i, (believed, plant) in enumerate(zip(robots, model.robots)):
+        data_b, data_p = believed.model.createData(), plant.model.createData()
+        for m, (q, qd, qdd) in enumerate(_path_derivatives(believed.model, configurations[i],
+                                                           times)):  # fmt: skip
+            dtau = (pin.rnea(plant.model, data_p, q, qd, qdd)
+                    - pin.rnea(believed.model, data_b, q, qd, qdd))  # fmt: skip
+            d[m, 6 * i : 6 * i + 6] = -believed.update(q, qd).JbarT @ dtau
+    for m, t in enumerate(times):
+        _p, R, xd, xdd = trajectory.evaluate(float(t))
+        d[m, 6 * n :] = -(_object_wrench(model.object, R, xd, xdd)
+                          - _object_wrench(object, R, xd, xdd))  # fmt: skip
+    return np.stack([np.interp(samples, times, column) for column in d.T], axis=1)
 
 
 @dataclass(frozen=True)
@@ -352,6 +452,7 @@ class _Estimator:
     flt: object
     loops: list
     alphas: np.ndarray
+    plant_loops: list
 
     def team_loops(self) -> list:
         """``(t, delay, loop)`` of the team's loop (every follower estimating)."""
@@ -381,7 +482,8 @@ def _best_tolerance(attempt, tol: np.ndarray, largest: float) -> np.ndarray | No
     return tol * hi
 
 
-def _estimator(robots, team, points, spec, rho_inf_g, drive, followers) -> _Estimator:
+def _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models=(),
+               poses=()) -> _Estimator:  # fmt: skip
     """``s`` from the convergence time, the smallest ``k`` of Theorem 2 for ``XI_TARGET``, the
     sampled loops' edge along it, and the chosen ``k`` (module docstring, item 1).
 
@@ -390,6 +492,9 @@ def _estimator(robots, team, points, spec, rho_inf_g, drive, followers) -> _Esti
             followers design their filters, as at their first step).
         drive: the bound of (26)'s drive without its ``xi rhod`` term, per axis group: the
             path's speed plus the lag's rate over ``w_l``.
+        models: the model set (:func:`model_set`): the team's loop on each of its plants at
+            the first and the last point too.
+        poses: the object's pose at each point.
     """
     if np.any(rho_inf_g >= spec.rho0):
         raise ConfigurationError(
@@ -407,8 +512,8 @@ def _estimator(robots, team, points, spec, rho_inf_g, drive, followers) -> _Esti
     # the readings; the filters are designed at the start, as at the first step (a tiny k at
     # construction: the gain is what is being designed)
     direction = _per_axis(k_xi)
-    filters, loops = {}, []
-    for t, qs in points:
+    filters, loops, plant_loops = {}, [], []
+    for m, (t, qs) in enumerate(points):
         own = []
         for i in followers:
             follower = _follower(robots[i], team, i, rho0, rho_inf, s, np.full(6, 1e-9), c, spec)
@@ -426,10 +531,17 @@ def _estimator(robots, team, points, spec, rho_inf_g, drive, followers) -> _Esti
             filters[0] = leader.design_wrench_filter()
         alphas = np.array([filters[j].alpha for j in range(len(qs))])
         team_loop = replace(own[0], followers=followers, Lambdas=Lambdas, alpha=alphas)
+        on_plants = []
+        if m in (0, len(points) - 1):
+            on_plants = [(j, _plant_loop(team_loop, model, qs, poses[m].rotation))
+                         for j, model in enumerate(models)]  # fmt: skip
         for d in spec.delays:
             for who, x in [("team", team_loop),
                            *((f"follower {i}", o) for i, o in zip(followers, own))]:  # fmt: skip
                 loops.append((t, d, who, replace(x, delay=d)))
+            for j, x in on_plants:
+                plant_loops.append((t, d, j, replace(x, delay=d)))
+                loops.append((t, d, f"team on the plant {models[j].label}", plant_loops[-1][3]))
     edges = [(loop.gain_edge(direction), t, d, who) for t, d, who, loop in loops]  # raises
     sigma_edge, t_edge, d_edge, who_edge = min(edges)
     k_max = STABLE_GAIN_MARGIN * sigma_edge * direction
@@ -441,7 +553,7 @@ def _estimator(robots, team, points, spec, rho_inf_g, drive, followers) -> _Esti
         )
     sigma = min(max(1.0, 0.5 * sigma_edge), STABLE_GAIN_MARGIN * sigma_edge)
     return _Estimator(sigma * direction, s, U, k_xi, direction, sigma, sigma_edge, edges,
-                      filters[followers[0]], loops, alphas)  # fmt: skip
+                      filters[followers[0]], loops, alphas, plant_loops)  # fmt: skip
 
 
 def _linearisation_points(times: np.ndarray, trajectory: SE3Trajectory) -> list[int]:
@@ -453,15 +565,18 @@ def _linearisation_points(times: np.ndarray, trajectory: SE3Trajectory) -> list[
     return sorted({int(np.argmin(np.abs(times - t))) for t in wanted})
 
 
-def _lag(est: _Estimator, reference: np.ndarray, w, followers, dt: float):
+def _lag(est: _Estimator, reference: np.ndarray, w, followers, dt: float, disturbances=()):
     """The sampled loop's lag ``x_o - sum_i w_i x_di`` behind the weighted references along
-    the path (the ``Delta x_bar`` of (20), (31)), the largest over the readings' ages, and its
+    the path (the ``Delta x_bar`` of (20), (31)), the largest over the readings' ages and the
+    model set's plants (driven by their disturbances too, :func:`_model_disturbance`), and its
     rate: per axis group the largest norm over three axes [m, rad; /s]."""
+    start = est.loops[0][0]
+    runs = [(loop, None) for t, _d, loop in est.team_loops() if t == start]
+    runs += [(loop, disturbances[j]) for t, d, j, loop in est.plant_loops
+             if t == start and d == loop.delay and d == max(x[1] for x in est.loops)]  # fmt: skip
     lag, rate = np.zeros(2), np.zeros(2)
-    for t, _d, loop in est.team_loops():
-        if t != est.loops[0][0]:
-            continue  # driven from the start's still hold
-        x_o, x_df = loop.reference_response(est.k, reference)
+    for loop, disturbance in runs:
+        x_o, x_df = loop.reference_response(est.k, reference, disturbance)
         delta = x_o - np.einsum("i,tij->tj", w[list(followers)], x_df) - w[0] * reference[:, :6]
         lag = np.maximum(lag, _group_norm_max(delta))
         rate = np.maximum(rate, _group_norm_max(np.gradient(delta, dt, axis=0)))
@@ -525,6 +640,11 @@ def design_team(
     closest_to_limits = check_joint_limits(robots, configurations, times, spec.joint_margin)
     points = [(float(times[m]), [qs[m] for qs in configurations])
               for m in _linearisation_points(times, trajectory)]  # fmt: skip
+    poses = [trajectory.pose(t) for t, _ in points]
+    models = model_set(robots, object, spec)
+    samples = np.arange(reference.shape[0]) * spec.dt
+    disturbances = [_model_disturbance(robots, object, m, configurations, times, trajectory,
+                                       samples) for m in models]  # fmt: skip
 
     def attempt(tol):
         # rho_inf: Corollary 2's ultimate bound (c_f + 1)/3 rho_inf per axis, its norm over
@@ -540,8 +660,9 @@ def design_team(
                 )
             rho_inf_g = room / (a_track * math.sqrt(3.0))
             drive = speed + lag_rate / w[0]
-            est = _estimator(robots, team, points, spec, rho_inf_g, drive, followers)
-            lag, lag_rate = _lag(est, reference, w, followers, spec.dt)
+            est = _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models,
+                             poses)  # fmt: skip
+            lag, lag_rate = _lag(est, reference, w, followers, spec.dt, disturbances)
         return rho_inf_g, est, lag, lag_rate
 
     tol = spec.tolerances
@@ -665,6 +786,7 @@ def design_team(
         },
         "uncertified": list(UNCERTIFIED),
     }
+    certificate["robust"] = _robust_section(est, spec, models, robots, object, points, poses)
     certificate["predicted"]["sampled_loop_lag_rate"] = lag_rate.tolist()
     certificate["predicted"]["closest_to_joint_limits"] = [  # null: a joint without limits
         [float(v) if math.isfinite(v) else None for v in x] for x in closest_to_limits
@@ -674,6 +796,47 @@ def design_team(
     certificate["spec"]["path_end"] = float(trajectory.end_time)
     design.certificate = certificate
     return design
+
+
+def _robust_section(est, spec, models, robots, object, points, poses) -> dict:
+    """The model set the certificate holds for and its margins: the largest ``x`` at which the
+    team's loop at the start is still stable on both vertices of ``+-x`` (links and object
+    alike), and the largest number of samples the readings may be older than ``delay_max``."""
+    from .sim.closed_chain import perturbed, perturbed_object
+
+    t0, qs = points[0]
+    nominal = next(loop for t, d, loop in est.team_loops() if t == t0 and d == spec.delays[-1])
+
+    def stable_at(x: float) -> bool:
+        for sign in (1.0, -1.0):
+            model = PlantModel(tuple(perturbed(r, x, None, com=True, sign=sign) for r in robots),
+                               perturbed_object(object, x, None, sign), "")  # fmt: skip
+            if _plant_loop(nominal, model, qs, poses[0].rotation).radius(est.k) >= 1.0:
+                return False
+        return True
+
+    lo, hi = 0.0, 0.49
+    if stable_at(hi):
+        lo = hi
+    while hi - lo > 0.005:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable_at(mid) else (lo, mid)
+    extra = 0
+    while extra < 20 and replace(nominal, delay=spec.delays[-1] + extra + 1).radius(est.k) < 1.0:
+        extra += 1
+    worst = min(((e, who) for e, _t, _d, who in est.edges if who.startswith("team on")),
+                default=(None, None))  # fmt: skip
+    return {
+        "model_error": spec.model_error,
+        "payload_error": spec.payload_error,
+        "plants": [m.label for m in models],
+        "seed": MODEL_SET_SEED,
+        "edge_worst_plant": None if worst[0] is None else (worst[0] * est.direction).tolist(),
+        "worst_plant": worst[1],
+        "margin_model_error": lo,
+        "margin_extra_delay_samples": extra,
+        "delays": list(spec.delays),
+    }
 
 
 def _oracle(robots, team, trajectory, points, design, spec, slowest, alphas) -> list[dict]:

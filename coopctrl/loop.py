@@ -51,7 +51,7 @@ robot with its own ``q`` and drop out.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -104,6 +104,10 @@ class SampledLoop:
         hold_wrenches: the wrenches on the hands at the hold (N, 6), world axes [N, N m]
             (:func:`hold_wrenches`): the static load's terms (module docstring); ``None``
             leaves them out (a loop without gravity or squeeze).
+        plant_Lambdas, plant_M_o: the plant's true task-space inertias and object inertia
+            when they differ from what the controllers believe (``Lambdas``, ``M_o``, which
+            their laws use): a model error (sampled readings only; the hold wrenches are then
+            the plant's). ``None``: the controllers' model is the plant's.
     """
 
     Lambdas: tuple
@@ -118,11 +122,17 @@ class SampledLoop:
     alpha: np.ndarray | None = None
     delay: int = 1
     hold_wrenches: np.ndarray | None = None
+    plant_Lambdas: tuple | None = None
+    plant_M_o: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.Lambdas)
         if len(self.J_ois) != n or np.shape(self.c) != (n,):
             raise ConfigurationError("Lambdas, J_ois and c must have one entry per robot")
+        if self.plant_Lambdas is not None and len(self.plant_Lambdas) != n:
+            raise ConfigurationError(f"plant_Lambdas must have one entry per robot ({n})")
+        if self.plant_M_o is not None and np.shape(self.plant_M_o) != (6, 6):
+            raise ConfigurationError("plant_M_o must be a (6, 6) inertia")
         if self.hold_wrenches is not None:
             F_h = np.asarray(self.hold_wrenches, dtype=float)
             if F_h.shape != (n, 6) or not np.all(np.isfinite(F_h)):
@@ -147,6 +157,19 @@ class SampledLoop:
     @property
     def n_robots(self) -> int:
         return len(self.Lambdas)
+
+    def on_plant(self, plant_Lambdas, plant_M_o: np.ndarray) -> SampledLoop:
+        """This loop (the controllers' model) on a plant whose task-space inertias and object
+        inertia are ``plant_Lambdas`` and ``plant_M_o``: the hold wrenches carry the plant's
+        weight with the same shares and squeeze (:func:`hold_wrenches`)."""
+        F_h = None
+        if self.hold_wrenches is not None:
+            mass, true_mass = float(self.M_o[0, 0]), float(np.asarray(plant_M_o)[0, 0])
+            believed = hold_wrenches(self.J_ois, self.c, mass)  # the weight's part alone
+            F_h = hold_wrenches(self.J_ois, self.c, true_mass,
+                                np.asarray(self.hold_wrenches) - believed)  # fmt: skip
+        return replace(self, plant_Lambdas=tuple(plant_Lambdas),
+                       plant_M_o=np.asarray(plant_M_o, dtype=float), hold_wrenches=F_h)  # fmt: skip
 
     def static_load_terms(self) -> tuple[np.ndarray, np.ndarray]:
         """``(S, Q)`` (N, 6, 3): per robot, the object's and the controller's first-order terms
@@ -183,6 +206,17 @@ class SampledLoop:
         gain = np.broadcast_to(np.asarray(k, dtype=float), (6,))
         return self._step(np.eye(size), gain, np.zeros((18, size)))
 
+    def disturbance_matrix(self, k) -> np.ndarray:
+        """``E`` (size, 6 (N + 1)) of ``z[k+1] = A z[k] + B u[k] + E d[k]``: the response to
+        wrenches ``d`` added to each robot's task-space equation (8) (6 each, world axes [N,
+        N m]: ``Lambda_i xdd_i = U_i + F_i + d_i``) and, last, to the object's (11) (``M_o
+        xdd_o = -sum_i J_oi^T F_i + d_o``): what a model error leaves of the terms the
+        controllers compensate (gravity, the inertial and bias terms) along a path."""
+        n, _nf, size = self._sizes()
+        gain = np.broadcast_to(np.asarray(k, dtype=float), (6,))
+        m = 6 * (n + 1)
+        return self._step(np.zeros((size, m)), gain, np.zeros((18, m)), np.eye(m))
+
     def input_matrix(self, k) -> np.ndarray:
         """``B`` (size, 18) of ``z[k+1] = A z[k] + B u[k]``: the state's response to the
         leader's reference ``u = (x_dl, xd_dl, xdd_dl)`` (the robots that do not estimate)."""
@@ -190,13 +224,17 @@ class SampledLoop:
         gain = np.broadcast_to(np.asarray(k, dtype=float), (6,))
         return self._step(np.zeros((size, 18)), gain, np.eye(18))
 
-    def reference_response(self, k, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def reference_response(
+        self, k, reference: np.ndarray, disturbance: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The loop from rest driven by the leader's reference samples.
 
         Args:
             k: the estimator gains (scalar or (6,)).
             reference: (T, 18) rows ``(x_dl, xd_dl, xdd_dl)`` at the loop's period, relative
                 to the hold it is linearised at [m, rad; /s; /s^2].
+            disturbance: optional (T, 6 (N + 1)) wrenches of :meth:`disturbance_matrix` at the
+                same samples [N, N m].
 
         Returns:
             ``x_o`` (T, 6) and the followers' estimates ``x_df`` (T, nf, 6), each after its
@@ -204,17 +242,21 @@ class SampledLoop:
         """
         A, B = self.matrix(k), self.input_matrix(k)
         _n, nf, size = self._sizes()
-        u = np.asarray(reference, dtype=float)
+        drive = np.asarray(reference, dtype=float) @ B.T
+        if disturbance is not None:
+            drive = drive + np.asarray(disturbance, dtype=float) @ self.disturbance_matrix(k).T
         z = np.zeros(size)
-        states = np.empty((u.shape[0], size))
-        for t, row in enumerate(u):
-            z = A @ z + B @ row
+        states = np.empty((drive.shape[0], size))
+        for t, row in enumerate(drive):
+            z = A @ z + row
             states[t] = z
-        return states[:, :6], states[:, 12 : 12 + 6 * nf].reshape(u.shape[0], nf, 6)
+        return states[:, :6], states[:, 12 : 12 + 6 * nf].reshape(drive.shape[0], nf, 6)
 
-    def _step(self, z: np.ndarray, k: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """One sample of the loop for the states ``z`` (size, m) and references ``u`` (18, m),
-        column by column (the map is linear)."""
+    def _step(
+        self, z: np.ndarray, k: np.ndarray, u: np.ndarray, d: np.ndarray | None = None
+    ) -> np.ndarray:
+        """One sample of the loop for the states ``z`` (size, m), references ``u`` (18, m) and
+        disturbances ``d`` (6 (N + 1), m), column by column (the map is linear)."""
         n, nf, _size = self._sizes()
         dt, c = self.dt, self.c
         D, K = self.D[:, None], self.K[:, None]
@@ -233,15 +275,20 @@ class SampledLoop:
             xdd_d[i] = gamma * (xd_o - xd_d[i])
             out[12 + 6 * f : 18 + 6 * f] = x_df + dt * xd_d[i]
         xdd_cmd = xdd_d - D * (xd_o - xd_d) - K * (x_o - x_d)  # (17), one block per robot
-        if self.alpha is None:  # instantaneous readings: (19)
+        if d is None:
+            d = np.zeros((6 * (n + 1), z.shape[1]))
+        if self.alpha is None:  # instantaneous readings: (19), the exact model's algebra
             w = np.array([impedance_weight(ci, n) for ci in c])
             xdd_o = np.einsum("i,ijm->jm", w, xdd_cmd)
+            if np.any(d):
+                raise ConfigurationError("disturbances need sampled readings (alpha)")
         else:
             base = 12 + 6 * nf
             block = 6 * (1 + self.delay)
             inv_M_o = np.linalg.inv(self.M_o)
-            M_tot = self.M_o.copy()
-            rhs = np.zeros_like(x_o)
+            plant_Lambdas = self.Lambdas if self.plant_Lambdas is None else self.plant_Lambdas
+            M_tot = (self.M_o if self.plant_M_o is None else np.asarray(self.plant_M_o)).copy()
+            rhs = d[6 * n :].copy()
             U = []
             S, Q = self.static_load_terms()
             theta = x_o[3:]
@@ -252,13 +299,13 @@ class SampledLoop:
                 Ff = (1.0 - self.alpha[i]) * Ff + self.alpha[i] * reading
                 moment = J.T @ Ff + (S[i] + Q[i]) @ theta  # the controller's, from its reading
                 U_i = -Ff + Lam @ J @ ((1.0 + c[i]) * xdd_cmd[i] + inv_M_o @ moment)
-                U.append(U_i)
-                M_tot += J.T @ Lam @ J
-                rhs += J.T @ U_i - S[i] @ theta  # the object's, from the true wrench
+                U.append(U_i + d[6 * i : 6 * i + 6])
+                M_tot += J.T @ plant_Lambdas[i] @ J
+                rhs += J.T @ U[i] - S[i] @ theta  # the object's, from the true wrench
                 out[s : s + 6] = Ff
                 out[s + 12 : s + block] = history[:-6]  # older readings move one place
             xdd_o = np.linalg.solve(M_tot, rhs)
-            for i, (Lam, J) in enumerate(zip(self.Lambdas, self.J_ois)):
+            for i, (Lam, J) in enumerate(zip(plant_Lambdas, self.J_ois)):
                 s = base + block * i
                 out[s + 6 : s + 12] = Lam @ J @ xdd_o - U[i]  # F[k], the newest reading
         out[6:12] = xd_o + dt * xdd_o

@@ -26,8 +26,8 @@ from coopctrl.sim.closed_chain import ClosedChainPlant, WristSensor, perturbed
 from coopctrl.sim.runner import _solve_loop, force_loop_matrix, run_closed_chain
 
 HOLD = Youbots3DConfig(duration=1.0, hold=100.0)  # the box is held still throughout
-#: readings 2-3 samples old: the sampled loop's edge is then k = 1.97 and 1.19 (k = 2 is refused)
-SLOW_ESTIMATE = dataclasses.replace(HOLD, k=1.0)
+#: readings 2-3 samples old: the sampled loop's edge is then k = 1.45 and 0.70 (k = 2 is refused)
+SLOW_ESTIMATE = dataclasses.replace(HOLD, k=0.6)
 
 
 def _plant_matrix(setup):

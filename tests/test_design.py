@@ -290,3 +290,47 @@ convergence_time = 2.5
     )
     with pytest.raises(ConfigurationError, match="delay_max: must be 0 or >= delay"):
         read_spec(_spec(tmp_path, base + "delay = 2\ndelay_max = 1\n"))
+
+
+def test_the_scenario_approach_run_count():
+    """N is the smallest count with (1 - eps)^N <= beta: 135 for eps = 0.05, beta = 0.001."""
+    from coopctrl.scenarios.design import monte_carlo_runs
+
+    assert monte_carlo_runs(0.05, 0.999) == 135
+    for eps, confidence in ((0.1, 0.99), (0.01, 0.95), (0.5, 0.75)):
+        n, beta = monte_carlo_runs(eps, confidence), 1.0 - confidence
+        assert (1 - eps) ** n <= beta * (1 + 1e-12) < (1 - eps) ** (n - 1)
+
+
+@pytest.mark.filterwarnings("ignore:follower .* estimation error at its barrier")
+def test_a_robust_design_holds_its_bounds_on_held_out_plants(tmp_path):
+    """model_error = payload_error = 0.05 (links' masses, inertias and centres of mass, the
+    box's mass and inertia): the exact model's 5 mm is refused (the model set's offsets alone
+    take 8 mm), 20 mm is certified over the set, names it and its margins, and its Monte-Carlo
+    on held-out plants and Dask (risk 0.5, confidence 0.75: two runs) stays under every bound."""
+    base = """
+scenario = "youbots-3d"
+dt = 0.001
+convergence_time = 3.0
+model_error = 0.05
+payload_error = 0.05
+risk = 0.5
+confidence = 0.75
+"""
+    keys, cfg = read_spec(_spec(tmp_path, base + "tracking_tolerance = 0.005\n"))
+    with pytest.raises(ConfigurationError, match=r"lags 0\.00[5-9]"):
+        run_design(keys, cfg)
+    keys, cfg = read_spec(_spec(tmp_path, base + "tracking_tolerance = 0.02\n"))
+    study = run_design(keys, cfg)
+    robust = study.design.certificate["robust"]
+    assert robust["model_error"] == 0.05 and len(robust["plants"]) == 2 + keys.model_samples
+    assert robust["margin_model_error"] > 0.05
+    assert study.is_robust()
+    mc = study.verify_monte_carlo(workers=1)
+    assert mc["runs"] == 2 and [r["seed"] for r in mc["rows"]] == [10_000, 10_001]
+    assert all(r["ok"] for r in mc["rows"]) and mc["violations"] == []
+    for row in mc["rows"]:
+        for key, limit in mc["limits"].items():
+            assert 0 < row[key] <= limit
+    study.write(tmp_path / "out")
+    assert json.loads((tmp_path / "out" / "monte_carlo.json").read_text())["runs"] == 2

@@ -192,3 +192,48 @@ def test_the_loop_with_the_static_load_predicts_the_closed_chain(monkeypatch, dt
     assert measured.frequency == pytest.approx(predicted.frequency, rel=0.05)
     if predicted.rate > 0:
         assert without.rate < 0  # what the certificate said before
+
+
+def test_a_constant_wrench_on_the_object_moves_it_by_the_impedance_closed_form():
+    """No follower estimating, every reference fixed: a constant wrench d_o on the object (a
+    payload error's weight) settles at x_o = (M_o K)^-1 d_o/(N + 1), since every robot's V_i is
+    zero at rest and sum_i Q_i = 0, the static load included; a wrench on one robot's hand
+    (a gravity-compensation error) leaves the sum of the hands' (1 + c_i) K x_o balancing it."""
+    from coopctrl.grasp import grasp_matrix, internal_force_projector
+    from coopctrl.loop import hold_wrenches
+
+    rng = np.random.default_rng(5)
+    Lambdas, J_ois, M_o = _team(rng, n=3)
+    c = np.array([0.5, 0.3, 0.2])
+    arms = [-np.array([J[2, 4], J[0, 5], J[1, 3]]) for J in J_ois]
+    F_int = (internal_force_projector(grasp_matrix(arms)) @ rng.normal(size=18)).reshape(3, 6)
+    a = 0.5 * stable_filter_bound(loop_matrix(Lambdas, J_ois, np.linalg.inv(M_o)))
+    loop = SampledLoop(Lambdas, J_ois, M_o, c, D, K, 1e-3, (), RHO, np.full(3, a), 2,
+                       hold_wrenches(J_ois, c, 0.8, F_int))  # fmt: skip
+    d = np.zeros(24)
+    d[18:] = [0.0, 0.0, -0.4, 0.01, -0.02, 0.005]
+    A, E = loop.matrix(1.0), loop.disturbance_matrix(1.0)
+    rest = np.linalg.solve(np.eye(A.shape[0]) - A, E @ d)  # the loop's fixed point
+    expected = np.linalg.solve(M_o * K, d[18:]) / 4.0
+    assert np.allclose(rest[:6], expected, rtol=1e-9, atol=1e-15)
+    assert np.allclose(rest[6:12], 0.0, atol=1e-12)  # at rest
+    # and the response from rest heads there (the loop's slowest mode here: about 9 s)
+    x_o, _ = loop.reference_response(1.0, np.zeros((5_000, 18)), np.tile(d, (5_000, 1)))
+    assert np.linalg.norm(x_o[-1] - expected) < 0.5 * np.linalg.norm(expected)
+
+
+def test_on_a_heavier_plant_the_hold_wrenches_carry_its_weight():
+    from coopctrl.loop import hold_wrenches
+
+    Lambdas, J_ois, M_o = _team(np.random.default_rng(6))
+    c = np.array([0.4, 0.6])
+    F_int = np.array([[1.0, 0, 0, 0, 0, 0], [-1.0, 0, 0, 0, 0, 0]])  # a squeeze along x
+    J_ois = (grasp_jacobian(np.array([-0.1, 0, 0])), grasp_jacobian(np.array([0.1, 0, 0])))
+    loop = SampledLoop(Lambdas, J_ois, M_o, c, D, K, 1e-3, (1,), RHO, np.full(2, 0.02), 1,
+                       hold_wrenches(J_ois, c, 0.8, F_int))  # fmt: skip
+    heavier = M_o.copy()
+    heavier[:3, :3] *= 1.25
+    on = loop.on_plant([1.1 * L for L in Lambdas], heavier)
+    assert np.allclose(on.hold_wrenches, hold_wrenches(J_ois, c, 1.0, F_int))
+    assert on.plant_Lambdas[0] == pytest.approx(1.1 * Lambdas[0])
+    assert on.radius(1.0) != loop.radius(1.0)  # the plant's inertia is in the chain

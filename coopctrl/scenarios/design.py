@@ -11,6 +11,7 @@ the estimator's, which the design chooses (:data:`DESIGNED_KEYS`).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -83,6 +84,19 @@ class DesignKeys:
     joint_margin: float = option(0.1, "refuse a path whose grasp IK comes closer than this to a"
                                  " joint's position limit [rad or m]", lambda x: x >= 0,
                                  ">= 0")  # fmt: skip
+    model_error: float = option(0.0, "the plant's link masses, inertias and centres of mass each"
+                                " within +- this fraction of the controllers' (robust design)",
+                                lambda x: 0 <= x < 0.5, "in [0, 0.5)")  # fmt: skip
+    payload_error: float = option(0.0, "the box's mass and inertia within +- this fraction",
+                                  lambda x: 0 <= x < 0.5, "in [0, 0.5)")  # fmt: skip
+    model_samples: int = option(8, "random plants of the model set beside its two vertices",
+                                lambda x: 0 <= x <= 64, "in [0, 64]")  # fmt: skip
+    risk: float = option(0.05, "--verify's Monte-Carlo over the model set and delays: the"
+                         " violation probability eps it bounds", lambda x: 0 < x < 1,
+                         "in (0, 1)")  # fmt: skip
+    confidence: float = option(0.999, "--verify's Monte-Carlo: the confidence 1 - beta of that"
+                               " bound (N >= ln(1/beta)/ln(1/(1 - eps)) runs)",
+                               lambda x: 0 < x < 1, "in (0, 1)")  # fmt: skip
 
 
 def read_spec(path) -> tuple[DesignKeys, object]:
@@ -146,14 +160,19 @@ def _measured(keys: DesignKeys, cfg, engine: str, progress) -> dict:
         run = teams._run(_kinds(keys), cfg, 0, progress, engine)
         m = dict(run.metrics)
         m["max_abs_xi"] = max(f["max_abs_xi"] for f in m["followers"])
-    log = run.log
-    hold = run.trajectory.end_time + 2.0
-    modes = dominant_modes(fit_modes(*object_motion(log, hold)))
+    m.update(_log_metrics(keys, run.log, run.trajectory))
+    return m
+
+
+def _log_metrics(keys: DesignKeys, log, trajectory) -> dict:
+    """The largest errors from the convergence time on and the still hold's slowest mode."""
+    m = {}
+    modes = dominant_modes(fit_modes(*object_motion(log, trajectory.end_time + 2.0)))
     m["decay_rate"] = modes[0].rate if modes else float("-inf")
     m["decay_frequency"] = modes[0].frequency if modes else 0.0
     after = log.t >= keys.convergence_time
     track = log.errors[after, 0]
-    est = np.concatenate([estimation_errors(log, run.trajectory, i)[after]
+    est = np.concatenate([estimation_errors(log, trajectory, i)[after]
                           for i in range(1, log.errors.shape[1])])  # fmt: skip
     for name, e in (("tracking", track), ("estimation", est)):
         m[f"{name}_error_after_convergence_position"] = float(
@@ -161,6 +180,81 @@ def _measured(keys: DesignKeys, cfg, engine: str, progress) -> dict:
         m[f"{name}_error_after_convergence_orientation"] = float(
             np.linalg.norm(e[:, 3:], axis=1).max())  # fmt: skip
     return m
+
+
+def monte_carlo_runs(risk: float, confidence: float) -> int:
+    """The scenario approach's number of runs: with ``N`` independent samples of the model set
+    and no violation, the probability of a violation exceeds ``risk`` with confidence at least
+    ``confidence`` when ``(1 - risk)^N <= 1 - confidence`` (Campi and Garatti):
+    ``N = ceil(ln(1/beta)/ln(1/(1 - eps)))``, 135 for 0.05 and 0.999."""
+    return math.ceil(math.log(1.0 / (1.0 - confidence)) / math.log(1.0 / (1.0 - risk)))
+
+
+#: The first seed of the Monte-Carlo's plants (the design's model set uses its own).
+MONTE_CARLO_SEED = 10_000
+
+
+def monte_carlo_run(keys: DesignKeys, cfg, seed: int, duration: float) -> dict:
+    """One run of the verification's Monte-Carlo: the designed team on a Pinocchio plant drawn
+    from the specification's model set (every link's mass, rotational inertia and centre of
+    mass within ``+-model_error``, the box's mass and inertia within ``+-payload_error``,
+    uniform) with readings of an age drawn uniformly from ``delay`` to ``delay_max``. Never
+    raises: a failure is in the row (``ok`` false, ``error``)."""
+    from ..sim.closed_chain import perturbed, perturbed_object
+    from ..sim.metrics import run_metrics
+    from ..sim.plant import make_plant
+    from ..sim.runner import run_closed_chain
+
+    rng = np.random.default_rng(seed)
+    delay = int(rng.integers(keys.delay, _verified_delay(keys) + 1))
+    row = {"seed": int(seed), "delay": delay, "ok": False, "error": ""}
+    try:
+        if keys.scenario == "youbots-3d":
+            from .youbots3d import build
+
+            setup = build(cfg, "exact", delay=delay)
+            nominal, controllers, trajectory = setup.plant, setup.controllers, setup.trajectory
+            sensors, team = setup.sensors, team_constants(cfg)
+        else:
+            nominal, controllers, trajectory, _c = teams.build_team(_kinds(keys), cfg)
+            sensors, team = None, teams.team_setup(_kinds(keys), cfg)[2]
+        n = nominal.n_robots
+        robots = [perturbed(r, keys.model_error, rng, com=True) for r in nominal.robots]
+        box = perturbed_object(nominal.object, keys.payload_error, rng)
+        plant = make_plant("pinocchio", robots, box, nominal.grasps, cfg.dt)
+        internal = team.internal_wrench_object_frame().reshape(n, 6)
+        plant.initial_state(trajectory.pose(0.0), [nominal.robot_state(i)[0] for i in range(n)],
+                            team.c, internal)  # fmt: skip
+        log = run_closed_chain(plant, controllers, duration, sensors, delays=[delay] * n,
+                               record_every=max(1, round(0.01 / cfg.dt)))  # fmt: skip
+        metrics = run_metrics(log, trajectory)
+        row.update(_log_metrics(keys, log, trajectory))
+        row["max_abs_xi"] = metrics["max_abs_xi"]
+        row["peak_effort_ratio"] = metrics["peak_effort_ratio"]
+        row["saturated_samples"] = metrics["saturated_samples"]
+        row["ok"] = True
+    except Exception as exc:  # a failed run is a row: a broken grasp is a violation
+        row["error"] = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
+    return row
+
+
+#: The Monte-Carlo's measured values and the predictions they must stay under.
+_MONTE_CARLO_PAIRS = {
+    "tracking_error_after_convergence_position": "tracking_error_after_convergence_m",
+    "tracking_error_after_convergence_orientation": "tracking_error_after_convergence_rad",
+    "estimation_error_after_convergence_position": "estimation_error_after_convergence_m",
+    "estimation_error_after_convergence_orientation": "estimation_error_after_convergence_rad",
+    "max_abs_xi": "max_abs_xi",
+}
+
+
+def _compared(m: dict, predicted: dict, pairs: dict) -> dict:
+    rows = {key: {"predicted": predicted[p], "measured": m[key],
+                  "within": bool(m[key] <= predicted[p])}
+            for key, p in pairs.items()}  # fmt: skip
+    rows["saturated_samples"] = {"predicted": 0, "measured": m["saturated_samples"],
+                                 "within": m["saturated_samples"] == 0}  # fmt: skip
+    return rows
 
 
 @dataclass
@@ -171,6 +265,7 @@ class DesignStudy:
     config: object
     design: Design
     verified: dict
+    monte_carlo: dict | None = None
 
     def verify_duration(self) -> float:
         """The simulated time of each verifying run [s]: the path, then a still hold of
@@ -202,24 +297,60 @@ class DesignStudy:
         for engine in ENGINES:
             cb = None if progress is None else (lambda f, e=engine: progress(e, f))
             m = _measured(self.keys, cfg, engine, cb)
-            rows = {
-                key: {
-                    "predicted": predicted[p],
-                    "measured": m[key],
-                    "within": bool(m[key] <= predicted[p]),
-                }
-                for key, p in pairs.items()
-            }
-            rows["saturated_samples"] = {"predicted": 0, "measured": m["saturated_samples"],
-                                         "within": m["saturated_samples"] == 0}  # fmt: skip
-            self.verified[engine] = rows
+            self.verified[engine] = _compared(m, predicted, pairs)
         return self.verified
 
+    def is_robust(self) -> bool:
+        """Whether the specification has a model set or a range of readings' ages."""
+        k = self.keys
+        return k.model_error > 0 or k.payload_error > 0 or _verified_delay(k) > k.delay
+
+    def verify_monte_carlo(self, scheduler=None, workers: int = 2, progress: bool = False):
+        """The scenario approach over the specification's model set and delays (docs: the
+        design certificate): :func:`monte_carlo_runs` runs of :func:`monte_carlo_run` on Dask,
+        each on a plant and a readings' age drawn from the set (seeds from
+        :data:`MONTE_CARLO_SEED`, none of them the design's), for :meth:`verify_duration`.
+        A run violates the certificate if it fails, clips a joint, grows in the hold, or
+        measures above the predicted tracking or estimation error after convergence or
+        ``|e/rho|``. Sets and returns :attr:`monte_carlo`."""
+        from .sweep import dask_map
+
+        keys, duration = self.keys, self.verify_duration()
+        n = monte_carlo_runs(keys.risk, keys.confidence)
+        seeds = [MONTE_CARLO_SEED + j for j in range(n)]
+        rows: list[dict] = []
+        dask_map(monte_carlo_run, [[keys] * n, [self.config] * n, seeds, [duration] * n],
+                 scheduler, workers, rows.append,
+                 "design --verify (Monte-Carlo)" if progress else None)  # fmt: skip
+        rows.sort(key=lambda r: r["seed"])
+        predicted = self.design.certificate["predicted"]
+        limits = {key: predicted[p] for key, p in _MONTE_CARLO_PAIRS.items()}
+        violations = []
+        for row in rows:
+            why = [row["error"]] if not row["ok"] else [
+                f"{key} {row[key]:.3g} > {limit:.3g}" for key, limit in limits.items()
+                if row[key] > limit
+            ] + (["clipped joints"] if row["saturated_samples"] else []) + (
+                [f"grows in the hold ({row['decay_rate']:+.3g}/s)"] if row["decay_rate"] >= 0
+                else [])  # fmt: skip
+            if why:
+                violations.append(f"seed {row['seed']} (delay {row['delay']}): {'; '.join(why)}")
+        self.monte_carlo = {
+            "runs": n, "risk": keys.risk, "confidence": keys.confidence,
+            "set": {"model_error": keys.model_error, "payload_error": keys.payload_error,
+                    "delays": [keys.delay, _verified_delay(keys)], "distribution": "uniform",
+                    "centres_of_mass": True, "first_seed": MONTE_CARLO_SEED},
+            "limits": limits, "rows": rows, "violations": violations,
+        }  # fmt: skip
+        return self.monte_carlo
+
     def failures(self) -> list[str]:
-        """``engine: metric`` of every measured value above its prediction."""
-        return [f"{e}: {k} {r['measured']:.3g} > {r['predicted']:.3g}"
-                for e, rows in self.verified.items() for k, r in rows.items()
-                if not r["within"]]  # fmt: skip
+        """``engine: metric`` of every measured value above its prediction, and every
+        violation of the Monte-Carlo."""
+        out = [f"{e}: {k} {r['measured']:.3g} > {r['predicted']:.3g}"
+               for e, rows in self.verified.items() for k, r in rows.items()
+               if not r["within"]]  # fmt: skip
+        return out + [f"monte-carlo: {v}" for v in (self.monte_carlo or {}).get("violations", [])]
 
     def config_toml(self) -> str:
         """The designed scenario settings as a flat TOML file ``--config`` accepts."""
@@ -241,7 +372,8 @@ class DesignStudy:
 
     def write(self, out_dir) -> list[Path]:
         """``certificate.json``, ``config.toml``, ``certificate.png`` and, after
-        :meth:`verify`, ``verify.json``."""
+        :meth:`verify`, ``verify.json`` (and ``monte_carlo.json`` after
+        :meth:`verify_monte_carlo`)."""
         from ..viz.figures import certificate_figure, close_figure
 
         out = Path(out_dir)
@@ -252,6 +384,8 @@ class DesignStudy:
         close_figure(fig)
         if self.verified:
             written.append(_io.write_json(out / "verify.json", self.verified))
+        if self.monte_carlo:
+            written.append(_io.write_json(out / "monte_carlo.json", self.monte_carlo))
         return written
 
     def summary(self) -> str:
@@ -267,10 +401,23 @@ class DesignStudy:
             f" {p['estimation_error_ultimate_m']:.3g} m, |e/rho| <= {p['max_abs_xi']:.3g},"
             f" peak effort {p['peak_effort_ratio']:.3g} of the limits",
         ]
+        m = c["modes"]["slowest"]
+        r = c["robust"]
+        oracle = ", ".join(f"{o['closed_chain']['rate']:+.3g}/s" for o in c["modes"]["oracle"])
+        lines.append(
+            f"slowest mode {m['rate']:+.3g}/s at {m['frequency']:.3g} Hz (the closed chain's:"
+            f" {oracle});"
+            f" margins: model error +-{r['margin_model_error']:.3g}, readings"
+            f" {r['margin_extra_delay_samples']} sample(s) older than delay_max"
+        )
         for engine, rows in self.verified.items():
             lines.append(f"{engine}: " + ", ".join(
                 f"{k} {r['measured']:.3g}" + ("" if r["within"] else " (ABOVE)")
                 for k, r in rows.items()))  # fmt: skip
+        if self.monte_carlo:
+            mc = self.monte_carlo
+            lines.append(f"monte-carlo: {mc['runs']} runs (risk {mc['risk']:g}, confidence"
+                         f" {mc['confidence']:g}), {len(mc['violations'])} violations")  # fmt: skip
         return "\n".join(lines)
 
 
@@ -315,6 +462,9 @@ def run_design(keys: DesignKeys, cfg) -> DesignStudy:
         effort_allowance=keys.effort_allowance,
         delay_max=keys.delay_max or None,
         joint_margin=keys.joint_margin,
+        model_error=keys.model_error,
+        payload_error=keys.payload_error,
+        model_samples=keys.model_samples,
     )
     design = design_team(robots, team, q_start, trajectory, spec)
     return DesignStudy(keys, _designed_config(keys, cfg, design), design, {})

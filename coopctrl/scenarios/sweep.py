@@ -476,6 +476,34 @@ def run_sweep(
 def _run_on_dask(scenario, todo, deviation, duration, plant, scheduler, workers, progress, rows,
                  csv_path, header) -> None:  # fmt: skip
     """Run the seeds ``todo`` on Dask, appending each row and rewriting the CSV as it comes."""
+
+    def keep(row: dict) -> None:
+        rows.append(row)
+        _write_csv(csv_path, header, rows)
+
+    n = len(todo)
+    dask_map(sweep_run, [[scenario] * n, todo, [deviation] * n, [duration] * n, [plant] * n],
+             scheduler, workers, keep, f"sweep {scenario}" if progress else None,
+             lambda done: f"they are kept in {csv_path}, rerun to resume")  # fmt: skip
+
+
+def dask_map(function, arguments, scheduler=None, workers: int = 2, on_result=None,
+             progress: str | None = None, kept=None) -> None:  # fmt: skip
+    """Map ``function`` over the argument lists ``arguments`` on Dask (as ``client.map``),
+    calling ``on_result(result)`` for each result as it comes (in completion order).
+
+    Args:
+        function: a picklable function that never raises (its failures are in its result).
+        arguments: one list per positional argument, of equal lengths.
+        scheduler: ``tcp://HOST:PORT`` of a running cluster, or ``None`` for an in-process
+            ``LocalCluster`` of ``workers`` processes (one thread each).
+        progress: a tqdm bar's label, or ``None`` for none.
+        kept: ``kept(done)`` says what is kept of the results so far, for the error of a lost
+            cluster.
+
+    Raises:
+        ClusterError: the scheduler cannot be reached or is lost (one line).
+    """
     import logging
 
     from distributed import Client, LocalCluster, as_completed
@@ -489,6 +517,7 @@ def _run_on_dask(scenario, todo, deviation, duration, plant, scheduler, workers,
     for logger in quiet:
         logger.setLevel(logging.CRITICAL + 1)
     cluster = client = bar = None
+    done = 0
     try:
         try:
             if scheduler is None:
@@ -505,22 +534,21 @@ def _run_on_dask(scenario, todo, deviation, duration, plant, scheduler, workers,
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(todo), desc=f"sweep {scenario}", unit="run")
-        futures = client.map(
-            sweep_run, [scenario] * len(todo), todo, [deviation] * len(todo),
-            [duration] * len(todo), [plant] * len(todo), pure=False,
-        )  # fmt: skip
+            bar = tqdm(total=len(arguments[0]), desc=progress, unit="run")
+        futures = client.map(function, *arguments, pure=False)
         try:
             for future in as_completed(futures):
-                rows.append(future.result())
-                _write_csv(csv_path, header, rows)
+                result = future.result()
+                done += 1
+                if on_result is not None:
+                    on_result(result)
                 if bar is not None:
                     bar.update(1)
-        except Exception as exc:  # sweep_run never raises: this is the cluster failing
+        except Exception as exc:  # the function never raises: this is the cluster failing
             where = scheduler or "the local cluster"
+            what = "" if kept is None else f"; {kept(done)}"
             raise ClusterError(
-                f"lost the Dask scheduler {where} ({type(exc).__name__}) after"
-                f" {len(rows)} rows; they are kept in {csv_path}, rerun to resume"
+                f"lost the Dask scheduler {where} ({type(exc).__name__}) after {done} rows{what}"
             ) from None
     finally:
         if bar is not None:
