@@ -15,9 +15,10 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    holds at the start, a third, two thirds and the end of the path, for every readings' age
    from ``delay`` to ``delay_max``. ``k`` is at most
    :data:`~coopctrl.estimation.STABLE_GAIN_MARGIN` of the lowest edge. **The oracle**
-   (:func:`closed_chain_modes`): the Pinocchio closed chain with the designed controllers is
-   excited at still holds at the start and at the path's end and its slowest mode fitted; the
-   design is refused when it is more than :data:`ORACLE_TOLERANCE` from the model's.
+   (``oracle=``, :func:`coopctrl.sim.oracle.closed_chain_oracle`): the Pinocchio closed chain
+   with the designed controllers is excited at still holds at the start and at the path's end
+   and its slowest mode fitted; the design is refused when it is more than
+   :data:`ORACLE_TOLERANCE` from the model's.
    A path whose grasp inverse kinematics comes within ``joint_margin`` of a joint's limit is
    refused (:func:`check_joint_limits`).
 2. **The paper's bounds for that choice.** Theorem 2 with (29)-(30): with ``U_j`` bounding
@@ -50,7 +51,6 @@ naming the item and the best achievable value.
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, replace
 
@@ -67,16 +67,18 @@ from .errors import ConfigurationError
 from .estimation import STABLE_GAIN_MARGIN, ExponentialPerformance, PrescribedPerformanceEstimator
 from .friction import JointEfforts
 from .ik import solve_grasp_ik
-from .object import GRAVITY, RigidObject, grasp_jacobian
+from .loop import Mode
+from .object import GRAVITY, RigidObject, grasp_jacobian, perturbed_object
 from .robot import MobileManipulator
+from .robots import perturbed
 from .sharing import impedance_weight
-from .sim.modes import Mode
 from .trajectory import MinimumJerkSE3, SE3Trajectory
 
 __all__ = [
     "DesignSpec", "Design", "design_team", "path_configurations", "path_joint_efforts",
-    "check_joint_limits", "model_modes", "closed_chain_modes", "ORACLE_DURATION",
-    "ORACLE_TOLERANCE", "UNCERTIFIED", "XI_TARGET",
+    "check_joint_limits", "model_set", "PlantModel", "HoldPoint", "designed_controllers",
+    "ORACLE_TOLERANCE",
+    "MODEL_SET_SEED", "UNCERTIFIED", "XI_TARGET",
 ]  # fmt: skip
 
 #: The normalized error ``|e/rho|`` Theorem 2 must keep the estimator under along the
@@ -86,16 +88,16 @@ XI_TARGET = 0.5
 #: The seed of a specification's model set (:func:`model_set`).
 MODEL_SET_SEED = 0
 
-#: The closed chain's still hold of the oracle (:func:`closed_chain_modes`) [s].
-ORACLE_DURATION = 25.0
 #: The largest difference [1/s] between the linearised loop's slowest rate and the closed
 #: chain's for the certificate to hold.
 ORACLE_TOLERANCE = 0.02
 
 #: What the certificate does not cover.
 UNCERTIFIED = (
-    "model errors: the bounds and the edge assume the controllers' inertial parameters are the"
-    " plant's (a 5 mm design measured above its bounds from 4 % link mass and inertia error)",
+    "model errors outside the specification's set (model_error, payload_error; with none the"
+    " controllers' inertial parameters are taken as the plant's: a 5 mm design measured above"
+    " its bounds from 4 % link mass and inertia error); within it the set's vertices and"
+    " samples are checked, not every member",
     "readings older than delay_max, and readings whose age varies within the range (jitter)",
     "sensor noise, bias, dropouts and spikes of the wrist readings",
     "Theorem 2 and its corollaries are continuous-time results: on the sampled loop they are"
@@ -388,7 +390,6 @@ def model_set(robots, object, spec: DesignSpec) -> list[PlantModel]:
     ``model_samples`` plants with each factor uniform in ``1 +- x`` (seed
     :data:`MODEL_SET_SEED`: a verification's Monte-Carlo draws other seeds). Empty for an exact
     model."""
-    from .sim.closed_chain import perturbed, perturbed_object
 
     x, y = spec.model_error, spec.payload_error
     if x == 0.0 and y == 0.0:
@@ -602,6 +603,7 @@ def design_team(
     q_start: list[np.ndarray],
     trajectory: SE3Trajectory,
     spec: DesignSpec,
+    oracle=None,
 ) -> Design:
     """Design a team's estimators for ``spec`` and certify them (module docstring).
 
@@ -613,6 +615,11 @@ def design_team(
             first pose, at rest).
         trajectory: the leader's desired trajectory (finite ``end_time``).
         spec: what to achieve.
+        oracle: ``oracle(robots, team, hold, design, spec)``, the modes of the loop as it runs
+            at a :class:`HoldPoint` (largest first), checked against the linearised loop's at
+            the start and the path's end: :func:`coopctrl.sim.oracle.closed_chain_oracle`
+            (what ``coopctrl design`` passes); ``None`` leaves it out (``modes.oracle`` says
+            "not run").
 
     Raises:
         ConfigurationError: naming what cannot be met and the best achievable value.
@@ -712,13 +719,16 @@ def design_team(
     radius = np.array([loop.radius(x * direction) for x in scales])
     radius_curve = (scales * direction[0], radius)
     # the slowest mode of the team's loop at every point and age, and the oracle's
-    slowest = []
+    slowest, holds = [], []
     for t, d, team_loop in est.team_loops():
-        mode = model_modes(team_loop, k)[0]
+        mode = team_loop.modes(k)[0]
         slowest.append({"t": t, "delay": d, "rate": mode.rate, "frequency": mode.frequency})
+        m = [pt for pt, _ in points].index(t)
+        if d == spec.delays[-1] and m in (0, len(points) - 1):
+            holds.append(HoldPoint(t, poses[m], points[m][1], d, mode, est.alphas))
     design = Design(team, k, rho0, rho_inf, s, float(flt.alpha), float(flt.gain), {},
                     radius_curve, (times, ratios))  # fmt: skip
-    oracle = _oracle(robots, team, trajectory, points, design, spec, slowest, est.alphas)
+    checked = None if oracle is None else _check_oracle(oracle, robots, team, holds, design, spec)
     certificate = {
         "gains": {
             "D": D.tolist(),
@@ -755,7 +765,7 @@ def design_team(
         "modes": {
             "slowest": max(slowest, key=lambda m: m["rate"]),
             "along_path": slowest,
-            "oracle": oracle,
+            "oracle": checked if checked is not None else "not run",
         },
         "margin": STABLE_GAIN_MARGIN,
         "predicted": {
@@ -802,7 +812,6 @@ def _robust_section(est, spec, models, robots, object, points, poses) -> dict:
     """The model set the certificate holds for and its margins: the largest ``x`` at which the
     team's loop at the start is still stable on both vertices of ``+-x`` (links and object
     alike), and the largest number of samples the readings may be older than ``delay_max``."""
-    from .sim.closed_chain import perturbed, perturbed_object
 
     t0, qs = points[0]
     nominal = next(loop for t, d, loop in est.team_loops() if t == t0 and d == spec.delays[-1])
@@ -839,38 +848,49 @@ def _robust_section(est, spec, models, robots, object, points, poses) -> dict:
     }
 
 
-def _oracle(robots, team, trajectory, points, design, spec, slowest, alphas) -> list[dict]:
-    """The closed chain's slowest mode at the start and at the path's end, beside the
-    linearised loop's, at the readings' largest age (:func:`closed_chain_modes`).
+@dataclass(frozen=True)
+class HoldPoint:
+    """A still hold at which an oracle checks the linearised loop (:func:`design_team`).
+
+    Attributes:
+        t: the path's time [s]. pose: the object's pose there. q: each robot's configuration.
+        delay: the readings' age [samples]. model: the linearised loop's slowest mode there.
+        alphas: each robot's wrench filter, as designed at the start.
+    """
+
+    t: float
+    pose: pin.SE3
+    q: list
+    delay: int
+    model: Mode
+    alphas: np.ndarray
+
+
+def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:
+    """Each hold's slowest mode by the oracle (``oracle(robots, team, hold, design, spec)``,
+    the modes it measures, largest first) beside the linearised loop's.
 
     Raises:
         ConfigurationError: the two disagree by more than :data:`ORACLE_TOLERANCE`, naming
             both (the model does not describe the loop that runs: nothing is certified).
     """
-    from .sim.modes import dominant_modes
-
-    delay = spec.delays[-1]
     checked = []
-    for t, q in (points[0], points[-1]):
-        model = next(m for m in slowest if m["t"] == t and m["delay"] == delay)
-        pose = trajectory.pose(t)
-        estimator = (design.k, design.rho0, design.rho_inf, design.s)
-        measured = dominant_modes(
-            closed_chain_modes(robots, team, q, pose, estimator, spec, delay, alphas)
-        )
+    for hold in holds:
+        measured = oracle(robots, team, hold, design, spec)
         if not measured:
-            raise ConfigurationError(f"the oracle's closed chain did not move at t = {t:.2f} s")
-        plant = measured[0]
-        row = {"t": t, "delay": delay, "model": {"rate": model["rate"], "frequency":
-               model["frequency"]}, "closed_chain": plant.as_dict(),
-               "agree": abs(plant.rate - model["rate"]) <= ORACLE_TOLERANCE}  # fmt: skip
+            raise ConfigurationError(f"the oracle saw no mode at t = {hold.t:.2f} s")
+        plant, model = measured[0], hold.model
+        row = {"t": hold.t, "delay": hold.delay,
+               "model": {"rate": model.rate, "frequency": model.frequency},
+               "closed_chain": plant.as_dict(),
+               "agree": abs(plant.rate - model.rate) <= ORACLE_TOLERANCE}  # fmt: skip
         if not row["agree"]:
             raise ConfigurationError(
-                f"the linearised loop and the closed chain disagree at t = {t:.2f} s (readings"
-                f" {delay} samples old): the model's slowest mode {model['rate']:+.3f}/s at"
-                f" {model['frequency']:.2f} Hz, the closed chain's {plant.rate:+.3f}/s at"
-                f" {plant.frequency:.2f} Hz (tolerance {ORACLE_TOLERANCE:g}/s); nothing is"
-                " certified"
+                f"the linearised loop and the closed chain disagree at t = {hold.t:.2f} s"
+                f" (readings {hold.delay} samples old): the model's slowest mode"
+                f" {model.rate:+.3f}/s at {model.frequency:.2f} Hz, the closed chain's"
+                f" {plant.rate:+.3f}/s at {plant.frequency:.2f} Hz (tolerance"
+                f" {ORACLE_TOLERANCE:g}/s); nothing is certified"
             )
         checked.append(row)
     return checked
@@ -884,6 +904,22 @@ def _follower(robot, team, index, rho0, rho_inf, s, k, c, spec, alpha=None):
                               filter_margin=spec.filter_margin)  # fmt: skip
 
 
+def designed_controllers(robots, team, trajectory, design: Design, spec: DesignSpec,
+                         alphas=None, rho0=None) -> list:  # fmt: skip
+    """The designed team's controllers, leader first, built on ``robots`` (the models they
+    believe: give each its own copy, not the plant's), the leader on ``trajectory``, the
+    followers with the designed estimator (``rho0`` instead of the designed one if given), the
+    period and the readings' largest age of ``spec``, each with its filter ``alphas[i]`` or
+    designing its own at its first step."""
+    n = len(robots)
+    alphas = [None] * n if alphas is None else [float(a) for a in alphas]
+    rho0 = design.rho0 if rho0 is None else rho0
+    c = np.asarray(team.c)
+    followers = [_follower(robots[i], team, i, rho0, design.rho_inf, design.s, design.k, c,
+                           spec, alphas[i]) for i in range(1, n)]  # fmt: skip
+    return [_leader(robots[0], team, spec, alphas[0], trajectory), *followers]
+
+
 def _leader(robot, team, spec, alpha, path=None) -> LeaderController:
     """The leader on ``path`` (default: held still at the identity; its filter design does not
     depend on it)."""
@@ -891,61 +927,3 @@ def _leader(robot, team, spec, alpha, path=None) -> LeaderController:
     return LeaderController(robot, team, 0, path, ObjectFollowingPosture(), period=spec.dt,
                             delay=spec.delays[-1], wrench_filter=alpha,
                             filter_margin=spec.filter_margin)  # fmt: skip
-
-
-def model_modes(loop, k) -> list[Mode]:
-    """The linearised loop's modes at the gains ``k``, slowest first (one of each conjugate
-    pair): ``s = ln(lambda)/dt`` for each eigenvalue of :meth:`SampledLoop.matrix`."""
-    s = np.log(np.linalg.eigvals(loop.matrix(k)).astype(complex)) / loop.dt
-    found = {(round(float(x.real), 9), round(abs(float(x.imag)) / (2 * math.pi), 9)) for x in s}
-    return [Mode(r, f, 1.0) for r, f in sorted(found, key=lambda m: -m[0])]
-
-
-def closed_chain_modes(robots, team, q, pose: pin.SE3, estimator, spec: DesignSpec, delay: int,
-                       alphas=None, duration: float = ORACLE_DURATION) -> list[Mode]:  # fmt: skip
-    """The oracle: the modes of the team's closed loop as the code runs it (the Pinocchio
-    closed chain, the wrist readings ``delay`` samples old, the designed filters and
-    estimators, both controllers' compiled steps) at a still hold at ``pose``.
-
-    The followers start at ``rho = 1.1 rho_inf`` (the loop is linearised at ``rho_inf``), the
-    leader's reference makes a small excursion (``0.3 rho_inf`` on every axis, world axes, 0.5
-    s) and holds; the object's motion after it gives the modes (:func:`~coopctrl.sim.modes.
-    fit_modes`), the largest first.
-
-    Args:
-        robots: the models (copied for the plant and for each controller).
-        q: each robot's configuration at the hold (its grasp at ``pose``).
-        pose: the object's pose at the hold.
-        estimator: the followers' ``(k, rho0, rho_inf, s)`` (each (6,) but ``s`` [1/s]);
-            ``rho0`` is not used (above).
-        spec: the specification (period, filter margin, the controllers' delay).
-        delay: the readings' age in samples.
-        alphas: each robot's wrench filter (N,), as designed at the start; default each
-            designs its own at its first step, at this hold.
-        duration: the simulated hold [s].
-    """
-    from .sim import ClosedChainPlant, run_closed_chain
-    from .sim.modes import fit_modes, object_motion
-
-    n = len(robots)
-    plant = ClosedChainPlant([copy.deepcopy(r) for r in robots], team.object, team.grasps,
-                             dt=spec.dt)  # fmt: skip
-    plant.initial_state(pose, q, team.c, team.internal_wrench_object_frame().reshape(n, 6))
-    k, _rho0, rho_inf, s = estimator
-    rho_inf = np.broadcast_to(np.asarray(rho_inf, dtype=float), (6,))
-    # the loop is linearised at rho = rho_inf: start there (rho0 = 1.1 rho_inf), and keep
-    # |e/rho| small with an excursion of 0.3 rho_inf on every axis
-    rho0 = 1.1 * rho_inf
-    step = 0.3 * rho_inf * np.array([1.0, -1.0, 1.0, 1.0, -1.0, 1.0])
-    excursion = pin.SE3(pin.exp3(step[3:]), step[:3]) * pose
-    path = MinimumJerkSE3([pose, excursion, pose], [0.25, 0.25], start_time=0.1)
-    believed = [copy.deepcopy(r) for r in robots]
-    alphas = [None] * n if alphas is None else [float(a) for a in alphas]
-    leader = _leader(believed[0], team, spec, alphas[0], path)
-    c = np.asarray(team.c)
-    followers = [_follower(believed[i], team, i, rho0, rho_inf, s, k, c, spec, alphas[i])
-                 for i in range(1, n)]  # fmt: skip
-    log = run_closed_chain(plant, [leader, *followers], duration, delays=[delay] * n,
-                           record_every=max(1, round(0.005 / spec.dt)))  # fmt: skip
-    t, y = object_motion(log, path.end_time + 1.0)
-    return fit_modes(t, y)

@@ -60,7 +60,20 @@ from .errors import ConfigurationError
 from .object import GRAVITY
 from .sharing import impedance_weight
 
-__all__ = ["SampledLoop", "hold_wrenches"]
+__all__ = ["SampledLoop", "Mode", "hold_wrenches"]
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One mode: ``rate`` [1/s] (``Re(s)``: > 0 grows), ``frequency`` [Hz] (>= 0) and its
+    ``amplitude`` in the fitted signal at the window's start (normalised units)."""
+
+    rate: float
+    frequency: float
+    amplitude: float
+
+    def as_dict(self) -> dict:
+        return {"rate": self.rate, "frequency": self.frequency, "amplitude": self.amplitude}
 
 
 def hold_wrenches(J_ois, c, mass: float, internal_wrenches=None) -> np.ndarray:
@@ -311,6 +324,15 @@ class SampledLoop:
         out[6:12] = xd_o + dt * xdd_o
         out[:6] = x_o + dt * out[6:12]
         return out
+
+    def modes(self, k) -> list[Mode]:
+        """The loop's modes at the gains ``k``, slowest first, one of each conjugate pair:
+        ``s = ln(lambda)/dt`` for each eigenvalue ``lambda`` of :meth:`matrix` (``amplitude``
+        1: a model's modes have none)."""
+        s = np.log(np.linalg.eigvals(self.matrix(k)).astype(complex)) / self.dt
+        found = {(round(float(x.real), 9), round(abs(float(x.imag)) / (2 * math.pi), 9))
+                 for x in s}  # fmt: skip
+        return [Mode(r, f, 1.0) for r, f in sorted(found, key=lambda m: -m[0])]
 
     def radius(self, k) -> float:
         """The spectral radius of :meth:`matrix`: the loop is stable below one."""

@@ -20,7 +20,10 @@ from . import _kernels as kern
 from ._validation import positive
 from .errors import ConfigurationError, DimensionError, NonFiniteInputError, SingularGraspError
 
-__all__ = ["RigidObject", "GRAVITY", "grasp_jacobian", "grasp_drift", "check_grasp_transform"]
+__all__ = [
+    "RigidObject", "GRAVITY", "grasp_jacobian", "grasp_drift", "check_grasp_transform",
+    "perturbed_object",
+]  # fmt: skip
 
 #: Gravity vector in the world [m/s^2] (z up).
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -132,3 +135,15 @@ class RigidObject:
 
     def __repr__(self) -> str:
         return f"RigidObject(mass={self.mass!r}, box_size={self.box_size!r})"
+
+
+def perturbed_object(
+    obj: RigidObject, deviation: float, rng: np.random.Generator | None, sign: float | None = None
+) -> RigidObject:
+    """A copy of ``obj``, its mass and inertia scaled by random factors in ``1 +- deviation``
+    (or both by ``1 + sign * deviation``, a vertex of the set)."""
+    if sign is None:
+        fm, fi = 1.0 + rng.uniform(-deviation, deviation, 2)
+    else:
+        fm = fi = 1.0 + float(sign) * deviation
+    return RigidObject(fm * obj.mass, fi * obj.inertia_body, obj.com, obj.box_size)

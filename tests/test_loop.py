@@ -161,10 +161,11 @@ def test_the_loop_with_the_static_load_predicts_the_closed_chain(monkeypatch, dt
     from dataclasses import replace
 
     from coopctrl import FollowerController, load_robot
-    from coopctrl.design import DesignSpec, _follower, closed_chain_modes, model_modes
+    from coopctrl.design import Design, DesignSpec, _follower
     from coopctrl.ik import solve_grasp_ik
     from coopctrl.scenarios.youbots3d import Youbots3DConfig, scenario_geometry, team_constants
     from coopctrl.sim.modes import dominant_modes
+    from coopctrl.sim.oracle import closed_chain_modes
 
     cfg = Youbots3DConfig(dt=dt)
     _box, grasps, guesses, trajectory = scenario_geometry(cfg)
@@ -178,14 +179,14 @@ def test_the_loop_with_the_static_load_predicts_the_closed_chain(monkeypatch, dt
     follower.prepare(0.0, q[1], np.zeros(robots[1].nv))
     alpha = follower.design_wrench_filter().alpha
     loop = follower.sampled_loop(dt, alpha)
-    predicted = model_modes(loop, k)[0]
-    without = model_modes(replace(loop, hold_wrenches=None), k)[0]
+    predicted = loop.modes(k)[0]
+    without = replace(loop, hold_wrenches=None).modes(k)[0]
     # let the follower take a gain its own (static-load) loop would refuse
     monkeypatch.setattr(FollowerController, "_hold_wrenches", lambda self, J_ois: None)
-    estimator = (np.full(6, k), rho0, rho_inf, 1.0)
+    design = Design(team, np.full(6, k), rho0, rho_inf, 1.0, alpha, 0.0, {}, (), ())
     # a growing loop leaves the linear range: 10 s of it
     duration = 10.0 if predicted.rate > 0 else 25.0
-    fitted = closed_chain_modes(robots, team, q, pose, estimator, spec, delay, [alpha] * 2,
+    fitted = closed_chain_modes(robots, team, q, pose, design, spec, delay, [alpha] * 2,
                                 duration)  # fmt: skip
     measured = dominant_modes(fitted)[0]
     assert measured.rate == pytest.approx(predicted.rate, abs=0.02)

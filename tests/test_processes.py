@@ -313,7 +313,7 @@ def test_no_server_and_a_second_server_end_in_one_line(tmp_path):
 
 def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
     """1 kHz wall clock: the latest torque is applied (the robots design for two more steps of
-    delay, where the sampled loop's edge is k = 1.19: k = 1); the run stays stable and reports
+    delay, where the sampled loop's edge is k = 0.70: k = 0.6); the run stays stable and reports
     deadline misses and round trips (not asserted: they are the machine's). The default k = 2
     is refused before anything starts (exit 2, one line)."""
     refused = subprocess.run(
@@ -326,7 +326,7 @@ def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
     out = tmp_path / "rt"
     proc = subprocess.run(
         [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out", str(out),
-         "--port", str(_free_port()), "--config", str(_config(tmp_path, **GENTLE, k=1.0)),
+         "--port", str(_free_port()), "--config", str(_config(tmp_path, **GENTLE, k=0.6)),
          "--quiet", *SLOWDOWN],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
@@ -603,7 +603,7 @@ def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
     port = _free_port()
     # the first segment runs from 0.5 s to 8.5 s, fastest at 4.5 s (a waypoint between them is a
     # stop); the follower is killed once the owner has seen its state of t = 3 s
-    cfg = _config(tmp_path, **{**SHORT, "segment": 8.0, "duration": 30.0, "k": 1.0})
+    cfg = _config(tmp_path, **{**SHORT, "segment": 8.0, "duration": 30.0, "k": 0.6})
     keys = _keys(tmp_path, "brake")
     team = subprocess.Popen(
         [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out",

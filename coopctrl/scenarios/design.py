@@ -24,6 +24,7 @@ from ..errors import ConfigurationError
 from ..robots import load_robot
 from ..sim.metrics import estimation_errors
 from ..sim.modes import dominant_modes, fit_modes, object_motion
+from ..sim.oracle import closed_chain_oracle
 from ..sim.plant import ENGINES, MAX_DT, solve_grasp_ik
 from . import teams
 from .youbots3d import Youbots3DConfig, run_one, scenario_geometry, team_constants
@@ -466,5 +467,5 @@ def run_design(keys: DesignKeys, cfg) -> DesignStudy:
         payload_error=keys.payload_error,
         model_samples=keys.model_samples,
     )
-    design = design_team(robots, team, q_start, trajectory, spec)
+    design = design_team(robots, team, q_start, trajectory, spec, oracle=closed_chain_oracle)
     return DesignStudy(keys, _designed_config(keys, cfg, design), design, {})

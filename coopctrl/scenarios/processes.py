@@ -104,8 +104,9 @@ TEAM_NAME = r"[A-Za-z0-9_-]+"
 #: many steps older than ``--delay`` + ``--jitter`` (:func:`robot_delay`). Measured on this
 #: 2-core machine (fast paths of 2 and 5 s): designed for one more step, 2 of 10 and 7 of 11
 #: runs broke their grasps (the squeeze between the hands grew from t = 1.2 s); for two more
-#: (the follower's gain then under 0.9 of its loop's edge, 1.19: k = 1), 0 of 9 and 0 of 3
-#: locally, yet one CI run of the 2 s path broke at 1.0 s: fewer failures, not none.
+#: (k = 1, under 0.9 of the edge of the loop without the static load, 1.19; the loop with it
+#: puts the edge at 0.70), 0 of 9 and 0 of 3 locally, yet one CI run of the 2 s path broke at
+#: 1.0 s: fewer failures, not none.
 REAL_TIME_EXTRA_DELAY = 2
 #: The names the server's TLS certificate carries unless told others (``coopctrl keys --host``).
 LOOPBACK_HOSTS = ("localhost", "127.0.0.1")

@@ -22,70 +22,13 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _kernels as kern
-from .._validation import nonnegative
 from ..errors import ConfigurationError, DimensionError, SimulationDivergedError
-from ..object import RigidObject
+from ..object import RigidObject, perturbed_object
 from ..robot import MobileManipulator
+from ..robots import perturbed
 from .plant import Plant, scene_configuration
 
 __all__ = ["ClosedChainPlant", "WristSensor", "perturbed", "perturbed_object"]
-
-
-def perturbed(
-    robot: MobileManipulator,
-    deviation: float,
-    rng: np.random.Generator | None,
-    com: bool = False,
-    sign: float | None = None,
-):
-    """A copy of ``robot`` whose every link mass and rotational inertia is scaled by its own
-    random factor ``1 + u``, ``u`` uniform in ``[-deviation, deviation]``, and with ``com`` each
-    link's centre of mass moved likewise (each coordinate of its lever scaled by ``1 + u``).
-
-    Args:
-        robot: the nominal robot (what the controller believes).
-        deviation: largest relative deviation, in [0, 1).
-        rng: the random generator (seeded by the caller); ``None`` with ``sign``.
-        com: whether the centres of mass move too (else they are kept).
-        sign: instead of random factors, every factor ``1 + sign * deviation`` (a vertex of the
-            set: ``+1`` or ``-1``).
-    """
-    deviation = nonnegative("deviation", deviation)
-    if deviation >= 1.0:
-        raise ConfigurationError(f"deviation must be in [0, 1), got {deviation}")
-    if (rng is None) == (sign is None):
-        raise ConfigurationError("perturbed: give either rng or sign")
-    model = pin.Model(robot.model)
-    for i in range(1, model.njoints):
-        inertia = model.inertias[i]
-        if inertia.mass <= 0.0:
-            continue
-        if sign is None:
-            fm, fi, *fc = 1.0 + rng.uniform(-deviation, deviation, 5 if com else 2)
-        else:
-            fm = fi = 1.0 + float(sign) * deviation
-            fc = [fm] * 3 if com else []
-        lever = inertia.lever * np.asarray(fc) if com else inertia.lever
-        model.inertias[i] = pin.Inertia(fm * inertia.mass, lever, fi * inertia.inertia)
-    return MobileManipulator(
-        model,
-        robot.model.frames[robot.grasp_frame].name,
-        name=robot.name,
-        visual_model=robot.visual_model,
-        q_home=robot.q_home,
-    )
-
-
-def perturbed_object(
-    obj: RigidObject, deviation: float, rng: np.random.Generator | None, sign: float | None = None
-) -> RigidObject:
-    """A copy of ``obj``, its mass and inertia scaled by random factors in ``1 +- deviation``
-    (or both by ``1 + sign * deviation``, a vertex of the set)."""
-    if sign is None:
-        fm, fi = 1.0 + rng.uniform(-deviation, deviation, 2)
-    else:
-        fm = fi = 1.0 + float(sign) * deviation
-    return RigidObject(fm * obj.mass, fi * obj.inertia_body, obj.com, obj.box_size)
 
 
 @dataclass

@@ -12,27 +12,14 @@ sensors, delays, filters, controllers), which a model can be checked against.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigurationError
+from ..loop import Mode
 
-__all__ = ["Mode", "fit_modes", "object_motion", "dominant_modes"]
-
-
-@dataclass(frozen=True)
-class Mode:
-    """One mode: ``rate`` [1/s] (``Re(s)``: > 0 grows), ``frequency`` [Hz] (>= 0) and its
-    ``amplitude`` in the fitted signal at the window's start (normalised units)."""
-
-    rate: float
-    frequency: float
-    amplitude: float
-
-    def as_dict(self) -> dict:
-        return {"rate": self.rate, "frequency": self.frequency, "amplitude": self.amplitude}
+__all__ = ["fit_modes", "object_motion", "dominant_modes"]
 
 
 def object_motion(log, start: float, end: float | None = None) -> tuple[np.ndarray, np.ndarray]:
