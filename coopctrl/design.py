@@ -571,10 +571,10 @@ def _lag(est: _Estimator, reference: np.ndarray, w, followers, dt: float, distur
     the path (the ``Delta x_bar`` of (20), (31)), the largest over the readings' ages and the
     model set's plants (driven by their disturbances too, :func:`_model_disturbance`), and its
     rate: per axis group the largest norm over three axes [m, rad; /s]."""
-    start = est.loops[0][0]
+    start, oldest = est.loops[0][0], max(d for _t, d, _who, _loop in est.loops)
     runs = [(loop, None) for t, _d, loop in est.team_loops() if t == start]
     runs += [(loop, disturbances[j]) for t, d, j, loop in est.plant_loops
-             if t == start and d == loop.delay and d == max(x[1] for x in est.loops)]  # fmt: skip
+             if t == start and d == oldest]  # fmt: skip
     lag, rate = np.zeros(2), np.zeros(2)
     for loop, disturbance in runs:
         x_o, x_df = loop.reference_response(est.k, reference, disturbance)
