@@ -253,8 +253,16 @@ class SampledLoop:
             ``x_o`` (T, 6) and the followers' estimates ``x_df`` (T, nf, 6), each after its
             sample's step.
         """
+        states = self.reference_states(k, reference, disturbance)
+        nf = len(self.followers)
+        return states[:, :6], states[:, 12 : 12 + 6 * nf].reshape(states.shape[0], nf, 6)
+
+    def reference_states(
+        self, k, reference: np.ndarray, disturbance: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The states (T, size) of :meth:`reference_response` (layout of :meth:`matrix`)."""
         A, B = self.matrix(k), self.input_matrix(k)
-        _n, nf, size = self._sizes()
+        _n, _nf, size = self._sizes()
         drive = np.asarray(reference, dtype=float) @ B.T
         if disturbance is not None:
             drive = drive + np.asarray(disturbance, dtype=float) @ self.disturbance_matrix(k).T
@@ -263,7 +271,7 @@ class SampledLoop:
         for t, row in enumerate(drive):
             z = A @ z + row
             states[t] = z
-        return states[:, :6], states[:, 12 : 12 + 6 * nf].reshape(drive.shape[0], nf, 6)
+        return states
 
     def _step(
         self, z: np.ndarray, k: np.ndarray, u: np.ndarray, d: np.ndarray | None = None
