@@ -40,9 +40,11 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    ``|x_dl - x_df| <= lag/w_l + ...``, ``|x_o - x_dl| <= lag/w_l + ...``; ``rho_inf`` leaves it
    room in the tolerance.
 3. **The predicted peak effort** of every joint along the trajectory: inverse dynamics of each
-   robot along its grasp inverse kinematics with the wrench (15) asks of its hand at the path's
-   acceleration, the internal-force setpoint included, times ``1 + effort_allowance`` for the
-   transients.
+   robot along its grasp inverse kinematics with the wrench its hand carries, its share of the
+   weight and the internal-force setpoint, and **the whole object's inertial and bias wrench**
+   (while the followers' estimates lag behind an accelerating path the leader pulls what they
+   do not: (15)'s share ``c_i`` of it under-predicted fast paths by up to 4.5 %), times
+   ``1 + effort_allowance``.
 4. **What it does not certify**, said plainly (:data:`UNCERTIFIED`).
 
 Where a specification cannot be met it raises :class:`~coopctrl.errors.ConfigurationError`
@@ -106,8 +108,9 @@ UNCERTIFIED = (
     " thirds and the end of the path (the oracle checks the start and the end), not at speed",
     "the null-space motion along the path (the effort prediction and the joint-limit check"
     " follow the grasp inverse kinematics, not the posture task)",
-    "the predicted peak effort is the path's, times 1 + effort_allowance: not a bound of the"
-    " transients' and the estimation errors' wrench (measured 1.03-1.38 x on fast paths)",
+    "the predicted peak effort is an upper estimate, not a proof: each hand may carry the whole"
+    " object's inertial wrench (a follower whose estimate lags entirely), times 1 +"
+    " effort_allowance; internal-force transients beyond the squeeze are not bounded",
     "the sampled loop's lag behind the weighted references (sampled_loop_lag) is that of the "
     "loop linearised at the start, driven by the path: measured within 20 % in position on the "
     "youBots; its orientation part is under-predicted (up to 4 x), which Theorem 2's margin "
@@ -311,11 +314,12 @@ def _joint_of_coordinate(model: pin.Model, index_q: int) -> str:
 
 
 def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times,
-                       configurations=None):  # fmt: skip
+                       configurations=None, motion_shares=None):  # fmt: skip
     """Each robot's joint torques along its grasp IK on the path, as functions of its block of
     the internal wrench (module docstring, item 3): at each instant ``tau = rnea(q, qd, qdd) -
-    J^T F_i`` with ``F_i = R_o F_hat_i - J_oi^-T c_i (M_o xdd_o + C_o xd_o + G_o)`` (world
-    axes), ``qd, qdd`` by central differences of the IK.
+    J^T F_i`` with ``F_i = R_o F_hat_i - J_oi^-T (c_i G_o + s_i (M_o xdd_o + C_o xd_o))``
+    (world axes; ``s_i = c_i``, the nominal split of (15), unless ``motion_shares``), ``qd,
+    qdd`` by central differences of the IK.
 
     Args:
         robots: the robot models. object: the object. grasps: the grasps ``T_oi``.
@@ -324,6 +328,9 @@ def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times,
             spaced).
         configurations: the IK along the path at ``times`` if known
             (:func:`path_configurations`).
+        motion_shares: each hand's share ``s_i`` of the object's inertial and bias wrench
+            (default ``c``): 1 for every hand bounds the hand that carries it all while the
+            others' estimates lag (what :func:`design_team` predicts).
 
     Returns:
         Per robot, one :class:`~coopctrl.friction.JointEfforts` per instant.
@@ -331,6 +338,8 @@ def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times,
     poses = [trajectory.evaluate(float(t)) for t in times]
     if configurations is None:
         configurations = path_configurations(robots, grasps, q_start, trajectory, times)
+    shares = c if motion_shares is None else motion_shares
+    G_o = np.concatenate([-object.mass * GRAVITY, np.zeros(3)])
     out = []
     for i, (robot, grasp) in enumerate(zip(robots, grasps)):
         model, data = robot.model, robot.model.createData()
@@ -338,9 +347,9 @@ def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times,
         states = _path_derivatives(model, configurations[i], times)
         for (q, qd, qdd), (_, R, xd, xdd) in zip(states, poses):
             # the wrench (15) asks of this hand at the path's state, world axes
-            f_obj = _object_wrench(object, R, xd, xdd)
+            f_motion = _object_wrench(object, R, xd, xdd) - G_o
             J_oi = grasp_jacobian(R @ grasp.translation)
-            F_share = -c[i] * np.linalg.solve(J_oi.T, f_obj)
+            F_share = -np.linalg.solve(J_oi.T, c[i] * G_o + shares[i] * f_motion)
             tau = pin.rnea(model, data, q, qd, qdd)
             pin.computeJointJacobians(model, data, q)
             pin.updateFramePlacements(model, data)
@@ -701,7 +710,7 @@ def design_team(
     # effort along the path
     F_int_obj = team.internal_wrench_object_frame().reshape(n, 6)
     efforts = path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times,
-                                 configurations)  # fmt: skip
+                                 configurations, np.ones(n))  # fmt: skip
     ratios = [np.array([np.abs(e.offset + e.per_wrench @ F_int_obj[i]) / e.limit for e in mine])
               for i, mine in enumerate(efforts)]  # fmt: skip
     peak_joint = [r.max(axis=0) * (1.0 + spec.effort_allowance) for r in ratios]
@@ -712,8 +721,9 @@ def design_team(
         name = robots[i].joint_name(j)
         raise ConfigurationError(
             f"effort: robot {i}'s joint {name} needs {peak:.3g} of its limit along the path"
-            f" (inverse dynamics x {1 + spec.effort_allowance:g}, squeeze included); lower the"
-            " squeeze, the payload or the path's accelerations"
+            f" (inverse dynamics with the whole object's inertial wrench on its hand, x"
+            f" {1 + spec.effort_allowance:g}, squeeze included); lower the squeeze, the payload"
+            " or the path's accelerations"
         )
     scales = np.linspace(0.05, 1.2, 47) * sigma_edge
     radius = np.array([loop.radius(x * direction) for x in scales])
