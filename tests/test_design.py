@@ -334,3 +334,25 @@ confidence = 0.75
             assert 0 < row[key] <= limit
     study.write(tmp_path / "out")
     assert json.loads((tmp_path / "out" / "monte_carlo.json").read_text())["runs"] == 2
+
+
+def test_a_path_too_fast_for_the_joints_is_refused(tmp_path):
+    """The youBots in 1.8 s segments: with the nominal split of (15) (each hand its share of the
+    object's inertial wrench) the peak effort predicted was 0.965 of the limits and both plants
+    measured 1.009 with clipped joints; a hand carrying the whole of it (the followers' estimates
+    lag an accelerating path) predicts more than the limit, and the design is refused naming the
+    joint."""
+    text = """
+scenario = "youbots-3d"
+dt = 0.001
+tracking_tolerance = 0.03
+convergence_time = 2.0
+travel_x = 1.2
+travel_y = 0.4
+turn = 0.5
+segment = 1.8
+"""
+    keys, cfg = read_spec(_spec(tmp_path, text))
+    with pytest.raises(ConfigurationError, match=r"effort: robot \d's joint \S+arm_joint_4 needs"
+                       r" 1\.0\d of its limit"):  # fmt: skip
+        run_design(keys, cfg)
