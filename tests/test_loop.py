@@ -238,3 +238,54 @@ def test_on_a_heavier_plant_the_hold_wrenches_carry_its_weight():
     assert np.allclose(on.hold_wrenches, hold_wrenches(J_ois, c, 1.0, F_int))
     assert on.plant_Lambdas[0] == pytest.approx(1.1 * Lambdas[0])
     assert on.radius(1.0) != loop.radius(1.0)  # the plant's inertia is in the chain
+
+
+def test_without_gravity_the_closed_chain_is_the_loop_without_the_static_load(monkeypatch):
+    """Gravity off in the plant and in every model (no squeeze): the hands hold no load, and the
+    closed chain's slowest mode is the loop's without the static load's terms (-0.34/s at 500
+    Hz, readings two samples old), not the loop's with the weight's (-0.08/s): the terms are
+    the static load's, and nothing else the plant does."""
+    from dataclasses import replace
+
+    from coopctrl import MobileManipulator, load_robot
+    from coopctrl.design import Design, DesignSpec, _follower
+    from coopctrl.ik import solve_grasp_ik
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, scenario_geometry, team_constants
+    from coopctrl.sim import oracle
+    from coopctrl.sim.modes import dominant_modes
+
+    def weightless(robot):
+        model = pin.Model(robot.model)
+        model.gravity = pin.Motion.Zero()
+        return MobileManipulator(model, robot.model.frames[robot.grasp_frame].name,
+                                 name=robot.name, visual_model=robot.visual_model,
+                                 q_home=robot.q_home)  # fmt: skip
+
+    class WeightlessPlant(oracle.ClosedChainPlant):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.model.gravity = pin.Motion.Zero()
+
+    monkeypatch.setattr(oracle, "ClosedChainPlant", WeightlessPlant)
+    dt, delay, k = 2e-3, 2, 0.25
+    cfg = Youbots3DConfig(dt=dt)
+    _box, grasps, guesses, trajectory = scenario_geometry(cfg)
+    robots = [weightless(load_robot("youbot", "leader/")),
+              weightless(load_robot("youbot", "follower/"))]  # fmt: skip
+    team = team_constants(cfg)
+    monkeypatch.setattr(team.object, "_weight", np.zeros(3))  # the controllers' G_o
+    pose = trajectory.pose(0.0)
+    q = [solve_grasp_ik(r, pose * g, x) for r, g, x in zip(robots, grasps, guesses)]
+    spec = DesignSpec(dt=dt, tracking_tolerance=0.02, convergence_time=3.0, delay=delay)
+    rho0 = np.full(6, 0.5)
+    follower = _follower(robots[1], team, 1, rho0, RHO, 1.0, np.full(6, 1e-9), team.c, spec)
+    follower.prepare(0.0, q[1], np.zeros(robots[1].nv))
+    alpha = follower.design_wrench_filter().alpha
+    loop = follower.sampled_loop(dt, alpha)  # its hold wrenches carry the (nominal) weight
+    weighted, unloaded = loop.modes(k)[0], replace(loop, hold_wrenches=None).modes(k)[0]
+    design = Design(team, np.full(6, k), rho0, RHO, 1.0, alpha, 0.0, {}, (), ())
+    fitted = oracle.closed_chain_modes(robots, team, q, pose, design, spec, delay, [alpha] * 2)
+    measured = dominant_modes(fitted)[0]
+    assert measured.rate == pytest.approx(unloaded.rate, abs=0.02)
+    assert measured.frequency == pytest.approx(unloaded.frequency, rel=0.05)
+    assert abs(measured.rate - weighted.rate) > 0.1
