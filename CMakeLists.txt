@@ -22,10 +22,12 @@ execute_process(
 
 # Pinocchio from the pin wheel's prefix (cmeel.prefix: headers, libpinocchio_default with the
 # algorithms instantiated for double, boost.python, which holds pinocchio's Python types) and
-# Eigen's headers from cmeel-eigen in the same prefix; both are build requirements.
+# Eigen's headers from cmeel-eigen in the same prefix; both are build requirements. The prefix
+# is the first on the path that holds both: in a rebuild inside an existing environment the
+# environment's own pin (without Eigen's headers) comes before the build environment's.
 execute_process(
   COMMAND "${Python_EXECUTABLE}" -c
-          "import pathlib, pinocchio; print(pathlib.Path(pinocchio.__file__).resolve().parents[4])"
+          "import pathlib, sys; print(next(str(p) for p in (pathlib.Path(s) / 'cmeel.prefix' for s in sys.path) if (p / 'include/eigen3/Eigen/Core').exists() and (p / 'include/pinocchio').exists()))"
   OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE cmeel_PREFIX RESULT_VARIABLE found_pinocchio)
 if(NOT found_pinocchio EQUAL 0 OR NOT EXISTS "${cmeel_PREFIX}/include/eigen3/Eigen/Core")
   message(FATAL_ERROR "coopctrl's core needs the pin and cmeel-eigen wheels in its build"

@@ -271,8 +271,12 @@ def _cmd_grasp_friction(args) -> int:
 
     overrides = {} if args.duration is None else {"duration": args.duration}
     cfg = load_config(Youbots3DConfig, args.config, defaults=STUDY_DEFAULTS, **overrides)
-    if not args.mu or any(not (0 < mu < 10) for mu in args.mu):
-        raise ConfigurationError(f"--mu: friction coefficients in (0, 10), got {args.mu}")
+    from .friction import MIN_FRICTION
+
+    if not args.mu or any(not (MIN_FRICTION <= mu < 10) for mu in args.mu):
+        raise ConfigurationError(
+            f"--mu: friction coefficients in [{MIN_FRICTION:g}, 10), got {args.mu}"
+        )
     if not 0 <= args.margin < 1:
         raise ConfigurationError(f"--margin: in [0, 1), got {args.margin}")
     if not 0 < args.pad_half_size <= 0.1:

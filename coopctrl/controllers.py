@@ -609,6 +609,7 @@ class CooperativeController(ABC):
         """
         t_own = self._check_time(t)
         terms = self.robot.update(q, v)
+        v = terms.v  # the robot's own copy (native float64, whatever the caller gave)
         j = kern.first_beyond(v, self._v_plausible)
         if j >= 0:
             self.faults.nonfinite += 1

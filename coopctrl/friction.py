@@ -96,7 +96,7 @@ class FrictionPads:
     grip: float | None = None
 
     def __post_init__(self) -> None:
-        positive("mu", self.mu)
+        _check_friction(self.mu)
         positive("half_size", self.half_size)
         positive("thickness", self.thickness)
         if self.grip is not None:
@@ -163,6 +163,13 @@ def pad_axes(u: np.ndarray) -> np.ndarray:
     return np.column_stack([u, t1, np.cross(u, t1)])
 
 
+#: The narrowest friction cone taken (the cone's edges ``-n +- mu t`` must differ by more than
+#: the facet search's 1e-9, also for the QP's margin, which narrows it): below it a pad is
+#: refused, not taken as one that holds anything (at mu = 1e-12 the search found no face, and
+#: the QP returned a zero setpoint).
+MIN_FRICTION = 1e-6
+
+
 class ContactWrenchCone:
     """The wrenches (about the pad's centre, object axes) a pad pressed along ``-u`` can exert.
 
@@ -178,7 +185,7 @@ class ContactWrenchCone:
     """
 
     def __init__(self, u, mu: float, half_size: float) -> None:
-        positive("mu", mu)
+        _check_friction(mu)
         positive("half_size", half_size)
         u = np.asarray(u, dtype=float)
         if u.shape != (3,) or not np.all(np.isfinite(u)) or np.linalg.norm(u) < 1e-9:
@@ -190,10 +197,25 @@ class ContactWrenchCone:
         G = np.array(gens).T
         self.generators = G / np.linalg.norm(G, axis=0)
         self.faces = _cone_faces(self.generators)
+        if self.faces.shape[0] < 6:  # a pointed cone in 6-D has at least six facets
+            raise ConfigurationError(
+                f"the contact wrench cone of mu = {mu!r}, half_size = {half_size!r} has"
+                f" {self.faces.shape[0]} resolved faces: too narrow a pad or cone"
+            )
 
     def contains(self, wrench: np.ndarray, tolerance: float = 1e-9) -> bool:
         """Whether ``wrench`` (6,) is in the cone (each face within ``tolerance`` [N])."""
         return bool(np.max(self.faces @ np.asarray(wrench, dtype=float)) <= tolerance)
+
+
+def _check_friction(mu) -> float:
+    """``mu`` as a float in ``[MIN_FRICTION, inf)``, else :class:`ConfigurationError`."""
+    mu = positive("mu", mu)
+    if mu < MIN_FRICTION:
+        raise ConfigurationError(
+            f"mu must be >= {MIN_FRICTION:g} (a cone narrower has no resolved faces), got {mu!r}"
+        )
+    return mu
 
 
 def _cone_faces(generators: np.ndarray) -> np.ndarray:

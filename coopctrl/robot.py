@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import _kernels as kern
-from ._validation import nonnegative, positive
+from ._validation import measurement, nonnegative, positive
 from .errors import ConfigurationError, DimensionError, NonFiniteInputError, UnknownFrameError
 
 __all__ = ["MobileManipulator", "TaskSpaceTerms"]
@@ -207,19 +207,14 @@ class MobileManipulator:
                 return model.names[j]
         raise DimensionError(f"v_index: in [0, {model.nv}), got {v_index!r}")
 
-    def check_state(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Raise if ``q``/``v`` are not float64 numpy arrays of shapes (nq,), (nv,) or hold
-        NaN/inf."""
-        for name, x, n in (("q", q, self.model.nq), ("v", v, self.model.nv)):
-            if not (isinstance(x, np.ndarray) and x.shape == (n,) and x.dtype == np.float64):
-                got = type(x).__name__
-                if isinstance(x, np.ndarray):
-                    got += f" of shape {x.shape} and dtype {x.dtype}"
-                raise DimensionError(
-                    f"{name} must be a float64 numpy array of shape ({n},), got {got}"
-                )
+    def check_state(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``q``, ``v`` as native float64 arrays of shapes (nq,), (nv,) (the input policy of
+        :func:`coopctrl._validation.measurement`), or raise if they are not, or hold NaN/inf."""
+        q = measurement("q", q, self.model.nq)
+        v = measurement("v", v, self.model.nv)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             raise NonFiniteInputError("q and v must be finite")
+        return q, v
 
     def update(self, q: np.ndarray, v: np.ndarray) -> TaskSpaceTerms:
         """Compute the task-space terms (8) at the grasp frame for the state ``(q, v)``.
@@ -249,8 +244,10 @@ class MobileManipulator:
             and v.shape == self._v_shape
             and q.dtype == _FLOAT
             and v.dtype == _FLOAT
+            and q.dtype.isnative
+            and v.dtype.isnative
         ):
-            self.check_state(q, v)  # raises the DimensionError that says which
+            q, v = self.check_state(q, v)  # converted, or the DimensionError that says which
         status = self._core.update(q, v)
         if status < 0:
             if status == -2:

@@ -36,8 +36,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _kernels as kern
-from ._validation import nonnegative, positive
-from .errors import ConfigurationError, DimensionError
+from ._validation import measurement, nonnegative, positive
+from .errors import ConfigurationError
 
 __all__ = ["SafetyLimits", "Faults", "WristMonitor"]
 
@@ -224,14 +224,9 @@ class WristMonitor:
 
     @staticmethod
     def validated(wrench) -> np.ndarray:
-        """``wrench`` as a float64 array (6,), or :class:`~coopctrl.errors.DimensionError`."""
-        if not (isinstance(wrench, np.ndarray) and wrench.shape == (6,)):
-            shape = getattr(wrench, "shape", None)
-            raise DimensionError(
-                f"wrench must be a numpy array of shape (6,), got {type(wrench).__name__}"
-                + ("" if shape is None else f" of shape {shape}")
-            )
-        return wrench if wrench.dtype == np.float64 else wrench.astype(float)
+        """``wrench`` as a native float64 array (6,) (the input policy of
+        :func:`coopctrl._validation.measurement`), or :class:`~coopctrl.errors.DimensionError`."""
+        return measurement("wrench", wrench, 6)
 
     def classified(self, F: np.ndarray, code: int, t: float):
         """What :meth:`check` returns for the reading ``F`` (validated) whose

@@ -28,7 +28,8 @@ using coopctrl::Vec;
 
 namespace coopctrl_bind {
 
-/// A numpy array of T (0 to 2 dimensions, any strides; writable unless T is const) seen through
+/// A numpy array of T in native byte order (0 to 2 dimensions, any strides; writable unless T
+/// is const) seen through
 /// numpy's C API: a few nanoseconds a crossing, where nanobind's DLPack import of an ndarray
 /// costs a quarter of a microsecond (measured here), and a step passes about forty arrays.
 template <typename T, int TypeNum>
@@ -37,7 +38,10 @@ class NumpyArray {
   bool load(PyObject* o) noexcept {
     if (!PyArray_Check(o)) return false;
     auto* a = reinterpret_cast<PyArrayObject*>(o);
-    if (PyArray_TYPE(a) != TypeNum || PyArray_NDIM(a) > 2) return false;
+    // the type number alone does not say the byte order: a '>f8' array is NPY_DOUBLE too
+    if (PyArray_TYPE(a) != TypeNum || PyArray_NDIM(a) > 2 || !PyArray_ISNOTSWAPPED(a)) {
+      return false;
+    }
     if (!std::is_const_v<T> && !PyArray_ISWRITEABLE(a)) return false;
     ndim_ = PyArray_NDIM(a);
     data_ = static_cast<T*>(PyArray_DATA(a));
@@ -645,7 +649,10 @@ NB_MODULE(_core, m) {
            "v_plausible"_a, "tau_in"_a, "previous"_a, "good"_a, "limit"_a, "filter_state"_a,
            "alpha"_a, "joints"_a.none(), "base_in_object"_a.none(), "q_ref"_a.none(),
            "v_ref"_a.none(), "error"_a.none(), "kp"_a, "kd"_a)
-      .def("step", &ControlStep::step, "t"_a, "q"_a, "v"_a, "wrench"_a, "tau"_a)
+      // None is declined like any other input the compiled step does not take: the Python
+      // path then says what is wrong (nanobind refuses None for a handle unless told)
+      .def("step", &ControlStep::step, "t"_a.none(), "q"_a.none(), "v"_a.none(),
+           "wrench"_a.none(), "tau"_a)
       .def("answer", &ControlStep::answer, "message"_a, "after_step"_a);
   m.def("null_space_torque", [](Array h, Array M, Array v, Array q_error, Array v_ref,
                                 double kp, double kd, Array out) {

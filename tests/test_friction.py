@@ -327,3 +327,25 @@ def test_bad_arguments_name_what_is_allowed():
             FrictionPads(grip=grip)
     with pytest.raises(ConfigurationError, match="centroid"):
         pad_normals([pin.SE3.Identity(), pin.SE3.Identity()])
+
+
+def test_a_cone_too_narrow_to_resolve_is_refused_not_a_zero_setpoint(tmp_path):
+    """mu = 1e-12: the facet search found no face and the QP returned a zero setpoint (grip 0 N)
+    as a solution; the cone, the pads and the command now refuse it, naming the bound."""
+    import subprocess
+    import sys
+
+    from coopctrl import ContactWrenchCone, FrictionPads
+    from coopctrl.friction import MIN_FRICTION
+
+    for mu in (1e-12, 0.5 * MIN_FRICTION):
+        with pytest.raises(ConfigurationError, match="mu must be >= 1e-06"):
+            ContactWrenchCone(np.array([1.0, 0.0, 0.0]), mu, 0.02)
+        with pytest.raises(ConfigurationError, match="mu must be >= 1e-06"):
+            FrictionPads(mu=mu)
+    assert ContactWrenchCone(np.array([1.0, 0.0, 0.0]), MIN_FRICTION, 0.02).faces.shape[0] >= 6
+    command = [sys.executable, "-m", "coopctrl.cli", "grasp-friction", "--out",
+               str(tmp_path / "out"), "--mu", "1e-12"]  # fmt: skip
+    run = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and run.stderr.count("\n") == 1 and "--mu" in run.stderr
+    assert not (tmp_path / "out").exists()
