@@ -200,7 +200,7 @@ def test_robot_update_names_a_bad_state():
     with pytest.raises(coopctrl.NonFiniteInputError, match="finite"):
         robot.update(q, np.zeros(robot.nv))
     with pytest.raises(
-        coopctrl.DimensionError, match="q must be a float64 numpy array of shape \\(8,\\), got list"
+        coopctrl.DimensionError, match=r"q must be a numpy array of shape \(8,\) of real.* got list"
     ):
         robot.update(robot.q_home.tolist(), np.zeros(robot.nv))
     with pytest.raises(coopctrl.DimensionError, match=r"shape \(8,\)"):

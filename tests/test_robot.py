@@ -222,7 +222,7 @@ def test_bad_input():
     with pytest.raises(UnknownFrameError, match="frames: universe"):
         MobileManipulator(robot.model, "hand")
     q, v = robot.q_home.copy(), np.zeros(robot.nv)
-    with pytest.raises(DimensionError, match=r"q must be a float64 numpy array of shape \(8,\)"):
+    with pytest.raises(DimensionError, match=r"q must be a numpy array of shape \(8,\)"):
         robot.update(q[:5], v)
     with pytest.raises(DimensionError):
         robot.update(q, np.zeros(3))

@@ -188,7 +188,7 @@ def test_bad_shapes_types_and_magnitudes_name_the_argument():
         ((t, q.reshape(-1, 1), v, F[0]), DimensionError, r"q must be .* shape \(8,\)"),
         ((t, q.tolist(), v, F[0]), DimensionError, "q must be .* got list"),
         ((t, q, v.reshape(-1, 1), F[0]), DimensionError, r"v must be .* shape \(8,\)"),
-        ((t, q, v.astype(np.float32), F[0]), DimensionError, "v must be .* dtype float32"),
+        ((t, q, v.astype(np.complex128), F[0]), DimensionError, "v must be .* dtype complex128"),
         ((t, q, v, F[0].reshape(6, 1)), DimensionError, r"wrench must be .* shape \(6,\)"),
         ((t, q, v, list(F[0])), DimensionError, "wrench must be .* got list"),
         ((t, q, np.full(8, 1e160), F[0]), NonFiniteInputError, "beyond 100 x its velocity"),
