@@ -233,6 +233,16 @@ class ObjectFollowingPosture(NullSpaceTask):
         return tau_in
 
 
+@dataclass(frozen=True)
+class _View:
+    """Where a view of one of a controller's buffers lies in it (a copy's bookkeeping)."""
+
+    buffer: str
+    offset: int  # bytes from the buffer's start
+    shape: tuple
+    strides: tuple
+
+
 SENSING_MODES = ("sampled", "instantaneous")
 # the clock buffer's fields (kern.CLOCK_LAYOUT)
 _T_LAST, _OFFSET, _LONGEST, _T0, _PEAK = (
@@ -284,6 +294,10 @@ class CooperativeController(ABC):
     * **clock, sensor and output guards** (:class:`~coopctrl.safety.SafetyLimits`): a refused
       call raises and leaves the controller as it was; sensor faults are ridden through or end
       in the safe mode; a returned torque is always finite.
+
+    ``copy.deepcopy`` and pickle give a controller that steps bit-equal to this one from then
+    on. A controller is not thread-safe: one thread steps it (two threads stepping one
+    controller can both be accepted at the same time ``t``).
 
     Args:
         robot: this robot's model (its controller believes these parameters).
@@ -416,6 +430,49 @@ class CooperativeController(ABC):
         self._period_given = period is not None
         if period is not None:
             self._set_period(positive("period", period))
+
+    #: The buffers the compiled kernels read and write; many attributes are views of them.
+    _BUFFERS = ("_step", "_estimate", "_constants", "_clock")
+
+    def __getstate__(self) -> dict:
+        """Copied and pickled with its buffers and, for each view of one, where it lies in it
+        (a copy of a view would be an array of its own, which the kernels would not write);
+        the compiled step is not copied but built again (:meth:`__setstate__`)."""
+        state = dict(self.__dict__)
+        owners = {name: state[name] for name in self._BUFFERS if name in state}
+        state["_compiled_step"] = state["_compiled_key"] = state["_compiled_built"] = None
+
+        def where(x):
+            if not isinstance(x, np.ndarray) or x.base is None:
+                return None
+            for name, buffer in owners.items():
+                if x is not buffer and np.shares_memory(x, buffer):
+                    start = buffer.__array_interface__["data"][0]
+                    offset = x.__array_interface__["data"][0] - start
+                    return _View(name, offset, x.shape, x.strides)
+            return None
+
+        for key, value in state.items():
+            if isinstance(value, tuple):
+                marked = tuple(where(x) or x for x in value)
+                state[key] = marked if any(isinstance(x, _View) for x in marked) else value
+            else:
+                state[key] = where(value) or value
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        def view(x):
+            if not isinstance(x, _View):
+                return x
+            buffer = state[x.buffer]
+            return np.lib.stride_tricks.as_strided(
+                buffer.reshape(-1)[x.offset // buffer.itemsize :], x.shape, x.strides
+            )
+
+        for key, value in state.items():
+            state[key] = tuple(view(x) for x in value) if isinstance(value, tuple) else view(value)
+        self.__dict__.update(state)
+        self._refresh_compiled_step()
 
     @property
     def null_space(self) -> NullSpaceTask:

@@ -598,3 +598,39 @@ def test_a_robot_processs_compiled_answer_is_its_step_packed_as_the_protocol_say
     assert leader._answer_message(message, float(n)) is None  # not after the last step
     assert leader._answer_message(message[:-8], n - 1.0) is None  # another size
     assert np.array_equal(leader._clock, before, equal_nan=True) and leader.compiled_steps == n - 1
+
+
+@pytest.mark.parametrize("at", [0, 1, 2, 9, 120])
+def test_a_copied_or_pickled_controller_steps_bit_equal_to_its_original(at):
+    """deepcopy and pickle at any point of a controller's life (before its first step, after
+    one, two, during a dropout, mid-run): from then on, with the same inputs, both copies give
+    the original's torques to the bit, compiled steps included (the views of the kernels'
+    buffers rebuilt; before, a copy made before the first step failed with LinAlgError and one
+    made later differed by 7e-7 N m or could not be pickled)."""
+    import copy
+    import pickle
+
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
+
+    cfg = Youbots3DConfig(duration=2.0, hold=0.3, segment=1.5, travel_x=0.3)
+    setup = build(cfg, "exact")
+    plant, originals = setup.plant, setup.controllers
+    F = plant.last_wrenches.copy()
+    copies = None
+    for k in range(at + 120):
+        if k == at:
+            copies = [copy.deepcopy(originals), [pickle.loads(pickle.dumps(c)) for c in originals]]
+        reading = F.copy()
+        if 8 <= k <= 10:
+            reading[1] = np.nan  # a dropout on the follower's sensor
+        taus = []
+        for i, c in enumerate(originals):
+            q, v = plant.robot_state(i)
+            taus.append(c.step(k * cfg.dt, q, v, reading[i]))
+            for twins in copies or ():
+                assert np.array_equal(twins[i].step(k * cfg.dt, q, v, reading[i]), taus[i]), k
+        F = plant.step(taus)
+    assert all(c.compiled_steps > 0 for twins in copies for c in twins)
+    # the copies carry the counts they were made with, and count the same from then on
+    assert all(twins[1].faults == originals[1].faults for twins in copies)
+    assert originals[1].faults.dropouts == 3
