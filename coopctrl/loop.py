@@ -357,15 +357,17 @@ class SampledLoop:
         direction = np.broadcast_to(np.asarray(k, dtype=float), (6,))
         if not np.all(direction > 0.0):
             raise ConfigurationError(f"k must be > 0 on every axis, got {direction}")
+        if replace(self, followers=()).radius(direction) >= 1.0:  # the filter and D, K alone
+            raise ConfigurationError(
+                "the sampled loop is unstable for any estimator gain: the wrench filter or"
+                f" the impedance gains (D, K) do not hold at dt = {self.dt:g} s, delay ="
+                f" {self.delay} samples"
+            )
         lo = 1.0
-        while self.radius(lo * direction) >= 1.0:
+        while self.radius(lo * direction) >= 1.0:  # stable near k = 0 (the estimates slow)
             lo *= 0.1
-            if lo < 1e-6:
-                raise ConfigurationError(
-                    "the sampled loop is unstable for any estimator gain: the wrench filter or"
-                    f" the impedance gains (D, K) do not hold at dt = {self.dt:g} s, delay ="
-                    f" {self.delay} samples"
-                )
+            if lo < 1e-300:
+                raise ConfigurationError("the sampled loop is unstable at every estimator gain")
         hi = 2.0 * lo
         while self.radius(hi * direction) < 1.0:
             lo, hi = hi, 2.0 * hi

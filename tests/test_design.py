@@ -135,6 +135,7 @@ def test_designs_of_every_scenario_hold_on_both_plants(tmp_path, scenario):
         defaults = HETEROGENEOUS_DEFAULTS if scenario == "heterogeneous" else None
         assert load_config(TeamConfig, path, defaults=defaults) == study.config
     assert study.command() in study.config_toml()
+    assert "--out DIR" in study.command()  # the command runs as written
 
 
 def test_a_spec_that_cannot_be_met_is_refused_with_the_best_value(tmp_path):
@@ -215,6 +216,21 @@ squeeze = 40.0
             'scenario = "heterogeneous"\ndt = 0.001\ntracking_tolerance = 0.005\n'
             "convergence_time = 3.0\ndelay = 2",
             "delay: the heterogeneous scenario reads one sample late",
+        ),
+        (  # overflowed to a LinAlgError, exit 1, three lines
+            'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0\nrho0 = 1e300",
+            "rho0: must be in (0, 10]",
+        ),
+        (  # blamed the wrench filter or D, K
+            'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 1e-9\n'
+            "convergence_time = 3.0",
+            "tracking_tolerance: the trajectory needs k >=",
+        ),
+        (
+            'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0\nmodel_error = 0.6",
+            "model_error: must be in [0, 0.5)",
         ),
     ],
 )

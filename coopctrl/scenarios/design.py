@@ -70,7 +70,8 @@ class DesignKeys:
                         lambda x: 1 <= x <= MAX_DELAY, f"in [1, {MAX_DELAY}]")  # fmt: skip
     robots: int = option(3, "team: the number of robots (2 to 6; run it with coopctrl team"
                          " --robots N)", lambda x: 2 <= x <= 6, "in [2, 6]")  # fmt: skip
-    rho0: float = option(0.5, "rho(0) on every axis [m, rad]", positive, "> 0")
+    rho0: float = option(0.5, "rho(0) on every axis [m, rad]", lambda x: 0 < x <= 10,
+                         "in (0, 10]")  # fmt: skip
     effort_allowance: float = option(
         0.1, "predicted peak effort = inverse dynamics x (1 + this)",
         lambda x: 0 <= x < 10, "in [0, 10)",
@@ -271,10 +272,11 @@ class DesignStudy:
     def verify_duration(self) -> float:
         """The simulated time of each verifying run [s]: the path, then a still hold of
         ``verify_hold`` and at least long enough for the slowest certified mode to decay by
-        ``e^-3`` (``3/|rate|``)."""
+        ``e^-3`` (``3/|rate|``), and ``verify_hold`` past the convergence time."""
         rate = self.design.certificate["modes"]["slowest"]["rate"]
         end = self.design.certificate["spec"]["path_end"]
-        return end + max(self.keys.verify_hold, 3.0 / abs(rate)) + 2.0
+        hold = end + max(self.keys.verify_hold, 3.0 / abs(rate)) + 2.0
+        return max(hold, self.keys.convergence_time + self.keys.verify_hold)
 
     def verify(self, progress=None) -> dict:
         """Run the designed team (exact model) on every engine for :meth:`verify_duration`:
@@ -368,7 +370,7 @@ class DesignStudy:
             return f"coopctrl team --robots {k.robots} --config config.toml --out DIR"
         if k.scenario == "youbots-3d" and _verified_delay(k) > 1:
             return (f"coopctrl team-processes youbots-3d --delay {_verified_delay(k)} --config"
-                    " config.toml")  # fmt: skip
+                    " config.toml --out DIR")  # fmt: skip
         return f"coopctrl {k.scenario} --config config.toml --out DIR"
 
     def write(self, out_dir) -> list[Path]:
