@@ -7,7 +7,8 @@ motion (:mod:`coopctrl.sim.modes`). :func:`closed_chain_oracle` is the form
 :func:`~coopctrl.design.design_team` takes (``oracle=``), which compares the slowest with the
 linearised loop's (:class:`~coopctrl.loop.SampledLoop`) and refuses the design when they
 disagree. It identifies the closed-loop step's modes from its free response, not by finite
-differences of the step: that would need every controller's and sensor's state copied and set.
+differences of the step (tried: perturbations off the grasp constraints meet the stiff
+Baumgarte correction and the sensor checks, docs/design.md).
 """
 
 from __future__ import annotations
