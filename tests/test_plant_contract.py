@@ -180,3 +180,26 @@ def test_the_brake_stops_a_moving_team_on_every_engine(engine):
         assert plant.grasp_error() < 1e-3
     assert np.linalg.norm(plant.object_twist()[:3]) < 0.02 * moving
     assert max(np.abs(plant.robot_state(i)[1]).max() for i in range(2)) < 0.02
+
+
+@pytest.mark.parametrize("engine", ["pinocchio", "mujoco", "mujoco-grippers"])
+def test_a_plant_not_placed_answers_no_query(engine):
+    """Before initial_state a plant's state is no grasp (a neutral pose): its queries are
+    refused as its step is (wrenches_for answered up to 6e10 N there), and answered once
+    placed."""
+    plant, pose, guesses = _plant(engine)
+    zero = [np.zeros(r.nv) for r in plant.robots]
+    queries = {
+        "robot_state": lambda: plant.robot_state(0),
+        "object_pose": plant.object_pose,
+        "object_twist": plant.object_twist,
+        "grasp_error": plant.grasp_error,
+        "wrenches_for": lambda: plant.wrenches_for(zero),
+        "step": lambda: plant.step(zero),
+    }
+    for name, query in queries.items():
+        with pytest.raises(ConfigurationError, match=f"{name}: the plant is not placed yet"):
+            query()
+    plant.initial_state(pose, guesses)
+    for query in queries.values():
+        query()

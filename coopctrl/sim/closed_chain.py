@@ -190,8 +190,8 @@ class ClosedChainPlant(Plant):
                 f" {v.shape}"
             )
         self.q[:], self.v[:] = q, v
-        self.last_wrenches = self.hold_wrenches()
         self._placed = True
+        self.last_wrenches = self.hold_wrenches()
 
     def set_configuration(self, q_robots, object_pose: pin.SE3) -> None:
         """Every robot's ``q_i`` and the object's pose, at rest."""
@@ -203,16 +203,19 @@ class ClosedChainPlant(Plant):
 
     def robot_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Robot ``i``'s own joint state ``(q_i, v_i)`` (copies): what its encoders give."""
+        self._require_placed("robot_state")
         i = self._index(i)
         return self.q[self._q_slices[i]].copy(), self.v[self._v_slices[i]].copy()
 
     def object_pose(self) -> pin.SE3:
         """The object's CoM pose."""
+        self._require_placed("object_pose")
         x = self.q[self._q_obj]
         return pin.SE3(pin.Quaternion(x[6], x[3], x[4], x[5]).matrix(), x[:3].copy())
 
     def object_twist(self) -> np.ndarray:
         """The object's twist ``[v; w]`` (6,), world axes."""
+        self._require_placed("object_twist")
         R = self.object_pose().rotation
         v = self.v[self._v_obj]
         return np.concatenate([R @ v[:3], R @ v[3:]])
@@ -243,6 +246,7 @@ class ClosedChainPlant(Plant):
 
     def wrenches_for(self, torques) -> np.ndarray:
         """``F_i`` (N, 6) at the current state with these torques, without stepping."""
+        self._require_placed("wrenches_for")
         self.accelerations(self.full_torque(torques))
         return self.wrenches()
 
@@ -257,6 +261,7 @@ class ClosedChainPlant(Plant):
 
     def grasp_error(self) -> float:
         """Largest grasp position error [m] at the current configuration."""
+        self._require_placed("grasp_error")
         pin.framesForwardKinematics(self.model, self.data, self.q)
         T_o = self.object_pose()
         worst = 0.0

@@ -487,13 +487,14 @@ class MujocoPlant(Plant):
         d.qpos[self._obj_q : self._obj_q + 3] = object_pose.translation
         d.qpos[self._obj_q + 3 : self._obj_q + 7] = _quat_wxyz(object_pose.rotation)
         self._mj.mj_forward(self.model, d)
+        self._placed = True
         if self.grasp == "contact" and self.pads.grip is not None:
             self._close_fingers()
         self.last_wrenches = self.hold_wrenches()
-        self._placed = True
 
     def robot_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Robot ``i``'s ``(q_i, v_i)`` (copies) in its model's layout."""
+        self._require_placed("robot_state")
         i = self._index(i)
         robot, d = self.robots[i], self.data
         q = np.empty(robot.nq)
@@ -509,11 +510,13 @@ class MujocoPlant(Plant):
 
     def object_pose(self) -> pin.SE3:
         """The object's CoM pose."""
+        self._require_placed("object_pose")
         x = self.data.qpos[self._obj_q : self._obj_q + 7]
         return pin.SE3(pin.Quaternion(x[3], x[4], x[5], x[6]).matrix(), x[:3].copy())
 
     def object_twist(self) -> np.ndarray:
         """``[v; w]`` (6,), world axes (MuJoCo's free joint: linear world, angular body)."""
+        self._require_placed("object_twist")
         v = self.data.qvel[self._obj_v : self._obj_v + 6]
         R = self.object_pose().rotation
         return np.concatenate([v[:3], R @ v[3:]])
@@ -521,6 +524,7 @@ class MujocoPlant(Plant):
     def grasp_error(self) -> float:
         """Largest distance [m] between a grasp site and its site on the object (the welds'
         compliance and drift) at the last evaluation."""
+        self._require_placed("grasp_error")
         x = self.data.site_xpos
         return float(
             max(np.linalg.norm(x[a] - x[b]) for a, b in zip(self._grasp_sites, self._object_sites))
@@ -569,6 +573,7 @@ class MujocoPlant(Plant):
 
     def wrenches_for(self, torques) -> np.ndarray:
         """``F_i`` (N, 6) at the current state with these torques, without stepping."""
+        self._require_placed("wrenches_for")
         self.data.qfrc_applied[: self._limit.size] = self.full_torque(torques)
         self._mj.mj_forward(self.model, self.data)
         return self._grasp_wrenches()

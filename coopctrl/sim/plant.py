@@ -192,6 +192,13 @@ class Plant(ABC):
         raise NotImplementedError(f"{type(self).__name__} cannot evaluate wrenches unstepped")
 
     # -- shared ------------------------------------------------------------------------------
+    def _require_placed(self, what: str) -> None:
+        """Refuse a query or a step of a plant not placed yet (its state is no grasp)."""
+        if not self._placed:
+            raise ConfigurationError(
+                f"{what}: the plant is not placed yet; call initial_state (or set_configuration)"
+            )
+
     def step(self, torques) -> np.ndarray:
         """Advance one ``dt`` with each robot's torques (held over the step); effort limits are
         applied and counted.
@@ -199,10 +206,7 @@ class Plant(ABC):
         Returns:
             The true ``F_i`` (N, 6) of this step (also :attr:`last_wrenches`).
         """
-        if not self._placed:
-            raise ConfigurationError(
-                "step: the plant is not placed yet; call initial_state (or set_configuration)"
-            )
+        self._require_placed("step")
         tau = Plant.full_torque(self, torques)  # the robots' (a plant may add its own dofs)
         peak, over = kern.effort_limits(tau, self._limit, self.clip_efforts)
         self.peak_effort_ratio = max(self.peak_effort_ratio, peak)
