@@ -469,16 +469,31 @@ class _Estimator:
         return [(t, d, loop) for t, d, who, loop in self.loops if who == "team"]
 
 
+#: The specification's key of each axis group's tolerance.
+_TOLERANCE_KEYS = ("tracking_tolerance", "tracking_tolerance_orientation")
+
+
 class _UnreachableError(Exception):
-    """A tolerance the design cannot reach (what limits it)."""
+    """A tolerance the design cannot reach (what limits it; ``group``: which tolerance binds,
+    0 position, 1 orientation)."""
+
+    def __init__(self, message: str, group: int) -> None:
+        super().__init__(message)
+        self.group = group
 
 
-def _best_tolerance(attempt, tol: np.ndarray, largest: float) -> np.ndarray | None:
-    """The smallest multiple of ``tol`` (to 2 %) that ``attempt`` reaches, up to ``largest``."""
+def _best_tolerance(attempt, tol: np.ndarray, largest: float, group) -> np.ndarray | None:
+    """``tol`` with the smallest multiple (to 2 %) of its entries ``group`` (an index or a
+    slice) that ``attempt`` reaches, up to ``largest``; the other tolerance as given."""
+
+    def scaled(factor: float) -> np.ndarray:
+        out = np.array(tol, dtype=float)
+        out[group] *= factor
+        return out
 
     def reaches(factor: float) -> bool:
         try:
-            attempt(tol * factor)
+            attempt(scaled(factor))
         except (_UnreachableError, ConfigurationError):
             return False
         return True
@@ -489,7 +504,7 @@ def _best_tolerance(attempt, tol: np.ndarray, largest: float) -> np.ndarray | No
     while hi / lo > 1.02:
         mid = math.sqrt(lo * hi)
         lo, hi = (lo, mid) if reaches(mid) else (mid, hi)
-    return tol * hi
+    return scaled(hi)
 
 
 def _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models=(),
@@ -559,7 +574,8 @@ def _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models=(
         raise _UnreachableError(
             f"the trajectory needs k >= {k_xi[0]:.4g} to keep |e/rho| <= {XI_TARGET} (Theorem"
             f" 2), the sampled loop accepts at most {k_max[0]:.4g} (its edge: the {who_edge}"
-            f" loop at t = {t_edge:.2f} s, readings {d_edge} samples old)"
+            f" loop at t = {t_edge:.2f} s, readings {d_edge} samples old)",
+            int(np.argmax(U)),  # the group whose drive asks the gain
         )
     sigma = min(max(1.0, 0.5 * sigma_edge), STABLE_GAIN_MARGIN * sigma_edge)
     return _Estimator(sigma * direction, s, U, k_xi, direction, sigma, sigma_edge, edges,
@@ -672,7 +688,8 @@ def design_team(
             if np.any(room <= 0.0):
                 raise _UnreachableError(
                     f"the sampled loop alone lags {lag[0]:.3g} m / {lag[1]:.3g} rad behind the"
-                    " weighted references along this path"
+                    " weighted references along this path",
+                    int(np.argmin(room)),
                 )
             rho_inf_g = room / (a_track * math.sqrt(3.0))
             drive = speed + lag_rate / w[0]
@@ -686,13 +703,22 @@ def design_team(
         rho_inf_g, est, lag, lag_rate = attempt(tol)
     except _UnreachableError as exc:
         # the search ends where rho_inf would reach 0.9 rho0
-        largest = float(np.min(0.9 * spec.rho0 * a_track * math.sqrt(3.0) / tol))
-        best = _best_tolerance(attempt, tol, largest)
-        reachable = (f"none with rho0 = {spec.rho0:g} (raise it)" if best is None
-                     else f"about {best[0]:.3g} m / {best[1]:.3g} rad")  # fmt: skip
+        # the binding tolerance alone, or (the orientation's following the position's, or
+        # that alone reaching nothing) both by one factor; the search ends where rho_inf
+        # would reach 0.9 rho0
+        group, limit = exc.group, 0.9 * spec.rho0 * a_track * math.sqrt(3.0)
+        best = None
+        if spec.tracking_tolerance_orientation is not None:
+            best = _best_tolerance(attempt, tol, float(limit / tol[group]), group)
+        if best is None:
+            best = _best_tolerance(attempt, tol, float(np.min(limit / tol)), slice(None))
+            what = None if best is None else f"about {best[0]:.3g} m / {best[1]:.3g} rad"
+        else:
+            what = f"about {best[group]:.3g} {('m', 'rad')[group]}"
+        reachable = what or f"none with rho0 = {spec.rho0:g} (raise it)"
         raise ConfigurationError(
-            f"tracking_tolerance: {exc} (dt = {spec.dt:g} s, delay = {spec.delay}); the best"
-            f" achievable tolerance is {reachable} (or a shorter dt, a slower or"
+            f"{_TOLERANCE_KEYS[exc.group]}: {exc} (dt = {spec.dt:g} s, delay = {spec.delay}); the"
+            f" best achievable tolerance is {reachable} (or a shorter dt, a slower or"
             " shorter-converging spec)"
         ) from None
     k, s, flt, sigma, sigma_edge = est.k, est.s, est.flt, est.sigma, est.edge

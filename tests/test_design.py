@@ -372,3 +372,26 @@ segment = 1.8
     with pytest.raises(ConfigurationError, match=r"effort: robot \d's joint \S+arm_joint_4 needs"
                        r" 1\.0\d of its limit"):  # fmt: skip
         run_design(keys, cfg)
+
+
+def test_an_orientation_tolerance_that_binds_is_named_with_its_best_value(tmp_path):
+    """A loose position and a tight orientation tolerance: the refusal names the orientation's
+    key (it named tracking_tolerance) and its best achievable value in rad, which designs."""
+    keys, cfg = read_spec(
+        _spec(
+            tmp_path,
+            """
+scenario = "youbots-3d"
+dt = 0.001
+tracking_tolerance = 0.05
+tracking_tolerance_orientation = 0.0005
+convergence_time = 3.0
+""",
+        )
+    )
+    with pytest.raises(ConfigurationError, match=r"^tracking_tolerance_orientation: ") as err:
+        run_design(keys, cfg)
+    best = float(re.search(r"best achievable tolerance is about ([0-9.e-]+) rad", str(err.value))
+                 .group(1))  # fmt: skip
+    study = run_design(dataclasses.replace(keys, tracking_tolerance_orientation=best * 1.02), cfg)
+    assert study.design.certificate["spec"]["tracking_tolerance_orientation"] == best * 1.02
