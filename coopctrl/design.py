@@ -20,7 +20,10 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    and its slowest mode fitted; the design is refused when it is more than
    :data:`ORACLE_TOLERANCE` from the model's.
    A path whose grasp inverse kinematics comes within ``joint_margin`` of a joint's limit is
-   refused (:func:`check_joint_limits`).
+   refused (:func:`check_joint_limits`). With ``model_error`` or ``payload_error`` the team's
+   loop on each plant of the set (:func:`model_set`, :meth:`~coopctrl.loop.SampledLoop.
+   on_plant`) enters the edge, and each plant's disturbance along the path (what it leaves of
+   the compensated terms, :meth:`~coopctrl.loop.SampledLoop.disturbance_matrix`) the lag.
 2. **The paper's bounds for that choice.** Theorem 2 with (29)-(30): with ``U_j`` bounding
    ``|xd_dl_j| + 3 |dDelta_j/dt|/(c_l + 1) + |xi_j rhod_j|`` (the trajectory's speed, the
    sampled loop's lag rate over ``w_l`` as (26) has it, plus ``s (rho_0 - rho_inf)``; the
