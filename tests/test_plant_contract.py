@@ -203,3 +203,21 @@ def test_a_plant_not_placed_answers_no_query(engine):
     plant.initial_state(pose, guesses)
     for query in queries.values():
         query()
+
+
+def test_the_closed_chain_state_is_read_only_and_set_through_set_state():
+    """``plant.q = new`` replaced the array the compiled step writes and desynchronised the
+    plant silently; q and v are read-only views now, set with set_state."""
+    plant, pose, guesses = _plant("pinocchio")
+    plant.initial_state(pose, guesses)
+    q = plant.q.copy()
+    with pytest.raises(ConfigurationError, match="set_state"):
+        plant.q = q
+    with pytest.raises(ConfigurationError, match="set_state"):
+        plant.v = np.zeros(plant.model.nv)
+    with pytest.raises(ValueError, match="read-only"):
+        plant.q[0] = 1.0
+    plant.step([np.zeros(r.nv) for r in plant.robots])
+    assert not np.array_equal(plant.q, q) or np.any(plant.v)  # the view follows the plant
+    plant.set_state(q)
+    assert np.array_equal(plant.q, q) and not np.any(plant.v)

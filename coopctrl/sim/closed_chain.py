@@ -169,16 +169,39 @@ class ClosedChainPlant(Plant):
         self._prox = pin.ProximalSettings(1e-12, 1e-12, 1e-8, 20)
         # the state, written in place by the compiled step (constraintDynamics, the grasps'
         # wrenches, the semi-implicit Euler step in one call on this model and data)
-        self.q, self.v, self._a = np.zeros(model.nq), np.zeros(model.nv), np.zeros(model.nv)
+        self._q, self._v, self._a = np.zeros(model.nq), np.zeros(model.nv), np.zeros(model.nv)
         self._wrenches = np.zeros((self.n_robots, 6))  # of the last evaluation
         self._dynamics = kern.ClosedChainDynamics(
             model, self.data, self.constraint_models, self.constraint_datas, self._prox,
-            self.q, self.v, self._a,
+            self._q, self._v, self._a,
         )  # fmt: skip
         self.set_state(pin.neutral(model))
         self._placed = False  # a neutral pose is not a grasp: initial_state places the team
 
     # -- state -------------------------------------------------------------------------------
+    @property
+    def q(self) -> np.ndarray:
+        """The whole configuration (nq,) of :attr:`model`, read-only (the compiled step writes
+        it in place): set it with :meth:`set_state`."""
+        view = self._q.view()
+        view.flags.writeable = False
+        return view
+
+    @q.setter
+    def q(self, value) -> None:
+        raise ConfigurationError("q: the plant's state is set with set_state(q, v)")
+
+    @property
+    def v(self) -> np.ndarray:
+        """The whole velocity (nv,) of :attr:`model`, read-only: set it with :meth:`set_state`."""
+        view = self._v.view()
+        view.flags.writeable = False
+        return view
+
+    @v.setter
+    def v(self, value) -> None:
+        raise ConfigurationError("v: the plant's state is set with set_state(q, v)")
+
     def set_state(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
         """Set the whole state (nq,), (nv,) of :attr:`model`; :attr:`last_wrenches` become the
         still hold's (:meth:`hold_wrenches`)."""
@@ -189,7 +212,7 @@ class ClosedChainPlant(Plant):
                 f"q, v must have shapes ({self.model.nq},), ({self.model.nv},), got {q.shape},"
                 f" {v.shape}"
             )
-        self.q[:], self.v[:] = q, v
+        self._q[:], self._v[:] = q, v
         self._placed = True
         self.last_wrenches = self.hold_wrenches()
 
@@ -205,24 +228,24 @@ class ClosedChainPlant(Plant):
         """Robot ``i``'s own joint state ``(q_i, v_i)`` (copies): what its encoders give."""
         self._require_placed("robot_state")
         i = self._index(i)
-        return self.q[self._q_slices[i]].copy(), self.v[self._v_slices[i]].copy()
+        return self._q[self._q_slices[i]].copy(), self._v[self._v_slices[i]].copy()
 
     def object_pose(self) -> pin.SE3:
         """The object's CoM pose."""
         self._require_placed("object_pose")
-        x = self.q[self._q_obj]
+        x = self._q[self._q_obj]
         return pin.SE3(pin.Quaternion(x[6], x[3], x[4], x[5]).matrix(), x[:3].copy())
 
     def object_twist(self) -> np.ndarray:
         """The object's twist ``[v; w]`` (6,), world axes."""
         self._require_placed("object_twist")
         R = self.object_pose().rotation
-        v = self.v[self._v_obj]
+        v = self._v[self._v_obj]
         return np.concatenate([R @ v[:3], R @ v[3:]])
 
     def scene_configuration(self) -> np.ndarray:
         """The current configuration of :meth:`scene` (this plant's own ``q``)."""
-        return self.q.copy()
+        return self._q.copy()
 
     # -- dynamics ----------------------------------------------------------------------------
     def full_torque(self, torques) -> np.ndarray:
@@ -262,7 +285,7 @@ class ClosedChainPlant(Plant):
     def grasp_error(self) -> float:
         """Largest grasp position error [m] at the current configuration."""
         self._require_placed("grasp_error")
-        pin.framesForwardKinematics(self.model, self.data, self.q)
+        pin.framesForwardKinematics(self.model, self.data, self._q)
         T_o = self.object_pose()
         worst = 0.0
         for frame, grasp in zip(self._grasp_frames, self.grasps):
