@@ -940,7 +940,11 @@ class CooperativeController(ABC):
         compiled = self._compiled_step
         if compiled is not None:  # a regular step in one compiled call (else the Python path)
             tau = np.empty(self._nv)
-            if compiled.step(t, q, v, wrench, tau) == 0:
+            try:
+                taken = compiled.step(t, q, v, wrench, tau)
+            except ValueError as exc:  # the core's check: the model or data changed under it
+                raise ConfigurationError(f"{self.robot.name}: {exc}") from None
+            if taken == 0:
                 self._compiled_step_taken(self._clock.item(_T_LAST))
                 return tau
         self.prepare(t, q, v)

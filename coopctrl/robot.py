@@ -235,6 +235,7 @@ class MobileManipulator:
 
         Raises:
             DimensionError: wrong sizes. NonFiniteInputError: NaN or inf in ``q`` or ``v``.
+            ConfigurationError: the model or its data changed after this robot was built.
         """
         t = self.terms
         if not (
@@ -248,7 +249,10 @@ class MobileManipulator:
             and v.dtype.isnative
         ):
             q, v = self.check_state(q, v)  # converted, or the DimensionError that says which
-        status = self._core.update(q, v)
+        try:
+            status = self._core.update(q, v)
+        except ValueError as exc:  # the core's check: the model or data changed since built
+            raise ConfigurationError(f"{self.name}: {exc}") from None
         if status < 0:
             if status == -2:
                 raise NonFiniteInputError("q and v must be finite")

@@ -19,6 +19,27 @@ struct PinocchioRobot::Impl {
   pinocchio::Data* data;
   pinocchio::FrameIndex frame;
   pinocchio::Data::Matrix6x J;
+  // the model's sizes when the robot was built: a model or data changed under the core since
+  // is refused before Pinocchio writes out of bounds (a resized data.M crashed the process)
+  Index nq, nv;
+  std::size_t njoints, nframes;
+
+  void check() const {
+    const auto& m = *model;
+    const auto& d = *data;
+    if (m.nq != nq || m.nv != nv || m.joints.size() != njoints || m.frames.size() != nframes) {
+      throw std::invalid_argument(
+          "model: changed after the robot was built (joints, frames or sizes); build a new"
+          " MobileManipulator from it");
+    }
+    if (d.M.rows() != nv || d.M.cols() != nv || d.nle.size() != nv || d.g.size() != nv ||
+        d.J.cols() != nv || d.dJ.cols() != nv || d.oMf.size() != nframes ||
+        d.oMi.size() != njoints || d.joints.size() != njoints) {
+      throw std::invalid_argument(
+          "data: resized after the robot was built; build a new MobileManipulator (or keep"
+          " its data as Pinocchio made it)");
+    }
+  }
 };
 
 PinocchioRobot::PinocchioRobot(PyObject* model, PyObject* data, Index frame)
@@ -34,6 +55,10 @@ PinocchioRobot::PinocchioRobot(PyObject* model, PyObject* data, Index frame)
   }
   impl_->frame = static_cast<pinocchio::FrameIndex>(frame);
   impl_->J = pinocchio::Data::Matrix6x::Zero(6, m.nv);
+  impl_->nq = m.nq;
+  impl_->nv = m.nv;
+  impl_->njoints = m.joints.size();
+  impl_->nframes = m.frames.size();
 }
 
 PinocchioRobot::~PinocchioRobot() = default;
@@ -43,6 +68,7 @@ Index PinocchioRobot::nv() const { return impl_->model->nv; }
 
 void PinocchioRobot::compute_terms(const double* q, const double* v, const Mat& J,
                                    const Vec& dJv) {
+  impl_->check();
   const auto& model = *impl_->model;
   auto& data = *impl_->data;
   using ConstRef = Eigen::Ref<const Eigen::VectorXd>;

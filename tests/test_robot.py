@@ -323,3 +323,31 @@ def test_a_robot_pickles_and_copies_as_a_new_robot_with_its_own_compiled_terms()
     robot.damping = 1e-4
     with pytest.raises(AttributeError):  # the core is bound to them: no silent rebinding
         robot.data = robot.model.createData()
+
+
+def test_a_model_or_data_changed_after_the_robot_was_built_is_refused_not_a_crash():
+    """A resized data.M crashed the process (SIGSEGV/SIGABRT) and a joint added to the model
+    gave boost::bad_get; both are a ConfigurationError saying what changed, from update() and
+    from a controller's compiled step."""
+    from coopctrl import ConfigurationError
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
+
+    robot = load_robot("youbot", "a/")
+    q, v = robot.q_home.copy(), np.zeros(robot.nv)
+    robot.update(q, v)
+    robot.data.M = np.zeros((3, 3))
+    with pytest.raises(ConfigurationError, match="data: resized after the robot was built"):
+        robot.update(q, v)
+    other = load_robot("youbot", "b/")
+    other.model.addJoint(other.model.njoints - 1, pin.JointModelRZ(), pin.SE3.Identity(), "x")
+    with pytest.raises(ConfigurationError, match="model: changed after the robot was built"):
+        other.update(q, v)
+    setup = build(Youbots3DConfig(hold=100.0), "exact")
+    follower, (q1, v1) = setup.controllers[1], setup.plant.robot_state(1)
+    F = setup.plant.last_wrenches[1]
+    for n in range(3):
+        follower.step(n * 1e-3, q1, v1, F)
+    assert follower._compiled_step is not None  # the next step is a compiled one
+    follower.robot.data.nle = np.zeros(2)
+    with pytest.raises(ConfigurationError, match="data: resized"):
+        follower.step(3e-3, q1, v1, F)
