@@ -221,3 +221,21 @@ def test_the_closed_chain_state_is_read_only_and_set_through_set_state():
     assert not np.array_equal(plant.q, q) or np.any(plant.v)  # the view follows the plant
     plant.set_state(q)
     assert np.array_equal(plant.q, q) and not np.any(plant.v)
+
+
+@pytest.mark.parametrize("engine", ["pinocchio", "mujoco"])
+def test_torques_follow_the_measurements_input_policy(engine):
+    """Torques given as strings were converted; complex, strings and None are refused naming
+    the robot, and a refused step leaves the plant as it was; lists and float32 are taken."""
+    plant, pose, guesses = _plant(engine)
+    plant.initial_state(pose, guesses)
+    before = _snapshot(plant)
+    nv = [r.nv for r in plant.robots]
+    for bad in ([np.zeros(nv[0]).astype(str), np.zeros(nv[1])],
+                [np.zeros(nv[0]), np.zeros(nv[1], dtype=complex)],
+                [[None] * nv[0], np.zeros(nv[1])]):  # fmt: skip
+        with pytest.raises(DimensionError, match=r"torques\[\d\]: real numbers"):
+            plant.step(bad)
+    after = _snapshot(plant)
+    assert all(np.array_equal(a, b) for a, b in zip(before[0], after[0])) and after[2] == before[2]
+    plant.step([[0.0] * nv[0], np.zeros(nv[1], dtype=np.float32)])

@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _kernels as kern
-from .._validation import positive
+from .._validation import MEASUREMENT_KINDS, positive
 from ..errors import ConfigurationError, DimensionError, SimulationDivergedError
 from ..friction import JointEfforts
 from ..ik import solve_grasp_ik
@@ -234,7 +234,12 @@ class Plant(ABC):
         tau = np.empty(self._limit.size)
         for i, (sl, t) in enumerate(zip(self._v_slices, torques)):
             if not (t.__class__ is np.ndarray and t.dtype == _FLOAT and t.ndim == 1):
-                t = np.asarray(t, dtype=float)
+                t = np.asarray(t)  # the input policy of the measurements: real numbers only
+                if t.dtype.kind not in MEASUREMENT_KINDS:
+                    raise DimensionError(
+                        f"torques[{i}]: real numbers [N m] expected, got dtype {t.dtype}"
+                    )
+                t = t.astype(float)
             if t.ndim != 1 or t.shape[0] != sl.stop - sl.start:
                 raise DimensionError(
                     f"torques[{i}]: robot {i} takes shape ({sl.stop - sl.start},), got {t.shape}"
