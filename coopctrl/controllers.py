@@ -665,16 +665,12 @@ class CooperativeController(ABC):
                 nothing.
         """
         t_own = self._check_time(t)
+        native = v.__class__ is np.ndarray and v.dtype == np.float64 and v.dtype.isnative
+        if native and v.shape == (self._nv,):  # before the terms, which v = 1e160 overflows
+            self._check_speed(v)
         terms = self.robot.update(q, v)
-        v = terms.v  # the robot's own copy (native float64, whatever the caller gave)
-        j = kern.first_beyond(v, self._v_plausible)
-        if j >= 0:
-            self.faults.nonfinite += 1
-            raise NonFiniteInputError(
-                f"v: joint {self.robot.joint_name(j)} at {v[j]:.3g} is beyond"
-                f" {self.safety.max_speed_factor:g} x its velocity limit (SafetyLimits."
-                "max_speed_factor): not a measurement; the step is refused"
-            )
+        if not native:
+            self._check_speed(terms.v)  # the robot's own, converted copy
         compiled = self._compiled_reference(t_own)
         reference = compiled
         if compiled is None:  # the reference from Python: a trajectory's or an estimator's
@@ -693,6 +689,18 @@ class CooperativeController(ABC):
             tau_in = _default_null_space_torque(terms, self._tau_in)
         self._pending = (t_own, terms, tau_in)  # the prepared step; its arrays are in _step
         self._tau = None
+
+    def _check_speed(self, v: np.ndarray) -> None:
+        """Refuse (and count) a joint velocity no robot has: beyond ``max_speed_factor`` of its
+        limit."""
+        j = kern.first_beyond(v, self._v_plausible)
+        if j >= 0:
+            self.faults.nonfinite += 1
+            raise NonFiniteInputError(
+                f"v: joint {self.robot.joint_name(j)} at {v[j]:.3g} is beyond"
+                f" {self.safety.max_speed_factor:g} x its velocity limit (SafetyLimits."
+                "max_speed_factor): not a measurement; the step is refused"
+            )
 
     def wrench_feedthrough(self) -> np.ndarray:
         """``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I`` (6, 6) at the prepared state: the

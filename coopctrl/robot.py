@@ -256,6 +256,11 @@ class MobileManipulator:
         if status < 0:
             if status == -2:
                 raise NonFiniteInputError("q and v must be finite")
+            if status == -3:
+                raise NonFiniteInputError(
+                    f"the task-space terms of {self.name!r} overflow at this state (max |v| ="
+                    f" {np.max(np.abs(v)):.3g}): q or v too large to be a measurement"
+                )
             raise NonFiniteInputError(
                 f"the joint-space inertia of {self.name!r} is not positive definite at this q"
             )

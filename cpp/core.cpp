@@ -270,9 +270,17 @@ class RobotTerms {
     const Vec q = this->q(), v = this->v();
     if (!(coopctrl::all_finite(q) && coopctrl::all_finite(v))) return -2;
     robot_.compute_terms(q.p, v.p, J(), dJv_.vector());
-    return coopctrl::task_space_terms(q, v, M(), J(), h(), g(), dJv_.vector(), rcond_min,
-                                      damping, mat_of(work_.array), Lambda(), JbarT(),
-                                      mu_.vector(), p_.vector(), twist());
+    const int status =
+        coopctrl::task_space_terms(q, v, M(), J(), h(), g(), dJv_.vector(), rcond_min, damping,
+                                   mat_of(work_.array), Lambda(), JbarT(), mu_.vector(),
+                                   p_.vector(), twist());
+    // a finite but huge state (v = 1e155) overflows the bias terms: not a state to act on
+    if (status >= 0 && !(coopctrl::all_finite(h()) && coopctrl::all_finite(dJv_.vector()) &&
+                         coopctrl::all_finite(mu_.vector()) && coopctrl::all_finite(p_.vector()) &&
+                         coopctrl::all_finite(twist()))) {
+      return -3;
+    }
+    return status;
   }
 
   Index nv() const { return robot_.nv(); }

@@ -351,3 +351,16 @@ def test_a_model_or_data_changed_after_the_robot_was_built_is_refused_not_a_cras
     follower.robot.data.nle = np.zeros(2)
     with pytest.raises(ConfigurationError, match="data: resized"):
         follower.step(3e-3, q1, v1, F)
+
+
+def test_a_state_whose_terms_overflow_is_refused():
+    """v = 1e155 is finite, and h, dJv, mu overflowed to inf without an error; it is a
+    NonFiniteInputError now, and the next good state is computed as before."""
+    from coopctrl import NonFiniteInputError
+
+    robot = load_robot("youbot")
+    q = robot.q_home.copy()
+    good = robot.update(q, np.full(robot.nv, 0.1)).mu.copy()
+    with pytest.raises(NonFiniteInputError, match="overflow at this state"):
+        robot.update(q, np.full(robot.nv, 1e155))
+    assert np.array_equal(robot.update(q, np.full(robot.nv, 0.1)).mu, good)
