@@ -73,7 +73,7 @@ from .estimation import STABLE_GAIN_MARGIN, ExponentialPerformance, PrescribedPe
 from .friction import JointEfforts
 from .ik import solve_grasp_ik
 from .loop import Mode
-from .object import GRAVITY, RigidObject, grasp_jacobian, perturbed_object
+from .object import RigidObject, grasp_jacobian, perturbed_object
 from .robot import MobileManipulator
 from .robots import perturbed
 from .sharing import impedance_weight
@@ -342,7 +342,7 @@ def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times,
     if configurations is None:
         configurations = path_configurations(robots, grasps, q_start, trajectory, times)
     shares = c if motion_shares is None else motion_shares
-    G_o = np.concatenate([-object.mass * GRAVITY, np.zeros(3)])
+    G_o = object.bias(np.eye(3), np.zeros(3))  # [-m g; 0]
     out = []
     for i, (robot, grasp) in enumerate(zip(robots, grasps)):
         model, data = robot.model, robot.model.createData()
@@ -377,12 +377,9 @@ def _path_derivatives(model: pin.Model, qs: np.ndarray, times: np.ndarray) -> li
     return out
 
 
-def _object_wrench(object, R, xd, xdd) -> np.ndarray:
+def _object_wrench(object: RigidObject, R, xd, xdd) -> np.ndarray:
     """``M_o xdd_o + C_o xd_o + G_o`` (11) at a pose's rotation and twist (world axes)."""
-    w = xd[3:]
-    I_w = R @ object.inertia_body @ R.T
-    torque = I_w @ xdd[3:] + pin.skew(w) @ I_w @ w
-    return np.concatenate([object.mass * (xdd[:3] - GRAVITY), torque])
+    return object.inertia_world(R) @ xdd + object.bias(R, xd[3:])
 
 
 @dataclass(frozen=True)
@@ -421,10 +418,7 @@ def _plant_loop(loop, model: PlantModel, qs, R_o):
     the plant ``model``: its task-space inertias, object inertia and hold wrenches."""
     Lambdas = tuple(r.update(np.asarray(q, dtype=float), np.zeros(r.nv)).Lambda.copy()
                     for r, q in zip(model.robots, qs))  # fmt: skip
-    M_o = np.zeros((6, 6))
-    M_o[:3, :3] = model.object.mass * np.eye(3)
-    M_o[3:, 3:] = R_o @ model.object.inertia_body @ R_o.T
-    return loop.on_plant(Lambdas, M_o)
+    return loop.on_plant(Lambdas, model.object.inertia_world(R_o))
 
 
 def _model_disturbance(robots, object, model: PlantModel, configurations, times, trajectory,

@@ -66,7 +66,8 @@ __all__ = ["SampledLoop", "Mode", "hold_wrenches"]
 @dataclass(frozen=True)
 class Mode:
     """One mode: ``rate`` [1/s] (``Re(s)``: > 0 grows), ``frequency`` [Hz] (>= 0) and its
-    ``amplitude`` in the fitted signal at the window's start (normalised units)."""
+    ``amplitude`` (a fitted mode's in the signal at the window's start, normalised units; 1 for
+    a model's)."""
 
     rate: float
     frequency: float
@@ -146,6 +147,11 @@ class SampledLoop:
             raise ConfigurationError(f"plant_Lambdas must have one entry per robot ({n})")
         if self.plant_M_o is not None and np.shape(self.plant_M_o) != (6, 6):
             raise ConfigurationError("plant_M_o must be a (6, 6) inertia")
+        if self.alpha is None and (self.plant_Lambdas is not None or self.plant_M_o is not None):
+            raise ConfigurationError(
+                "plant_Lambdas, plant_M_o: a model error needs sampled readings (alpha); the"
+                " instantaneous loop is (19), the exact model's"
+            )
         if self.hold_wrenches is not None:
             F_h = np.asarray(self.hold_wrenches, dtype=float)
             if F_h.shape != (n, 6) or not np.all(np.isfinite(F_h)):

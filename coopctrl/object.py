@@ -141,7 +141,16 @@ def perturbed_object(
     obj: RigidObject, deviation: float, rng: np.random.Generator | None, sign: float | None = None
 ) -> RigidObject:
     """A copy of ``obj``, its mass and inertia scaled by random factors in ``1 +- deviation``
-    (or both by ``1 + sign * deviation``, a vertex of the set)."""
+    (``rng``, seeded by the caller), or both by ``1 + sign * deviation`` (a vertex of the set).
+
+    Raises:
+        ConfigurationError: ``deviation`` outside [0, 1), or not exactly one of ``rng`` and
+            ``sign``.
+    """
+    if not (isinstance(deviation, (int, float)) and 0.0 <= deviation < 1.0):
+        raise ConfigurationError(f"deviation must be in [0, 1), got {deviation!r}")
+    if (rng is None) == (sign is None):
+        raise ConfigurationError("perturbed_object: give either rng or sign")
     if sign is None:
         fm, fi = 1.0 + rng.uniform(-deviation, deviation, 2)
     else:

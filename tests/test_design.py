@@ -8,6 +8,7 @@ import re
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from coopctrl import ConfigurationError
@@ -353,11 +354,14 @@ confidence = 0.75
 
 
 def test_a_path_too_fast_for_the_joints_is_refused(tmp_path):
-    """The youBots in 1.8 s segments: with the nominal split of (15) (each hand its share of the
-    object's inertial wrench) the peak effort predicted was 0.965 of the limits and both plants
-    measured 1.009 with clipped joints; a hand carrying the whole of it (the followers' estimates
-    lag an accelerating path) predicts more than the limit, and the design is refused naming the
+    """The youBots in 1.8 s segments (both plants measured 1.009 of a limit with clipped joints
+    when this was certified): the nominal split of (15), each hand its share of the object's
+    inertial wrench, predicts under the limit; a hand carrying the whole of it (the followers'
+    estimates lag an accelerating path) predicts over it, and the design is refused naming the
     joint."""
+    from coopctrl.design import path_joint_efforts
+    from coopctrl.scenarios.design import _problem
+
     text = """
 scenario = "youbots-3d"
 dt = 0.001
@@ -372,6 +376,15 @@ segment = 1.8
     with pytest.raises(ConfigurationError, match=r"effort: robot \d's joint \S+arm_joint_4 needs"
                        r" 1\.0\d of its limit"):  # fmt: skip
         run_design(keys, cfg)
+    robots, team, q_start, trajectory = _problem(keys, cfg)
+    times = np.arange(0.0, trajectory.end_time + 1.0, 0.05)
+    F_int = team.internal_wrench_object_frame().reshape(2, 6)
+    for shares, under in ((None, True), (np.ones(2), False)):
+        efforts = path_joint_efforts(robots, team.object, team.grasps, q_start, trajectory,
+                                     team.c, times, motion_shares=shares)  # fmt: skip
+        peak = max(np.max(np.abs(e.offset + e.per_wrench @ F_int[i]) / e.limit)
+                   for i, mine in enumerate(efforts) for e in mine)  # fmt: skip
+        assert (peak * 1.1 < 1.0) == under, peak
 
 
 def test_an_orientation_tolerance_that_binds_is_named_with_its_best_value(tmp_path):

@@ -202,7 +202,8 @@ def monte_carlo_run(keys: DesignKeys, cfg, seed: int, duration: float) -> dict:
     mass within ``+-model_error``, the box's mass and inertia within ``+-payload_error``,
     uniform) with readings of an age drawn uniformly from ``delay`` to ``delay_max``. Never
     raises: a failure is in the row (``ok`` false, ``error``)."""
-    from ..sim.closed_chain import perturbed, perturbed_object
+    from ..object import perturbed_object
+    from ..robots import perturbed
     from ..sim.metrics import run_metrics
     from ..sim.plant import make_plant
     from ..sim.runner import run_closed_chain
@@ -216,17 +217,18 @@ def monte_carlo_run(keys: DesignKeys, cfg, seed: int, duration: float) -> dict:
 
             setup = build(cfg, "exact", delay=delay)
             nominal, controllers, trajectory = setup.plant, setup.controllers, setup.trajectory
-            sensors, team = setup.sensors, team_constants(cfg)
-        else:
-            nominal, controllers, trajectory, _c = teams.build_team(_kinds(keys), cfg)
-            sensors, team = None, teams.team_setup(_kinds(keys), cfg)[2]
+            team = team_constants(cfg)
+            sensors, shares = setup.sensors, team.c
+            internal = team.internal_wrench_object_frame().reshape(nominal.n_robots, 6)
+        else:  # a ring team holds with its shares and no squeeze (teams.team_setup)
+            nominal, controllers, trajectory, shares = teams.build_team(_kinds(keys), cfg)
+            sensors = internal = None
         n = nominal.n_robots
         robots = [perturbed(r, keys.model_error, rng, com=True) for r in nominal.robots]
         box = perturbed_object(nominal.object, keys.payload_error, rng)
         plant = make_plant("pinocchio", robots, box, nominal.grasps, cfg.dt)
-        internal = team.internal_wrench_object_frame().reshape(n, 6)
         plant.initial_state(trajectory.pose(0.0), [nominal.robot_state(i)[0] for i in range(n)],
-                            team.c, internal)  # fmt: skip
+                            shares, internal)  # fmt: skip
         log = run_closed_chain(plant, controllers, duration, sensors, delays=[delay] * n,
                                record_every=max(1, round(0.01 / cfg.dt)))  # fmt: skip
         metrics = run_metrics(log, trajectory)

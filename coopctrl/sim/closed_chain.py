@@ -31,6 +31,21 @@ from .plant import Plant, scene_configuration
 __all__ = ["ClosedChainPlant", "WristSensor", "perturbed", "perturbed_object"]
 
 
+def _state_view(name: str, doc: str) -> property:
+    """A read-only view of the state array ``name`` that the compiled step writes in place;
+    assigning to it is refused (``set_state`` sets the state)."""
+
+    def get(self) -> np.ndarray:
+        view = getattr(self, name).view()
+        view.flags.writeable = False
+        return view
+
+    def refuse(self, value) -> None:
+        raise ConfigurationError(f"{name[1:]}: the plant's state is set with set_state(q, v)")
+
+    return property(get, refuse, doc=doc + " Read-only: set it with :meth:`set_state`.")
+
+
 @dataclass
 class WristSensor:
     """A wrist F/T sensor: ``F_meas = scale * F + bias + noise``, saturated and with dropouts.
@@ -179,28 +194,8 @@ class ClosedChainPlant(Plant):
         self._placed = False  # a neutral pose is not a grasp: initial_state places the team
 
     # -- state -------------------------------------------------------------------------------
-    @property
-    def q(self) -> np.ndarray:
-        """The whole configuration (nq,) of :attr:`model`, read-only (the compiled step writes
-        it in place): set it with :meth:`set_state`."""
-        view = self._q.view()
-        view.flags.writeable = False
-        return view
-
-    @q.setter
-    def q(self, value) -> None:
-        raise ConfigurationError("q: the plant's state is set with set_state(q, v)")
-
-    @property
-    def v(self) -> np.ndarray:
-        """The whole velocity (nv,) of :attr:`model`, read-only: set it with :meth:`set_state`."""
-        view = self._v.view()
-        view.flags.writeable = False
-        return view
-
-    @v.setter
-    def v(self, value) -> None:
-        raise ConfigurationError("v: the plant's state is set with set_state(q, v)")
+    q = _state_view("_q", "The whole configuration (nq,) of :attr:`model`.")
+    v = _state_view("_v", "The whole velocity (nv,) of :attr:`model`.")
 
     def set_state(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
         """Set the whole state (nq,), (nv,) of :attr:`model`; :attr:`last_wrenches` become the

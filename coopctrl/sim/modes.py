@@ -54,6 +54,8 @@ def fit_modes(
     if y.ndim != 2 or y.shape[0] != t.size:
         raise ConfigurationError(f"signal must be (T, m) with T = {t.size} rows, got {y.shape}")
     h = float(t[1] - t[0])
+    if not (h > 0.0 and np.allclose(np.diff(t), h, rtol=1e-6, atol=0.0)):
+        raise ConfigurationError("fit_modes: t must be evenly spaced and increasing")
     every = max(1, round(step / h))
     y, h = y[::every], h * every
     if y.shape[0] < 4 * lags:
@@ -62,9 +64,9 @@ def fit_modes(
         )
     y = y - y.mean(axis=0)
     spread = y.std(axis=0)
-    moving = spread > 1e-12 * max(spread.max(), 1e-300)
     if not np.any(spread > 0.0):
         raise ConfigurationError("fit_modes: the signal does not move")
+    moving = spread > 1e-12 * spread.max()
     y = y[:, moving] / spread[moving]
     rows = y.shape[0]
     H = np.hstack([y[lags - 1 - j : rows - j] for j in range(lags)])  # y_k, y_k-1, ...
@@ -87,8 +89,9 @@ def fit_modes(
 def dominant_modes(modes: list[Mode], share: float = 0.05) -> list[Mode]:
     """The modes with at least ``share`` of the largest amplitude, slowest first, one of each
     conjugate pair, without the offset (the constant of the hold: rate and frequency 0) and
-    without the quadratic harmonics of another (rate ``2 r`` at 0 or ``2 f`` Hz for a mode of
-    rate ``r`` and frequency ``f``: the loop's nonlinear terms on a growing mode, not a mode)."""
+    without the quadratic harmonics of an oscillating mode (rate ``2 r`` at 0 or ``2 f`` Hz for
+    a mode of rate ``r`` and frequency ``f > 0``: the loop's nonlinear terms on a growing mode,
+    not a mode)."""
     top = max((m.amplitude for m in modes), default=0.0)
     kept, seen = [], set()
     for m in modes:

@@ -32,8 +32,8 @@ ORACLE_DURATION = 25.0
 
 
 def closed_chain_modes(robots, team, q, pose: pin.SE3, design: Design, spec: DesignSpec,
-                       delay: int, alphas=None, duration: float = ORACLE_DURATION,
-                       plant_robots=None, plant_object=None) -> list[Mode]:  # fmt: skip
+                       delay: int, alphas=None,
+                       duration: float = ORACLE_DURATION) -> list[Mode]:  # fmt: skip
     """The modes of the designed team's closed loop at a still hold at ``pose``, the largest
     first (:func:`~coopctrl.sim.modes.fit_modes` of the object's motion).
 
@@ -42,7 +42,7 @@ def closed_chain_modes(robots, team, q, pose: pin.SE3, design: Design, spec: Des
     0.5 s) and holds; the motion from a second after it is fitted.
 
     Args:
-        robots: the models the controllers believe (copied for each controller).
+        robots: the models (copied for the plant, the exact model, and for each controller).
         team: the offline constants.
         q: each robot's configuration at the hold (its grasp at ``pose``).
         pose: the object's pose at the hold.
@@ -52,13 +52,10 @@ def closed_chain_modes(robots, team, q, pose: pin.SE3, design: Design, spec: Des
         alphas: each robot's wrench filter (N,), as designed at the start; default each
             designs its own at its first step, at this hold.
         duration: the simulated hold [s].
-        plant_robots, plant_object: the plant's models (default copies of ``robots`` and the
-            team's object: the exact model).
     """
     n = len(robots)
-    plant_robots = [copy.deepcopy(r) for r in (plant_robots or robots)]
-    plant_object = team.object if plant_object is None else plant_object
-    plant = ClosedChainPlant(plant_robots, plant_object, team.grasps, dt=spec.dt)
+    plant = ClosedChainPlant([copy.deepcopy(r) for r in robots], team.object, team.grasps,
+                             dt=spec.dt)  # fmt: skip
     plant.initial_state(pose, q, team.c, team.internal_wrench_object_frame().reshape(n, 6))
     rho_inf = np.broadcast_to(np.asarray(design.rho_inf, dtype=float), (6,))
     step = 0.3 * rho_inf * np.array([1.0, -1.0, 1.0, 1.0, -1.0, 1.0])

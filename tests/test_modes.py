@@ -1,0 +1,61 @@
+"""The mode fit of coopctrl.sim.modes against signals whose modes are known in closed form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coopctrl import ConfigurationError
+from coopctrl.sim.modes import dominant_modes, fit_modes
+
+
+def _signal(modes, t, rng, noise=0.0):
+    """Six channels, each a random mix of damped sinusoids ``exp(r t) cos(2 pi f t + phase)``
+    and an offset (the hold's)."""
+    y = np.zeros((t.size, 6)) + rng.normal(size=6)
+    for rate, freq in modes:
+        mix = rng.normal(size=6)
+        y += np.outer(np.exp(rate * t) * np.cos(2 * np.pi * freq * t + rng.uniform(0, 6)), mix)
+    return y + noise * rng.normal(size=y.shape)
+
+
+@pytest.mark.parametrize(
+    "modes",
+    [[(-0.58, 1.37), (-4.2, 0.66)], [(-0.093, 0.906), (-0.87, 0.0), (-3.0, 1.35)],
+     [(0.12, 0.96), (-2.8, 1.35)]],
+)  # fmt: skip
+def test_the_fit_recovers_known_rates_and_frequencies(modes):
+    """Damped (and one growing) modes of the kinds the youBots show, sampled at 200 Hz for 20 s
+    with 1e-6 noise: the dominant fitted modes are the true ones within 0.005/s and 0.005 Hz,
+    slowest first, and the offset is not a mode."""
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 20.0, 0.005)
+    fitted = dominant_modes(fit_modes(t, _signal(modes, t, rng, 1e-6)), share=1e-3)
+    assert len(fitted) == len(modes)
+    for (rate, freq), mode in zip(sorted(modes, key=lambda m: -m[0]), fitted):
+        assert mode.rate == pytest.approx(rate, abs=0.005)
+        assert mode.frequency == pytest.approx(freq, abs=0.005)
+
+
+def test_a_growing_modes_quadratic_harmonics_are_not_modes():
+    """A growing 0.96 Hz mode and its square (what the loop's nonlinear terms make of it: rate
+    2r at 0 and at 2f Hz): only the mode is kept."""
+    rng = np.random.default_rng(8)
+    t = np.arange(0.0, 15.0, 0.005)
+    r, f = 0.12, 0.96
+    base = np.exp(r * t) * np.cos(2 * np.pi * f * t)
+    y = np.outer(base, rng.normal(size=6)) + 0.3 * np.outer(base**2, rng.normal(size=6))
+    fitted = dominant_modes(fit_modes(t, y))
+    assert fitted[0].rate == pytest.approx(r, abs=0.005)
+    assert fitted[0].frequency == pytest.approx(f, abs=0.005)
+    assert all(abs(m.rate - 2 * r) > 0.01 for m in fitted)
+
+
+def test_bad_signals_are_refused():
+    t = np.arange(0.0, 1.0, 0.01)
+    with pytest.raises(ConfigurationError, match="does not move"):
+        fit_modes(t, np.ones((t.size, 6)))
+    with pytest.raises(ConfigurationError, match="evenly spaced"):
+        fit_modes(t**2, np.random.default_rng(0).normal(size=(t.size, 6)))
+    with pytest.raises(ConfigurationError, match="signal must be"):
+        fit_modes(t, np.zeros(t.size))
