@@ -249,6 +249,10 @@ _T_LAST, _OFFSET, _LONGEST, _T0, _PEAK = (
     kern.CLOCK_LAYOUT[name][0] for name in ("t_last", "offset", "longest", "t0", "peak")
 )
 _NO_PATH = np.empty(0)  # no minimum-jerk path, no compiled estimate
+#: A period is learned from two consecutive accepted intervals that agree within this
+#: fraction, or from the median of this many intervals when none agree (a missed tick or a
+#: glitch at the start of the clock teaches nothing).
+PERIOD_AGREEMENT, PERIOD_INTERVALS = 0.25, 5
 
 
 def _fill_compiled_estimator(estimator, views: dict) -> bool:
@@ -305,7 +309,9 @@ class CooperativeController(ABC):
         index: this robot's index in ``team.grasps`` (0 is the leader by convention).
         null_space: the self-motion task; default :class:`DampedNullSpace`.
         sensing: ``"sampled"`` or ``"instantaneous"`` (above).
-        period: the nominal control period [s]; ``None`` learns it from the first two steps.
+        period: the nominal control period [s]; ``None`` learns it from the first two
+            consecutive accepted intervals that agree within :data:`PERIOD_AGREEMENT` (or the
+            median of :data:`PERIOD_INTERVALS` that do not), checked as a given one.
         wrench_filter: sampled sensing: a :class:`~coopctrl.sensing.WrenchFilter` to use as it
             is, or a float ``alpha`` for a :class:`~coopctrl.sensing.WrenchLowPass` checked
             against the loop gain at the first step; ``None`` designs one.
@@ -421,6 +427,7 @@ class CooperativeController(ABC):
         self._clock = np.full(kern.CLOCK_SIZE, np.nan)
         self._clock[kern.CLOCK_LAYOUT["offset"][0]] = 0.0
         self._period: float | None = None
+        self._intervals: list[float] = []  # accepted intervals while the period is learned
         #: the compiled regular step (:meth:`_refresh_compiled_step`), ``None`` when the state
         #: or the configuration is not one it takes; ``_compiled_key`` is what it was built on
         self._compiled_step = self._compiled_key = self._compiled_built = None
@@ -496,7 +503,8 @@ class CooperativeController(ABC):
     # -- the clock ------------------------------------------------------------------------------
     @property
     def period(self) -> float | None:
-        """The nominal control period [s] (given, or learned from the first two steps)."""
+        """The nominal control period [s] (given, or learned from the first accepted intervals
+        that agree), ``None`` while it is still to learn."""
         return self._period
 
     @property
@@ -518,6 +526,7 @@ class CooperativeController(ABC):
             self._validate_period(period)
             self._monitor.period_known(period)
         self._period = period
+        self._intervals = []
         self._clock[_LONGEST] = np.nan if period is None else self.safety.max_step_ratio * period
 
     def _validate_period(self, period: float) -> None:
@@ -534,6 +543,18 @@ class CooperativeController(ABC):
                 " or give period= at construction"
             )
         self._check_period(period)
+
+    def _learned_period(self, dt: float) -> float | None:
+        """The period an accepted interval ``dt`` [s] teaches while the period is unknown: ``dt``
+        when it agrees with the previous accepted interval within :data:`PERIOD_AGREEMENT`, the
+        median of the last :data:`PERIOD_INTERVALS` when it is the last of them, else ``None``
+        (the period still to learn; a first interval that missed a tick teaches nothing)."""
+        intervals = self._intervals
+        if intervals and abs(dt - intervals[-1]) <= PERIOD_AGREEMENT * intervals[-1]:
+            return dt
+        if len(intervals) + 1 >= PERIOD_INTERVALS:
+            return float(np.median([*intervals[1 - PERIOD_INTERVALS :], dt]))
+        return None
 
     def _check_period(self, period: float) -> None:  # noqa: B027 - optional hook
         """Refuse a period at which this controller's own discretisation is unstable."""
@@ -580,9 +601,13 @@ class CooperativeController(ABC):
                 f" {now:.9g} < t <= {upper}; the controller is unchanged (retry with a good"
                 " time, or call resume(t) after a real jump of the clock)"
             )
-        if self._period is None:  # learned at the second step, kept when the step commits
+        if self._period is None:  # an interval while the period is learned
             try:
-                self._validate_period(dt)
+                if dt > self.safety.max_period or dt < self.safety.min_period:
+                    self._validate_period(dt)  # refused by its bounds, naming them
+                learned = self._learned_period(dt)
+                if learned is not None:  # the step that teaches it: checked as a given one
+                    self._validate_period(learned)
             except ClockError:
                 self.faults.clock += 1
                 raise
@@ -592,7 +617,7 @@ class CooperativeController(ABC):
         """Declare that the clock jumped to ``t`` [s]: the next step comes one period after ``t``
         and the task resumes where it stopped (the leader's trajectory and a follower's
         performance bound are paused over the gap; the estimate is kept). A period learned from
-        the steps (not given at construction) is learned again from the next step.
+        the steps (not given at construction) is learned again from the next intervals.
 
         Raises:
             ClockError: ``t`` is not a finite real number, or no step has been accepted yet.
@@ -866,7 +891,12 @@ class CooperativeController(ABC):
             raise ConfigurationError("call prepare(t, q, v) and torque(wrench) before commit()")
         t_own = self._pending[0]
         if self._period is None and self._t_last is not None:
-            self._set_period(t_own - self._t_last)
+            dt = t_own - self._t_last
+            learned = self._learned_period(dt)
+            if learned is None:
+                self._intervals.append(dt)
+            else:
+                self._set_period(learned)
         self._t_last = t_own
         self._monitor.commit(self.faults)
         if self._filter_proposed is not None:

@@ -6,9 +6,9 @@ or a robot driver, where nothing checks its inputs for it. It therefore owns:
 * **its clock** (:class:`SafetyLimits` ``max_step_ratio``, ``min_period``, ``max_period``): a
   step time must be a real number (not a string), finite, fine enough to resolve a period,
   and later than the last accepted one, by at most ``max_step_ratio`` nominal periods. The
-  period is given to the controller or learned from its first two steps, and must lie in
-  ``[min_period, max_period]``; ``resume(t)`` re-learns a learned one. A refused time raises
-  :class:`~coopctrl.errors.ClockError` and changes nothing.
+  period is given to the controller or learned from two of its accepted intervals that agree,
+  and must lie in ``[min_period, max_period]``; ``resume(t)`` re-learns a learned one. A
+  refused time raises :class:`~coopctrl.errors.ClockError` and changes nothing.
 * **its sensor checks** (:class:`WristMonitor`), from its own readings and model only:
 
   - a *non-finite* reading (a dropout) or an *implausible* one (a spike: a wrench that some

@@ -105,6 +105,8 @@ def test_clock_allows_up_to_the_ratio_and_learns_its_period():
     with pytest.raises(ClockError, match="max_period"):
         ctrl.step(1.5, q, v, F)
     ctrl.step(1.002, q, v, F)
+    assert ctrl.period is None  # one interval teaches nothing yet
+    ctrl.step(1.004, q, v, F)
     assert ctrl.period == pytest.approx(2e-3)
     with pytest.raises(ConfigurationError, match="max_step_ratio"):
         SafetyLimits(max_step_ratio=1.0)
@@ -157,6 +159,56 @@ def test_clocks_that_would_brick_or_jump_a_controller_are_refused():
         c.step(10.0008, *states[i], F[i])
         c.step(10.0016, *states[i], F[i])
         assert c.period == pytest.approx(8e-4)  # learned again after the jump
+
+
+def _glitched_pair(k: float):
+    """The unclocked pair with a follower of gain ``k`` (2 is unstable at 2 ms, stable at 1)."""
+    from coopctrl import ExponentialPerformance
+    from coopctrl.scenarios.youbots3d import team_constants
+
+    ctrls, states, F = _unclocked_pair()
+    perf = ExponentialPerformance([0.5] * 6, [0.01] * 3 + [0.02] * 3, 1.0)
+    estimator = PrescribedPerformanceEstimator(perf, k, c=0.5, n_robots=2)
+    follower = FollowerController(ctrls[1].robot, team_constants(MOVING), 1, estimator)
+    return [ctrls[0], follower], states, F
+
+
+def test_a_glitch_and_a_missed_tick_at_the_start_teach_no_period():
+    """Issue 36: a second call 1 us after the first, then the 1 kHz loop one tick late (2 ms
+    after the first step): the period was learned from that 2 ms, at which the follower's
+    k = 2 is unstable, and every later step was refused with gain advice (the leader learned
+    2 ms for a 1 ms loop). The period is learned from two accepted intervals that agree: both
+    learn 1 ms and run; a loop that really runs at 2 ms is refused, with the gain advice, at
+    the step that confirms it; jittered intervals that never agree give their median."""
+    ctrls, states, F = _glitched_pair(2.0)
+    for c in ctrls:
+        i = c.index
+        c.step(0.0, *states[i], F[i])
+        with pytest.raises(ClockError, match="min_period"):
+            c.step(1e-6, *states[i], F[i])
+        for k in range(2, 200):
+            assert np.all(np.isfinite(c.step(k * 1e-3, *states[i], F[i])))
+        assert c.period == pytest.approx(1e-3) and c.faults.clock == 1
+    ctrls, states, F = _glitched_pair(2.0)
+    leader, follower = ctrls
+    for t in (0.0, 0.002, 0.004):
+        leader.step(t, *states[0], F[0])
+    assert leader.period == pytest.approx(2e-3)
+    follower.step(0.0, *states[1], F[1])
+    follower.step(0.002, *states[1], F[1])  # one interval: not yet a period
+    with pytest.raises(ConfigurationError, match=r"k = 2 .* period 0.002 s.*use k <= 1.76"):
+        follower.step(0.004, *states[1], F[1])
+    assert follower.period is None and follower.faults.clock == 0
+    ctrls, states, F = _glitched_pair(1.0)
+    for c in ctrls:
+        t = 0.0
+        c.step(t, *states[c.index], F[c.index])
+        for dt in (1.0e-3, 1.5e-3, 0.8e-3, 1.3e-3):  # no two consecutive agree within 25 %
+            t += dt
+            c.step(t, *states[c.index], F[c.index])
+            assert c.period is None
+        c.step(t + 0.9e-3, *states[c.index], F[c.index])
+        assert c.period == pytest.approx(1.0e-3)  # median of the five
 
 
 def test_resume_after_a_real_jump_pauses_the_task():
@@ -548,8 +600,8 @@ def test_a_run_that_breaks_its_grasps_ends_with_an_error():
 
 
 def test_a_refused_second_step_teaches_no_period():
-    """The period is learned from the first two *accepted* steps: a refused second call (its
-    torque would not be finite) leaves it unknown."""
+    """The period is learned from *accepted* intervals: a refused second call (its torque would
+    not be finite) leaves it unknown."""
     setup = build(HOLD, "exact")
     hand = free_flying_hand(2.0, [0.01] * 3)
     team = TeamConstants(setup.plant.object, setup.plant.grasps, 20.0, 100.0, [0.5, 0.5])
@@ -561,6 +613,7 @@ def test_a_refused_second_step_teaches_no_period():
         ctrl.step(0.004, q, np.full(6, 1e160), F)
     assert ctrl.period is None
     ctrl.step(0.001, q, v, F)
+    ctrl.step(0.002, q, v, F)
     assert ctrl.period == pytest.approx(1e-3)
 
 
