@@ -29,7 +29,9 @@ class TaskSpaceTerms:
 
     A robot owns one instance and overwrites it at every :meth:`MobileManipulator.update`, as
     Pinocchio does with its ``Data``: the arrays are valid until the next update of that robot;
-    copy what you keep. ``M``, ``h`` and ``g`` are views of the robot's Pinocchio data.
+    copy what you keep. ``M``, ``h`` and ``g`` are views of the robot's Pinocchio data. Before
+    the first update they are the terms at ``q_home`` at rest; a refused update leaves every
+    term (and the data) as the last accepted state made them.
 
     Attributes:
         q: configuration (nq,) [m, rad]: a copy of the one passed to ``update``.
@@ -137,6 +139,7 @@ class MobileManipulator:
             model, self.data, self.grasp_frame, t.q, t.v, t.J, t.dJv, t.Lambda, t.JbarT, t.mu,
             t.p, t.twist, kern.task_space_work(model.nv),
         )  # fmt: skip
+        self._core.update(self.q_home, np.zeros(model.nv))  # the terms before any update
         self.singular_rcond = 1e-7
         self.damping = 1e-4
 

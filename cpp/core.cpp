@@ -231,7 +231,8 @@ class RobotTerms {
         owners_{nb::borrow(model), nb::borrow(data)},
         q_(q, "q"), v_(v, "v"), J_(J, "J"), dJv_(dJv, "dJv"), Lambda_(Lambda, "Lambda"),
         JbarT_(JbarT, "JbarT"),
-        mu_(mu, "mu"), p_(p, "p"), twist_(twist, "twist"), work_(work, "work") {
+        mu_(mu, "mu"), p_(p, "p"), twist_(twist, "twist"), work_(work, "work"),
+        good_(robot_.nq() + robot_.nv()) {
     const Index nv = robot_.nv();
     if (q_.vector(robot_.nq(), "q").s != 1 || v_.vector(nv, "v").s != 1) {
       throw nb::value_error("q, v: contiguous arrays expected (Pinocchio reads them)");
@@ -250,35 +251,42 @@ class RobotTerms {
   }
 
   /// task_space_terms' status at (q, v): 0 regular, 1 damped, -1 M not positive definite, -2
-  /// q or v not finite (nothing is computed then); ValueError for arrays of the wrong size.
+  /// q or v not finite, -3 terms that overflow; ValueError for arrays of the wrong size. A
+  /// refused state leaves every term (and q, v) as the last accepted state made them.
   int update(nb::handle q, nb::handle v) {
     if (!load(q.ptr(), v.ptr())) {
       throw nb::value_error("q, v: float64 numpy vectors of sizes (nq,), (nv,) expected");
     }
-    return compute();
+    try {
+      return compute();
+    } catch (...) {  // the model's check (nothing computed yet): q, v as they were
+      restore_state();
+      throw;
+    }
   }
 
   /// update() on the state already copied by load() or set_state(); the core's steps call it.
   bool load(PyObject* q, PyObject* v) {
-    return copy_state(q, this->q()) && copy_state(v, this->v());
+    if (copy_state(q, this->q()) && copy_state(v, this->v())) return true;
+    restore_state();
+    return false;
   }
   void set_state(const double* q, const double* v) {
     std::copy(q, q + robot_.nq(), this->q().p);
     std::copy(v, v + robot_.nv(), this->v().p);
   }
+  /// The terms at the state in q, v; a refused one (status < 0) computes them again at the
+  /// last accepted state, so that nothing a refusal wrote remains (bit-equal: the same pass).
   int compute() {
-    const Vec q = this->q(), v = this->v();
-    if (!(coopctrl::all_finite(q) && coopctrl::all_finite(v))) return -2;
-    robot_.compute_terms(q.p, v.p, J(), dJv_.vector());
-    const int status =
-        coopctrl::task_space_terms(q, v, M(), J(), h(), g(), dJv_.vector(), rcond_min, damping,
-                                   mat_of(work_.array), Lambda(), JbarT(), mu_.vector(),
-                                   p_.vector(), twist());
-    // a finite but huge state (v = 1e155) overflows the bias terms: not a state to act on
-    if (status >= 0 && !(coopctrl::all_finite(h()) && coopctrl::all_finite(dJv_.vector()) &&
-                         coopctrl::all_finite(mu_.vector()) && coopctrl::all_finite(p_.vector()) &&
-                         coopctrl::all_finite(twist()))) {
-      return -3;
+    const int status = compute_at_state();
+    if (status >= 0) {
+      const Vec q = this->q(), v = this->v();
+      std::copy(q.p, q.p + q.n, good_.begin());
+      std::copy(v.p, v.p + v.n, good_.begin() + q.n);
+      has_good_ = true;
+    } else if (has_good_) {
+      restore_state();
+      compute_at_state();
     }
     return status;
   }
@@ -302,9 +310,31 @@ class RobotTerms {
   double damping = 1e-4;    // MobileManipulator.damping
 
  private:
+  int compute_at_state() {
+    const Vec q = this->q(), v = this->v();
+    if (!(coopctrl::all_finite(q) && coopctrl::all_finite(v))) return -2;
+    robot_.compute_terms(q.p, v.p, J(), dJv_.vector());
+    const int status =
+        coopctrl::task_space_terms(q, v, M(), J(), h(), g(), dJv_.vector(), rcond_min, damping,
+                                   mat_of(work_.array), Lambda(), JbarT(), mu_.vector(),
+                                   p_.vector(), twist());
+    // a finite but huge state (v = 1e155) overflows the bias terms: not a state to act on
+    if (status >= 0 && !(coopctrl::all_finite(h()) && coopctrl::all_finite(dJv_.vector()) &&
+                         coopctrl::all_finite(mu_.vector()) && coopctrl::all_finite(p_.vector()) &&
+                         coopctrl::all_finite(twist()))) {
+      return -3;
+    }
+    return status;
+  }
+  void restore_state() {
+    if (has_good_) set_state(good_.data(), good_.data() + robot_.nq());
+  }
+
   coopctrl::PinocchioRobot robot_;
   nb::object owners_[2];
   Bound q_, v_, J_, dJv_, Lambda_, JbarT_, mu_, p_, twist_, work_;
+  std::vector<double> good_;  // the last accepted state [q; v], its terms the ones held
+  bool has_good_ = false;
 };
 
 /// A controller's regular step in one crossing: the clock, the robot's terms, the velocity

@@ -63,8 +63,9 @@ PinocchioRobot::PinocchioRobot(PyObject* model, PyObject* data, Index frame)
 
 PinocchioRobot::~PinocchioRobot() = default;
 
-Index PinocchioRobot::nq() const { return impl_->model->nq; }
-Index PinocchioRobot::nv() const { return impl_->model->nv; }
+// the sizes the robot was built with (check() refuses a model whose sizes changed since)
+Index PinocchioRobot::nq() const { return impl_->nq; }
+Index PinocchioRobot::nv() const { return impl_->nv; }
 
 void PinocchioRobot::compute_terms(const double* q, const double* v, const Mat& J,
                                    const Vec& dJv) {

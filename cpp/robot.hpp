@@ -25,6 +25,7 @@ class PinocchioRobot {
   PinocchioRobot(const PinocchioRobot&) = delete;
   PinocchioRobot& operator=(const PinocchioRobot&) = delete;
 
+  /// The model's sizes when the robot was built.
   Index nq() const;
   Index nv() const;
 

@@ -364,3 +364,61 @@ def test_a_state_whose_terms_overflow_is_refused():
     with pytest.raises(NonFiniteInputError, match="overflow at this state"):
         robot.update(q, np.full(robot.nv, 1e155))
     assert np.array_equal(robot.update(q, np.full(robot.nv, 0.1)).mu, good)
+
+
+def _snapshot(robot) -> dict:
+    """Every task-space term and the data's frame placements, copied."""
+    t = robot.terms
+    names = ("q", "v", "M", "h", "g", "J", "dJv", "Lambda", "JbarT", "mu", "p", "twist",
+             "rotation", "translation")  # fmt: skip
+    out = {name: np.array(getattr(t, name)) for name in names}
+    out["oMf"] = np.array([f.homogeneous for f in robot.data.oMf])
+    return out
+
+
+def test_a_refused_update_leaves_every_term_as_it_was():
+    """Issue 36: a refused update() (NaN, an overflowing v, a model changed under the core)
+    left q, v and the terms it had written by then (h, J, dJv ... at the refused state); every
+    term, and the data's placements, are now bit-equal to the last accepted state's, also
+    before any update (the terms at q_home at rest), on the compiled step's path too."""
+    from coopctrl import ConfigurationError, NonFiniteInputError
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
+
+    robot = load_robot("youbot")
+    fresh = _snapshot(robot)
+    twin = load_robot("youbot")
+    twin.update(twin.q_home.copy(), np.zeros(twin.nv))
+    assert all(np.array_equal(a, b) for a, b in zip(fresh.values(), _snapshot(twin).values()))
+    rng = np.random.default_rng(3)
+    q = pin.randomConfiguration(robot.model, -np.ones(robot.nq), np.ones(robot.nq))
+    v = rng.normal(size=robot.nv)
+    q_nan = q.copy()
+    q_nan[4] = np.nan
+    for state, before in ((None, fresh), ((q, v), None)):
+        if state is not None:
+            robot.update(*state)
+            before = _snapshot(robot)
+        for bad_q, bad_v in ((q_nan, v), (q, np.full(robot.nv, 1e155))):
+            with pytest.raises(NonFiniteInputError):
+                robot.update(bad_q, bad_v)
+            after = _snapshot(robot)
+            for name, value in before.items():
+                assert np.array_equal(after[name], value), name
+    other = load_robot("youbot", "b/")
+    other.update(q, v)
+    before = _snapshot(other)
+    other.model.addJoint(other.model.njoints - 1, pin.JointModelRZ(), pin.SE3.Identity(), "x")
+    with pytest.raises(ConfigurationError):
+        other.update(q + 0.1 * np.r_[0, 0, 0, 0, np.ones(robot.nq - 4)], -v)
+    assert all(np.array_equal(before[k], _snapshot(other)[k]) for k in ("q", "v", "mu", "J"))
+    setup = build(Youbots3DConfig(hold=100.0), "exact")
+    follower, (q1, v1) = setup.controllers[1], setup.plant.robot_state(1)
+    F = setup.plant.last_wrenches[1]
+    for n in range(3):
+        follower.step(n * 1e-3, q1, v1, F)
+    assert follower._compiled_step is not None  # the next step is a compiled one
+    before = _snapshot(follower.robot)
+    with pytest.raises(NonFiniteInputError):
+        follower.step(3e-3, q1, np.full(follower.robot.nv, 1e155), F)
+    after = _snapshot(follower.robot)
+    assert all(np.array_equal(after[k], before[k]) for k in before)
