@@ -44,6 +44,7 @@ from .estimation import (
     PrescribedPerformanceEstimator,
     TrajectoryEstimator,
     largest_stable_gain,
+    largest_stable_stiffness,
 )
 from .friction import (
     ContactWrenchCone,
@@ -102,6 +103,7 @@ __all__ = [
     "KosugeBaseline",
     "ExplicitReference",
     "largest_stable_gain",
+    "largest_stable_stiffness",
     # control and load sharing
     "ImpedanceLaw",
     "wrench_to_torque",

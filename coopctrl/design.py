@@ -69,7 +69,12 @@ from .controllers import (
     TeamConstants,
 )
 from .errors import ConfigurationError
-from .estimation import STABLE_GAIN_MARGIN, ExponentialPerformance, PrescribedPerformanceEstimator
+from .estimation import (
+    STABLE_GAIN_MARGIN,
+    ExponentialPerformance,
+    PrescribedPerformanceEstimator,
+    check_impedance,
+)
 from .friction import JointEfforts
 from .ik import solve_grasp_ik
 from .loop import Mode
@@ -655,6 +660,8 @@ def design_team(
         )
     object, grasps, c = team.object, team.grasps, np.asarray(team.c, dtype=float)
     D, K = np.broadcast_to(team.D, (6,)), np.broadcast_to(team.K, (6,))
+    for j in range(6):
+        check_impedance(D[j], K[j], spec.dt, j)
     followers = tuple(range(1, n))
     w = np.array([impedance_weight(ci, n) for ci in c])
     # with Delta = x_o - sum_i w_i x_di (the lag of (20), (31)) and Theorem 2's e_f =

@@ -41,8 +41,10 @@ __all__ = [
     "KosugeBaseline",
     "ExplicitReference",
     "check_follower_estimator",
+    "check_impedance",
     "estimator_loop_radius",
     "largest_stable_gain",
+    "largest_stable_stiffness",
     "STABLE_GAIN_MARGIN",
 ]
 
@@ -87,6 +89,19 @@ def estimator_loop_radius(k: float, rho_inf: float, weight: float, D: float, K: 
     return float(np.max(np.abs(np.linalg.eigvals(A))))
 
 
+def largest_stable_stiffness(D: float, dt: float) -> float:
+    """The edge of the impedance itself at the period: the supremum of ``K`` [1/s^2] for which
+    the object's motion under ``xdd = -D xd - K x`` sampled at ``dt`` [s] (the semi-implicit
+    Euler step of :func:`estimator_loop_radius` with the estimate held) decays.
+
+    One step maps ``(x, xd)`` by ``[[1 - K dt^2, dt (1 - D dt)], [-K dt, 1 - D dt]]``: its
+    determinant is ``1 - D dt`` and its trace ``2 - D dt - K dt^2``, so by Jury's test the loop
+    is stable for ``0 < D dt < 2`` and ``K < (4 - 2 D dt)/dt^2`` (0 when ``D dt >= 2``: no
+    stiffness is). No estimator gain ``k`` is stable at or above it.
+    """
+    return max(0.0, (4.0 - 2.0 * D * dt) / dt**2)
+
+
 def largest_stable_gain(rho_inf: float, weight: float, D: float, K: float, dt: float) -> float:
     """The largest ``k`` for which :func:`estimator_loop_radius` stays below one (bisection to
     0.1 %): the edge of the explicit estimator update for this axis and period."""
@@ -100,6 +115,28 @@ def largest_stable_gain(rho_inf: float, weight: float, D: float, K: float, dt: f
         else:
             hi = mid
     return lo
+
+
+def check_impedance(D: float, K: float, dt: float, axis: int) -> None:
+    """Refuse impedance gains ``D`` [1/s], ``K`` [1/s^2] of ``axis`` that are unstable at the
+    period ``dt`` [s] on their own (:func:`largest_stable_stiffness`): no estimator gain helps.
+
+    Raises:
+        ConfigurationError: naming the axis, the gains and the largest stable ``K``.
+    """
+    stiffness_edge = largest_stable_stiffness(D, dt)
+    if D > 0.0 and stiffness_edge > K:
+        return
+    if D <= 0.0:
+        advice = "D must be > 0 (an undamped impedance does not decay)"
+    elif D * dt >= 2.0:
+        advice = f"D dt = {D * dt:.3g} >= 2: use D < {2.0 / dt:.4g} or a shorter period"
+    else:
+        advice = f"use K < {stiffness_edge:.4g} ((4 - 2 D dt)/dt^2) or a shorter period"
+    raise ConfigurationError(
+        f"the impedance D = {D:.4g}, K = {K:.4g} on axis {axis} is unstable at the period"
+        f" {dt:.4g} s by itself (no estimator gain k can be): {advice}"
+    )
 
 
 class PerformanceFunction(ABC):
@@ -331,6 +368,7 @@ class PrescribedPerformanceEstimator(TrajectoryEstimator):
         k = np.broadcast_to(np.asarray(self.k, dtype=float), D.shape)
         rho_inf = np.broadcast_to(np.asarray(self.performance.final, dtype=float), D.shape)
         for j in range(D.size):
+            check_impedance(D[j], K[j], period, j)
             k_max = largest_stable_gain(rho_inf[j], self.weight, D[j], K[j], period)
             if k[j] > STABLE_GAIN_MARGIN * k_max:
                 raise ConfigurationError(

@@ -233,6 +233,12 @@ squeeze = 40.0
             "convergence_time = 3.0\nmodel_error = 0.6",
             "model_error: must be in [0, 0.5)",
         ),
+        (  # advised "use k <= 0"
+            'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0\nK_position = 1e12",
+            "K = 1e+12 on axis 0 is unstable at the period 0.001 s by itself (no estimator gain"
+            " k can be): use K < 3.96e+06",
+        ),
     ],
 )
 def test_bad_specs_exit_2_in_one_line(tmp_path, text, message):

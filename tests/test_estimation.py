@@ -163,3 +163,34 @@ def test_bad_estimator_parameters():
         PrescribedPerformanceEstimator(0.5, 0.5, c=0.5)
     with pytest.raises(ConfigurationError, match="a must"):
         KosugeBaseline(0.0, 1.0)
+
+
+@given(
+    st.floats(0.5, 200.0),  # D [1/s]
+    st.floats(1e-4, 5e-3),  # dt [s]
+    st.floats(0.0, 0.9),  # the follower's weight
+)
+def test_the_impedances_edge_is_the_estimator_loops_at_a_vanishing_gain(D, dt, w):
+    """The closed form (4 - 2 D dt)/dt^2 against the eigenvalues of the estimator loop
+    (estimator_loop_radius) at a small gain: just below it the loop decays, just above it no
+    gain is stable (the design used to advise "use k <= 0" there)."""
+    from coopctrl import largest_stable_stiffness
+    from coopctrl.estimation import estimator_loop_radius
+
+    K_edge = largest_stable_stiffness(D, dt)
+    if D * dt >= 2.0 or K_edge * dt**2 < 1e-3:
+        return
+    rho_inf = 0.01
+    k_small = 1e-6 * rho_inf * (1.0 - w) / dt
+    assert estimator_loop_radius(k_small, rho_inf, w, D, 0.99 * K_edge, dt) < 1.0
+    for k in np.geomspace(k_small, rho_inf / dt, 12):
+        assert estimator_loop_radius(k, rho_inf, w, D, 1.01 * K_edge, dt) > 1.0
+
+
+def test_an_impedance_unstable_at_the_period_is_named_not_the_gain():
+    est = PrescribedPerformanceEstimator(ExponentialPerformance(0.5, 0.01, 1.0), 1.0, 0.5)
+    with pytest.raises(ConfigurationError, match=r"impedance D = 20, K = 1e\+08 on axis 0 is"):
+        est.check_period(1e-3, [20.0], [1e8])
+    with pytest.raises(ConfigurationError, match=r"D dt = 2.4 >= 2: use D < 2000"):
+        est.check_period(1e-3, [2400.0], [100.0])
+    est.check_period(1e-3, [20.0], [100.0])
