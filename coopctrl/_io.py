@@ -124,9 +124,28 @@ def check_output_folder(path) -> Path:
         fd, probe = tempfile.mkstemp(prefix=".coopctrl-probe-", dir=existing)
         os.close(fd)
         os.unlink(probe)
+        name_max = os.pathconf(existing, "PC_NAME_MAX")
     except OSError as exc:
         raise ConfigurationError(f"--out: cannot write into {existing}: {exc.strerror}") from None
+    for part in out.relative_to(existing).parts[:-1] if out != existing else ():
+        if len(os.fsencode(part)) > name_max:
+            raise ConfigurationError(
+                f"--out: the folder name {part[:40]!r}... is {len(os.fsencode(part))} bytes, more"
+                f" than the {name_max} its file system allows"
+            )
+    room = name_max - _STAGING_OVERHEAD
+    if len(os.fsencode(out.name)) > room:
+        raise ConfigurationError(
+            f"--out: the folder name {out.name[:40]!r}... is {len(os.fsencode(out.name))} bytes;"
+            f" its staging folder beside it ('.<name>.staging-<pid>-<8 characters>') must fit"
+            f" the {name_max} its file system allows: at most {room} bytes"
+        )
     return out
+
+
+#: What the staging folder's name adds to the result set's (``.<name>.staging-<pid>-`` and
+#: mkdtemp's 8 random characters, for a pid of up to 7 digits); its ``.old-`` twin is shorter.
+_STAGING_OVERHEAD = len(".") + len(".staging-") + 7 + len("-") + 8
 
 
 def write_result_set(out_dir, write) -> Path:

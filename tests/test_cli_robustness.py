@@ -58,14 +58,20 @@ def test_absurd_or_broken_requests_are_refused_before_running(tmp_path, args, ma
     assert not out.exists()
 
 
-@pytest.mark.parametrize("kind", ["file", "under-file", "empty", "unwritable"])
+@pytest.mark.parametrize(
+    "kind", ["file", "under-file", "empty", "unwritable", "long-name", "long-parent"]
+)
 def test_bad_output_folders_are_refused_before_running(tmp_path, kind):
+    """Issue 36: a 240-byte name passed this check and failed after the run ("File name too
+    long", exit 1, nothing written): its staging folder beside it is 26 bytes longer."""
     (tmp_path / "a_file").write_text("x")
     out = {
         "file": str(tmp_path / "a_file"),
         "under-file": str(tmp_path / "a_file" / "sub"),
         "empty": "",
         "unwritable": "/proc/coopctrl-test/out",  # not even root writes there
+        "long-name": str(tmp_path / ("a" * 240)),
+        "long-parent": str(tmp_path / ("b" * 300) / "out"),
     }[kind]
     start = time.perf_counter()
     proc = _run(["youbots-3d", "--out", out, "--quiet"])
