@@ -103,9 +103,10 @@ def check_finite(obj, what: str = "metrics") -> None:
 
 
 def check_output_folder(path) -> Path:
-    """``path`` as a results folder, checked before anything runs: not empty, not an existing
-    file, not under a file, and writable (a file is created and removed in its nearest
-    existing ancestor).
+    """``path`` as a results folder, checked before anything runs: every name on the way
+    short enough for the file system (the folder's own with room for its staging folder's,
+    :func:`write_result_set`), not empty, not an existing file, not under a file, and writable
+    (a file is created and removed in its nearest existing ancestor).
 
     Raises:
         ConfigurationError: naming ``--out`` and what is wrong.
@@ -113,6 +114,17 @@ def check_output_folder(path) -> Path:
     if path is None or not str(path).strip():
         raise ConfigurationError("--out: must name a folder, got an empty path")
     out = Path(path)
+    parts = out.absolute().parts
+    name_max = os.pathconf(parts[0], "PC_NAME_MAX")
+    for i, part in enumerate(parts[1:], start=2):
+        last = i == len(parts)
+        room = name_max - (_STAGING_OVERHEAD if last else 0)
+        if len(os.fsencode(part)) > room:
+            staging = " with its staging folder's suffix ('.staging-<pid>-<8 characters>')"
+            raise ConfigurationError(
+                f"--out: the folder name {part[:40]!r}... is {len(os.fsencode(part))} bytes; at"
+                f" most {room} fit the file system{staging if last else ''}"
+            )
     if out.exists() and not out.is_dir():
         raise ConfigurationError(f"--out: {out} exists and is not a folder")
     existing = out
@@ -124,22 +136,8 @@ def check_output_folder(path) -> Path:
         fd, probe = tempfile.mkstemp(prefix=".coopctrl-probe-", dir=existing)
         os.close(fd)
         os.unlink(probe)
-        name_max = os.pathconf(existing, "PC_NAME_MAX")
     except OSError as exc:
         raise ConfigurationError(f"--out: cannot write into {existing}: {exc.strerror}") from None
-    for part in out.relative_to(existing).parts[:-1] if out != existing else ():
-        if len(os.fsencode(part)) > name_max:
-            raise ConfigurationError(
-                f"--out: the folder name {part[:40]!r}... is {len(os.fsencode(part))} bytes, more"
-                f" than the {name_max} its file system allows"
-            )
-    room = name_max - _STAGING_OVERHEAD
-    if len(os.fsencode(out.name)) > room:
-        raise ConfigurationError(
-            f"--out: the folder name {out.name[:40]!r}... is {len(os.fsencode(out.name))} bytes;"
-            f" its staging folder beside it ('.<name>.staging-<pid>-<8 characters>') must fit"
-            f" the {name_max} its file system allows: at most {room} bytes"
-        )
     return out
 
 
