@@ -186,6 +186,17 @@ SWEEP = ["sweep", "paper-1d", "--deviation", "0.05", "--duration", "2.0", "--wor
          "--quiet"]  # fmt: skip
 
 
+def test_a_sweep_into_another_commands_results_is_refused(tmp_path):
+    """Issue 36: a sweep into paper-1d's results folder added its files to them (exit 0)."""
+    out = tmp_path / "p1"
+    assert _run(["paper-1d", "--out", str(out), "--quiet"]).returncode == 0
+    before = sorted(p.name for p in out.iterdir())
+    proc = _run([*SWEEP, "--runs", "2", "--out", str(out)])
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "holds files that are not a sweep's (explicit-deviated.csv" in proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == before
+
+
 def test_two_sweeps_into_one_folder_lose_nothing(tmp_path):
     """The second sweep is refused while the first writes; the first's summary counts what its
     CSV holds."""

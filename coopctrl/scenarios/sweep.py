@@ -261,6 +261,13 @@ MIN_DURATION = {"paper-1d": 0.1, "youbots-3d": 0.1}
 
 _MANIFEST = "manifest.json"
 _LOCK = ".sweep.lock"
+#: What a sweep's folder holds (its lock while a sweep writes it).
+_SWEEP_FILES = (_MANIFEST, "sweep.csv", "summary.json", "histogram.png", _LOCK)
+
+
+def _is_sweeps(name: str) -> bool:
+    """Whether a file of that name is a sweep's own (or a killed writer's temporary one)."""
+    return name in _SWEEP_FILES or name.startswith(tuple(f".{f}.tmp-" for f in _SWEEP_FILES))
 
 
 def check_sweep(
@@ -404,6 +411,13 @@ def _check_manifest(out: Path, manifest: dict) -> None:
             f"--out: {out} holds a sweep.csv without its {_MANIFEST}; use another folder"
         )
     else:
+        others = sorted(p.name for p in out.iterdir() if not _is_sweeps(p.name))
+        if others:  # another command's results: a sweep would mix its files into them
+            listed = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
+            raise ConfigurationError(
+                f"--out: {out} holds files that are not a sweep's ({listed}); a sweep writes and"
+                " resumes in a folder of its own: use another one"
+            )
         _io.write_json(path, manifest)
 
 
