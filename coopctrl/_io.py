@@ -1,12 +1,16 @@
 """Atomic results (private): each file written to a temporary file beside the target, then
-renamed; a whole result set written into a staging folder, then renamed into place."""
+renamed; a whole result set written into a staging folder, then renamed into place. And a
+private folder that does not outlive its process (:func:`private_folder`)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -182,3 +186,45 @@ def write_result_set(out_dir, write) -> Path:
 def write_figure(path: Path, figure, dpi: int = 130) -> Path:
     """Save a matplotlib figure as PNG to ``path`` atomically."""
     return _atomic(path, lambda handle: figure.savefig(handle, format="png", dpi=dpi))
+
+
+# The reaper of a private folder: a grandchild of its owner (re-parented at once, so no one's
+# child), blocked on a pipe whose only write end the owner holds. The kernel closes it however
+# the owner ends (kill -9 included): the read returns empty and the folder goes.
+_REAPER = """
+import os, shutil, sys
+if os.fork():
+    os._exit(0)
+os.setsid()
+fd, folder = int(sys.argv[1]), sys.argv[2]
+while os.read(fd, 64):
+    pass
+shutil.rmtree(folder, ignore_errors=True)
+"""
+
+
+@contextlib.contextmanager
+def private_folder(prefix: str):
+    """A new folder only this user can read (``mkdtemp``: mode 0700), removed when the block
+    ends and, if this process dies without ending it (``kill -9``), by a reaper process that
+    outlives it (its processes' secrets, such as a team's keys, are not left behind).
+
+    Yields:
+        The folder's path.
+    """
+    folder = Path(tempfile.mkdtemp(prefix=prefix))
+    read_end, write_end = os.pipe()
+    try:
+        reaper = subprocess.Popen(
+            [sys.executable, "-S", "-c", _REAPER, str(read_end), str(folder)],
+            pass_fds=(read_end,), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        reaper.wait()  # the intermediate child, gone once the reaper runs on its own
+        os.close(read_end)
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            os.close(read_end)
+        os.close(write_end)  # the reaper ends

@@ -404,9 +404,7 @@ def _cmd_keys(args) -> int:
 
 def _cmd_team_processes(args) -> int:
     """The server and one process per robot; every process it starts ends with it."""
-    import shutil
     import subprocess
-    import tempfile
 
     from . import _io
     from .scenarios.processes import TeamKeys, _zenoh
@@ -438,56 +436,58 @@ def _cmd_team_processes(args) -> int:
         full += ["--config", str(args.config)]
     me = [sys.executable, "-m", "coopctrl.cli"]
     procs = []
-    private = Path(tempfile.mkdtemp(prefix="coopctrl-team-"))  # 0700: this user's only
-    try:
-        # the team's credentials: given (the whole team's, or one folder per process), or
-        # fresh for this run (nobody else has them); each process is handed its own
-        if args.keys is None:
-            hosts = [*LOOPBACK_HOSTS, args.listen] if tls else None
-            root = TeamKeys.generate(args.team, tls_hosts=hosts).write_per_process(private / "keys")
-        else:
-            root = args.keys
-        split = (Path(root) / "server" / "keys.json").exists()
-        folders = [Path(root) / u if split else Path(root) for u in ("server", "robot0", "robot1")]
-        keys = TeamKeys.read(folders[0], args.team)
-        for folder in folders[1:]:
-            TeamKeys.read(folder, args.team)  # bad keys: before anything starts
-        _team_endpoint(args, keys, args.listen)  # certificates naming the host, with TLS
-        # the follower's process is handed its offline constants only, not the leader's path
-        follower = private / "follower.toml"
-        _io.write_text(follower, config_toml(follower_constants(cfg)))
-        env = {**os.environ, _PARENT_ENV: str(os.getpid())}  # they end with this process
-        server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
-                                   "--quiet", "--mode", args.mode, "--delay", str(args.delay),
-                                   "--jitter", str(args.jitter), "--listen", args.listen,
-                                   "--slowdown", str(args.slowdown),
-                                   "--keys", str(folders[0]), *common, *full],
-                                  stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
-        procs.append(server)
-        for i, settings in enumerate((full, ["--config", str(follower)])):
-            argv = [*me, "run-robot", "--index", str(i), "--quiet", "--delay", str(designed),
-                    "--connect", args.listen, "--keys", str(folders[1 + i])]  # fmt: skip
-            procs.append(subprocess.Popen([*argv, *common, *settings], env=env))
-        code = _wait_for_server(server, procs[1:])
-        if code != 0:
-            return code  # the server (or the wait) said why, in one line
-        for robot in procs[1:]:
-            try:
-                robot.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                robot.terminate()
-        _say(args, f"team {args.team!r} ran as {len(procs)} processes; results in {args.out}")
-        return 0
-    finally:
-        for proc in procs:
-            if proc.poll() is None:
-                proc.terminate()
-        for proc in procs:
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                proc.wait(timeout=10)
-            if proc.poll() is None:
-                proc.kill()
-        shutil.rmtree(private, ignore_errors=True)
+    # 0700, this user's only; removed even when this process is killed (kill -9)
+    with _io.private_folder("coopctrl-team-") as private:
+        try:
+            # the team's credentials: given (the whole team's, or one folder per process), or
+            # fresh for this run (nobody else has them); each process is handed its own
+            if args.keys is None:
+                hosts = [*LOOPBACK_HOSTS, args.listen] if tls else None
+                fresh = TeamKeys.generate(args.team, tls_hosts=hosts)
+                root = fresh.write_per_process(private / "keys")
+            else:
+                root = args.keys
+            split = (Path(root) / "server" / "keys.json").exists()
+            users = ("server", "robot0", "robot1")
+            folders = [Path(root) / u if split else Path(root) for u in users]
+            keys = TeamKeys.read(folders[0], args.team)
+            for folder in folders[1:]:
+                TeamKeys.read(folder, args.team)  # bad keys: before anything starts
+            _team_endpoint(args, keys, args.listen)  # certificates naming the host, with TLS
+            # the follower's process is handed its offline constants only, not the leader's path
+            follower = private / "follower.toml"
+            _io.write_text(follower, config_toml(follower_constants(cfg)))
+            env = {**os.environ, _PARENT_ENV: str(os.getpid())}  # they end with this process
+            server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
+                                       "--quiet", "--mode", args.mode, "--delay", str(args.delay),
+                                       "--jitter", str(args.jitter), "--listen", args.listen,
+                                       "--slowdown", str(args.slowdown),
+                                       "--keys", str(folders[0]), *common, *full],
+                                      stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
+            procs.append(server)
+            for i, settings in enumerate((full, ["--config", str(follower)])):
+                argv = [*me, "run-robot", "--index", str(i), "--quiet", "--delay", str(designed),
+                        "--connect", args.listen, "--keys", str(folders[1 + i])]  # fmt: skip
+                procs.append(subprocess.Popen([*argv, *common, *settings], env=env))
+            code = _wait_for_server(server, procs[1:])
+            if code != 0:
+                return code  # the server (or the wait) said why, in one line
+            for robot in procs[1:]:
+                try:
+                    robot.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    robot.terminate()
+            _say(args, f"team {args.team!r} ran as {len(procs)} processes; results in {args.out}")
+            return 0
+        finally:
+            for proc in procs:
+                if proc.poll() is None:
+                    proc.terminate()
+            for proc in procs:
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    proc.wait(timeout=10)
+                if proc.poll() is None:
+                    proc.kill()
 
 
 #: how long the server may take to report a robot process that ended (its step timeout is 5 s)

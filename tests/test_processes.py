@@ -235,6 +235,39 @@ def test_a_killed_parent_takes_its_team_with_it_and_writes_nothing(tmp_path):
     assert not (tmp_path / "tp").exists()
 
 
+def test_a_killed_parent_leaves_no_key_folder(tmp_path):
+    """Issue 37: ``kill -9`` of team-processes left its private folder (every password and the
+    TLS private keys of the run's fresh keys) in the temp dir for good; a reaper that outlives
+    it removes it, and a run that ends removes it itself."""
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    env = {**os.environ, "TMPDIR": str(temp)}
+
+    def argv(duration: float, out: str) -> list[str]:
+        config = _config(tmp_path, **{**SHORT, "duration": duration})
+        return [*ME, "team-processes", "youbots-3d", "--port", str(_free_port()), "--team",
+                "reap", "--config", str(config), "--quiet",
+                "--out", str(tmp_path / out)]  # fmt: skip
+
+    team = subprocess.Popen(argv(60.0, "tp"), env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)  # fmt: skip
+    deadline = time.time() + 60
+    while time.time() < deadline and len(child_processes(team.pid)) < 3:
+        time.sleep(0.2)
+    folders = list(temp.glob("coopctrl-team-*"))
+    assert len(folders) == 1 and (folders[0] / "keys" / "server" / "keys.json").exists()
+    os.kill(team.pid, signal.SIGKILL)
+    team.wait(timeout=10)
+    deadline = time.time() + 10
+    while time.time() < deadline and folders[0].exists():
+        time.sleep(0.1)
+    assert not folders[0].exists()
+    short = subprocess.run(argv(2.0, "tp2"), env=env, capture_output=True, text=True,
+                           timeout=300)  # fmt: skip
+    assert short.returncode == 0, short.stderr
+    assert list(temp.iterdir()) == []
+
+
 def test_a_server_killed_by_a_signal_is_one_line(tmp_path):
     team, observer = _team_and_observer(tmp_path, "killed", 60.0)
     observer.close()
