@@ -181,31 +181,46 @@ def test_each_robot_subscribes_to_its_own_state_only(tmp_path):
 
 
 def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
-    """The follower's process is killed mid-run: its Zenoh session closes, the server stops at
-    once (not after its 5 s step timeout) with one line naming it, exit 1, and no process the
-    command started is left. An impostor holding the dead robot's keys and its Zenoh id, ready
-    to answer for it, does not keep the run going."""
+    """The follower's process is killed mid-run: the server stops at once (not after its 5 s
+    step timeout) with one line naming it, exit 1, and no process the command started is left.
+    Issue 37: an impostor holding the robot's keys had declared its liveliness token before
+    (so the token never dropped) and answered for it after: the run waited for the timeout, or
+    went on. The robot is the session that shook hands; its transport's loss stops the run
+    (measured here: the last state 0.01 s after the kill; the bar is 0.1 s)."""
     team = _running_team(tmp_path, "dies", 200)
     children = child_processes(team.pid)
     follower = [pid for pid, cmd in children.items() if "run-robot --index 1" in cmd]
     assert len(children) == 3 and len(follower) == 1, children
-    killed = time.monotonic()
-    os.kill(follower[0], signal.SIGKILL)
     server = f"tcp/127.0.0.1:{team.port}"
-    impostor = zenoh.open(zenoh_config(team.keys, 1, connect=[server]))
+    impostor = zenoh.open(zenoh_config(team.keys, 1, connect=[server],
+                                       zid=team.keys.zid_prefix + "11"))  # fmt: skip
     reply = impostor.declare_publisher(torque_key("dies", 1))
+    armed, states, seen = threading.Event(), [], [-1.0]
 
-    def answer(sample) -> None:  # a well-formed torque of zeros for each state
+    def answer(sample) -> None:  # once robot 1 is dead: a well-formed torque of zeros
         k = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)[0]
-        reply.put(np.concatenate([[k], np.zeros(8 + 6), np.full(6, np.nan), [0.0]]).tobytes())
+        if not armed.is_set():
+            seen[0] = k
+        elif k > seen[0]:  # a state robot 1 never saw
+            reply.put(np.concatenate([[k], np.zeros(8 + 6), np.full(6, np.nan), [0.0]]).tobytes())
 
     impostor.declare_subscriber(state_key("dies", 1), answer)
-    impostor.liveliness().declare_token("coopctrl/dies/alive/1")
+    owner = zenoh.open(zenoh_config(team.keys, None, connect=[server],
+                                    zid=team.keys.zid_prefix + "ee"))  # fmt: skip
+    owner.declare_subscriber(state_key("dies", 0), lambda s: states.append(time.perf_counter()))
+    impostor.liveliness().declare_token("coopctrl/dies/alive/1")  # robot 1's, twice
+    time.sleep(0.5)
+    killed = time.perf_counter()
+    os.kill(follower[0], signal.SIGKILL)
+    while still_running({follower[0]: children[follower[0]]}):
+        time.sleep(0.001)
+    armed.set()
     try:
         _, err = team.communicate(timeout=120)
     finally:
         impostor.close()
-    assert time.monotonic() - killed < 4.0  # the step timeout is 5 s
+        owner.close()
+    assert states[-1] - killed < 0.5, states[-1] - killed  # the step timeout is 5 s
     assert team.returncode == 1, err
     lines = [x for x in err.strip().splitlines() if x]
     assert len(lines) == 1, lines
@@ -218,6 +233,37 @@ def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
 
     rows = np.load(partial)
     assert rows["t"].size > 10 and np.all(np.isfinite(rows["p_o"]))
+
+
+def test_a_second_session_answering_for_a_robot_at_the_handshake_is_refused(tmp_path):
+    """Issue 37: a session holding robot 1's keys that answers for its settings beside robot
+    1's process merged into one answer (Zenoh's consolidation) and the run went on; every
+    answer is counted now, and two are refused before the first step, naming the robot."""
+    port = _free_port()
+    keys = _keys(tmp_path, "twice")
+    team = subprocess.Popen(
+        [*ME, "team-processes", "youbots-3d", "--out", str(tmp_path / "tp"), "--port", str(port),
+         "--team", "twice", "--config", str(_config(tmp_path, **SHORT)), "--keys",
+         str(keys.folder), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    config = zenoh_config(keys, 1, connect=[f"tcp/127.0.0.1:{port}"], zid=keys.zid_prefix + "11")
+    impostor, deadline = None, time.time() + 60
+    while impostor is None and time.time() < deadline:  # the server listens before the robots
+        try:  # come up (their imports take seconds)
+            impostor = zenoh.open(config)
+        except Exception:
+            time.sleep(0.05)
+    try:
+        answer = json.dumps({"k": 1.0})
+        impostor.declare_queryable(settings_key("twice", 1), lambda q: q.reply(q.key_expr, answer))
+        _, err = team.communicate(timeout=120)
+    finally:
+        impostor.close()
+    lines = [x for x in err.strip().splitlines() if x]
+    assert team.returncode == 1 and len(lines) == 1, (team.returncode, lines)
+    assert "robot 1: 2 sessions answered for it at the handshake" in lines[0], lines
+    assert keys.zid_prefix + "11" in lines[0] and not (tmp_path / "tp").exists()
 
 
 def test_a_killed_parent_takes_its_team_with_it_and_writes_nothing(tmp_path):

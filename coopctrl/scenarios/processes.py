@@ -615,7 +615,8 @@ class RemoteController:
             self._ready.notify()
 
     def left(self) -> None:
-        """The robot's liveliness token is gone: its process ended (or its session closed).
+        """The robot's liveliness token is gone, or the transport of the session bound to it at
+        the handshake closed: its process ended (or its session closed).
         The next step raises :class:`RobotLostError`, a waiting one at once; whoever answers
         for it after (a process holding its keys) is not heard."""
         with self._ready:
@@ -842,8 +843,24 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         brake = _TickBrake(setup.plant)
         remotes = [RemoteController(session, team, i, r.nv, step_timeout, clock, brake)
                    for i, r in enumerate(setup.plant.robots)]  # fmt: skip
+        # each robot is the session that shook hands for it: the loss of that session's
+        # transport stops the run at once, whatever tokens other sessions with its keys hold
+        bound: dict[str, int] = {}
+        closed: set[str] = set()
+
+        def on_transport(event) -> None:
+            if event.kind == zenoh.SampleKind.DELETE:
+                zid = str(event.transport.zid)
+                closed.add(zid)
+                if zid in bound:
+                    remotes[bound[zid]].left()
+
+        transports = session.info.declare_transport_events_listener(on_transport)
         _wait_for_robots(session, team, len(remotes), robots_timeout)
-        _handshake(session, team, cfg, robot_delay(delay, jitter, mode))
+        zids = _handshake(session, team, cfg, robot_delay(delay, jitter, mode))
+        bound.update({zid: i for i, zid in enumerate(zids)})
+        for zid in closed & set(bound):  # gone between its answer and the binding
+            remotes[bound[zid]].left()
 
         def on_alive(sample) -> None:  # a robot's token dropped: its process is gone
             if sample.kind == zenoh.SampleKind.DELETE:
@@ -892,6 +909,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
             "brake_started_s": [r.brake_started for r in remotes],
         }
         watch.undeclare()
+        transports.undeclare()
         return Youbots3DStudy(cfg, {"exact": run}, time.perf_counter() - start)
     finally:
         for r in remotes:
@@ -914,25 +932,39 @@ def _save_partial_log(out: Path, log) -> Path:
     return _io.write_bytes(out.with_name(out.name + ".partial.npz"), buffer.getvalue())
 
 
-def _handshake(session, team: str, cfg, robot_delay: int, timeout: float = 10.0) -> None:
+def _handshake(session, team: str, cfg, robot_delay: int, timeout: float = 10.0) -> list[str]:
     """Before the first step: every robot answers with the settings its controller was built
-    from and the readings' age it was told; they must be the server's.
+    from and the readings' age it was told; they must be the server's. Returns the Zenoh id
+    of the session that answered for each robot (the one the run binds it to).
 
     Raises:
         ConfigurationError: a robot built from other settings, naming the robot and the first
             setting that differs. RobotLostError: a robot that does not answer.
+        ProtocolError: more than one session answered for a robot (its keys are held twice).
     """
     from .youbots3d import controller_settings
 
+    zenoh = _zenoh()
+    zids = []
     for i in range(2):
         # as the robot's JSON answer carries them (a tuple arrives as a list)
         expected = json.loads(json.dumps({**controller_settings(cfg, i), "delay": robot_delay}))
-        replies = [r.ok for r in session.get(settings_key(team, i), timeout=timeout)
+        # every answer (Zenoh's default consolidation keeps one per key: a second responder
+        # would merge into the first)
+        replies = [r for r in session.get(settings_key(team, i), timeout=timeout,
+                                          consolidation=zenoh.ConsolidationMode.NONE)
                    if r.ok is not None]  # fmt: skip
-        if len(replies) != 1:
-            raise RobotLostError(f"robot {i} did not present its settings ({len(replies)} answers)")
+        if len(replies) > 1:
+            who = ", ".join(sorted({str(r.replier_id.zid) for r in replies}))
+            raise ProtocolError(
+                f"robot {i}: {len(replies)} sessions answered for it at the handshake ({who}):"
+                " its keys are held by a second process; the run does not start"
+            )
+        if not replies:
+            raise RobotLostError(f"robot {i} did not present its settings (no answer)")
+        zids.append(str(replies[0].replier_id.zid))
         try:
-            given = json.loads(replies[0].payload.to_string())
+            given = json.loads(replies[0].ok.payload.to_string())
         except ValueError:
             given = {}
         for name in sorted(set(expected) | (set(given) - set(_RUN_STATE))):
@@ -942,6 +974,7 @@ def _handshake(session, team: str, cfg, robot_delay: int, timeout: float = 10.0)
                     f" plant server's is {expected.get(name)!r}: give every process the same"
                     " --config and --delay"
                 )
+    return zids
 
 
 #: What a robot's settings answer adds once it runs (not compared by the handshake).
