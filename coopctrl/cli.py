@@ -294,7 +294,7 @@ def _cmd_grasp_friction(args) -> int:
 
 def _process_config(args):
     from .config import load_config
-    from .scenarios.processes import MAX_DELAY, MAX_PORT, TEAM_NAME
+    from .scenarios.processes import MAX_DELAY, MAX_PORT, TEAM_NAME, robot_delay
     from .scenarios.youbots3d import Youbots3DConfig
 
     if not 1 <= args.delay <= MAX_DELAY:
@@ -305,6 +305,8 @@ def _process_config(args):
         raise ConfigurationError(
             f"--jitter: extra steps of age, 0 to {MAX_DELAY} - --delay, got {args.jitter}"
         )
+    if hasattr(args, "mode"):  # the server's: what its robots design for, checked as they do
+        robot_delay(args.delay, args.jitter, args.mode)
     if not 1 <= args.port <= MAX_PORT:
         raise ConfigurationError(f"--port: the server's port, 1 to {MAX_PORT}, got {args.port}")
     if not re.fullmatch(TEAM_NAME, args.team):
@@ -465,18 +467,26 @@ def _cmd_team_processes(args) -> int:
                                        "--keys", str(folders[0]), *common, *full],
                                       stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
             procs.append(server)
+            # each robot's lines kept aside: the one that tells what happened is printed
+            said = [private / f"robot{i}.stderr" for i in range(2)]
             for i, settings in enumerate((full, ["--config", str(follower)])):
                 argv = [*me, "run-robot", "--index", str(i), "--quiet", "--delay", str(designed),
                         "--connect", args.listen, "--keys", str(folders[1 + i])]  # fmt: skip
-                procs.append(subprocess.Popen([*argv, *common, *settings], env=env))
-            code = _wait_for_server(server, procs[1:])
+                with open(said[i], "w") as err:
+                    procs.append(subprocess.Popen([*argv, *common, *settings], env=env,
+                                                  stderr=err))  # fmt: skip
+            code = _wait_for_server(server, procs[1:], said)
             if code != 0:
-                return code  # the server (or the wait) said why, in one line
+                return code  # the server (or a robot) said why, in one line
             for robot in procs[1:]:
                 try:
                     robot.wait(timeout=30)
                 except subprocess.TimeoutExpired:
                     robot.terminate()
+            for i, robot in enumerate(procs[1:]):  # their warnings, or why one failed
+                sys.stderr.write(said[i].read_text())
+                if robot.returncode not in (0, None):
+                    return 1
             _say(args, f"team {args.team!r} ran as {len(procs)} processes; results in {args.out}")
             return 0
         finally:
@@ -490,34 +500,48 @@ def _cmd_team_processes(args) -> int:
                     proc.kill()
 
 
-#: how long the server may take to report a robot process that ended (its step timeout is 5 s)
+#: How long the server may take to report a robot process killed by a signal, which said
+#: nothing itself (its step timeout is 5 s; a robot's loss stops it within milliseconds).
 _SERVER_GRACE_S = 10.0
+#: ... and one that ended with an error it stated (refused keys, a refused setting): the
+#: robot's line is the story, the server is stopped.
+_SAID_GRACE_S = 1.0
 
 
-def _wait_for_server(server, robots) -> int:
-    """The server's exit status. A robot process that ends with an error first (before it
-    connected, say, while the server waits up to a minute for it) leaves the server
-    ``_SERVER_GRACE_S`` to notice; then it is stopped and the robot named, exit 1."""
+def _wait_for_server(server, robots, said) -> int:
+    """The team's exit status, one line on stderr when it failed: the server's own line when
+    it failed first; when a robot process ended with an error first, its own line (``said``:
+    each robot's stderr file) and the server stopped after :data:`_SAID_GRACE_S`, or after
+    :data:`_SERVER_GRACE_S` for a robot killed by a signal (the server names it)."""
     dead_since = None
     while server.poll() is None:
         failed = [i for i, r in enumerate(robots) if r.poll() not in (None, 0)]
         if failed and dead_since is None:
             dead_since = time.monotonic()
-        if dead_since is not None and time.monotonic() - dead_since > _SERVER_GRACE_S:
-            server.terminate()
-            server.communicate(timeout=30)  # its "terminated" line is not the story
+        if failed:
             i = failed[0]
-            print(f"coopctrl team-processes: failed: robot {i}'s process ended with exit status"
-                  f" {robots[i].returncode} and the server did not stop; stopped it",
-                  file=sys.stderr)  # fmt: skip
-            return 1
-        time.sleep(0.1)
-    sys.stderr.write(server.communicate()[1])  # the server's own line, when it failed
+            code = robots[i].returncode
+            grace = _SAID_GRACE_S if code > 0 else _SERVER_GRACE_S
+            if time.monotonic() - dead_since > grace:
+                server.terminate()
+                server.communicate(timeout=30)  # its "terminated" line is not the story
+                line = said[i].read_text().strip().splitlines()[-1:] if code > 0 else []
+                print(line[0] if line else f"coopctrl team-processes: failed: robot {i}'s"
+                      f" process ended with exit status {code} and the server did not stop;"
+                      " stopped it", file=sys.stderr)  # fmt: skip
+                return code if code > 0 else 1
+        time.sleep(0.05)
+    err = server.communicate()[1]
+    sys.stderr.write(err)  # the server's own line, when it failed
     if server.returncode < 0:  # killed by a signal: it wrote nothing, say it here
         name = signal.Signals(-server.returncode).name
         print(f"coopctrl team-processes: failed: the plant server was killed by {name}",
               file=sys.stderr)  # fmt: skip
         return 1
+    if server.returncode == 143 and not err.strip():  # SIGTERM: it said nothing (its parent
+        print("coopctrl team-processes: failed: the plant server was terminated (SIGTERM)",
+              file=sys.stderr)  # fmt: skip
+        return 1  # speaks for it: this process)
     return server.returncode
 
 

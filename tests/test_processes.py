@@ -8,6 +8,7 @@ import contextlib
 import json
 import os
 import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -248,12 +249,14 @@ def test_a_second_session_answering_for_a_robot_at_the_handshake_is_refused(tmp_
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     config = zenoh_config(keys, 1, connect=[f"tcp/127.0.0.1:{port}"], zid=keys.zid_prefix + "11")
-    impostor, deadline = None, time.time() + 60
-    while impostor is None and time.time() < deadline:  # the server listens before the robots
-        try:  # come up (their imports take seconds)
-            impostor = zenoh.open(config)
-        except Exception:
-            time.sleep(0.05)
+    deadline = time.time() + 60
+    while time.time() < deadline:  # the server listens before the robots come up (their
+        try:  # imports take seconds)
+            socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+            break
+        except OSError:
+            time.sleep(0.02)
+    impostor = zenoh.open(config)
     try:
         answer = json.dumps({"k": 1.0})
         impostor.declare_queryable(settings_key("twice", 1), lambda q: q.reply(q.key_expr, answer))
@@ -264,6 +267,41 @@ def test_a_second_session_answering_for_a_robot_at_the_handshake_is_refused(tmp_
     assert team.returncode == 1 and len(lines) == 1, (team.returncode, lines)
     assert "robot 1: 2 sessions answered for it at the handshake" in lines[0], lines
     assert keys.zid_prefix + "11" in lines[0] and not (tmp_path / "tp").exists()
+
+
+@pytest.mark.parametrize("wrong", ["password", "foreign-keys", "foreign-certificates"])
+def test_a_robot_refused_by_the_servers_authentication_is_told_so_at_once(tmp_path, wrong):
+    """Issue 37: a robot with a wrong password or another team's keys was refused without a
+    word; the team ended after 60 s with "the robot processes ... did not come up", naming no
+    robot and no cause. The robot tells it, in one line, within its connect timeout (1 s)
+    after the server listens; team-processes stops at once with that line, exit 2."""
+    keys = TeamKeys.generate("auth", tls_hosts=["localhost", "127.0.0.1"])
+    root = keys.write_per_process(tmp_path / "keys")
+    if wrong == "password":
+        path = root / "robot1" / "keys.json"
+        data = json.loads(path.read_text())
+        data["passwords"]["robot1"] = "0" * 32
+        path.write_text(json.dumps(data))
+    else:  # robot 1's folder of another team of the same name (its own authority)
+        other = TeamKeys.generate("auth", tls_hosts=["localhost", "127.0.0.1"])
+        other.write_per_process(tmp_path / "other")
+        shutil.rmtree(root / "robot1")
+        shutil.copytree(tmp_path / "other" / "robot1", root / "robot1")
+    tls = ["--tls"] if wrong == "foreign-certificates" else []
+    start = time.monotonic()
+    proc = subprocess.run(
+        [*ME, "team-processes", "youbots-3d", "--out", str(tmp_path / "tp"), "--port",
+         str(_free_port()), "--team", "auth", "--config", str(_config(tmp_path, **SHORT)),
+         "--keys", str(root), "--quiet", *tls],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, (proc.returncode, lines)
+    assert "robot 1: the plant server at t" in lines[0]
+    assert "refused this robot's session" in lines[0]
+    assert ".rs:" not in lines[0]  # no Rust source paths
+    assert time.monotonic() - start < 30.0  # the server's wait for its robots is 60 s
+    assert not (tmp_path / "tp").exists()
 
 
 def test_a_killed_parent_takes_its_team_with_it_and_writes_nothing(tmp_path):
@@ -370,8 +408,8 @@ def test_no_server_and_a_second_server_end_in_one_line(tmp_path):
     )  # fmt: skip
     assert alone.returncode == 1
     assert alone.stderr.strip().splitlines() == [
-        f"coopctrl run-robot: failed: RobotLostError: robot 0: no sample from the plant server"
-        f" at tcp/127.0.0.1:{port} for 2 s (it is not running, or it died)"
+        f"coopctrl run-robot: failed: RobotLostError: robot 0: no plant server listens at"
+        f" tcp/127.0.0.1:{port} (waited 2 s)"
     ]
     first = subprocess.Popen(
         [*ME, "serve-plant", "youbots-3d", "--out", str(tmp_path / "a"), "--port", str(port),
@@ -644,7 +682,8 @@ def test_an_outsider_can_neither_read_nor_forge_nor_stop_a_team(tmp_path):
 def test_a_robot_built_from_other_settings_is_refused_before_the_first_step(tmp_path):
     """The handshake: each robot presents what its controller was built from; a follower with
     another gain (or told another delay) is refused by the server, exit 2, naming the robot and
-    the setting, before any step (it ran to exit 0 with 12 x the tracking error)."""
+    the setting, before any step (it ran to exit 0 with 12 x the tracking error). Issue 36: the
+    robots refused exited 0 without a word; they exit 2 with the server's reason."""
     port = _free_port()
     keys = ["--keys", str(_keys(tmp_path, "team0").folder), "--port", str(port)]
     server_cfg = _config(tmp_path, **SHORT)
@@ -655,20 +694,28 @@ def test_a_robot_built_from_other_settings_is_refused_before_the_first_step(tmp_
          str(server_cfg), "--quiet", *keys],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    robots = [subprocess.Popen([*ME, "run-robot", "--index", "0", "--config", str(server_cfg),
-                                "--idle-timeout", "20", "--quiet", *keys]),
-              subprocess.Popen([*ME, "run-robot", "--index", "1", "--config", str(follower_cfg),
-                                "--idle-timeout", "20", "--quiet", *keys])]  # fmt: skip
+    robots = [subprocess.Popen([*ME, "run-robot", "--index", str(i), "--config", str(config),
+                                "--idle-timeout", "20", "--quiet", *keys], stderr=subprocess.PIPE,
+                               text=True)
+              for i, config in enumerate((server_cfg, follower_cfg))]  # fmt: skip
     try:
         _, err = server.communicate(timeout=120)
+        said = [r.communicate(timeout=60)[1] for r in robots]
     finally:
         for r in robots:
             r.kill()
             r.wait(timeout=30)
     lines = [x for x in err.strip().splitlines() if x]
     assert server.returncode == 2 and len(lines) == 1, (server.returncode, lines)
-    assert "robot 1's controller was built with k = 1.5, the plant server's is 2.0" in lines[0]
+    reason = "robot 1's controller was built with k = 1.5, the plant server's is 2.0"
+    assert reason in lines[0]
     assert not (tmp_path / "o").exists()
+    for i, robot in enumerate(robots):
+        assert robot.returncode == 2, (i, said[i])
+        assert said[i].strip().splitlines() == [
+            f"coopctrl run-robot: error: robot {i}: the plant server stopped it: {reason}:"
+            " give every process the same --config and --delay"
+        ]
 
 
 def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):

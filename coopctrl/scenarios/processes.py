@@ -78,6 +78,9 @@ PROCESS_SCENARIOS = ("youbots-3d",)
 MODES = ("lockstep", "real-time")
 _STOP = -1.0  # a state message whose step is this ends a robot process
 _STOP_MESSAGE = np.array([_STOP]).tobytes()
+# ... and one that starts with this ends it with the server's reason: [tag, exit status]
+# then the reason's UTF-8 text (the robot's process exits with that status, saying why)
+_REFUSED = np.array([-2.0]).tobytes()
 _SERVER = "server"  # the server's user name and the last byte of its Zenoh id (ff)
 #: The largest readings' age a process team takes, ``--delay`` + ``--jitter`` [steps] (the
 #: sampled loop's edge is below 1 from 4 steps on: the bound is for the memory and the design).
@@ -133,10 +136,28 @@ def _zenoh():
     return zenoh
 
 
+def _zenoh_message(exc: Exception) -> str:
+    """A Zenoh error's text without the Rust source location it carries (``... at
+    /root/.cargo/.../orchestrator.rs:388.``): a user's line names what failed, not where."""
+    return re.sub(r"\s+at\s+\S+\.rs:\d+\.?", "", str(exc)).strip()
+
+
 def robot_delay(delay: int, jitter: int, mode: str) -> int:
     """The readings' age [steps] the robots design for: ``delay + jitter``, and in real time
-    :data:`REAL_TIME_EXTRA_DELAY` more."""
-    return delay + jitter + (REAL_TIME_EXTRA_DELAY if mode == "real-time" else 0)
+    :data:`REAL_TIME_EXTRA_DELAY` more; the server and each robot check it alike.
+
+    Raises:
+        ConfigurationError: the age exceeds :data:`MAX_DELAY`, naming ``--delay`` and
+            ``--jitter`` (real time: with the steps it adds).
+    """
+    extra = REAL_TIME_EXTRA_DELAY if mode == "real-time" else 0
+    if delay + jitter + extra > MAX_DELAY:
+        added = f" + {extra} (real time applies the latest torque later)" if extra else ""
+        raise ConfigurationError(
+            f"--delay, --jitter: the robots design for readings --delay + --jitter{added} ="
+            f" {delay + jitter + extra} steps old, at most {MAX_DELAY}"
+        )
+    return delay + jitter + extra
 
 
 def check_slowdown(slowdown: float, mode: str) -> None:
@@ -724,10 +745,15 @@ class RemoteController:
         """The follower's ``e/rho`` of the last step (``None`` for the leader)."""
         return self._xi
 
-    def stop(self) -> None:
-        """End the robot process."""
+    def stop(self, failure: CoopCtrlError | None = None) -> None:
+        """End the robot process; with the run's ``failure``, tell it why (its process then
+        exits 2 for a refused configuration, 1 otherwise, saying so)."""
+        message = _STOP_MESSAGE
+        if failure is not None:
+            status = 2.0 if isinstance(failure, ConfigurationError) else 1.0
+            message = _REFUSED + np.array([status]).tobytes() + str(failure).encode()
         with contextlib.suppress(Exception):
-            self._pub.put(_STOP_MESSAGE)
+            self._pub.put(message)
 
 
 class _TickBrake:
@@ -831,9 +857,11 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
     try:
         session = zenoh.open(zenoh_config(keys, None, listen=[listen]))
     except Exception as exc:  # zenoh raises its own ZError
-        raise ConfigurationError(f"--port: cannot listen on {listen}: {exc}") from None
+        raise ConfigurationError(
+            f"--port: cannot listen on {listen}: {_zenoh_message(exc)}"
+        ) from None
     remotes = []
-    token = None
+    token = failure = None
     try:
         if list(session.liveliness().get(f"coopctrl/{team}/server")):
             raise ConfigurationError(f"--team: a plant server for team {team!r} already runs")
@@ -911,9 +939,12 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         watch.undeclare()
         transports.undeclare()
         return Youbots3DStudy(cfg, {"exact": run}, time.perf_counter() - start)
+    except CoopCtrlError as exc:
+        failure = exc
+        raise
     finally:
         for r in remotes:
-            r.stop()
+            r.stop(failure)
         time.sleep(0.05)
         if token is not None:
             token.undeclare()
@@ -998,13 +1029,75 @@ def _robots_filters(session, team: str, n: int) -> tuple[list, list, list]:
 def _wait_for_robots(session, team: str, n: int, timeout: float) -> None:
     """Until every robot has declared its liveliness token (its subscriber is up)."""
     deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    expected = {f"coopctrl/{team}/alive/{i}": i for i in range(n)}
+    while True:
         alive = {str(r.ok.key_expr) for r in session.liveliness().get(f"coopctrl/{team}/alive/*")
                  if r.ok is not None}  # fmt: skip
-        if len(alive) >= n:
+        missing = sorted(i for key, i in expected.items() if key not in alive)
+        if not missing:
             return
+        if time.monotonic() > deadline:
+            break
         time.sleep(0.1)
-    raise RobotLostError(f"the robot processes of team {team!r} did not come up in {timeout:g} s")
+    names = " and ".join(f"robot {i}" for i in missing)
+    raise RobotLostError(
+        f"{names} of team {team!r} did not come up in {timeout:g} s: not started, or refused by"
+        " this server's authentication (a wrong password, another team's keys or"
+        " certificates: the robot's process says which)"
+    )
+
+
+#: How long a robot's session may take to open once the server's port accepts connections
+#: [s]; on the loopback one opens in 3 ms, and a refused authentication is told by this timeout.
+CONNECT_TIMEOUT_S = 1.0
+
+
+def _listening(connect: str) -> bool:
+    """Whether something accepts TCP connections at the endpoint (``tcp/`` or ``tls/``)."""
+    import socket
+
+    address = connect.partition("/")[2]
+    host, _, port = address.rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
+def _connect(zenoh, config, connect: str, index: int, wait: float):
+    """Robot ``index``'s session to the server at ``connect``, waiting up to ``wait`` [s] for
+    the server to listen; once it does, a session that does not open within
+    :data:`CONNECT_TIMEOUT_S` was refused by the server's authentication (Zenoh says only
+    "Timeout"), and is told so at once.
+
+    Raises:
+        RobotLostError: nothing listens at ``connect`` for ``wait`` seconds.
+        ConfigurationError: the server refused this robot's credentials.
+    """
+    deadline = time.monotonic() + wait
+    while not _listening(connect):
+        if time.monotonic() > deadline:
+            raise RobotLostError(
+                f"robot {index}: no plant server listens at {connect} (waited {wait:g} s)"
+            )
+        time.sleep(0.1)
+    config.insert_json5("connect/timeout_ms", json.dumps(int(1e3 * CONNECT_TIMEOUT_S)))
+    config.insert_json5("connect/exit_on_failure", "true")
+    try:
+        return zenoh.open(config)
+    except Exception as exc:  # zenoh's ZError: the handshake did not complete
+        tls = connect.startswith("tls/")
+        certificates = (
+            ", certificates of another authority, expired or not yet valid" if tls else ""
+        )
+        raise ConfigurationError(
+            f"robot {index}: the plant server at {connect} refused this robot's session"
+            f" ({_zenoh_message(exc)}): its keys are not the team's (a wrong password, another"
+            f" team's keys{certificates}), a session with its id is connected already (a"
+            " second process for it), or the port is not a coopctrl plant server's; --keys must"
+            " be this robot's folder of the team's `coopctrl keys`"
+        ) from None
 
 
 def run_robot(
@@ -1030,7 +1123,8 @@ def run_robot(
     zenoh = _zenoh()
     controller = build_controller(cfg, "exact", index, delay=delay)
     nq, nv = controller.robot.nq, controller.robot.nv
-    session = zenoh.open(zenoh_config(keys, index, connect=[connect]))
+    session = _connect(zenoh, zenoh_config(keys, index, connect=[connect]), connect, index,
+                       idle_timeout)  # fmt: skip
     done = threading.Event()
     answered = [0]
     last_step = [-1.0]  # the steps grow (by one in lockstep; real time may drop a state)
@@ -1046,6 +1140,13 @@ def run_robot(
         if done.is_set():
             return
         if raw == _STOP_MESSAGE:
+            done.set()
+            return
+        if raw[:8] == _REFUSED and len(raw) >= 16:  # stopped by the server, which says why
+            status = np.frombuffer(raw[8:16], dtype=np.float64)[0]
+            why = bytes(raw[16:]).decode("utf-8", "replace")
+            kind = ConfigurationError if status == 2.0 else ProtocolError
+            failure.append(kind(f"robot {index}: the plant server stopped it: {why}"))
             done.set()
             return
         answer = controller._answer_message(raw, last_step[0])  # a regular step, in one call
