@@ -556,6 +556,9 @@ def _die_with_parent() -> None:
     parent = os.environ.get(_PARENT_ENV)
     if not parent:
         return
+    # a Ctrl-C reaches the whole process group: the parent alone answers it (one line) and
+    # ends its children (SIGTERM, quietly)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     with contextlib.suppress(OSError, AttributeError):
         import ctypes
 
@@ -976,5 +979,25 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def console(argv: list[str] | None = None) -> int:
+    """The ``coopctrl`` console script: :func:`main`, and a Ctrl-C that comes once it has
+    returned (while the interpreter exits: Dask's and Zenoh's threads end) ends the process
+    with 130 at once, as one during the run does (Python's own exit for it is death by
+    SIGINT, status -2 to the shell's parent)."""
+    try:
+        code = main(argv)
+    except KeyboardInterrupt:  # in main's own unwinding, after its handlers
+        code = 130
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _interrupted_at_exit)
+    return code
+
+
+def _interrupted_at_exit(signum, frame) -> None:
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(130)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(console())

@@ -304,6 +304,50 @@ def test_a_robot_refused_by_the_servers_authentication_is_told_so_at_once(tmp_pa
     assert not (tmp_path / "tp").exists()
 
 
+def test_ctrl_c_of_the_team_is_one_line_and_exit_130(tmp_path):
+    """Issue 37: a Ctrl-C (SIGINT to the terminal's process group: the team and its children)
+    gave 1-3 lines, 2 of 8 with ``RuntimeError: release unlocked lock``. The children leave it
+    to their parent, which says it once and ends them."""
+    for after in (0.5, 1.5, 3.0):  # while the robots come up, at the handshake, mid-run
+        team = subprocess.Popen(
+            [*ME, "team-processes", "youbots-3d", "--out", str(tmp_path / "tp"), "--port",
+             str(_free_port()), "--config", str(_config(tmp_path, **{**SHORT, "duration": 60.0})),
+             "--quiet"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        )  # fmt: skip
+        deadline = time.time() + 60
+        while time.time() < deadline and len(child_processes(team.pid)) < 3:
+            time.sleep(0.05)
+        time.sleep(after)
+        children = child_processes(team.pid)
+        os.killpg(team.pid, signal.SIGINT)
+        _, err = team.communicate(timeout=120)
+        assert team.returncode == 130, (after, err)
+        assert err.strip().splitlines() == ["coopctrl team-processes: interrupted"], (after, err)
+        time.sleep(0.5)
+        assert not still_running(children)
+
+
+def test_a_ctrl_c_while_the_interpreter_exits_is_exit_130(tmp_path):
+    """Issue 36: a SIGINT after the command had returned (its threads ending at exit) made
+    Python die by the signal (status -2), not 130."""
+    script = tmp_path / "late.py"
+    script.write_text(
+        "import atexit, sys, time\n"
+        "from coopctrl.cli import console\n"
+        "atexit.register(time.sleep, 30)  # a thread's end that takes its time\n"
+        f"code = console(['paper-1d', '--out', {str(tmp_path / 'p')!r}, '--quiet'])\n"
+        "print('returned', flush=True)\n"
+        "sys.exit(code)\n"
+    )
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "returned"
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=20) == 130
+    assert (tmp_path / "p" / "metrics.json").exists()  # the command's results stand
+
+
 def test_a_killed_parent_takes_its_team_with_it_and_writes_nothing(tmp_path):
     """``kill -9`` of team-processes: the server and both robots end within 2 s (a
     parent-death signal), and nothing is written into --out (they ran to the end and wrote a
