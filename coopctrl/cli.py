@@ -453,8 +453,13 @@ def _cmd_team_processes(args) -> int:
             users = ("server", "robot0", "robot1")
             folders = [Path(root) / u if split else Path(root) for u in users]
             keys = TeamKeys.read(folders[0], args.team)
-            for folder in folders[1:]:
-                TeamKeys.read(folder, args.team)  # bad keys: before anything starts
+            for i, folder in enumerate(folders[1:]):  # bad keys: before anything starts
+                member = TeamKeys.read(folder, args.team)
+                if keys.user(i) not in member.passwords:
+                    raise ConfigurationError(
+                        f"--keys: {folder} holds {', '.join(member.passwords)}'s keys, not"
+                        f" {keys.user(i)}'s"
+                    )
             _team_endpoint(args, keys, args.listen)  # certificates naming the host, with TLS
             # the follower's process is handed its offline constants only, not the leader's path
             follower = private / "follower.toml"

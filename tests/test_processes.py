@@ -864,6 +864,13 @@ def test_the_keys_command_writes_each_process_its_own_private_keys_once(tmp_path
     assert "one folder per process" in capsys.readouterr().err
     assert main(["keys", "--team", "t1", "--out", str(out)]) == 2  # never overwritten
     assert main(["keys", "--team", "a*", "--out", str(tmp_path / "k2")]) == 2
+    # issue 37: folders swapped between the robots took 11-13 s and 2-3 lines; refused at once
+    (out / "robot0").rename(out / "swap")
+    (out / "robot1").rename(out / "robot0")
+    (out / "swap").rename(out / "robot1")
+    assert main(["team-processes", "youbots-3d", "--team", "t1", "--keys", str(out), "--port",
+                 str(_free_port()), "--out", str(tmp_path / "tp")]) == 2  # fmt: skip
+    assert f"--keys: {out / 'robot0'} holds robot1's keys, not robot0's" in capsys.readouterr().err
 
 
 def _state(k: float, setup) -> bytes:
