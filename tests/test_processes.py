@@ -829,6 +829,34 @@ def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
     assert speed[-1] < 0.9 * braked.max(), braked
 
 
+def test_in_real_time_a_stalled_server_resumes_and_is_not_blamed_on_a_robot(tmp_path):
+    """Issue 37: a server that froze itself was blamed on a robot ("robot 0 sent no torque for
+    100 ms ... (its process ended?)"). Its plant does not advance while it is stopped, so
+    it resumes where it was: the clock and the watchdog are re-anchored at its next tick and
+    the run ends as a clean one does (exit 0), counting the stall in metrics.json."""
+    port = _free_port()
+    cfg = _config(tmp_path, **{**GENTLE, "duration": 6.0, "k": 0.6})
+    team = subprocess.Popen(
+        [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out",
+         str(tmp_path / "tp"), "--port", str(port), "--config", str(cfg), "--quiet",
+         *SLOWDOWN], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.time() + 60
+    while time.time() < deadline and len(child_processes(team.pid)) < 3:
+        time.sleep(0.05)
+    server = [p for p, c in child_processes(team.pid).items() if "serve-plant" in c]
+    time.sleep(8.0)  # mid-run: the 6 s path takes 24 s of wall time at slowdown 4
+    os.kill(server[0], signal.SIGSTOP)
+    time.sleep(1.0)  # 250 ms of simulated time, 2.5 x the watchdog
+    os.kill(server[0], signal.SIGCONT)
+    _, err = team.communicate(timeout=300)
+    assert team.returncode == 0, err
+    processes = json.loads((tmp_path / "tp" / "metrics.json").read_text())["runs"]["exact"]
+    stalls = processes["processes"]
+    assert stalls["server_stalls"] >= 1 and stalls["longest_server_stall_ms"] > 200, stalls
+    assert processes["constraint_error_max"] < 1e-3
+
+
 def test_team_keys_make_valid_zenoh_ids_every_time(tmp_path):
     """A Zenoh id may not start with 0: a fresh prefix never does (one in sixteen did)."""
     for _ in range(200):

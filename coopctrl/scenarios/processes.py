@@ -58,6 +58,7 @@ __all__ = [
     "TEAM_NAME",
     "LOOPBACK_HOSTS",
     "RobotLostError",
+    "ServerStallError",
     "ProtocolError",
     "TeamKeys",
     "endpoint",
@@ -119,6 +120,11 @@ CERTIFICATE_DAYS = 365
 
 class RobotLostError(CoopCtrlError):
     """A robot process sent no torque in time (it died, or never started): a failure."""
+
+
+class ServerStallError(CoopCtrlError):
+    """Real time: the plant server's side stalled (no robot heard from, or its own tick late past
+    the watchdog): a failure of the server's machine or session, not of a robot."""
 
 
 class ProtocolError(CoopCtrlError):
@@ -695,6 +701,13 @@ class RemoteController:
             since = "" if self.brake_started is None else f" since t = {self.brake_started:.3f} s"
             slowed = self.clock.slowdown
             wall = "" if slowed == 1.0 else f" ({1e3 * silent * slowed:.0f} ms of wall time)"
+            everyone = all(self.clock.silence(i) > WATCHDOG_S for i in range(self.clock.n_robots))
+            if everyone:  # on time itself, the server heard no robot: its side stalled
+                raise ServerStallError(
+                    f"no robot's torque came for {1e3 * silent:.0f} ms{wall} at step {self._k}:"
+                    " the plant server's traffic stalled (its Zenoh session: connections held"
+                    " open to its port stall it; or its machine), not a robot; the run stops"
+                )
             raise RobotLostError(
                 f"robot {self.index} sent no torque for {1e3 * silent:.0f} ms{wall} at step"
                 f" {self._k} (braked after {1e3 * BRAKE_AFTER_S:g} ms{since}, watchdog"
@@ -780,12 +793,17 @@ class _WallClock:
 
     #: The share of a period after a tick the server may wait for the robots' answers.
     SETTLE = 0.5
+    #: A tick the server itself comes to this late [simulated s] (its process stalled: a
+    #: scheduler, a garbage collection) re-anchors the clock: its plant did not advance during
+    #: the stall, so the run resumes where it was, the robots' silence not counted over it.
+    STALL_S = 0.05
 
     def __init__(self, dt: float, n_robots: int, slowdown: float = 1.0) -> None:
         self.period = dt * slowdown  # wall time of a step [s]
         self.n_robots, self.slowdown = n_robots, slowdown
         self.remotes: list[RemoteController] = []  # the robots that tick on this clock
         self.start: float | None = None
+        self.stalls, self.longest_stall = 0, 0.0  # the server's own, ridden through [simulated s]
         self._heard: dict[int, float] = {}
         self._ticking = time.monotonic()
 
@@ -797,6 +815,13 @@ class _WallClock:
         delay = self.start + k * self.period - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
+        late = time.perf_counter() - (self.start + k * self.period)  # [s of wall time]
+        if late > self.STALL_S * self.slowdown:  # the server itself stalled (before its tick
+            for i in self._heard:  # or in its sleep): its plant did not move meanwhile, so
+                self._heard[i] += late  # its clock and the watchdog resume from now
+            self.start, self._ticking = self.start + late, self._ticking + late
+            self.stalls += 1
+            self.longest_stall = max(self.longest_stall, late / self.slowdown)
 
     def settle(self, k: int) -> None:
         """Wait until every robot has answered step ``k``, at most until :attr:`SETTLE` of a
@@ -935,6 +960,8 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
             "longest_silence_ms": [1e3 * r.longest_silence for r in remotes],
             "braked_steps": [r.brake_steps for r in remotes],
             "brake_started_s": [r.brake_started for r in remotes],
+            "server_stalls": 0 if clock is None else clock.stalls,
+            "longest_server_stall_ms": 0.0 if clock is None else 1e3 * clock.longest_stall,
         }
         watch.undeclare()
         transports.undeclare()
