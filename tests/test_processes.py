@@ -15,6 +15,7 @@ import subprocess
 import sys
 import threading
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -855,6 +856,54 @@ def test_in_real_time_a_stalled_server_resumes_and_is_not_blamed_on_a_robot(tmp_
     stalls = processes["processes"]
     assert stalls["server_stalls"] >= 1 and stalls["longest_server_stall_ms"] > 200, stalls
     assert processes["constraint_error_max"] < 1e-3
+
+
+class _Quiet:
+    """A Zenoh session that declares publishers and subscribers that do nothing."""
+
+    def declare_publisher(self, key):
+        return types.SimpleNamespace(put=lambda payload: None)
+
+    def declare_subscriber(self, key, callback):
+        return None
+
+
+def test_the_watchdog_names_the_server_when_no_robot_is_heard():
+    """Issue 37: connections held open to the server's port stall its Zenoh traffic (measured
+    0.27 s for 150, when Zenoh drops them; README) and the watchdog blamed robot 0 ("its process
+    ended?"). Every robot silent at once past half the watchdog is the server's side
+    (ServerStallError); one robot silent while the other answers is that robot; a server whose
+    own tick is late past 50 ms (it stalled itself) re-anchors its clock instead."""
+    from coopctrl.scenarios.processes import (
+        WATCHDOG_S,
+        RemoteController,
+        RobotLostError,
+        ServerStallError,
+        _WallClock,
+    )
+
+    def team(silences):
+        clock = _WallClock(1e-3, 2)
+        remotes = [RemoteController(_Quiet(), "w", i, 8, 5.0, clock) for i in range(2)]
+        k = 100
+        now = time.monotonic()
+        clock.start = time.perf_counter() - k * clock.period  # tick k is now: on time
+        clock._heard = {i: now - silent for i, silent in enumerate(silences)}
+        for r in remotes:
+            r._k = k - 1
+            r._reply = np.concatenate([[k - 1], np.zeros(8 + 6), np.full(6, np.nan), [0.0]])
+        return clock, remotes, np.zeros(2 + 9 + 8 + 6)
+
+    _, remotes, message = team([2.0 * WATCHDOG_S, 2.0 * WATCHDOG_S])
+    with pytest.raises(ServerStallError, match="the plant server's traffic stalled"):
+        remotes[0]._step_real_time(message)
+    _, remotes, message = team([2.0 * WATCHDOG_S, 0.002])
+    with pytest.raises(RobotLostError, match="robot 0 sent no torque for"):
+        remotes[0]._step_real_time(message)
+    clock, remotes, message = team([2.0 * WATCHDOG_S, 2.0 * WATCHDOG_S])
+    clock.start -= 0.3  # the server itself 300 ms late to its tick
+    assert remotes[0]._step_real_time(message).shape == (8,)
+    assert clock.stalls == 1 and clock.longest_stall == pytest.approx(0.3, abs=0.01)
 
 
 def test_team_keys_make_valid_zenoh_ids_every_time(tmp_path):

@@ -590,6 +590,7 @@ class RemoteController:
         self.brake = brake  # real time: _TickBrake, every robot's braking torques of a tick
         self.brake_steps = 0
         self.brake_started: float | None = None  # real time: the first braked step's time [s]
+        self._braking_since: float | None = None  # ... and the current braking's [s]
         self.misses = 0
         self.longest_silence = 0.0  # real time: the longest wait for a fresh torque [s]
         self.round_trips: list[float] = []
@@ -698,10 +699,13 @@ class RemoteController:
         silent = self.clock.silence(self.index)
         self.longest_silence = max(self.longest_silence, silent)
         if silent > WATCHDOG_S:
-            since = "" if self.brake_started is None else f" since t = {self.brake_started:.3f} s"
+            since = "" if self._braking_since is None else f" since t = {self._braking_since:.3f} s"
             slowed = self.clock.slowdown
             wall = "" if slowed == 1.0 else f" ({1e3 * silent * slowed:.0f} ms of wall time)"
-            everyone = all(self.clock.silence(i) > WATCHDOG_S for i in range(self.clock.n_robots))
+            # every robot silent at once (a robot that answers is silent for a few ms at most)
+            everyone = all(
+                self.clock.silence(i) > 0.5 * WATCHDOG_S for i in range(self.clock.n_robots)
+            )
             if everyone:  # on time itself, the server heard no robot: its side stalled
                 raise ServerStallError(
                     f"no robot's torque came for {1e3 * silent:.0f} ms{wall} at step {self._k}:"
@@ -718,7 +722,11 @@ class RemoteController:
             self.brake_steps += 1
             if self.brake_started is None:
                 self.brake_started = float(message[1])
+            if self._braking_since is None:
+                self._braking_since = float(message[1])
             torque = self.brake(self._k)[self.index]
+        else:
+            self._braking_since = None
         if self is self.clock.remotes[-1]:  # the last robot of the tick: its states are out
             self.clock.settle(self._k)
         return torque
