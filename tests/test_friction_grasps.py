@@ -141,6 +141,21 @@ def test_slips_are_zero_on_welds_and_the_contact_options_are_checked():
         build(cfg, "exact", plant="mujoco", grasp="glue")
     with pytest.raises(ConfigurationError, match="pads must be FrictionPads"):
         build(cfg, "exact", plant="mujoco", grasp="contact", pads=0.6)
+    # issue 36: the study's claims hold only on the contact settings the plant ships; a model
+    # changed after its build is refused when the team is placed
+    import mujoco
+
+    setup = build(cfg, "exact", plant="mujoco", grasp="contact", pads=FrictionPads(mu=0.6))
+    q = [setup.plant.robot_state(i)[0] for i in range(2)]
+    pose = setup.plant.object_pose()
+    for name, value in (("cone", int(mujoco.mjtCone.mjCONE_PYRAMIDAL)), ("impratio", 1.0),
+                        ("noslip_iterations", 0)):  # fmt: skip
+        shipped = getattr(setup.plant.model.opt, name)
+        setattr(setup.plant.model.opt, name, value)
+        with pytest.raises(ConfigurationError, match=f"model.opt.{name} = .*validated"):
+            setup.plant.set_configuration(q, pose)
+        setattr(setup.plant.model.opt, name, shipped)
+    setup.plant.set_configuration(q, pose)
 
 
 def test_the_study_runs_from_the_cli_and_meets_its_bars(tmp_path):
@@ -191,6 +206,20 @@ def test_bad_study_arguments_exit_2_with_one_line(tmp_path, args, key):
     proc = subprocess.run(command, capture_output=True, text=True, check=False)
     assert proc.returncode == 2 and key in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_the_study_refuses_steps_it_was_not_validated_at(tmp_path):
+    """Issue 36: at a 0.5 ms step the simple pads dropped the box; the study was measured at 1-2
+    ms and refuses other steps before anything runs."""
+    config = tmp_path / "c.toml"
+    for dt in ("0.0005", "0.004"):
+        config.write_text(f"dt = {dt}\n")
+        proc = subprocess.run([sys.executable, "-m", "coopctrl.cli", "grasp-friction", "--out",
+                               str(tmp_path / "o"), "--config", str(config)],
+                              capture_output=True, text=True, check=False)  # fmt: skip
+        assert proc.returncode == 2, proc.stderr
+        assert "dt: the friction study is validated at steps of 1 to 2 ms" in proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
 
 
 def test_the_study_sets_the_setpoint_itself(tmp_path):

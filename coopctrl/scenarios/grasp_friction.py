@@ -66,6 +66,10 @@ STUDY_DEFAULTS = {"box_mass": 0.15}
 RULE_OF_THUMB_SAFETY = 2.0
 #: The margin of the friction QP: its cones are this much narrower (in mu and pad size).
 MARGIN = 0.2
+#: The control and simulation periods [s] the study's claims were measured at (MuJoCo's contact
+#: settings are fixed: :mod:`coopctrl.sim.mujoco_plant`); at 0.5 ms the simple pads dropped the
+#: box (not explained), so other steps are refused.
+VALIDATED_DT = (1e-3, 2e-3)
 #: The friction QP keeps each predicted effort times ``1 + EFFORT_ALLOWANCE`` within its limit
 #: (what the prediction omits: the controllers' feedback and posture torques), as ``coopctrl
 #: design`` does.
@@ -266,6 +270,12 @@ def run_grasp_friction(
     grid = [float(mu) for mu in mu_grid]
     if not grid or any(not mu > 0 for mu in grid):
         raise ConfigurationError(f"mu_grid: friction coefficients > 0, got {list(mu_grid)!r}")
+    lo, hi = VALIDATED_DT
+    if not lo <= cfg.dt <= hi:
+        raise ConfigurationError(
+            f"dt: the friction study is validated at steps of {1e3 * lo:g} to {1e3 * hi:g} ms,"
+            f" got {1e3 * cfg.dt:g} ms (at 0.5 ms the simple pads dropped the box)"
+        )
     gripper = hands == "gripper"
     start = time.perf_counter()
     rows = []

@@ -470,8 +470,31 @@ class MujocoPlant(Plant):
             self.model.geom_pos[self._pad_geoms[i]] = self._pad_pos[i] - shift
 
     # -- state -------------------------------------------------------------------------------
+    def _check_contact_settings(self) -> None:
+        """Refuse friction grasps on contact settings other than the ones they were validated
+        with (changed on ``model.opt`` after the build): measured with pyramidal cones or
+        MuJoCo's defaults the QP-held box dropped at every mu (0.1-2.6 s), without the no-slip
+        pass it slipped 1.4-4.2 mm."""
+        opt, mj = self.model.opt, self._mj
+        shipped = {"cone": int(mj.mjtCone.mjCONE_ELLIPTIC), "impratio": PAD_IMPRATIO,
+                   "noslip_iterations": PAD_NOSLIP_ITERATIONS}  # fmt: skip
+        for name, value in shipped.items():
+            if getattr(opt, name) != value:
+                raise ConfigurationError(
+                    f"model.opt.{name} = {getattr(opt, name)!r}: friction grasps are validated"
+                    " with elliptic cones, impratio 10 and 30 no-slip iterations only (with"
+                    " pyramidal cones or MuJoCo's defaults the box dropped at every mu)"
+                )
+
     def set_configuration(self, q_robots, object_pose: pin.SE3) -> None:
-        """Every robot's ``q_i`` and the object's pose, at rest (then ``mj_forward``)."""
+        """Every robot's ``q_i`` and the object's pose, at rest (then ``mj_forward``).
+
+        Raises:
+            ConfigurationError: friction grasps on contact settings changed after the build
+                (:meth:`_check_contact_settings`).
+        """
+        if self.grasp == "contact":
+            self._check_contact_settings()
         d = self.data
         d.qvel[:] = 0.0
         d.qacc_warmstart[:] = 0.0
