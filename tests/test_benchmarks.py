@@ -90,3 +90,17 @@ def test_bench_processes_quick_writes_the_round_trips_side_by_side(tmp_path):
         ratio = r["project_us"][mode]["median"] / r["bare_us"][pace]["median"]
         assert ratio > 0 and r["project_over_bare"][mode] == pytest.approx(ratio)
     assert "project_over_bare" in out and r["cpu"] and r["cores"]
+
+
+@pytest.mark.slow
+def test_bench_held_connections_quick_writes_a_row_per_count(tmp_path):
+    pytest.importorskip("zenoh")
+    path = tmp_path / "h.json"
+    _run("bench_held_connections.py", "--quick", "--json", str(path))
+    r = json.loads(path.read_text())
+    assert [row["held"] for row in r["rows"]] == [0, 20]
+    for row in r["rows"]:
+        _stats(row["round_trip_us"])
+        assert row["longest_stall_ms"] == pytest.approx(row["round_trip_us"]["max"] / 1e3)
+        assert row["accept_timeout_ms"] == 1000 and row["stall_after_opening_s"] is not None
+    assert r["cpu"] and r["cores"]
