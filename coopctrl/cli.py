@@ -26,9 +26,10 @@ from .errors import (
     CoopCtrlError,
     SensorFaultError,
     SimulationDivergedError,
+    _without_source_locations,
 )
 
-__all__ = ["main"]
+__all__ = ["main", "console"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -976,7 +977,8 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # a failure, not bad input
         if os.environ.get("COOPCTRL_DEBUG"):
             raise
-        print(f"coopctrl {args.command}: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        text = _without_source_locations(exc)
+        print(f"coopctrl {args.command}: failed: {type(exc).__name__}: {text}", file=sys.stderr)
         return 1
     finally:
         warnings.showwarning = shown

@@ -7,6 +7,8 @@ parameter and what is allowed.
 
 from __future__ import annotations
 
+import re
+
 __all__ = [
     "CoopCtrlError",
     "ConfigurationError",
@@ -91,3 +93,10 @@ class SensorFaultError(CoopCtrlError):
 class ClusterError(CoopCtrlError):
     """A compute cluster (the Dask scheduler of a sweep) was lost or could not be reached: a
     failure of the run; the results done so far are kept."""
+
+
+def _without_source_locations(message: str) -> str:
+    """A library's error text without the Rust source locations it carries (Zenoh's ``... at
+    /root/.cargo/.../orchestrator.rs:388.``): a user's one line names what failed, not where in
+    a dependency's build."""
+    return re.sub(r"\s+at\s+\S+\.rs:\d+\.?", "", str(message)).strip()

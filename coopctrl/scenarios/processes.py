@@ -42,7 +42,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigurationError, CoopCtrlError, SensorFaultError
+from ..errors import (
+    ConfigurationError,
+    CoopCtrlError,
+    SensorFaultError,
+    _without_source_locations,
+)
 
 __all__ = [
     "PROCESS_SCENARIOS",
@@ -140,12 +145,6 @@ def _zenoh():
             "one process per robot needs eclipse-zenoh: pip install 'coopctrl[processes]'"
         ) from None
     return zenoh
-
-
-def _zenoh_message(exc: Exception) -> str:
-    """A Zenoh error's text without the Rust source location it carries (``... at
-    /root/.cargo/.../orchestrator.rs:388.``): a user's line names what failed, not where."""
-    return re.sub(r"\s+at\s+\S+\.rs:\d+\.?", "", str(exc)).strip()
 
 
 def robot_delay(delay: int, jitter: int, mode: str) -> int:
@@ -891,7 +890,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         session = zenoh.open(zenoh_config(keys, None, listen=[listen]))
     except Exception as exc:  # zenoh raises its own ZError
         raise ConfigurationError(
-            f"--port: cannot listen on {listen}: {_zenoh_message(exc)}"
+            f"--port: cannot listen on {listen}: {_without_source_locations(exc)}"
         ) from None
     remotes = []
     token = failure = None
@@ -1126,9 +1125,10 @@ def _connect(zenoh, config, connect: str, index: int, wait: float):
         certificates = (
             ", certificates of another authority, expired or not yet valid" if tls else ""
         )
+        said = _without_source_locations(exc)
         raise ConfigurationError(
             f"robot {index}: the plant server at {connect} refused this robot's session"
-            f" ({_zenoh_message(exc)}): its keys are not the team's (a wrong password, another"
+            f" ({said}): its keys are not the team's (a wrong password, another"
             f" team's keys{certificates}), a session with its id is connected already (a"
             " second process for it), or the port is not a coopctrl plant server's; --keys must"
             " be this robot's folder of the team's `coopctrl keys`"
