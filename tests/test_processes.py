@@ -498,8 +498,8 @@ def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
     assert timing["mode"] == "real-time" and len(timing["deadline_misses_per_1000"]) == 2
     assert timing["slowdown"] == 4.0
     assert timing["round_trip_us"]["median"] > 0
-    assert len(timing["braked_steps"]) == 2 and len(timing["longest_silence_ms"]) == 2
-    assert len(timing["brake_started_s"]) == 2  # None where a robot never braked
+    assert len(timing["held_steps"]) == 2 and len(timing["longest_silence_ms"]) == 2
+    assert len(timing["hold_started_s"]) == 2  # None where a robot was never held
     assert m["constraint_error_max"] < 1e-3 and m["max_abs_xi"] < 1.0
 
 
@@ -765,15 +765,16 @@ def test_a_robot_built_from_other_settings_is_refused_before_the_first_step(tmp_
 
 def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
     """Real time: the follower's process hangs mid-run (SIGSTOP: its session stays open, its
-    torques stop). The plant brakes both robots once a torque is 20 ms late and the server
-    stops within its watchdog (0.1 s, not the 5 s during which a dead robot's last torque
-    flung the box), naming robot 1, exit 1; the grasps held to the end of the log and the box
-    slowed down. (A robot whose process ends is lost at once: its session closes.)"""
-    from coopctrl.scenarios.processes import WATCHDOG_S
+    torques stop). The plant side holds it at its still-hold torques once its torque is 3 ms
+    late (the leader still in control) and the server stops within its watchdog (0.1 s, not
+    the 5 s during which a dead robot's last torque flung the box), naming robot 1 and the gap,
+    exit 1; the grasps held to the end of the log. (A robot whose process ends is lost at once:
+    its session closes.)"""
+    from coopctrl.scenarios.processes import HOLD_AFTER_S, WATCHDOG_S
 
     port = _free_port()
     # the first segment runs from 0.5 s to 8.5 s, fastest at 4.5 s (a waypoint between them is a
-    # stop); the follower is killed once the owner has seen its state of t = 3 s
+    # stop); the follower is stopped once the owner has seen its state of t = 3 s
     cfg = _config(tmp_path, **{**SHORT, "segment": 8.0, "duration": 30.0, "k": 0.6})
     keys = _keys(tmp_path, "brake")
     team = subprocess.Popen(
@@ -811,32 +812,30 @@ def test_in_real_time_a_dead_robot_stops_the_run_within_the_watchdog(tmp_path):
     lines = [x for x in err.strip().splitlines() if x]
     assert team.returncode == 1 and len(lines) == 1, lines
     assert "robot 1 sent no torque for" in lines[0]
-    assert re.search(r"braked after 20 ms since t = [0-9.]+ s, watchdog 100 ms", lines[0])
+    assert re.search(r"held at its still-hold torques after 3 ms since t = [0-9.]+ s, watchdog"
+                     r" 100 ms", lines[0])  # fmt: skip
     wall_ms = float(lines[0].split(" ms (")[1].split(" ms of wall time)")[0])
     silent_ms = float(lines[0].split("robot 1 sent no torque for ")[1].split(" ms")[0])
     assert 1e3 * WATCHDOG_S <= silent_ms < 1e3 * WATCHDOG_S + 50
     assert wall_ms == pytest.approx(4 * silent_ms, abs=4)  # the silence in simulated time
     rows = np.load(tmp_path / "tp.partial.npz")
     assert np.nanmax(rows["constraint_error"]) < 1e-3
-    # the brake began within the watchdog's last 80 ms of the log (a simulated step took
-    # about a wall-clock one), and from then on the box decelerates (measured: 0.83-0.84 of
-    # its peak; tests/test_plant_contract.py checks that the same torques stop the team
-    # within 0.2 s)
+    # the hold began within the watchdog's last 100 ms of the log (a simulated step took about
+    # a wall-clock one)
     started = float(lines[0].split("since t = ")[1].split(" s")[0])
-    t, p = rows["t"], rows["p_o"]
-    assert t[-1] - WATCHDOG_S - 0.02 <= started <= t[-1] + 0.01, (started, t[-1])
-    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)
-    braked = speed[t[1:] >= started - 0.01]
-    assert speed[-1] < 0.9 * braked.max(), braked
+    t = rows["t"]
+    assert t[-1] - WATCHDOG_S - 0.02 <= started - HOLD_AFTER_S <= t[-1] + 0.01, (started, t[-1])
 
 
-def test_in_real_time_a_stalled_server_resumes_and_is_not_blamed_on_a_robot(tmp_path):
-    """Issue 37: a server that froze itself was blamed on a robot ("robot 0 sent no torque for
-    100 ms ... (its process ended?)"). Its plant does not advance while it is stopped, so
-    it resumes where it was: the clock and the watchdog are re-anchored at its next tick and
-    the run ends as a clean one does (exit 0), counting the stall in metrics.json."""
+@pytest.mark.parametrize(("robot", "freeze_ms"), [(1, 90.0), (0, 30.0)])
+def test_in_real_time_a_robot_frozen_mid_motion_is_held_and_resumes(tmp_path, robot, freeze_ms):
+    """Issue 37: a 30-50 ms freeze of one robot broke the grasps (its last torque applied on,
+    then every robot braked after 20 ms). Its driver, the plant side, now holds it at its
+    still-hold torques while the other stays in control, and hands control back when its
+    torques come again: the run ends as a clean one does (measured here: grasp error 1.1e-5 m
+    and tracking 1.9-2.1 mm in each of follower/leader x 30/90 ms and the clean run)."""
     port = _free_port()
-    cfg = _config(tmp_path, **{**GENTLE, "duration": 6.0, "k": 0.6})
+    cfg = _config(tmp_path, **{**SHORT, "segment": 4.0, "duration": 8.0, "k": 0.6})
     team = subprocess.Popen(
         [*ME, "team-processes", "youbots-3d", "--mode", "real-time", "--out",
          str(tmp_path / "tp"), "--port", str(port), "--config", str(cfg), "--quiet",
@@ -845,17 +844,19 @@ def test_in_real_time_a_stalled_server_resumes_and_is_not_blamed_on_a_robot(tmp_
     deadline = time.time() + 60
     while time.time() < deadline and len(child_processes(team.pid)) < 3:
         time.sleep(0.05)
-    server = [p for p, c in child_processes(team.pid).items() if "serve-plant" in c]
-    time.sleep(8.0)  # mid-run: the 6 s path takes 24 s of wall time at slowdown 4
-    os.kill(server[0], signal.SIGSTOP)
-    time.sleep(1.0)  # 250 ms of simulated time, 2.5 x the watchdog
-    os.kill(server[0], signal.SIGCONT)
+    time.sleep(12.0)  # mid-motion: about t = 2.5 s of the path (4 s of wall time a second)
+    pid = [p for p, c in child_processes(team.pid).items() if f"run-robot --index {robot}" in c]
+    os.kill(pid[0], signal.SIGSTOP)
+    time.sleep(4 * freeze_ms / 1e3)  # in simulated time, at slowdown 4
+    os.kill(pid[0], signal.SIGCONT)
     _, err = team.communicate(timeout=300)
     assert team.returncode == 0, err
-    processes = json.loads((tmp_path / "tp" / "metrics.json").read_text())["runs"]["exact"]
-    stalls = processes["processes"]
-    assert stalls["server_stalls"] >= 1 and stalls["longest_server_stall_ms"] > 200, stalls
-    assert processes["constraint_error_max"] < 1e-3
+    run = json.loads((tmp_path / "tp" / "metrics.json").read_text())["runs"]["exact"]
+    timing = run["processes"]
+    assert timing["longest_silence_ms"][robot] > 0.8 * freeze_ms, timing
+    assert timing["held_steps"][robot] > 0.5 * freeze_ms, timing
+    assert run["constraint_error_max"] < 1e-4
+    assert run["tracking_error_final_position"] < 5e-3
 
 
 class _Quiet:

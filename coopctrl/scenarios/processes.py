@@ -57,7 +57,7 @@ __all__ = [
     "REAL_TIME_EXTRA_DELAY",
     "robot_delay",
     "check_slowdown",
-    "BRAKE_AFTER_S",
+    "HOLD_AFTER_S",
     "WATCHDOG_S",
     "MAX_PORT",
     "TEAM_NAME",
@@ -93,17 +93,21 @@ _SERVER = "server"  # the server's user name and the last byte of its Zenoh id (
 MAX_DELAY = 20
 #: The largest server port (the robot processes listen on none: they connect to the server).
 MAX_PORT = 65535
-#: Real time: once a robot's torque has not come for this long [s] (20 periods at 1 kHz) the
-#: plant brakes every robot (:meth:`~coopctrl.sim.plant.Plant.brake_torques`) instead of
-#: applying old torques, until every robot answers again. Normal runs here went up to 8 ms
-#: without a fresh torque, and braking on such hiccups (at 5 ms) likely broke the grasps of a
-#: fast 2 s path in mid-motion once: the brake is for a robot that is gone, not a late one.
-BRAKE_AFTER_S = 0.02
-#: Real time: a robot whose torque has not come for this long [s] is lost and the run stops
-#: (braked since :data:`BRAKE_AFTER_S`; the plant would otherwise apply its last torque on).
+#: Real time: a robot whose fresh torque has not come for this long [s] (3 periods at 1 kHz)
+#: is held by its driver, the plant side, until its torques come again: at its still-hold
+#: torques against the wrench the object exerts on it now
+#: (:meth:`~coopctrl.sim.plant.Plant.hold_torques`, ``g(q) - J^T F_i``: the arm carries its
+#: share and moves with the object), while the other robots stay in control. Measured here
+#: (a 4 s path at 1/4 speed, k = 0.6): follower or leader frozen 30 or 90 ms mid-motion, and
+#: the follower 30 ms at 1 kHz, end as a clean run does (grasp error 1.1e-5 m, tracking within
+#: 0.1 mm of it); the last torque applied on, then every robot braked after 20 ms, broke the
+#: grasps or sent the follower into its safe mode in each of those.
+HOLD_AFTER_S = 0.003
+#: Real time: a robot whose torque has not come for this long [s] is lost and the run stops,
+#: naming it and the gap (held since :data:`HOLD_AFTER_S`).
 WATCHDOG_S = 0.1
 #: Real time may run slowed down up to this many times (a step every ``slowdown`` ms of wall
-#: time, for a machine that cannot answer within a millisecond; the brake and the watchdog
+#: time, for a machine that cannot answer within a millisecond; the hold and the watchdog
 #: count simulated time, so they keep their meaning).
 MAX_SLOWDOWN = 100.0
 #: A team's name: a plain key chunk, no Zenoh wildcards.
@@ -579,17 +583,17 @@ class RemoteController:
     wrench_filter = None
 
     def __init__(self, session, team: str, index: int, nv: int, timeout: float,
-                 clock=None, brake=None) -> None:  # fmt: skip
+                 clock=None, hold=None) -> None:  # fmt: skip
         from ..safety import Faults
 
         self.index, self.nv, self.timeout = index, nv, timeout
         self.clock = clock  # real time: the shared wall clock of the server's ticks
         if clock is not None:
             clock.remotes.append(self)
-        self.brake = brake  # real time: _TickBrake, every robot's braking torques of a tick
-        self.brake_steps = 0
-        self.brake_started: float | None = None  # real time: the first braked step's time [s]
-        self._braking_since: float | None = None  # ... and the current braking's [s]
+        self.hold = hold  # real time: _TickHold, every robot's still-hold torques of a tick
+        self.held_steps = 0
+        self.hold_started: float | None = None  # real time: the first held step's time [s]
+        self._held_since: float | None = None  # ... and the current hold's [s]
         self.misses = 0
         self.longest_silence = 0.0  # real time: the longest wait for a fresh torque [s]
         self.round_trips: list[float] = []
@@ -698,7 +702,7 @@ class RemoteController:
         silent = self.clock.silence(self.index)
         self.longest_silence = max(self.longest_silence, silent)
         if silent > WATCHDOG_S:
-            since = "" if self._braking_since is None else f" since t = {self._braking_since:.3f} s"
+            since = "" if self._held_since is None else f" since t = {self._held_since:.3f} s"
             slowed = self.clock.slowdown
             wall = "" if slowed == 1.0 else f" ({1e3 * silent * slowed:.0f} ms of wall time)"
             # every robot silent at once (a robot that answers is silent for a few ms at most)
@@ -713,19 +717,20 @@ class RemoteController:
                 )
             raise RobotLostError(
                 f"robot {self.index} sent no torque for {1e3 * silent:.0f} ms{wall} at step"
-                f" {self._k} (braked after {1e3 * BRAKE_AFTER_S:g} ms{since}, watchdog"
-                f" {1e3 * WATCHDOG_S:g} ms): the run stops (its process ended?)"
+                f" {self._k} (held at its still-hold torques after {1e3 * HOLD_AFTER_S:g}"
+                f" ms{since}, watchdog {1e3 * WATCHDOG_S:g} ms): the run stops (its process"
+                " ended or hangs?)"
             )
         torque = self._unpack(reply)
-        if self.brake is not None and self.clock.longest_silence() > BRAKE_AFTER_S:
-            self.brake_steps += 1
-            if self.brake_started is None:
-                self.brake_started = float(message[1])
-            if self._braking_since is None:
-                self._braking_since = float(message[1])
-            torque = self.brake(self._k)[self.index]
+        if self.hold is not None and silent > HOLD_AFTER_S:  # late: its driver holds it
+            self.held_steps += 1
+            if self.hold_started is None:
+                self.hold_started = float(message[1])
+            if self._held_since is None:
+                self._held_since = float(message[1])
+            torque = self.hold(self._k)[self.index]
         else:
-            self._braking_since = None
+            self._held_since = None
         if self is self.clock.remotes[-1]:  # the last robot of the tick: its states are out
             self.clock.settle(self._k)
         return torque
@@ -776,16 +781,16 @@ class RemoteController:
             self._pub.put(message)
 
 
-class _TickBrake:
-    """Every robot's braking torques (:meth:`~coopctrl.sim.plant.Plant.brake_torques`) of a
-    tick, computed once for all the robots that brake in it."""
+class _TickHold:
+    """Every robot's still-hold torques (:meth:`~coopctrl.sim.plant.Plant.hold_torques`) of a
+    tick, computed once for all the robots held in it."""
 
     def __init__(self, plant) -> None:
         self.plant, self._k, self._torques = plant, None, None
 
     def __call__(self, k: int) -> list[np.ndarray]:
         if k != self._k:
-            self._k, self._torques = k, self.plant.brake_torques()
+            self._k, self._torques = k, self.plant.hold_torques()
         return self._torques
 
 
@@ -870,7 +875,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         jitter: each reading up to this many steps older still (random, seeded).
         slowdown: real time only: a step every ``slowdown * dt`` of wall time (1 to
             :data:`MAX_SLOWDOWN`; 1 is the 1 kHz wall clock), for a machine whose round trips
-            do not fit in a period. The brake and the watchdog count simulated time.
+            do not fit in a period. The hold and the watchdog count simulated time.
 
     Returns:
         The study (one run, ``exact``).
@@ -900,8 +905,8 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         token = session.liveliness().declare_token(f"coopctrl/{team}/server")
         n = len(setup.plant.robots)
         clock = _WallClock(cfg.dt, n, slowdown) if mode == "real-time" else None
-        brake = _TickBrake(setup.plant)
-        remotes = [RemoteController(session, team, i, r.nv, step_timeout, clock, brake)
+        hold = _TickHold(setup.plant)
+        remotes = [RemoteController(session, team, i, r.nv, step_timeout, clock, hold)
                    for i, r in enumerate(setup.plant.robots)]  # fmt: skip
         # each robot is the session that shook hands for it: the loss of that session's
         # transport stops the run at once, whatever tokens other sessions with its keys hold
@@ -965,8 +970,8 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
             },
             "deadline_misses_per_1000": [1000.0 * r.misses / steps for r in remotes],
             "longest_silence_ms": [1e3 * r.longest_silence for r in remotes],
-            "braked_steps": [r.brake_steps for r in remotes],
-            "brake_started_s": [r.brake_started for r in remotes],
+            "held_steps": [r.held_steps for r in remotes],
+            "hold_started_s": [r.hold_started for r in remotes],
             "server_stalls": 0 if clock is None else clock.stalls,
             "longest_server_stall_ms": 0.0 if clock is None else 1e3 * clock.longest_stall,
         }

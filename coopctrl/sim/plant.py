@@ -327,8 +327,10 @@ class Plant(ABC):
     def brake_torques(self, time_constant: float = BRAKE_TIME) -> list[np.ndarray]:
         """Each robot's braking torques (nv_i,) [N, N m]: the still hold of
         :meth:`hold_torques` and joint damping ``diag(M(q)) / time_constant`` that stops each
-        joint in about ``time_constant`` [s]: ``tau = g(q) - J^T F_i - diag(M) v / T``. What a
-        plant applies to a robot whose controller went silent (``coopctrl serve-plant``)."""
+        joint in about ``time_constant`` [s]: ``tau = g(q) - J^T F_i - diag(M) v / T``: a
+        stop of the whole team, every robot at once (braking one robot while the others move
+        the object fights them: ``coopctrl serve-plant`` holds a late robot at
+        :meth:`hold_torques` instead)."""
         time_constant = positive("time_constant", time_constant)
         out = []
         for i, (robot, hold) in enumerate(zip(self.robots, self.hold_torques())):
