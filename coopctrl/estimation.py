@@ -97,7 +97,9 @@ def largest_stable_stiffness(D: float, dt: float) -> float:
     One step maps ``(x, xd)`` by ``[[1 - K dt^2, dt (1 - D dt)], [-K dt, 1 - D dt]]``: its
     determinant is ``1 - D dt`` and its trace ``2 - D dt - K dt^2``, so by Jury's test the loop
     is stable for ``0 < D dt < 2`` and ``K < (4 - 2 D dt)/dt^2`` (0 when ``D dt >= 2``: no
-    stiffness is). No estimator gain ``k`` is stable at or above it.
+    stiffness is). The leader's own loop is this one (its reference held by its trajectory), so
+    a team is not designed on a stiffness at or above it, whatever a follower's estimate does
+    (which, weighted heavily, can move the edge of the 1-D loop by a fraction of a percent).
     """
     return max(0.0, (4.0 - 2.0 * D * dt) / dt**2)
 
@@ -119,7 +121,8 @@ def largest_stable_gain(rho_inf: float, weight: float, D: float, K: float, dt: f
 
 def check_impedance(D: float, K: float, dt: float, axis: int) -> None:
     """Refuse impedance gains ``D`` [1/s], ``K`` [1/s^2] of ``axis`` that are unstable at the
-    period ``dt`` [s] on their own (:func:`largest_stable_stiffness`): no estimator gain helps.
+    period ``dt`` [s] on their own (:func:`largest_stable_stiffness`): the object's sampled motion
+    under them grows with their references held (the leader's loop).
 
     Raises:
         ConfigurationError: naming the axis, the gains and the largest stable ``K``.
@@ -135,7 +138,8 @@ def check_impedance(D: float, K: float, dt: float, axis: int) -> None:
         advice = f"use K < {stiffness_edge:.4g} ((4 - 2 D dt)/dt^2) or a shorter period"
     raise ConfigurationError(
         f"the impedance D = {D:.4g}, K = {K:.4g} on axis {axis} is unstable at the period"
-        f" {dt:.4g} s by itself (no estimator gain k can be): {advice}"
+        f" {dt:.4g} s by itself (the object's sampled motion under it grows with its references"
+        f" held, as the leader's does): {advice}"
     )
 
 

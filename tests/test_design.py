@@ -236,8 +236,9 @@ squeeze = 40.0
         (  # advised "use k <= 0"
             'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
             "convergence_time = 3.0\nK_position = 1e12",
-            "K = 1e+12 on axis 0 is unstable at the period 0.001 s by itself (no estimator gain"
-            " k can be): use K < 3.96e+06",
+            "K = 1e+12 on axis 0 is unstable at the period 0.001 s by itself (the object's"
+            " sampled motion under it grows with its references held, as the leader's does): use"
+            " K < 3.96e+06",
         ),
     ],
 )

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from coopctrl import (
@@ -170,10 +170,14 @@ def test_bad_estimator_parameters():
     st.floats(1e-4, 5e-3),  # dt [s]
     st.floats(0.0, 0.9),  # the follower's weight
 )
+@example(D=74.0, dt=0.00390625, w=0.8125)  # a follower's estimate holds 1.01 x the edge at k > 0
 def test_the_impedances_edge_is_the_estimator_loops_at_a_vanishing_gain(D, dt, w):
     """The closed form (4 - 2 D dt)/dt^2 against the eigenvalues of the estimator loop
-    (estimator_loop_radius) at a small gain: just below it the loop decays, just above it no
-    gain is stable (the design used to advise "use k <= 0" there)."""
+    (estimator_loop_radius) at a vanishing gain, where the estimate is held as the leader's
+    reference is: just below it the loop decays, just above it grows (the design used to advise
+    "use k <= 0" there). (A heavily weighted follower's estimate at some k can hold the 1-D loop
+    a fraction of a percent above it: hypothesis found 1.01 x the edge at radius 0.99996 for
+    w = 0.81.)"""
     from coopctrl import largest_stable_stiffness
     from coopctrl.estimation import estimator_loop_radius
 
@@ -183,8 +187,7 @@ def test_the_impedances_edge_is_the_estimator_loops_at_a_vanishing_gain(D, dt, w
     rho_inf = 0.01
     k_small = 1e-6 * rho_inf * (1.0 - w) / dt
     assert estimator_loop_radius(k_small, rho_inf, w, D, 0.99 * K_edge, dt) < 1.0
-    for k in np.geomspace(k_small, rho_inf / dt, 12):
-        assert estimator_loop_radius(k, rho_inf, w, D, 1.01 * K_edge, dt) > 1.0
+    assert estimator_loop_radius(k_small, rho_inf, w, D, 1.01 * K_edge, dt) > 1.0
 
 
 def test_an_impedance_unstable_at_the_period_is_named_not_the_gain():
