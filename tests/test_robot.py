@@ -330,7 +330,6 @@ def test_a_model_or_data_changed_after_the_robot_was_built_is_refused_not_a_cras
     gave boost::bad_get; both are a ConfigurationError saying what changed, from update() and
     from a controller's compiled step."""
     from coopctrl import ConfigurationError
-    from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
 
     robot = load_robot("youbot", "a/")
     q, v = robot.q_home.copy(), np.zeros(robot.nv)
@@ -342,15 +341,24 @@ def test_a_model_or_data_changed_after_the_robot_was_built_is_refused_not_a_cras
     other.model.addJoint(other.model.njoints - 1, pin.JointModelRZ(), pin.SE3.Identity(), "x")
     with pytest.raises(ConfigurationError, match="model: changed after the robot was built"):
         other.update(q, v)
+    follower, q1, v1, F = _follower_at_its_compiled_step()
+    follower.robot.data.nle = np.zeros(2)
+    with pytest.raises(ConfigurationError, match="data: resized"):
+        follower.step(3e-3, q1, v1, F)
+
+
+def _follower_at_its_compiled_step():
+    """The two-youBot follower after three steps of a still hold (its next step a compiled
+    one), with the state and reading it steps on."""
+    from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
+
     setup = build(Youbots3DConfig(hold=100.0), "exact")
     follower, (q1, v1) = setup.controllers[1], setup.plant.robot_state(1)
     F = setup.plant.last_wrenches[1]
     for n in range(3):
         follower.step(n * 1e-3, q1, v1, F)
-    assert follower._compiled_step is not None  # the next step is a compiled one
-    follower.robot.data.nle = np.zeros(2)
-    with pytest.raises(ConfigurationError, match="data: resized"):
-        follower.step(3e-3, q1, v1, F)
+    assert follower._compiled_step is not None
+    return follower, q1, v1, F
 
 
 def test_a_state_whose_terms_overflow_is_refused():
@@ -382,7 +390,6 @@ def test_a_refused_update_leaves_every_term_as_it_was():
     term, and the data's placements, are now bit-equal to the last accepted state's, also
     before any update (the terms at q_home at rest), on the compiled step's path too."""
     from coopctrl import ConfigurationError, NonFiniteInputError
-    from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
 
     robot = load_robot("youbot")
     fresh = _snapshot(robot)
@@ -411,12 +418,7 @@ def test_a_refused_update_leaves_every_term_as_it_was():
     with pytest.raises(ConfigurationError):
         other.update(q + 0.1 * np.r_[0, 0, 0, 0, np.ones(robot.nq - 4)], -v)
     assert all(np.array_equal(before[k], _snapshot(other)[k]) for k in ("q", "v", "mu", "J"))
-    setup = build(Youbots3DConfig(hold=100.0), "exact")
-    follower, (q1, v1) = setup.controllers[1], setup.plant.robot_state(1)
-    F = setup.plant.last_wrenches[1]
-    for n in range(3):
-        follower.step(n * 1e-3, q1, v1, F)
-    assert follower._compiled_step is not None  # the next step is a compiled one
+    follower, q1, _, F = _follower_at_its_compiled_step()
     before = _snapshot(follower.robot)
     with pytest.raises(NonFiniteInputError):
         follower.step(3e-3, q1, np.full(follower.robot.nv, 1e155), F)
