@@ -179,9 +179,9 @@ def project(mode: str, duration: float, tls: bool = False) -> dict:
     millisecond breaks the grasps) is reported as ``{"failed": its line}``; lockstep must pass."""
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "cfg.toml"
-        # the real-time loop needs k under its edge (README: processes)
+        # the real-time loop needs k under 0.9 of its edge, 0.70 (README: processes)
         # real time on a slower path (its deadline misses can break a fast one's grasps here)
-        path = ("segment = 4.0\ntravel_x = 0.15\ntravel_y = 0.05\nk = 1.0\n" if mode == "real-time"
+        path = ("segment = 4.0\ntravel_x = 0.15\ntravel_y = 0.05\nk = 0.6\n" if mode == "real-time"
                 else "segment = 1.5\ntravel_x = 0.3\ntravel_y = 0.1\n")  # fmt: skip
         cfg.write_text(f"duration = {duration}\nhold = 0.5\n" + path)
         run = subprocess.run(
