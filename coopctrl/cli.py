@@ -544,10 +544,10 @@ def _wait_for_server(server, robots, said) -> int:
         print(f"coopctrl team-processes: failed: the plant server was killed by {name}",
               file=sys.stderr)  # fmt: skip
         return 1
-    if server.returncode == 143 and not err.strip():  # SIGTERM: it said nothing (its parent
+    if server.returncode == 143 and not err.strip():  # SIGTERM: a child leaves it to us to say
         print("coopctrl team-processes: failed: the plant server was terminated (SIGTERM)",
               file=sys.stderr)  # fmt: skip
-        return 1  # speaks for it: this process)
+        return 1
     return server.returncode
 
 

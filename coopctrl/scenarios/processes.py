@@ -132,8 +132,9 @@ class RobotLostError(CoopCtrlError):
 
 
 class ServerStallError(CoopCtrlError):
-    """Real time: the plant server's side stalled (no robot heard from, or its own tick late past
-    the watchdog): a failure of the server's machine or session, not of a robot."""
+    """Real time: no robot was heard from for the watchdog while the server kept its ticks (its
+    Zenoh session stalled: connections held open to its port do that): a failure of the
+    server's side, not of a robot. (A server late to its own ticks resumes instead.)"""
 
 
 class ProtocolError(CoopCtrlError):
