@@ -67,7 +67,8 @@ def measure(n_held: int, accept_timeout_ms: int, seconds: float) -> dict:
     pong = subprocess.Popen([sys.executable, "-c", _PONG, str(keys.folder), endpoint],
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)  # fmt: skip
     try:
-        assert pong.stdout.readline().strip() == "up"
+        if pong.stdout.readline().strip() != "up":
+            raise RuntimeError("the pong process did not come up")
         answered = threading.Event()
         server.declare_subscriber(TORQUE, lambda s: answered.set())
         state = server.declare_publisher(STATE)

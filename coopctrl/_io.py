@@ -215,16 +215,16 @@ def private_folder(prefix: str):
     folder = Path(tempfile.mkdtemp(prefix=prefix))
     read_end, write_end = os.pipe()
     try:
-        reaper = subprocess.Popen(
-            [sys.executable, "-S", "-c", _REAPER, str(read_end), str(folder)],
-            pass_fds=(read_end,), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )  # fmt: skip
-        reaper.wait()  # the intermediate child, gone once the reaper runs on its own
-        os.close(read_end)
+        try:
+            reaper = subprocess.Popen(
+                [sys.executable, "-S", "-c", _REAPER, str(read_end), str(folder)],
+                pass_fds=(read_end,), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )  # fmt: skip
+            reaper.wait()  # the intermediate child, gone once the reaper runs on its own
+        finally:
+            os.close(read_end)  # once: a second close could close a file opened since
         yield folder
     finally:
         shutil.rmtree(folder, ignore_errors=True)
-        with contextlib.suppress(OSError):
-            os.close(read_end)
         os.close(write_end)  # the reaper ends

@@ -388,3 +388,20 @@ def test_without_a_compiler_the_installation_says_what_to_install(tmp_path):
         "coopctrl builds a C++17 core: install a C++ compiler (Debian: apt-get install g++)"
     ], proc.stderr
     assert not (tmp_path / ".venv").exists()
+
+
+def test_a_private_folder_closes_only_its_own_descriptors(tmp_path):
+    """``_io.private_folder`` closed its pipe's read end twice: a file opened inside the block
+    (which takes the freed descriptor number) was closed under its owner when the block ended."""
+    from coopctrl._io import private_folder
+
+    with private_folder("coopctrl-test-") as folder:
+        assert folder.is_dir()
+        handle = open(tmp_path / "inside.txt", "w")  # noqa: SIM115 - kept open past the block
+    try:
+        handle.write("still open")
+        handle.flush()
+    finally:
+        handle.close()
+    assert (tmp_path / "inside.txt").read_text() == "still open"
+    assert not folder.exists()
