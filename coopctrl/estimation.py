@@ -28,7 +28,7 @@ import numpy as np
 
 from . import _algebra as alg
 from . import _kernels as kern
-from ._validation import positive, positive_vector
+from ._validation import nonnegative, positive, positive_vector
 from .errors import ConfigurationError, EstimatorBoundsError
 from .sharing import impedance_weight
 from .trajectory import SE3Trajectory, Trajectory
@@ -100,7 +100,11 @@ def largest_stable_stiffness(D: float, dt: float) -> float:
     stiffness is). The leader's own loop is this one (its reference held by its trajectory), so
     a team is not designed on a stiffness at or above it, whatever a follower's estimate does
     (which, weighted heavily, can move the edge of the 1-D loop by a fraction of a percent).
+
+    Raises:
+        ConfigurationError: ``D`` negative or ``dt`` not positive (naming it).
     """
+    D, dt = nonnegative("D", D), positive("dt", dt)
     return max(0.0, (4.0 - 2.0 * D * dt) / dt**2)
 
 

@@ -197,3 +197,9 @@ def test_an_impedance_unstable_at_the_period_is_named_not_the_gain():
     with pytest.raises(ConfigurationError, match=r"D dt = 2.4 >= 2: use D < 2000"):
         est.check_period(1e-3, [2400.0], [100.0])
     est.check_period(1e-3, [20.0], [100.0])
+    from coopctrl import largest_stable_stiffness
+
+    with pytest.raises(ConfigurationError, match="dt"):
+        largest_stable_stiffness(20.0, 0.0)
+    with pytest.raises(ConfigurationError, match="D"):
+        largest_stable_stiffness(float("nan"), 1e-3)
