@@ -57,8 +57,12 @@ def _free_port() -> int:
 
 def measure(n_held: int, accept_timeout_ms: int, seconds: float) -> dict:
     """Round trips at 1 kHz for ``seconds``, ``n_held`` connections opened after 1 s."""
-    folder = Path(tempfile.mkdtemp(prefix="coopctrl-bench-held-"))
-    keys = TeamKeys.generate(TEAM).write(folder / "keys")
+    with tempfile.TemporaryDirectory(prefix="coopctrl-bench-held-") as folder:
+        return _measure(TeamKeys.generate(TEAM).write(Path(folder) / "keys"), n_held,
+                        accept_timeout_ms, seconds)  # fmt: skip
+
+
+def _measure(keys: TeamKeys, n_held: int, accept_timeout_ms: int, seconds: float) -> dict:
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     config = zenoh_config(keys, None, listen=[endpoint])
