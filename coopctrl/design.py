@@ -15,9 +15,10 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    holds at the start, a third, two thirds and the end of the path, for every readings' age
    from ``delay`` to ``delay_max``. ``k`` is at most
    :data:`~coopctrl.estimation.STABLE_GAIN_MARGIN` of the lowest edge. **The oracle**
-   (``oracle=``, :func:`coopctrl.sim.oracle.closed_chain_oracle`): the Pinocchio closed chain
-   with the designed controllers is excited at still holds at the start and at the path's end
-   and its slowest mode fitted; the design is refused when it is more than
+   (``oracle=``, :func:`coopctrl.sim.oracle.closed_chain_oracle`): the Jacobian of one step
+   of the Pinocchio closed chain with the designed controllers, by central differences on the
+   grasp constraints, at each of those holds and ages; the design is refused when the step
+   grows (spectral radius of one or more) or its slowest mode is more than
    :data:`ORACLE_TOLERANCE` from the model's.
    A path whose grasp inverse kinematics comes within ``joint_margin`` of a joint's limit is
    refused (:func:`check_joint_limits`). With ``model_error`` or ``payload_error`` the team's
@@ -98,8 +99,8 @@ XI_TARGET = 0.5
 #: The seed of a specification's model set (:func:`model_set`).
 MODEL_SET_SEED = 0
 
-#: The largest difference [1/s] between the linearised loop's slowest rate and the closed
-#: chain's for the certificate to hold.
+#: The largest difference [1/s] between the linearised loop's slowest rate and the closed-loop
+#: step's (the oracle's) for the certificate to hold.
 ORACLE_TOLERANCE = 0.02
 
 #: What the certificate does not cover.
@@ -113,7 +114,13 @@ UNCERTIFIED = (
     "Theorem 2 and its corollaries are continuous-time results: on the sampled loop they are"
     " verified by simulation (--verify), not proved",
     "the loop's edge is that of the loop linearised at still holds at the start, a third, two"
-    " thirds and the end of the path (the oracle checks the start and the end), not at speed",
+    " thirds and the end of the path (where the oracle differentiates the step as run), not"
+    " at speed",
+    "on the model set's plants, the posture torque a wrong joint-space inertia leaks into the"
+    " task space (the linearised loop on a plant changes its task-space and object inertias and"
+    " weight, not that): the step as run on the 0.05 set's worst plant decayed up to 0.04/s"
+    " slower than that loop; the oracle checks the worst plant's step decays, the Monte-Carlo"
+    " of --verify the set",
     "the null-space motion along the path (the effort prediction and the joint-limit check"
     " follow the grasp inverse kinematics, not the posture task)",
     "the predicted peak effort is an upper estimate, not a proof: each hand may carry the whole"
@@ -642,11 +649,12 @@ def design_team(
             first pose, at rest).
         trajectory: the leader's desired trajectory (finite ``end_time``).
         spec: what to achieve.
-        oracle: ``oracle(robots, team, hold, design, spec)``, the modes of the loop as it runs
-            at a :class:`HoldPoint` (largest first), checked against the linearised loop's at
-            the start and the path's end: :func:`coopctrl.sim.oracle.closed_chain_oracle`
-            (what ``coopctrl design`` passes); ``None`` leaves it out (``modes.oracle`` says
-            "not run").
+        oracle: ``oracle(robots, team, hold, design, spec)``, the loop as it runs at a
+            :class:`HoldPoint` (an object with its ``modes``, slowest first, and its spectral
+            ``radius``), checked against the linearised loop's at every hold of the path and
+            readings' age: :func:`coopctrl.sim.oracle.closed_chain_oracle`, the closed-loop
+            step's Jacobian (what ``coopctrl design`` passes); ``None`` leaves it out
+            (``modes.oracle`` says "not run").
 
     Raises:
         ConfigurationError: naming what cannot be met and the best achievable value.
@@ -764,8 +772,17 @@ def design_team(
         mode = team_loop.modes(k)[0]
         slowest.append({"t": t, "delay": d, "rate": mode.rate, "frequency": mode.frequency})
         m = [pt for pt, _ in points].index(t)
-        if d == spec.delays[-1] and m in (0, len(points) - 1):
-            holds.append(HoldPoint(t, poses[m], points[m][1], d, mode, est.alphas))
+        holds.append(HoldPoint(t, poses[m], points[m][1], d, mode, team_loop.radius(k),
+                               est.alphas))  # fmt: skip
+    # on a model set, the oracle also runs the worst plant's (the largest radius at k) at the
+    # start and the end, readings at their oldest
+    for t in sorted({t for t, _d, _j, _x in est.plant_loops}):
+        on = [(x.radius(k), j, x) for t_, d, j, x in est.plant_loops
+              if t_ == t and d == spec.delays[-1]]  # fmt: skip
+        r, j, worst = max(on, key=lambda row: row[0])
+        m = [pt for pt, _ in points].index(t)
+        holds.append(HoldPoint(t, poses[m], points[m][1], spec.delays[-1], worst.modes(k)[0], r,
+                               est.alphas, models[j]))  # fmt: skip
     design = Design(team, k, rho0, rho_inf, s, float(flt.alpha), float(flt.gain), {},
                     radius_curve, (times, ratios))  # fmt: skip
     checked = None if oracle is None else _check_oracle(oracle, robots, team, holds, design, spec)
@@ -894,8 +911,11 @@ class HoldPoint:
 
     Attributes:
         t: the path's time [s]. pose: the object's pose there. q: each robot's configuration.
-        delay: the readings' age [samples]. model: the linearised loop's slowest mode there.
+        delay: the readings' age [samples]. model: the linearised loop's slowest mode there;
+        radius: its spectral radius at the designed gains.
         alphas: each robot's wrench filter, as designed at the start.
+        plant: the plant of a model set the loop runs on (:func:`model_set`), or ``None``:
+            the controllers' models are the plant's.
     """
 
     t: float
@@ -903,32 +923,51 @@ class HoldPoint:
     q: list
     delay: int
     model: Mode
+    radius: float
     alphas: np.ndarray
+    plant: PlantModel | None = None
 
 
 def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:
-    """Each hold's slowest mode by the oracle (``oracle(robots, team, hold, design, spec)``,
-    the modes it measures, largest first) beside the linearised loop's.
+    """Each hold's closed-loop step as the oracle gives it (``oracle(robots, team, hold,
+    design, spec)``: its ``modes``, slowest first, and its spectral ``radius``) beside the
+    linearised loop's.
+
+    On a model set's plant the linearised loop leaves out the posture torque a wrong inertia
+    leaks into the task space (:data:`UNCERTIFIED`): there the step must decay, and the two
+    are compared (``agree``) without refusing.
 
     Raises:
-        ConfigurationError: the two disagree by more than :data:`ORACLE_TOLERANCE`, naming
-            both (the model does not describe the loop that runs: nothing is certified).
+        ConfigurationError: the step as run grows (a radius of one or more), or, on the
+            controllers' own model, its slowest mode is more than :data:`ORACLE_TOLERANCE`
+            from the model's, naming both (the model does not describe the loop that runs:
+            nothing is certified).
     """
     checked = []
     for hold in holds:
         measured = oracle(robots, team, hold, design, spec)
-        if not measured:
+        if not measured.modes:
             raise ConfigurationError(f"the oracle saw no mode at t = {hold.t:.2f} s")
-        plant, model = measured[0], hold.model
-        row = {"t": hold.t, "delay": hold.delay,
-               "model": {"rate": model.rate, "frequency": model.frequency},
-               "closed_chain": plant.as_dict(),
+        plant, model = measured.modes[0], hold.model
+        label = "nominal" if hold.plant is None else hold.plant.label
+        row = {"t": hold.t, "delay": hold.delay, "plant": label,
+               "model": {"rate": model.rate, "frequency": model.frequency,
+                         "radius": hold.radius},
+               "closed_loop_step": {"rate": plant.rate, "frequency": plant.frequency,
+                                    "radius": measured.radius},
                "agree": abs(plant.rate - model.rate) <= ORACLE_TOLERANCE}  # fmt: skip
-        if not row["agree"]:
+        where = (f"at t = {hold.t:.2f} s (readings {hold.delay} sample"
+                 f"{'s' * (hold.delay > 1)} old, the {label} plant)")  # fmt: skip
+        if not measured.radius < 1.0:
             raise ConfigurationError(
-                f"the linearised loop and the closed chain disagree at t = {hold.t:.2f} s"
-                f" (readings {hold.delay} samples old): the model's slowest mode"
-                f" {model.rate:+.3f}/s at {model.frequency:.2f} Hz, the closed chain's"
+                f"the closed-loop step as run grows {where}: spectral radius"
+                f" {measured.radius:.6f} (the model's {hold.radius:.6f}), its slowest mode"
+                f" {plant.rate:+.3f}/s at {plant.frequency:.2f} Hz; nothing is certified"
+            )
+        if not row["agree"] and hold.plant is None:
+            raise ConfigurationError(
+                f"the linearised loop and the closed-loop step disagree {where}: the model's"
+                f" slowest mode {model.rate:+.3f}/s at {model.frequency:.2f} Hz, the step's"
                 f" {plant.rate:+.3f}/s at {plant.frequency:.2f} Hz (tolerance"
                 f" {ORACLE_TOLERANCE:g}/s); nothing is certified"
             )

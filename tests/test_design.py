@@ -349,6 +349,16 @@ confidence = 0.75
     robust = study.design.certificate["robust"]
     assert robust["model_error"] == 0.05 and len(robust["plants"]) == 2 + keys.model_samples
     assert robust["margin_model_error"] > 0.05
+    # the oracle ran the set's worst plant too, at the start and the end: its step decays,
+    # slower than the loop on that plant says (the posture torque a wrong inertia leaks into
+    # the task space is not in that loop: uncertified)
+    on_plants = [row for row in study.design.certificate["modes"]["oracle"]
+                 if row["plant"] != "nominal"]  # fmt: skip
+    assert [row["t"] for row in on_plants] == [0.0, study.design.certificate["spec"]["path_end"]]
+    for row in on_plants:
+        assert row["plant"] in robust["plants"]
+        step, model = row["closed_loop_step"], row["model"]
+        assert step["radius"] < 1.0 and model["rate"] < step["rate"] < model["rate"] + 0.06
     assert study.is_robust()
     mc = study.verify_monte_carlo(workers=1)
     assert mc["runs"] == 2 and [r["seed"] for r in mc["rows"]] == [10_000, 10_001]

@@ -153,8 +153,10 @@ def test_the_static_load_terms_against_finite_differences():
     ("dt", "delay", "k"), [(2e-3, 2, 0.4), (1e-3, 3, 0.9), (1e-3, 2, 1.0), (1e-3, 1, 2.0)]
 )
 def test_the_loop_with_the_static_load_predicts_the_closed_chain(monkeypatch, dt, delay, k):
-    """Two youBots held still, excited, then left alone: the slowest mode fitted from the
-    closed chain's box motion is the static-load loop's within 0.02/s and 5 % in frequency,
+    """Two youBots held still: the Jacobian of the closed-loop step as the code runs it (the
+    design's oracle, by central differences) has the static-load loop's slowest mode within
+    1e-4/s and its spectral radius within 1e-7; excited, then left alone, the slowest mode
+    fitted from the closed chain's box motion is the same within 0.02/s and 5 % in frequency,
     growing or decaying. The first two gains are above the static-load loop's edge and below
     the edge of the loop without it (0.30 and 0.55 at 500 Hz, readings two samples old; 0.70
     and 1.19 at 1 kHz, three samples): they grow where that loop said they decay."""
@@ -165,7 +167,7 @@ def test_the_loop_with_the_static_load_predicts_the_closed_chain(monkeypatch, dt
     from coopctrl.ik import solve_grasp_ik
     from coopctrl.scenarios.youbots3d import Youbots3DConfig, scenario_geometry, team_constants
     from coopctrl.sim.modes import dominant_modes
-    from coopctrl.sim.oracle import closed_chain_modes
+    from coopctrl.sim.oracle import closed_chain_modes, closed_loop_jacobian
 
     cfg = Youbots3DConfig(dt=dt)
     _box, grasps, guesses, trajectory = scenario_geometry(cfg)
@@ -184,6 +186,11 @@ def test_the_loop_with_the_static_load_predicts_the_closed_chain(monkeypatch, dt
     # let the follower take a gain its own (static-load) loop would refuse
     monkeypatch.setattr(FollowerController, "_hold_wrenches", lambda self, J_ois: None)
     design = Design(team, np.full(6, k), rho0, rho_inf, 1.0, alpha, 0.0, {}, (), ())
+    step = closed_loop_jacobian(robots, team, q, pose, design, spec, delay, [alpha] * 2)
+    assert step.modes[0].rate == pytest.approx(predicted.rate, abs=1e-4)
+    assert step.modes[0].frequency == pytest.approx(predicted.frequency, abs=1e-4)
+    assert step.radius == pytest.approx(loop.radius(k), abs=1e-7)
+    assert step.residual < 1e-9  # the hold is at rest
     # a growing loop leaves the linear range: 10 s of it
     duration = 10.0 if predicted.rate > 0 else 25.0
     fitted = closed_chain_modes(robots, team, q, pose, design, spec, delay, [alpha] * 2,
@@ -242,9 +249,10 @@ def test_on_a_heavier_plant_the_hold_wrenches_carry_its_weight():
 
 def test_without_gravity_the_closed_chain_is_the_loop_without_the_static_load(monkeypatch):
     """Gravity off in the plant and in every model (no squeeze): the hands hold no load, and the
-    closed chain's slowest mode is the loop's without the static load's terms (-0.34/s at 500
-    Hz, readings two samples old), not the loop's with the weight's (-0.08/s): the terms are
-    the static load's, and nothing else the plant does."""
+    closed chain's slowest mode (the step's Jacobian and the fitted free response) is the
+    loop's without the static load's terms (-0.34/s at 500 Hz, readings two samples old), not
+    the loop's with the weight's (-0.08/s): the terms are the static load's, and nothing else
+    the plant does."""
     from dataclasses import replace
 
     from coopctrl import MobileManipulator, load_robot
@@ -284,6 +292,8 @@ def test_without_gravity_the_closed_chain_is_the_loop_without_the_static_load(mo
     loop = follower.sampled_loop(dt, alpha)  # its hold wrenches carry the (nominal) weight
     weighted, unloaded = loop.modes(k)[0], replace(loop, hold_wrenches=None).modes(k)[0]
     design = Design(team, np.full(6, k), rho0, RHO, 1.0, alpha, 0.0, {}, (), ())
+    step = oracle.closed_loop_jacobian(robots, team, q, pose, design, spec, delay, [alpha] * 2)
+    assert step.modes[0].rate == pytest.approx(unloaded.rate, abs=1e-4)
     fitted = oracle.closed_chain_modes(robots, team, q, pose, design, spec, delay, [alpha] * 2)
     measured = dominant_modes(fitted)[0]
     assert measured.rate == pytest.approx(unloaded.rate, abs=0.02)

@@ -408,10 +408,10 @@ class DesignStudy:
         ]
         m = c["modes"]["slowest"]
         r = c["robust"]
-        oracle = ", ".join(f"{o['closed_chain']['rate']:+.3g}/s" for o in c["modes"]["oracle"])
+        rates = [o["closed_loop_step"]["rate"] for o in c["modes"]["oracle"]]
         lines.append(
-            f"slowest mode {m['rate']:+.3g}/s at {m['frequency']:.3g} Hz (the closed chain's:"
-            f" {oracle});"
+            f"slowest mode {m['rate']:+.3g}/s at {m['frequency']:.3g} Hz (the closed-loop"
+            f" step's at {len(rates)} holds: {min(rates):+.3g} to {max(rates):+.3g}/s);"
             f" margins: model error +-{r['margin_model_error']:.3g}, readings"
             f" {r['margin_extra_delay_samples']} sample(s) older than delay_max"
         )

@@ -1,34 +1,305 @@
-"""The design's oracle: the team's loop as the code runs it, identified at a still hold.
+"""The design's oracle: the team's loop as the code runs it, linearised at a still hold.
 
-:func:`closed_chain_modes` runs the Pinocchio closed chain with a designed team's controllers
-(the wrist readings ``delay`` samples old, the designed filters and estimators, both
-controllers' compiled steps) at a still hold, excites it and fits the modes of the object's
-motion (:mod:`coopctrl.sim.modes`). :func:`closed_chain_oracle` is the form
-:func:`~coopctrl.design.design_team` takes (``oracle=``), which compares the slowest with the
+:func:`closed_loop_jacobian` is the Jacobian of one closed-loop step as the code takes it (the
+Pinocchio closed chain, the wrist readings ``delay`` samples old, the designed filters and
+estimators, both controllers' compiled steps), by central differences around a still hold, in
+coordinates on the grasp constraints: the object's pose and twist, each robot's self-motion
+(the null space of its grasp Jacobian) and its rate, each controller's filtered wrench and each
+follower's estimate, and the readings in flight. Its eigenvalues are the loop's modes,
+``s = ln(lambda)/dt``. :func:`closed_chain_oracle` is the form
+:func:`~coopctrl.design.design_team` takes (``oracle=``), which compares them with the
 linearised loop's (:class:`~coopctrl.loop.SampledLoop`) and refuses the design when they
-disagree. It identifies the closed-loop step's modes from its free response, not by finite
-differences of the step (tried: perturbations off the grasp constraints meet the stiff
-Baumgarte correction and the sensor checks, docs/design.md).
+disagree.
+
+:func:`closed_chain_modes` identifies the same modes another way, from the closed chain's free
+response after an excitation (:mod:`coopctrl.sim.modes`): a check of the nonlinear loop the
+tests hold both against.
 """
 
 from __future__ import annotations
 
 import copy
+import math
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from ..design import Design, DesignSpec, HoldPoint, designed_controllers
+from ..controllers import FollowerController
+from ..design import Design, DesignSpec, HoldPoint, PlantModel, designed_controllers
+from ..errors import ConfigurationError
 from ..loop import Mode
+from ..sensing import WrenchLowPass
 from ..trajectory import MinimumJerkSE3
 from .closed_chain import ClosedChainPlant
-from .modes import dominant_modes, fit_modes, object_motion
+from .modes import fit_modes, object_motion
 from .runner import run_closed_chain
 
-__all__ = ["ORACLE_DURATION", "closed_chain_modes", "closed_chain_oracle"]
+__all__ = [
+    "ORACLE_DURATION",
+    "StepJacobian",
+    "closed_loop_jacobian",
+    "closed_chain_modes",
+    "closed_chain_oracle",
+]
 
-#: The closed chain's still hold [s].
+#: The closed chain's still hold of :func:`closed_chain_modes` [s].
 ORACLE_DURATION = 25.0
+#: The still hold before :func:`closed_loop_jacobian` differentiates the step [s].
+SETTLE_DURATION = 1.0
+#: The box's speed [m/s, rad/s] below which the hold counts as at rest, and the longest
+#: hold to wait for it [s] (a plant other than the controllers' model sags to its own rest).
+REST_SPEED, MAX_SETTLE = 1e-9, 60.0
+#: The central differences' step, per unit of each coordinate (m, rad, m/s, rad/s; N, N m
+#: times :data:`_WRENCH_UNIT`).
+FD_STEP = 1e-6
+_WRENCH_UNIT = 100.0
+
+
+@dataclass(frozen=True)
+class StepJacobian:
+    """The Jacobian of one closed-loop step at a still hold (:func:`closed_loop_jacobian`).
+
+    Attributes:
+        matrix: ``dx_{k+1}/dx_k`` (n, n) in the coordinates of :attr:`layout`.
+        layout: ``(name, size)`` of each block of coordinates, in order.
+        dt: the step [s].
+        residual: how far the hold is from rest: the largest change of a coordinate in one
+            unperturbed step (units of the coordinates).
+        hold_wrenches: the wrenches on the hands at the hold (N, 6), world axes [N, N m].
+    """
+
+    matrix: np.ndarray
+    layout: tuple
+    dt: float
+    residual: float
+    hold_wrenches: np.ndarray
+
+    @property
+    def eigenvalues(self) -> np.ndarray:
+        return np.linalg.eigvals(self.matrix)
+
+    @property
+    def radius(self) -> float:
+        """The spectral radius: the loop as run is stable at the hold below one."""
+        return float(np.max(np.abs(self.eigenvalues)))
+
+    @property
+    def modes(self) -> list[Mode]:
+        """The modes ``s = ln(lambda)/dt``, slowest first, one of each conjugate pair (an
+        eigenvalue at zero, a pure delay, is left out)."""
+        lam = self.eigenvalues
+        lam = lam[np.abs(lam) > 1e-12]
+        s = np.log(lam.astype(complex)) / self.dt
+        found = {(round(float(x.real), 9), round(abs(float(x.imag)) / (2 * math.pi), 9))
+                 for x in s}  # fmt: skip
+        return [Mode(r, f, 1.0) for r, f in sorted(found, key=lambda m: -m[0])]
+
+
+class _Hold:
+    """The closed chain and the designed team at a still hold, stepped as
+    :func:`~coopctrl.sim.runner.run_closed_chain` steps sampled controllers with exact sensors
+    (each reads the true wrench ``delay`` steps old); its state is the plant's ``(q, v)``, the
+    controllers and the readings in flight."""
+
+    def __init__(self, plant, controllers, delay: int) -> None:
+        self.plant, self.controllers, self.delay = plant, controllers, delay
+        self.history = [plant.last_wrenches.copy() for _ in range(delay)]  # newest first
+        self.k = 0
+
+    def step(self) -> None:
+        plant, t = self.plant, self.k * self.plant.dt
+        read = self.history[self.delay - 1]
+        taus = [c.step(t, *plant.robot_state(i), read[i].copy())
+                for i, c in enumerate(self.controllers)]  # fmt: skip
+        self.history.insert(0, plant.step(taus))
+        self.history.pop()
+        self.k += 1
+
+    def copy(self) -> _Hold:
+        """A copy to perturb (the plant's state is saved by the caller: a plant does not copy)."""
+        other = copy.copy(self)
+        other.controllers = copy.deepcopy(self.controllers)
+        other.history = [F.copy() for F in self.history]
+        return other
+
+
+class _Chart:
+    """Coordinates on the grasp constraints around the hold ``at`` (module docstring).
+
+    A robot's joint displacement is ``dq_i = J_i^+ dg_i + N_i s_i``: ``dg_i`` the grasp
+    frame's displacement the object's implies, ``N_i`` an orthonormal basis of the null space of
+    its grasp Jacobian ``J_i`` (world-aligned) at the hold, ``s_i`` its self-motion; to first
+    order every state of the chart satisfies the grasps, and ``s_i = N_i^T dq_i`` reads it back.
+    """
+
+    def __init__(self, at: _Hold) -> None:
+        plant = at.plant
+        self.q0, self.v0 = plant.scene_configuration(), plant.v.copy()
+        T_o = plant.object_pose()
+        self.p_o, self.R_o = T_o.translation.copy(), T_o.rotation.copy()
+        self.q_robots = [plant.robot_state(i)[0] for i in range(plant.n_robots)]
+        self.arms = [self.R_o @ g.translation for g in plant.grasps]
+        self.pinv, self.null = [], []
+        for robot, q in zip(plant.robots, self.q_robots):
+            J = pin.computeFrameJacobian(robot.model, robot.data, q, robot.grasp_frame,
+                                         pin.LOCAL_WORLD_ALIGNED)  # fmt: skip
+            _, sv, Vt = np.linalg.svd(J)
+            if sv[-1] < 1e-9 * sv[0]:
+                raise ConfigurationError(
+                    f"closed_loop_jacobian: robot {robot.name}'s grasp Jacobian is singular at"
+                    " the hold"
+                )
+            self.pinv.append(np.linalg.pinv(J))
+            self.null.append(Vt[6:].T)
+        for c in at.controllers:
+            if type(c.wrench_filter) is not WrenchLowPass or c.wrench_filter.state is None:
+                raise ConfigurationError(
+                    "closed_loop_jacobian: every controller must run a started low-pass filter"
+                )
+        self.followers = [i for i, c in enumerate(at.controllers)
+                          if isinstance(c, FollowerController)]  # fmt: skip
+        self.R_df = {i: at.controllers[i]._R_df.copy() for i in self.followers}
+        n = plant.n_robots
+        layout = [("object pose", 6), ("object twist", 6)]
+        for i, N in enumerate(self.null):
+            layout += [(f"robot {i} self-motion", N.shape[1]), (f"robot {i} self-motion rate",
+                                                                N.shape[1])]  # fmt: skip
+        layout += [(f"robot {i} filtered wrench", 6) for i in range(n)]
+        layout += [(f"robot {i} estimate", 12) for i in self.followers]
+        layout += [(f"readings {d + 1} steps old", 6 * n) for d in range(at.delay)]
+        self.layout = tuple(layout)
+        self.origin = np.zeros(0)
+        self.origin = self.read(at)  # every coordinate is read from the hold's own values
+        self.size = sum(m for _, m in layout)
+        units = [np.full(m, _WRENCH_UNIT if "wrench" in name or "readings" in name else 1.0)
+                 for name, m in layout]  # fmt: skip
+        self.units = np.concatenate(units)
+
+    def place(self, at: _Hold, z: np.ndarray) -> _Hold:
+        """A copy of the hold moved to the coordinates ``z``, its plant set there."""
+        out = at.copy()
+        plant = at.plant
+        q, v = self.q0.copy(), self.v0.copy()
+        dp, dtheta, dv_o, dw_o = z[0:3], z[3:6], z[6:9], z[9:12]
+        R = pin.exp3(dtheta) @ self.R_o
+        q[plant._q_obj] = np.concatenate([self.p_o + dp, pin.Quaternion(R).coeffs()])
+        twist = self.origin[6:12] + z[6:12]  # the hold's own (at rest: zero) and the change
+        v_o, w_o = twist[:3], twist[3:]
+        v[plant._v_obj] = np.concatenate([R.T @ v_o, R.T @ w_o])
+        at_ = 12
+        for i, robot in enumerate(plant.robots):
+            m = self.null[i].shape[1]
+            s, ds = z[at_ : at_ + m], z[at_ + m : at_ + 2 * m]
+            at_ += 2 * m
+            l = self.arms[i]
+            dg = np.concatenate([dp + np.cross(dtheta, l), dtheta])
+            dV_g = np.concatenate([dv_o + np.cross(dw_o, l), dw_o])
+            dq = self.pinv[i] @ dg + self.null[i] @ s
+            q[plant._q_slices[i]] = pin.integrate(robot.model, self.q_robots[i], dq)
+            v[plant._v_slices[i]] += self.pinv[i] @ dV_g + self.null[i] @ ds
+        for c in out.controllers:
+            c.wrench_filter.state[:] += z[at_ : at_ + 6]
+            at_ += 6
+        for i in self.followers:
+            c = out.controllers[i]
+            c._p_df[:] += z[at_ : at_ + 3]
+            c._R_df[:] = pin.exp3(z[at_ + 3 : at_ + 6]) @ c._R_df
+            c._xd_df[:] += z[at_ + 6 : at_ + 12]
+            at_ += 12
+        n = plant.n_robots
+        for d in range(at.delay):
+            out.history[d] = out.history[d] + z[at_ : at_ + 6 * n].reshape(n, 6)
+            at_ += 6 * n
+        plant.set_state(q, v)
+        return out
+
+    def read(self, at: _Hold) -> np.ndarray:
+        """The coordinates of the hold ``at`` (its plant's current state): its differences
+        from the hold the chart was made at."""
+        plant = at.plant
+        T_o = plant.object_pose()
+        out = [T_o.translation - self.p_o, pin.log3(T_o.rotation @ self.R_o.T),
+               plant.object_twist()]  # fmt: skip
+        for i, robot in enumerate(plant.robots):
+            q, v = plant.robot_state(i)
+            dq = pin.difference(robot.model, self.q_robots[i], q)
+            out += [self.null[i].T @ dq, self.null[i].T @ v]
+        out += [c.wrench_filter.state.copy() for c in at.controllers]
+        for i in self.followers:
+            c = at.controllers[i]
+            out += [c._p_df.copy(), pin.log3(c._R_df @ self.R_df[i].T), c._xd_df.copy()]
+        out += [F.reshape(-1) for F in at.history]
+        return np.concatenate(out) - (self.origin if self.origin.size else 0.0)
+
+
+def closed_loop_jacobian(robots, team, q, pose: pin.SE3, design: Design, spec: DesignSpec,
+                         delay: int, alphas=None, plant_model: PlantModel | None = None,
+                         settle: float = SETTLE_DURATION,
+                         step: float = FD_STEP) -> StepJacobian:  # fmt: skip
+    """The Jacobian of the designed team's closed-loop step at a still hold at ``pose``
+    (module docstring), by central differences.
+
+    The leader's reference holds ``pose``; the followers start at ``rho0`` a millionth above
+    ``rho_inf`` (the loop is linearised at ``rho_inf``). After ``settle`` seconds of the hold,
+    and longer until the box is still (:data:`REST_SPEED`, at most :data:`MAX_SETTLE`),
+    every coordinate is perturbed by ``+-step`` (its unit), one step is taken from each
+    perturbed copy (the controllers copied, the plant set there), and the difference of the two
+    outcomes is the coordinate's column.
+
+    Args:
+        robots: the models (copied for the plant and for each controller).
+        team: the offline constants.
+        q: each robot's configuration at the hold (its grasp at ``pose``).
+        pose: the object's pose at the hold.
+        design: the designed estimator. spec: its specification (period, filter margin, the
+            controllers' delay).
+        delay: the readings' age in samples.
+        alphas: each robot's wrench filter (N,), as designed at the start; default each
+            designs its own at its first step, at this hold.
+        plant_model: the plant's robots and object when they differ from the models the
+            controllers believe (a member of a model set, :func:`~coopctrl.design.model_set`);
+            the hold then settles where that plant rests.
+        settle: the still hold before the differences [s].
+        step: the differences' step per unit of each coordinate.
+    """
+    n = len(robots)
+    plant_robots, plant_object = ((robots, team.object) if plant_model is None else
+                                  (plant_model.robots, plant_model.object))  # fmt: skip
+    plant = ClosedChainPlant([copy.deepcopy(r) for r in plant_robots], plant_object,
+                             team.grasps, dt=spec.dt)  # fmt: skip
+    plant.initial_state(pose, q, team.c, team.internal_wrench_object_frame().reshape(n, 6))
+    path = MinimumJerkSE3([pose, pose], [1.0])
+    rho_inf = np.broadcast_to(np.asarray(design.rho_inf, dtype=float), (6,))
+    believed = [copy.deepcopy(r) for r in robots]
+    controllers = designed_controllers(believed, team, path, design, spec, alphas,
+                                       (1.0 + 1e-6) * rho_inf)  # fmt: skip
+    hold = _Hold(plant, controllers, delay)
+    for _ in range(max(1, round(settle / spec.dt))):
+        hold.step()
+    # a plant the controllers do not know rests elsewhere: hold on until the box is still
+    chunk, waited = max(1, round(0.5 / spec.dt)), settle
+    while np.max(np.abs(plant.object_twist())) > REST_SPEED and waited < MAX_SETTLE:
+        for _ in range(chunk):
+            hold.step()
+        waited += chunk * spec.dt
+    chart = _Chart(hold)
+    nominal = chart.place(hold, np.zeros(chart.size))
+    start = chart.read(nominal)
+    nominal.step()
+    residual = float(np.max(np.abs(chart.read(nominal) - start) / chart.units))
+    A = np.empty((chart.size, chart.size))
+    for j in range(chart.size):
+        h = step * chart.units[j]
+        ends = []
+        for sign in (1.0, -1.0):
+            z = np.zeros(chart.size)
+            z[j] = sign * h
+            moved = chart.place(hold, z)
+            moved.step()
+            ends.append(chart.read(moved))
+        A[:, j] = (ends[0] - ends[1]) / (2.0 * h)
+    return StepJacobian(A, chart.layout, spec.dt, residual, hold.history[0].copy())
 
 
 def closed_chain_modes(robots, team, q, pose: pin.SE3, design: Design, spec: DesignSpec,
@@ -70,10 +341,8 @@ def closed_chain_modes(robots, team, q, pose: pin.SE3, design: Design, spec: Des
 
 
 def closed_chain_oracle(robots, team, hold: HoldPoint, design: Design,
-                        spec: DesignSpec) -> list[Mode]:  # fmt: skip
-    """:func:`~coopctrl.design.design_team`'s ``oracle``: the dominant modes of the closed chain
-    at ``hold`` (:func:`closed_chain_modes`, :func:`~coopctrl.sim.modes.dominant_modes`),
-    slowest first."""
-    modes = closed_chain_modes(robots, team, hold.q, hold.pose, design, spec, hold.delay,
-                               hold.alphas)  # fmt: skip
-    return dominant_modes(modes)
+                        spec: DesignSpec) -> StepJacobian:  # fmt: skip
+    """:func:`~coopctrl.design.design_team`'s ``oracle``: the closed-loop step's Jacobian at
+    ``hold`` (:func:`closed_loop_jacobian`), on its plant."""
+    return closed_loop_jacobian(robots, team, hold.q, hold.pose, design, spec, hold.delay,
+                                hold.alphas, hold.plant)  # fmt: skip
