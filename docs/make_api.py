@@ -35,6 +35,8 @@ MODULES = (
     "coopctrl.sim.mujoco_plant",
     "coopctrl.sim.runner",
     "coopctrl.sim.metrics",
+    "coopctrl.sim.modes",
+    "coopctrl.sim.oracle",
     "coopctrl.scenarios.paper1d",
     "coopctrl.scenarios.youbots3d",
     "coopctrl.scenarios.teams",

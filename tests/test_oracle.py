@@ -45,7 +45,7 @@ def youbots():
 
 
 def _team_on(youbots, path):
-    robots, team, q, pose, design, spec, delay, alphas = youbots
+    robots, team, q, pose, design, spec, _delay, alphas = youbots
     plant = ClosedChainPlant([copy.deepcopy(r) for r in robots], team.object, team.grasps,
                              dt=spec.dt)  # fmt: skip
     plant.initial_state(pose, q, team.c, team.internal_wrench_object_frame().reshape(2, 6))
@@ -99,8 +99,9 @@ def _design_with(monkeypatch, factor):
 
     def scaled(*args):
         step = oracle.closed_chain_oracle(*args)
-        return oracle.StepJacobian(factor * step.matrix, step.layout, step.dt, step.residual,
-                                   step.hold_wrenches)
+        return oracle.StepJacobian(
+            factor * step.matrix, step.layout, step.dt, step.residual, step.hold_wrenches
+        )
 
     monkeypatch.setattr(scenario, "closed_chain_oracle", scaled)
     keys = scenario.DesignKeys(scenario="youbots-3d", dt=1e-3, tracking_tolerance=0.02,
