@@ -169,8 +169,7 @@ class _Chart:
         layout += [(f"robot {i} estimate", 12) for i in self.followers]
         layout += [(f"readings {d + 1} steps old", 6 * n) for d in range(at.delay)]
         self.layout = tuple(layout)
-        self.origin = np.zeros(0)
-        self.origin = self.read(at)  # every coordinate is read from the hold's own values
+        self.origin = self._values(at)  # every coordinate is read from the hold's own values
         self.size = sum(m for _, m in layout)
         units = [np.full(m, _WRENCH_UNIT if "wrench" in name or "readings" in name else 1.0)
                  for name, m in layout]  # fmt: skip
@@ -217,6 +216,12 @@ class _Chart:
     def read(self, at: _Hold) -> np.ndarray:
         """The coordinates of the hold ``at`` (its plant's current state): its differences
         from the hold the chart was made at."""
+        return self._values(at) - self.origin
+
+    def _values(self, at: _Hold) -> np.ndarray:
+        """The box's displacement from the chart's hold and twist, each robot's self-motion
+        and its rate, the filtered wrenches, the estimates (their rotation from the chart's)
+        and the readings in flight."""
         plant = at.plant
         T_o = plant.object_pose()
         out = [T_o.translation - self.p_o, pin.log3(T_o.rotation @ self.R_o.T),
@@ -230,7 +235,7 @@ class _Chart:
             c = at.controllers[i]
             out += [c._p_df.copy(), pin.log3(c._R_df @ self.R_df[i].T), c._xd_df.copy()]
         out += [F.reshape(-1) for F in at.history]
-        return np.concatenate(out) - (self.origin if self.origin.size else 0.0)
+        return np.concatenate(out)
 
 
 def closed_loop_jacobian(robots, team, q, pose: pin.SE3, design: Design, spec: DesignSpec,
