@@ -162,24 +162,15 @@ def test_the_loop_with_the_static_load_predicts_the_closed_chain(monkeypatch, dt
     and 1.19 at 1 kHz, three samples): they grow where that loop said they decay."""
     from dataclasses import replace
 
-    from coopctrl import FollowerController, load_robot
-    from coopctrl.design import Design, DesignSpec, _follower
-    from coopctrl.ik import solve_grasp_ik
-    from coopctrl.scenarios.youbots3d import Youbots3DConfig, scenario_geometry, team_constants
+    from _youbots import youbots_at_start
+
+    from coopctrl import FollowerController
+    from coopctrl.design import Design
     from coopctrl.sim.modes import dominant_modes
     from coopctrl.sim.oracle import closed_chain_modes, closed_loop_jacobian
 
-    cfg = Youbots3DConfig(dt=dt)
-    _box, grasps, guesses, trajectory = scenario_geometry(cfg)
-    robots = [load_robot("youbot", "leader/"), load_robot("youbot", "follower/")]
-    team = team_constants(cfg)
-    pose = trajectory.pose(0.0)
-    q = [solve_grasp_ik(r, pose * g, x) for r, g, x in zip(robots, grasps, guesses)]
-    spec = DesignSpec(dt=dt, tracking_tolerance=0.02, convergence_time=3.0, delay=delay)
+    robots, team, q, pose, spec, follower, alpha = youbots_at_start(dt, delay, RHO)
     rho0, rho_inf = np.full(6, 0.5), RHO
-    follower = _follower(robots[1], team, 1, rho0, rho_inf, 1.0, np.full(6, 1e-9), team.c, spec)
-    follower.prepare(0.0, q[1], np.zeros(robots[1].nv))
-    alpha = follower.design_wrench_filter().alpha
     loop = follower.sampled_loop(dt, alpha)
     predicted = loop.modes(k)[0]
     without = replace(loop, hold_wrenches=None).modes(k)[0]

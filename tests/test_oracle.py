@@ -11,11 +11,10 @@ import copy
 import numpy as np
 import pinocchio as pin
 import pytest
+from _youbots import youbots_at_start
 
-from coopctrl import ConfigurationError, load_robot
-from coopctrl.design import Design, DesignSpec, _follower, designed_controllers
-from coopctrl.ik import solve_grasp_ik
-from coopctrl.scenarios.youbots3d import Youbots3DConfig, scenario_geometry, team_constants
+from coopctrl import ConfigurationError
+from coopctrl.design import Design, designed_controllers
 from coopctrl.sim import oracle
 from coopctrl.sim.closed_chain import ClosedChainPlant
 from coopctrl.sim.runner import run_closed_chain
@@ -28,18 +27,8 @@ RHO = np.array([0.02] * 3 + [0.05] * 3)
 def youbots():
     """Two youBots at the scenario's start, a designed filter and estimator at 1 kHz, readings
     two samples old."""
-    dt, delay = 1e-3, 2
-    cfg = Youbots3DConfig(dt=dt)
-    _box, grasps, guesses, trajectory = scenario_geometry(cfg)
-    robots = [load_robot("youbot", "leader/"), load_robot("youbot", "follower/")]
-    team = team_constants(cfg)
-    pose = trajectory.pose(0.0)
-    q = [solve_grasp_ik(r, pose * g, x) for r, g, x in zip(robots, grasps, guesses)]
-    spec = DesignSpec(dt=dt, tracking_tolerance=0.02, convergence_time=3.0, delay=delay)
-    follower = _follower(robots[1], team, 1, np.full(6, 0.5), RHO, 1.0, np.full(6, 1e-9),
-                         team.c, spec)  # fmt: skip
-    follower.prepare(0.0, q[1], np.zeros(robots[1].nv))
-    alpha = follower.design_wrench_filter().alpha
+    delay = 2
+    robots, team, q, pose, spec, _follower, alpha = youbots_at_start(1e-3, delay, RHO)
     design = Design(team, np.full(6, 1.0), np.full(6, 0.5), RHO, 1.0, alpha, 0.0, {}, (), ())
     return robots, team, q, pose, design, spec, delay, [alpha] * 2
 

@@ -238,6 +238,20 @@ class _Chart:
         return np.concatenate(out)
 
 
+def _designed_team(robots, team, q, pose, design, spec, alphas, path, rho0, plant_model=None):
+    """The closed chain at a still hold at ``pose`` (on ``plant_model``'s robots and object if
+    given, else copies of ``robots``) and the designed controllers on copies of ``robots``, the
+    leader on ``path``, the followers from ``rho0``."""
+    plant_robots, plant_object = ((robots, team.object) if plant_model is None else
+                                  (plant_model.robots, plant_model.object))  # fmt: skip
+    plant = ClosedChainPlant([copy.deepcopy(r) for r in plant_robots], plant_object,
+                             team.grasps, dt=spec.dt)  # fmt: skip
+    plant.initial_state(pose, q, team.c,
+                        team.internal_wrench_object_frame().reshape(len(robots), 6))  # fmt: skip
+    believed = [copy.deepcopy(r) for r in robots]
+    return plant, designed_controllers(believed, team, path, design, spec, alphas, rho0)
+
+
 def closed_loop_jacobian(robots, team, q, pose: pin.SE3, design: Design, spec: DesignSpec,
                          delay: int, alphas=None, plant_model: PlantModel | None = None,
                          settle: float = SETTLE_DURATION,
@@ -268,17 +282,10 @@ def closed_loop_jacobian(robots, team, q, pose: pin.SE3, design: Design, spec: D
         settle: the still hold before the differences [s].
         step: the differences' step per unit of each coordinate.
     """
-    n = len(robots)
-    plant_robots, plant_object = ((robots, team.object) if plant_model is None else
-                                  (plant_model.robots, plant_model.object))  # fmt: skip
-    plant = ClosedChainPlant([copy.deepcopy(r) for r in plant_robots], plant_object,
-                             team.grasps, dt=spec.dt)  # fmt: skip
-    plant.initial_state(pose, q, team.c, team.internal_wrench_object_frame().reshape(n, 6))
-    path = MinimumJerkSE3([pose, pose], [1.0])
     rho_inf = np.broadcast_to(np.asarray(design.rho_inf, dtype=float), (6,))
-    believed = [copy.deepcopy(r) for r in robots]
-    controllers = designed_controllers(believed, team, path, design, spec, alphas,
-                                       (1.0 + 1e-6) * rho_inf)  # fmt: skip
+    plant, controllers = _designed_team(robots, team, q, pose, design, spec, alphas,
+                                        MinimumJerkSE3([pose, pose], [1.0]),
+                                        (1.0 + 1e-6) * rho_inf, plant_model)  # fmt: skip
     hold = _Hold(plant, controllers, delay)
     for _ in range(max(1, round(settle / spec.dt))):
         hold.step()
@@ -317,29 +324,16 @@ def closed_chain_modes(robots, team, q, pose: pin.SE3, design: Design, spec: Des
     leader's reference makes a small excursion (``0.3 rho_inf`` on every axis, world axes, in
     0.5 s) and holds; the motion from a second after it is fitted.
 
-    Args:
-        robots: the models (copied for the plant, the exact model, and for each controller).
-        team: the offline constants.
-        q: each robot's configuration at the hold (its grasp at ``pose``).
-        pose: the object's pose at the hold.
-        design: the designed estimator. spec: its specification (period, filter margin, the
-            controllers' delay).
-        delay: the readings' age in samples.
-        alphas: each robot's wrench filter (N,), as designed at the start; default each
-            designs its own at its first step, at this hold.
-        duration: the simulated hold [s].
+    The arguments are :func:`closed_loop_jacobian`'s (the controllers' models are the
+    plant's), and ``duration``, the simulated hold [s].
     """
-    n = len(robots)
-    plant = ClosedChainPlant([copy.deepcopy(r) for r in robots], team.object, team.grasps,
-                             dt=spec.dt)  # fmt: skip
-    plant.initial_state(pose, q, team.c, team.internal_wrench_object_frame().reshape(n, 6))
     rho_inf = np.broadcast_to(np.asarray(design.rho_inf, dtype=float), (6,))
     step = 0.3 * rho_inf * np.array([1.0, -1.0, 1.0, 1.0, -1.0, 1.0])
     excursion = pin.SE3(pin.exp3(step[3:]), step[:3]) * pose
     path = MinimumJerkSE3([pose, excursion, pose], [0.25, 0.25], start_time=0.1)
-    believed = [copy.deepcopy(r) for r in robots]
-    controllers = designed_controllers(believed, team, path, design, spec, alphas, 1.1 * rho_inf)
-    log = run_closed_chain(plant, controllers, duration, delays=[delay] * n,
+    plant, controllers = _designed_team(robots, team, q, pose, design, spec, alphas, path,
+                                        1.1 * rho_inf)  # fmt: skip
+    log = run_closed_chain(plant, controllers, duration, delays=[delay] * len(robots),
                            record_every=max(1, round(0.005 / spec.dt)))  # fmt: skip
     t, y = object_motion(log, path.end_time + 1.0)
     return fit_modes(t, y)
