@@ -60,7 +60,7 @@ from .errors import ConfigurationError
 from .object import GRAVITY
 from .sharing import impedance_weight
 
-__all__ = ["SampledLoop", "Mode", "hold_wrenches"]
+__all__ = ["SampledLoop", "Mode", "eigenvalue_modes", "hold_wrenches"]
 
 
 @dataclass(frozen=True)
@@ -75,6 +75,21 @@ class Mode:
 
     def as_dict(self) -> dict:
         return {"rate": self.rate, "frequency": self.frequency, "amplitude": self.amplitude}
+
+
+def eigenvalue_modes(eigenvalues: np.ndarray, dt: float) -> list[Mode]:
+    """The modes of a sampled loop whose transition matrix has these eigenvalues, slowest
+    first, one of each conjugate pair: ``s = ln(lambda)/dt`` (``amplitude`` 1: a model's modes
+    have none); an eigenvalue at zero (a pure delay) is left out.
+
+    Args:
+        eigenvalues: the transition matrix's eigenvalues (n,). dt: its period [s].
+    """
+    lam = np.asarray(eigenvalues).astype(complex)
+    s = np.log(lam[np.abs(lam) > 1e-12]) / dt
+    found = {(round(float(x.real), 9), round(abs(float(x.imag)) / (2 * math.pi), 9))
+             for x in s}  # fmt: skip
+    return [Mode(r, f, 1.0) for r, f in sorted(found, key=lambda m: -m[0])]
 
 
 def hold_wrenches(J_ois, c, mass: float, internal_wrenches=None) -> np.ndarray:
@@ -340,13 +355,8 @@ class SampledLoop:
         return out
 
     def modes(self, k) -> list[Mode]:
-        """The loop's modes at the gains ``k``, slowest first, one of each conjugate pair:
-        ``s = ln(lambda)/dt`` for each eigenvalue ``lambda`` of :meth:`matrix` (``amplitude``
-        1: a model's modes have none)."""
-        s = np.log(np.linalg.eigvals(self.matrix(k)).astype(complex)) / self.dt
-        found = {(round(float(x.real), 9), round(abs(float(x.imag)) / (2 * math.pi), 9))
-                 for x in s}  # fmt: skip
-        return [Mode(r, f, 1.0) for r, f in sorted(found, key=lambda m: -m[0])]
+        """The loop's modes at the gains ``k`` (:func:`eigenvalue_modes` of :meth:`matrix`)."""
+        return eigenvalue_modes(np.linalg.eigvals(self.matrix(k)), self.dt)
 
     def radius(self, k) -> float:
         """The spectral radius of :meth:`matrix`: the loop is stable below one."""

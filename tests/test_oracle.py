@@ -88,9 +88,7 @@ def _design_with(monkeypatch, factor):
 
     def scaled(*args):
         step = oracle.closed_chain_oracle(*args)
-        return oracle.StepJacobian(
-            factor * step.matrix, step.layout, step.dt, step.residual, step.hold_wrenches
-        )
+        return oracle.StepJacobian(factor * step.matrix, step.layout, step.dt, step.residual)
 
     monkeypatch.setattr(scenario, "closed_chain_oracle", scaled)
     keys = scenario.DesignKeys(scenario="youbots-3d", dt=1e-3, tracking_tolerance=0.02,
@@ -113,3 +111,14 @@ def test_a_design_whose_oracle_disagrees_or_grows_is_refused(monkeypatch):
         _design_with(monkeypatch, np.exp(-0.05 * dt))
     with pytest.raises(ConfigurationError, match=r"step as run grows .* spectral radius 1\.0"):
         _design_with(monkeypatch, np.exp(2.0 * dt))
+
+
+def test_bad_arguments_are_refused_naming_them(youbots):
+    robots, team, q, pose, design, spec, _delay, alphas = youbots
+    for kwargs, name in [({"step": 0.0}, "step"), ({"step": float("nan")}, "step"),
+                         ({"settle": -1.0}, "settle"), ({"delay": 0}, "delay"),
+                         ({"delay": 1.5}, "delay")]:  # fmt: skip
+        args = {"delay": 2, **kwargs}
+        with pytest.raises(ConfigurationError, match=name):
+            oracle.closed_loop_jacobian(robots, team, q, pose, design, spec, alphas=alphas,
+                                        **args)  # fmt: skip

@@ -19,20 +19,22 @@ tests hold both against.
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
 
+from .._validation import nonnegative, positive
 from ..controllers import FollowerController
 from ..design import Design, DesignSpec, HoldPoint, PlantModel, designed_controllers
 from ..errors import ConfigurationError
-from ..loop import Mode
+from ..loop import Mode, eigenvalue_modes
 from ..sensing import WrenchLowPass
 from ..trajectory import MinimumJerkSE3
 from .closed_chain import ClosedChainPlant
 from .modes import fit_modes, object_motion
+from .plant import scene_configuration
 from .runner import run_closed_chain
 
 __all__ = [
@@ -66,16 +68,14 @@ class StepJacobian:
         dt: the step [s].
         residual: how far the hold is from rest: the largest change of a coordinate in one
             unperturbed step (units of the coordinates).
-        hold_wrenches: the wrenches on the hands at the hold (N, 6), world axes [N, N m].
     """
 
     matrix: np.ndarray
     layout: tuple
     dt: float
     residual: float
-    hold_wrenches: np.ndarray
 
-    @property
+    @cached_property
     def eigenvalues(self) -> np.ndarray:
         return np.linalg.eigvals(self.matrix)
 
@@ -86,14 +86,8 @@ class StepJacobian:
 
     @property
     def modes(self) -> list[Mode]:
-        """The modes ``s = ln(lambda)/dt``, slowest first, one of each conjugate pair (an
-        eigenvalue at zero, a pure delay, is left out)."""
-        lam = self.eigenvalues
-        lam = lam[np.abs(lam) > 1e-12]
-        s = np.log(lam.astype(complex)) / self.dt
-        found = {(round(float(x.real), 9), round(abs(float(x.imag)) / (2 * math.pi), 9))
-                 for x in s}  # fmt: skip
-        return [Mode(r, f, 1.0) for r, f in sorted(found, key=lambda m: -m[0])]
+        """The step's modes, slowest first (:func:`~coopctrl.loop.eigenvalue_modes`)."""
+        return eigenvalue_modes(self.eigenvalues, self.dt)
 
 
 class _Hold:
@@ -135,7 +129,7 @@ class _Chart:
 
     def __init__(self, at: _Hold) -> None:
         plant = at.plant
-        self.q0, self.v0 = plant.scene_configuration(), plant.v.copy()
+        self.v0 = plant.v.copy()
         T_o = plant.object_pose()
         self.p_o, self.R_o = T_o.translation.copy(), T_o.rotation.copy()
         self.q_robots = [plant.robot_state(i)[0] for i in range(plant.n_robots)]
@@ -179,14 +173,12 @@ class _Chart:
         """A copy of the hold moved to the coordinates ``z``, its plant set there."""
         out = at.copy()
         plant = at.plant
-        q, v = self.q0.copy(), self.v0.copy()
+        v = self.v0.copy()
         dp, dtheta, dv_o, dw_o = z[0:3], z[3:6], z[6:9], z[9:12]
         R = pin.exp3(dtheta) @ self.R_o
-        q[plant._q_obj] = np.concatenate([self.p_o + dp, pin.Quaternion(R).coeffs()])
         twist = self.origin[6:12] + z[6:12]  # the hold's own (at rest: zero) and the change
-        v_o, w_o = twist[:3], twist[3:]
-        v[plant._v_obj] = np.concatenate([R.T @ v_o, R.T @ w_o])
-        at_ = 12
+        v[-6:] = np.concatenate([R.T @ twist[:3], R.T @ twist[3:]])  # the object's, its axes
+        q_robots, at_ = [], 12
         for i, robot in enumerate(plant.robots):
             m = self.null[i].shape[1]
             s, ds = z[at_ : at_ + m], z[at_ + m : at_ + 2 * m]
@@ -195,8 +187,8 @@ class _Chart:
             dg = np.concatenate([dp + np.cross(dtheta, l), dtheta])
             dV_g = np.concatenate([dv_o + np.cross(dw_o, l), dw_o])
             dq = self.pinv[i] @ dg + self.null[i] @ s
-            q[plant._q_slices[i]] = pin.integrate(robot.model, self.q_robots[i], dq)
-            v[plant._v_slices[i]] += self.pinv[i] @ dV_g + self.null[i] @ ds
+            q_robots.append(pin.integrate(robot.model, self.q_robots[i], dq))
+            v[plant.velocity_slice(i)] += self.pinv[i] @ dV_g + self.null[i] @ ds
         for c in out.controllers:
             c.wrench_filter.state[:] += z[at_ : at_ + 6]
             at_ += 6
@@ -210,7 +202,7 @@ class _Chart:
         for d in range(at.delay):
             out.history[d] = out.history[d] + z[at_ : at_ + 6 * n].reshape(n, 6)
             at_ += 6 * n
-        plant.set_state(q, v)
+        plant.set_state(scene_configuration(q_robots, pin.SE3(R, self.p_o + dp)), v)
         return out
 
     def read(self, at: _Hold) -> np.ndarray:
@@ -282,6 +274,9 @@ def closed_loop_jacobian(robots, team, q, pose: pin.SE3, design: Design, spec: D
         settle: the still hold before the differences [s].
         step: the differences' step per unit of each coordinate.
     """
+    settle, step = nonnegative("settle", settle), positive("step", step)
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 1:
+        raise ConfigurationError(f"delay: the readings' age, an integer >= 1, got {delay!r}")
     rho_inf = np.broadcast_to(np.asarray(design.rho_inf, dtype=float), (6,))
     plant, controllers = _designed_team(robots, team, q, pose, design, spec, alphas,
                                         MinimumJerkSE3([pose, pose], [1.0]),
@@ -311,7 +306,7 @@ def closed_loop_jacobian(robots, team, q, pose: pin.SE3, design: Design, spec: D
             moved.step()
             ends.append(chart.read(moved))
         A[:, j] = (ends[0] - ends[1]) / (2.0 * h)
-    return StepJacobian(A, chart.layout, spec.dt, residual, hold.history[0].copy())
+    return StepJacobian(A, chart.layout, spec.dt, residual)
 
 
 def closed_chain_modes(robots, team, q, pose: pin.SE3, design: Design, spec: DesignSpec,
