@@ -114,10 +114,12 @@ def test_a_design_whose_oracle_disagrees_or_grows_is_refused(monkeypatch):
 
 
 def test_bad_arguments_are_refused_naming_them(youbots):
+    """A bad step, settle or delay is refused naming it, and a step so large that a perturbed
+    step clips a torque (a derivative of the clipping, not of the loop) is refused as such."""
     robots, team, q, pose, design, spec, _delay, alphas = youbots
     for kwargs, name in [({"step": 0.0}, "step"), ({"step": float("nan")}, "step"),
                          ({"settle": -1.0}, "settle"), ({"delay": 0}, "delay"),
-                         ({"delay": 1.5}, "delay")]:  # fmt: skip
+                         ({"delay": 1.5}, "delay"), ({"step": 1e-3}, "effort limit")]:  # fmt: skip
         args = {"delay": 2, **kwargs}
         with pytest.raises(ConfigurationError, match=name):
             oracle.closed_loop_jacobian(robots, team, q, pose, design, spec, alphas=alphas,

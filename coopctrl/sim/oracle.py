@@ -53,7 +53,9 @@ SETTLE_DURATION = 1.0
 #: hold to wait for it [s] (a plant other than the controllers' model sags to its own rest).
 REST_SPEED, MAX_SETTLE = 1e-9, 60.0
 #: The central differences' step, per unit of each coordinate (m, rad, m/s, rad/s; N, N m
-#: times :data:`_WRENCH_UNIT`).
+#: times :data:`_WRENCH_UNIT`). Measured on the youBots (delay 3), the heterogeneous pair and
+#: the team of 3: the modes agree with the model's to 2e-5/s from 1e-8 to 1e-5; at 1e-4 the
+#: perturbed torques reach the effort limits (refused, see :func:`closed_loop_jacobian`).
 FD_STEP = 1e-6
 _WRENCH_UNIT = 100.0
 
@@ -273,6 +275,11 @@ def closed_loop_jacobian(robots, team, q, pose: pin.SE3, design: Design, spec: D
             the hold then settles where that plant rests.
         settle: the still hold before the differences [s].
         step: the differences' step per unit of each coordinate.
+
+    Raises:
+        ConfigurationError: a bad ``step``, ``settle`` or ``delay``; a step so large that a
+            perturbed step clipped a joint's torque (the derivative would be the clipping's);
+            a singular grasp Jacobian or a controller without a started low-pass filter.
     """
     settle, step = nonnegative("settle", settle), positive("step", step)
     if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 1:
@@ -295,6 +302,7 @@ def closed_loop_jacobian(robots, team, q, pose: pin.SE3, design: Design, spec: D
     start = chart.read(nominal)
     nominal.step()
     residual = float(np.max(np.abs(chart.read(nominal) - start) / chart.units))
+    clipped = plant.saturated
     A = np.empty((chart.size, chart.size))
     for j in range(chart.size):
         h = step * chart.units[j]
@@ -306,6 +314,12 @@ def closed_loop_jacobian(robots, team, q, pose: pin.SE3, design: Design, spec: D
             moved.step()
             ends.append(chart.read(moved))
         A[:, j] = (ends[0] - ends[1]) / (2.0 * h)
+    if plant.saturated > clipped:  # the plant's effort clipping: not the loop's linear part
+        raise ConfigurationError(
+            f"closed_loop_jacobian: step = {step:g} drove a joint to its effort limit in a"
+            " perturbed step (the follower's estimate takes about (2k/rho_inf)^2 times it as an"
+            " acceleration); use a smaller step"
+        )
     return StepJacobian(A, chart.layout, spec.dt, residual)
 
 
