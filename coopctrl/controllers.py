@@ -196,6 +196,8 @@ class ObjectFollowingPosture(NullSpaceTask):
     ``q_ref`` keeps the arm joints and moves the base with the object, ``v_ref`` is the base
     velocity that motion implies (the object's planar twist carried to the base), and
     ``tau_in = h + M (kp (q_ref (-) q) + kd (v_ref - v))`` with the same gains on every joint.
+    A robot without a planar base (:attr:`~coopctrl.robot.MobileManipulator.has_planar_base`:
+    an arm on a fixed base) holds the posture of its first call (``v_ref = 0``).
     It records its posture at the first call: give each controller its own instance.
 
     Args:
@@ -215,14 +217,17 @@ class ObjectFollowingPosture(NullSpaceTask):
         """The posture torque; see the class docstring."""
         t = robot.terms
         if self._q_ref is None:  # the base pose (x, y, yaw) in the object's planar frame
-            heading = math.atan2(R_o[1, 0], R_o[0, 0])
-            c, s = math.cos(heading), math.sin(heading)
-            dx, dy = t.q[0] - p_o[0], t.q[1] - p_o[1]
             self._q_ref = np.array(t.q, dtype=float)
             self._v_ref = np.zeros(robot.nv)
-            self._base_in_object = np.array(
-                [c * dx + s * dy, -s * dx + c * dy, t.q[2] - heading], dtype=float
-            )
+            if robot.has_planar_base:
+                heading = math.atan2(R_o[1, 0], R_o[0, 0])
+                c, s = math.cos(heading), math.sin(heading)
+                dx, dy = t.q[0] - p_o[0], t.q[1] - p_o[1]
+                self._base_in_object = np.array(
+                    [c * dx + s * dy, -s * dx + c * dy, t.q[2] - heading], dtype=float
+                )
+            else:  # no base to move: the posture stays where it was
+                self._base_in_object = np.zeros(0)
             self._joints = joint_table(robot.model)
             self._error = np.zeros(robot.nv)
         tau_in = np.empty(robot.nv)

@@ -198,6 +198,21 @@ class MobileManipulator:
         return self.model.nv
 
     @property
+    def has_planar_base(self) -> bool:
+        """Whether the model starts with a holonomic base: joints ``x`` (prismatic along the
+        world's x), ``y`` (along y) and ``yaw`` (revolute about z) from the world, so that
+        ``q[:3]`` is the base's planar pose (:func:`~coopctrl.robots.load_robot`'s robots and
+        :func:`~coopctrl.robots.robot_from_urdf`'s on a :class:`~coopctrl.robots.BaseSpec`);
+        else the arm is on a fixed base (or floats)."""
+        model = self.model
+        if model.njoints < 4:
+            return False
+        kinds = [model.joints[j].shortname() for j in (1, 2, 3)]
+        return kinds == ["JointModelPX", "JointModelPY", "JointModelRZ"] and list(
+            model.parents[1:4]
+        ) == [0, 1, 2]
+
+    @property
     def effort_limit(self) -> np.ndarray:
         """Joint effort limits (nv,) [N, N m], from the model."""
         return self.model.effortLimit

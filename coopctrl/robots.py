@@ -1,28 +1,36 @@
-"""Loaders of the mobile manipulators coopctrl knows: ``load_robot(name, prefix="")``.
+"""Robot models: the mobile manipulators coopctrl ships, and your own from a URDF.
 
-* ``youbot``: the KUKA youBot of ``robots/youbot/youbot.urdf`` (written for coopctrl from the
-  datasheet and public descriptions; ``robots/README.md`` gives every number's source).
-* ``panda``, ``ur5``, ``kinova``: arms of example-robot-data (mesh-free dynamics model) on a
-  generic holonomic base (:data:`ARM_BASE`). The panda's two finger joints are locked.
+* :func:`load_robot` ``(name, prefix="")``, the shipped robots of :data:`ROBOT_NAMES`:
+  ``youbot``, the KUKA youBot of ``robots/youbot/youbot.urdf`` (written for coopctrl from the
+  datasheet and public descriptions; ``robots/README.md`` gives every number's source), and
+  ``panda``, ``ur5``, ``kinova``, arms of example-robot-data (mesh-free dynamics model) on a
+  generic holonomic base (:data:`ARM_BASE`); the panda's two finger joints are locked. Their
+  base joints are ``base_x``, ``base_y`` (prismatic, world axes) and ``base_yaw`` (revolute about
+  z), so ``q[:3] = (x, y, yaw)`` of the base.
+* :func:`robot_from_urdf`: any arm described by a URDF (:func:`example_robot_urdf` finds those
+  of example-robot-data), on a :class:`FixedBase` (bolted at a pose in the world: a table, a
+  wall) or on a holonomic base (:class:`BaseSpec`), with its tool frame, a grasp offset from it,
+  joints to lock and limits where the URDF has none.
 
-Every robot has the base joints ``base_x``, ``base_y`` (prismatic, world axes) and ``base_yaw``
-(revolute about z), so ``q[:3] = (x, y, yaw)`` of the base and the base Jacobian columns are
-constant; and a frame named ``grasp`` at the tool point. ``prefix`` is prepended to every joint
-and frame name so that several robots can be appended into one Pinocchio model.
+Every robot has a frame named ``grasp`` at the point where it holds the object; ``prefix`` is
+prepended to every joint, frame and geometry name, so that several robots can be appended into
+one Pinocchio model (a plant's scene, a closed chain).
 """
 
 from __future__ import annotations
 
 import functools
+import math
 import os
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from ._validation import nonnegative
-from .errors import ConfigurationError, UnknownRobotError
+from .errors import ConfigurationError, UnknownFrameError, UnknownRobotError
 from .robot import MobileManipulator
 
 __all__ = [
@@ -31,7 +39,11 @@ __all__ = [
     "ARM_BASE",
     "ARM_COLORS",
     "BaseSpec",
+    "FixedBase",
     "load_robot",
+    "robot_from_urdf",
+    "example_robot_urdf",
+    "SUPPORTED_JOINTS",
     "free_flying_hand",
     "robots_dir",
 ]
@@ -40,8 +52,26 @@ ROBOT_NAMES = ("youbot", "panda", "ur5", "kinova")
 
 
 @dataclass(frozen=True)
+class FixedBase:
+    """An arm bolted to the world (a table, a wall, a ceiling).
+
+    Attributes:
+        pose: the arm's root link frame in the world (``T_world_root``).
+    """
+
+    pose: pin.SE3 = field(default_factory=pin.SE3.Identity)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.pose, pin.SE3):
+            raise ConfigurationError(
+                f"FixedBase.pose must be a pinocchio.SE3, got {type(self.pose).__name__}"
+            )
+
+
+@dataclass(frozen=True)
 class BaseSpec:
-    """A holonomic base drawn as a box, carried by PX, PY, RZ joints.
+    """A holonomic base drawn as a box, carried by PX, PY, RZ joints (``base_x``, ``base_y``,
+    ``base_yaw``: ``q[:3]``); the arm stands on it at ``mount``.
 
     Attributes:
         mass: base mass [kg].
@@ -157,12 +187,32 @@ def _coal_box(size):
     return coal.Box(*size)
 
 
+def _loader_urdf(loader) -> Path:
+    from example_robot_data import robots_loader
+
+    sub = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
+    return Path(robots_loader.getModelPath(sub)) / sub
+
+
 def _example_robot_urdf(loader_name: str) -> Path:
     from example_robot_data import robots_loader
 
-    loader = getattr(robots_loader, loader_name)
-    sub = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
-    return Path(robots_loader.getModelPath(sub)) / sub
+    return _loader_urdf(getattr(robots_loader, loader_name))
+
+
+def example_robot_urdf(name: str) -> Path:
+    """The URDF file of example-robot-data's robot ``name`` (``"xarm7"``, ``"ur10"``, ``"z1"``,
+    ...: the keys of ``example_robot_data.robots_loader.ROBOTS``), for :func:`robot_from_urdf`.
+
+    Raises:
+        UnknownRobotError: ``name`` is not an example-robot-data robot (the message lists them).
+    """
+    from example_robot_data import robots_loader
+
+    if name not in robots_loader.ROBOTS:
+        known = ", ".join(sorted(robots_loader.ROBOTS))
+        raise UnknownRobotError(f"{name!r} is not an example-robot-data robot; known: {known}")
+    return _loader_urdf(robots_loader.ROBOTS[name])
 
 
 def _rename(model: pin.Model, prefix: str) -> None:
@@ -258,23 +308,44 @@ def _arm_parts(name: str) -> tuple[pin.Model, pin.GeometryModel]:
     return arm, arm_geom
 
 
-def _load_arm_on_base(name: str) -> tuple[pin.Model, pin.GeometryModel, np.ndarray]:
-    _, tool, _, home = _ARMS[name]
-    parsed, parsed_geom = _arm_parts(name)
-    arm, arm_geom = pin.Model(parsed), pin.GeometryModel(parsed_geom)
+def _unique_frame_names(model: pin.Model) -> None:
+    """A fixed joint named like a link (Unitree's Z1 has both ``gripperStator``) renamed
+    ``<name>_joint``: Pinocchio appends a model only when each frame name is unique."""
+    names = [f.name for f in model.frames]
+    for frame in model.frames:
+        if frame.type == pin.FrameType.FIXED_JOINT and names.count(frame.name) > 1:
+            frame.name += "_joint"
+
+
+def _on_base(
+    arm: pin.Model, arm_geom: pin.GeometryModel, tool: str, base, grasp_offset: pin.SE3
+) -> tuple[pin.Model, pin.GeometryModel]:
+    """The arm (copied) with its frame ``grasp`` at ``tool * grasp_offset``, on ``base``: a
+    :class:`FixedBase` (its root placed in the world) or a :class:`BaseSpec` (the arm on the
+    holonomic base's ``arm_mount``)."""
+    arm, arm_geom = pin.Model(arm), pin.GeometryModel(arm_geom)
+    _unique_frame_names(arm)
+    tool_id = arm.getFrameId(tool)
+    frame = arm.frames[tool_id]
     arm.addFrame(
         pin.Frame(
-            "grasp",
-            arm.frames[arm.getFrameId(tool)].parentJoint,
-            arm.getFrameId(tool),
-            arm.frames[arm.getFrameId(tool)].placement,
+            "grasp", frame.parentJoint, tool_id, frame.placement * grasp_offset,
             pin.FrameType.OP_FRAME,
         )
-    )
-    base, base_geom = _base_model(ARM_BASE)
-    model, geom = pin.appendModel(
-        base, arm, base_geom, arm_geom, base.getFrameId("arm_mount"), pin.SE3.Identity()
-    )
+    )  # fmt: skip
+    if isinstance(base, FixedBase):
+        world = pin.Model()
+        return pin.appendModel(world, arm, pin.GeometryModel(), arm_geom, 0, base.pose)
+    base_model, base_geom = _base_model(base)
+    return pin.appendModel(
+        base_model, arm, base_geom, arm_geom, base_model.getFrameId("arm_mount"),
+        pin.SE3.Identity(),
+    )  # fmt: skip
+
+
+def _load_arm_on_base(name: str) -> tuple[pin.Model, pin.GeometryModel, np.ndarray]:
+    _, tool, _, home = _ARMS[name]
+    model, geom = _on_base(*_arm_parts(name), tool, ARM_BASE, pin.SE3.Identity())
     q_home = pin.neutral(model)
     if home is not None:
         q_home[3:] = home
@@ -301,6 +372,220 @@ def load_robot(name: str, prefix: str = "") -> MobileManipulator:
     _rename(model, prefix)
     _rename_geometry(geom, prefix)
     return MobileManipulator(model, prefix + "grasp", name=name, visual_model=geom, q_home=q_home)
+
+
+#: The joint types a robot of :func:`robot_from_urdf` may have (one degree of freedom each,
+#: about or along an axis of its frame; ``RUB*`` are URDF ``continuous`` joints): what every
+#: engine and the controllers' configuration difference take.
+SUPPORTED_JOINTS = tuple(f"JointModel{kind}{axis}" for kind in ("R", "P", "RUB") for axis in "XYZ")
+
+
+def _named_values(what: str, values, joints: Sequence[str]) -> dict[str, float]:
+    """``values`` (a mapping joint name -> number) checked: known joints, finite numbers."""
+    if values is None:
+        return {}
+    if not isinstance(values, Mapping):
+        raise ConfigurationError(f"{what} must map joint names to numbers, got {values!r}")
+    out = {}
+    for name, value in values.items():
+        if name not in joints:
+            raise ConfigurationError(
+                f"{what}: no joint {name!r} in the model; joints: {', '.join(joints)}"
+            )
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigurationError(f"{what}[{name!r}] must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigurationError(f"{what}[{name!r}] must be finite, got {value!r}")
+        out[name] = float(value)
+    return out
+
+
+def _urdf_geometry(
+    model: pin.Model, urdf: Path, visuals: str, tool: str, package_dirs: list[str]
+) -> pin.GeometryModel:
+    if visuals == "none":
+        return pin.GeometryModel()
+    if visuals == "capsules":
+        return _chain_capsules(model, model.getFrameId(tool), radius=0.04)
+    try:
+        return pin.buildGeomFromUrdf(
+            model, str(urdf), pin.GeometryType.VISUAL, package_dirs=package_dirs
+        )
+    except (ValueError, RuntimeError, OSError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ConfigurationError(
+            f"visuals: the meshes of {urdf} cannot be loaded ({first}); give package_dirs, or"
+            " visuals='capsules' or 'none'"
+        ) from None
+
+
+def robot_from_urdf(
+    urdf: str | os.PathLike,
+    tool_frame: str,
+    *,
+    base: FixedBase | BaseSpec | None = None,
+    grasp_offset: pin.SE3 | None = None,
+    prefix: str = "",
+    name: str | None = None,
+    package_dirs: Sequence[str | os.PathLike] = (),
+    locked_joints: Sequence[str] = (),
+    effort_limits: Mapping[str, float] | None = None,
+    velocity_limits: Mapping[str, float] | None = None,
+    q_home: Mapping[str, float] | Sequence[float] | None = None,
+    visuals: str = "urdf",
+    color: Sequence[float] | None = None,
+) -> MobileManipulator:
+    """A robot from a URDF: an arm on a fixed or a holonomic base, with its grasp frame.
+
+    The URDF's chain from its root link is the arm. Every joint left must move the tool frame
+    (a wheel, a finger, a head or a second arm must be locked) and be one of
+    :data:`SUPPORTED_JOINTS` (a floating or planar root is refused: describe the base with
+    ``base``). Every joint needs effort and velocity limits (the safety guards clip at them):
+    those the URDF has, or ``effort_limits``/``velocity_limits``.
+
+    Args:
+        urdf: the URDF file (:func:`example_robot_urdf` gives example-robot-data's).
+        tool_frame: the frame of the URDF at the tool (a link or joint name).
+        base: :class:`FixedBase` (default: the root at the world's origin) or a holonomic
+            :class:`BaseSpec` (joints ``base_x``, ``base_y``, ``base_yaw`` before the arm's).
+        grasp_offset: the grasp frame in the tool frame, ``T_tool_grasp`` (default identity).
+        prefix: prepended to every joint, frame and geometry name (``"left/"``).
+        name: the robot's label (default the URDF's file name without extension).
+        package_dirs: folders where ``package://`` meshes are found (the URDF's own folders
+            are searched too).
+        locked_joints: joints held at their ``q_home`` value (else 0) and removed.
+        effort_limits: ``{joint: limit}`` [N, N m], over the URDF's.
+        velocity_limits: ``{joint: limit}`` [m/s, rad/s], over the URDF's.
+        q_home: the arm's reference posture: ``{joint: position}`` (others 0; a locked joint's
+            value is where it is locked) or the arm's configuration after locking (its ``nq``
+            numbers); the base's part is zero.
+        visuals: ``"urdf"`` (the URDF's visual meshes), ``"capsules"`` (one along each link,
+            light in a standalone page) or ``"none"``.
+        color: RGBA in [0, 1] every visual is drawn in (default the meshes' own).
+
+    Returns:
+        The robot, its grasp frame ``prefix + "grasp"``.
+
+    Raises:
+        ConfigurationError: a missing or unreadable file, a joint the robot cannot have (named,
+            with what to do), a missing limit (named), a bad ``q_home``, ``base`` or option.
+        UnknownFrameError: ``tool_frame`` is not a frame of the URDF.
+    """
+    path = Path(urdf)
+    if not path.is_file():
+        raise ConfigurationError(f"urdf: no file {str(path)!r}")
+    if visuals not in ("urdf", "capsules", "none"):
+        raise ConfigurationError(f"visuals must be 'urdf', 'capsules' or 'none', got {visuals!r}")
+    base = FixedBase() if base is None else base
+    if not isinstance(base, (FixedBase, BaseSpec)):
+        raise ConfigurationError(
+            f"base must be a FixedBase or a BaseSpec, got {type(base).__name__}"
+        )
+    grasp_offset = pin.SE3.Identity() if grasp_offset is None else grasp_offset
+    if not isinstance(grasp_offset, pin.SE3):
+        raise ConfigurationError(
+            f"grasp_offset must be a pinocchio.SE3, got {type(grasp_offset).__name__}"
+        )
+    try:
+        arm = pin.buildModelFromUrdf(str(path))
+    except (ValueError, RuntimeError) as exc:
+        raise ConfigurationError(f"urdf: {path} is not a URDF Pinocchio reads ({exc})") from None
+    if not arm.existFrame(tool_frame):
+        frames = ", ".join(f.name for f in arm.frames if f.type == pin.FrameType.BODY)
+        raise UnknownFrameError(f"tool_frame {tool_frame!r} is not in {path.name}; links: {frames}")
+    joints = [arm.names[j] for j in range(1, arm.njoints)]
+    locked = list(locked_joints)
+    for joint in locked:
+        if joint not in joints:
+            raise ConfigurationError(
+                f"locked_joints: no joint {joint!r} in {path.name}; joints: {', '.join(joints)}"
+            )
+    if isinstance(q_home, Mapping):
+        home_of = _named_values("q_home", q_home, joints)
+    elif q_home is None:
+        home_of = {}
+    else:
+        home_of = None
+    q_lock = pin.neutral(arm)
+    for joint, value in (home_of or {}).items():
+        j = arm.getJointId(joint)
+        if arm.nqs[j] != 1:  # a continuous joint: (cos, sin)
+            q_lock[arm.idx_qs[j] : arm.idx_qs[j] + 2] = (math.cos(value), math.sin(value))
+        else:
+            q_lock[arm.idx_qs[j]] = value
+    dirs = [str(d) for d in package_dirs] + [str(d) for d in path.resolve().parents]
+    geom = _urdf_geometry(arm, path, visuals, tool_frame, dirs)
+    if locked:
+        arm, geom = pin.buildReducedModel(arm, geom, [arm.getJointId(j) for j in locked], q_lock)
+    chain = set(arm.supports[arm.frames[arm.getFrameId(tool_frame)].parentJoint])
+    efforts = _named_values("effort_limits", effort_limits, joints)
+    velocities = _named_values("velocity_limits", velocity_limits, joints)
+    for joint in list(efforts) + list(velocities):
+        if joint in locked:
+            raise ConfigurationError(f"limits: joint {joint!r} is locked")
+    idle = [arm.names[j] for j in range(1, arm.njoints) if j not in chain]
+    if idle:
+        listed = ", ".join(repr(x) for x in idle[:8]) + (
+            f" and {len(idle) - 8} more" if len(idle) > 8 else ""
+        )
+        raise ConfigurationError(
+            f"joint{'s' * (len(idle) > 1)} {listed} of {path.name} do{'es' * (len(idle) == 1)}"
+            f" not move the tool frame {tool_frame!r} (wheels, fingers, a head?): lock"
+            f" {'them' if len(idle) > 1 else 'it'} (locked_joints)"
+        )
+    for j in range(1, arm.njoints):
+        joint, kind = arm.names[j], arm.joints[j].shortname()
+        if kind not in SUPPORTED_JOINTS:
+            raise ConfigurationError(
+                f"joint {joint!r} of {path.name} is a {kind}: a robot's joints are revolute,"
+                " continuous or prismatic about an axis of their frame (a floating or planar"
+                " root: describe the base with base=; else lock it: locked_joints)"
+            )
+        v = arm.idx_vs[j]
+        if joint in efforts:
+            arm.effortLimit[v] = efforts[joint]
+        if joint in velocities:
+            arm.velocityLimit[v] = velocities[joint]
+        for what, limit in (("effort_limits", arm.effortLimit), ("velocity_limits",
+                                                                 arm.velocityLimit)):  # fmt: skip
+            if not (math.isfinite(limit[v]) and limit[v] > 0.0):
+                raise ConfigurationError(
+                    f"{what}: joint {joint!r} of {path.name} has none (the URDF says"
+                    f" {limit[v]:g}); give {what}={{{joint!r}: ...}}"
+                )
+    if color is not None:
+        rgba = np.asarray(color, dtype=float)
+        if rgba.shape != (4,) or not np.all((rgba >= 0.0) & (rgba <= 1.0)):
+            raise ConfigurationError(f"color must be RGBA in [0, 1], got {color!r}")
+        for obj in geom.geometryObjects:
+            obj.meshColor, obj.overrideMaterial = rgba.copy(), True
+    model, geom = _on_base(arm, geom, tool_frame, base, grasp_offset)
+    home = pin.neutral(model)
+    offset = model.nq - arm.nq  # the holonomic base's three coordinates come first
+    if home_of is None:
+        q_arm = np.asarray(q_home, dtype=float)
+        if q_arm.shape != (arm.nq,) or not np.all(np.isfinite(q_arm)):
+            raise ConfigurationError(
+                f"q_home must be {arm.nq} finite numbers (the arm's configuration), or a mapping"
+                f" joint -> position; got {q_home!r}"
+            )
+        home[offset:] = q_arm
+    else:
+        reduced = pin.neutral(arm)
+        for joint, value in home_of.items():
+            if joint in locked:
+                continue
+            j = arm.getJointId(joint)
+            if arm.nqs[j] != 1:
+                reduced[arm.idx_qs[j] : arm.idx_qs[j] + 2] = (math.cos(value), math.sin(value))
+            else:
+                reduced[arm.idx_qs[j]] = value
+        home[offset:] = reduced
+    label = path.stem if name is None else str(name)
+    model.name = prefix + label
+    _rename(model, prefix)
+    _rename_geometry(geom, prefix)
+    return MobileManipulator(model, prefix + "grasp", name=label, visual_model=geom, q_home=home)
 
 
 def free_flying_hand(mass: float, inertia, prefix: str = "") -> MobileManipulator:

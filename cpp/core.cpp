@@ -382,7 +382,7 @@ class ControlStep {
       q_ref_ = Bound(q_ref, "q_ref");
       v_ref_ = Bound(v_ref, "v_ref");
       error_ = Bound(error, "error");
-      base_in_object_.vector(3, "base_in_object");
+      if (base_in_object_.vector().n != 0) base_in_object_.vector(3, "base_in_object");
       q_ref_.vector(robot_.q().n, "q_ref");
       v_ref_.vector(nv, "v_ref");
       error_.vector(nv, "error");

@@ -1104,14 +1104,16 @@ inline void configuration_difference(const JointTable& joints, const Vec& q0, co
   }
 }
 
-/// ObjectFollowingPosture in one call: planar_base_reference, error = q_ref (-) q and
-/// null_space_torque.
+/// ObjectFollowingPosture in one call: planar_base_reference (unless base_in_object is empty:
+/// no planar base, q_ref and v_ref stay), error = q_ref (-) q and null_space_torque.
 inline void object_following_posture(const Vec& p_o, const Mat& R_o, const Vec& xd_o,
                                      const Vec& q, const Vec& v, const Vec& h, const Mat& M,
                                      const Vec& base_in_object, const JointTable& joints,
                                      double kp, double kd, const Vec& q_ref, const Vec& v_ref,
                                      const Vec& error, const Vec& out) {
-  planar_base_reference(p_o, R_o, xd_o, q, base_in_object, q_ref, v_ref);
+  if (base_in_object.n == 3) {
+    planar_base_reference(p_o, R_o, xd_o, q, base_in_object, q_ref, v_ref);
+  }
   configuration_difference(joints, q, q_ref, error);
   null_space_torque(h, M, v, error, v_ref, kp, kd, out);
 }

@@ -15,6 +15,8 @@ from coopctrl.object import GRAVITY
 
 mujoco = pytest.importorskip("mujoco")
 
+from _own_robots import OWN_ROBOTS  # noqa: E402
+
 from coopctrl.scenarios.crosscheck import COMPARED, run_crosscheck  # noqa: E402
 from coopctrl.scenarios.teams import TeamConfig, run_heterogeneous  # noqa: E402
 from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, run_one  # noqa: E402
@@ -25,12 +27,13 @@ HOLD = Youbots3DConfig(duration=0.5, hold=100.0)
 MOVING = Youbots3DConfig(duration=6.0, hold=1.0, segment=2.5, travel_x=0.6, travel_y=0.2)
 
 
-@pytest.mark.parametrize("name", cc.ROBOT_NAMES)
+@pytest.mark.parametrize("name", [*cc.ROBOT_NAMES, *OWN_ROBOTS])
 def test_model_agrees_with_pinocchio_for_every_robot(name):
     """mj_fullM, the bias forces and the grasp-site Jacobian against MobileManipulator.update at
-    random states, nominal and perturbed masses (continuous joints mapped (cos, sin) <-> angle)."""
+    random states, nominal and perturbed masses (continuous joints mapped (cos, sin) <-> angle),
+    for the shipped robots and two of robot_from_urdf (a tilted fixed base, a holonomic one)."""
     rng = np.random.default_rng(7)
-    nominal = cc.load_robot(name, "r/")
+    nominal = OWN_ROBOTS[name]("r/") if name in OWN_ROBOTS else cc.load_robot(name, "r/")
     for robot in (nominal, cc.sim.perturbed(nominal, 0.2, rng)):
         spec = mujoco.MjSpec()
         spec.option.gravity = list(GRAVITY)

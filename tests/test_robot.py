@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from _own_robots import OWN_ROBOTS
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -22,7 +23,10 @@ from coopctrl import (
 )
 from coopctrl.robots import ROBOT_NAMES
 
-ROBOTS = {name: load_robot(name) for name in ROBOT_NAMES}
+#: the shipped robots and two built from example-robot-data URDFs by robot_from_urdf
+ROBOTS = {name: load_robot(name) for name in ROBOT_NAMES} | {
+    name: build() for name, build in OWN_ROBOTS.items()
+}
 
 
 def _state(robot, seed):
@@ -42,7 +46,7 @@ def _pose(robot, q):
     return pin.SE3(data.oMf[robot.grasp_frame])
 
 
-robot_names = st.sampled_from(ROBOT_NAMES)
+robot_names = st.sampled_from(list(ROBOTS))
 seeds = st.integers(0, 2**31 - 1)
 
 
@@ -163,7 +167,7 @@ def test_task_space_dynamics_8_reproduced_by_aba_with_torques_9(name, seed):
     assert np.allclose(xdd[0], xdd[1], atol=1e-8)  # null-space torque does not move the grasp
 
 
-@pytest.mark.parametrize("name", ROBOT_NAMES)
+@pytest.mark.parametrize("name", list(ROBOTS))
 def test_jacobian_has_rank_6_at_random_configurations(name):
     robot = ROBOTS[name]
     for seed in range(20):
