@@ -190,6 +190,21 @@ def _cmd_team(args) -> int:
     )
 
 
+def _cmd_simulate(args) -> int:
+    from .scenarios.team_file import read_team_file, run_team_file
+
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigurationError(f"--duration must be > 0, got {args.duration}")
+    team_file = read_team_file(args.team)  # checked whole before anything runs
+    bar = _PercentBar(1, "simulate", args.quiet)
+    with _running(bar):
+        run = run_team_file(team_file, args.plant, bar, args.duration)
+    _write(args.out, run.metrics, run.write)
+    _say(args, run.summary_table())
+    _say(args, f"results in {args.out}")
+    return 0
+
+
 def _cmd_sweep(args) -> int:
     from .scenarios.sweep import check_sweep, run_sweep
 
@@ -719,6 +734,29 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robots", type=int, required=True, help="team size N, 2 to 6")
     _add_run_options(p, duration_default=12.0)
     p.set_defaults(func=_cmd_team)
+
+    from .scenarios.team_file import describe_team_file
+
+    p = sub.add_parser(
+        "simulate",
+        help="your own team from a team file: any URDF or example-robot-data arm, fixed or"
+        " holonomic bases, your object, grasps and path",
+        description="Read a team file (TOML: the robots, the object, the grasps, the leader's"
+        " path, gains and estimator; checked whole first, a bad key is one line and exit 2),"
+        " simulate the team and write metrics.json, load_sharing.png, errors.png and"
+        " animation.html into --out. Examples: examples/two_arms_on_a_table.toml,"
+        " examples/mixed_team.toml.",
+        epilog="Team file keys (poses are { position = [x, y, z] m, rpy = [roll, pitch, yaw]"
+        " rad }):\n" + describe_team_file(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--team", required=True, type=Path, help="the team file (TOML)")
+    _add_plant_option(p)
+    p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated seconds (default the file's run.duration)")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser(
         "sweep",

@@ -1,0 +1,565 @@
+"""Your own team in one TOML file: robots (any URDF, example-robot-data arm or shipped robot, on
+a fixed or a holonomic base), the object, the grasps, the leader's path, gains and estimator.
+
+``coopctrl simulate --team FILE`` runs it (:func:`run_team_file`); the API reads it with
+:func:`read_team_file`. Every key, its default and its meaning is in :data:`TEAM_FILE_KEYS`
+(what ``coopctrl simulate --help`` prints). A file is checked whole before anything runs: an
+unknown or missing key, a file or frame that is not there, a joint a robot cannot have, a grasp
+the robot cannot reach, a start it cannot hold or two bases that overlap is one error naming
+the robot and the key.
+
+Positions are in metres, angles in radians, poses ``{ position = [x, y, z], rpy = [roll,
+pitch, yaw] }`` (``R = Rz(yaw) Ry(pitch) Rx(roll)``), both optional (zero).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ..config import read_config_file
+from ..controllers import (
+    FollowerController,
+    LeaderController,
+    ObjectFollowingPosture,
+    TeamConstants,
+    grasp_frame_inertia,
+)
+from ..errors import ConfigurationError, CoopCtrlError
+from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
+from ..ik import solve_grasp_ik
+from ..object import RigidObject
+from ..robot import MobileManipulator
+from ..robots import (
+    ARM_BASE,
+    ROBOT_NAMES,
+    FixedBase,
+    example_robot_urdf,
+    load_robot,
+    robot_from_urdf,
+)
+from ..sim.plant import MAX_DT, make_plant
+from ..sim.runner import run_closed_chain
+from ..trajectory import MinimumJerkSE3
+
+__all__ = [
+    "TEAM_FILE_KEYS",
+    "RobotEntry",
+    "TeamFile",
+    "read_team_file",
+    "run_team_file",
+    "describe_team_file",
+]
+
+#: Every key of a team file: ``{table: {key: (default or None if required, meaning)}}``;
+#: ``robot`` is the ``[[robot]]`` array's table (one per robot).
+TEAM_FILE_KEYS = {
+    "run": {
+        "duration": (10.0, "simulated time [s]"),
+        "dt": (1e-3, f"plant step and control period [s], in (0, {MAX_DT}]"),
+        "sensing": ("sampled", "'sampled' (readings one sample late, filtered) or 'ideal'"),
+    },
+    "object": {
+        "mass": (None, "mass [kg]"),
+        "size": (None, "a uniform box's sides [m] (x, y, z); or inertia"),
+        "inertia": (
+            None,
+            "the inertia about the centre of mass [kg m^2]: 3 principal moments"
+            " or a 3 x 3 matrix; or size",
+        ),
+        "start": ({}, "its centre-of-mass frame in the world at the start (a pose)"),
+    },
+    "path": {
+        "hold": (1.0, "still at the start before moving [s]"),
+        "waypoints": (
+            None,
+            "the leader's goals after the start: [{ position, rpy, duration"
+            " [s] }, ...] (minimum-jerk segments)",
+        ),
+    },
+    "gains": {
+        "D": ([20.0] * 3 + [40.0] * 3, "impedance damping (17), 6 values [1/s]"),
+        "K": ([100.0] * 3 + [400.0] * 3, "impedance stiffness (17), 6 values [1/s^2]"),
+    },
+    "estimator": {
+        "k": (2.0, "the followers' gain k of (22)"),
+        "rho0": (0.5, "rho(0) on every axis [m, rad]"),
+        "rho_inf": ([0.01, 0.02], "rho_inf of position [m] and orientation [rad]"),
+        "s": (1.0, "convergence rate of rho(t) [1/s]"),
+        "filter_margin": (0.85, "each wrench filter at this fraction of its stable edge"),
+    },
+    "robot": {
+        "name": (None, "its name, and the prefix 'name/' of its joints and frames"),
+        "robot": (
+            None,
+            "a shipped robot (" + ", ".join(ROBOT_NAMES) + ") or an"
+            " example-robot-data name (xarm7, ur10, z1, ...); or urdf",
+        ),
+        "urdf": (None, "a URDF file (relative to the team file); or robot"),
+        "package_dirs": ([], "folders where the URDF's package:// meshes are"),
+        "tool_frame": (None, "the URDF's frame at the tool (not for a shipped robot)"),
+        "grasp_offset": ({}, "the grasp frame in the tool frame (a pose)"),
+        "grasp": (None, "the grasp frame in the object's frame (a pose): where it holds it"),
+        "base": (
+            "fixed",
+            "'fixed' (bolted at base_pose) or 'holonomic' (planar x, y, yaw"
+            " joints; shipped robots are)",
+        ),
+        "base_pose": ({}, "a fixed base's root link in the world (a pose)"),
+        "base_start": (None, "a holonomic base's [x, y, yaw] at the start (where it stands)"),
+        "locked_joints": ([], "joints held at their q_home value (fingers, a torso)"),
+        "effort_limits": ({}, "{ joint = limit } [N, N m], where the URDF has none"),
+        "velocity_limits": ({}, "{ joint = limit } [m/s, rad/s], likewise"),
+        "q_home": ({}, "{ joint = position }: the posture the grasp IK starts from"),
+        "visuals": ("urdf", "'urdf' meshes, 'capsules' or 'none'"),
+        "role": ("follower", "'leader' (exactly one: it knows the path) or 'follower'"),
+        "c": (None, "its load share (16); all or none given (none: equal shares)"),
+    },
+}
+_POSE_KEYS = ("position", "rpy")
+
+
+class _Where:
+    """Where in the file a value is: says it in every error."""
+
+    def __init__(self, file: Path) -> None:
+        self.file = file
+
+    def error(self, where: str, what: str) -> ConfigurationError:
+        return ConfigurationError(f"{self.file.name}: {where}: {what}")
+
+    def table(self, value, where: str, known, required=()) -> dict:
+        if not isinstance(value, dict):
+            raise self.error(where, f"a table expected, got {value!r}")
+        for key in value:
+            if key not in known:
+                raise self.error(where, f"unknown key {key!r} (known: {', '.join(known)})")
+        for key in required:
+            if key not in value:
+                raise self.error(f"{where}.{key}", "required")
+        return value
+
+    def number(self, value, where: str, positive: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(where, f"a number expected, got {value!r}")
+        if not math.isfinite(value) or (positive and value <= 0):
+            raise self.error(
+                where, f"{'> 0 and ' if positive else ''}finite expected, got {value!r}"
+            )
+        return float(value)
+
+    def vector(self, value, where: str, n: int, positive: bool = False) -> np.ndarray:
+        if not isinstance(value, list) or len(value) != n:
+            raise self.error(where, f"{n} numbers expected, got {value!r}")
+        return np.array([self.number(x, f"{where}[{i}]", positive) for i, x in enumerate(value)])
+
+    def pose(self, value, where: str) -> pin.SE3:
+        self.table(value, where, _POSE_KEYS)
+        p = self.vector(value.get("position", [0.0] * 3), f"{where}.position", 3)
+        rpy = self.vector(value.get("rpy", [0.0] * 3), f"{where}.rpy", 3)
+        return pin.SE3(pin.rpy.rpyToMatrix(*rpy), p)
+
+    def choice(self, value, where: str, allowed) -> str:
+        if value not in allowed:
+            raise self.error(
+                where, f"one of {', '.join(map(repr, allowed))} expected, got {value!r}"
+            )
+        return value
+
+
+@dataclass(frozen=True)
+class RobotEntry:
+    """One robot of a team file, checked: :meth:`build` makes its model (a fresh one per call:
+    the plant and each controller hold their own)."""
+
+    name: str
+    source: str  # a shipped robot's name, or the URDF's path
+    options: dict  # robot_from_urdf's keyword arguments (empty for a shipped robot)
+    base_start: tuple | None
+    grasp: pin.SE3
+    role: str
+    c: float | None
+
+    def build(self) -> MobileManipulator:
+        """The robot's model, its prefix ``name/``."""
+        if not self.options:
+            robot = load_robot(self.source, f"{self.name}/")
+            robot.name = self.name
+            return robot
+        return robot_from_urdf(self.source, prefix=f"{self.name}/", name=self.name, **self.options)
+
+    @property
+    def kind(self) -> str:
+        """The shipped robot's name, or the URDF's file name without extension."""
+        return Path(self.source).stem if self.options else self.source
+
+    def start_guess(self, robot: MobileManipulator) -> np.ndarray:
+        """The configuration the grasp IK starts from: ``q_home``, the base at ``base_start``."""
+        q = robot.q_home.copy()
+        if self.base_start is not None:
+            q[:3] = self.base_start
+        return q
+
+
+@dataclass(frozen=True)
+class TeamFile:
+    """A team file, read and checked (:func:`read_team_file`); the leader is ``robots[0]``."""
+
+    path: Path
+    robots: tuple
+    object: RigidObject
+    start: pin.SE3
+    trajectory: MinimumJerkSE3
+    D: np.ndarray
+    K: np.ndarray
+    c: np.ndarray
+    estimator: dict
+    run: dict
+    values: dict  # the file as read
+
+    def setup(self, plant: str = "pinocchio"):
+        """The plant at the start (every robot holding the object at ``start``, at rest), the
+        models the controllers believe, and the offline constants.
+
+        Returns:
+            ``(plant, believed, team)``.
+
+        Raises:
+            ConfigurationError: an unreachable grasp, a start a robot cannot hold, two bases
+                that overlap (naming the robots).
+        """
+        where = _Where(self.path)
+        plant_robots = [r.build() for r in self.robots]
+        believed = [r.build() for r in self.robots]
+        grasps = [r.grasp for r in self.robots]
+        sim = make_plant(plant, plant_robots, self.object, grasps, self.run["dt"])
+        guesses = []
+        for entry, robot in zip(self.robots, believed):
+            held = (0, 1, 2) if entry.base_start is not None else ()  # the base stands there
+            try:
+                guesses.append(
+                    solve_grasp_ik(
+                        robot, self.start * entry.grasp, entry.start_guess(robot), held=held
+                    )
+                )
+            except CoopCtrlError as exc:
+                stand = " from its base_start" if held else ""
+                raise where.error(
+                    f"robot '{entry.name}'.grasp", f"not reached{stand}: {exc}"
+                ) from None
+        sim.initial_state(self.start, guesses, shares=self.c)
+        try:
+            sim.check_hold_efforts()
+        except CoopCtrlError as exc:
+            raise where.error("object.start", f"{exc}") from None
+        _check_footprints(where, self.robots, believed, sim)
+        inertias = [grasp_frame_inertia(m, sim.robot_state(i)[0]) for i, m in enumerate(believed)]
+        team = TeamConstants(
+            self.object, grasps, D=self.D, K=self.K, c=self.c, task_inertias=inertias
+        )
+        return sim, believed, team
+
+    def controllers(self, believed, team) -> list:
+        """The leader's and the followers' controllers, each built from the offline constants
+        and its own model only."""
+        est, n = self.estimator, len(self.robots)
+        rho_inf = [est["rho_inf"][0]] * 3 + [est["rho_inf"][1]] * 3
+        perf = ExponentialPerformance(est["rho0"], rho_inf, est["s"])
+        options = {"period": self.run["dt"]}
+        if self.run["sensing"] == "ideal":
+            options["sensing"] = "instantaneous"
+        else:
+            options["filter_margin"] = est["filter_margin"]
+        out = [
+            LeaderController(
+                believed[0], team, 0, self.trajectory, ObjectFollowingPosture(), **options
+            )
+        ]
+        for i in range(1, n):
+            estimator = PrescribedPerformanceEstimator(
+                perf, est["k"], c=float(self.c[i]), n_robots=n
+            )
+            out.append(
+                FollowerController(
+                    believed[i], team, i, estimator, ObjectFollowingPosture(), **options
+                )
+            )
+        return out
+
+
+#: A shipped robot's base footprint (length, width) [m]: the youBot's platform (its datasheet),
+#: else :data:`~coopctrl.robots.ARM_BASE`'s.
+_SHIPPED_FOOTPRINTS = {"youbot": (0.58, 0.38)}
+
+
+def _footprint(size, q: np.ndarray) -> np.ndarray:
+    """The corners (4, 2) of a base's box of ``size`` (length, width) at ``q[:3]`` [m]."""
+    a, b = 0.5 * size[0], 0.5 * size[1]
+    c, s = math.cos(q[2]), math.sin(q[2])
+    local = np.array([[a, b], [-a, b], [-a, -b], [a, -b]])
+    return q[:2] + local @ np.array([[c, s], [-s, c]])
+
+
+def _overlap(p: np.ndarray, q: np.ndarray) -> bool:
+    """Whether two convex polygons overlap (separating axes: the edges' normals)."""
+    for poly in (p, q):
+        for k in range(len(poly)):
+            edge = poly[(k + 1) % len(poly)] - poly[k]
+            n = np.array([-edge[1], edge[0]])
+            a, b = p @ n, q @ n
+            if a.max() <= b.min() or b.max() <= a.min():
+                return False
+    return True
+
+
+def _check_footprints(where: _Where, entries, robots, plant) -> None:
+    """Refuse two holonomic bases whose boxes overlap at the start (the IK's configurations)."""
+    boxes = []
+    for i, (entry, robot) in enumerate(zip(entries, robots)):
+        if robot.has_planar_base:
+            size = (
+                entry.options["base"].size[:2]
+                if entry.options
+                else _SHIPPED_FOOTPRINTS.get(entry.source, ARM_BASE.size[:2])
+            )
+            boxes.append((entry.name, _footprint(size, plant.robot_state(i)[0])))
+    for i, (name_a, a) in enumerate(boxes):
+        for name_b, b in boxes[:i]:
+            if _overlap(a, b):
+                raise where.error(
+                    f"robot '{name_a}'.base_start",
+                    f"its base overlaps robot '{name_b}''s at the start; stand them apart",
+                )
+
+
+def describe_team_file() -> str:
+    """Every key of a team file, its default and meaning (``--help``'s text)."""
+    lines = []
+    for table, keys in TEAM_FILE_KEYS.items():
+        lines.append(
+            f"[[{table}]] (one per robot, two or more)" if table == "robot" else f"[{table}]"
+        )
+        for key, (default, meaning) in keys.items():
+            shown = "required" if default is None else f"default {default!r}"
+            lines.append(f"  {key}: {meaning} ({shown})")
+    return "\n".join(lines)
+
+
+def _robot_entry(where: _Where, value, i: int, folder: Path) -> RobotEntry:
+    known = TEAM_FILE_KEYS["robot"]
+    name = value.get("name") if isinstance(value, dict) else None
+    named = isinstance(name, str) and bool(name) and "/" not in name and name.isprintable()
+    label = f"robot '{name}'" if named else f"robot[{i}]"
+    where.table(value, label, known, ("name", "grasp"))
+    if not named:
+        raise where.error(f"{label}.name", f"a non-empty name without '/' expected, got {name!r}")
+    if ("robot" in value) == ("urdf" in value):
+        raise where.error(label, "give robot (a name) or urdf (a file), one of them")
+    grasp = where.pose(value["grasp"], f"{label}.grasp")
+    role = where.choice(value.get("role", "follower"), f"{label}.role", ("leader", "follower"))
+    c = None if "c" not in value else where.number(value["c"], f"{label}.c", positive=True)
+    base = where.choice(value.get("base", "fixed"), f"{label}.base", ("fixed", "holonomic"))
+    start = None
+    if "base_start" in value:
+        if base != "holonomic" and value.get("robot") not in ROBOT_NAMES:
+            raise where.error(f"{label}.base_start", "only a holonomic base has one")
+        start = tuple(where.vector(value["base_start"], f"{label}.base_start", 3))
+    if value.get("robot") in ROBOT_NAMES:
+        for key in value:
+            if key not in ("name", "robot", "grasp", "role", "c", "base_start"):
+                raise where.error(f"{label}.{key}", f"not for a shipped robot ({value['robot']})")
+        return RobotEntry(name, value["robot"], {}, start, grasp, role, c)
+    if "tool_frame" not in value:
+        raise where.error(f"{label}.tool_frame", "required")
+    if base == "holonomic" and start is None:
+        raise where.error(f"{label}.base_start", "required for a holonomic base")
+    if base == "holonomic" and "base_pose" in value:
+        raise where.error(f"{label}.base_pose", "a holonomic base stands at base_start")
+    try:
+        source = (
+            str(example_robot_urdf(value["robot"]))
+            if "robot" in value
+            else str((folder / value["urdf"]).resolve())
+        )
+    except CoopCtrlError as exc:
+        raise where.error(f"{label}.robot", str(exc)) from None
+    for key in ("locked_joints", "package_dirs"):
+        names = value.get(key, [])
+        if not isinstance(names, list) or not all(isinstance(x, str) for x in names):
+            raise where.error(f"{label}.{key}", f"a list of strings expected, got {names!r}")
+    options = {
+        "tool_frame": value["tool_frame"],
+        "base": (
+            FixedBase(where.pose(value.get("base_pose", {}), f"{label}.base_pose"))
+            if base == "fixed"
+            else ARM_BASE
+        ),
+        "grasp_offset": where.pose(value.get("grasp_offset", {}), f"{label}.grasp_offset"),
+        "package_dirs": [str((folder / d).resolve()) for d in value.get("package_dirs", [])],
+        "locked_joints": tuple(value.get("locked_joints", [])),
+        "effort_limits": value.get("effort_limits", {}),
+        "velocity_limits": value.get("velocity_limits", {}),
+        "q_home": value.get("q_home", {}),
+        "visuals": value.get("visuals", "urdf"),
+    }
+    entry = RobotEntry(name, source, options, start, grasp, role, c)
+    try:
+        entry.build()  # every URDF-side check, now, naming the robot
+    except CoopCtrlError as exc:
+        raise where.error(label, str(exc)) from None
+    return entry
+
+
+def read_team_file(path) -> TeamFile:
+    """Read and check a team file (module docstring; keys in :data:`TEAM_FILE_KEYS`).
+
+    Raises:
+        ConfigurationError: one line naming the file, the robot (or table) and the key.
+    """
+    file = Path(path)
+    where = _Where(file)
+    values = read_config_file(file)
+    tables = (*TEAM_FILE_KEYS,)
+    where.table(values, "the file", tables, ("object", "path", "robot"))
+    run = {k: v[0] for k, v in TEAM_FILE_KEYS["run"].items()}
+    run.update(where.table(values.get("run", {}), "run", TEAM_FILE_KEYS["run"]))
+    run["duration"] = where.number(run["duration"], "run.duration", positive=True)
+    run["dt"] = where.number(run["dt"], "run.dt", positive=True)
+    if run["dt"] > MAX_DT:
+        raise where.error("run.dt", f"in (0, {MAX_DT}] expected, got {run['dt']!r}")
+    where.choice(run["sensing"], "run.sensing", ("sampled", "ideal"))
+    obj = where.table(values["object"], "object", TEAM_FILE_KEYS["object"], ("mass",))
+    mass = where.number(obj["mass"], "object.mass", positive=True)
+    if ("size" in obj) == ("inertia" in obj):
+        raise where.error("object", "give size (a box) or inertia, one of them")
+    try:
+        if "size" in obj:
+            body = RigidObject.box(mass, where.vector(obj["size"], "object.size", 3, True))
+        else:
+            inertia = obj["inertia"]
+            flat = inertia if not (inertia and isinstance(inertia[0], list)) else None
+            moments = (
+                where.vector(flat, "object.inertia", 3, True)
+                if flat is not None
+                else np.array([where.vector(row, "object.inertia", 3) for row in inertia])
+            )
+            body = RigidObject(mass, moments)
+    except CoopCtrlError as exc:
+        raise where.error("object", str(exc)) from None
+    start = where.pose(obj.get("start", {}), "object.start")
+    path_table = where.table(values["path"], "path", TEAM_FILE_KEYS["path"], ("waypoints",))
+    hold = where.number(path_table.get("hold", 1.0), "path.hold")
+    if hold < 0:
+        raise where.error("path.hold", f">= 0 expected, got {hold!r}")
+    waypoints, durations = [start], []
+    points = path_table["waypoints"]
+    if not isinstance(points, list) or not points:
+        raise where.error("path.waypoints", "a list of at least one waypoint expected")
+    for k, point in enumerate(points):
+        label = f"path.waypoints[{k}]"
+        where.table(point, label, (*_POSE_KEYS, "duration"), ("duration",))
+        durations.append(where.number(point["duration"], f"{label}.duration", positive=True))
+        waypoints.append(where.pose({p: point[p] for p in _POSE_KEYS if p in point}, label))
+    trajectory = MinimumJerkSE3(waypoints, durations, hold)
+    gains = {k: v[0] for k, v in TEAM_FILE_KEYS["gains"].items()}
+    gains.update(where.table(values.get("gains", {}), "gains", TEAM_FILE_KEYS["gains"]))
+    D = where.vector(gains["D"], "gains.D", 6, positive=True)
+    K = where.vector(gains["K"], "gains.K", 6, positive=True)
+    est = {k: v[0] for k, v in TEAM_FILE_KEYS["estimator"].items()}
+    est.update(where.table(values.get("estimator", {}), "estimator", TEAM_FILE_KEYS["estimator"]))
+    for key in ("k", "rho0", "s", "filter_margin"):
+        est[key] = where.number(est[key], f"estimator.{key}", positive=True)
+    est["rho_inf"] = tuple(where.vector(est["rho_inf"], "estimator.rho_inf", 2, True))
+    if max(est["rho_inf"]) >= est["rho0"]:
+        raise where.error("estimator.rho_inf", f"below rho0 = {est['rho0']:g} expected")
+    if est["filter_margin"] >= 1.0:
+        raise where.error("estimator.filter_margin", "in (0, 1) expected")
+    listed = values["robot"]
+    if not isinstance(listed, list) or len(listed) < 2:
+        raise where.error("robot", "at least two [[robot]] tables expected")
+    folder = file.resolve().parent
+    entries = [_robot_entry(where, value, i, folder) for i, value in enumerate(listed)]
+    names = [e.name for e in entries]
+    for i, name in enumerate(names):
+        if name in names[:i]:
+            raise where.error(f"robot[{i}].name", f"{name!r} is another robot's too")
+    leaders = [e for e in entries if e.role == "leader"]
+    if len(leaders) != 1:
+        raise where.error("robot.role", f"exactly one leader expected, got {len(leaders)}")
+    given = [e.c is not None for e in entries]
+    if any(given) and not all(given):
+        missing = next(e.name for e in entries if e.c is None)
+        raise where.error(f"robot '{missing}'.c", "all robots' c or none expected")
+    entries = leaders + [e for e in entries if e.role == "follower"]  # the leader first
+    c = np.array([e.c for e in entries]) if all(given) else np.full(len(entries), 1 / len(entries))
+    if abs(c.sum() - 1.0) > 1e-9:
+        raise where.error("robot.c", f"the load shares must sum to 1, got {c.sum():.6g}")
+    return TeamFile(file, tuple(entries), body, start, trajectory, D, K, c, est, run, values)
+
+
+def run_team_file(team_file: TeamFile, plant: str = "pinocchio", progress=None, duration=None):
+    """Simulate a team file's team on ``plant``.
+
+    Returns:
+        A :class:`~coopctrl.scenarios.teams.TeamRun` (its ``kinds`` are the robots' names).
+    """
+    from ..sim.metrics import run_metrics
+    from .teams import TeamConfig, TeamRun
+
+    wall = time.perf_counter()
+    sim, believed, team = team_file.setup(plant)
+    controllers = team_file.controllers(believed, team)
+    run, est = team_file.run, team_file.estimator
+    seconds = run["duration"] if duration is None else float(duration)
+    log = run_closed_chain(sim, controllers, seconds, progress=progress)
+    m = run_metrics(log, team_file.trajectory, 0)
+    names = tuple(r.name for r in team_file.robots)
+    for f in m["followers"]:
+        i = f["index"]
+        f.update(name=names[i], robot=team_file.robots[i].kind, c=float(team_file.c[i]))
+    config = TeamConfig(
+        duration=seconds,
+        dt=run["dt"],
+        hold=team_file.trajectory.start_time,
+        k=est["k"],
+        rho0=est["rho0"],
+        rho_inf_position=est["rho_inf"][0],
+        rho_inf_orientation=est["rho_inf"][1],
+        s=est["s"],
+        filter_margin=est["filter_margin"],
+        sensing=run["sensing"],
+    )
+    out = TeamRun(names, team_file.c, log, sim, team_file.trajectory, 0, {}, config)
+    shares = out.load_shares_measured() if config.hold > 0 else team_file.c
+    out.metrics = {
+        "team_file": str(team_file.path),
+        "plant": m["plant"],
+        "robots": [
+            {"name": r.name, "robot": r.kind, "c": float(c)}
+            for r, c in zip(team_file.robots, team_file.c)
+        ],
+        "leader": {"index": 0, "name": names[0], "c": float(team_file.c[0])},
+        "followers": m["followers"],
+        "load_share_measured": [float(x) for x in shares],
+        **{
+            key: m[key]
+            for key in (
+                "tracking_error_final_position",
+                "tracking_error_final_orientation",
+                "constraint_error_max",
+                "peak_effort_ratio",
+                "saturated_samples",
+                "joint_limit_samples",
+                "sensor_faults",
+                "realtime_factor",
+            )
+        },
+        "wall_time_s": time.perf_counter() - wall,
+        "config": team_file.values,
+    }
+    return out

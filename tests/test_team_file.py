@@ -1,0 +1,192 @@
+"""Team files (``coopctrl simulate --team``): the two example teams on both engines, and bad
+files refused in one line naming the robot and the key."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coopctrl.cli import main
+from coopctrl.scenarios.team_file import TEAM_FILE_KEYS, describe_team_file, read_team_file
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+TEAMS = ("two_arms_on_a_table.toml", "mixed_team.toml")
+
+
+@pytest.mark.parametrize("name", TEAMS)
+def test_an_example_team_runs_alike_on_both_engines_within_its_bounds(name, tmp_path):
+    """Each example team (two fixed xArm 7; an xArm 7 and a panda on its base) on Pinocchio
+    and MuJoCo: load shares, peak effort and the follower's peak |e/rho| agree within 1 %, no
+    joint is clipped, the follower's error stays inside rho(t) and the box ends on its path
+    (Corollary 2's (c_f + 1)/3 rho_inf)."""
+    pytest.importorskip("mujoco")
+    metrics = {}
+    for plant in ("pinocchio", "mujoco"):
+        out = tmp_path / plant
+        assert main(["simulate", "--team", str(EXAMPLES / name), "--plant", plant,
+                     "--out", str(out), "--quiet"]) == 0  # fmt: skip
+        metrics[plant] = json.loads((out / "metrics.json").read_text())
+        assert {p.name for p in out.iterdir()} >= {
+            "metrics.json",
+            "errors.png",
+            "load_sharing.png",
+            "animation.html",
+        }
+    a, b = metrics["pinocchio"], metrics["mujoco"]
+    assert np.allclose(a["load_share_measured"], b["load_share_measured"], rtol=0.01)
+    assert a["peak_effort_ratio"] == pytest.approx(b["peak_effort_ratio"], rel=0.01)
+    for fa, fb in zip(a["followers"], b["followers"]):
+        assert fa["max_abs_xi"] == pytest.approx(fb["max_abs_xi"], rel=0.01)
+        assert fa["max_abs_xi"] < 1.0
+    team = read_team_file(EXAMPLES / name)
+    assert np.allclose(a["load_share_measured"], team.c, atol=1e-3)
+    bound = (team.c[1] + 1) / 3 * team.estimator["rho_inf"][0]
+    for m in (a, b):
+        assert m["saturated_samples"] == 0 and m["joint_limit_samples"] == 0
+        assert m["tracking_error_final_position"] < bound
+        assert m["constraint_error_max"] < 1e-4
+    assert [r["name"] for r in a["robots"]] == [r.name for r in team.robots]
+
+
+XARM = """
+[[robot]]
+name = "{name}"
+robot = "xarm7"
+tool_frame = "link_eef"
+base_pose = {{ position = [{x}, 0.0, 0.0], rpy = [0.0, 0.0, {yaw}] }}
+q_home = {{ joint2 = 0.3, joint4 = 1.2, joint6 = 0.9 }}
+grasp = {{ position = [{gx}, 0.0, 0.0], rpy = [0.0, -1.5707963, {roll}] }}
+role = "{role}"
+visuals = "none"
+"""
+HEAD = """
+[object]
+mass = 1.0
+size = [0.3, 0.15, 0.1]
+start = { position = [0.0, 0.0, 0.35] }
+[path]
+waypoints = [{ position = [0.0, 0.1, 0.45], duration = 4.0 }]
+"""
+
+
+def _team(
+    left: str = "", right: str = "", head: str = HEAD, roles=("leader", "follower"), replace=()
+) -> str:
+    """A good two-xArm team file, with ``left``/``right`` lines added to each robot's table and
+    each ``(old, new)`` of ``replace`` done once."""
+    lf = XARM.format(name="left", x=-0.55, yaw=0.0, gx=-0.15, roll=3.1415927, role=roles[0])
+    rt = XARM.format(name="right", x=0.55, yaw=3.14159265, gx=0.15, roll=0.0, role=roles[1])
+    text = head + lf + left + rt + right
+    for old, new in replace:
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    return text
+
+
+def test_a_good_team_file_is_read_the_leader_first(tmp_path):
+    path = tmp_path / "team.toml"
+    path.write_text(_team(roles=("follower", "leader")))
+    team = read_team_file(path)
+    assert [r.name for r in team.robots] == ["right", "left"]  # the leader first
+    assert np.allclose(team.c, [0.5, 0.5]) and team.trajectory.start_time == 1.0
+    assert "[[robot]]" in describe_team_file() and "tool_frame" in describe_team_file()
+    assert set(TEAM_FILE_KEYS) == {"run", "object", "path", "gains", "estimator", "robot"}
+
+
+BAD = {
+    "an unknown key": (dict(left='tool = "x"\n'), "robot 'left': unknown key 'tool'"),
+    "a missing frame": (dict(replace=[("link_eef", "link_hand")]),
+                        "robot 'left': tool_frame 'link_hand' is not in xarm7.urdf"),
+    "an unknown joint locked": (dict(left='locked_joints = ["joint9"]\n'),
+                                "robot 'left': locked_joints: no joint 'joint9'"),
+    "an unreachable grasp": (dict(replace=[("[0.55, 0.0, 0.0]", "[2.55, 0.0, 0.0]")]),
+                             "robot 'right'.grasp: not reached"),
+    "two leaders": (dict(roles=("leader", "leader")), "robot.role: exactly one leader"),
+    "shares not summing to one": (dict(left="c = 0.7\n", right="c = 0.4\n"),
+                                  "robot.c: the load shares must sum to 1"),
+    "one share missing": (dict(left="c = 0.7\n"), "robot 'right'.c: all robots' c or none"),
+    "a bad pose": (dict(replace=[("0.0, 0.0, 0.35", "0.0, 0.35")]),
+                   "object.start.position: 3 numbers expected"),
+    "a fixed base with a start": (dict(left="base_start = [0.0, 0.0, 0.0]\n"),
+                                  "robot 'left'.base_start: only a holonomic base has one"),
+    "an unknown robot": (dict(replace=[('robot = "xarm7"', 'robot = "xarm9"')]),
+                         "robot 'left'.robot: 'xarm9' is not an example-robot-data robot"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_a_bad_team_file_exits_2_with_one_line_naming_robot_and_key(case, tmp_path, capsys):
+    changes, message = BAD[case]
+    path = tmp_path / "team.toml"
+    path.write_text(_team(**changes))
+    start = time.perf_counter()
+    assert main(["simulate", "--team", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert err[0].startswith("coopctrl simulate: error: team.toml: ")
+    assert time.perf_counter() - start < 5.0
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+HOME = "q_home = { joint2 = 0.3, joint4 = 1.2, joint6 = 0.9 }\n"
+
+
+def test_wheels_missing_limits_and_overlapping_bases_are_refused(tmp_path, capsys):
+    """A URDF robot with wheels, a joint without effort limits, two bases on one spot."""
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text("""<robot name="arm"><link name="root"/>
+  <link name="upper"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01"
+    ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="shoulder" type="revolute"><parent link="root"/><child link="upper"/>
+    <axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="0" velocity="2"/></joint></robot>""")
+    cases = {
+        "wheels": (dict(replace=[('robot = "xarm7"\ntool_frame = "link_eef"',
+                                  'robot = "tiago_no_hand"\ntool_frame = "arm_tool_link"'),
+                                 (HOME, "")]),
+                   "robot 'left': joints 'head_1_joint', 'head_2_joint', 'wheel_left_joint'"),
+        "limits": (dict(replace=[('robot = "xarm7"\ntool_frame = "link_eef"',
+                                  f'urdf = "{urdf.name}"\ntool_frame = "upper"'), (HOME, "")]),
+                   "robot 'left': effort_limits: joint 'shoulder' of arm.urdf has none"),
+    }  # fmt: skip
+    for case, (changes, message) in cases.items():
+        path = tmp_path / f"{case}.toml"
+        path.write_text(_team(**changes))
+        assert main(["simulate", "--team", str(path), "--out", str(tmp_path / "o")]) == 2, case
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], err
+    panda = """
+[[robot]]
+name = "{name}"
+robot = "panda"
+base_start = [{x}, 0.0, 3.1415927]
+grasp = {{ position = [0.15, {y}, 0.0], rpy = [0.0, 1.5707963, 3.1415927] }}
+"""
+    head = HEAD.replace("size = [0.3, 0.15, 0.1]", "size = [0.3, 0.5, 0.1]")
+    text = _team(head=head).split('[[robot]]\nname = "right"')[0]
+    path = tmp_path / "overlap.toml"
+    path.write_text(text + panda.format(name="p1", x=0.75, y=0.2) +
+                    panda.format(name="p2", x=0.8, y=-0.2))  # fmt: skip
+    assert main(["simulate", "--team", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "robot 'p2'.base_start: its base overlaps robot 'p1''s" in err[0], err
+
+
+def test_the_command_line_says_a_bad_file_in_one_line_and_documents_every_key(tmp_path):
+    """As a user runs it: the console script, its exit status and its --help."""
+    path = tmp_path / "team.toml"
+    path.write_text(_team(left="colour = 1\n"))
+    proc = subprocess.run([sys.executable, "-m", "coopctrl.cli", "simulate", "--team", str(path),
+                           "--out", str(tmp_path / "o")], capture_output=True, text=True,
+                          check=False)  # fmt: skip
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "robot 'left': unknown key 'colour'" in proc.stderr
+    helped = subprocess.run([sys.executable, "-m", "coopctrl.cli", "simulate", "--help"],
+                            capture_output=True, text=True, check=True).stdout  # fmt: skip
+    for table, keys in TEAM_FILE_KEYS.items():
+        assert table in helped and all(f"  {key}: " in helped for key in keys)
