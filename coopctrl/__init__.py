@@ -60,7 +60,15 @@ from .friction import (
 from .grasp import InternalForceQP, grasp_matrix, internal_force_projector, internal_forces
 from .object import RigidObject, grasp_drift, grasp_jacobian
 from .robot import MobileManipulator, TaskSpaceTerms
-from .robots import ROBOT_NAMES, free_flying_hand, load_robot
+from .robots import (
+    ROBOT_NAMES,
+    BaseSpec,
+    FixedBase,
+    example_robot_urdf,
+    free_flying_hand,
+    load_robot,
+    robot_from_urdf,
+)
 from .safety import Faults, SafetyLimits
 from .sensing import WrenchFilter, WrenchLowPass
 from .sharing import impedance_weight, impedance_weights, load_shares
@@ -116,6 +124,10 @@ __all__ = [
     "TaskSpaceTerms",
     "ROBOT_NAMES",
     "load_robot",
+    "robot_from_urdf",
+    "example_robot_urdf",
+    "FixedBase",
+    "BaseSpec",
     "free_flying_hand",
     # object and grasp
     "RigidObject",

@@ -40,6 +40,7 @@ MODULES = (
     "coopctrl.scenarios.paper1d",
     "coopctrl.scenarios.youbots3d",
     "coopctrl.scenarios.teams",
+    "coopctrl.scenarios.team_file",
     "coopctrl.scenarios.sweep",
     "coopctrl.scenarios.crosscheck",
     "coopctrl.scenarios.compliance",

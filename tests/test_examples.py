@@ -47,3 +47,15 @@ def test_readme_simulate_it_runs():
         exec(compile(block.split("```", 1)[0], "README.md", "exec"), namespace)
     log = namespace["log"]
     assert np.nanmax(np.abs(log.xi)) < 1.0 and np.nanmax(log.constraint_error) < 1e-4
+
+
+def test_readme_own_robots_block_runs():
+    """The README's "Your own robots" block: two fixed xArm 7 holding the box at rest."""
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    code = readme.split("## Your own robots", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    namespace: dict = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    plant = namespace["plant"]
+    assert plant.grasp_error() < 1e-9
+    assert not any(r.has_planar_base for r in plant.robots)
+    plant.check_hold_efforts()
