@@ -400,6 +400,20 @@ def _named_values(what: str, values, joints: Sequence[str]) -> dict[str, float]:
     return out
 
 
+def _positions(model: pin.Model, values: Mapping[str, float]) -> np.ndarray:
+    """The neutral configuration with the named joints at ``values`` (a continuous joint's
+    angle as its ``(cos, sin)``)."""
+    q = pin.neutral(model)
+    for joint, value in values.items():
+        j = model.getJointId(joint)
+        at = model.idx_qs[j]
+        if model.nqs[j] == 2:
+            q[at : at + 2] = (math.cos(value), math.sin(value))
+        else:
+            q[at] = value
+    return q
+
+
 def _urdf_geometry(
     model: pin.Model, urdf: Path, visuals: str, tool: str, package_dirs: list[str]
 ) -> pin.GeometryModel:
@@ -506,13 +520,7 @@ def robot_from_urdf(
         home_of = {}
     else:
         home_of = None
-    q_lock = pin.neutral(arm)
-    for joint, value in (home_of or {}).items():
-        j = arm.getJointId(joint)
-        if arm.nqs[j] != 1:  # a continuous joint: (cos, sin)
-            q_lock[arm.idx_qs[j] : arm.idx_qs[j] + 2] = (math.cos(value), math.sin(value))
-        else:
-            q_lock[arm.idx_qs[j]] = value
+    q_lock = _positions(arm, home_of or {})
     dirs = [str(d) for d in package_dirs] + [str(d) for d in path.resolve().parents]
     geom = _urdf_geometry(arm, path, visuals, tool_frame, dirs)
     if locked:
@@ -522,7 +530,9 @@ def robot_from_urdf(
     velocities = _named_values("velocity_limits", velocity_limits, joints)
     for joint in list(efforts) + list(velocities):
         if joint in locked:
-            raise ConfigurationError(f"limits: joint {joint!r} is locked")
+            raise ConfigurationError(
+                f"effort_limits, velocity_limits: joint {joint!r} is locked (no limit needed)"
+            )
     idle = [arm.names[j] for j in range(1, arm.njoints) if j not in chain]
     if idle:
         listed = ", ".join(repr(x) for x in idle[:8]) + (
@@ -563,7 +573,10 @@ def robot_from_urdf(
     home = pin.neutral(model)
     offset = model.nq - arm.nq  # the holonomic base's three coordinates come first
     if home_of is None:
-        q_arm = np.asarray(q_home, dtype=float)
+        try:
+            q_arm = np.asarray(q_home, dtype=float)
+        except (TypeError, ValueError):
+            q_arm = np.empty(0)
         if q_arm.shape != (arm.nq,) or not np.all(np.isfinite(q_arm)):
             raise ConfigurationError(
                 f"q_home must be {arm.nq} finite numbers (the arm's configuration), or a mapping"
@@ -571,16 +584,7 @@ def robot_from_urdf(
             )
         home[offset:] = q_arm
     else:
-        reduced = pin.neutral(arm)
-        for joint, value in home_of.items():
-            if joint in locked:
-                continue
-            j = arm.getJointId(joint)
-            if arm.nqs[j] != 1:
-                reduced[arm.idx_qs[j] : arm.idx_qs[j] + 2] = (math.cos(value), math.sin(value))
-            else:
-                reduced[arm.idx_qs[j]] = value
-        home[offset:] = reduced
+        home[offset:] = _positions(arm, {k: v for k, v in home_of.items() if k not in locked})
     label = path.stem if name is None else str(name)
     model.name = prefix + label
     _rename(model, prefix)

@@ -124,6 +124,10 @@ def test_bad_robots_are_refused_naming_the_joint_or_the_key(tmp_path):
         robot_from_urdf(urdf, "lower", visuals="none", effort_limits={"wrist": 3.0})
     with pytest.raises(ConfigurationError, match=r"q_home must be 2 finite numbers"):
         robot_from_urdf(urdf, "lower", visuals="none", q_home=[0.0, 0.0, 0.0])
+    with pytest.raises(ConfigurationError, match=r"q_home must be 2 finite numbers"):
+        robot_from_urdf(urdf, "lower", visuals="none", q_home=["up", "down"])
+    with pytest.raises(ConfigurationError, match=r"q_home\['elbow'\] must be a number"):
+        robot_from_urdf(urdf, "lower", visuals="none", q_home={"elbow": "up"})
     with pytest.raises(ConfigurationError, match="base must be a FixedBase or a BaseSpec"):
         robot_from_urdf(urdf, "lower", visuals="none", base=pin.SE3.Identity())
     with pytest.raises(ConfigurationError, match=r"FixedBase\.pose must be a pinocchio\.SE3"):
