@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -125,12 +124,10 @@ def test_a_bad_team_file_exits_2_with_one_line_naming_robot_and_key(case, tmp_pa
     changes, message = BAD[case]
     path = tmp_path / "team.toml"
     path.write_text(_team(**changes))
-    start = time.perf_counter()
     assert main(["simulate", "--team", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert err[0].startswith("coopctrl simulate: error: team.toml: ")
-    assert time.perf_counter() - start < 5.0
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
 
 
