@@ -509,7 +509,7 @@ def run_team_file(team_file: TeamFile, plant: str = "pinocchio", progress=None, 
         A :class:`~coopctrl.scenarios.teams.TeamRun` (its ``kinds`` are the robots' names).
     """
     from ..sim.metrics import run_metrics
-    from .teams import TeamConfig, TeamRun
+    from .teams import TEAM_RUN_METRICS, TeamConfig, TeamRun
 
     wall = time.perf_counter()
     sim, believed, team = team_file.setup(plant)
@@ -522,6 +522,7 @@ def run_team_file(team_file: TeamFile, plant: str = "pinocchio", progress=None, 
     for f in m["followers"]:
         i = f["index"]
         f.update(name=names[i], robot=team_file.robots[i].kind, c=float(team_file.c[i]))
+        f["sensor_faults"] = log.faults[i]["dropouts"] + log.faults[i]["spikes"]
     config = TeamConfig(
         duration=seconds,
         dt=run["dt"],
@@ -546,19 +547,7 @@ def run_team_file(team_file: TeamFile, plant: str = "pinocchio", progress=None, 
         "leader": {"index": 0, "name": names[0], "c": float(team_file.c[0])},
         "followers": m["followers"],
         "load_share_measured": [float(x) for x in shares],
-        **{
-            key: m[key]
-            for key in (
-                "tracking_error_final_position",
-                "tracking_error_final_orientation",
-                "constraint_error_max",
-                "peak_effort_ratio",
-                "saturated_samples",
-                "joint_limit_samples",
-                "sensor_faults",
-                "realtime_factor",
-            )
-        },
+        **{key: m[key] for key in TEAM_RUN_METRICS},
         "wall_time_s": time.perf_counter() - wall,
         "config": team_file.values,
     }

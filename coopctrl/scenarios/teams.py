@@ -61,6 +61,7 @@ __all__ = [
     "HETEROGENEOUS_KINDS",
     "HETEROGENEOUS_DEFAULTS",
     "team_kinds",
+    "TEAM_RUN_METRICS",
 ]
 
 #: Rated payloads [kg]: the youBot arm's datasheet; panda, UR5 and Kinova Jaco2 manufacturers'.
@@ -303,6 +304,19 @@ class TeamRun:
         return "\n".join(rows)
 
 
+#: The figures of :func:`~coopctrl.sim.metrics.run_metrics` a team run reports.
+TEAM_RUN_METRICS = (
+    "tracking_error_final_position",
+    "tracking_error_final_orientation",
+    "constraint_error_max",
+    "peak_effort_ratio",
+    "saturated_samples",
+    "joint_limit_samples",
+    "sensor_faults",
+    "realtime_factor",
+)
+
+
 def _run(kinds, cfg: TeamConfig, leader=0, progress=None, plant="pinocchio") -> TeamRun:
     plant, controllers, trajectory, c = build_team(kinds, cfg, leader, plant)
     log = run_closed_chain(plant, controllers, cfg.duration, progress=progress)
@@ -320,19 +334,7 @@ def _run(kinds, cfg: TeamConfig, leader=0, progress=None, plant="pinocchio") -> 
         "followers": m["followers"],
         "c": [float(x) for x in c],
         "load_share_measured": [float(x) for x in shares],
-        **{
-            key: m[key]
-            for key in (
-                "tracking_error_final_position",
-                "tracking_error_final_orientation",
-                "constraint_error_max",
-                "peak_effort_ratio",
-                "saturated_samples",
-                "joint_limit_samples",
-                "sensor_faults",
-                "realtime_factor",
-            )
-        },
+        **{key: m[key] for key in TEAM_RUN_METRICS},
         "sensing": cfg.sensing,
         "loop_gain": [None if g is None else float(g) for g in log.loop_gains],
         "config": dataclasses.asdict(cfg),
