@@ -37,7 +37,14 @@ def solve_grasp_ik(
     if q_guess.shape != (model.nq,):
         raise DimensionError(f"q_guess must have shape ({model.nq},), got {q_guess.shape}")
     moving = np.ones(model.nv)
-    moving[list(held)] = 0.0
+    for index in held:
+        if (
+            isinstance(index, bool)
+            or not isinstance(index, (int, np.integer))
+            or not (0 <= index < model.nv)
+        ):
+            raise ConfigurationError(f"held: velocity indices in [0, {model.nv}), got {held!r}")
+        moving[index] = 0.0
     q = q_guess.copy()
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
     err = np.inf

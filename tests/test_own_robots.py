@@ -211,3 +211,22 @@ def test_two_arms_of_one_urdf_with_their_prefixes_form_a_closed_chain():
     plant.initial_state(pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.35])), [a.q_home for a in arms])
     assert plant.grasp_error() < 1e-9
     plant.check_hold_efforts()
+
+
+def test_the_grasp_ik_holds_the_joints_it_is_told_to_and_refuses_bad_indices():
+    """``solve_grasp_ik(held=...)``: a holonomic base stays at its guess, the arm reaches."""
+    from coopctrl.ik import solve_grasp_ik
+
+    robot = cc.load_robot("panda")
+    guess = robot.q_home.copy()
+    guess[:3] = (0.1, -0.2, 0.3)
+    robot.update(guess, np.zeros(robot.nv))
+    target = pin.SE3(robot.terms.pose) * pin.SE3(pin.exp3(np.array([0.0, 0.2, 0.0])),
+                                                 np.array([0.05, 0.0, 0.05]))  # fmt: skip
+    q = solve_grasp_ik(robot, target, guess, held=(0, 1, 2))
+    assert np.array_equal(q[:3], guess[:3])
+    robot.update(q, np.zeros(robot.nv))
+    assert np.allclose(robot.terms.translation, target.translation, atol=1e-8)
+    for bad in ((10,), (-1,), (True,), (0.5,)):
+        with pytest.raises(ConfigurationError, match=r"held: velocity indices in \[0, 10\)"):
+            solve_grasp_ik(robot, target, guess, held=bad)

@@ -116,6 +116,11 @@ BAD = {
                                   "robot 'left'.base_start: only a holonomic base has one"),
     "an unknown robot": (dict(replace=[('robot = "xarm7"', 'robot = "xarm9"')]),
                          "robot 'left'.robot: 'xarm9' is not an example-robot-data robot"),
+    "an inertia that is a number": (dict(replace=[("size = [0.3, 0.15, 0.1]", "inertia = 3.0")]),
+                                    "object.inertia: 3 numbers expected, got 3.0"),
+    "an inertia not positive definite": (
+        dict(replace=[("size = [0.3, 0.15, 0.1]", "inertia = [[1, 2, 0], [2, 1, 0], [0, 0, 1]]")]),
+        "team.toml: object: inertia must be symmetric positive definite"),
 }  # fmt: skip
 
 
@@ -187,3 +192,25 @@ def test_the_command_line_says_a_bad_file_in_one_line_and_documents_every_key(tm
                             capture_output=True, text=True, check=True).stdout  # fmt: skip
     for table, keys in TEAM_FILE_KEYS.items():
         assert table in helped and all(f"  {key}: " in helped for key in keys)
+
+
+def test_a_fixed_arm_holds_its_posture_in_the_compiled_step_and_a_base_stands_at_its_start():
+    """On the loop that runs (the mixed team, 1.5 s of its path): the fixed xArm's posture
+    reference stays its first configuration through every compiled step while the box moves
+    (the compiled posture must not write a base reference into its joints), and the panda's base
+    stands exactly where base_start puts it."""
+    from coopctrl.sim.runner import run_closed_chain
+
+    team_file = read_team_file(EXAMPLES / "mixed_team.toml")
+    plant, believed, team = team_file.setup()
+    q_panda = plant.robot_state(1)[0]
+    assert np.array_equal(q_panda[:3], team_file.robots[1].base_start)
+    controllers = team_file.controllers(believed, team)
+    q0 = plant.robot_state(0)[0].copy()
+    run_closed_chain(plant, controllers, 2.5)
+    leader = controllers[0]
+    assert leader.compiled_steps > 2000 and not believed[0].has_planar_base
+    assert np.array_equal(leader.null_space._q_ref, q0)
+    assert np.linalg.norm(plant.object_pose().translation - team_file.start.translation) > 0.01
+    assert believed[1].has_planar_base  # the panda's base reference moves with the box
+    assert not np.array_equal(controllers[1].null_space._q_ref[:3], q_panda[:3])

@@ -49,6 +49,7 @@ from ..trajectory import MinimumJerkSE3
 
 __all__ = [
     "TEAM_FILE_KEYS",
+    "REQUIRED_KEYS",
     "RobotEntry",
     "TeamFile",
     "read_team_file",
@@ -56,7 +57,8 @@ __all__ = [
     "describe_team_file",
 ]
 
-#: Every key of a team file: ``{table: {key: (default or None if required, meaning)}}``;
+#: Every key of a team file: ``{table: {key: (default, meaning)}}``, the default ``None`` for
+#: a key without one (required where :data:`REQUIRED_KEYS` says so, else as its meaning says);
 #: ``robot`` is the ``[[robot]]`` array's table (one per robot).
 TEAM_FILE_KEYS = {
     "run": {
@@ -121,6 +123,8 @@ TEAM_FILE_KEYS = {
         "c": (None, "its load share (16); all or none given (none: equal shares)"),
     },
 }
+#: The keys a table must have.
+REQUIRED_KEYS = {"object": ("mass",), "path": ("waypoints",), "robot": ("name", "grasp")}
 _POSE_KEYS = ("position", "rpy")
 
 
@@ -345,7 +349,10 @@ def describe_team_file() -> str:
             f"[[{table}]] (one per robot, two or more)" if table == "robot" else f"[{table}]"
         )
         for key, (default, meaning) in keys.items():
-            shown = "required" if default is None else f"default {default!r}"
+            if key in REQUIRED_KEYS.get(table, ()):
+                shown = "required"
+            else:
+                shown = "no default" if default is None else f"default {default!r}"
             lines.append(f"  {key}: {meaning} ({shown})")
     return "\n".join(lines)
 
@@ -355,7 +362,7 @@ def _robot_entry(where: _Where, value, i: int, folder: Path) -> RobotEntry:
     name = value.get("name") if isinstance(value, dict) else None
     named = isinstance(name, str) and bool(name) and "/" not in name and name.isprintable()
     label = f"robot '{name}'" if named else f"robot[{i}]"
-    where.table(value, label, known, ("name", "grasp"))
+    where.table(value, label, known, REQUIRED_KEYS["robot"])
     if not named:
         raise where.error(f"{label}.name", f"a non-empty name without '/' expected, got {name!r}")
     if ("robot" in value) == ("urdf" in value):
@@ -433,26 +440,26 @@ def read_team_file(path) -> TeamFile:
     if run["dt"] > MAX_DT:
         raise where.error("run.dt", f"in (0, {MAX_DT}] expected, got {run['dt']!r}")
     where.choice(run["sensing"], "run.sensing", ("sampled", "ideal"))
-    obj = where.table(values["object"], "object", TEAM_FILE_KEYS["object"], ("mass",))
+    obj = where.table(values["object"], "object", TEAM_FILE_KEYS["object"], REQUIRED_KEYS["object"])
     mass = where.number(obj["mass"], "object.mass", positive=True)
     if ("size" in obj) == ("inertia" in obj):
         raise where.error("object", "give size (a box) or inertia, one of them")
-    try:
-        if "size" in obj:
-            body = RigidObject.box(mass, where.vector(obj["size"], "object.size", 3, True))
+    if "size" in obj:
+        size = where.vector(obj["size"], "object.size", 3, True)
+    else:
+        inertia = obj["inertia"]
+        if isinstance(inertia, list) and inertia and isinstance(inertia[0], list):
+            if len(inertia) != 3:
+                raise where.error("object.inertia", f"3 rows expected, got {inertia!r}")
+            moments = np.array([where.vector(row, "object.inertia", 3) for row in inertia])
         else:
-            inertia = obj["inertia"]
-            flat = inertia if not (inertia and isinstance(inertia[0], list)) else None
-            moments = (
-                where.vector(flat, "object.inertia", 3, True)
-                if flat is not None
-                else np.array([where.vector(row, "object.inertia", 3) for row in inertia])
-            )
-            body = RigidObject(mass, moments)
-    except CoopCtrlError as exc:
+            moments = where.vector(inertia, "object.inertia", 3, True)
+    try:
+        body = RigidObject.box(mass, size) if "size" in obj else RigidObject(mass, moments)
+    except CoopCtrlError as exc:  # an inertia that is not positive definite
         raise where.error("object", str(exc)) from None
     start = where.pose(obj.get("start", {}), "object.start")
-    path_table = where.table(values["path"], "path", TEAM_FILE_KEYS["path"], ("waypoints",))
+    path_table = where.table(values["path"], "path", TEAM_FILE_KEYS["path"], REQUIRED_KEYS["path"])
     hold = where.number(path_table.get("hold", 1.0), "path.hold")
     if hold < 0:
         raise where.error("path.hold", f">= 0 expected, got {hold!r}")
@@ -536,7 +543,7 @@ def run_team_file(team_file: TeamFile, plant: str = "pinocchio", progress=None, 
         sensing=run["sensing"],
     )
     out = TeamRun(names, team_file.c, log, sim, team_file.trajectory, 0, {}, config)
-    shares = out.load_shares_measured() if config.hold > 0 else team_file.c
+    shares = out.load_shares_measured()  # over the hold (its first sample without one)
     out.metrics = {
         "team_file": str(team_file.path),
         "plant": m["plant"],
