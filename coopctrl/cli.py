@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import math
 import os
 import re
@@ -330,8 +331,26 @@ def _process_config(args):
     timeout = getattr(args, "idle_timeout", 1.0)
     if not (math.isfinite(timeout) and 0 < timeout <= 3600):
         raise ConfigurationError(f"--idle-timeout: in (0, 3600] s, got {timeout!r}")
-    overrides = {} if args.duration is None else {"duration": args.duration}
-    return load_config(Youbots3DConfig, args.config, **overrides)
+    team_file = args.team_file
+    scenario = getattr(args, "scenario", "youbots-3d" if team_file is None else "team-file")
+    if scenario != "team-file":
+        if team_file is not None:
+            raise ConfigurationError(f"--team-file: for the team-file scenario, not {scenario}")
+        overrides = {} if args.duration is None else {"duration": args.duration}
+        return load_config(Youbots3DConfig, args.config, **overrides)
+    from .scenarios.team_file import read_team_file
+
+    if team_file is None:
+        raise ConfigurationError("--team-file: required by the team-file scenario")
+    if args.config is not None:
+        raise ConfigurationError("--config: a team file's team takes its settings from the file")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigurationError(f"--duration must be > 0, got {args.duration}")
+    # a follower's process reads its offline constants only (a file without the path)
+    read = read_team_file(team_file, follower=getattr(args, "index", 0) > 0)
+    if args.duration is None:
+        return read
+    return dataclasses.replace(read, run={**read.run, "duration": args.duration})
 
 
 def _team_endpoint(args, keys, host: str) -> str:
@@ -353,6 +372,7 @@ def _team_endpoint(args, keys, host: str) -> str:
 
 def _cmd_serve_plant(args) -> int:
     from .scenarios.processes import TeamKeys, serve_plant
+    from .scenarios.teams import TeamRun
 
     _die_with_parent()
     cfg = _process_config(args)
@@ -362,9 +382,13 @@ def _cmd_serve_plant(args) -> int:
         study = serve_plant(cfg, args.team, listen, args.out, keys,
                             delay=args.delay, mode=args.mode, jitter=args.jitter,
                             slowdown=args.slowdown)  # fmt: skip
-    _write(args.out, study.metrics(), study.write)
+    if isinstance(study, TeamRun):  # a team file's: as simulate --team writes it
+        metrics, wall = study.metrics, study.metrics["wall_time_s"]
+    else:
+        metrics, wall = study.metrics(), study.wall_time_s
+    _write(args.out, metrics, study.write)
     _say(args, study.summary_table())
-    _say(args, f"served team {args.team!r} in {study.wall_time_s:.1f} s; results in {args.out}")
+    _say(args, f"served team {args.team!r} in {wall:.1f} s; results in {args.out}")
     return 0
 
 
@@ -374,21 +398,29 @@ def _cmd_run_robot(args) -> int:
     from .scenarios.processes import TeamKeys, run_robot
     from .scenarios.youbots3d import FOLLOWER_CONSTANTS
 
-    if args.index not in (0, 1):
+    if args.team_file is None and args.index not in (0, 1):
         raise ConfigurationError(
             f"--index: the youbots-3d team has robots 0 and 1, got {args.index}"
         )
-    if args.index == 1:  # a follower is handed its offline constants, nothing of the path
+    if args.index < 0:
+        raise ConfigurationError(f"--index: 0 (the leader) or more, got {args.index}")
+    if args.index > 0 and args.duration is not None:
+        raise ConfigurationError(
+            "--duration: a follower's process is built from its offline constants only"
+        )
+    if args.index > 0 and args.team_file is None:  # handed its offline constants, no path
         given = [] if args.config is None else sorted(read_config_file(args.config))
         extra = [key for key in given if key not in FOLLOWER_CONSTANTS]
-        if args.duration is not None:
-            extra.insert(0, "--duration")
         if extra:
             raise ConfigurationError(
                 f"{extra[0]}: a follower's process is built from its offline constants only"
                 f" ({', '.join(FOLLOWER_CONSTANTS)})"
             )
     cfg = _process_config(args)
+    if args.team_file is not None and args.index >= len(cfg.robots):
+        raise ConfigurationError(
+            f"--index: the team file's robots are 0 to {len(cfg.robots) - 1}, got {args.index}"
+        )
     keys = TeamKeys.read(args.keys, args.team)
     if keys.user(args.index) not in keys.passwords:
         raise ConfigurationError(
@@ -403,14 +435,16 @@ def _cmd_run_robot(args) -> int:
 
 
 def _cmd_keys(args) -> int:
-    from .scenarios.processes import TEAM_NAME, TeamKeys
+    from .scenarios.processes import MAX_ROBOTS, TEAM_NAME, TeamKeys
 
     if not re.fullmatch(TEAM_NAME, args.team):
         raise ConfigurationError(f"--team: letters, digits, '_' and '-' only, got {args.team!r}")
     if args.out.exists() and any(args.out.iterdir()):
         raise ConfigurationError(f"--out: {args.out} exists and is not empty")
+    if not 2 <= args.robots <= MAX_ROBOTS:
+        raise ConfigurationError(f"--robots: 2 to {MAX_ROBOTS}, got {args.robots}")
     try:
-        keys = TeamKeys.generate(args.team, tls_hosts=args.host)
+        keys = TeamKeys.generate(args.team, args.robots, tls_hosts=args.host)
     except ConfigurationError as exc:
         raise ConfigurationError(f"--host: {exc}") from None
     keys.write_per_process(args.out)
@@ -428,7 +462,7 @@ def _cmd_team_processes(args) -> int:
     from .scenarios.processes import TeamKeys, _zenoh
 
     _zenoh()  # one line naming the extra, before anything starts
-    _process_config(args)  # bad input: before anything starts
+    checked = _process_config(args)  # bad input: before anything starts
     from .scenarios.processes import (
         LOOPBACK_HOSTS,
         check_slowdown,
@@ -444,14 +478,29 @@ def _cmd_team_processes(args) -> int:
     common = ["--team", args.team, "--port", str(args.port)] + (["--tls"] if tls else [])
     # real time applies the latest torque, a step or two late: the robots design for it
     designed = robot_delay(args.delay, args.jitter, args.mode)
-    from .config import config_toml, load_config
+    from .config import config_toml, load_config, tables_toml
     from .scenarios.youbots3d import Youbots3DConfig, check_gain, follower_constants
 
-    cfg = load_config(Youbots3DConfig, args.config)
-    check_gain(cfg, designed)  # exit 2, not a dead robot
-    full = [] if args.duration is None else ["--duration", str(args.duration)]
-    if args.config is not None:
-        full += ["--config", str(args.config)]
+    duration = [] if args.duration is None else ["--duration", str(args.duration)]
+    if args.scenario == "team-file":
+        from .scenarios.processes import _FileTeam
+
+        team_file = checked
+        _FileTeam(team_file)  # a team it can run as processes (sampled): before anything starts
+        n_robots = len(team_file.robots)
+        server_settings = ["--team-file", str(args.team_file), *duration]
+        leader = ["--team-file", str(args.team_file)]  # the controller does not need the duration
+        follower_text = tables_toml(team_file.constants_values(1))
+        follower_option = "--team-file"
+    else:
+        cfg = load_config(Youbots3DConfig, args.config)
+        check_gain(cfg, designed)  # exit 2, not a dead robot
+        n_robots = 2
+        server_settings = leader = duration + (
+            [] if args.config is None else ["--config", str(args.config)]
+        )
+        follower_text = config_toml(follower_constants(cfg))
+        follower_option = "--config"
     me = [sys.executable, "-m", "coopctrl.cli"]
     procs = []
     # 0700, this user's only; removed even when this process is killed (kill -9)
@@ -461,14 +510,19 @@ def _cmd_team_processes(args) -> int:
             # fresh for this run (nobody else has them); each process is handed its own
             if args.keys is None:
                 hosts = [*LOOPBACK_HOSTS, args.listen] if tls else None
-                fresh = TeamKeys.generate(args.team, tls_hosts=hosts)
+                fresh = TeamKeys.generate(args.team, n_robots, tls_hosts=hosts)
                 root = fresh.write_per_process(private / "keys")
             else:
                 root = args.keys
             split = (Path(root) / "server" / "keys.json").exists()
-            users = ("server", "robot0", "robot1")
+            users = ("server", *(TeamKeys.user(i) for i in range(n_robots)))
             folders = [Path(root) / u if split else Path(root) for u in users]
             keys = TeamKeys.read(folders[0], args.team)
+            if len(keys.passwords) - 1 < n_robots:
+                raise ConfigurationError(
+                    f"--keys: they are for {len(keys.passwords) - 1} robots, the team has"
+                    f" {n_robots}: make them with coopctrl keys --robots {n_robots}"
+                )
             for i, folder in enumerate(folders[1:]):  # bad keys: before anything starts
                 member = TeamKeys.read(folder, args.team)
                 if keys.user(i) not in member.passwords:
@@ -477,20 +531,21 @@ def _cmd_team_processes(args) -> int:
                         f" {keys.user(i)}'s"
                     )
             _team_endpoint(args, keys, args.listen)  # certificates naming the host, with TLS
-            # the follower's process is handed its offline constants only, not the leader's path
+            # a follower's process is handed its offline constants only, not the leader's path
             follower = private / "follower.toml"
-            _io.write_text(follower, config_toml(follower_constants(cfg)))
+            _io.write_text(follower, follower_text)
             env = {**os.environ, _PARENT_ENV: str(os.getpid())}  # they end with this process
             server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
                                        "--quiet", "--mode", args.mode, "--delay", str(args.delay),
                                        "--jitter", str(args.jitter), "--listen", args.listen,
                                        "--slowdown", str(args.slowdown),
-                                       "--keys", str(folders[0]), *common, *full],
+                                       "--keys", str(folders[0]), *common, *server_settings],
                                       stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
             procs.append(server)
             # each robot's lines kept aside: the one that tells what happened is printed
-            said = [private / f"robot{i}.stderr" for i in range(2)]
-            for i, settings in enumerate((full, ["--config", str(follower)])):
+            said = [private / f"robot{i}.stderr" for i in range(n_robots)]
+            robots = [leader] + [[follower_option, str(follower)]] * (n_robots - 1)
+            for i, settings in enumerate(robots):
                 argv = [*me, "run-robot", "--index", str(i), "--quiet", "--delay", str(designed),
                         "--connect", args.listen, "--keys", str(folders[1 + i])]  # fmt: skip
                 with open(said[i], "w") as err:
@@ -665,6 +720,7 @@ def _cmd_design(args) -> int:
 def _build_parser() -> argparse.ArgumentParser:
     from .config import describe_config
     from .scenarios.paper1d import Paper1DConfig
+    from .scenarios.processes import PROCESS_SCENARIOS
 
     parser = _Parser(
         prog="coopctrl",
@@ -881,7 +937,11 @@ def _build_parser() -> argparse.ArgumentParser:
         p.add_argument("--delay", type=int, default=1,
                        help="the readings' age in steps (1 to 20, with --jitter)")  # fmt: skip
         p.add_argument("--duration", type=float, default=None, help="simulated seconds")
-        p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
+        p.add_argument("--config", type=Path, default=None,
+                       help="youbots-3d: flat TOML file of settings")  # fmt: skip
+        p.add_argument("--team-file", type=Path, default=None,
+                       help="the team-file scenario's team file (coopctrl simulate --help"
+                       " lists its keys); a follower's process gets it without [path]")  # fmt: skip
         p.add_argument("--quiet", action="store_true", help="print nothing on success")
         if with_out:
             p.add_argument("--out", required=True, type=str, help="output folder")
@@ -897,9 +957,10 @@ def _build_parser() -> argparse.ArgumentParser:
             description=f"{what.capitalize()}: every robot's controller in its own process, "
             "talking only to its own robot's keys (coopctrl/<team>/robot/<i>/state and "
             "/torque) over Eclipse Zenoh on 127.0.0.1; the results as youbots-3d writes them "
-            "(one run). Needs the processes extra.",
+            "(one run), or for team-file (--team-file FILE, any number of robots) as "
+            "coopctrl simulate --team writes them. Needs the processes extra.",
         )
-        p.add_argument("scenario", choices=("youbots-3d",), help="the scenario")
+        p.add_argument("scenario", choices=PROCESS_SCENARIOS, help="the scenario")
         p.add_argument("--mode", choices=("lockstep", "real-time"), default="lockstep",
                        help="lockstep (deterministic) or real-time (1 kHz wall clock)")  # fmt: skip
         p.add_argument("--slowdown", type=float, default=1.0,
@@ -925,9 +986,15 @@ def _build_parser() -> argparse.ArgumentParser:
         "run-robot",
         help="one robot's process: its controller, its own keys only",
         description="Build robot --index's controller from the offline constants of youbots-3d "
-        "and serve it to the plant server at 127.0.0.1:--port until the server stops it.",
+        "(or of --team-file's team) and serve it to the plant server at 127.0.0.1:--port until "
+        "the server stops it.",
     )
-    p.add_argument("--index", type=int, required=True, help="the robot: 0 leader, 1 follower")
+    p.add_argument(
+        "--index",
+        type=int,
+        required=True,
+        help="the robot: 0 the leader, 1 (and on, in a team file) a follower",
+    )
     p.add_argument("--idle-timeout", type=float, default=60.0,
                    help="seconds without a sample from the server before giving up")  # fmt: skip
     process_options(p, with_out=False)
@@ -954,6 +1021,8 @@ def _build_parser() -> argparse.ArgumentParser:
         " makes fresh keys for each run unless given some.",
     )
     p.add_argument("--team", default="team0", help="the team's name ([A-Za-z0-9_-]+)")
+    p.add_argument("--robots", type=int, default=2,
+                   help="how many robot processes (default 2; a team file's robots)")  # fmt: skip
     p.add_argument("--host", nargs="+", default=["localhost", "127.0.0.1"],
                    help="the names or addresses the server listens on, for its certificate"
                    " (default localhost 127.0.0.1)")  # fmt: skip

@@ -24,7 +24,7 @@ else:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "option", "positive", "load_config", "read_config_file", "describe_config", "config_toml",
-    "check_run_size",
+    "tables_toml", "check_run_size",
 ]  # fmt: skip
 
 T = TypeVar("T")
@@ -173,6 +173,39 @@ def config_toml(values: Mapping[str, Any]) -> str:
         return json.dumps(str(v))  # a TOML basic string
 
     return "".join(f"{k} = {text(v)}\n" for k, v in values.items())
+
+
+def tables_toml(values: Mapping[str, Any]) -> str:
+    """TOML of ``values``, a mapping of tables (``[name]``) and arrays of tables (``[[name]]``,
+    a list of mappings) holding numbers, booleans, strings, lists and inline tables: what
+    :func:`read_config_file` reads back to the same values (a team file's)."""
+    import json
+    import re
+
+    def key(k: str) -> str:  # bare where TOML allows it, else quoted
+        return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
+
+    def text(v) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            return repr(v)
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(text(x) for x in v) + "]"
+        if isinstance(v, Mapping):
+            return "{ " + ", ".join(f"{key(k)} = {text(x)}" for k, x in v.items()) + " }"
+        return json.dumps(str(v))  # a TOML basic string
+
+    def table(header: str, body: Mapping[str, Any]) -> str:
+        return header + "\n" + "".join(f"{key(k)} = {text(x)}\n" for k, x in body.items())
+
+    out = []
+    for name, body in values.items():
+        if isinstance(body, list):
+            out += [table(f"[[{key(name)}]]", item) for item in body]
+        else:
+            out.append(table(f"[{key(name)}]", body))
+    return "\n".join(out)
 
 
 def describe_config(cls: type, defaults: Mapping[str, Any] | None = None) -> str:

@@ -144,6 +144,65 @@ def test_lockstep_processes_reproduce_the_in_process_run(tmp_path):
     assert remote["sensing"]["loop_gain"] == pytest.approx(local["sensing"]["loop_gain"])
 
 
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+@pytest.mark.parametrize(
+    "name", ("two_arms_on_a_table.toml", "mixed_team.toml", "three_arms_around_a_box.toml")
+)
+def test_a_team_file_runs_as_processes_bit_equal_to_the_in_process_run(name, tmp_path):
+    """Each example team file as one process per robot (three and four processes), lockstep:
+    every metric of the in-process run (``simulate --team``) to the bit, the processes' own
+    figures beside them, each robot's filter as its process reports it."""
+    from coopctrl.cli import main
+
+    team = EXAMPLES / name
+    out = tmp_path / "tp"
+    proc = subprocess.run(
+        [*ME, "team-processes", "team-file", "--team-file", str(team), "--duration", "3",
+         "--out", str(out), "--port", str(_free_port()), "--quiet"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert main(["simulate", "--team", str(team), "--duration", "3", "--out",
+                 str(tmp_path / "local"), "--quiet"]) == 0  # fmt: skip
+    remote = json.loads((out / "metrics.json").read_text())
+    local = json.loads((tmp_path / "local" / "metrics.json").read_text())
+    timing = {"wall_time_s", "realtime_factor"}
+    assert set(remote) - set(local) == {"processes", "sensing"}
+    assert {k: v for k, v in remote.items() if k in set(local) - timing} == {
+        k: v for k, v in local.items() if k not in timing
+    }
+    n = len(local["robots"])
+    assert (
+        remote["processes"]["mode"] == "lockstep" and remote["processes"]["held_steps"] == [0] * n
+    )
+    assert len(remote["sensing"]["filter_alpha"]) == n
+    assert all(0 < a < 1 for a in remote["sensing"]["filter_alpha"])
+
+
+def test_keys_for_fewer_robots_than_the_team_file_has_are_refused_in_one_line(tmp_path):
+    """``coopctrl keys --robots N`` makes one folder per robot; a team of three given the keys
+    of two exits 2 before anything starts, saying how to make the right ones."""
+    for n in (2, 3):
+        keys = subprocess.run([*ME, "keys", "--robots", str(n), "--out", str(tmp_path / f"k{n}"),
+                               "--quiet"], capture_output=True, text=True)  # fmt: skip
+        assert keys.returncode == 0, keys.stderr
+        folders = {p.name for p in (tmp_path / f"k{n}").iterdir()}
+        assert folders == {"server", *(f"robot{i}" for i in range(n))}
+    proc = subprocess.run(
+        [*ME, "team-processes", "team-file", "--team-file",
+         str(EXAMPLES / "three_arms_around_a_box.toml"), "--keys", str(tmp_path / "k2"),
+         "--out", str(tmp_path / "tp"), "--port", str(_free_port())],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "--keys: they are for 2 robots, the team has 3" in (
+        proc.stderr
+    )
+    assert "coopctrl keys --robots 3" in proc.stderr and not (tmp_path / "tp").exists()
+
+
 def test_each_robot_subscribes_to_its_own_state_only(tmp_path):
     """Seen from a third Zenoh session: every key each robot process subscribes to (the
     server's routing table lists every subscription declared to it, with the sessions that

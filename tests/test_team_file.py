@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 from coopctrl.cli import main
+from coopctrl.errors import ConfigurationError
 from coopctrl.scenarios.team_file import TEAM_FILE_KEYS, describe_team_file, read_team_file
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-TEAMS = ("two_arms_on_a_table.toml", "mixed_team.toml")
+TEAMS = ("two_arms_on_a_table.toml", "mixed_team.toml", "three_arms_around_a_box.toml")
 
 
 @pytest.mark.parametrize("name", TEAMS)
@@ -214,3 +215,49 @@ def test_a_fixed_arm_holds_its_posture_in_the_compiled_step_and_a_base_stands_at
     assert np.linalg.norm(plant.object_pose().translation - team_file.start.translation) > 0.01
     assert believed[1].has_planar_base  # the panda's base reference moves with the box
     assert not np.array_equal(controllers[1].null_space._q_ref[:3], q_panda[:3])
+
+
+def test_a_follower_is_handed_its_offline_constants_without_the_path(tmp_path, capsys):
+    """What a follower's process is given (:meth:`TeamFile.constants_values`): the file without
+    [path] or run.duration, URDFs as absolute paths; read back (``follower=True``) it presents
+    the same settings at the handshake and builds the same controller; a file with the path is
+    refused to a follower's process, and a bad index, --config or --duration in one line."""
+    from coopctrl.config import tables_toml
+
+    team = read_team_file(EXAMPLES / "mixed_team.toml")
+    leader, follower = team.settings(0), team.settings(1)
+    assert any(k.startswith("path.") for k in leader)
+    assert not any(k.startswith("path.") for k in follower) and "run.duration" not in follower
+    assert {k: v for k, v in leader.items() if not k.startswith("path.")} == follower
+    handed = tmp_path / "follower.toml"
+    handed.write_text(tables_toml(team.constants_values(1)))
+    given = read_team_file(handed, follower=True)
+    assert given.trajectory is None and given.settings(1) == follower
+    believed, constants, q_start = given.offline_constants()
+    ours = team.offline_constants()
+    for a, b in zip(q_start, ours[2]):
+        assert np.array_equal(a, b)
+    for a, b in zip(constants.task_inertias, ours[1].task_inertias):
+        assert np.array_equal(a, b)
+    assert type(given.controller(1, believed[1], constants)).__name__ == "FollowerController"
+    with pytest.raises(ConfigurationError, match="path: the leader's controller needs the path"):
+        given.controller(0, believed[0], constants)
+    cases = {
+        ("--index", "1", "--team-file", str(EXAMPLES / "mixed_team.toml")): "path: a follower",
+        ("--index", "2", "--team-file", str(handed)): "--index: the team file's robots are 0 to 1",
+        ("--index", "1", "--team-file", str(handed), "--duration", "2"): "--duration: a follower",
+        ("--index", "0", "--team-file", str(EXAMPLES / "mixed_team.toml"), "--config",
+         str(handed)): "--config: a team file's team",
+    }  # fmt: skip
+    for argv, said in cases.items():
+        code = main(["run-robot", *argv, "--keys", str(tmp_path), "--quiet"])
+        err = capsys.readouterr().err
+        assert code == 2 and said in err and err.count("\n") == 1, (argv, err)
+    out = str(tmp_path / "out")
+    for argv, said in {
+        ("team-file",): "--team-file: required by the team-file scenario",
+        ("youbots-3d", "--team-file", str(handed)): "--team-file: for the team-file scenario",
+    }.items():
+        code = main(["team-processes", *argv, "--out", out, "--quiet"])
+        err = capsys.readouterr().err
+        assert code == 2 and said in err and err.count("\n") == 1, (argv, err)

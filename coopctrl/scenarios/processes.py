@@ -54,6 +54,7 @@ __all__ = [
     "MODES",
     "MAX_SLOWDOWN",
     "MAX_DELAY",
+    "MAX_ROBOTS",
     "REAL_TIME_EXTRA_DELAY",
     "robot_delay",
     "check_slowdown",
@@ -78,8 +79,8 @@ __all__ = [
     "run_robot",
 ]
 
-#: The scenarios that run as processes.
-PROCESS_SCENARIOS = ("youbots-3d",)
+#: The scenarios that run as processes (``team-file``: a team file's team).
+PROCESS_SCENARIOS = ("youbots-3d", "team-file")
 #: The timing modes of the plant server.
 MODES = ("lockstep", "real-time")
 _STOP = -1.0  # a state message whose step is this ends a robot process
@@ -91,6 +92,9 @@ _SERVER = "server"  # the server's user name and the last byte of its Zenoh id (
 #: The largest readings' age a process team takes, ``--delay`` + ``--jitter`` [steps] (the
 #: sampled loop's edge is below 1 from 4 steps on: the bound is for the memory and the design).
 MAX_DELAY = 20
+#: The most robots a team of processes has (a robot's Zenoh id ends in its index, one byte
+#: below the server's ``ff``).
+MAX_ROBOTS = 254
 #: The largest server port (the robot processes listen on none: they connect to the server).
 MAX_PORT = 65535
 #: Real time: a robot whose fresh torque has not come for this long [s] (3 periods at 1 kHz)
@@ -311,6 +315,8 @@ class TeamKeys:
     def generate(cls, team: str, n_robots: int = 2, tls_hosts=None) -> TeamKeys:
         """Fresh random credentials for the server and ``n_robots`` robots; with
         ``tls_hosts`` (the names or addresses the server listens on) TLS certificates too."""
+        if not 1 <= n_robots <= MAX_ROBOTS:
+            raise ConfigurationError(f"n_robots: 1 to {MAX_ROBOTS}, got {n_robots!r}")
         users = [_SERVER] + [f"robot{i}" for i in range(n_robots)]
         # a Zenoh id is a hex number: no leading zero
         prefix = secrets.choice("123456789abcdef") + secrets.token_hex(8)[1:]
@@ -855,14 +861,99 @@ class _WallClock:
         return max(self.silence(i) for i in range(self.n_robots))
 
 
+class _Youbots3DTeam:
+    """The youbots-3d run ``exact`` as a process team: what the server and each robot's
+    process build from a :class:`~coopctrl.scenarios.youbots3d.Youbots3DConfig`."""
+
+    n_robots = 2
+
+    def __init__(self, cfg) -> None:
+        self.cfg = cfg
+        self.dt, self.duration, self.log_every = cfg.dt, cfg.duration, cfg.log_every
+
+    def setup(self):
+        """The plant at the start and its wrist sensors."""
+        from .youbots3d import build
+
+        setup = build(self.cfg, "exact")
+        self._trajectory = setup.trajectory
+        return setup.plant, setup.sensors
+
+    def settings(self, index: int) -> dict:
+        from .youbots3d import controller_settings
+
+        return controller_settings(self.cfg, index)
+
+    def controller(self, index: int, delay: int):
+        from .youbots3d import build_controller
+
+        return build_controller(self.cfg, "exact", index, delay=delay)
+
+    def result(self, log, plant, sensing: dict, processes: dict, wall_time_s: float):
+        """The study written as ``coopctrl youbots-3d`` writes one run."""
+        from .youbots3d import Youbots3DRun, Youbots3DStudy, _metrics
+
+        run = Youbots3DRun("exact", log, plant, self._trajectory, {})
+        run.metrics = _metrics(self.cfg, run, "sampled")
+        run.metrics["sensing"].update(sensing)
+        run.metrics["processes"] = processes
+        return Youbots3DStudy(self.cfg, {"exact": run}, wall_time_s)
+
+
+class _FileTeam:
+    """A team file's team as a process team (:class:`~coopctrl.scenarios.team_file.TeamFile`;
+    a follower's process reads the follower's file, its offline constants only)."""
+
+    log_every = 1
+
+    def __init__(self, team_file) -> None:
+        if team_file.run["sensing"] != "sampled":
+            raise ConfigurationError(
+                f"{team_file.path.name}: run.sensing: a process team's readings are sampled"
+                f" ('ideal' solves the loop in one process), got {team_file.run['sensing']!r}"
+            )
+        self.team_file = team_file
+        self.n_robots = len(team_file.robots)
+        self.dt, self.duration = team_file.run["dt"], team_file.run["duration"]
+
+    def setup(self):
+        plant, _, _ = self.team_file.setup()
+        return plant, None
+
+    def settings(self, index: int) -> dict:
+        return self.team_file.settings(index)
+
+    def controller(self, index: int, delay: int):
+        believed, team, _ = self.team_file.offline_constants()
+        return self.team_file.controller(index, believed[index], team, delay)
+
+    def result(self, log, plant, sensing: dict, processes: dict, wall_time_s: float):
+        """The run written as ``coopctrl simulate --team`` writes it."""
+        from .team_file import team_run
+
+        run = team_run(self.team_file, plant, log, self.duration, wall_time_s)
+        run.metrics["sensing"] = sensing
+        run.metrics["processes"] = processes
+        return run
+
+
+def _process_team(cfg):
+    """The process team of a scenario's settings, or of a team file."""
+    from .team_file import TeamFile
+
+    return _FileTeam(cfg) if isinstance(cfg, TeamFile) else _Youbots3DTeam(cfg)
+
+
 def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
                 robots_timeout: float = 60.0, step_timeout: float = 5.0, delay: int = 1,
                 mode: str = "lockstep", jitter: int = 0, slowdown: float = 1.0):  # fmt: skip
-    """Run the exact two-youBot run with the controllers in robot processes and
-    write its results into ``out_dir`` (as ``coopctrl youbots-3d`` does, one run).
+    """Run a team with the controllers in robot processes: the exact two-youBot run (as
+    ``coopctrl youbots-3d`` writes one run) or a team file's team (as ``coopctrl simulate
+    --team`` writes it).
 
     Args:
-        cfg: the scenario's settings (:class:`~coopctrl.scenarios.youbots3d.Youbots3DConfig`).
+        cfg: the scenario's settings (:class:`~coopctrl.scenarios.youbots3d.Youbots3DConfig`),
+            or a team file (:class:`~coopctrl.scenarios.team_file.TeamFile`).
         team: the team's name in the keys.
         listen: the server's endpoint, ``tcp/127.0.0.1:<port>``.
         out_dir: where the results go.
@@ -879,19 +970,20 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
             do not fit in a period. The hold and the watchdog count simulated time.
 
     Returns:
-        The study (one run, ``exact``).
+        The study (one run, ``exact``), or the team file's
+        :class:`~coopctrl.scenarios.teams.TeamRun`.
 
     Raises:
         RobotLostError: a robot process did not come up or stopped answering.
     """
     from ..sim.runner import run_closed_chain
-    from .youbots3d import Youbots3DRun, Youbots3DStudy, _metrics, build
 
     if mode not in MODES:
         raise ConfigurationError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     check_slowdown(slowdown, mode)
     zenoh = _zenoh()
-    setup = build(cfg, "exact")
+    served = _process_team(cfg)
+    plant, sensors = served.setup()
     try:
         session = zenoh.open(zenoh_config(keys, None, listen=[listen]))
     except Exception as exc:  # zenoh raises its own ZError
@@ -904,11 +996,11 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         if list(session.liveliness().get(f"coopctrl/{team}/server")):
             raise ConfigurationError(f"--team: a plant server for team {team!r} already runs")
         token = session.liveliness().declare_token(f"coopctrl/{team}/server")
-        n = len(setup.plant.robots)
-        clock = _WallClock(cfg.dt, n, slowdown) if mode == "real-time" else None
-        hold = _TickHold(setup.plant)
+        n = len(plant.robots)
+        clock = _WallClock(served.dt, n, slowdown) if mode == "real-time" else None
+        hold = _TickHold(plant)
         remotes = [RemoteController(session, team, i, r.nv, step_timeout, clock, hold)
-                   for i, r in enumerate(setup.plant.robots)]  # fmt: skip
+                   for i, r in enumerate(plant.robots)]  # fmt: skip
         # each robot is the session that shook hands for it: the loss of that session's
         # transport stops the run at once, whatever tokens other sessions with its keys hold
         bound: dict[str, int] = {}
@@ -923,7 +1015,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
 
         transports = session.info.declare_transport_events_listener(on_transport)
         _wait_for_robots(session, team, len(remotes), robots_timeout)
-        zids = _handshake(session, team, cfg, robot_delay(delay, jitter, mode))
+        zids = _handshake(session, team, served, robot_delay(delay, jitter, mode))
         bound.update({zid: i for i, zid in enumerate(zids)})
         for zid in closed & set(bound):  # gone between its answer and the binding
             remotes[bound[zid]].left()
@@ -938,13 +1030,13 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         start = time.perf_counter()
         try:
             log = run_closed_chain(
-                setup.plant,
+                plant,
                 remotes,
-                cfg.duration,
-                setup.sensors,
+                served.duration,
+                sensors,
                 delays=[delay] * len(remotes),
                 jitter=jitter,
-                record_every=cfg.log_every,
+                record_every=served.log_every,
             )
         except CoopCtrlError as exc:
             partial = getattr(exc, "partial_log", None)
@@ -952,14 +1044,11 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
                 path = _save_partial_log(Path(out_dir), partial)
                 exc.args = (f"{exc}; the log so far is in {path}",)
             raise
-        run = Youbots3DRun("exact", log, setup.plant, setup.trajectory, {})
-        run.metrics = _metrics(cfg, run, "sampled")
         # the filters are the robots' own: as they report them
         filters, alphas, gains = _robots_filters(session, team, len(remotes))
-        run.metrics["sensing"].update(filters=filters, filter_alpha=alphas, loop_gain=gains)
         trips = np.concatenate([r.round_trips for r in remotes]) * 1e6
-        steps = max(1, round(cfg.duration / cfg.dt))
-        run.metrics["processes"] = {
+        steps = max(1, round(served.duration / served.dt))
+        processes = {
             "team": team,
             "mode": mode,
             "delay": delay,
@@ -978,7 +1067,8 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         }
         watch.undeclare()
         transports.undeclare()
-        return Youbots3DStudy(cfg, {"exact": run}, time.perf_counter() - start)
+        sensing = {"filters": filters, "filter_alpha": alphas, "loop_gain": gains}
+        return served.result(log, plant, sensing, processes, time.perf_counter() - start)
     except CoopCtrlError as exc:
         failure = exc
         raise
@@ -1003,7 +1093,7 @@ def _save_partial_log(out: Path, log) -> Path:
     return _io.write_bytes(out.with_name(out.name + ".partial.npz"), buffer.getvalue())
 
 
-def _handshake(session, team: str, cfg, robot_delay: int, timeout: float = 10.0) -> list[str]:
+def _handshake(session, team: str, served, robot_delay: int, timeout: float = 10.0) -> list[str]:
     """Before the first step: every robot answers with the settings its controller was built
     from and the readings' age it was told; they must be the server's. Returns the Zenoh id
     of the session that answered for each robot (the one the run binds it to).
@@ -1013,13 +1103,11 @@ def _handshake(session, team: str, cfg, robot_delay: int, timeout: float = 10.0)
             setting that differs. RobotLostError: a robot that does not answer.
         ProtocolError: more than one session answered for a robot (its keys are held twice).
     """
-    from .youbots3d import controller_settings
-
     zenoh = _zenoh()
     zids = []
-    for i in range(2):
+    for i in range(served.n_robots):
         # as the robot's JSON answer carries them (a tuple arrives as a list)
-        expected = json.loads(json.dumps({**controller_settings(cfg, i), "delay": robot_delay}))
+        expected = json.loads(json.dumps({**served.settings(i), "delay": robot_delay}))
         # every answer (Zenoh's default consolidation keeps one per key: a second responder
         # would merge into the first)
         replies = [r for r in session.get(settings_key(team, i), timeout=timeout,
@@ -1159,10 +1247,9 @@ def run_robot(
         RobotLostError: no sample from the server for ``idle_timeout`` seconds (it is not
             there, or it died).
     """
-    from .youbots3d import build_controller, controller_settings
-
     zenoh = _zenoh()
-    controller = build_controller(cfg, "exact", index, delay=delay)
+    served = _process_team(cfg)
+    controller = served.controller(index, delay)
     nq, nv = controller.robot.nq, controller.robot.nv
     session = _connect(zenoh, zenoh_config(keys, index, connect=[connect]), connect, index,
                        idle_timeout)  # fmt: skip
@@ -1240,7 +1327,7 @@ def run_robot(
         reply[-1] = float(controller.faults.safe_mode)
         return reply.tobytes()
 
-    settings = {**controller_settings(cfg, index), "delay": delay}
+    settings = {**served.settings(index), "delay": delay}
 
     def on_settings(query) -> None:  # the handshake, and after the run its filter
         flt = controller.wrench_filter

@@ -53,7 +53,9 @@ __all__ = [
     "RobotEntry",
     "TeamFile",
     "read_team_file",
+    "REQUIRED_TABLES",
     "run_team_file",
+    "team_run",
     "describe_team_file",
 ]
 
@@ -125,6 +127,8 @@ TEAM_FILE_KEYS = {
 }
 #: The keys a table must have.
 REQUIRED_KEYS = {"object": ("mass",), "path": ("waypoints",), "robot": ("name", "grasp")}
+#: The tables a team file must have.
+REQUIRED_TABLES = ("object", "path", "robot")
 _POSE_KEYS = ("position", "rpy")
 
 
@@ -218,7 +222,7 @@ class TeamFile:
     robots: tuple
     object: RigidObject
     start: pin.SE3
-    trajectory: MinimumJerkSE3
+    trajectory: MinimumJerkSE3 | None  # None in a follower's file
     D: np.ndarray
     K: np.ndarray
     c: np.ndarray
@@ -226,27 +230,26 @@ class TeamFile:
     run: dict
     values: dict  # the file as read
 
-    def setup(self, plant: str = "pinocchio"):
-        """The plant at the start (every robot holding the object at ``start``, at rest), the
-        models the controllers believe, and the offline constants.
+    def offline_constants(self):
+        """What every robot's computer computes from the file alone before the task (no plant,
+        no message): the models the robots believe, their start configurations (each holding
+        the object at ``start``: :func:`~coopctrl.ik.solve_grasp_ik`, a holonomic base standing
+        at its ``base_start``) and the offline constants, each robot's task inertia at its
+        start among them (:func:`~coopctrl.controllers.grasp_frame_inertia`).
 
         Returns:
-            ``(plant, believed, team)``.
+            ``(believed, team, q_start)``.
 
         Raises:
-            ConfigurationError: an unreachable grasp, a start a robot cannot hold, two bases
-                that overlap (naming the robots).
+            ConfigurationError: an unreachable grasp, naming the robot.
         """
         where = _Where(self.path)
-        plant_robots = [r.build() for r in self.robots]
         believed = [r.build() for r in self.robots]
-        grasps = [r.grasp for r in self.robots]
-        sim = make_plant(plant, plant_robots, self.object, grasps, self.run["dt"])
-        guesses = []
+        q_start = []
         for entry, robot in zip(self.robots, believed):
             held = (0, 1, 2) if entry.base_start is not None else ()  # the base stands there
             try:
-                guesses.append(
+                q_start.append(
                     solve_grasp_ik(
                         robot, self.start * entry.grasp, entry.start_guess(robot), held=held
                     )
@@ -256,44 +259,123 @@ class TeamFile:
                 raise where.error(
                     f"robot '{entry.name}'.grasp", f"not reached{stand}: {exc}"
                 ) from None
-        sim.initial_state(self.start, guesses, shares=self.c)
+        inertias = [grasp_frame_inertia(m, q) for m, q in zip(believed, q_start)]
+        grasps = [r.grasp for r in self.robots]
+        team = TeamConstants(
+            self.object, grasps, D=self.D, K=self.K, c=self.c, task_inertias=inertias
+        )
+        return believed, team, q_start
+
+    def setup(self, plant: str = "pinocchio"):
+        """The plant at the start (every robot holding the object at ``start``, at rest), the
+        models the controllers believe, and the offline constants (:meth:`offline_constants`).
+
+        Returns:
+            ``(plant, believed, team)``.
+
+        Raises:
+            ConfigurationError: an unreachable grasp, a start a robot cannot hold, two bases
+                that overlap (naming the robots).
+        """
+        where = _Where(self.path)
+        believed, team, q_start = self.offline_constants()
+        plant_robots = [r.build() for r in self.robots]
+        grasps = [r.grasp for r in self.robots]
+        sim = make_plant(plant, plant_robots, self.object, grasps, self.run["dt"])
+        sim.initial_state(self.start, q_start, shares=self.c)  # the plant's IK starts there
         try:
             sim.check_hold_efforts()
         except CoopCtrlError as exc:
             raise where.error("object.start", f"{exc}") from None
         _check_footprints(where, self.robots, believed, sim)
-        inertias = [grasp_frame_inertia(m, sim.robot_state(i)[0]) for i, m in enumerate(believed)]
-        team = TeamConstants(
-            self.object, grasps, D=self.D, K=self.K, c=self.c, task_inertias=inertias
-        )
         return sim, believed, team
 
-    def controllers(self, believed, team) -> list:
-        """The leader's and the followers' controllers, each built from the offline constants
-        and its own model only."""
+    def controller(self, index: int, believed: MobileManipulator, team, delay: int = 1):
+        """Robot ``index``'s controller (the leader's for 0, else a follower's), built from the
+        offline constants and its own model only.
+
+        Args:
+            index: the robot (``robots[index]``). believed: its model. team: the offline
+                constants (:meth:`offline_constants`). delay: its readings' age in samples
+                (sampled sensing; a process team's robots are told theirs).
+
+        Raises:
+            ConfigurationError: the leader's controller from a follower's file (no path).
+        """
         est, n = self.estimator, len(self.robots)
-        rho_inf = [est["rho_inf"][0]] * 3 + [est["rho_inf"][1]] * 3
-        perf = ExponentialPerformance(est["rho0"], rho_inf, est["s"])
         options = {"period": self.run["dt"]}
         if self.run["sensing"] == "ideal":
             options["sensing"] = "instantaneous"
         else:
-            options["filter_margin"] = est["filter_margin"]
-        out = [
-            LeaderController(
-                believed[0], team, 0, self.trajectory, ObjectFollowingPosture(), **options
-            )
-        ]
-        for i in range(1, n):
-            estimator = PrescribedPerformanceEstimator(
-                perf, est["k"], c=float(self.c[i]), n_robots=n
-            )
-            out.append(
-                FollowerController(
-                    believed[i], team, i, estimator, ObjectFollowingPosture(), **options
+            options.update(filter_margin=est["filter_margin"], delay=delay)
+        if index == 0:
+            if self.trajectory is None:
+                raise _Where(self.path).error(
+                    "path", "the leader's controller needs the path (a follower's file has none)"
                 )
+            return LeaderController(
+                believed, team, 0, self.trajectory, ObjectFollowingPosture(), **options
             )
+        rho_inf = [est["rho_inf"][0]] * 3 + [est["rho_inf"][1]] * 3
+        perf = ExponentialPerformance(est["rho0"], rho_inf, est["s"])
+        estimator = PrescribedPerformanceEstimator(
+            perf, est["k"], c=float(self.c[index]), n_robots=n
+        )
+        return FollowerController(
+            believed, team, index, estimator, ObjectFollowingPosture(), **options
+        )
+
+    def controllers(self, believed, team) -> list:
+        """The leader's and the followers' controllers (:meth:`controller`), each built from
+        the offline constants and its own model only."""
+        return [self.controller(i, m, team) for i, m in enumerate(believed)]
+
+    def constants_values(self, index: int) -> dict:
+        """What robot ``index``'s controller is built from, as the file's values: a follower's
+        offline constants (the file without ``[path]`` or ``run.duration``: no follower is told
+        the leader's path), the leader's with ``[path]``; the URDFs and ``package_dirs`` as
+        absolute paths (what a follower's process is handed, :func:`read_team_file` with
+        ``follower=True`` reads it back)."""
+        folder = self.path.resolve().parent
+        out = {}
+        for table, body in self.values.items():
+            if table == "path" and index != 0:
+                continue
+            if table == "run":
+                body = {k: v for k, v in body.items() if k != "duration"}
+            if table == "robot":
+                body = [_absolute(folder, entry) for entry in body]
+            out[table] = body
         return out
+
+    def settings(self, index: int) -> dict:
+        """:meth:`constants_values` flat, a key a value (``"robot[1].grasp.rpy"``): what a
+        robot's process presents to the plant server before the first step."""
+        return dict(_flat(self.constants_values(index)))
+
+
+def _absolute(folder: Path, entry) -> dict:
+    """A ``[[robot]]`` table with its ``urdf`` and ``package_dirs`` made absolute."""
+    if not isinstance(entry, dict):
+        return entry
+    entry = dict(entry)
+    if isinstance(entry.get("urdf"), str):
+        entry["urdf"] = str((folder / entry["urdf"]).resolve())
+    if isinstance(entry.get("package_dirs"), list):
+        entry["package_dirs"] = [str((folder / d).resolve()) for d in entry["package_dirs"]]
+    return entry
+
+
+def _flat(value, key: str = ""):
+    """``(dotted key, value)`` pairs of nested tables and arrays of tables."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            yield from _flat(v, f"{key}.{k}" if key else k)
+    elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+        for i, v in enumerate(value):
+            yield from _flat(v, f"{key}[{i}]")
+    else:
+        yield key, value
 
 
 #: A shipped robot's base footprint (length, width) [m]: the youBot's platform (its datasheet),
@@ -422,8 +504,32 @@ def _robot_entry(where: _Where, value, i: int, folder: Path) -> RobotEntry:
     return entry
 
 
-def read_team_file(path) -> TeamFile:
+def _path(where: _Where, value, start: pin.SE3) -> MinimumJerkSE3:
+    """The leader's path of a ``[path]`` table, from ``start``."""
+    path_table = where.table(value, "path", TEAM_FILE_KEYS["path"], REQUIRED_KEYS["path"])
+    hold = where.number(path_table.get("hold", 1.0), "path.hold")
+    if hold < 0:
+        raise where.error("path.hold", f">= 0 expected, got {hold!r}")
+    waypoints, durations = [start], []
+    points = path_table["waypoints"]
+    if not isinstance(points, list) or not points:
+        raise where.error("path.waypoints", "a list of at least one waypoint expected")
+    for k, point in enumerate(points):
+        label = f"path.waypoints[{k}]"
+        where.table(point, label, (*_POSE_KEYS, "duration"), ("duration",))
+        durations.append(where.number(point["duration"], f"{label}.duration", positive=True))
+        waypoints.append(where.pose({p: point[p] for p in _POSE_KEYS if p in point}, label))
+    return MinimumJerkSE3(waypoints, durations, hold)
+
+
+def read_team_file(path, *, follower: bool = False) -> TeamFile:
     """Read and check a team file (module docstring; keys in :data:`TEAM_FILE_KEYS`).
+
+    Args:
+        path: the file.
+        follower: a follower's file, its offline constants only
+            (:meth:`TeamFile.constants_values`): no ``[path]`` (it is refused), and the
+            :class:`TeamFile`'s ``trajectory`` is ``None``.
 
     Raises:
         ConfigurationError: one line naming the file, the robot (or table) and the key.
@@ -432,7 +538,11 @@ def read_team_file(path) -> TeamFile:
     where = _Where(file)
     values = read_config_file(file)
     tables = (*TEAM_FILE_KEYS,)
-    where.table(values, "the file", tables, ("object", "path", "robot"))
+    where.table(values, "the file", tables, ("object", "robot") if follower else REQUIRED_TABLES)
+    if follower and "path" in values:
+        raise where.error(
+            "path", "a follower is built from its offline constants only, not the leader's path"
+        )
     run = {k: v[0] for k, v in TEAM_FILE_KEYS["run"].items()}
     run.update(where.table(values.get("run", {}), "run", TEAM_FILE_KEYS["run"]))
     run["duration"] = where.number(run["duration"], "run.duration", positive=True)
@@ -459,20 +569,7 @@ def read_team_file(path) -> TeamFile:
     except CoopCtrlError as exc:  # an inertia that is not positive definite
         raise where.error("object", str(exc)) from None
     start = where.pose(obj.get("start", {}), "object.start")
-    path_table = where.table(values["path"], "path", TEAM_FILE_KEYS["path"], REQUIRED_KEYS["path"])
-    hold = where.number(path_table.get("hold", 1.0), "path.hold")
-    if hold < 0:
-        raise where.error("path.hold", f">= 0 expected, got {hold!r}")
-    waypoints, durations = [start], []
-    points = path_table["waypoints"]
-    if not isinstance(points, list) or not points:
-        raise where.error("path.waypoints", "a list of at least one waypoint expected")
-    for k, point in enumerate(points):
-        label = f"path.waypoints[{k}]"
-        where.table(point, label, (*_POSE_KEYS, "duration"), ("duration",))
-        durations.append(where.number(point["duration"], f"{label}.duration", positive=True))
-        waypoints.append(where.pose({p: point[p] for p in _POSE_KEYS if p in point}, label))
-    trajectory = MinimumJerkSE3(waypoints, durations, hold)
+    trajectory = None if follower else _path(where, values["path"], start)
     gains = {k: v[0] for k, v in TEAM_FILE_KEYS["gains"].items()}
     gains.update(where.table(values.get("gains", {}), "gains", TEAM_FILE_KEYS["gains"]))
     D = where.vector(gains["D"], "gains.D", 6, positive=True)
@@ -515,23 +612,32 @@ def run_team_file(team_file: TeamFile, plant: str = "pinocchio", progress=None, 
     Returns:
         A :class:`~coopctrl.scenarios.teams.TeamRun` (its ``kinds`` are the robots' names).
     """
+    wall = time.perf_counter()
+    if team_file.trajectory is None:
+        raise _Where(team_file.path).error("path", "required (a follower's file has none)")
+    sim, believed, team = team_file.setup(plant)
+    controllers = team_file.controllers(believed, team)
+    seconds = team_file.run["duration"] if duration is None else float(duration)
+    log = run_closed_chain(sim, controllers, seconds, progress=progress)
+    return team_run(team_file, sim, log, seconds, time.perf_counter() - wall)
+
+
+def team_run(team_file: TeamFile, plant, log, duration: float, wall_time_s: float):
+    """A team file's run (:class:`~coopctrl.scenarios.teams.TeamRun`) with its metrics, from
+    the log of its team on ``plant`` (in one process, :func:`run_team_file`, or as robot
+    processes, :func:`~coopctrl.scenarios.processes.serve_plant`)."""
     from ..sim.metrics import run_metrics
     from .teams import TEAM_RUN_METRICS, TeamConfig, TeamRun
 
-    wall = time.perf_counter()
-    sim, believed, team = team_file.setup(plant)
-    controllers = team_file.controllers(believed, team)
-    run, est = team_file.run, team_file.estimator
-    seconds = run["duration"] if duration is None else float(duration)
-    log = run_closed_chain(sim, controllers, seconds, progress=progress)
     m = run_metrics(log, team_file.trajectory, 0)
     names = tuple(r.name for r in team_file.robots)
     for f in m["followers"]:
         i = f["index"]
         f.update(name=names[i], robot=team_file.robots[i].kind, c=float(team_file.c[i]))
         f["sensor_faults"] = log.faults[i]["dropouts"] + log.faults[i]["spikes"]
+    run, est = team_file.run, team_file.estimator
     config = TeamConfig(
-        duration=seconds,
+        duration=duration,
         dt=run["dt"],
         hold=team_file.trajectory.start_time,
         k=est["k"],
@@ -542,7 +648,7 @@ def run_team_file(team_file: TeamFile, plant: str = "pinocchio", progress=None, 
         filter_margin=est["filter_margin"],
         sensing=run["sensing"],
     )
-    out = TeamRun(names, team_file.c, log, sim, team_file.trajectory, 0, {}, config)
+    out = TeamRun(names, team_file.c, log, plant, team_file.trajectory, 0, {}, config)
     shares = out.load_shares_measured()  # over the hold (its first sample without one)
     out.metrics = {
         "team_file": str(team_file.path),
@@ -555,7 +661,7 @@ def run_team_file(team_file: TeamFile, plant: str = "pinocchio", progress=None, 
         "followers": m["followers"],
         "load_share_measured": [float(x) for x in shares],
         **{key: m[key] for key in TEAM_RUN_METRICS},
-        "wall_time_s": time.perf_counter() - wall,
+        "wall_time_s": wall_time_s,
         "config": team_file.values,
     }
     return out
