@@ -713,7 +713,7 @@ def _cmd_design(args) -> int:
     failures = study.failures()
     if failures:
         raise _RunFailedError(f"measured above the certificate: {'; '.join(failures)}")
-    _say(args, f"certificate, config.toml and figure in {args.out}")
+    _say(args, f"certificate, {study.settings_file} and figure in {args.out}")
     return 0
 
 
@@ -894,20 +894,22 @@ def _build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "design",
         help="design a team from a specification: gains, estimator, squeeze, with a certificate",
-        description="Design the team of a scenario (youbots-3d, heterogeneous or team) for a "
+        description="Design the team of a scenario (youbots-3d, heterogeneous, team, or "
+        "team-file: your own team, from the team file the team_file key names) for a "
         "specification (a flat TOML file) and write certificate.json (gains, estimator, the "
         "sampled loop's edge and margin and its lag along the path, the bounds of Theorem 2 "
         "and its corollaries, the predicted peak effort, what is not certified), config.toml "
         "(the scenario's settings with the designed estimator, for the scenario's --config; "
-        "its first lines say the command) and certificate.png into --out. --verify runs the "
-        "designed team on both plants, the path then a still hold of at least verify_hold "
-        "seconds, and writes verify.json, measured beside predicted (exit 1 if a measured value "
-        "exceeds its prediction, or the hold's slowest mode grows or decays slower than "
-        "certified); with model_error, payload_error or delay_max it also runs the scenario "
-        "approach's Monte-Carlo over that set on Dask (N >= ln(1/beta)/ln(1/(1 - eps)) runs "
-        "for risk eps and confidence 1 - beta: 135 for 0.05 and 0.999) and writes "
-        "monte_carlo.json (exit 1 on any violation). A spec that cannot be met is refused "
-        "naming the best achievable value (exit 2).",
+        "its first lines say the command; for team-file, team.toml: the team file with the "
+        "designed [estimator], for coopctrl simulate --team) and certificate.png into --out. "
+        "--verify runs the designed team on both plants, the path then a still hold of at "
+        "least verify_hold seconds, and writes verify.json, measured beside predicted (exit 1 "
+        "if a measured value exceeds its prediction, or the hold's slowest mode grows or "
+        "decays slower than certified); with model_error, payload_error or delay_max it also "
+        "runs the scenario approach's Monte-Carlo over that set on Dask (N >= "
+        "ln(1/beta)/ln(1/(1 - eps)) runs for risk eps and confidence 1 - beta: 135 for 0.05 "
+        "and 0.999) and writes monte_carlo.json (exit 1 on any violation). A spec that cannot "
+        "be met is refused naming the best achievable value (exit 2).",
         epilog="Design keys (required: scenario, dt, tracking_tolerance, convergence_time; "
         "default, meaning):\n" + describe_config(DesignKeys) + "\n\nEvery other key is a "
         "setting of the scenario (coopctrl youbots-3d --help, coopctrl team --help) except the "

@@ -58,6 +58,8 @@ __all__ = [
     "NullSpaceTask",
     "DampedNullSpace",
     "ObjectFollowingPosture",
+    "base_in_object",
+    "posture_reference",
     "SENSING_MODES",
     "CooperativeController",
     "LeaderController",
@@ -219,15 +221,8 @@ class ObjectFollowingPosture(NullSpaceTask):
         if self._q_ref is None:  # the base pose (x, y, yaw) in the object's planar frame
             self._q_ref = np.array(t.q, dtype=float)
             self._v_ref = np.zeros(robot.nv)
-            if robot.has_planar_base:
-                heading = math.atan2(R_o[1, 0], R_o[0, 0])
-                c, s = math.cos(heading), math.sin(heading)
-                dx, dy = t.q[0] - p_o[0], t.q[1] - p_o[1]
-                self._base_in_object = np.array(
-                    [c * dx + s * dy, -s * dx + c * dy, t.q[2] - heading], dtype=float
-                )
-            else:  # no base to move: the posture stays where it was
-                self._base_in_object = np.zeros(0)
+            # no base to move: the posture stays where it was
+            self._base_in_object = base_in_object(robot, t.q, p_o, R_o)
             self._joints = joint_table(robot.model)
             self._error = np.zeros(robot.nv)
         tau_in = np.empty(robot.nv)
@@ -236,6 +231,32 @@ class ObjectFollowingPosture(NullSpaceTask):
             self.kd, self._q_ref, self._v_ref, self._error, tau_in,
         )  # fmt: skip
         return tau_in
+
+
+def base_in_object(robot, q: np.ndarray, p_o: np.ndarray, R_o: np.ndarray) -> np.ndarray:
+    """A planar base's pose (x, y, yaw) at ``q`` in the object's planar frame (its position
+    ``p_o`` and heading from ``R_o``), what :class:`ObjectFollowingPosture` holds; empty
+    (0,) for a robot without a planar base."""
+    if not robot.has_planar_base:
+        return np.zeros(0)
+    heading = math.atan2(R_o[1, 0], R_o[0, 0])
+    c, s = math.cos(heading), math.sin(heading)
+    dx, dy = q[0] - p_o[0], q[1] - p_o[1]
+    return np.array([c * dx + s * dy, -s * dx + c * dy, q[2] - heading], dtype=float)
+
+
+def posture_reference(robot, q_first: np.ndarray, pose_first, pose) -> np.ndarray:
+    """:class:`ObjectFollowingPosture`'s ``q_ref`` when the object is at ``pose`` (an SE(3)),
+    having recorded ``q_first`` with the object at ``pose_first``: the arm at ``q_first``, a
+    planar base carried with the object's planar pose (the compiled posture's arithmetic)."""
+    q_first = np.array(q_first, dtype=float)
+    q_ref = q_first.copy()
+    base = base_in_object(robot, q_first, pose_first.translation, pose_first.rotation)
+    if base.size:
+        kern.planar_base_reference(np.array(pose.translation), np.array(pose.rotation),
+                                   np.zeros(6), q_first, base, q_ref,
+                                   np.zeros(robot.nv))  # fmt: skip
+    return q_ref
 
 
 @dataclass(frozen=True)

@@ -68,6 +68,7 @@ from .controllers import (
     LeaderController,
     ObjectFollowingPosture,
     TeamConstants,
+    posture_reference,
 )
 from .errors import ConfigurationError
 from .estimation import (
@@ -279,12 +280,19 @@ def _sampled_times(trajectory: SE3Trajectory, step: float = 0.05) -> np.ndarray:
 
 def path_configurations(robots, grasps, q_start, trajectory, times) -> list[np.ndarray]:
     """Each robot's configuration (T, nq) along its grasp inverse kinematics on the path at
-    ``times`` [s], each solve started from the one before (``q_start`` at the first)."""
+    ``times`` [s], as the controllers' posture task steers it: each solve starts from (and
+    stays near, in the grasp's null space) the posture's reference there
+    (:func:`~coopctrl.controllers.posture_reference`: a planar base carried with the box, the
+    arm at ``q_start``), or for a robot without a planar base from the solve before."""
     out = []
+    start = trajectory.pose(0.0)
     for robot, grasp, q in zip(robots, grasps, q_start):
         guess, qs = np.asarray(q, dtype=float), []
         for t in times:
-            guess = solve_grasp_ik(robot, trajectory.pose(float(t)) * grasp, guess)
+            pose = trajectory.pose(float(t))
+            if robot.has_planar_base:
+                guess = posture_reference(robot, q, start, pose)
+            guess = solve_grasp_ik(robot, pose * grasp, guess)
             qs.append(guess)
         out.append(np.array(qs))
     return out
@@ -930,8 +938,17 @@ class HoldPoint:
 
 def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:
     """Each hold's closed-loop step as the oracle gives it (``oracle(robots, team, hold,
-    design, spec)``: its ``modes``, slowest first, and its spectral ``radius``) beside the
-    linearised loop's.
+    design, spec)``: a :class:`~coopctrl.sim.oracle.StepJacobian`, its spectral ``radius`` and
+    its modes split into the task loop's and the robots' self-motion's) beside the linearised
+    loop's.
+
+    The linearised loop is the task loop's (the object, the filters, the estimators, the
+    readings in flight); the posture task in each robot's null space is not in it. Its modes,
+    ``s^2 + kd s + kp = 0`` per self-motion direction for the posture's gains (a double root at
+    ``-5``/s for :class:`~coopctrl.controllers.ObjectFollowingPosture`'s; the closed chain
+    splits it, -4.67 and -5.38/s measured on two fixed xArm 7), are the step's own: compared
+    with nothing, certified by the step's radius, reported (``self_motion``). The task loop's
+    slowest mode is compared with the model's.
 
     On a model set's plant the linearised loop leaves out the posture torque a wrong inertia
     leaks into the task space (:data:`UNCERTIFIED`): there the step must decay, and the two
@@ -946,15 +963,20 @@ def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:
     checked = []
     for hold in holds:
         measured = oracle(robots, team, hold, design, spec)
-        if not measured.modes:
-            raise ConfigurationError(f"the oracle saw no mode at t = {hold.t:.2f} s")
-        plant, model = measured.modes[0], hold.model
+        task, posture = measured.split_modes()
+        if not task:
+            raise ConfigurationError(
+                f"the oracle saw no mode of the task loop at t = {hold.t:.2f} s"
+            )
+        plant, model = task[0], hold.model
         label = "nominal" if hold.plant is None else hold.plant.label
         row = {"t": hold.t, "delay": hold.delay, "plant": label,
                "model": {"rate": model.rate, "frequency": model.frequency,
                          "radius": hold.radius},
                "closed_loop_step": {"rate": plant.rate, "frequency": plant.frequency,
                                     "radius": measured.radius},
+               "self_motion": None if not posture else {
+                   "rate": posture[0].rate, "frequency": posture[0].frequency},
                "agree": abs(plant.rate - model.rate) <= ORACLE_TOLERANCE}  # fmt: skip
         where = (f"at t = {hold.t:.2f} s (readings {hold.delay} sample"
                  f"{'s' * (hold.delay > 1)} old, the {label} plant)")  # fmt: skip

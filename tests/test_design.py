@@ -7,6 +7,7 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +18,8 @@ from coopctrl.scenarios.design import read_spec, run_design
 from coopctrl.scenarios.youbots3d import Youbots3DConfig
 
 pytest.importorskip("mujoco")
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
 def _spec(tmp_path, text: str):
@@ -240,6 +243,26 @@ squeeze = 40.0
             " sampled motion under it grows with its references held, as the leader's does): use"
             " K < 3.96e+06",
         ),
+        (
+            'scenario = "team-file"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0",
+            "team_file: required by the team-file scenario",
+        ),
+        (
+            'scenario = "team-file"\nteam_file = "nowhere.toml"\ndt = 0.001\n'
+            "tracking_tolerance = 0.005\nconvergence_time = 3.0",
+            "cannot read",
+        ),
+        (
+            f'scenario = "team-file"\nteam_file = "{EXAMPLES / "mixed_team.toml"}"\n'
+            "dt = 0.001\ntracking_tolerance = 0.005\nconvergence_time = 3.0\nsqueeze = 5.0",
+            "squeeze: a team-file design's settings are in its team file",
+        ),
+        (
+            f'scenario = "youbots-3d"\nteam_file = "{EXAMPLES / "mixed_team.toml"}"\n'
+            "dt = 0.001\ntracking_tolerance = 0.005\nconvergence_time = 3.0",
+            "team_file: only the team-file scenario takes it",
+        ),
     ],
 )
 def test_bad_specs_exit_2_in_one_line(tmp_path, text, message):
@@ -279,17 +302,27 @@ def test_the_command_writes_the_certificate_config_and_figure(tmp_path):
 
 
 def test_a_path_that_nears_a_joint_limit_is_refused_naming_it(tmp_path):
-    """The team scenario's own path lifts the box 5 cm: the Kinova's elbow comes within 0.07 rad
-    of its limit along the grasp IK, which a margin of 0.1 rad refuses (joint, time,
-    distance); a margin of 0.05 rad accepts it and the certificate says how close it came."""
-    text = UNSEEN["team"].replace("lift = 0.0", "lift = 0.05")
-    keys, cfg = read_spec(_spec(tmp_path, text))
-    with pytest.raises(ConfigurationError, match=r"joint limits: robot 2's joint \S*joint_3 "
-                       r"comes 0.0\d+ from its position limit at t = \d"):  # fmt: skip
+    """The mixed team with the panda holding the box's end face from 0.85 m (the example holds
+    it from above): its elbow starts 0.21 rad from its limit and, as the box rises 5 cm, comes
+    within 0.05 rad of it along the grasp IK the posture task steers (the base carried with
+    the box), which a margin of 0.1 rad refuses (joint, time, distance); a margin of 0.04 rad
+    accepts it and the certificate says how close it came."""
+    text = (EXAMPLES / "mixed_team.toml").read_text()
+    text = re.sub(r"base_start = \[0.9,", "base_start = [0.85,", text)
+    text = re.sub(r"\ngrasp = \{ position = \[0.15, 0.0, 0.05\].*\n",
+                  "\ngrasp = { position = [0.2, 0.0, 0.0], rpy = [0.0, 1.5707963, 3.1415927] }\n",
+                  text)  # fmt: skip
+    assert "base_start = [0.85," in text and "[0.2, 0.0, 0.0]" in text
+    (tmp_path / "team.toml").write_text(text)
+    head = 'scenario = "team-file"\nteam_file = "team.toml"\ndt = 0.001\n'
+    spec = head + "tracking_tolerance = 0.01\nconvergence_time = 3.0\n"
+    keys, cfg = read_spec(_spec(tmp_path, spec))
+    with pytest.raises(ConfigurationError, match=r"joint limits: robot 1's joint panda/panda_"
+                       r"joint4 comes 0.0\d+ from its position limit at t = \d"):  # fmt: skip
         run_design(keys, cfg)
-    keys, cfg = read_spec(_spec(tmp_path, text + "joint_margin = 0.05\n"))
+    keys, cfg = read_spec(_spec(tmp_path, spec + "joint_margin = 0.04\n"))
     closest = run_design(keys, cfg).design.certificate["predicted"]["closest_to_joint_limits"]
-    assert 0.05 < min(v for c in closest for v in c if v is not None) < 0.1
+    assert 0.04 < min(v for c in closest for v in c if v is not None) < 0.1
 
 
 def test_a_delay_range_is_certified_at_its_worst_age(tmp_path):
@@ -425,3 +458,75 @@ convergence_time = 3.0
                  .group(1))  # fmt: skip
     study = run_design(dataclasses.replace(keys, tracking_tolerance_orientation=best * 1.02), cfg)
     assert study.design.certificate["spec"]["tracking_tolerance_orientation"] == best * 1.02
+
+
+@pytest.mark.filterwarnings("ignore:follower .* estimation error at its barrier")
+@pytest.mark.parametrize(
+    "name, tolerance", [("two_arms_on_a_table.toml", 0.005), ("mixed_team.toml", 0.01)]
+)
+def test_a_team_file_is_designed_verified_and_its_designed_file_runs(tmp_path, name, tolerance):
+    """``scenario = "team-file"``: the example teams (two fixed xArm 7; an xArm 7 and a panda on
+    its base) designed from their team files, the task loop's slowest mode the closed-loop
+    step's (the posture modes of the null space reported beside it), verified on both plants
+    with no clipped joint, and team.toml the team file with the designed estimator, which
+    ``simulate --team`` runs."""
+    from coopctrl.cli import main
+    from coopctrl.scenarios.team_file import read_team_file
+
+    spec = _spec(tmp_path, f'scenario = "team-file"\nteam_file = "{EXAMPLES / name}"\n'
+                           f"dt = 0.001\ntracking_tolerance = {tolerance}\n"
+                           "convergence_time = 3.0\n")  # fmt: skip
+    out = tmp_path / "design"
+    assert main(["design", "--spec", str(spec), "--out", str(out), "--verify", "--quiet"]) == 0
+    cert = json.loads((out / "certificate.json").read_text())
+    verified = json.loads((out / "verify.json").read_text())
+    assert {p.name for p in out.iterdir()} == {
+        "certificate.json", "team.toml", "certificate.png", "verify.json"
+    }  # fmt: skip
+    assert all(row["agree"] for row in cert["modes"]["oracle"])
+    for row in cert["modes"]["oracle"]:  # the posture's s^2 + kd s + kp: s1 s2/(s1 + s2) = kp/kd
+        assert row["self_motion"] is not None and -6.0 < row["self_motion"]["rate"] < -4.0
+    for rows in verified.values():
+        assert (
+            all(r["within"] for r in rows.values()) and rows["saturated_samples"]["measured"] == 0
+        )
+    designed = read_team_file(out / "team.toml")
+    assert designed.estimator["k"] == cert["estimator"]["k"][0]
+    assert designed.estimator["rho_inf"] == (cert["estimator"]["rho_inf"][0],
+                                             cert["estimator"]["rho_inf"][3])  # fmt: skip
+    original = read_team_file(EXAMPLES / name)
+    assert designed.settings(1).keys() >= {k for k in original.settings(1) if "estimator" not in k}
+    assert main(["simulate", "--team", str(out / "team.toml"), "--duration", "2", "--out",
+                 str(tmp_path / "run"), "--quiet"]) == 0  # fmt: skip
+
+
+def test_the_posture_modes_of_the_null_space_are_the_closed_forms_roots():
+    """On the two fixed xArm 7 at their start, the closed-loop step's modes in the robots'
+    self-motion are the posture task's: each pair of roots of ``s^2 + a kd s + a kp = 0`` (the
+    closed chain scales the gains by ``a``, near 1) has ``s1 s2 / (s1 + s2) = -kp/kd`` whatever
+    ``a``, and the task loop's slowest mode is the linearised loop's."""
+    from coopctrl.controllers import ObjectFollowingPosture
+    from coopctrl.design import DesignSpec, design_team
+    from coopctrl.scenarios.team_file import read_team_file
+    from coopctrl.sim.oracle import closed_chain_oracle
+
+    team_file = read_team_file(EXAMPLES / "two_arms_on_a_table.toml")
+    robots, team, q_start = team_file.offline_constants()
+    seen = []
+
+    def oracle(*args):
+        step = closed_chain_oracle(*args)
+        seen.append((step, args[2].model))
+        return step
+
+    spec = DesignSpec(dt=1e-3, tracking_tolerance=5e-3, convergence_time=3.0)
+    design_team(robots, team, q_start, team_file.trajectory, spec, oracle=oracle)
+    posture = ObjectFollowingPosture()
+    for step, model in seen:
+        task, self_motion = step.split_modes()
+        assert abs(task[0].rate - model.rate) < 1e-3
+        rates = sorted({round(m.rate, 4) for m in self_motion})  # one pair per robot, equal
+        assert len(rates) == 2 and all(m.frequency == 0.0 for m in self_motion)
+        s1, s2 = rates
+        assert s1 * s2 / (s1 + s2) == pytest.approx(-posture.kp / posture.kd, rel=1e-3)
+        assert (s1 + s2) == pytest.approx(-posture.kd, rel=0.02)

@@ -5,7 +5,10 @@ A specification is a flat TOML file. Design keys (:class:`DesignKeys`): ``scenar
 ``tracking_tolerance`` and ``convergence_time`` are required; the others have defaults. Every
 other key is a setting of the scenario (``youbots-3d``: its path, box, impedance gains, squeeze,
 see ``coopctrl youbots-3d --help``; ``heterogeneous`` and ``team``: see their ``--help``) except
-the estimator's, which the design chooses (:data:`DESIGNED_KEYS`).
+the estimator's, which the design chooses (:data:`DESIGNED_KEYS`). The ``team-file`` scenario
+takes its team from the ``team_file`` key (a team file, relative to the specification: robots,
+object, path, gains); the design chooses its ``[estimator]``'s ``k``, ``rho0``, ``rho_inf`` and
+``s``, and writes the designed team file (``team.toml``, for ``coopctrl simulate --team``).
 """
 
 from __future__ import annotations
@@ -27,12 +30,13 @@ from ..sim.modes import dominant_modes, fit_modes, object_motion
 from ..sim.oracle import closed_chain_oracle
 from ..sim.plant import ENGINES, MAX_DT, solve_grasp_ik
 from . import teams
+from .team_file import TeamFile, read_team_file, run_team_file
 from .youbots3d import Youbots3DConfig, run_one, scenario_geometry, team_constants
 
 __all__ = ["SCENARIOS", "DESIGNED_KEYS", "DesignKeys", "DesignStudy", "read_spec", "run_design"]
 
 #: The scenarios a specification can name.
-SCENARIOS = ("youbots-3d", "heterogeneous", "team")
+SCENARIOS = ("youbots-3d", "heterogeneous", "team", "team-file")
 _ESTIMATOR_TEAMS = ("k", "rho0", "rho_inf_position", "rho_inf_orientation", "s")
 #: Per scenario, the keys the design chooses (a specification may not set them).
 DESIGNED_KEYS = {
@@ -40,6 +44,7 @@ DESIGNED_KEYS = {
                    "rho_inf_orientation", "s"),
     "heterogeneous": _ESTIMATOR_TEAMS,
     "team": _ESTIMATOR_TEAMS,
+    "team-file": (),  # its settings are in its team file, whose [estimator] the design sets
 }  # fmt: skip
 REQUIRED = ("scenario", "dt", "tracking_tolerance", "convergence_time")
 #: The largest readings' age a youbots-3d design takes [samples] (the delay study's range).
@@ -68,6 +73,9 @@ class DesignKeys:
     delay: int = option(1, f"the readings' age in samples (youbots-3d: 1 to {MAX_DELAY}; the"
                         " team scenarios read one sample late: 1)",
                         lambda x: 1 <= x <= MAX_DELAY, f"in [1, {MAX_DELAY}]")  # fmt: skip
+    team_file: str = option("", "team-file: the team file, relative to the specification"
+                            " (required there; the design sets its [estimator]'s k, rho0,"
+                            " rho_inf and s)")  # fmt: skip
     robots: int = option(3, "team: the number of robots (2 to 6; run it with coopctrl team"
                          " --robots N)", lambda x: 2 <= x <= 6, "in [2, 6]")  # fmt: skip
     rho0: float = option(0.5, "rho(0) on every axis [m, rad]", lambda x: 0 < x <= 10,
@@ -133,11 +141,43 @@ def read_spec(path) -> tuple[DesignKeys, object]:
                 f" {getattr(keys, name)}"
             )
     scenario = {k: v for k, v in values.items() if k not in design_fields}
+    if keys.scenario == "team-file":
+        return keys, _spec_team_file(keys, scenario, Path(path))
+    if keys.team_file:
+        raise ConfigurationError(
+            f"team_file: only the team-file scenario takes it ({keys.scenario})"
+        )
     scenario["dt"] = keys.dt
     if keys.scenario == "youbots-3d":
         return keys, load_config(Youbots3DConfig, scenario)
     defaults = teams.HETEROGENEOUS_DEFAULTS if keys.scenario == "heterogeneous" else None
     return keys, load_config(teams.TeamConfig, scenario, defaults=defaults)
+
+
+def _spec_team_file(keys: DesignKeys, others: dict, spec: Path) -> TeamFile:
+    """The team file a team-file specification names, its ``run.dt`` the specification's."""
+    if not keys.team_file:
+        raise ConfigurationError(
+            "team_file: required by the team-file scenario (a team file, relative to the"
+            " specification)"
+        )
+    if others:
+        raise ConfigurationError(
+            f"{sorted(others)[0]}: a team-file design's settings are in its team file"
+            f" ({keys.team_file}), not the specification"
+        )
+    team_file = read_team_file(spec.resolve().parent / keys.team_file)
+    if team_file.run["sensing"] != "sampled":
+        raise ConfigurationError(
+            f"{team_file.path.name}: run.sensing: a design certifies the sampled loop"
+            f" ('sampled'), got {team_file.run['sensing']!r}"
+        )
+    return team_file.replaced(run={"dt": keys.dt})
+
+
+def _dt(cfg) -> float:
+    """A scenario's control period [s] (a team file's ``run.dt``)."""
+    return cfg.run["dt"] if isinstance(cfg, TeamFile) else cfg.dt
 
 
 def _verified_delay(keys: DesignKeys) -> int:
@@ -159,7 +199,10 @@ def _measured(keys: DesignKeys, cfg, engine: str, progress) -> dict:
         run = run_one(cfg, "exact", progress, plant=engine, delay=_verified_delay(keys))
         m = dict(run.metrics)
     else:
-        run = teams._run(_kinds(keys), cfg, 0, progress, engine)
+        if keys.scenario == "team-file":
+            run = run_team_file(cfg, engine, progress)
+        else:
+            run = teams._run(_kinds(keys), cfg, 0, progress, engine)
         m = dict(run.metrics)
         m["max_abs_xi"] = max(f["max_abs_xi"] for f in m["followers"])
     m.update(_log_metrics(keys, run.log, run.trajectory))
@@ -220,17 +263,21 @@ def monte_carlo_run(keys: DesignKeys, cfg, seed: int, duration: float) -> dict:
             team = team_constants(cfg)
             sensors, shares = setup.sensors, team.c
             internal = team.internal_wrench_object_frame().reshape(nominal.n_robots, 6)
+        elif keys.scenario == "team-file":  # held with its shares and no squeeze
+            nominal, believed, team = cfg.setup("pinocchio")
+            controllers, trajectory = cfg.controllers(believed, team), cfg.trajectory
+            shares, sensors, internal = cfg.c, None, None
         else:  # a ring team holds with its shares and no squeeze (teams.team_setup)
             nominal, controllers, trajectory, shares = teams.build_team(_kinds(keys), cfg)
             sensors = internal = None
         n = nominal.n_robots
         robots = [perturbed(r, keys.model_error, rng, com=True) for r in nominal.robots]
         box = perturbed_object(nominal.object, keys.payload_error, rng)
-        plant = make_plant("pinocchio", robots, box, nominal.grasps, cfg.dt)
+        plant = make_plant("pinocchio", robots, box, nominal.grasps, _dt(cfg))
         plant.initial_state(trajectory.pose(0.0), [nominal.robot_state(i)[0] for i in range(n)],
                             shares, internal)  # fmt: skip
         log = run_closed_chain(plant, controllers, duration, sensors, delays=[delay] * n,
-                               record_every=max(1, round(0.01 / cfg.dt)))  # fmt: skip
+                               record_every=max(1, round(0.01 / _dt(cfg))))  # fmt: skip
         metrics = run_metrics(log, trajectory)
         row.update(_log_metrics(keys, log, trajectory))
         row["max_abs_xi"] = metrics["max_abs_xi"]
@@ -284,7 +331,11 @@ class DesignStudy:
         """Run the designed team (exact model) on every engine for :meth:`verify_duration`:
         the measured errors from the convergence time on, ``|e/rho|``, the peak effort and the
         still hold's slowest mode beside their predictions."""
-        cfg = dataclasses.replace(self.config, duration=self.verify_duration())
+        duration = self.verify_duration()
+        if isinstance(self.config, TeamFile):
+            cfg = self.config.replaced(run={"duration": duration})
+        else:
+            cfg = dataclasses.replace(self.config, duration=duration)
         predicted = dict(self.design.certificate["predicted"])
         slowest = self.design.certificate["modes"]["slowest"]["rate"]
         predicted["decay_rate"] = min(slowest + ORACLE_TOLERANCE, 0.0)
@@ -357,17 +408,28 @@ class DesignStudy:
                if not r["within"]]  # fmt: skip
         return out + [f"monte-carlo: {v}" for v in (self.monte_carlo or {}).get("violations", [])]
 
+    @property
+    def settings_file(self) -> str:
+        """The designed settings' file name: ``team.toml`` (a team file), else ``config.toml``."""
+        return "team.toml" if isinstance(self.config, TeamFile) else "config.toml"
+
     def config_toml(self) -> str:
-        """The designed scenario settings as a flat TOML file ``--config`` accepts."""
+        """The designed scenario settings as a flat TOML file ``--config`` accepts (a team
+        file's: the team file with the designed ``[estimator]``)."""
         lines = ["# written by `coopctrl design`: the scenario's settings with the designed"
                  " estimator, for:", f"#   {self.command()}"]  # fmt: skip
-        values = {f.name: getattr(self.config, f.name) for f in dataclasses.fields(self.config)}
-        lines.append(config_toml(values).rstrip("\n"))
+        if isinstance(self.config, TeamFile):
+            lines.append(self.config.toml().rstrip("\n"))
+        else:
+            values = {f.name: getattr(self.config, f.name) for f in dataclasses.fields(self.config)}
+            lines.append(config_toml(values).rstrip("\n"))
         return "\n".join(lines) + "\n"
 
     def command(self) -> str:
-        """The command that runs the designed team from ``config.toml``."""
+        """The command that runs the designed team from :attr:`settings_file`."""
         k = self.keys
+        if k.scenario == "team-file":
+            return "coopctrl simulate --team team.toml --out DIR"
         if k.scenario == "team":
             return f"coopctrl team --robots {k.robots} --config config.toml --out DIR"
         if k.scenario == "youbots-3d" and _verified_delay(k) > 1:
@@ -376,14 +438,14 @@ class DesignStudy:
         return f"coopctrl {k.scenario} --config config.toml --out DIR"
 
     def write(self, out_dir) -> list[Path]:
-        """``certificate.json``, ``config.toml``, ``certificate.png`` and, after
+        """``certificate.json``, :attr:`settings_file`, ``certificate.png`` and, after
         :meth:`verify`, ``verify.json`` (and ``monte_carlo.json`` after
         :meth:`verify_monte_carlo`)."""
         from ..viz.figures import certificate_figure, close_figure
 
         out = Path(out_dir)
         written = [_io.write_json(out / "certificate.json", self.design.certificate),
-                   _io.write_text(out / "config.toml", self.config_toml())]  # fmt: skip
+                   _io.write_text(out / self.settings_file, self.config_toml())]  # fmt: skip
         fig = certificate_figure(self.design, self.config)
         written.append(_io.write_figure(out / "certificate.png", fig))
         close_figure(fig)
@@ -429,6 +491,9 @@ class DesignStudy:
 def _problem(keys: DesignKeys, cfg):
     """The scenario's team for the design: the believed robots, the offline constants, the
     start configurations and the leader's trajectory."""
+    if keys.scenario == "team-file":
+        robots, team, q_start = cfg.offline_constants()
+        return robots, team, q_start, cfg.trajectory
     if keys.scenario == "youbots-3d":
         _box, grasps, guesses, trajectory = scenario_geometry(cfg)
         robots = [load_robot("youbot", "leader/"), load_robot("youbot", "follower/")]
@@ -441,6 +506,10 @@ def _problem(keys: DesignKeys, cfg):
 
 def _designed_config(keys: DesignKeys, cfg, design: Design):
     k, rho0, rho_inf, s = design.k, design.rho0, design.rho_inf, design.s
+    if keys.scenario == "team-file":
+        rho_inf_file = (float(rho_inf[0]), float(rho_inf[3]))  # position [m], orientation [rad]
+        chosen = {"k": float(k[0]), "rho0": float(rho0[0]), "rho_inf": rho_inf_file, "s": float(s)}
+        return cfg.replaced(estimator=chosen)
     if keys.scenario == "youbots-3d":
         return dataclasses.replace(
             cfg, k=float(k[0]), rho0_position=float(rho0[0]), rho0_orientation=float(rho0[3]),
@@ -463,7 +532,9 @@ def run_design(keys: DesignKeys, cfg) -> DesignStudy:
         tracking_tolerance_orientation=keys.tracking_tolerance_orientation or None,
         delay=keys.delay,
         rho0=keys.rho0,
-        filter_margin=cfg.filter_margin,
+        filter_margin=cfg.estimator["filter_margin"]
+        if isinstance(cfg, TeamFile)
+        else cfg.filter_margin,
         effort_allowance=keys.effort_allowance,
         delay_max=keys.delay_max or None,
         joint_margin=keys.joint_margin,

@@ -1,8 +1,10 @@
 """Your own team in one TOML file: robots (any URDF, example-robot-data arm or shipped robot, on
 a fixed or a holonomic base), the object, the grasps, the leader's path, gains and estimator.
 
-``coopctrl simulate --team FILE`` runs it (:func:`run_team_file`); the API reads it with
-:func:`read_team_file`. Every key, its default and its meaning is in :data:`TEAM_FILE_KEYS`
+``coopctrl simulate --team FILE`` runs it (:func:`run_team_file`), ``coopctrl design`` designs
+its estimator (``scenario = "team-file"``) and ``coopctrl team-processes team-file`` runs it
+as one process per robot (a follower's given the file without its path,
+:meth:`TeamFile.constants_values`); the API reads it with :func:`read_team_file`. Every key, its default and its meaning is in :data:`TEAM_FILE_KEYS`
 (what ``coopctrl simulate --help`` prints). A file is checked whole before anything runs: an
 unknown or missing key, a file or frame that is not there, a joint a robot cannot have, a grasp
 the robot cannot reach, a start it cannot hold or two bases that overlap is one error naming
@@ -14,6 +16,7 @@ pitch, yaw] }`` (``R = Rz(yaw) Ry(pitch) Rx(roll)``), both optional (zero).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -22,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ..config import read_config_file
+from ..config import read_config_file, tables_toml
 from ..controllers import (
     FollowerController,
     LeaderController,
@@ -348,10 +351,44 @@ class TeamFile:
             out[table] = body
         return out
 
+    def replaced(self, *, run: dict | None = None, estimator: dict | None = None) -> TeamFile:
+        """This team with some ``[run]`` or ``[estimator]`` keys replaced (in :attr:`values`
+        too: what :meth:`toml` writes), e.g. the estimator a design chose."""
+        values = {k: dict(v) if isinstance(v, dict) else v for k, v in self.values.items()}
+        for table, given in (("run", run or {}), ("estimator", estimator or {})):
+            unknown = sorted(set(given) - set(TEAM_FILE_KEYS[table]))
+            if unknown:
+                raise ConfigurationError(f"{table}: unknown key {unknown[0]!r}")
+            if given:
+                values[table] = {**values.get(table, {}), **_plain(given)}
+        return dataclasses.replace(
+            self,
+            run={**self.run, **(run or {})},
+            estimator={**self.estimator, **(estimator or {})},
+            values=values,
+        )
+
+    def toml(self) -> str:
+        """The team file's text (:attr:`values`), its URDFs and ``package_dirs`` as absolute
+        paths: a file :func:`read_team_file` reads back to this team wherever it is written."""
+        folder = self.path.resolve().parent
+        values = dict(self.values)
+        values["robot"] = [_absolute(folder, entry) for entry in self.values["robot"]]
+        return tables_toml(values)
+
     def settings(self, index: int) -> dict:
         """:meth:`constants_values` flat, a key a value (``"robot[1].grasp.rpy"``): what a
         robot's process presents to the plant server before the first step."""
         return dict(_flat(self.constants_values(index)))
+
+
+def _plain(value):
+    """A value as TOML takes it: tuples and arrays as lists, numpy scalars as Python's."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (tuple, list, np.ndarray)):
+        return [_plain(x) for x in value]
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def _absolute(folder: Path, entry) -> dict:

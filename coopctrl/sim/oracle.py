@@ -58,6 +58,12 @@ REST_SPEED, MAX_SETTLE = 1e-9, 60.0
 #: perturbed torques reach the effort limits (refused, see :func:`closed_loop_jacobian`).
 FD_STEP = 1e-6
 _WRENCH_UNIT = 100.0
+#: A mode of the step whose eigenvector lies this much (or more) in the robots' self-motion
+#: coordinates is the posture task's in the null space, not the task loop's
+#: (:meth:`StepJacobian.split_modes`). Measured: the posture modes 1.000 (two fixed xArm 7,
+#: an xArm 7 and a panda on its base); a task-loop mode that drags a holonomic base along
+#: 0.755 (the mixed team's slowest, -0.696/s at 2.72 Hz, the model's to 1e-6/s).
+SELF_MOTION_SHARE = 0.9
 
 
 @dataclass(frozen=True)
@@ -90,6 +96,24 @@ class StepJacobian:
     def modes(self) -> list[Mode]:
         """The step's modes, slowest first (:func:`~coopctrl.loop.eigenvalue_modes`)."""
         return eigenvalue_modes(self.eigenvalues, self.dt)
+
+    def self_motion_share(self) -> np.ndarray:
+        """Each eigenvalue's share (n,) in [0, 1] of its eigenvector in the robots' self-motion
+        coordinates (``robot i self-motion`` and its rate, in :attr:`layout`'s units): near 1
+        a posture mode of the null space, near 0 a mode of the task loop."""
+        _, vectors = np.linalg.eig(self.matrix)
+        mask = np.concatenate([np.full(m, "self-motion" in name) for name, m in self.layout])
+        weight = np.abs(vectors) ** 2
+        return weight[mask].sum(axis=0) / weight.sum(axis=0)
+
+    def split_modes(self) -> tuple[list[Mode], list[Mode]]:
+        """The task loop's modes and the self-motion's (eigenvectors in the robots' null
+        spaces, :meth:`self_motion_share` above :data:`SELF_MOTION_SHARE`), each slowest
+        first."""
+        share = self.self_motion_share()
+        task = eigenvalue_modes(self.eigenvalues[share <= SELF_MOTION_SHARE], self.dt)
+        posture = eigenvalue_modes(self.eigenvalues[share > SELF_MOTION_SHARE], self.dt)
+        return task, posture
 
 
 class _Hold:
