@@ -4,8 +4,9 @@ a fixed or a holonomic base), the object, the grasps, the leader's path, gains a
 ``coopctrl simulate --team FILE`` runs it (:func:`run_team_file`), ``coopctrl design`` designs
 its estimator (``scenario = "team-file"``) and ``coopctrl team-processes team-file`` runs it
 as one process per robot (a follower's given the file without its path,
-:meth:`TeamFile.constants_values`); the API reads it with :func:`read_team_file`. Every key, its default and its meaning is in :data:`TEAM_FILE_KEYS`
-(what ``coopctrl simulate --help`` prints). A file is checked whole before anything runs: an
+:meth:`TeamFile.constants_values`); the API reads it with :func:`read_team_file`. Every key,
+its default and its meaning is in :data:`TEAM_FILE_KEYS` (what ``coopctrl simulate --help``
+prints). A file is checked whole before anything runs: an
 unknown or missing key, a file or frame that is not there, a joint a robot cannot have, a grasp
 the robot cannot reach, a start it cannot hold or two bases that overlap is one error naming
 the robot and the key.
