@@ -210,7 +210,7 @@ def _cmd_sweep(args) -> int:
     from .scenarios.sweep import check_sweep, run_sweep
 
     check_sweep(args.scenario, args.runs, args.deviation, args.duration, args.workers, args.plant,
-                args.scheduler)  # fmt: skip
+                args.scheduler, args.team_file)  # fmt: skip
     with _running():
         summary = run_sweep(
             args.scenario,
@@ -222,6 +222,7 @@ def _cmd_sweep(args) -> int:
             workers=args.workers,
             progress=not args.quiet and sys.stderr.isatty(),
             plant=args.plant,
+            team_file=args.team_file,
         )
     _say(
         args,
@@ -247,9 +248,21 @@ def _cmd_crosscheck(args) -> int:
     from .sim.mujoco_plant import import_mujoco
 
     import_mujoco()  # one line naming the extra, before anything runs
-    overrides = {} if args.duration is None else {"duration": args.duration}
-    cfg = load_config(Youbots3DConfig, args.config, **overrides)
-    runs = ("exact", "deviated")
+    if args.team_file is not None:
+        from .scenarios.team_file import read_team_file
+
+        if args.config is not None:
+            raise ConfigurationError("--config: a team file's team takes its settings from it")
+        if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+            raise ConfigurationError(f"--duration must be > 0, got {args.duration}")
+        cfg = read_team_file(args.team_file)  # checked whole before anything runs
+        if args.duration is not None:
+            cfg = cfg.replaced(run={"duration": args.duration})
+        runs = ("exact",)
+    else:
+        overrides = {} if args.duration is None else {"duration": args.duration}
+        cfg = load_config(Youbots3DConfig, args.config, **overrides)
+        runs = ("exact", "deviated")
     bar = _PercentBar(2 * len(runs), "crosscheck", args.quiet)
     with _running(bar):
         check = run_crosscheck(cfg, runs, progress=lambda name, fraction: bar(fraction, name))
@@ -721,6 +734,7 @@ def _build_parser() -> argparse.ArgumentParser:
     from .config import describe_config
     from .scenarios.paper1d import Paper1DConfig
     from .scenarios.processes import PROCESS_SCENARIOS
+    from .scenarios.sweep import SCENARIOS as SWEEP_SCENARIOS
 
     parser = _Parser(
         prog="coopctrl",
@@ -820,9 +834,13 @@ def _build_parser() -> argparse.ArgumentParser:
         description="Run N seeded runs of a scenario, each with random relative deviations up "
         "to D of every parameter the controllers believe and of the sensor scales, on Dask (an "
         "in-process LocalCluster, or the cluster at --scheduler). Writes sweep.csv (one row per "
-        "run), summary.json and histogram.png; rerunning into the same --out skips done seeds.",
+        "run), summary.json and histogram.png; rerunning into the same --out skips done seeds. "
+        "team-file (with --team-file FILE) sweeps a team file's team: its plant's link masses "
+        "and inertias, its object's, and each robot's sensor scale.",
     )
-    p.add_argument("scenario", choices=("paper-1d", "youbots-3d"), help="the scenario to sweep")
+    p.add_argument("scenario", choices=SWEEP_SCENARIOS, help="the scenario to sweep")
+    p.add_argument("--team-file", type=Path, default=None,
+                   help="the team-file scenario's file (coopctrl simulate --help)")  # fmt: skip
     p.add_argument("--runs", type=int, required=True, help="number of seeded runs")
     p.add_argument("--deviation", type=float, required=True,
                    help="largest relative deviation D, e.g. 0.05")  # fmt: skip
@@ -844,10 +862,13 @@ def _build_parser() -> argparse.ArgumentParser:
         help="the two-youBot scenario on both engines (Pinocchio, MuJoCo), side by side",
         description="Run the exact and deviated two-youBot runs on Pinocchio's closed chain and "
         "on MuJoCo (same controllers, seeds, sensors) and write crosscheck.json, crosscheck.md "
-        "(the side-by-side table) and crosscheck.png (differences over time) into --out. Needs "
-        "the mujoco extra. Config keys: those of youbots-3d.",
+        "(the side-by-side table) and crosscheck.png (differences over time) into --out; with "
+        "--team-file, that team's run instead (coopctrl simulate --help lists a team file's "
+        "keys). Needs the mujoco extra. Config keys: those of youbots-3d.",
     )
     _add_run_options(p, duration_default=20.0, plant=False)
+    p.add_argument("--team-file", type=Path, default=None,
+                   help="a team file: its team on both engines instead of the youBots")  # fmt: skip
     p.set_defaults(func=_cmd_crosscheck)
 
     p = sub.add_parser(

@@ -261,3 +261,52 @@ def test_a_follower_is_handed_its_offline_constants_without_the_path(tmp_path, c
         code = main(["team-processes", *argv, "--out", out, "--quiet"])
         err = capsys.readouterr().err
         assert code == 2 and said in err and err.count("\n") == 1, (argv, err)
+
+
+def test_a_team_file_is_crosschecked_on_both_engines(tmp_path):
+    """``coopctrl crosscheck --team-file``: the three arms on both engines, every metric with a
+    bar within it, a row per robot's peak wrench, the file's values (the duration run) in
+    crosscheck.json."""
+    pytest.importorskip("mujoco")
+    out = tmp_path / "cc"
+    team = EXAMPLES / "three_arms_around_a_box.toml"
+    assert main(["crosscheck", "--team-file", str(team), "--duration", "3", "--out", str(out),
+                 "--quiet"]) == 0  # fmt: skip
+    check = json.loads((out / "crosscheck.json").read_text())
+    metrics = {r["metric"] for r in check["rows"]}
+    assert {"peak_wrench_left", "peak_wrench_right", "peak_wrench_front"} <= metrics
+    assert {"max_abs_xi", "tracking_error_final_position", "peak_effort_ratio"} <= metrics
+    assert all(r["within_bar"] for r in check["rows"] if r["bar"] is not None), check["rows"]
+    assert check["config"] == read_team_file(team).replaced(run={"duration": 3.0}).values
+    assert {p.name for p in out.iterdir()} == {"crosscheck.json", "crosscheck.md", "crosscheck.png"}
+
+
+def test_a_team_file_is_swept_resumed_and_a_changed_file_refused(tmp_path, capsys):
+    """``coopctrl sweep team-file --team-file``: a column per robot (sensor scale, peak
+    force), every run within its bounds; a rerun resumes (nothing to do), the same folder with
+    the file changed is refused naming it, and --team-file with another scenario (or none with
+    team-file) is one line."""
+    team = tmp_path / "table.toml"
+    team.write_text((EXAMPLES / "two_arms_on_a_table.toml").read_text())
+    out = tmp_path / "sweep"
+    argv = ["sweep", "team-file", "--team-file", str(team), "--runs", "2", "--deviation",
+            "0.05", "--duration", "2", "--out", str(out), "--quiet", "--workers", "1"]  # fmt: skip
+    assert main(argv) == 0
+    rows = (out / "sweep.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    assert {"dev_force_scale_left", "dev_force_scale_right", "peak_force_left",
+            "peak_force_right"} <= set(header) and len(rows) == 3  # fmt: skip
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["bounds_held"] == 2 and summary["failed"] == 0
+    assert summary["max_abs_xi"]["max"] < 1.0
+    assert main(argv) == 0 and (out / "sweep.csv").read_text().splitlines() == rows
+    team.write_text(team.read_text().replace("mass = 1.0 ", "mass = 1.2 "))
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "team_file_sha256" in err, err
+    for bad in (["youbots-3d", "--team-file", str(team)], ["team-file"]):
+        assert main(["sweep", *bad, "--runs", "1", "--deviation", "0.05", "--out",
+                     str(tmp_path / "bad"), "--quiet"]) == 2  # fmt: skip
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "team_file: the team-file scenario's file" in err, err

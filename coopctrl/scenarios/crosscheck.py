@@ -1,9 +1,9 @@
-"""One scenario on both engines, side by side: the two-youBot runs on Pinocchio's closed chain and
-on MuJoCo, the same controllers, configurations, seeds and sensors.
+"""One scenario on both engines, side by side: the two-youBot runs (or a team file's team) on
+Pinocchio's closed chain and on MuJoCo, the same controllers, configurations, seeds and sensors.
 
 The table compares every metric of :func:`~coopctrl.sim.metrics.run_metrics` (relative
-difference against the Pinocchio run); the figure shows the differences over time of the box
-pose and of each robot's grasp wrench.
+difference against the Pinocchio run; a team's worst follower and each robot's peak wrench);
+the figure shows the differences over time of the box pose and of each robot's grasp wrench.
 """
 
 from __future__ import annotations
@@ -18,9 +18,10 @@ import pinocchio as pin
 
 from .. import _io
 from ..sim.plant import ENGINES
+from .team_file import TeamFile, run_team_file
 from .youbots3d import Youbots3DConfig, Youbots3DRun, run_one
 
-__all__ = ["COMPARED", "Crosscheck", "run_crosscheck"]
+__all__ = ["COMPARED", "compared_values", "Crosscheck", "run_crosscheck"]
 
 #: The metrics compared, with the relative agreement the engines are held to (None: reported
 #: only): 1 %, orientation included (the weakest channel, about a milliradian).
@@ -38,12 +39,35 @@ COMPARED = {
 }
 
 
+def compared_values(run) -> dict[str, tuple[float, float | None]]:
+    """A run's compared metrics and their bars, ``{metric: (value, bar)}``: :data:`COMPARED`
+    for the two youBots; for a team file's team (a
+    :class:`~coopctrl.scenarios.teams.TeamRun`) the worst follower's ``max |e/rho|`` and final
+    estimation errors, the team's tracking errors and peak effort, and each robot's peak wrench
+    (``peak_wrench_<name>``), each at its :data:`COMPARED` bar."""
+    m = run.metrics
+    if "followers" not in m:  # the two youBots' metrics hold COMPARED's keys
+        return {key: (m[key], bar) for key, bar in COMPARED.items()}
+    per_follower = ("max_abs_xi", "estimation_error_final_position",
+                    "estimation_error_final_orientation")  # fmt: skip
+    worst = {key: max(f[key] for f in m["followers"]) for key in per_follower}
+    out = {}
+    for key, bar in COMPARED.items():
+        if key.startswith("peak_wrench_"):
+            continue
+        out[key] = (worst[key] if key in worst else m[key], bar)
+    for robot, peak in zip(m["robots"], m["peak_wrench"]):
+        out[f"peak_wrench_{robot['name']}"] = (peak, COMPARED["peak_wrench_leader"])
+    return out
+
+
 @dataclass
 class Crosscheck:
-    """Both engines' runs of the scenario: ``runs[engine][name]``."""
+    """Both engines' runs of the scenario: ``runs[engine][name]`` (a team file's: one run,
+    ``exact``)."""
 
-    config: Youbots3DConfig
-    runs: dict[str, dict[str, Youbots3DRun]]
+    config: Youbots3DConfig | TeamFile
+    runs: dict[str, dict]
     wall_time_s: float
 
     def rows(self) -> list[dict]:
@@ -51,8 +75,9 @@ class Crosscheck:
         out = []
         pin_runs, mj_runs = self.runs["pinocchio"], self.runs["mujoco"]
         for name in pin_runs:
-            for key, bar in COMPARED.items():
-                a, b = pin_runs[name].metrics[key], mj_runs[name].metrics[key]
+            theirs = compared_values(mj_runs[name])
+            for key, (a, bar) in compared_values(pin_runs[name]).items():
+                b = theirs[key][0]
                 rel = abs(b - a) / abs(a) if a else float("inf") if b else 0.0
                 out.append(
                     {
@@ -102,9 +127,14 @@ class Crosscheck:
         from ..viz.figures import close_figure, crosscheck_figure
 
         out = Path(out_dir)
+        config = (
+            self.config.values
+            if isinstance(self.config, TeamFile)
+            else dataclasses.asdict(self.config)
+        )
         summary = {
             "rows": self.rows(),
-            "config": dataclasses.asdict(self.config),
+            "config": config,
             "wall_time_s": self.wall_time_s,
         }
         written = [
@@ -118,16 +148,20 @@ class Crosscheck:
 
 
 def run_crosscheck(
-    config: Youbots3DConfig | None = None, runs=("exact", "deviated"), progress=None
+    config: Youbots3DConfig | TeamFile | None = None, runs=("exact", "deviated"), progress=None
 ) -> Crosscheck:
-    """Run the two-youBot scenario's ``runs`` on both engines.
+    """Run the two-youBot scenario's ``runs`` on both engines, or a team file's team.
 
     Args:
-        config: the settings (defaults when ``None``); every run logs at the same rate.
-        runs: which of the scenario's runs.
+        config: the settings (defaults when ``None``; every run logs at the same rate), or a
+            team file (:func:`~coopctrl.scenarios.team_file.read_team_file`: its one run,
+            ``exact``, the controllers' models the plant's).
+        runs: which of the scenario's runs (not for a team file).
         progress: optional ``progress(label, fraction)``.
     """
     cfg = config or Youbots3DConfig()
+    if isinstance(cfg, TeamFile):
+        runs = ("exact",)
     start = time.perf_counter()
     out: dict[str, dict[str, Youbots3DRun]] = {}
     for engine in ENGINES:
@@ -135,5 +169,8 @@ def run_crosscheck(
         for name in runs:
             label = f"{engine} {name}"
             cb = None if progress is None else (lambda f, n=label: progress(n, f))
-            out[engine][name] = run_one(cfg, name, cb, plant=engine)
+            if isinstance(cfg, TeamFile):
+                out[engine][name] = run_team_file(cfg, engine, cb)
+            else:
+                out[engine][name] = run_one(cfg, name, cb, plant=engine)
     return Crosscheck(cfg, out, time.perf_counter() - start)

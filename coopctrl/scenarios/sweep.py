@@ -2,7 +2,9 @@
 
 Each run ``seed`` draws, with ``numpy.random.default_rng(seed)``, a relative deviation uniform in
 ``[-D, D]`` of every parameter the controllers believe and of every sensor scale, runs the
-scenario with the proposed estimator, and reports one row. A run that fails records its error in
+scenario with the proposed estimator, and reports one row. The ``team-file`` scenario sweeps a
+team file's team (:mod:`~coopctrl.scenarios.team_file`): every link's mass and inertia of its
+plant, its object's, and each robot's wrist sensor scale. A run that fails records its error in
 its row; the sweep goes on. Rows are appended to ``DIR/sweep.csv``, rewritten atomically after
 every finished run, so an interrupted sweep loses nothing and a rerun into the same folder skips
 the seeds already done.
@@ -34,7 +36,7 @@ from ..errors import ConfigurationError
 __all__ = ["SCENARIOS", "MIN_DURATION", "columns", "sweep_run", "check_sweep", "run_sweep",
            "read_rows"]  # fmt: skip
 
-SCENARIOS = ("paper-1d", "youbots-3d")
+SCENARIOS = ("paper-1d", "youbots-3d", "team-file")
 
 _DEVIATIONS = {
     "paper-1d": (
@@ -58,9 +60,18 @@ _RESULTS = (
 )
 
 
-def columns(scenario: str) -> tuple[str, ...]:
-    """The CSV columns of a sweep of ``scenario``."""
-    return ("seed", *_DEVIATIONS[scenario], *_RESULTS)
+def columns(scenario: str, names: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """The CSV columns of a sweep of ``scenario`` (of ``team-file``: its robots' ``names``,
+    a sensor scale and a peak force each)."""
+    if scenario != "team-file":
+        return ("seed", *_DEVIATIONS[scenario], *_RESULTS)
+    return ("seed", "dev_plant_inertia_max", *(f"dev_force_scale_{n}" for n in names),
+            *_RESULTS[:3], *(f"peak_force_{n}" for n in names), "ok", "error")  # fmt: skip
+
+
+def _results(row: dict) -> list[str]:
+    """A row's result columns (not its seed, deviations, ok or error)."""
+    return [k for k in row if k not in ("seed", "ok", "error") and not k.startswith("dev_")]
 
 
 def _paper_1d_run(seed: int, deviation: float, duration: float | None, plant: str) -> dict:
@@ -133,12 +144,38 @@ def _youbots_3d_run(seed: int, deviation: float, duration: float | None, plant: 
     }
 
 
+def _team_file_run(seed: int, deviation: float, duration: float | None, plant: str,
+                   team_file) -> dict:  # fmt: skip
+    from ..sim.closed_chain import WristSensor
+    from ..sim.metrics import run_metrics
+    from ..sim.runner import run_closed_chain
+
+    names = [r.name for r in team_file.robots]
+    rng = np.random.default_rng(seed)
+    scales = 1 + rng.uniform(-deviation, deviation, len(names))
+    sim, believed, team = team_file.setup(plant, model_error=deviation, rng=rng)
+    controllers = team_file.controllers(believed, team)
+    sensors = [WristSensor(scale=scales[i], seed=seed + 1 + i) for i in range(len(names))]
+    seconds = team_file.run["duration"] if duration is None else duration
+    log = run_closed_chain(sim, controllers, seconds, sensors)
+    m = run_metrics(log, team_file.trajectory, 0)
+    return {
+        "dev_plant_inertia_max": deviation,
+        **{f"dev_force_scale_{n}": float(x - 1) for n, x in zip(names, scales)},
+        "max_abs_xi": m["max_abs_xi"],
+        "estimation_error_final": m["estimation_error_final_position"],
+        "tracking_error_final": m["tracking_error_final_position"],
+        **{f"peak_force_{n}": p for n, p in zip(names, m["peak_wrench"])},
+    }
+
+
 def sweep_run(
     scenario: str,
     seed: int,
     deviation: float,
     duration: float | None = None,
     plant: str = "pinocchio",
+    team_file: str | None = None,
 ) -> dict:
     """One run of a sweep: a row of :func:`columns`. Never raises: a failure is in the row.
 
@@ -148,15 +185,25 @@ def sweep_run(
         deviation: largest relative deviation ``D``.
         duration: simulated time [s]; default the scenario's.
         plant: the engine of a 3-D scenario (:data:`~coopctrl.sim.plant.ENGINES`).
+        team_file: the ``team-file`` scenario's file (read here: a worker reads its own).
     """
-    row = dict.fromkeys(columns(scenario), "")
-    row["seed"] = int(seed)
+    row = {"seed": int(seed)}
     try:
-        out = (_paper_1d_run if scenario == "paper-1d" else _youbots_3d_run)(
-            int(seed), float(deviation), duration, plant
-        )
+        if scenario == "team-file":
+            from .team_file import read_team_file
+
+            read = read_team_file(team_file)
+            row = dict.fromkeys(columns(scenario, tuple(r.name for r in read.robots)), "")
+            row["seed"] = int(seed)
+            out = _team_file_run(int(seed), float(deviation), duration, plant, read)
+        else:
+            row = dict.fromkeys(columns(scenario), "")
+            row["seed"] = int(seed)
+            out = (_paper_1d_run if scenario == "paper-1d" else _youbots_3d_run)(
+                int(seed), float(deviation), duration, plant
+            )
         row.update(out)
-        finite = all(math.isfinite(float(out[k])) for k in _RESULTS[:5])
+        finite = all(math.isfinite(float(out[k])) for k in _results(out))
         row["ok"] = bool(finite and out["max_abs_xi"] < 1.0)
         row["error"] = "" if finite else "non-finite result"
     except Exception as exc:  # a failed run is recorded, not raised
@@ -257,7 +304,7 @@ def _histogram(path: Path, scenario, rows, deviation) -> None:
 
 #: The smallest simulated time a run of a sweep may ask for [s]: each scenario's metrics need
 #: rows over a quarter of the run, at its log rate.
-MIN_DURATION = {"paper-1d": 0.1, "youbots-3d": 0.1}
+MIN_DURATION = {"paper-1d": 0.1, "youbots-3d": 0.1, "team-file": 0.1}
 
 _MANIFEST = "manifest.json"
 _LOCK = ".sweep.lock"
@@ -271,9 +318,14 @@ def _is_sweeps(name: str) -> bool:
 
 
 def check_sweep(
-    scenario, runs, deviation, duration=None, workers=2, plant="pinocchio", scheduler=None
-) -> None:
+    scenario, runs, deviation, duration=None, workers=2, plant="pinocchio", scheduler=None,
+    team_file=None,
+):  # fmt: skip
     """Validate a sweep's arguments (the checks :func:`run_sweep` makes first).
+
+    Returns:
+        The ``team-file`` scenario's :class:`~coopctrl.scenarios.team_file.TeamFile`, read
+        and checked whole; else ``None``.
 
     Raises:
         ConfigurationError: naming the argument and what is allowed.
@@ -283,6 +335,11 @@ def check_sweep(
     if scenario not in SCENARIOS:
         raise ConfigurationError(
             f"scenario must be one of {', '.join(SCENARIOS)}, got {scenario!r}"
+        )
+    if (scenario == "team-file") != (team_file is not None):
+        raise ConfigurationError(
+            "team_file: the team-file scenario's file, required there and for no other"
+            f" scenario ({scenario})"
         )
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise ConfigurationError(f"runs must be an integer >= 1, got {runs!r}")
@@ -308,6 +365,17 @@ def check_sweep(
         import_mujoco()  # a missing extra is one line now, not a failed row per seed
     if scheduler is not None:
         _scheduler_endpoint(scheduler)
+    if team_file is None:
+        return None
+    from .team_file import read_team_file
+
+    read = read_team_file(team_file)
+    if read.run["sensing"] != "sampled":
+        raise ConfigurationError(
+            f"{read.path.name}: run.sensing: a sweep's sensor scales are read by sampled"
+            f" sensing ('sampled'), got {read.run['sensing']!r}"
+        )
+    return read
 
 
 def _scheduler_endpoint(scheduler) -> tuple[str, int] | None:
@@ -431,6 +499,7 @@ def run_sweep(
     workers: int = 2,
     progress: bool = False,
     plant: str = "pinocchio",
+    team_file: str | Path | None = None,
 ) -> dict:
     """Run (or resume) a sweep into ``out_dir`` and return its summary.
 
@@ -450,20 +519,28 @@ def run_sweep(
         duration: simulated time of each run [s]; default the scenario's.
         workers: LocalCluster workers, >= 1.
         progress: show a progress bar.
-        plant: the engine of ``youbots-3d`` (:data:`~coopctrl.sim.plant.ENGINES`).
+        plant: the engine of a 3-D scenario (:data:`~coopctrl.sim.plant.ENGINES`).
+        team_file: the ``team-file`` scenario's file (its SHA-256 in the manifest: a rerun
+            with the file changed is refused).
 
     Raises:
         ConfigurationError: bad arguments, a folder another sweep writes or that holds another
             sweep. ClusterError: the Dask scheduler was lost (the rows done are kept).
     """
-    check_sweep(scenario, runs, deviation, duration, workers, plant, scheduler)
+    read = check_sweep(scenario, runs, deviation, duration, workers, plant, scheduler, team_file)
     if scheduler is not None:
         _reach_scheduler(scheduler)
     out = Path(out_dir)
     csv_path = out / "sweep.csv"
-    header = columns(scenario)
+    header = columns(scenario, () if read is None else tuple(r.name for r in read.robots))
     manifest = {"scenario": scenario, "deviation": float(deviation), "plant": plant,
                 "duration": None if duration is None else float(duration)}  # fmt: skip
+    if read is not None:
+        import hashlib
+
+        team_file = str(read.path.resolve())
+        manifest["team_file"] = team_file
+        manifest["team_file_sha256"] = hashlib.sha256(read.path.read_bytes()).hexdigest()
     with _folder_lock(out):
         _check_manifest(out, manifest)
         rows = read_rows(csv_path)
@@ -477,7 +554,7 @@ def run_sweep(
         start = time.perf_counter()
         if todo:
             _run_on_dask(scenario, todo, deviation, duration, plant, scheduler, workers, progress,
-                         rows, csv_path, header)  # fmt: skip
+                         rows, csv_path, header, team_file)  # fmt: skip
         elif not csv_path.exists():
             _write_csv(csv_path, header, rows)
         written = [r for r in read_rows(csv_path) if int(r["seed"]) < runs]  # what the CSV holds
@@ -488,7 +565,7 @@ def run_sweep(
 
 
 def _run_on_dask(scenario, todo, deviation, duration, plant, scheduler, workers, progress, rows,
-                 csv_path, header) -> None:  # fmt: skip
+                 csv_path, header, team_file=None) -> None:  # fmt: skip
     """Run the seeds ``todo`` on Dask, appending each row and rewriting the CSV as it comes."""
 
     def keep(row: dict) -> None:
@@ -496,7 +573,8 @@ def _run_on_dask(scenario, todo, deviation, duration, plant, scheduler, workers,
         _write_csv(csv_path, header, rows)
 
     n = len(todo)
-    dask_map(sweep_run, [[scenario] * n, todo, [deviation] * n, [duration] * n, [plant] * n],
+    dask_map(sweep_run, [[scenario] * n, todo, [deviation] * n, [duration] * n, [plant] * n,
+                         [team_file] * n],
              scheduler, workers, keep, f"sweep {scenario}" if progress else None,
              lambda done: f"they are kept in {csv_path}, rerun to resume")  # fmt: skip
 

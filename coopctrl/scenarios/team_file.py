@@ -37,7 +37,7 @@ from ..controllers import (
 from ..errors import ConfigurationError, CoopCtrlError
 from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
 from ..ik import solve_grasp_ik
-from ..object import RigidObject
+from ..object import RigidObject, perturbed_object
 from ..robot import MobileManipulator
 from ..robots import (
     ARM_BASE,
@@ -45,6 +45,7 @@ from ..robots import (
     FixedBase,
     example_robot_urdf,
     load_robot,
+    perturbed,
     robot_from_urdf,
 )
 from ..sim.plant import MAX_DT, make_plant
@@ -270,9 +271,17 @@ class TeamFile:
         )
         return believed, team, q_start
 
-    def setup(self, plant: str = "pinocchio"):
+    def setup(self, plant: str = "pinocchio", model_error: float = 0.0, rng=None):
         """The plant at the start (every robot holding the object at ``start``, at rest), the
         models the controllers believe, and the offline constants (:meth:`offline_constants`).
+
+        Args:
+            plant: the engine (:data:`~coopctrl.sim.plant.ENGINES`).
+            model_error: the plant's every link mass and inertia, and the object's mass and
+                inertia, each scaled by its own factor ``1 + u``, ``u`` uniform in ``+-`` this
+                (:func:`~coopctrl.robots.perturbed`), drawn from ``rng``; the controllers
+                believe the file's.
+            rng: a ``numpy.random.Generator`` (with ``model_error``).
 
         Returns:
             ``(plant, believed, team)``.
@@ -284,8 +293,12 @@ class TeamFile:
         where = _Where(self.path)
         believed, team, q_start = self.offline_constants()
         plant_robots = [r.build() for r in self.robots]
+        body = self.object
+        if model_error:
+            plant_robots = [perturbed(r, model_error, rng) for r in plant_robots]
+            body = perturbed_object(body, model_error, rng)
         grasps = [r.grasp for r in self.robots]
-        sim = make_plant(plant, plant_robots, self.object, grasps, self.run["dt"])
+        sim = make_plant(plant, plant_robots, body, grasps, self.run["dt"])
         sim.initial_state(self.start, q_start, shares=self.c)  # the plant's IK starts there
         try:
             sim.check_hold_efforts()
@@ -698,6 +711,7 @@ def team_run(team_file: TeamFile, plant, log, duration: float, wall_time_s: floa
         "leader": {"index": 0, "name": names[0], "c": float(team_file.c[0])},
         "followers": m["followers"],
         "load_share_measured": [float(x) for x in shares],
+        "peak_wrench": m["peak_wrench"],  # each robot's, in robots' order [N]
         **{key: m[key] for key in TEAM_RUN_METRICS},
         "wall_time_s": wall_time_s,
         "config": team_file.values,
