@@ -88,8 +88,8 @@ from .trajectory import MinimumJerkSE3, SE3Trajectory
 
 __all__ = [
     "DesignSpec", "Design", "design_team", "path_configurations", "path_joint_efforts",
-    "check_joint_limits", "model_set", "PlantModel", "HoldPoint", "designed_controllers",
-    "ORACLE_TOLERANCE",
+    "check_task_conditioning", "check_joint_limits", "model_set", "PlantModel", "HoldPoint",
+    "designed_controllers", "ORACLE_TOLERANCE",
     "MODEL_SET_SEED", "UNCERTIFIED", "XI_TARGET",
 ]  # fmt: skip
 
@@ -326,6 +326,36 @@ def check_joint_limits(robots, configurations, times, margin: float) -> np.ndarr
                 f" kinematics (joint_margin {margin:g}); move the path, the start or the grasps"
             )
     return closest
+
+
+def check_task_conditioning(robots, configurations, times) -> list[float]:
+    """Each robot's smallest reciprocal 1-norm condition number of ``J M^-1 J^T`` (the inverse
+    of its task-space inertia ``Lambda``, (8)) along the path, the controller's own measure of
+    a singular grasp (:attr:`~coopctrl.robot.MobileManipulator.singular_rcond`).
+
+    Raises:
+        ConfigurationError: a configuration where the controller would damp ``Lambda`` (its
+            grasp Jacobian near singular), naming the robot, the time and the value.
+    """
+    worst = []
+    for i, (robot, qs) in enumerate(zip(robots, configurations)):
+        zero, smallest = np.zeros(robot.nv), math.inf
+        for n, q in enumerate(qs):
+            terms = robot.update(q, zero)
+            rcond = 0.0
+            if not terms.singular:  # Lambda = A^-1 undamped
+                A = terms.J @ np.linalg.solve(terms.M, terms.J.T)
+                rcond = float(1.0 / (np.linalg.norm(A, 1) * np.linalg.norm(terms.Lambda, 1)))
+            if not rcond >= robot.singular_rcond:
+                raise ConfigurationError(
+                    f"singular grasp: robot {i}'s J M^-1 J^T at t = {times[n]:.2f} s along the"
+                    f" path's grasp inverse kinematics has a reciprocal condition number"
+                    f" {rcond:.3g}, below its singular_rcond {robot.singular_rcond:g} (its"
+                    " controller would damp Lambda there); move the path, the start or the grasps"
+                )
+            smallest = min(smallest, rcond)
+        worst.append(smallest)
+    return worst
 
 
 def _joint_of_coordinate(model: pin.Model, index_q: int) -> str:
@@ -690,6 +720,7 @@ def design_team(
     reference = _reference_samples(trajectory, spec.dt)
     configurations = path_configurations(robots, grasps, q_start, trajectory, times)
     closest_to_limits = check_joint_limits(robots, configurations, times, spec.joint_margin)
+    conditioning = check_task_conditioning(robots, configurations, times)
     points = [(float(times[m]), [qs[m] for qs in configurations])
               for m in _linearisation_points(times, trajectory)]  # fmt: skip
     poses = [trajectory.pose(t) for t, _ in points]
@@ -863,6 +894,7 @@ def design_team(
     }
     certificate["robust"] = _robust_section(est, spec, models, robots, object, points, poses)
     certificate["predicted"]["sampled_loop_lag_rate"] = lag_rate.tolist()
+    certificate["predicted"]["task_inertia_rcond_min"] = conditioning  # per robot, > singular_rcond
     certificate["predicted"]["closest_to_joint_limits"] = [  # null: a joint without limits
         [float(v) if math.isfinite(v) else None for v in x] for x in closest_to_limits
     ]

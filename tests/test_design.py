@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from coopctrl import ConfigurationError
@@ -530,3 +531,36 @@ def test_the_posture_modes_of_the_null_space_are_the_closed_forms_roots():
         s1, s2 = rates
         assert s1 * s2 / (s1 + s2) == pytest.approx(-posture.kp / posture.kd, rel=1e-3)
         assert (s1 + s2) == pytest.approx(-posture.kd, rel=0.02)
+
+
+def test_a_path_through_a_singular_grasp_is_refused_at_design_time():
+    """The design measures each robot's ``J M^-1 J^T`` along the path as its controller does
+    (the reciprocal 1-norm condition number against ``singular_rcond``, below which the
+    controller damps ``Lambda``): the certificate's smallest values are numpy's own
+    ``1/cond(A, 1)`` of Pinocchio's CRBA and frame Jacobian at the path's configurations, and a
+    robot whose threshold lies above its path's value is refused naming it and the time."""
+    from coopctrl.design import DesignSpec, design_team, path_configurations
+    from coopctrl.scenarios.team_file import read_team_file
+
+    team_file = read_team_file(EXAMPLES / "two_arms_on_a_table.toml")
+    robots, team, q_start = team_file.offline_constants()
+    spec = DesignSpec(dt=1e-3, tracking_tolerance=5e-3, convergence_time=3.0)
+    design = design_team(robots, team, q_start, team_file.trajectory, spec)
+    measured = design.certificate["predicted"]["task_inertia_rcond_min"]
+    times = np.arange(0.0, team_file.trajectory.end_time + 1.0 + 0.05, 0.05)
+    configurations = path_configurations(robots, team.grasps, q_start, team_file.trajectory,
+                                         times)  # fmt: skip
+    for robot, qs, value in zip(robots, configurations, measured):
+        model, data = robot.model, robot.model.createData()
+        worst = np.inf
+        for q in qs:
+            M = pin.crba(model, data, q)
+            M = np.triu(M) + np.triu(M, 1).T
+            J = pin.computeFrameJacobian(model, data, q, robot.grasp_frame,
+                                         pin.LOCAL_WORLD_ALIGNED)  # fmt: skip
+            worst = min(worst, 1.0 / np.linalg.cond(J @ np.linalg.solve(M, J.T), 1))
+        assert value == pytest.approx(worst, rel=1e-6)
+        assert value > robot.singular_rcond
+    robots[1].singular_rcond = 2.0 * measured[1]
+    with pytest.raises(ConfigurationError, match=r"singular grasp: robot 1's J M\^-1 J\^T at t ="):
+        design_team(robots, team, q_start, team_file.trajectory, spec)
