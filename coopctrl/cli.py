@@ -496,10 +496,10 @@ def _cmd_team_processes(args) -> int:
 
     duration = [] if args.duration is None else ["--duration", str(args.duration)]
     if args.scenario == "team-file":
-        from .scenarios.processes import _FileTeam
+        from .scenarios.processes import process_team
 
         team_file = checked
-        _FileTeam(team_file)  # a team it can run as processes (sampled): before anything starts
+        process_team(team_file)  # a team that can run as processes: before anything starts
         n_robots = len(team_file.robots)
         server_settings = ["--team-file", str(args.team_file), *duration]
         leader = ["--team-file", str(args.team_file)]  # the controller does not need the duration

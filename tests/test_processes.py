@@ -24,6 +24,7 @@ from _procs import child_processes, still_running
 
 zenoh = pytest.importorskip("zenoh")
 
+from coopctrl.config import config_toml  # noqa: E402
 from coopctrl.scenarios.processes import (  # noqa: E402
     TeamKeys,
     settings_key,
@@ -31,7 +32,11 @@ from coopctrl.scenarios.processes import (  # noqa: E402
     torque_key,
     zenoh_config,
 )
-from coopctrl.scenarios.youbots3d import Youbots3DConfig, run_one  # noqa: E402
+from coopctrl.scenarios.youbots3d import (  # noqa: E402
+    Youbots3DConfig,
+    follower_constants,
+    run_one,
+)
 
 ME = [sys.executable, "-m", "coopctrl.cli"]
 SHORT = {"duration": 2.0, "hold": 0.5, "segment": 1.5, "travel_x": 0.3, "travel_y": 0.1}
@@ -299,32 +304,41 @@ def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
 def test_a_second_session_answering_for_a_robot_at_the_handshake_is_refused(tmp_path):
     """Issue 37: a session holding robot 1's keys that answers for its settings beside robot
     1's process merged into one answer (Zenoh's consolidation) and the run went on; every
-    answer is counted now, and two are refused before the first step, naming the robot."""
+    answer is counted now, and two are refused before the first step, naming the robot.
+    The robots' processes start once the impostor's queryable is declared (with
+    team-processes they raced it: on a loaded machine they shook hands first, once)."""
     port = _free_port()
     keys = _keys(tmp_path, "twice")
-    team = subprocess.Popen(
-        [*ME, "team-processes", "youbots-3d", "--out", str(tmp_path / "tp"), "--port", str(port),
-         "--team", "twice", "--config", str(_config(tmp_path, **SHORT)), "--keys",
-         str(keys.folder), "--quiet"],
+    common = ["--team", "twice", "--port", str(port), "--keys", str(keys.folder), "--quiet"]
+    settings = ["--config", str(_config(tmp_path, **SHORT))]
+    server = subprocess.Popen(
+        [*ME, "serve-plant", "youbots-3d", "--out", str(tmp_path / "tp"), *common, *settings],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+    robots = []
+    _wait_listening(port)
     config = zenoh_config(keys, 1, connect=[f"tcp/127.0.0.1:{port}"], zid=keys.zid_prefix + "11")
-    deadline = time.time() + 60
-    while time.time() < deadline:  # the server listens before the robots come up (their
-        try:  # imports take seconds)
-            socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
-            break
-        except OSError:
-            time.sleep(0.02)
     impostor = zenoh.open(config)
     try:
         answer = json.dumps({"k": 1.0})
         impostor.declare_queryable(settings_key("twice", 1), lambda q: q.reply(q.key_expr, answer))
-        _, err = team.communicate(timeout=120)
+        follower = tmp_path / "follower.toml"
+        follower.write_text(config_toml(follower_constants(Youbots3DConfig(**SHORT))))
+        for i, given in enumerate((settings, ["--config", str(follower)])):
+            robots.append(subprocess.Popen(
+                [*ME, "run-robot", "--index", str(i), "--idle-timeout", "30", *common, *given],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            ))  # fmt: skip
+        _, err = server.communicate(timeout=120)
     finally:
         impostor.close()
+        for robot in robots:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                robot.wait(timeout=30)
+            if robot.poll() is None:
+                robot.kill()
     lines = [x for x in err.strip().splitlines() if x]
-    assert team.returncode == 1 and len(lines) == 1, (team.returncode, lines)
+    assert server.returncode == 1 and len(lines) == 1, (server.returncode, lines)
     assert "robot 1: 2 sessions answered for it at the handshake" in lines[0], lines
     assert keys.zid_prefix + "11" in lines[0] and not (tmp_path / "tp").exists()
 

@@ -254,9 +254,13 @@ def test_a_follower_is_handed_its_offline_constants_without_the_path(tmp_path, c
         err = capsys.readouterr().err
         assert code == 2 and said in err and err.count("\n") == 1, (argv, err)
     out = str(tmp_path / "out")
+    ideal = tmp_path / "ideal.toml"
+    text = (EXAMPLES / "two_arms_on_a_table.toml").read_text()
+    ideal.write_text(text.replace("[run]\n", '[run]\nsensing = "ideal"\n', 1))
     for argv, said in {
         ("team-file",): "--team-file: required by the team-file scenario",
         ("youbots-3d", "--team-file", str(handed)): "--team-file: for the team-file scenario",
+        ("team-file", "--team-file", str(ideal)): "run.sensing: a process team's readings",
     }.items():
         code = main(["team-processes", *argv, "--out", out, "--quiet"])
         err = capsys.readouterr().err

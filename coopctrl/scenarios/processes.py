@@ -75,6 +75,7 @@ __all__ = [
     "torque_key",
     "settings_key",
     "RemoteController",
+    "process_team",
     "serve_plant",
     "run_robot",
 ]
@@ -937,8 +938,13 @@ class _FileTeam:
         return run
 
 
-def _process_team(cfg):
-    """The process team of a scenario's settings, or of a team file."""
+def process_team(cfg):
+    """The process team of the youbots-3d settings, or of a team file: what the server and each
+    robot's process build from it.
+
+    Raises:
+        ConfigurationError: a team file that cannot run as processes (instantaneous sensing).
+    """
     from .team_file import TeamFile
 
     return _FileTeam(cfg) if isinstance(cfg, TeamFile) else _Youbots3DTeam(cfg)
@@ -982,7 +988,7 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         raise ConfigurationError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     check_slowdown(slowdown, mode)
     zenoh = _zenoh()
-    served = _process_team(cfg)
+    served = process_team(cfg)
     plant, sensors = served.setup()
     try:
         session = zenoh.open(zenoh_config(keys, None, listen=[listen]))
@@ -1248,7 +1254,7 @@ def run_robot(
             there, or it died).
     """
     zenoh = _zenoh()
-    served = _process_team(cfg)
+    served = process_team(cfg)
     controller = served.controller(index, delay)
     nq, nv = controller.robot.nq, controller.robot.nv
     session = _connect(zenoh, zenoh_config(keys, index, connect=[connect]), connect, index,
