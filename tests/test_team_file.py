@@ -314,3 +314,40 @@ def test_a_team_file_is_swept_resumed_and_a_changed_file_refused(tmp_path, capsy
                      str(tmp_path / "bad"), "--quiet"]) == 2  # fmt: skip
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "team_file: the team-file scenario's file" in err, err
+
+
+def test_a_grasp_is_found_from_the_start_configuration(tmp_path, capsys):
+    """A robot given ``q_start`` (its joints at the start, its hand on the object) instead of a
+    grasp: the grasp found is the grasp frame there in the object's start frame (the table's
+    right arm at the configuration the example's grasp gives: the same grasp to 1e-9), and the
+    team starts at exactly that configuration; a joint it does not have, a position outside its
+    limits, or both or neither of grasp and q_start is one line naming the key."""
+    example = EXAMPLES / "two_arms_on_a_table.toml"
+    team = read_team_file(example)
+    _, _, q_start = team.offline_constants()
+    right = team.robots[1]
+    model = right.build().model
+    joints = {model.names[j].split("/", 1)[1]: float(q_start[1][model.idx_qs[j]])
+              for j in range(1, model.njoints)}  # fmt: skip
+    grasp_line = "grasp = { position = [0.15, 0.0, 0.0], rpy = [0.0, -1.5707963, 0.0] }"
+    text = example.read_text()
+    assert grasp_line in text
+    start_line = "q_start = { " + ", ".join(f"{k} = {v!r}" for k, v in joints.items()) + " }"
+    path = tmp_path / "found.toml"
+    path.write_text(text.replace(grasp_line, start_line))
+    found = read_team_file(path)
+    assert np.allclose(found.robots[1].grasp.homogeneous, right.grasp.homogeneous, atol=1e-9)
+    assert np.array_equal(found.offline_constants()[2][1], q_start[1])
+    out_of_limits = start_line.replace(f"joint4 = {joints['joint4']!r}", "joint4 = 9.0")
+    cases = {
+        start_line.replace("joint3", "joint9"): "robot 'right'.q_start.joint9: no such joint",
+        out_of_limits: "robot 'right'.q_start.joint4: 9.0 outside its limits",
+        f"{grasp_line}\n{start_line}": "robot 'right': give grasp (a pose) or q_start",
+        "": "robot 'right': give grasp (a pose) or q_start",
+    }
+    for line, said in cases.items():
+        bad = tmp_path / "bad.toml"
+        bad.write_text(text.replace(grasp_line, line))
+        assert main(["simulate", "--team", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and said in err, (line, err)

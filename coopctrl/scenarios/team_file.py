@@ -113,7 +113,16 @@ TEAM_FILE_KEYS = {
         "package_dirs": ([], "folders where the URDF's package:// meshes are"),
         "tool_frame": (None, "the URDF's frame at the tool (not for a shipped robot)"),
         "grasp_offset": ({}, "the grasp frame in the tool frame (a pose)"),
-        "grasp": (None, "the grasp frame in the object's frame (a pose): where it holds it"),
+        "grasp": (
+            None,
+            "the grasp frame in the object's frame (a pose): where it holds it; or q_start",
+        ),
+        "q_start": (
+            {},
+            "{ joint = position }: its configuration at the start, its hand on the object;"
+            " without grasp, the grasp is found from it (the grasp frame there, in the"
+            " object's start frame)",
+        ),
         "base": (
             "fixed",
             "'fixed' (bolted at base_pose) or 'holonomic' (planar x, y, yaw"
@@ -131,7 +140,7 @@ TEAM_FILE_KEYS = {
     },
 }
 #: The keys a table must have.
-REQUIRED_KEYS = {"object": ("mass",), "path": ("waypoints",), "robot": ("name", "grasp")}
+REQUIRED_KEYS = {"object": ("mass",), "path": ("waypoints",), "robot": ("name",)}
 #: The tables a team file must have.
 REQUIRED_TABLES = ("object", "path", "robot")
 _POSE_KEYS = ("position", "rpy")
@@ -194,9 +203,10 @@ class RobotEntry:
     source: str  # a shipped robot's name, or the URDF's path
     options: dict  # robot_from_urdf's keyword arguments (empty for a shipped robot)
     base_start: tuple | None
-    grasp: pin.SE3
+    grasp: pin.SE3 | None  # None until found from q_start (read_team_file)
     role: str
     c: float | None
+    q_start: dict = dataclasses.field(default_factory=dict)  # {joint: position}, unprefixed
 
     def build(self) -> MobileManipulator:
         """The robot's model, its prefix ``name/``."""
@@ -212,10 +222,19 @@ class RobotEntry:
         return Path(self.source).stem if self.options else self.source
 
     def start_guess(self, robot: MobileManipulator) -> np.ndarray:
-        """The configuration the grasp IK starts from: ``q_home``, the base at ``base_start``."""
+        """The configuration the grasp IK starts from: ``q_home``, the base at ``base_start``,
+        the joints of ``q_start`` at their positions."""
         q = robot.q_home.copy()
         if self.base_start is not None:
             q[:3] = self.base_start
+        model = robot.model
+        for joint, value in self.q_start.items():
+            j = model.getJointId(f"{self.name}/{joint}")
+            at = model.idx_qs[j]
+            if model.nqs[j] == 2:  # a continuous joint: (cos, sin)
+                q[at : at + 2] = (math.cos(value), math.sin(value))
+            else:
+                q[at] = value
         return q
 
 
@@ -500,7 +519,12 @@ def _robot_entry(where: _Where, value, i: int, folder: Path) -> RobotEntry:
         raise where.error(f"{label}.name", f"a non-empty name without '/' expected, got {name!r}")
     if ("robot" in value) == ("urdf" in value):
         raise where.error(label, "give robot (a name) or urdf (a file), one of them")
-    grasp = where.pose(value["grasp"], f"{label}.grasp")
+    if ("grasp" in value) == ("q_start" in value):
+        raise where.error(label, "give grasp (a pose) or q_start (the grasp found from it), one")
+    grasp = where.pose(value["grasp"], f"{label}.grasp") if "grasp" in value else None
+    q_start = where.table(value.get("q_start", {}), f"{label}.q_start", _ANY)
+    for joint, position in q_start.items():
+        where.number(position, f"{label}.q_start.{joint}")
     role = where.choice(value.get("role", "follower"), f"{label}.role", ("leader", "follower"))
     c = None if "c" not in value else where.number(value["c"], f"{label}.c", positive=True)
     base = where.choice(value.get("base", "fixed"), f"{label}.base", ("fixed", "holonomic"))
@@ -511,9 +535,11 @@ def _robot_entry(where: _Where, value, i: int, folder: Path) -> RobotEntry:
         start = tuple(where.vector(value["base_start"], f"{label}.base_start", 3))
     if value.get("robot") in ROBOT_NAMES:
         for key in value:
-            if key not in ("name", "robot", "grasp", "role", "c", "base_start"):
+            if key not in ("name", "robot", "grasp", "q_start", "role", "c", "base_start"):
                 raise where.error(f"{label}.{key}", f"not for a shipped robot ({value['robot']})")
-        return RobotEntry(name, value["robot"], {}, start, grasp, role, c)
+        entry = RobotEntry(name, value["robot"], {}, start, grasp, role, c, q_start)
+        _check_q_start(where, label, entry, entry.build())
+        return entry
     if "tool_frame" not in value:
         raise where.error(f"{label}.tool_frame", "required")
     if base == "holonomic" and start is None:
@@ -547,12 +573,55 @@ def _robot_entry(where: _Where, value, i: int, folder: Path) -> RobotEntry:
         "q_home": value.get("q_home", {}),
         "visuals": value.get("visuals", "urdf"),
     }
-    entry = RobotEntry(name, source, options, start, grasp, role, c)
+    entry = RobotEntry(name, source, options, start, grasp, role, c, q_start)
     try:
-        entry.build()  # every URDF-side check, now, naming the robot
+        robot = entry.build()  # every URDF-side check, now, naming the robot
     except CoopCtrlError as exc:
         raise where.error(label, str(exc)) from None
+    _check_q_start(where, label, entry, robot)
     return entry
+
+
+class _Any:
+    """Any key (a table of joint names)."""
+
+    def __contains__(self, key) -> bool:
+        return True
+
+
+_ANY = _Any()
+
+
+def _check_q_start(where: _Where, label: str, entry: RobotEntry, robot: MobileManipulator) -> None:
+    """Refuse a ``q_start`` joint the robot's arm does not have (a holonomic base starts at
+    ``base_start``), or a position outside its limits."""
+    model = robot.model
+    base = 3 if robot.has_planar_base else 0  # the planar base's x, y, yaw joints come first
+    arm = [model.names[j].split("/", 1)[1] for j in range(1 + base, model.njoints)]
+    for joint, value in entry.q_start.items():
+        if joint not in arm:
+            raise where.error(
+                f"{label}.q_start.{joint}",
+                f"no such joint of its arm ({', '.join(arm)}; a holonomic base's start is"
+                " base_start)",
+            )
+        j = model.getJointId(f"{entry.name}/{joint}")
+        if model.nqs[j] == 1:
+            at = model.idx_qs[j]
+            lo, hi = model.lowerPositionLimit[at], model.upperPositionLimit[at]
+            if not lo <= value <= hi:
+                raise where.error(
+                    f"{label}.q_start.{joint}", f"{value!r} outside its limits [{lo:.4g}, {hi:.4g}]"
+                )
+
+
+def _grasp_from_start(entry: RobotEntry, start: pin.SE3) -> pin.SE3:
+    """The grasp frame in the object's frame with the robot at its start configuration and the
+    object at ``start``: ``T_oi = T_o^-1 T_i(q_start)``."""
+    robot = entry.build()
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, entry.start_guess(robot))
+    return start.actInv(data.oMf[robot.grasp_frame])
 
 
 def _path(where: _Where, value, start: pin.SE3) -> MinimumJerkSE3:
@@ -639,6 +708,10 @@ def read_team_file(path, *, follower: bool = False) -> TeamFile:
         raise where.error("robot", "at least two [[robot]] tables expected")
     folder = file.resolve().parent
     entries = [_robot_entry(where, value, i, folder) for i, value in enumerate(listed)]
+    entries = [
+        e if e.grasp is not None else dataclasses.replace(e, grasp=_grasp_from_start(e, start))
+        for e in entries
+    ]
     names = [e.name for e in entries]
     for i, name in enumerate(names):
         if name in names[:i]:
