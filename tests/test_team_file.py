@@ -351,3 +351,24 @@ def test_a_grasp_is_found_from_the_start_configuration(tmp_path, capsys):
         assert main(["simulate", "--team", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and said in err, (line, err)
+
+
+def test_fixed_bases_with_footprints_that_overlap_are_refused(tmp_path, capsys):
+    """Two fixed arms' footprints (boxes at their base poses, turned with them): the table's
+    arms 1.1 m apart pass with 0.4 m boxes, and are refused with 1.2 m ones naming the second
+    robot's base_pose."""
+    text = (EXAMPLES / "two_arms_on_a_table.toml").read_text().rstrip("\n") + "\n"
+    for size, refused in ((0.4, False), (1.2, True)):
+        line = f"footprint = [{size}, 0.3]"
+        path = tmp_path / f"fp{size}.toml"  # the leader's table, and the last one's (right)
+        path.write_text(text.replace('role = "leader"', f'role = "leader"\n{line}') + line)
+        team = read_team_file(path)
+        assert [r.footprint for r in team.robots] == [(size, 0.3)] * 2
+        code = main(["simulate", "--team", str(path), "--duration", "0.05", "--out",
+                     str(tmp_path / f"o{size}"), "--quiet"])  # fmt: skip
+        err = capsys.readouterr().err
+        if refused:
+            assert code == 2 and err.count("\n") == 1, err
+            assert "robot 'right'.base_pose: its base overlaps robot 'left''s" in err
+        else:
+            assert code == 0, err

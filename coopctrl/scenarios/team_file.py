@@ -130,6 +130,12 @@ TEAM_FILE_KEYS = {
         ),
         "base_pose": ({}, "a fixed base's root link in the world (a pose)"),
         "base_start": (None, "a holonomic base's [x, y, yaw] at the start (where it stands)"),
+        "footprint": (
+            None,
+            "its base's box [length, width] [m], centred on the base and turned with it, that"
+            " no other robot's may overlap (a holonomic base's default: its platform's; a"
+            " fixed base is checked only when given)",
+        ),
         "locked_joints": ([], "joints held at their q_home value (fingers, a torso)"),
         "effort_limits": ({}, "{ joint = limit } [N, N m], where the URDF has none"),
         "velocity_limits": ({}, "{ joint = limit } [m/s, rad/s], likewise"),
@@ -207,6 +213,7 @@ class RobotEntry:
     role: str
     c: float | None
     q_start: dict = dataclasses.field(default_factory=dict)  # {joint: position}, unprefixed
+    footprint: tuple | None = None  # (length, width) [m]
 
     def build(self) -> MobileManipulator:
         """The robot's model, its prefix ``name/``."""
@@ -474,21 +481,31 @@ def _overlap(p: np.ndarray, q: np.ndarray) -> bool:
 
 
 def _check_footprints(where: _Where, entries, robots, plant) -> None:
-    """Refuse two holonomic bases whose boxes overlap at the start (the IK's configurations)."""
+    """Refuse two bases whose boxes overlap at the start: a holonomic base's at the IK's
+    configuration (its ``footprint``, else its platform's), a fixed base's at its
+    ``base_pose`` when its ``footprint`` is given (a URDF does not say what an arm is bolted
+    on)."""
     boxes = []
     for i, (entry, robot) in enumerate(zip(entries, robots)):
         if robot.has_planar_base:
-            size = (
+            size = entry.footprint or (
                 entry.options["base"].size[:2]
                 if entry.options
                 else _SHIPPED_FOOTPRINTS.get(entry.source, ARM_BASE.size[:2])
             )
-            boxes.append((entry.name, _footprint(size, plant.robot_state(i)[0])))
-    for i, (name_a, a) in enumerate(boxes):
-        for name_b, b in boxes[:i]:
+            at, key = plant.robot_state(i)[0][:3], "base_start"
+        elif entry.footprint is not None:
+            pose = entry.options["base"].pose
+            yaw = math.atan2(pose.rotation[1, 0], pose.rotation[0, 0])
+            size, at, key = entry.footprint, np.array([*pose.translation[:2], yaw]), "base_pose"
+        else:
+            continue
+        boxes.append((entry.name, key, _footprint(size, at)))
+    for i, (name_a, key, a) in enumerate(boxes):
+        for name_b, _, b in boxes[:i]:
             if _overlap(a, b):
                 raise where.error(
-                    f"robot '{name_a}'.base_start",
+                    f"robot '{name_a}'.{key}",
                     f"its base overlaps robot '{name_b}''s at the start; stand them apart",
                 )
 
@@ -525,6 +542,9 @@ def _robot_entry(where: _Where, value, i: int, folder: Path) -> RobotEntry:
     q_start = where.table(value.get("q_start", {}), f"{label}.q_start", _ANY)
     for joint, position in q_start.items():
         where.number(position, f"{label}.q_start.{joint}")
+    footprint = None
+    if "footprint" in value:
+        footprint = tuple(where.vector(value["footprint"], f"{label}.footprint", 2, True))
     role = where.choice(value.get("role", "follower"), f"{label}.role", ("leader", "follower"))
     c = None if "c" not in value else where.number(value["c"], f"{label}.c", positive=True)
     base = where.choice(value.get("base", "fixed"), f"{label}.base", ("fixed", "holonomic"))
@@ -535,9 +555,10 @@ def _robot_entry(where: _Where, value, i: int, folder: Path) -> RobotEntry:
         start = tuple(where.vector(value["base_start"], f"{label}.base_start", 3))
     if value.get("robot") in ROBOT_NAMES:
         for key in value:
-            if key not in ("name", "robot", "grasp", "q_start", "role", "c", "base_start"):
+            if key not in ("name", "robot", "grasp", "q_start", "role", "c", "base_start",
+                           "footprint"):  # fmt: skip
                 raise where.error(f"{label}.{key}", f"not for a shipped robot ({value['robot']})")
-        entry = RobotEntry(name, value["robot"], {}, start, grasp, role, c, q_start)
+        entry = RobotEntry(name, value["robot"], {}, start, grasp, role, c, q_start, footprint)
         _check_q_start(where, label, entry, entry.build())
         return entry
     if "tool_frame" not in value:
@@ -573,7 +594,7 @@ def _robot_entry(where: _Where, value, i: int, folder: Path) -> RobotEntry:
         "q_home": value.get("q_home", {}),
         "visuals": value.get("visuals", "urdf"),
     }
-    entry = RobotEntry(name, source, options, start, grasp, role, c, q_start)
+    entry = RobotEntry(name, source, options, start, grasp, role, c, q_start, footprint)
     try:
         robot = entry.build()  # every URDF-side check, now, naming the robot
     except CoopCtrlError as exc:
