@@ -337,8 +337,13 @@ def _process_config(args):
         )
     if hasattr(args, "mode"):  # the server's: what its robots design for, checked as they do
         robot_delay(args.delay, args.jitter, args.mode)
-    if not 1 <= args.port <= MAX_PORT:
+    if args.port is not None and not 1 <= args.port <= MAX_PORT:
         raise ConfigurationError(f"--port: the server's port, 1 to {MAX_PORT}, got {args.port}")
+    socket = getattr(args, "socket", None)
+    if socket is not None and (args.port is not None or args.tls):
+        raise ConfigurationError(
+            "--socket: a Unix socket on this machine, not with --port or --tls"
+        )
     if not re.fullmatch(TEAM_NAME, args.team):
         raise ConfigurationError(f"--team: letters, digits, '_' and '-' only, got {args.team!r}")
     timeout = getattr(args, "idle_timeout", 1.0)
@@ -366,13 +371,21 @@ def _process_config(args):
     return dataclasses.replace(read, run={**read.run, "duration": args.duration})
 
 
-def _team_endpoint(args, keys, host: str) -> str:
-    """The server's endpoint for ``host``: TCP on the loopback, TLS with ``--tls`` or off it
-    (the keys must have certificates naming ``host``)."""
-    from .scenarios.processes import endpoint, is_loopback
+#: The server's TCP port when none is given.
+DEFAULT_PORT = 7447
 
+
+def _team_endpoint(args, keys, host: str) -> str:
+    """The server's endpoint: a Unix socket with ``--socket``; for ``host`` TCP on the loopback,
+    TLS with ``--tls`` or off it (the keys must have certificates naming ``host``)."""
+    from .scenarios.processes import endpoint, is_loopback, unix_endpoint
+
+    if getattr(args, "socket", None) is not None:
+        if not is_loopback(host):
+            raise ConfigurationError("--socket: a Unix socket serves this machine only")
+        return unix_endpoint(args.socket)
     tls = args.tls or not is_loopback(host)
-    point = endpoint(host, args.port, tls)
+    point = endpoint(host, args.port or DEFAULT_PORT, tls)
     if tls:
         keys.tls_files(keys.user(None))  # the keys have certificates
         if host not in keys.tls["hosts"]:
@@ -487,8 +500,11 @@ def _cmd_team_processes(args) -> int:
     check_slowdown(args.slowdown, args.mode)
 
     tls = args.tls or not is_loopback(args.listen)
-    endpoint(args.listen, args.port, tls)  # a malformed host: before anything starts
-    common = ["--team", args.team, "--port", str(args.port)] + (["--tls"] if tls else [])
+    endpoint(args.listen, args.port or DEFAULT_PORT, tls)  # a malformed host: now
+    # on this machine without a port asked for: a Unix socket in the team's own 0700 folder
+    # (nobody else can connect, hold connections or squat it); else TCP (TLS off the loopback)
+    unix = args.socket is not None or (args.port is None and not tls)
+    common = ["--team", args.team] + (["--tls"] if tls else [])
     # real time applies the latest torque, a step or two late: the robots design for it
     designed = robot_delay(args.delay, args.jitter, args.mode)
     from .config import config_toml, load_config, tables_toml
@@ -544,6 +560,9 @@ def _cmd_team_processes(args) -> int:
                         f" {keys.user(i)}'s"
                     )
             _team_endpoint(args, keys, args.listen)  # certificates naming the host, with TLS
+            where = args.socket or private / "server.sock"
+            common += (["--socket", str(where)] if unix
+                       else ["--port", str(args.port or DEFAULT_PORT)])  # fmt: skip
             # a follower's process is handed its offline constants only, not the leader's path
             follower = private / "follower.toml"
             _io.write_text(follower, follower_text)
@@ -951,9 +970,15 @@ def _build_parser() -> argparse.ArgumentParser:
     def process_options(p, with_out: bool):
         p.add_argument("--team", default="team0",
                        help="the team's name in the keys ([A-Za-z0-9_-]+)")  # fmt: skip
-        p.add_argument("--port", type=int, default=7447,
-                       help="the server's port (1 to 65535; the only port the team listens"
-                       " on: the robots connect to it)")  # fmt: skip
+        p.add_argument("--port", type=int, default=None,
+                       help="the server's TCP port (1 to 65535; the only port the team listens"
+                       " on: the robots connect to it; default 7447, and for team-processes on"
+                       " this machine without --tls no port: a Unix socket in its own 0700"
+                       " folder)")  # fmt: skip
+        p.add_argument("--socket", type=Path, default=None,
+                       help="the server's Unix socket instead of a TCP port (one machine; only"
+                       " users who can enter its folder can connect; team-processes' default"
+                       " is one in its own 0700 folder)")  # fmt: skip
         p.add_argument("--tls", action="store_true",
                        help="mutual TLS with the team's certificates on the loopback too (off"
                        " the loopback it is always on)")  # fmt: skip

@@ -11,6 +11,7 @@ import re
 import shutil
 import signal
 import socket
+import stat
 import subprocess
 import sys
 import threading
@@ -206,6 +207,56 @@ def test_keys_for_fewer_robots_than_the_team_file_has_are_refused_in_one_line(tm
         proc.stderr
     )
     assert "coopctrl keys --robots 3" in proc.stderr and not (tmp_path / "tp").exists()
+
+
+def test_on_one_machine_the_team_listens_on_a_unix_socket_nobody_else_can_reach(tmp_path):
+    """team-processes without --port or --tls: the server listens on a Unix socket in the
+    team's own 0700 folder and on no TCP port (issue 37: connections held open to its TCP
+    port, by anyone, stalled the team; nobody else can open one to the socket, nor squat it),
+    another user (nobody) is refused at the socket, and the run's results equal the TCP
+    run's."""
+    cfg = _config(tmp_path, **{**SHORT, "duration": 30.0})
+    team = subprocess.Popen(
+        [*ME, "team-processes", "youbots-3d", "--out", str(tmp_path / "tp"), "--config",
+         str(cfg), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        deadline, socket_path, children = time.time() + 120, None, {}
+        while time.time() < deadline and socket_path is None:
+            time.sleep(0.2)
+            children = child_processes(team.pid)
+            for command in children.values():
+                if "serve-plant" in command and "--socket" in command:
+                    socket_path = Path(command.split("--socket ")[1].split()[0])
+        assert socket_path is not None, children
+        while time.time() < deadline and not socket_path.exists():
+            time.sleep(0.1)
+        assert stat.S_ISSOCK(socket_path.stat().st_mode)
+        assert stat.S_IMODE(socket_path.parent.stat().st_mode) == 0o700
+        assert all(_listening_ports(pid) == set() for pid in children), children
+        if os.geteuid() == 0:  # another user cannot even connect (the owner can)
+            for user, expected in ((None, 0), (65534, 3)):
+                become = "" if user is None else f"os.setgid({user}); os.setuid({user}); "
+                probe = subprocess.run(
+                    [sys.executable, "-c", f"import os, socket, sys; {become}"
+                     "s = socket.socket(socket.AF_UNIX);"
+                     " sys.exit(0 if s.connect_ex(sys.argv[1]) == 0 else 3)", str(socket_path)],
+                    capture_output=True, text=True, timeout=30,
+                )  # fmt: skip
+                assert probe.returncode == expected, (user, probe.stderr)
+    finally:
+        team.send_signal(signal.SIGTERM)
+        team.communicate(timeout=60)
+    out = tmp_path / "unix"
+    for argv in ((), ("--port", str(_free_port()))):
+        assert subprocess.run(
+            [*ME, "team-processes", "youbots-3d", "--out", str(out / str(len(argv))), "--config",
+             str(_config(tmp_path, **SHORT)), "--quiet", *argv], timeout=300,
+        ).returncode == 0  # fmt: skip
+    unix, tcp = (json.loads((out / n / "metrics.json").read_text())["runs"]["exact"]
+                 for n in ("0", "2"))  # fmt: skip
+    for key in ("max_abs_xi", "tracking_error_final_position", "constraint_error_max"):
+        assert unix[key] == tcp[key], key
 
 
 def test_each_robot_subscribes_to_its_own_state_only(tmp_path):
@@ -497,7 +548,9 @@ def test_bad_process_input_is_refused(tmp_path):
     for bad in (["--delay", "100000"], ["--jitter", "1000000000"], ["--port", "0"],
                 ["--port", "65536"], ["--port", "99999"], ["--team", "*"], ["--team", "**"],
                 ["--team", "a/b"], ["--slowdown", "4"], ["--mode", "real-time", "--slowdown",
-                "0.5"], ["--mode", "real-time", "--slowdown", "nan"]):  # fmt: skip
+                "0.5"], ["--mode", "real-time", "--slowdown", "nan"],
+                ["--socket", str(tmp_path / "s.sock"), "--port", "7000"],
+                ["--socket", str(tmp_path / "s.sock"), "--tls"]):  # fmt: skip
         started = time.monotonic()
         assert main(["team-processes", "youbots-3d", "--out", out, *bad]) == 2, bad
         assert time.monotonic() - started < 5.0 and not Path(out).exists()

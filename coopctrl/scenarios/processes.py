@@ -68,6 +68,7 @@ __all__ = [
     "ProtocolError",
     "TeamKeys",
     "endpoint",
+    "unix_endpoint",
     "is_loopback",
     "zenoh_config",
     "server_acl",
@@ -455,6 +456,22 @@ def endpoint(host: str, port: int, tls: bool) -> str:
     return f"{'tls' if tls else 'tcp'}/{address}:{port}"
 
 
+#: Zenoh's locator of a Unix socket stream.
+UNIX = "unixsock-stream"
+
+
+def unix_endpoint(path) -> str:
+    """The server's Zenoh endpoint on a Unix socket at ``path`` (a one-machine team): only the
+    users who can enter the socket's folder can connect at all (``team-processes`` puts it in
+    its own ``0700`` folder), so nobody else can hold connections to it or squat it."""
+    path = Path(path)
+    if not path.is_absolute():
+        path = path.resolve()
+    if len(str(path).encode()) > 107:  # sun_path
+        raise ConfigurationError(f"--socket: {path} is longer than a Unix socket's 107 bytes")
+    return f"{UNIX}/{path}"
+
+
 def state_key(team: str, index: int) -> str:
     """Robot ``index``'s sensor samples."""
     return f"coopctrl/{team}/robot/{index}/state"
@@ -509,9 +526,12 @@ def zenoh_config(keys: TeamKeys, who: int | None, listen=(), connect=(), zid: st
         if kind == "tls":
             tls = True
             keys.tls_files(_SERVER)  # the keys have certificates
+        elif kind == UNIX and address.startswith("/"):
+            continue
         elif kind != "tcp" or not is_loopback(host):
             raise ConfigurationError(
-                f"endpoint {point!r}: tcp/ on the loopback, or tls/ (mutual TLS) elsewhere"
+                f"endpoint {point!r}: {UNIX}/ (an absolute path), tcp/ on the loopback, or tls/"
+                " (mutual TLS) elsewhere"
             )
     config = _peer_config(listen, connect, low_latency=True)
     config.insert_json5("adminspace/enabled", "true")
@@ -994,7 +1014,8 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
         session = zenoh.open(zenoh_config(keys, None, listen=[listen]))
     except Exception as exc:  # zenoh raises its own ZError
         raise ConfigurationError(
-            f"--port: cannot listen on {listen}: {_without_source_locations(exc)}"
+            f"{'--socket' if listen.startswith(UNIX) else '--port'}: cannot listen on {listen}:"
+            f" {_without_source_locations(exc)}"
         ) from None
     remotes = []
     token = failure = None
@@ -1187,12 +1208,18 @@ CONNECT_TIMEOUT_S = 1.0
 
 
 def _listening(connect: str) -> bool:
-    """Whether something accepts TCP connections at the endpoint (``tcp/`` or ``tls/``)."""
+    """Whether something accepts connections at the endpoint (``tcp/``, ``tls/`` or a Unix
+    socket's)."""
     import socket
 
-    address = connect.partition("/")[2]
-    host, _, port = address.rpartition(":")
+    kind, _, address = connect.partition("/")
     try:
+        if kind == UNIX:
+            with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as probe:
+                probe.settimeout(0.5)
+                probe.connect(address)
+                return True
+        host, _, port = address.rpartition(":")
         with socket.create_connection((host.strip("[]"), int(port)), timeout=0.5):
             return True
     except OSError:
