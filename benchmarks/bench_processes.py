@@ -14,8 +14,9 @@ measured in one run on one machine.
   one compiled call (``ControlStep.answer``: its own robot's state at the start of the path,
   the step number and time advancing), and times that call: the robot's work, woken by a
   message (``law_us``), and back to back in one process (``law_us``'s ``warm``).
-* **project**: ``coopctrl team-processes youbots-3d`` (lockstep: back to back, the plant step
-  between; real time: 1 kHz; lockstep over TLS), its own ``round_trip_us`` (the robot's
+* **project**: ``coopctrl team-processes youbots-3d`` over TCP (``--port``; lockstep: back to
+  back, the plant step between; real time: 1 kHz; lockstep over TLS) and over its one-machine
+  default, a Unix socket (lockstep and real time), its own ``round_trip_us`` (the robot's
   control law included).
 
     .venv/bin/python benchmarks/bench_processes.py [--quick] [--json PATH]
@@ -173,10 +174,11 @@ def ping_pong(
     return out
 
 
-def project(mode: str, duration: float, tls: bool = False) -> dict:
-    """``coopctrl team-processes`` on a shortened path (over TLS with ``tls``): its metrics'
-    round trip [us]. A real-time run that fails (a machine that cannot answer within the
-    millisecond breaks the grasps) is reported as ``{"failed": its line}``; lockstep must pass."""
+def project(mode: str, duration: float, tls: bool = False, unix: bool = False) -> dict:
+    """``coopctrl team-processes`` on a shortened path (over TLS with ``tls``, over its Unix
+    socket with ``unix``, else over TCP): its metrics' round trip [us]. A real-time run that
+    fails (a machine that cannot answer within the millisecond breaks the grasps) is reported
+    as ``{"failed": its line}``; lockstep must pass."""
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "cfg.toml"
         # the real-time loop needs k under 0.9 of its edge, 0.70 (README: processes)
@@ -186,8 +188,8 @@ def project(mode: str, duration: float, tls: bool = False) -> dict:
         cfg.write_text(f"duration = {duration}\nhold = 0.5\n" + path)
         run = subprocess.run(
             [sys.executable, "-m", "coopctrl.cli", "team-processes", "youbots-3d", "--mode",
-             mode, "--out", f"{tmp}/out", "--port", str(_free_port()), "--config", str(cfg),
-             "--quiet", *(["--tls"] if tls else [])],
+             mode, "--out", f"{tmp}/out", *([] if unix else ["--port", str(_free_port())]),
+             "--config", str(cfg), "--quiet", *(["--tls"] if tls else [])],
             capture_output=True, text=True, check=mode != "real-time",
         )  # fmt: skip
         if run.returncode != 0:
@@ -220,6 +222,8 @@ def main() -> None:
     duration = 2.0 if args.quick else 5.0
     lockstep, real_time = project("lockstep", duration), project("real-time", duration)
     lockstep_tls = project("lockstep", duration, tls=True)
+    lockstep_unix = project("lockstep", duration, unix=True)
+    real_time_unix = project("real-time", duration, unix=True)
     result = {
         **machine(),
         "payload_floats": {"state": state_floats, "torque": reply_floats},
@@ -233,10 +237,16 @@ def main() -> None:
             "lockstep": lockstep,
             "real_time": real_time,
             "lockstep_tls": lockstep_tls,
+            "lockstep_unix": lockstep_unix,
+            "real_time_unix": real_time_unix,
         },
         "project_over_bare": {
             "lockstep": lockstep["median"] / bare["back_to_back"]["median"],
             "real_time": _ratio(real_time, bare["at_1khz"]),
+        },
+        "project_unix_over_bare": {  # the bare ping-pong over TCP: a Unix socket is no slower
+            "lockstep": lockstep_unix["median"] / bare["back_to_back"]["median"],
+            "real_time": _ratio(real_time_unix, bare["at_1khz"]),
         },
         "project_over_bare_low_latency": {
             "lockstep": lockstep["median"] / bare_low_latency["back_to_back"]["median"],
@@ -264,13 +274,16 @@ def main() -> None:
                         ("the law, warm", law["warm"]),
                         ("project lockstep", lockstep),
                         ("project real time", real_time),
-                        ("project lockstep TLS", lockstep_tls)):  # fmt: skip
+                        ("project lockstep TLS", lockstep_tls),
+                        ("project lockstep Unix", lockstep_unix),
+                        ("project real time Unix", real_time_unix)):  # fmt: skip
         if "failed" in value:
             print(f"{name:>22}: failed: {value['failed']}")
         else:
             print(f"{name:>22}: {value['median']:7.1f} us median, {value['p99']:7.1f} us p99")
     for name in (
         "project_over_bare",
+        "project_unix_over_bare",
         "project_over_bare_low_latency",
         "project_over_secured_with_law",
     ):
