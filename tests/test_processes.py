@@ -352,6 +352,33 @@ def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
     assert rows["t"].size > 10 and np.all(np.isfinite(rows["p_o"]))
 
 
+def test_torques_from_a_session_that_did_not_shake_hands_stop_the_run_at_once(tmp_path):
+    """Issue 37: a second session with robot 1's keys, opened after the handshake, answering
+    robot 1's states with well-formed torques of the right step: they were caught only by
+    their sequence (whichever came first was applied). The handshake hands the answering
+    session a secret each torque carries; one without it stops the run at once, naming the
+    robot, and is never applied."""
+    team = _running_team(tmp_path, "stolen", 200)
+    server = f"tcp/127.0.0.1:{team.port}"
+    impostor = zenoh.open(zenoh_config(team.keys, 1, connect=[server],
+                                       zid=team.keys.zid_prefix + "12"))  # fmt: skip
+    reply = impostor.declare_publisher(torque_key("stolen", 1))
+
+    def answer(sample) -> None:  # a well-formed torque of zeros for the step just sent
+        k = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)[0]
+        reply.put(np.concatenate([[k], np.zeros(8 + 6), np.full(6, np.nan), [0.0]]).tobytes())
+
+    impostor.declare_subscriber(state_key("stolen", 1), answer)
+    try:
+        _, err = team.communicate(timeout=120)
+    finally:
+        impostor.close()
+    lines = [x for x in err.strip().splitlines() if x]
+    assert team.returncode == 1 and len(lines) == 1, (team.returncode, lines)
+    assert "robot 1: a torque at step" in lines[0], lines
+    assert "from a session that did not shake hands for it" in lines[0], lines
+
+
 def test_a_second_session_answering_for_a_robot_at_the_handshake_is_refused(tmp_path):
     """Issue 37: a session holding robot 1's keys that answers for its settings beside robot
     1's process merged into one answer (Zenoh's consolidation) and the run went on; every

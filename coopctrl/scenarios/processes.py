@@ -637,6 +637,14 @@ class RemoteController:
         self._answered = -1  # the step last answered
         self._fault: str | None = None  # the first protocol break heard
         self._left: str | None = None  # why the robot's process is gone (its token dropped)
+        self._secret: bytes | None = None  # the handshake's, once bound (bind)
+
+    def bind(self, secret: bytes) -> None:
+        """From now on only torques carrying ``secret`` (what the handshake's query gave the
+        session that answered for this robot, as their attachment) are the robot's; any other
+        is a fault naming the robot (a second process with its keys)."""
+        with self._ready:
+            self._secret = bytes(secret)
 
     def _on_torque(self, sample) -> None:
         """Zenoh's callback: a reply is taken only if it is well formed and answers a step
@@ -645,8 +653,20 @@ class RemoteController:
         now = time.perf_counter()
         raw = bytes(sample.payload.to_bytes())
         size = 8 * (14 + self.nv)  # step, torques, pose error (6), e/rho (6), safe mode
+        attachment = sample.attachment
         with self._ready:
-            if self._fault is not None:
+            if self._fault is not None or self._left is not None:
+                return
+            if self._secret is not None and (
+                attachment is None
+                or not secrets.compare_digest(attachment.to_bytes(), self._secret)
+            ):
+                self._fault = (
+                    f"robot {self.index}: a torque at step {self._k} from a session that did"
+                    " not shake hands for it (its keys are held by a second process); the run"
+                    " stops"
+                )
+                self._ready.notify()
                 return
             data = np.frombuffer(raw, dtype=np.float64) if len(raw) == size else None
             if data is None or not (np.isfinite(data[0]) and data[0] == int(data[0])):
@@ -1042,7 +1062,9 @@ def serve_plant(cfg, team: str, listen: str, out_dir, keys: TeamKeys,
 
         transports = session.info.declare_transport_events_listener(on_transport)
         _wait_for_robots(session, team, len(remotes), robots_timeout)
-        zids = _handshake(session, team, served, robot_delay(delay, jitter, mode))
+        zids, handed = _handshake(session, team, served, robot_delay(delay, jitter, mode))
+        for remote, secret in zip(remotes, handed):
+            remote.bind(secret)
         bound.update({zid: i for i, zid in enumerate(zids)})
         for zid in closed & set(bound):  # gone between its answer and the binding
             remotes[bound[zid]].left()
@@ -1120,10 +1142,15 @@ def _save_partial_log(out: Path, log) -> Path:
     return _io.write_bytes(out.with_name(out.name + ".partial.npz"), buffer.getvalue())
 
 
-def _handshake(session, team: str, served, robot_delay: int, timeout: float = 10.0) -> list[str]:
+def _handshake(session, team: str, served, robot_delay: int,
+               timeout: float = 10.0) -> tuple[list[str], list[bytes]]:  # fmt: skip
     """Before the first step: every robot answers with the settings its controller was built
-    from and the readings' age it was told; they must be the server's. Returns the Zenoh id
-    of the session that answered for each robot (the one the run binds it to).
+    from and the readings' age it was told; they must be the server's. The query carries a
+    fresh secret per robot, which only the session that answers receives (a robot's own keys
+    cannot subscribe to its torques, nor ask its settings): the robot attaches it to every
+    torque, and the run takes torques with it only (:meth:`RemoteController.bind`). Returns the
+    Zenoh id of the session that answered for each robot (the one the run binds it to) and
+    its secret.
 
     Raises:
         ConfigurationError: a robot built from other settings, naming the robot and the first
@@ -1131,13 +1158,14 @@ def _handshake(session, team: str, served, robot_delay: int, timeout: float = 10
         ProtocolError: more than one session answered for a robot (its keys are held twice).
     """
     zenoh = _zenoh()
-    zids = []
+    zids, handed = [], []
     for i in range(served.n_robots):
+        secret = secrets.token_bytes(16)
         # as the robot's JSON answer carries them (a tuple arrives as a list)
         expected = json.loads(json.dumps({**served.settings(i), "delay": robot_delay}))
         # every answer (Zenoh's default consolidation keeps one per key: a second responder
         # would merge into the first)
-        replies = [r for r in session.get(settings_key(team, i), timeout=timeout,
+        replies = [r for r in session.get(settings_key(team, i), timeout=timeout, payload=secret,
                                           consolidation=zenoh.ConsolidationMode.NONE)
                    if r.ok is not None]  # fmt: skip
         if len(replies) > 1:
@@ -1149,6 +1177,7 @@ def _handshake(session, team: str, served, robot_delay: int, timeout: float = 10
         if not replies:
             raise RobotLostError(f"robot {i} did not present its settings (no answer)")
         zids.append(str(replies[0].replier_id.zid))
+        handed.append(secret)
         try:
             given = json.loads(replies[0].ok.payload.to_string())
         except ValueError:
@@ -1160,7 +1189,7 @@ def _handshake(session, team: str, served, robot_delay: int, timeout: float = 10
                     f" plant server's is {expected.get(name)!r}: give every process the same"
                     " --config and --delay"
                 )
-    return zids
+    return zids, handed
 
 
 #: What a robot's settings answer adds once it runs (not compared by the handshake).
@@ -1292,6 +1321,7 @@ def run_robot(
     failure: list[CoopCtrlError] = []
     last = [time.monotonic()]
     publisher = session.declare_publisher(torque_key(team, index))
+    secret = [None]  # the handshake's, attached to every torque
     size = 2 + nq + nv + 6  # step, time, q, v, the wrist wrench
     has_xi = hasattr(controller, "normalized_error")
 
@@ -1318,7 +1348,7 @@ def run_robot(
             if reply is None:
                 return
         try:
-            publisher.put(reply)
+            publisher.put(reply, attachment=secret[0])
         except Exception:  # zenoh's ZError: the session closed under a late callback
             if done.is_set():
                 return
@@ -1363,6 +1393,8 @@ def run_robot(
     settings = {**served.settings(index), "delay": delay}
 
     def on_settings(query) -> None:  # the handshake, and after the run its filter
+        if query.payload is not None and secret[0] is None:  # the handshake's secret
+            secret[0] = bytes(query.payload.to_bytes())
         flt = controller.wrench_filter
         gain = controller.loop_gain
         answer = {**settings, "filter": None if flt is None else repr(flt),
