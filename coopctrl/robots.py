@@ -363,10 +363,21 @@ def load_robot(name: str, prefix: str = "") -> MobileManipulator:
         The robot with its ``grasp`` frame (``prefix + "grasp"``) and a home configuration.
 
     Raises:
-        UnknownRobotError: ``name`` is not one of :data:`ROBOT_NAMES` (the message lists them).
+        UnknownRobotError: ``name`` is not one of :data:`ROBOT_NAMES` (the message lists them
+            and says how to build another arm: :func:`robot_from_urdf`).
     """
     if name not in ROBOT_NAMES:
-        raise UnknownRobotError(f"unknown robot {name!r}; known robots: {', '.join(ROBOT_NAMES)}")
+        from example_robot_data import robots_loader
+
+        other = (
+            f"; {name!r} is example-robot-data's: robot_from_urdf(example_robot_urdf({name!r}),"
+            " tool_frame, base=...) builds it"
+            if name in robots_loader.ROBOTS
+            else "; any other arm: robot_from_urdf(urdf, tool_frame, base=...)"
+        )
+        raise UnknownRobotError(
+            f"unknown robot {name!r}; known robots: {', '.join(ROBOT_NAMES)}{other}"
+        )
     model, geom, q_home = _load_youbot() if name == "youbot" else _load_arm_on_base(name)
     model.name = prefix + name
     _rename(model, prefix)

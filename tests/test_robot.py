@@ -222,6 +222,8 @@ def test_posture_torque_holds_a_still_robot_at_its_reference():
 def test_bad_input():
     with pytest.raises(UnknownRobotError, match="known robots: youbot, panda, ur5, kinova"):
         load_robot("r2d2")
+    with pytest.raises(UnknownRobotError, match=r"robot_from_urdf\(example_robot_urdf\('xarm7'\)"):
+        load_robot("xarm7")  # example-robot-data's: the message says how to build it
     robot = ROBOTS["youbot"]
     with pytest.raises(UnknownFrameError, match="frames: universe"):
         MobileManipulator(robot.model, "hand")
