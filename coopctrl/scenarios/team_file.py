@@ -539,7 +539,11 @@ def _robot_entry(where: _Where, value, i: int, folder: Path) -> RobotEntry:
     if ("grasp" in value) == ("q_start" in value):
         raise where.error(label, "give grasp (a pose) or q_start (the grasp found from it), one")
     grasp = where.pose(value["grasp"], f"{label}.grasp") if "grasp" in value else None
-    q_start = where.table(value.get("q_start", {}), f"{label}.q_start", _ANY)
+    q_start = value.get("q_start", {})
+    if not isinstance(q_start, dict):
+        raise where.error(
+            f"{label}.q_start", f"a table {{ joint = position }} expected, got {q_start!r}"
+        )
     for joint, position in q_start.items():
         where.number(position, f"{label}.q_start.{joint}")
     footprint = None
@@ -601,16 +605,6 @@ def _robot_entry(where: _Where, value, i: int, folder: Path) -> RobotEntry:
         raise where.error(label, str(exc)) from None
     _check_q_start(where, label, entry, robot)
     return entry
-
-
-class _Any:
-    """Any key (a table of joint names)."""
-
-    def __contains__(self, key) -> bool:
-        return True
-
-
-_ANY = _Any()
 
 
 def _check_q_start(where: _Where, label: str, entry: RobotEntry, robot: MobileManipulator) -> None:
