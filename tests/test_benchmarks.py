@@ -89,7 +89,8 @@ def test_bench_processes_quick_writes_the_round_trips_side_by_side(tmp_path):
             continue
         ratio = r["project_us"][mode]["median"] / r["bare_us"][pace]["median"]
         assert ratio > 0 and r["project_over_bare"][mode] == pytest.approx(ratio)
-    _stats(r["project_us"]["lockstep_unix"])  # the one-machine default, over its Unix socket
+    unix = r["project_us"]["lockstep_unix"]  # the one-machine default, over its Unix socket
+    assert 0 < unix["median"] <= unix["p99"]
     assert r["project_unix_over_bare"]["lockstep"] == pytest.approx(
         r["project_us"]["lockstep_unix"]["median"] / r["bare_us"]["back_to_back"]["median"]
     )
