@@ -301,9 +301,10 @@ def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
     """The follower's process is killed mid-run: the server stops at once (not after its 5 s
     step timeout) with one line naming it, exit 1, and no process the command started is left.
     Issue 37: an impostor holding the robot's keys had declared its liveliness token before
-    (so the token never dropped) and answered for it after: the run waited for the timeout, or
-    went on. The robot is the session that shook hands; its transport's loss stops the run
-    (measured here: the last state 0.01 s after the kill; the bar is 0.1 s)."""
+    (so the token never dropped): the run waited for the timeout. The robot is the session that
+    shook hands; its transport's loss stops the run (measured here: the last state 0.01 s after
+    the kill; the bar is 0.1 s). (An impostor answering for it after is refused by the
+    handshake's secret: the next test.)"""
     team = _running_team(tmp_path, "dies", 200)
     children = child_processes(team.pid)
     follower = [pid for pid, cmd in children.items() if "run-robot --index 1" in cmd]
@@ -311,17 +312,7 @@ def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
     server = f"tcp/127.0.0.1:{team.port}"
     impostor = zenoh.open(zenoh_config(team.keys, 1, connect=[server],
                                        zid=team.keys.zid_prefix + "11"))  # fmt: skip
-    reply = impostor.declare_publisher(torque_key("dies", 1))
-    armed, states, seen = threading.Event(), [], [-1.0]
-
-    def answer(sample) -> None:  # once robot 1 is dead: a well-formed torque of zeros
-        k = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)[0]
-        if not armed.is_set():
-            seen[0] = k
-        elif k > seen[0]:  # a state robot 1 never saw
-            reply.put(np.concatenate([[k], np.zeros(8 + 6), np.full(6, np.nan), [0.0]]).tobytes())
-
-    impostor.declare_subscriber(state_key("dies", 1), answer)
+    states = []
     owner = zenoh.open(zenoh_config(team.keys, None, connect=[server],
                                     zid=team.keys.zid_prefix + "ee"))  # fmt: skip
     owner.declare_subscriber(state_key("dies", 0), lambda s: states.append(time.perf_counter()))
@@ -329,9 +320,6 @@ def test_a_dead_robot_process_ends_the_run_in_one_line(tmp_path):
     time.sleep(0.5)
     killed = time.perf_counter()
     os.kill(follower[0], signal.SIGKILL)
-    while still_running({follower[0]: children[follower[0]]}):
-        time.sleep(0.001)
-    armed.set()
     try:
         _, err = team.communicate(timeout=120)
     finally:
