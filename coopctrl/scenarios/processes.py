@@ -640,9 +640,9 @@ class RemoteController:
         self._secret: bytes | None = None  # the handshake's, once bound (bind)
 
     def bind(self, secret: bytes) -> None:
-        """From now on only torques carrying ``secret`` (what the handshake's query gave the
-        session that answered for this robot, as their attachment) are the robot's; any other
-        is a fault naming the robot (a second process with its keys)."""
+        """From now on only torques carrying ``secret`` (what the session that answered for
+        this robot at the handshake put in its answer, as their attachment) are the robot's;
+        any other is a fault naming the robot (a second process with its keys)."""
         with self._ready:
             self._secret = bytes(secret)
 
@@ -917,7 +917,6 @@ class _Youbots3DTeam:
         from .youbots3d import build
 
         setup = build(self.cfg, "exact")
-        self._trajectory = setup.trajectory
         return setup.plant, setup.sensors
 
     def settings(self, index: int) -> dict:
@@ -932,9 +931,10 @@ class _Youbots3DTeam:
 
     def result(self, log, plant, sensing: dict, processes: dict, wall_time_s: float):
         """The study written as ``coopctrl youbots-3d`` writes one run."""
-        from .youbots3d import Youbots3DRun, Youbots3DStudy, _metrics
+        from .youbots3d import Youbots3DRun, Youbots3DStudy, _metrics, scenario_geometry
 
-        run = Youbots3DRun("exact", log, plant, self._trajectory, {})
+        trajectory = scenario_geometry(self.cfg)[3]  # the leader's path, as build() makes it
+        run = Youbots3DRun("exact", log, plant, trajectory, {})
         run.metrics = _metrics(self.cfg, run, "sampled")
         run.metrics["sensing"].update(sensing)
         run.metrics["processes"] = processes
@@ -1145,12 +1145,13 @@ def _save_partial_log(out: Path, log) -> Path:
 def _handshake(session, team: str, served, robot_delay: int,
                timeout: float = 10.0) -> tuple[list[str], list[bytes]]:  # fmt: skip
     """Before the first step: every robot answers with the settings its controller was built
-    from and the readings' age it was told; they must be the server's. The query carries a
-    fresh secret per robot, which only the session that answers receives (a robot's own keys
-    cannot subscribe to its torques, nor ask its settings): the robot attaches it to every
-    torque, and the run takes torques with it only (:meth:`RemoteController.bind`). Returns the
-    Zenoh id of the session that answered for each robot (the one the run binds it to) and
-    its secret.
+    from and the readings' age it was told; they must be the server's. Each answer carries the
+    robot process's own fresh secret: a reply goes to the querier only, and a robot's keys can
+    neither subscribe to its torques nor ask its settings, so nobody else learns it (a second
+    session listening silently at the handshake hears the query, not the answer). The robot
+    attaches it to every torque, and the run takes torques with it only
+    (:meth:`RemoteController.bind`). Returns the Zenoh id of the session that answered for each
+    robot (the one the run binds it to) and its secret.
 
     Raises:
         ConfigurationError: a robot built from other settings, naming the robot and the first
@@ -1160,12 +1161,11 @@ def _handshake(session, team: str, served, robot_delay: int,
     zenoh = _zenoh()
     zids, handed = [], []
     for i in range(served.n_robots):
-        secret = secrets.token_bytes(16)
         # as the robot's JSON answer carries them (a tuple arrives as a list)
         expected = json.loads(json.dumps({**served.settings(i), "delay": robot_delay}))
         # every answer (Zenoh's default consolidation keeps one per key: a second responder
         # would merge into the first)
-        replies = [r for r in session.get(settings_key(team, i), timeout=timeout, payload=secret,
+        replies = [r for r in session.get(settings_key(team, i), timeout=timeout,
                                           consolidation=zenoh.ConsolidationMode.NONE)
                    if r.ok is not None]  # fmt: skip
         if len(replies) > 1:
@@ -1177,11 +1177,21 @@ def _handshake(session, team: str, served, robot_delay: int,
         if not replies:
             raise RobotLostError(f"robot {i} did not present its settings (no answer)")
         zids.append(str(replies[0].replier_id.zid))
-        handed.append(secret)
         try:
             given = json.loads(replies[0].ok.payload.to_string())
         except ValueError:
             given = {}
+        secret = given.get("secret")
+        try:
+            secret = bytes.fromhex(secret) if isinstance(secret, str) else b""
+        except ValueError:
+            secret = b""
+        if len(secret) != _SECRET_BYTES:
+            raise ProtocolError(
+                f"robot {i}: its answer at the handshake carries no secret of {_SECRET_BYTES}"
+                " bytes (not a coopctrl robot process of this version)"
+            )
+        handed.append(secret)
         for name in sorted(set(expected) | (set(given) - set(_RUN_STATE))):
             if given.get(name) != expected.get(name):
                 raise ConfigurationError(
@@ -1192,8 +1202,11 @@ def _handshake(session, team: str, served, robot_delay: int,
     return zids, handed
 
 
-#: What a robot's settings answer adds once it runs (not compared by the handshake).
-_RUN_STATE = ("filter", "filter_alpha", "loop_gain")
+#: What a robot's settings answer adds (not compared by the handshake): its secret (hex) and,
+#: once it runs, its filter.
+_RUN_STATE = ("secret", "filter", "filter_alpha", "loop_gain")
+#: The size of a robot process's secret [bytes].
+_SECRET_BYTES = 16
 
 
 def _robots_filters(session, team: str, n: int) -> tuple[list, list, list]:
@@ -1321,7 +1334,7 @@ def run_robot(
     failure: list[CoopCtrlError] = []
     last = [time.monotonic()]
     publisher = session.declare_publisher(torque_key(team, index))
-    secret = [None]  # the handshake's, attached to every torque
+    secret = secrets.token_bytes(_SECRET_BYTES)  # told the server only, attached to each torque
     size = 2 + nq + nv + 6  # step, time, q, v, the wrist wrench
     has_xi = hasattr(controller, "normalized_error")
 
@@ -1348,7 +1361,7 @@ def run_robot(
             if reply is None:
                 return
         try:
-            publisher.put(reply, attachment=secret[0])
+            publisher.put(reply, attachment=secret)
         except Exception:  # zenoh's ZError: the session closed under a late callback
             if done.is_set():
                 return
@@ -1393,11 +1406,9 @@ def run_robot(
     settings = {**served.settings(index), "delay": delay}
 
     def on_settings(query) -> None:  # the handshake, and after the run its filter
-        if query.payload is not None and secret[0] is None:  # the handshake's secret
-            secret[0] = bytes(query.payload.to_bytes())
         flt = controller.wrench_filter
         gain = controller.loop_gain
-        answer = {**settings, "filter": None if flt is None else repr(flt),
+        answer = {**settings, "secret": secret.hex(), "filter": None if flt is None else repr(flt),
                   "filter_alpha": getattr(flt, "alpha", None),
                   "loop_gain": None if gain is None else float(gain)}  # fmt: skip
         query.reply(query.key_expr, json.dumps(answer))

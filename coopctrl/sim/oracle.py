@@ -84,8 +84,14 @@ class StepJacobian:
     residual: float
 
     @cached_property
+    def _eigen(self) -> tuple[np.ndarray, np.ndarray]:
+        """The eigenvalues and eigenvectors, from one decomposition (so that each value's
+        vector is its own: :meth:`self_motion_share` indexes the values by the vectors)."""
+        return np.linalg.eig(self.matrix)
+
+    @property
     def eigenvalues(self) -> np.ndarray:
-        return np.linalg.eigvals(self.matrix)
+        return self._eigen[0]
 
     @property
     def radius(self) -> float:
@@ -101,7 +107,7 @@ class StepJacobian:
         """Each eigenvalue's share (n,) in [0, 1] of its eigenvector in the robots' self-motion
         coordinates (``robot i self-motion`` and its rate, in :attr:`layout`'s units): near 1
         a posture mode of the null space, near 0 a mode of the task loop."""
-        _, vectors = np.linalg.eig(self.matrix)
+        vectors = self._eigen[1]
         mask = np.concatenate([np.full(m, "self-motion" in name) for name, m in self.layout])
         weight = np.abs(vectors) ** 2
         return weight[mask].sum(axis=0) / weight.sum(axis=0)
