@@ -367,24 +367,51 @@ def test_torques_from_a_session_that_did_not_shake_hands_stop_the_run_at_once(tm
     assert "from a session that did not shake hands for it" in lines[0], lines
 
 
+def _impostor_at_the_handshake(tmp_path, team: str, zid: str, prepare, duration: float):
+    """``serve-plant`` and the robots' processes, started by the test once a second session
+    with robot 1's keys (Zenoh id ``zid``) is there and ``prepare(impostor)`` has declared what
+    it does (with team-processes the robots raced it: on a loaded machine they shook hands
+    first, once). Returns the server's exit status and its stderr lines, and the keys."""
+    port = _free_port()
+    keys = _keys(tmp_path, team)
+    common = ["--team", team, "--port", str(port), "--keys", str(keys.folder), "--quiet"]
+    settings = ["--config", str(_config(tmp_path, **{**SHORT, "duration": duration}))]
+    server = subprocess.Popen(
+        [*ME, "serve-plant", "youbots-3d", "--out", str(tmp_path / "tp"), *common, *settings],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    robots = []
+    _wait_listening(port)
+    config = zenoh_config(keys, 1, connect=[f"tcp/127.0.0.1:{port}"], zid=keys.zid_prefix + zid)
+    impostor = zenoh.open(config)
+    try:
+        prepare(impostor)
+        follower = tmp_path / "follower.toml"
+        follower.write_text(config_toml(follower_constants(Youbots3DConfig(**SHORT))))
+        for i, given in enumerate((settings, ["--config", str(follower)])):
+            robots.append(subprocess.Popen(
+                [*ME, "run-robot", "--index", str(i), "--idle-timeout", "30", *common, *given],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            ))  # fmt: skip
+        _, err = server.communicate(timeout=120)
+    finally:
+        impostor.close()
+        for robot in robots:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                robot.wait(timeout=30)
+            if robot.poll() is None:
+                robot.kill()
+    return server.returncode, [x for x in err.strip().splitlines() if x], keys
+
+
 def test_a_session_listening_silently_at_the_handshake_learns_no_secret(tmp_path):
     """A second session with robot 1's keys, there before the handshake, hears the server's
     query for robot 1's settings without answering (one answer: the handshake passes), then
     answers robot 1's states: the secret is in the robot's answer, which goes to the server
     only, so its torques are refused at once, naming robot 1."""
-    port = _free_port()
-    keys = _keys(tmp_path, "silent")
-    common = ["--team", "silent", "--port", str(port), "--keys", str(keys.folder), "--quiet"]
-    settings = ["--config", str(_config(tmp_path, **{**SHORT, "duration": 30.0}))]
-    server = subprocess.Popen(
-        [*ME, "serve-plant", "youbots-3d", "--out", str(tmp_path / "tp"), *common, *settings],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    robots, heard = [], []
-    _wait_listening(port)
-    config = zenoh_config(keys, 1, connect=[f"tcp/127.0.0.1:{port}"], zid=keys.zid_prefix + "13")
-    impostor = zenoh.open(config)
-    try:
+    heard = []
+
+    def prepare(impostor) -> None:
         impostor.declare_queryable(settings_key("silent", 1), lambda q: heard.append(q.payload))
         reply = impostor.declare_publisher(torque_key("silent", 1))
 
@@ -393,24 +420,10 @@ def test_a_session_listening_silently_at_the_handshake_learns_no_secret(tmp_path
             reply.put(np.concatenate([[k], np.zeros(8 + 6), np.full(6, np.nan), [0.0]]).tobytes())
 
         impostor.declare_subscriber(state_key("silent", 1), answer)
-        follower = tmp_path / "follower.toml"
-        follower.write_text(config_toml(follower_constants(Youbots3DConfig(**SHORT))))
-        for i, given in enumerate((settings, ["--config", str(follower)])):
-            robots.append(subprocess.Popen(
-                [*ME, "run-robot", "--index", str(i), "--idle-timeout", "30", *common, *given],
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            ))  # fmt: skip
-        _, err = server.communicate(timeout=120)
-    finally:
-        impostor.close()
-        for robot in robots:
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                robot.wait(timeout=30)
-            if robot.poll() is None:
-                robot.kill()
+
+    code, lines, _ = _impostor_at_the_handshake(tmp_path, "silent", "13", prepare, 30.0)
     assert heard and all(p is None for p in heard)  # it heard the query: nothing in it
-    lines = [x for x in err.strip().splitlines() if x]
-    assert server.returncode == 1 and len(lines) == 1, (server.returncode, lines)
+    assert code == 1 and len(lines) == 1, (code, lines)
     assert "robot 1: a torque at step" in lines[0], lines
     assert "from a session that did not shake hands for it" in lines[0], lines
 
@@ -418,41 +431,16 @@ def test_a_session_listening_silently_at_the_handshake_learns_no_secret(tmp_path
 def test_a_second_session_answering_for_a_robot_at_the_handshake_is_refused(tmp_path):
     """Issue 37: a session holding robot 1's keys that answers for its settings beside robot
     1's process merged into one answer (Zenoh's consolidation) and the run went on; every
-    answer is counted now, and two are refused before the first step, naming the robot.
-    The robots' processes start once the impostor's queryable is declared (with
-    team-processes they raced it: on a loaded machine they shook hands first, once)."""
-    port = _free_port()
-    keys = _keys(tmp_path, "twice")
-    common = ["--team", "twice", "--port", str(port), "--keys", str(keys.folder), "--quiet"]
-    settings = ["--config", str(_config(tmp_path, **SHORT))]
-    server = subprocess.Popen(
-        [*ME, "serve-plant", "youbots-3d", "--out", str(tmp_path / "tp"), *common, *settings],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    robots = []
-    _wait_listening(port)
-    config = zenoh_config(keys, 1, connect=[f"tcp/127.0.0.1:{port}"], zid=keys.zid_prefix + "11")
-    impostor = zenoh.open(config)
-    try:
-        answer = json.dumps({"k": 1.0})
+    answer is counted now, and two are refused before the first step, naming the robot."""
+    answer = json.dumps({"k": 1.0})
+
+    def prepare(impostor) -> None:
         impostor.declare_queryable(settings_key("twice", 1), lambda q: q.reply(q.key_expr, answer))
-        follower = tmp_path / "follower.toml"
-        follower.write_text(config_toml(follower_constants(Youbots3DConfig(**SHORT))))
-        for i, given in enumerate((settings, ["--config", str(follower)])):
-            robots.append(subprocess.Popen(
-                [*ME, "run-robot", "--index", str(i), "--idle-timeout", "30", *common, *given],
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            ))  # fmt: skip
-        _, err = server.communicate(timeout=120)
-    finally:
-        impostor.close()
-        for robot in robots:
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                robot.wait(timeout=30)
-            if robot.poll() is None:
-                robot.kill()
-    lines = [x for x in err.strip().splitlines() if x]
-    assert server.returncode == 1 and len(lines) == 1, (server.returncode, lines)
+
+    code, lines, keys = _impostor_at_the_handshake(
+        tmp_path, "twice", "11", prepare, SHORT["duration"]
+    )
+    assert code == 1 and len(lines) == 1, (code, lines)
     assert "robot 1: 2 sessions answered for it at the handshake" in lines[0], lines
     assert keys.zid_prefix + "11" in lines[0] and not (tmp_path / "tp").exists()
 
