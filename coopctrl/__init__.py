@@ -29,6 +29,7 @@ from .errors import (
     FrictionConeError,
     InfeasibleQPError,
     NonFiniteInputError,
+    RecordingError,
     SensorFaultError,
     SimulationDivergedError,
     SingularGraspError,
@@ -59,6 +60,7 @@ from .friction import (
 )
 from .grasp import InternalForceQP, grasp_matrix, internal_force_projector, internal_forces
 from .object import RigidObject, grasp_drift, grasp_jacobian
+from .recording import RecordedPath, RecordedRun, Recorder, load_run, write_recording
 from .robot import MobileManipulator, TaskSpaceTerms
 from .robots import (
     ROBOT_NAMES,
@@ -103,6 +105,7 @@ __all__ = [
     "ClockError",
     "SensorFaultError",
     "ClusterError",
+    "RecordingError",
     # estimation
     "PerformanceFunction",
     "ExponentialPerformance",
@@ -169,4 +172,10 @@ __all__ = [
     "SE3Trajectory",
     "SE3Sinusoid",
     "MinimumJerkSE3",
+    # recordings
+    "Recorder",
+    "write_recording",
+    "load_run",
+    "RecordedRun",
+    "RecordedPath",
 ]

@@ -72,6 +72,11 @@ def _atomic(path: Path, write) -> Path:
     return path
 
 
+def write_stream(path: Path, write) -> Path:
+    """Write ``path`` atomically by ``write(handle)`` into a binary file open for writing."""
+    return _atomic(path, write)
+
+
 def write_bytes(path: Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically."""
     return _atomic(path, lambda handle: handle.write(data))

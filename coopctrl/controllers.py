@@ -1277,6 +1277,15 @@ class FollowerController(CooperativeController):
         self._aux, self._aux_rate = aux, aux_rate
         self._started = True
 
+    def performance_bound(self) -> np.ndarray | None:
+        """``rho(t - t0)`` (6,) [m, rad] at the last prepared step, the bound ``|e| < rho`` of
+        (1) (prescribed-performance estimators; ``None`` otherwise or before a step)."""
+        performance = getattr(self.estimator, "performance", None)
+        if self._proposed is None or performance is None:
+            return None
+        t, t0 = self._proposed[:2]
+        return np.broadcast_to(performance.value(t - t0), (6,)).astype(float)
+
     def normalized_error(self) -> np.ndarray | None:
         """``xi = e/rho`` (6,) of the last prepared step (prescribed-performance estimators)."""
         if self._proposed is None or not hasattr(self.estimator, "normalized_error"):

@@ -24,6 +24,7 @@ __all__ = [
     "ClockError",
     "SensorFaultError",
     "ClusterError",
+    "RecordingError",
 ]
 
 
@@ -93,6 +94,11 @@ class SensorFaultError(CoopCtrlError):
 class ClusterError(CoopCtrlError):
     """A compute cluster (the Dask scheduler of a sweep) was lost or could not be reached: a
     failure of the run; the results done so far are kept."""
+
+
+class RecordingError(CoopCtrlError):
+    """A run's recording (MCAP) cannot be read as coopctrl wrote it: not an MCAP file, a topic
+    missing, or messages of another layout. The message names the file and the topic."""
 
 
 def _without_source_locations(message: str) -> str:

@@ -136,6 +136,15 @@ class SE3Trajectory(ABC):
         p, R, _, _ = self.evaluate(t)
         return pin.SE3(R, p)
 
+    def poses(self, times) -> tuple[np.ndarray, np.ndarray]:
+        """The desired positions (K, 3) [m] and rotations (K, 3, 3) at ``times`` (K,) [s],
+        each exactly as :meth:`evaluate` gives it."""
+        times = np.asarray(times, dtype=float).reshape(-1)
+        p, R = np.empty((times.size, 3)), np.empty((times.size, 3, 3))
+        for k, t in enumerate(times):
+            p[k], R[k] = self.evaluate(float(t))[:2]
+        return p, R
+
 
 _AXES = np.eye(3)
 
@@ -276,3 +285,20 @@ class MinimumJerkSE3(SE3Trajectory):
         p, R, xd, xdd = np.empty(3), np.empty((3, 3)), np.empty(6), np.empty(6)
         kern.min_jerk_point(self.path_table, finite("t", t), p, R, xd, xdd)
         return p, R, xd, xdd
+
+    def poses(self, times) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`SE3Trajectory.poses` from the compiled point (the one :meth:`evaluate`
+        calls) written in place."""
+        times = np.asarray(times, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(times)):
+            raise ConfigurationError("times must be finite")
+        p, R, xd, xdd = (
+            np.empty((times.size, 3)),
+            np.empty((times.size, 3, 3)),
+            np.empty(6),
+            np.empty(6),
+        )
+        point, table = kern.min_jerk_point, self.path_table
+        for k in range(times.size):
+            point(table, times[k], p[k], R[k], xd, xdd)
+        return p, R

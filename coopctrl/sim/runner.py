@@ -49,10 +49,14 @@ class ClosedChainLog:
         wrench_true: true grasp wrenches ``F_i`` (K, N, 6) [N, N m], world axes, of the step
             before each row (what the sensors read at that row; at row 0 the exact solution).
         wrench_read: the readings the controllers got (K, N, 6) (NaN for a dropout).
+        v: the robots' velocities (K, nv): every robot's ``v_i`` in turn.
         tau: applied joint torques, per robot a (K, nv_i) array [N, N m].
         errors: each controller's pose error ``x_o (-) x_di`` (K, N, 6).
         xi: the followers' normalized estimation errors ``e/rho`` (K, N, 6) (NaN for the
             leader and for estimators without performance bounds).
+        rho: the followers' performance bounds ``rho(t)`` (K, N, 6) [m, rad] (NaN likewise).
+        safe_mode: whether each controller was in its safe mode (K, N).
+        sensor_faults: each controller's readings replaced so far (dropouts and spikes) (K, N).
         constraint_error: largest grasp position error (K,) [m].
         loop_gains: each controller's force-loop gain its filter was designed for
             (:func:`~coopctrl.sensing.loop_gain`; ``None`` for instantaneous sensing); filters:
@@ -81,6 +85,10 @@ class ClosedChainLog:
     errors: np.ndarray
     xi: np.ndarray
     constraint_error: np.ndarray
+    v: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
+    rho: np.ndarray = field(default_factory=lambda: np.empty((0, 0, 6)))
+    safe_mode: np.ndarray = field(default_factory=lambda: np.empty((0, 0), bool))
+    sensor_faults: np.ndarray = field(default_factory=lambda: np.empty((0, 0), int))
     loop_gains: list = field(default_factory=list)
     filters: list = field(default_factory=list)
     wall_time_s: float = 0.0
@@ -167,6 +175,13 @@ def _normalized_error(ctrl) -> np.ndarray:
     )
     xi = ctrl.normalized_error() if ask else None
     return np.full(6, np.nan) if xi is None else xi
+
+
+def _performance_bound(ctrl) -> np.ndarray:
+    """A follower's ``rho(t)`` (6,), or NaN (the leader, an estimator without bounds)."""
+    bound = getattr(ctrl, "performance_bound", None)
+    rho = bound() if bound is not None else None
+    return np.full(6, np.nan) if rho is None else rho
 
 
 def _check_faults(controllers, sensors, t: float) -> None:
@@ -288,8 +303,7 @@ def run_closed_chain(
     # the true wrenches of the last max(delays) + jitter steps, newest first (at first: the hold)
     history = [F_prev.copy() for _ in range(max(delays) + jitter)]
     taus = [None] * n
-    rec = {k: [] for k in ("t", "q", "p", "R", "xd", "Ft", "Fr", "err", "xi", "cerr")}
-    rec_tau = [[] for _ in range(n)]
+    rows = _Rows(n)
     report = max(1, steps // 100)
     try:
         for k in range(steps + 1):
@@ -317,21 +331,9 @@ def run_closed_chain(
             if k % check_every == 0:
                 _check_divergence(controllers, t, limits, grasp_error)
             if k % record_every == 0 or k == steps:
-                rec["t"].append(t)
-                rec["q"].append(plant.scene_configuration())
+                rows.append(t, plant, controllers, reads, F_prev, taus, grasp_error)
                 if observer is not None:
-                    observer(plant, t, rec["q"][-1])
-                T_o = plant.object_pose()
-                rec["p"].append(T_o.translation)
-                rec["R"].append(T_o.rotation)
-                rec["xd"].append(plant.object_twist())
-                rec["Fr"].append(reads)
-                rec["Ft"].append(F_prev)  # the wrench read at this row (sampled: of the last step)
-                rec["err"].append(np.array([c.last_error for c in controllers]))
-                rec["xi"].append(np.array([_normalized_error(c) for c in controllers]))
-                rec["cerr"].append(grasp_error)
-                for i in range(n):
-                    rec_tau[i].append(taus[i])
+                    observer(plant, t, rows.q[-1])
             if k == steps:
                 break
             F_prev = plant.step(taus)
@@ -341,43 +343,79 @@ def run_closed_chain(
                 progress(k / steps)
         _check_divergence(controllers, steps * dt, limits, plant.grasp_error())
     except CoopCtrlError as exc:  # keep what was logged: a failure explains itself with it
-        if rec["t"]:
-            exc.partial_log = _log(rec, rec_tau, plant, controllers, start)
+        if rows.t:
+            exc.partial_log = rows.log(plant, controllers, time.perf_counter() - start)
         raise
-    return _log(rec, rec_tau, plant, controllers, start)
+    return rows.log(plant, controllers, time.perf_counter() - start)
 
 
-def _log(rec, rec_tau, plant, controllers, start) -> ClosedChainLog:
-    """The log of the rows recorded so far."""
-    import time
+class _Rows:
+    """The rows of a log as they are recorded (the runner's and a
+    :class:`~coopctrl.recording.Recorder`'s): one :meth:`append` per row, then :meth:`log`."""
 
-    rows = len(rec["t"])
-    rec = {key: values[:rows] for key, values in rec.items()}  # a row cut by a failure
-    rec_tau = [values[:rows] for values in rec_tau]
-    cerr = np.array(rec["cerr"])
-    # fill the constraint error between evaluations with the previous value
-    idx = np.where(np.isfinite(cerr), np.arange(cerr.size), 0)
-    cerr = cerr[np.maximum.accumulate(idx)]
-    return ClosedChainLog(
-        t=np.array(rec["t"]),
-        q=np.array(rec["q"]),
-        p_o=np.array(rec["p"]),
-        R_o=np.array(rec["R"]),
-        xd_o=np.array(rec["xd"]),
-        wrench_true=np.array(rec["Ft"]),
-        wrench_read=np.array(rec["Fr"]),
-        tau=[np.array(x) for x in rec_tau],
-        errors=np.array(rec["err"]),
-        xi=np.array(rec["xi"]),
-        constraint_error=cerr,
-        loop_gains=[c.loop_gain for c in controllers],
-        filters=[c.wrench_filter for c in controllers],
-        wall_time_s=time.perf_counter() - start,
-        engine=plant.engine,
-        nq_robots=[r.nq for r in plant.robots],
-        joint_limits=plant.joint_limits(),
-        effort_limits=[r.effort_limit.copy() for r in plant.robots],
-        peak_effort_ratio=plant.peak_effort_ratio,
-        saturated=plant.saturated,
-        faults=[dataclasses.asdict(c.faults) for c in controllers],
-    )
+    _KEYS = ("t", "q", "v", "p", "R", "xd", "Ft", "Fr", "err", "xi", "rho", "safe", "faults",
+             "cerr")  # fmt: skip
+
+    def __init__(self, n_robots: int) -> None:
+        for key in self._KEYS:
+            setattr(self, key, [])
+        self.tau = [[] for _ in range(n_robots)]
+
+    def append(self, t, plant, controllers, reads, wrenches_true, taus, grasp_error) -> None:
+        """One row: the plant's state at ``t``, the readings the controllers got, the true
+        wrenches they read, their torques, and the grasp error (NaN: not evaluated)."""
+        n = len(controllers)
+        self.t.append(t)
+        self.q.append(plant.scene_configuration())
+        self.v.append(np.concatenate([plant.robot_state(i)[1] for i in range(n)]))
+        T_o = plant.object_pose()
+        self.p.append(T_o.translation)
+        self.R.append(T_o.rotation)
+        self.xd.append(plant.object_twist())
+        self.Fr.append(reads)
+        self.Ft.append(wrenches_true)  # the wrench read at this row (sampled: of the last step)
+        self.err.append(np.array([c.last_error for c in controllers]))
+        self.xi.append(np.array([_normalized_error(c) for c in controllers]))
+        self.rho.append(np.array([_performance_bound(c) for c in controllers]))
+        self.safe.append([c.faults.safe_mode for c in controllers])
+        self.faults.append([c.faults.dropouts + c.faults.spikes for c in controllers])
+        self.cerr.append(grasp_error)
+        for i in range(n):
+            self.tau[i].append(taus[i])
+
+    def log(self, plant, controllers, wall_time_s: float) -> ClosedChainLog:
+        """The log of the rows recorded so far (a row cut by a failure left out)."""
+        rows = len(self.t)
+        rec = {key: getattr(self, key)[:rows] for key in self._KEYS}
+        rec_tau = [values[:rows] for values in self.tau]
+        cerr = np.array(rec["cerr"], dtype=float)
+        # fill the constraint error between evaluations with the previous value
+        idx = np.where(np.isfinite(cerr), np.arange(cerr.size), 0)
+        cerr = cerr[np.maximum.accumulate(idx)] if cerr.size else cerr
+        return ClosedChainLog(
+            t=np.array(rec["t"]),
+            q=np.array(rec["q"]),
+            p_o=np.array(rec["p"]),
+            R_o=np.array(rec["R"]),
+            xd_o=np.array(rec["xd"]),
+            wrench_true=np.array(rec["Ft"]),
+            wrench_read=np.array(rec["Fr"]),
+            tau=[np.array(x) for x in rec_tau],
+            errors=np.array(rec["err"]),
+            xi=np.array(rec["xi"]),
+            constraint_error=cerr,
+            v=np.array(rec["v"]),
+            rho=np.array(rec["rho"]),
+            safe_mode=np.array(rec["safe"], dtype=bool),
+            sensor_faults=np.array(rec["faults"], dtype=np.int64),
+            loop_gains=[c.loop_gain for c in controllers],
+            filters=[c.wrench_filter for c in controllers],
+            wall_time_s=wall_time_s,
+            engine=plant.engine,
+            nq_robots=[r.nq for r in plant.robots],
+            joint_limits=plant.joint_limits(),
+            effort_limits=[r.effort_limit.copy() for r in plant.robots],
+            peak_effort_ratio=plant.peak_effort_ratio,
+            saturated=plant.saturated,
+            faults=[dataclasses.asdict(c.faults) for c in controllers],
+        )
