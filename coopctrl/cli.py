@@ -142,7 +142,9 @@ def _cmd_youbots_3d(args) -> int:
                 plant=args.plant,
                 observer=view,
             )
-        _write(args.out, study.metrics(), lambda out: study.write(out, animation=not args.viz))
+        record = _recording(args)
+        _write(args.out, study.metrics(),
+               lambda out: study.write(out, animation=not args.viz, record=record))  # fmt: skip
         _say(args, study.summary_table())
         _say(args, f"{len(study.runs)} runs in {study.wall_time_s:.1f} s; results in {args.out}")
         if view is not None:
@@ -166,7 +168,7 @@ def _run_team_command(args, run_fn, label: str, defaults=None) -> int:
     bar = _PercentBar(1, label, args.quiet)
     with _running(bar):
         run = run_fn(cfg, bar, args.plant)
-    _write(args.out, run.metrics, run.write)
+    _write(args.out, run.metrics, lambda out: run.write(out, record=_recording(args)))
     _say(args, run.summary_table())
     _say(args, f"results in {args.out}")
     return 0
@@ -200,7 +202,7 @@ def _cmd_simulate(args) -> int:
     bar = _PercentBar(1, "simulate", args.quiet)
     with _running(bar):
         run = run_team_file(team_file, args.plant, bar, args.duration)
-    _write(args.out, run.metrics, run.write)
+    _write(args.out, run.metrics, lambda out: run.write(out, record=_recording(args)))
     _say(args, run.summary_table())
     _say(args, f"results in {args.out}")
     return 0
@@ -412,7 +414,7 @@ def _cmd_serve_plant(args) -> int:
         metrics, wall = study.metrics, study.metrics["wall_time_s"]
     else:
         metrics, wall = study.metrics(), study.wall_time_s
-    _write(args.out, metrics, study.write)
+    _write(args.out, metrics, lambda out: study.write(out, record=_recording(args)))
     _say(args, study.summary_table())
     _say(args, f"served team {args.team!r} in {wall:.1f} s; results in {args.out}")
     return 0
@@ -567,10 +569,12 @@ def _cmd_team_processes(args) -> int:
             follower = private / "follower.toml"
             _io.write_text(follower, follower_text)
             env = {**os.environ, _PARENT_ENV: str(os.getpid())}  # they end with this process
+            every = _recording(args)
+            record = [] if every is None else ["--record", "--record-every", str(every)]
             server = subprocess.Popen([*me, "serve-plant", args.scenario, "--out", str(args.out),
                                        "--quiet", "--mode", args.mode, "--delay", str(args.delay),
                                        "--jitter", str(args.jitter), "--listen", args.listen,
-                                       "--slowdown", str(args.slowdown),
+                                       "--slowdown", str(args.slowdown), *record,
                                        "--keys", str(folders[0]), *common, *server_settings],
                                       stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
             procs.append(server)
@@ -680,7 +684,7 @@ def _cmd_demo(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
     args_1d = argparse.Namespace(out=out / "paper-1d", config=None, quiet=args.quiet)
-    engine = {"plant": "pinocchio"}
+    engine = {"plant": "pinocchio", "record": not args.no_record, "record_every": 1}
     _say(args, "== paper-1d: the paper's 1-D comparison (Sec. V, Figs. 5-9)")
     _cmd_paper_1d(args_1d)
     _say(args, "== youbots-3d: two youBots carry a box in 3-D (Fig. 10)")
@@ -714,7 +718,9 @@ def _add_plant_option(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_run_options(p: argparse.ArgumentParser, duration_default: float, plant=True) -> None:
+def _add_run_options(
+    p: argparse.ArgumentParser, duration_default: float, plant=True, record=True
+) -> None:
     if plant:
         _add_plant_option(p)
     p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
@@ -722,6 +728,23 @@ def _add_run_options(p: argparse.ArgumentParser, duration_default: float, plant=
                    help=f"simulated seconds (default {duration_default:g})")  # fmt: skip
     p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    if record:
+        _add_record_options(p)
+
+
+def _add_record_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--record", action="store_true",
+                   help="also write each run as a recording, <run>.mcap in --out: ROS 2"
+                   " messages (joint states, wrenches, poses, TF, coopctrl's controller and"
+                   " object states) that Foxglove, PlotJuggler, rerun and ros2 bag open;"
+                   " coopctrl.load_run reads it back. At the log's rate (log_every)")  # fmt: skip
+    p.add_argument("--record-every", type=int, default=1,
+                   help="with --record: keep every this many log rows (default 1)")  # fmt: skip
+
+
+def _recording(args) -> int | None:
+    """``--record``'s decimation, or ``None`` without it."""
+    return args.record_every if getattr(args, "record", False) else None
 
 
 def _cmd_design(args) -> int:
@@ -845,6 +868,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None,
                    help="simulated seconds (default the file's run.duration)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    _add_record_options(p)
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser(
@@ -885,7 +909,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "--team-file, that team's run instead (coopctrl simulate --help lists a team file's "
         "keys). Needs the mujoco extra. Config keys: those of youbots-3d.",
     )
-    _add_run_options(p, duration_default=20.0, plant=False)
+    _add_run_options(p, duration_default=20.0, plant=False, record=False)
     p.add_argument("--team-file", type=Path, default=None,
                    help="a team file: its team on both engines instead of the youBots")  # fmt: skip
     p.set_defaults(func=_cmd_crosscheck)
@@ -898,7 +922,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "compliance.md and compliance.png into --out. Needs the mujoco extra. Config keys: those "
         "of youbots-3d.",
     )
-    _add_run_options(p, duration_default=20.0, plant=False)
+    _add_run_options(p, duration_default=20.0, plant=False, record=False)
     p.set_defaults(func=_cmd_compliance)
 
     p = sub.add_parser(
@@ -918,7 +942,7 @@ def _build_parser() -> argparse.ArgumentParser:
         " keys: those of youbots-3d (box_mass defaults to 0.15 kg here; squeeze and"
         " internal_wrench are the study's).",
     )
-    _add_run_options(p, duration_default=20.0, plant=False)
+    _add_run_options(p, duration_default=20.0, plant=False, record=False)
     p.add_argument("--mu", type=float, nargs="+", default=[0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0],
                    help="friction coefficients (default 0.1 0.2 0.3 0.45 0.6 0.8 1.0)")  # fmt: skip
     p.add_argument("--margin", type=float, default=0.2,
@@ -1019,6 +1043,7 @@ def _build_parser() -> argparse.ArgumentParser:
         p.add_argument("--jitter", type=int, default=0,
                        help="each reading up to this many steps older (random)")  # fmt: skip
         process_options(p, with_out=True)
+        _add_record_options(p)
         p.add_argument("--listen", default="127.0.0.1",
                        help="the server's address (default 127.0.0.1; any other is served"
                        " over mutual TLS only, and the keys' server certificate must name"
@@ -1081,7 +1106,8 @@ def _build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "demo",
         help="run the default demo (every scenario with its defaults) into --out",
-        description="Run every scenario with its default settings, each into a subfolder.",
+        description="Run every scenario with its default settings, each into a subfolder; the"
+        " 3-D runs recorded as MCAP files too (<run>.mcap, see --record of youbots-3d).",
     )
     p.add_argument(
         "--out",
@@ -1089,6 +1115,9 @@ def _build_parser() -> argparse.ArgumentParser:
         default="results/demo",
         help="output folder (default: results/demo)",
     )
+    p.add_argument("--no-record", action="store_true",
+                   help="write no recordings (by default each 3-D run is also <run>.mcap:"
+                   " coopctrl youbots-3d --help, --record)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_demo)
     return parser
@@ -1115,6 +1144,10 @@ def main(argv: list[str] | None = None) -> int:
             from ._io import check_output_folder
 
             args.out = check_output_folder(args.out)  # before anything runs
+        if getattr(args, "record_every", 1) < 1:
+            raise ConfigurationError(
+                f"--record-every: keep every N log rows, N >= 1, got {args.record_every}"
+            )
         return args.func(args)
     except (SimulationDivergedError, SensorFaultError, ClusterError, _RunFailedError) as exc:
         print(f"coopctrl {args.command}: failed: {exc}", file=sys.stderr)

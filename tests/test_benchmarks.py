@@ -109,3 +109,17 @@ def test_bench_held_connections_quick_writes_a_row_per_count(tmp_path):
         assert row["longest_stall_ms"] == pytest.approx(row["round_trip_us"]["max"] / 1e3)
         assert row["accept_timeout_ms"] == 1000 and row["stall_after_opening_s"] is not None
     assert r["cpu"] and r["cores"]
+
+
+def test_bench_recording_quick_writes_both_rates_beside_the_simulation(tmp_path):
+    path = tmp_path / "rec.json"
+    out = _run("bench_recording.py", "--quick", "--json", str(path))
+    result = json.loads(path.read_text())
+    assert result["simulation_us_per_ms"] > 0
+    _stats(result["floor_us"])
+    assert [row["rate_hz"] for row in result["rows"]] == [1000.0, 100.0]
+    for row in result["rows"]:
+        _stats(row["wall_us_per_ms"])
+        _stats(row["cpu_us_per_ms"])
+        assert row["wall_over_simulation"] > 0 and row["bytes_per_s"] > 0
+    assert "1000Hz" in out and "100Hz" in out

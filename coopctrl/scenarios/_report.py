@@ -1,6 +1,10 @@
-"""Plain-text summary tables of scenario metrics (private)."""
+"""Plain-text summary tables of scenario metrics, and a run's recording (private)."""
 
 from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
 
 
 def metrics_table(metrics_by_run: dict[str, dict], cols, name_width: int) -> str:
@@ -19,3 +23,17 @@ def metrics_table(metrics_by_run: dict[str, dict], cols, name_width: int) -> str
 def _cell(value, fmt: str) -> str:
     """``value`` formatted, or ``-`` right-aligned for a quantity the run does not have."""
     return f"{'-':>{len(fmt.format(0))}}" if value is None else fmt.format(value)
+
+
+def record_run(path: Path, run, metrics: dict, config, every: int) -> Path:
+    """Write ``run`` (its ``log``, ``plant``, ``trajectory``, ``leader``) as a recording
+    (:func:`~coopctrl.recording.write_recording`) with its metrics and settings attached."""
+    from ..recording import write_recording
+
+    attachments = {"metrics.json": json.dumps(metrics, indent=2).encode()}
+    if dataclasses.is_dataclass(config):
+        attachments["config.json"] = json.dumps(dataclasses.asdict(config), indent=2).encode()
+    plant = run.plant
+    return write_recording(path, run.log, plant.robots, plant.grasps, trajectory=run.trajectory,
+                           leader=getattr(run, "leader", 0), attachments=attachments,
+                           every=every)  # fmt: skip

@@ -48,6 +48,7 @@ from ..sim.metrics import run_metrics
 from ..sim.plant import MAX_DT, Plant, make_plant
 from ..sim.runner import ClosedChainLog, run_closed_chain
 from ..trajectory import MinimumJerkSE3
+from ._report import record_run
 
 __all__ = [
     "PAYLOAD",
@@ -252,12 +253,15 @@ class TeamRun:
     metrics: dict
     config: TeamConfig
 
-    def write(self, out_dir: str | Path, animation: bool = True) -> list[Path]:
-        """Write ``metrics.json``, the figures and ``animation.html``."""
+    def write(self, out_dir: str | Path, animation: bool = True, record: int | None = None):
+        """Write ``metrics.json``, the figures and ``animation.html``; with ``record`` (every
+        how many log rows) the run as a recording ``run.mcap`` (:mod:`coopctrl.recording`)."""
         from ..viz.figures import close_figure, team_figures
 
         out = Path(out_dir)
         written = [_io.write_json(out / "metrics.json", self.metrics)]
+        if record is not None:
+            written.append(record_run(out / "run.mcap", self, self.metrics, self.config, record))
         for filename, fig in team_figures(self).items():
             written.append(_io.write_figure(out / filename, fig))
             close_figure(fig)

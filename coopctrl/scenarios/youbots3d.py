@@ -47,7 +47,7 @@ from ..sim.metrics import estimation_errors, run_metrics
 from ..sim.plant import MAX_DT, Plant, make_plant
 from ..sim.runner import ClosedChainLog, run_closed_chain
 from ..trajectory import MinimumJerkSE3
-from ._report import metrics_table
+from ._report import metrics_table, record_run
 
 __all__ = [
     "RUNS",
@@ -502,13 +502,18 @@ class Youbots3DStudy:
             "wall_time_s": self.wall_time_s,
         }
 
-    def write(self, out_dir: str | Path, animation: bool = True) -> list[Path]:
+    def write(self, out_dir: str | Path, animation: bool = True, record: int | None = None):
         """Write ``metrics.json``, the figures and (from the ``exact`` run, or the first)
-        ``animation.html`` into ``out_dir``."""
+        ``animation.html`` into ``out_dir``; with ``record`` (every how many log rows) each run
+        as a recording ``<run>.mcap`` (:mod:`coopctrl.recording`)."""
         from ..viz.figures import close_figure, youbots_3d_figures
 
         out = Path(out_dir)
         written = [_io.write_json(out / "metrics.json", self.metrics())]
+        if record is not None:
+            for name, run in self.runs.items():
+                path = out / f"{name}.mcap"
+                written.append(record_run(path, run, run.metrics, self.config, record))
         for filename, fig in youbots_3d_figures(self).items():
             written.append(_io.write_figure(out / filename, fig))
             close_figure(fig)
