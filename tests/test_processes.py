@@ -25,6 +25,7 @@ from _procs import child_processes, still_running
 
 zenoh = pytest.importorskip("zenoh")
 
+import coopctrl as cc  # noqa: E402
 from coopctrl.config import config_toml  # noqa: E402
 from coopctrl.scenarios.processes import (  # noqa: E402
     TeamKeys,
@@ -33,6 +34,7 @@ from coopctrl.scenarios.processes import (  # noqa: E402
     torque_key,
     zenoh_config,
 )
+from coopctrl.scenarios.teams import TEAM_RUN_METRICS  # noqa: E402
 from coopctrl.scenarios.youbots3d import (  # noqa: E402
     Youbots3DConfig,
     follower_constants,
@@ -166,7 +168,7 @@ def test_a_team_file_runs_as_processes_bit_equal_to_the_in_process_run(name, tmp
     out = tmp_path / "tp"
     proc = subprocess.run(
         [*ME, "team-processes", "team-file", "--team-file", str(team), "--duration", "3",
-         "--out", str(out), "--port", str(_free_port()), "--quiet"],
+         "--out", str(out), "--port", str(_free_port()), "--quiet", "--record"],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
@@ -185,6 +187,12 @@ def test_a_team_file_runs_as_processes_bit_equal_to_the_in_process_run(name, tmp
     )
     assert len(remote["sensing"]["filter_alpha"]) == n
     assert all(0 < a < 1 for a in remote["sensing"]["filter_alpha"])
+    # the server's recording (issue 40): its metrics recomputed are the run's
+    recorded = cc.load_run(out / "run.mcap")
+    again = recorded.metrics()
+    for key in TEAM_RUN_METRICS:
+        assert again[key] == remote[key], key
+    assert recorded.log.t.size == len(recorded.log.q) and recorded.leader == 0
 
 
 def test_keys_for_fewer_robots_than_the_team_file_has_are_refused_in_one_line(tmp_path):

@@ -313,3 +313,57 @@ def test_metadata_says_the_robots_and_the_run(recording):
     assert run["format"] == "coopctrl-run/1" and run["ros_distro"] == "jazzy"
     assert [r["namespace"] for r in run["robots"]] == ["leader", "follower"]
     assert run["run"]["engine"] == "pinocchio"
+
+
+@pytest.mark.parametrize("plant", ["pinocchio", "mujoco"])
+def test_the_cli_records_every_run_and_its_metrics_come_back(plant, tmp_path):
+    """``youbots-3d --record`` at 1 kHz (log_every 1) on both plants: each run's recording
+    gives back the metrics ``metrics.json`` holds, to the bit."""
+    if plant == "mujoco":
+        pytest.importorskip("mujoco")
+    from coopctrl.cli import main
+
+    config = tmp_path / "c.toml"
+    config.write_text("log_every = 1\n")
+    out = tmp_path / "out"
+    assert main(["youbots-3d", "--plant", plant, "--duration", "1.5", "--config", str(config),
+                 "--out", str(out), "--record", "--quiet"]) == 0  # fmt: skip
+    metrics = json.loads((out / "metrics.json").read_text())["runs"]
+    assert sorted(p.stem for p in out.glob("*.mcap")) == sorted(metrics)
+    for name, saved in metrics.items():
+        run = cc.load_run(out / f"{name}.mcap")
+        again = run.metrics()
+        assert again["plant"] == plant and run.log.t.size == 1501
+        common = set(again) & set(saved)
+        assert len(common) >= 12
+        assert {k: again[k] for k in common} == {k: saved[k] for k in common}, name
+        assert json.loads(run.attachments["metrics.json"]) == saved
+
+
+def test_a_run_killed_while_it_writes_leaves_the_previous_set(tmp_path):
+    """kill -9 once the result set is being written (recordings included): --out keeps the
+    previous set whole, no recording half-written in it."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "metrics.json").write_text('{"previous": true}\n')
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "coopctrl.cli", "youbots-3d", "--duration", "1", "--out",
+         str(out), "--record", "--quiet"], stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 240
+        while not list(tmp_path.glob(".out.staging-*")) and proc.poll() is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.001)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the run ended before it could be killed"
+    assert [p.name for p in out.iterdir()] == ["metrics.json"]
+    assert json.loads((out / "metrics.json").read_text()) == {"previous": True}
