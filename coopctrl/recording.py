@@ -50,6 +50,7 @@ from .trajectory import SE3Trajectory
 
 __all__ = [
     "MESSAGE_DEFINITIONS",
+    "foxglove_layout",
     "ROS_DISTRO",
     "RecordedPath",
     "RecordedRun",
@@ -196,6 +197,72 @@ def recording_topics(robots) -> dict[str, str]:
     topics = {topic: kind for topic, (kind, _) in _layouts(infos).items()}
     topics["/tf_static"] = "tf2_msgs/msg/TFMessage"
     return topics
+
+
+def _plot(title: str, series: list[tuple[str, str]]) -> dict:
+    return {
+        "title": title,
+        "paths": [{"value": path, "label": label, "enabled": True,
+                   "timestampMethod": "receiveTime"} for path, label in series],
+        "showLegend": True, "legendDisplay": "floating", "showXAxisLabels": True,
+        "showYAxisLabels": True, "isSynced": True, "xAxisVal": "timestamp",
+    }  # fmt: skip
+
+
+def foxglove_layout(robots, leader: int = 0) -> dict:
+    """A Foxglove layout (import it in Foxglove: Layouts, Import from file) for recordings of
+    these robots: the 3-D scene from TF (world frame), the leader's tracking error, every
+    follower's ``e/rho`` and ``rho``, the true grasp forces and the effort ratios.
+
+    Args:
+        robots: the team's robot models, in order. leader: the leader's index.
+
+    Returns:
+        The layout, JSON-ready.
+    """
+    infos = [_Robot.of(r, i) for i, r in enumerate(robots)]
+    lead = infos[leader].namespace
+    followers = [r.namespace for i, r in enumerate(infos) if i != leader]
+    every = [r.namespace for r in infos]
+    axes = ("x [m]", "y [m]", "z [m]", "roll [rad]", "pitch [rad]", "yaw [rad]")
+    tracking = [(f"/{lead}/controller_state.pose_error[{k}]", axes[k]) for k in range(3)]
+    xi = [
+        (f"/{ns}/controller_state.xi[{k}]", f"{ns} {axes[k].split()[0]}")
+        for ns in followers
+        for k in range(6)
+    ]
+    rho = [
+        (f"/{ns}/controller_state.rho[{k}]", f"{ns} {axes[k]}") for ns in followers for k in (0, 3)
+    ]
+    force = [(f"/{ns}/wrench/true.wrench.force.z", ns) for ns in every]
+    effort = [(f"/{ns}/controller_state.effort_ratio", ns) for ns in every]
+    scene = {"followTf": "world", "followMode": "follow-pose", "topics": {"/tf": {"visible": True}}}
+    panels = {
+        "3D!scene": scene,
+        "Plot!tracking": _plot(f"tracking error x_o (-) x_dl ({lead})", tracking),
+        "Plot!xi": _plot("e/rho of the followers (|e/rho| < 1: Theorem 2)", xi),
+        "Plot!rho": _plot("rho(t) of the followers [m, rad]", rho),
+        "Plot!wrenches": _plot("true grasp force, vertical [N]", force),
+        "Plot!effort": _plot("effort ratio max |tau_j|/limit_j", effort),
+    }
+    bottom = {"direction": "row", "first": "Plot!wrenches", "second": "Plot!effort"}
+    column = {
+        "direction": "column",
+        "first": {"direction": "column", "first": "Plot!tracking", "second": "Plot!xi"},
+        "second": {"direction": "column", "first": "Plot!rho", "second": bottom},
+    }
+    return {
+        "configById": panels,
+        "globalVariables": {},
+        "userNodes": {},
+        "playbackConfig": {"speed": 1},
+        "layout": {
+            "direction": "row",
+            "first": "3D!scene",
+            "second": column,
+            "splitPercentage": 40,
+        },
+    }
 
 
 # -- rotations, many at once (the viewers' quaternions; the exact matrices travel too) ------

@@ -39,6 +39,10 @@ def recording(youbots_run, tmp_path_factory):
     return path
 
 
+def _youbots_robots():
+    return [cc.load_robot("youbot", "leader/"), cc.load_robot("youbot", "follower/")]
+
+
 def _log_fields_equal(a, b) -> list[str]:
     """The fields of two logs that differ (arrays to the bit, NaN equal to NaN)."""
     differ = []
@@ -330,6 +334,8 @@ def test_the_cli_records_every_run_and_its_metrics_come_back(plant, tmp_path):
                  "--out", str(out), "--record", "--quiet"]) == 0  # fmt: skip
     metrics = json.loads((out / "metrics.json").read_text())["runs"]
     assert sorted(p.stem for p in out.glob("*.mcap")) == sorted(metrics)
+    layout = json.loads((out / "foxglove_layout.json").read_text())
+    assert layout == cc.recording.foxglove_layout(_youbots_robots())
     for name, saved in metrics.items():
         run = cc.load_run(out / f"{name}.mcap")
         again = run.metrics()
@@ -367,3 +373,28 @@ def test_a_run_killed_while_it_writes_leaves_the_previous_set(tmp_path):
     assert proc.returncode == -signal.SIGKILL, "the run ended before it could be killed"
     assert [p.name for p in out.iterdir()] == ["metrics.json"]
     assert json.loads((out / "metrics.json").read_text()) == {"previous": True}
+
+
+def test_the_foxglove_layout_plots_numbers_of_the_recording(youbots_run, recording):
+    """Every series of the layout, a Foxglove message path, evaluated on a message rosbags
+    decodes from the recording, is a number; its 3-D panel follows a frame the TF has."""
+    import re
+
+    layout = cc.recording.foxglove_layout(youbots_run.plant.robots)
+    first = {}
+    with AnyReader([recording], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for conn, _, raw in reader.messages():
+            first.setdefault(conn.topic, reader.deserialize(raw, conn.msgtype))
+    series = [p["value"] for panel in layout["configById"].values() for p in panel.get("paths", [])]
+    assert len(series) == 3 + 6 + 2 + 2 + 2
+    for path in series:
+        topic, _, fields = path.partition(".")
+        value = first[topic]
+        for name, index in re.findall(r"(\w+)(?:\[(\d+)\])?", fields):
+            value = getattr(value, name)
+            value = value[int(index)] if index else value
+        assert isinstance(value, (float, np.floating)), path
+    frames = {t.header.frame_id for t in first["/tf"].transforms}
+    assert layout["configById"]["3D!scene"]["followTf"] in frames
+    panels = set(layout["configById"])
+    assert panels == set(re.findall(r"\w+!\w+", json.dumps(layout["layout"])))

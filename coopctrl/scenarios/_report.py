@@ -37,3 +37,11 @@ def record_run(path: Path, run, metrics: dict, config, every: int) -> Path:
     return write_recording(path, run.log, plant.robots, plant.grasps, trajectory=run.trajectory,
                            leader=getattr(run, "leader", 0), attachments=attachments,
                            every=every)  # fmt: skip
+
+
+def write_foxglove_layout(folder: Path, plant, leader: int = 0) -> Path:
+    """``foxglove_layout.json`` for the recordings of ``plant``'s robots in ``folder``."""
+    from .. import _io
+    from ..recording import foxglove_layout
+
+    return _io.write_json(folder / "foxglove_layout.json", foxglove_layout(plant.robots, leader))

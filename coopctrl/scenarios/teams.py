@@ -48,7 +48,7 @@ from ..sim.metrics import run_metrics
 from ..sim.plant import MAX_DT, Plant, make_plant
 from ..sim.runner import ClosedChainLog, run_closed_chain
 from ..trajectory import MinimumJerkSE3
-from ._report import record_run
+from ._report import record_run, write_foxglove_layout
 
 __all__ = [
     "PAYLOAD",
@@ -255,13 +255,15 @@ class TeamRun:
 
     def write(self, out_dir: str | Path, animation: bool = True, record: int | None = None):
         """Write ``metrics.json``, the figures and ``animation.html``; with ``record`` (every
-        how many log rows) the run as a recording ``run.mcap`` (:mod:`coopctrl.recording`)."""
+        how many log rows) the run as a recording ``run.mcap`` (:mod:`coopctrl.recording`) and
+        a Foxglove layout for it (``foxglove_layout.json``)."""
         from ..viz.figures import close_figure, team_figures
 
         out = Path(out_dir)
         written = [_io.write_json(out / "metrics.json", self.metrics)]
         if record is not None:
             written.append(record_run(out / "run.mcap", self, self.metrics, self.config, record))
+            written.append(write_foxglove_layout(out, self.plant, self.leader))
         for filename, fig in team_figures(self).items():
             written.append(_io.write_figure(out / filename, fig))
             close_figure(fig)

@@ -47,7 +47,7 @@ from ..sim.metrics import estimation_errors, run_metrics
 from ..sim.plant import MAX_DT, Plant, make_plant
 from ..sim.runner import ClosedChainLog, run_closed_chain
 from ..trajectory import MinimumJerkSE3
-from ._report import metrics_table, record_run
+from ._report import metrics_table, record_run, write_foxglove_layout
 
 __all__ = [
     "RUNS",
@@ -505,7 +505,8 @@ class Youbots3DStudy:
     def write(self, out_dir: str | Path, animation: bool = True, record: int | None = None):
         """Write ``metrics.json``, the figures and (from the ``exact`` run, or the first)
         ``animation.html`` into ``out_dir``; with ``record`` (every how many log rows) each run
-        as a recording ``<run>.mcap`` (:mod:`coopctrl.recording`)."""
+        as a recording ``<run>.mcap`` (:mod:`coopctrl.recording`), with a Foxglove layout for
+        them (``foxglove_layout.json``)."""
         from ..viz.figures import close_figure, youbots_3d_figures
 
         out = Path(out_dir)
@@ -514,6 +515,8 @@ class Youbots3DStudy:
             for name, run in self.runs.items():
                 path = out / f"{name}.mcap"
                 written.append(record_run(path, run, run.metrics, self.config, record))
+            first = next(iter(self.runs.values()))
+            written.append(write_foxglove_layout(out, first.plant))
         for filename, fig in youbots_3d_figures(self).items():
             written.append(_io.write_figure(out / filename, fig))
             close_figure(fig)
