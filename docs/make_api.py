@@ -26,6 +26,7 @@ MODULES = (
     "coopctrl.trajectory",
     "coopctrl.sensing",
     "coopctrl.safety",
+    "coopctrl.recording",
     "coopctrl.errors",
     "coopctrl.config",
     "coopctrl.sim.line",

@@ -12,6 +12,11 @@ cp "$out/youbots-3d/tracking_errors.png" docs/figures/youbots3d_tracking_errors.
 cp "$out/youbots-3d/estimators.png" docs/figures/youbots3d_estimators.png
 .venv/bin/python examples/spike_recovery.py docs/figures/spike_recovery.png >/dev/null
 .venv/bin/python examples/delay_study.py docs/figures/delay_study.png >/dev/null
+# the shipped recording (the deviated run at 25 Hz) and the README's picture of it
+.venv/bin/coopctrl youbots-3d --out results/recording --record --record-every 4 --quiet
+cp results/recording/deviated.mcap docs/recordings/youbots3d_deviated.mcap
+cp results/recording/foxglove_layout.json docs/recordings/foxglove_layout.json
+.venv/bin/python docs/plot_recording.py docs/recordings/youbots3d_deviated.mcap docs/figures/recording.png
 .venv/bin/coopctrl crosscheck --out results/crosscheck --quiet
 cp results/crosscheck/crosscheck.png docs/figures/mujoco_crosscheck.png
 .venv/bin/coopctrl compliance --out results/compliance --quiet

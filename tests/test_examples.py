@@ -49,6 +49,26 @@ def test_readme_simulate_it_runs():
     assert np.nanmax(np.abs(log.xi)) < 1.0 and np.nanmax(log.constraint_error) < 1e-4
 
 
+def test_readme_recording_block_runs(tmp_path, monkeypatch):
+    """The README's recording block, after the dozen lines and "Simulate it": a run recorded,
+    read back to the bit, and a loop of one's own recorded."""
+    import numpy as np
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    blocks = [
+        readme.split("## A team in a dozen lines", 1)[1],
+        readme.split("### Simulate it", 1)[1],
+        readme.split("## Recordings: Foxglove", 1)[1],
+    ]
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    for block in blocks:
+        code = block.split("```python\n", 1)[1].split("```", 1)[0]
+        exec(compile(code, "README.md", "exec"), namespace)
+    assert np.array_equal(namespace["run"].log.q, namespace["log"].q)
+    assert namespace["rec"].log.t.size == 1000 and (tmp_path / "loop.mcap").is_file()
+
+
 def test_readme_own_robots_block_runs():
     """The README's "Your own robots" block: two fixed xArm 7 holding the box at rest."""
     readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()

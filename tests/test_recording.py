@@ -398,3 +398,32 @@ def test_the_foxglove_layout_plots_numbers_of_the_recording(youbots_run, recordi
     assert layout["configById"]["3D!scene"]["followTf"] in frames
     panels = set(layout["configById"])
     assert panels == set(re.findall(r"\w+!\w+", json.dumps(layout["layout"])))
+
+
+SHIPPED = Path(__file__).resolve().parent.parent / "docs" / "recordings"
+
+
+def test_the_shipped_recording_gives_back_its_metrics_and_draws_the_readme_picture(tmp_path):
+    """docs/recordings/youbots3d_deviated.mcap (made by docs/make_figures.sh: the log's rows
+    decimated by 4, 25 Hz) holds the run it says: its run-level figures are the attached
+    metrics.json's, those of its rows near them (a decimated log's largest errors are at most
+    the full log's); the README's picture is drawn from it by docs/plot_recording.py."""
+    import subprocess
+    import sys
+
+    run = cc.load_run(SHIPPED / "youbots3d_deviated.mcap")
+    saved = json.loads(run.attachments["metrics.json"])
+    again = run.metrics()
+    for key in ("plant", "peak_effort_ratio", "saturated_samples", "sensor_faults", "wall_time_s"):
+        assert again[key] == saved[key], key
+    for key in ("max_abs_xi", "tracking_error_final_position", "constraint_error_max"):
+        assert 0.8 * saved[key] <= again[key] <= saved[key], key
+    assert np.allclose(np.diff(run.log.t), 0.04)  # every 4th row of a 100 Hz log
+    assert json.loads(run.attachments["config.json"])["deviation"] > 0
+    layout = json.loads((SHIPPED / "foxglove_layout.json").read_text())
+    assert layout == cc.recording.foxglove_layout(_youbots_robots())
+    out = tmp_path / "recording.png"
+    script = SHIPPED.parent / "plot_recording.py"
+    subprocess.run([sys.executable, str(script), str(SHIPPED / "youbots3d_deviated.mcap"),
+                    str(out)], check=True, timeout=300)  # fmt: skip
+    assert out.stat().st_size > 50_000
