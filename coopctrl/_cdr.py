@@ -45,13 +45,13 @@ class CdrLayout:
         self._constants.append((4 + self._pos, data))
         self._pos += len(data)
 
-    def _column(self, name: str, kind: str, n: int) -> None:
+    def _column(self, name: str, kind: str, n: int, array: bool = False) -> None:
         if name in self._names:
             raise ValueError(f"column {name!r} twice in one layout")
         size = np.dtype(kind).itemsize
         self._align(size)
         self._names.append(name)
-        self._formats.append((kind, (n,)) if n > 1 else kind)
+        self._formats.append((kind, (n,)) if n > 1 or array else kind)
         self._offsets.append(4 + self._pos)
         self._pos += size * n
 
@@ -79,7 +79,7 @@ class CdrLayout:
         if sequence:
             self.count(n)
         if n:
-            self._column(name, "<f8", n)
+            self._column(name, "<f8", n, array=sequence)
         return self
 
     def int32(self, name: str) -> CdrLayout:

@@ -116,7 +116,7 @@ def _cmd_paper_1d(args) -> int:
     bar = _PercentBar(len(ESTIMATORS) * len(MODELS), "paper-1d", args.quiet)
     with _running(bar):
         study = run_paper_1d(cfg, progress=lambda name: bar(1.0, name))
-    _write(args.out, study.metrics(), study.write)
+    _write(args.out, study.metrics(), lambda out: study.write(out, record=_recording(args)))
     _say(args, study.summary_table())
     _say(args, f"six runs in {study.wall_time_s:.2f} s wall time; results in {args.out}")
     return 0
@@ -683,8 +683,10 @@ def _die_with_parent() -> None:
 def _cmd_demo(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
-    args_1d = argparse.Namespace(out=out / "paper-1d", config=None, quiet=args.quiet)
-    engine = {"plant": "pinocchio", "record": not args.no_record, "record_every": 1}
+    record = {"record": not args.no_record, "record_every": 1}  # the 3-D logs: 100 Hz
+    args_1d = argparse.Namespace(out=out / "paper-1d", config=None, quiet=args.quiet,
+                                 record=record["record"], record_every=10)  # fmt: skip
+    engine = {"plant": "pinocchio", **record}
     _say(args, "== paper-1d: the paper's 1-D comparison (Sec. V, Figs. 5-9)")
     _cmd_paper_1d(args_1d)
     _say(args, "== youbots-3d: two youBots carry a box in 3-D (Fig. 10)")
@@ -798,6 +800,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
     p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    _add_record_options(p)
     p.set_defaults(func=_cmd_paper_1d)
 
     from .scenarios.youbots3d import Youbots3DConfig
@@ -1107,7 +1110,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "demo",
         help="run the default demo (every scenario with its defaults) into --out",
         description="Run every scenario with its default settings, each into a subfolder; the"
-        " 3-D runs recorded as MCAP files too (<run>.mcap, see --record of youbots-3d).",
+        " runs recorded as MCAP files too (<run>.mcap, see --record of youbots-3d).",
     )
     p.add_argument(
         "--out",
@@ -1116,7 +1119,7 @@ def _build_parser() -> argparse.ArgumentParser:
         help="output folder (default: results/demo)",
     )
     p.add_argument("--no-record", action="store_true",
-                   help="write no recordings (by default each 3-D run is also <run>.mcap:"
+                   help="write no recordings (by default each run is also <run>.mcap:"
                    " coopctrl youbots-3d --help, --record)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_demo)

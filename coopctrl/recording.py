@@ -55,6 +55,7 @@ __all__ = [
     "RecordedPath",
     "RecordedRun",
     "Recorder",
+    "RobotTopics",
     "load_run",
     "recording_topics",
     "write_recording",
@@ -95,18 +96,38 @@ def typestore():
 
 
 @dataclass(frozen=True)
-class _Robot:
-    """What a recording says about one robot."""
+class RobotTopics:
+    """What a recording says about one robot: the namespace of its topics and frames, its
+    joints (one name per velocity coordinate: the JointState's names), its sizes.
+
+    Attributes:
+        namespace: ``<ns>`` of ``/<ns>/joint_states`` and of the frames ``<ns>/grasp``,
+            ``<ns>/base``.
+        joints: the joint names, one per velocity coordinate.
+        nq, nv: the configuration's and the velocity's sizes.
+        angles: ``(q index of cos, v index)`` of each continuous joint (its ``cos, sin`` are
+            recorded as its angle).
+        planar_base: whether ``q[:3]`` are a holonomic base's ``x, y, yaw`` (``/tf`` has
+            ``world -> <ns>/base``).
+    """
 
     namespace: str
-    joints: list  # one name per velocity coordinate
+    joints: list
     nq: int
     nv: int
-    angles: list  # (q index of cos, v index) of each continuous joint
+    angles: list
     planar_base: bool
 
     @staticmethod
-    def of(robot, index: int) -> _Robot:
+    def of(robot, index: int) -> RobotTopics:
+        """A robot model's (:class:`~coopctrl.robot.MobileManipulator`; ``index`` its place in
+        the team, for a name when it has no prefix).
+
+        Raises:
+            RecordingError: a joint a JointState cannot hold (neither one axis nor continuous).
+        """
+        if isinstance(robot, RobotTopics):
+            return robot
         model = robot.model
         prefix = model.frames[robot.grasp_frame].name[: -len("grasp")]
         namespace = prefix.rstrip("/") or f"robot{index}"
@@ -121,7 +142,13 @@ class _Robot:
                     " has no JointState coordinates; record robots of one-axis joints"
                 )
             joints.append(model.names[j])
-        return _Robot(namespace, joints, model.nq, model.nv, angles, robot.has_planar_base)
+        return RobotTopics(namespace, joints, model.nq, model.nv, angles, robot.has_planar_base)
+
+    @staticmethod
+    def on_a_line(namespace: str) -> RobotTopics:
+        """A point-mass robot of the 1-D plant (:class:`~coopctrl.sim.line.LinePlant`): one
+        prismatic joint ``<ns>/x`` along the world's x axis."""
+        return RobotTopics(namespace, [f"{namespace}/x"], 1, 1, [], False)
 
     def positions(self, q: np.ndarray) -> np.ndarray:
         """Per-axis positions (K, nv) of configurations (K, nq) (a continuous joint's angle)."""
@@ -157,7 +184,7 @@ def _tf_layout(transforms: list[tuple[str, str]]) -> CdrLayout:
     return layout
 
 
-def _layouts(robots: list[_Robot]) -> dict[str, tuple[str, CdrLayout]]:
+def _layouts(robots: list[RobotTopics]) -> dict[str, tuple[str, CdrLayout]]:
     """Every topic of a recording: topic -> (message type, layout), in publishing order."""
     out = {}
     for r in robots:
@@ -183,7 +210,7 @@ def _layouts(robots: list[_Robot]) -> dict[str, tuple[str, CdrLayout]]:
     return out
 
 
-def _static_layout(robots: list[_Robot]) -> CdrLayout:
+def _static_layout(robots: list[RobotTopics]) -> CdrLayout:
     return _tf_layout([("object", f"{r.namespace}/grasp") for r in robots])
 
 
@@ -193,7 +220,7 @@ def recording_topics(robots) -> dict[str, str]:
     Args:
         robots: the team's robot models (:class:`~coopctrl.robot.MobileManipulator`), in order.
     """
-    infos = [_Robot.of(r, i) for i, r in enumerate(robots)]
+    infos = [RobotTopics.of(r, i) for i, r in enumerate(robots)]
     topics = {topic: kind for topic, (kind, _) in _layouts(infos).items()}
     topics["/tf_static"] = "tf2_msgs/msg/TFMessage"
     return topics
@@ -220,7 +247,7 @@ def foxglove_layout(robots, leader: int = 0) -> dict:
     Returns:
         The layout, JSON-ready.
     """
-    infos = [_Robot.of(r, i) for i, r in enumerate(robots)]
+    infos = [RobotTopics.of(r, i) for i, r in enumerate(robots)]
     lead = infos[leader].namespace
     followers = [r.namespace for i, r in enumerate(infos) if i != leader]
     every = [r.namespace for r in infos]
@@ -342,7 +369,8 @@ def write_recording(
     Args:
         path: the file to write (``.mcap``).
         log: the run's :class:`~coopctrl.sim.runner.ClosedChainLog`.
-        robots: the plant's robot models, in the log's order (their names and joints).
+        robots: the plant's robot models, in the log's order (their names and joints), or
+            their :class:`RobotTopics`.
         grasps: each robot's grasp ``pin.SE3`` in the object frame (``/tf_static``).
         trajectory: the leader's path ``x_dl(t)``: its pose at each row is recorded as the
             leader's desired pose (exactly what :func:`~coopctrl.sim.metrics.run_metrics`
@@ -370,7 +398,7 @@ def write_recording(
         raise ConfigurationError(f"robots and grasps must have one entry per robot ({n})")
     if leader not in range(n):
         raise ConfigurationError(f"leader must be a robot index 0..{n - 1}, got {leader!r}")
-    infos = [_Robot.of(r, i) for i, r in enumerate(robots)]
+    infos = [RobotTopics.of(r, i) for i, r in enumerate(robots)]
     rows = slice(None, None, int(every))  # views of the log's arrays
     t = log.t[rows]
     ns = np.round(t * 1e9).astype(np.int64)
@@ -504,7 +532,7 @@ class Recorder:
         self._options = dict(trajectory=trajectory, leader=leader, every=every,
                              compression=compression, attachments=attachments)  # fmt: skip
         for robot in plant.robots:  # a robot that cannot be recorded, before the loop runs
-            _Robot.of(robot, plant.robots.index(robot))
+            RobotTopics.of(robot, plant.robots.index(robot))
         self._rows = _Rows(plant.n_robots)
         self._controllers = None
 
@@ -624,7 +652,7 @@ def load_run(path) -> RecordedRun:
         raise RecordingError(f"recording {str(path)!r}: not an MCAP file ({exc})") from None
     if run is None or run.get("format") != _FORMAT:
         raise RecordingError(f"recording {str(path)!r}: no coopctrl metadata ({_FORMAT})")
-    infos = [_Robot(**{**r, "angles": [tuple(a) for a in r["angles"]]}) for r in run["robots"]]
+    infos = [RobotTopics(**{**r, "angles": [tuple(a) for a in r["angles"]]}) for r in run["robots"]]
     layouts = _layouts(infos)
 
     def topic(name: str) -> np.ndarray:

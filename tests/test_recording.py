@@ -427,3 +427,30 @@ def test_the_shipped_recording_gives_back_its_metrics_and_draws_the_readme_pictu
     subprocess.run([sys.executable, str(script), str(SHIPPED / "youbots3d_deviated.mcap"),
                     str(out)], check=True, timeout=300)  # fmt: skip
     assert out.stat().st_size > 50_000
+
+
+def test_the_1d_study_records_its_runs_on_the_x_axis(tmp_path):
+    """paper-1d --record: each run as robots on the x axis; read back, its log is the run's
+    (Paper1DRun.log) to the bit, and its e/rho gives the study's max |e/rho|."""
+    from coopctrl.cli import main
+    from coopctrl.scenarios.paper1d import Paper1DConfig, run_paper_1d
+
+    config = tmp_path / "c.toml"
+    config.write_text("duration = 2.0\nforce_dropout_rate = 0.01\n")
+    out = tmp_path / "out"
+    assert main(["paper-1d", "--config", str(config), "--out", str(out), "--record",
+                 "--record-every", "5", "--quiet"]) == 0  # fmt: skip
+    study = run_paper_1d(Paper1DConfig(duration=2.0, force_dropout_rate=0.01))
+    for name, run in study.runs.items():
+        back = cc.load_run(out / f"{name}.mcap")
+        full = run.log()
+        assert back.log.engine == "line" and np.array_equal(back.log.t, full.t[::5])
+        for field in ("q", "v", "wrench_true", "wrench_read", "errors", "xi", "rho",
+                      "sensor_faults"):  # fmt: skip
+            assert np.array_equal(getattr(back.log, field), getattr(full, field)[::5],
+                                  equal_nan=True), (name, field)  # fmt: skip
+        assert np.array_equal(back.log.tau[1], run.result.U[::5, 1:2])
+        lost = np.isnan(run.result.F_read)
+        assert lost.sum() == run.result.sensor_faults.sum() > 0  # the dropouts are NaN
+        if run.estimator == "proposed":
+            assert np.nanmax(np.abs(full.xi)) == run.metrics["max_abs_xi"]

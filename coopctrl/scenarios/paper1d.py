@@ -143,6 +143,55 @@ class Paper1DRun:
         """``<estimator>-<model>``."""
         return f"{self.estimator}-{self.model}"
 
+    def log(self):
+        """The run as a log of the 3-D runner (:class:`~coopctrl.sim.runner.ClosedChainLog`),
+        everything along the world's x axis: what its recording holds (each robot one
+        prismatic joint at the object, no orientation, no effort limits; ``e/rho`` and ``rho``
+        of the proposed estimator on x, NaN elsewhere)."""
+        from ..safety import Faults
+        from ..sim.runner import ClosedChainLog
+
+        r = self.result
+        K, n = r.t.size, r.x_ref.shape[1]
+        zeros = np.zeros(K)
+
+        def on_x(values, rest=0.0):  # (K, n) along x -> (K, n, 6)
+            out = np.full((K, n, 6), rest)
+            out[:, :, 0] = values
+            return out
+
+        read = on_x(r.F_read)
+        read[np.isnan(r.F_read)] = np.nan  # a lost reading: NaN, as the 3-D runner logs it
+        bounded = self.estimator == "proposed"
+        xi = np.full((K, n), np.nan)
+        rho = np.full((K, n), np.nan)
+        if bounded:
+            xi[:, 1], rho[:, 1] = self.e / self.rho, self.rho
+        lost = np.isnan(r.F_read)
+        return ClosedChainLog(
+            t=r.t,
+            q=np.column_stack([*[r.x_o] * (n + 1), *[zeros] * 5, zeros + 1.0]),  # object last
+            p_o=np.column_stack([r.x_o, zeros, zeros]),
+            R_o=np.broadcast_to(np.eye(3), (K, 3, 3)).copy(),
+            xd_o=np.column_stack([r.xd_o, *[zeros] * 5]),
+            wrench_true=on_x(r.F),
+            wrench_read=read,
+            tau=[r.U[:, i : i + 1] for i in range(n)],
+            errors=on_x(r.x_o[:, None] - r.x_ref),
+            xi=on_x(xi, np.nan),
+            constraint_error=zeros,
+            v=np.column_stack([r.xd_o] * n),
+            rho=on_x(rho, np.nan),
+            safe_mode=np.zeros((K, n), bool),
+            sensor_faults=np.cumsum(lost, axis=0),
+            loop_gains=[None] * n,
+            engine="line",
+            nq_robots=[1] * n,
+            joint_limits=(np.full(n, -np.inf), np.full(n, np.inf)),
+            effort_limits=[np.full(1, np.inf) for _ in range(n)],
+            faults=[dataclasses.asdict(Faults(dropouts=int(f))) for f in r.sensor_faults],
+        )
+
     def csv_text(self, every: int = 1) -> str:
         """The run as CSV with columns ``t,x_o,x_dl,x_df,e,rho,U_l,U_f,F_l,F_f``, one row every
         ``every`` steps (the last step always)."""
@@ -176,8 +225,10 @@ class Paper1DStudy:
             "config": dataclasses.asdict(self.config),
         }
 
-    def write(self, out_dir: str | Path) -> list[Path]:
-        """Write the CSVs, ``metrics.json`` and Figs. 6-9 into ``out_dir`` (atomically)."""
+    def write(self, out_dir: str | Path, record: int | None = None) -> list[Path]:
+        """Write the CSVs, ``metrics.json`` and Figs. 6-9 into ``out_dir`` (atomically); with
+        ``record`` (every how many samples) each run as a recording ``<run>.mcap``
+        (:meth:`Paper1DRun.log`, robots ``leader`` and ``follower`` on the x axis)."""
         from ..viz.figures import close_figure, paper_1d_figures  # matplotlib only here
 
         out = Path(out_dir)
@@ -185,6 +236,22 @@ class Paper1DStudy:
             _io.write_text(out / f"{name}.csv", run.csv_text(self.config.csv_every))
             for name, run in self.runs.items()
         ]
+        if record is not None:
+            import json
+
+            import pinocchio as pin
+
+            from ..recording import RobotTopics, write_recording
+
+            robots = [RobotTopics.on_a_line("leader"), RobotTopics.on_a_line("follower")]
+            at_the_object = [pin.SE3.Identity()] * 2
+            config = json.dumps(dataclasses.asdict(self.config), indent=2).encode()
+            for name, run in self.runs.items():
+                attachments = {"metrics.json": json.dumps(run.metrics, indent=2).encode(),
+                               "config.json": config}  # fmt: skip
+                written.append(write_recording(out / f"{name}.mcap", run.log(), robots,
+                                               at_the_object, attachments=attachments,
+                                               every=record))  # fmt: skip
         written.append(_io.write_json(out / "metrics.json", self.metrics()))
         for filename, fig in paper_1d_figures(self).items():
             written.append(_io.write_figure(out / filename, fig))

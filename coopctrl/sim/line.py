@@ -160,6 +160,7 @@ class LineResult:
             the estimate ``x_df`` for a follower.
         U: control forces [N], (K, N).
         F: interaction forces on each robot (true, not the readings) [N], (K, N).
+        F_read: the readings the controllers got [N], (K, N) (NaN: lost; the last one held).
         sensor_faults: per robot, the samples whose reading was lost and held, (N,).
     """
 
@@ -170,6 +171,7 @@ class LineResult:
     U: np.ndarray
     F: np.ndarray
     sensor_faults: np.ndarray
+    F_read: np.ndarray | None = None
 
 
 class LinePlant:
@@ -329,17 +331,19 @@ class LinePlant:
                 dropped = none_dropped
             k1, refs, offsets = closed_loop(t, y, plan, inv_denom)
             acc = k1[1]
-            forces, controls = [], []
+            forces, controls, reads = [], [], []
             for i, (ctrl, *_, inv_g) in enumerate(plan):
                 force = (masses[i] * acc - offsets[i]) * inv_g
                 if dropped[i]:
                     controls.append(offsets[i])
+                    reads.append(np.nan)
                 else:
                     reading = self.force_scales[i] * force + self.force_biases[i]
                     held[i] = reading
                     controls.append(ctrl.feedthrough * self.force_scales[i] * force + offsets[i])
+                    reads.append(reading)
                 forces.append(force)
-            rows.append((t, y[0], y[1], *refs, *controls, *forces))
+            rows.append((t, y[0], y[1], *refs, *controls, *forces, *reads))
             if k == steps:
                 break
             k2 = closed_loop(t + half, [a + half * b for a, b in zip(y, k1)], plan, inv_denom)[0]
@@ -358,4 +362,5 @@ class LinePlant:
             U=data[:, 3 + n : 3 + 2 * n],
             F=data[:, 3 + 2 * n : 3 + 3 * n],
             sensor_faults=faults,
+            F_read=data[:, 3 + 3 * n : 3 + 4 * n],
         )
