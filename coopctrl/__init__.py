@@ -60,7 +60,6 @@ from .friction import (
 )
 from .grasp import InternalForceQP, grasp_matrix, internal_force_projector, internal_forces
 from .object import RigidObject, grasp_drift, grasp_jacobian
-from .recording import RecordedPath, RecordedRun, Recorder, load_run, write_recording
 from .robot import MobileManipulator, TaskSpaceTerms
 from .robots import (
     ROBOT_NAMES,
@@ -74,6 +73,7 @@ from .robots import (
 from .safety import Faults, SafetyLimits
 from .sensing import WrenchFilter, WrenchLowPass
 from .sharing import impedance_weight, impedance_weights, load_shares
+from .sim.recording import RecordedPath, RecordedRun, Recorder, load_run, write_recording
 from .trajectory import (
     ConstantVelocity,
     MinimumJerkSE3,

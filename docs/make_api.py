@@ -26,7 +26,7 @@ MODULES = (
     "coopctrl.trajectory",
     "coopctrl.sensing",
     "coopctrl.safety",
-    "coopctrl.recording",
+    "coopctrl.sim.recording",
     "coopctrl.errors",
     "coopctrl.config",
     "coopctrl.sim.line",

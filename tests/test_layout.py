@@ -35,7 +35,14 @@ def test_plants_and_viewers_import_no_scenario(layer):
 
 
 def test_the_library_core_imports_no_simulator():
-    core = [p for p in PACKAGE.glob("*.py") if p.name not in ("cli.py", "__main__.py")]
+    """The core (controllers, models, estimation...) imports no plant and no scenario; the
+    package's face (``__init__``) re-exports the recordings' API from ``coopctrl.sim`` only."""
+    facade = ("cli.py", "__main__.py", "__init__.py")
+    core = [p for p in PACKAGE.glob("*.py") if p.name not in facade]
     for path in core:
         bad = {m for m in _imports(path) if m.startswith(("coopctrl.sim", "coopctrl.scenarios"))}
         assert not bad, f"{path.name} imports {bad}"
+    top = {m for m in _imports(PACKAGE / "__init__.py") if m.startswith("coopctrl.")}
+    assert {m for m in top if m.startswith(("coopctrl.sim", "coopctrl.scenarios"))} == {
+        "coopctrl.sim.recording"
+    }

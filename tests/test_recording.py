@@ -19,9 +19,9 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 import coopctrl as cc
-from coopctrl.recording import MESSAGE_DEFINITIONS, recording_topics, typestore
 from coopctrl.scenarios.youbots3d import Youbots3DConfig, run_one
 from coopctrl.sim.metrics import run_metrics
+from coopctrl.sim.recording import MESSAGE_DEFINITIONS, recording_topics, typestore
 
 
 @pytest.fixture(scope="module")
@@ -335,7 +335,7 @@ def test_the_cli_records_every_run_and_its_metrics_come_back(plant, tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())["runs"]
     assert sorted(p.stem for p in out.glob("*.mcap")) == sorted(metrics)
     layout = json.loads((out / "foxglove_layout.json").read_text())
-    assert layout == cc.recording.foxglove_layout(_youbots_robots())
+    assert layout == cc.sim.recording.foxglove_layout(_youbots_robots())
     for name, saved in metrics.items():
         run = cc.load_run(out / f"{name}.mcap")
         again = run.metrics()
@@ -380,7 +380,7 @@ def test_the_foxglove_layout_plots_numbers_of_the_recording(youbots_run, recordi
     decodes from the recording, is a number; its 3-D panel follows a frame the TF has."""
     import re
 
-    layout = cc.recording.foxglove_layout(youbots_run.plant.robots)
+    layout = cc.sim.recording.foxglove_layout(youbots_run.plant.robots)
     first = {}
     with AnyReader([recording], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         for conn, _, raw in reader.messages():
@@ -421,7 +421,7 @@ def test_the_shipped_recording_gives_back_its_metrics_and_draws_the_readme_pictu
     assert np.allclose(np.diff(run.log.t), 0.04)  # every 4th row of a 100 Hz log
     assert json.loads(run.attachments["config.json"])["deviation"] > 0
     layout = json.loads((SHIPPED / "foxglove_layout.json").read_text())
-    assert layout == cc.recording.foxglove_layout(_youbots_robots())
+    assert layout == cc.sim.recording.foxglove_layout(_youbots_robots())
     out = tmp_path / "recording.png"
     script = SHIPPED.parent / "plot_recording.py"
     subprocess.run([sys.executable, str(script), str(SHIPPED / "youbots3d_deviated.mcap"),

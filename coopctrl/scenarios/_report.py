@@ -27,8 +27,8 @@ def _cell(value, fmt: str) -> str:
 
 def record_run(path: Path, run, metrics: dict, config, every: int) -> Path:
     """Write ``run`` (its ``log``, ``plant``, ``trajectory``, ``leader``) as a recording
-    (:func:`~coopctrl.recording.write_recording`) with its metrics and settings attached."""
-    from ..recording import write_recording
+    (:func:`~coopctrl.sim.recording.write_recording`) with its metrics and settings attached."""
+    from ..sim.recording import write_recording
 
     attachments = {"metrics.json": json.dumps(metrics, indent=2).encode()}
     if dataclasses.is_dataclass(config):
@@ -42,6 +42,6 @@ def record_run(path: Path, run, metrics: dict, config, every: int) -> Path:
 def write_foxglove_layout(folder: Path, plant, leader: int = 0) -> Path:
     """``foxglove_layout.json`` for the recordings of ``plant``'s robots in ``folder``."""
     from .. import _io
-    from ..recording import foxglove_layout
+    from ..sim.recording import foxglove_layout
 
     return _io.write_json(folder / "foxglove_layout.json", foxglove_layout(plant.robots, leader))

@@ -241,7 +241,7 @@ class Paper1DStudy:
 
             import pinocchio as pin
 
-            from ..recording import RobotTopics, write_recording
+            from ..sim.recording import RobotTopics, write_recording
 
             robots = [RobotTopics.on_a_line("leader"), RobotTopics.on_a_line("follower")]
             at_the_object = [pin.SE3.Identity()] * 2

@@ -255,7 +255,7 @@ class TeamRun:
 
     def write(self, out_dir: str | Path, animation: bool = True, record: int | None = None):
         """Write ``metrics.json``, the figures and ``animation.html``; with ``record`` (every
-        how many log rows) the run as a recording ``run.mcap`` (:mod:`coopctrl.recording`) and
+        how many log rows) the run as a recording ``run.mcap`` (:mod:`coopctrl.sim.recording`) and
         a Foxglove layout for it (``foxglove_layout.json``)."""
         from ..viz.figures import close_figure, team_figures
 

@@ -505,7 +505,7 @@ class Youbots3DStudy:
     def write(self, out_dir: str | Path, animation: bool = True, record: int | None = None):
         """Write ``metrics.json``, the figures and (from the ``exact`` run, or the first)
         ``animation.html`` into ``out_dir``; with ``record`` (every how many log rows) each run
-        as a recording ``<run>.mcap`` (:mod:`coopctrl.recording`), with a Foxglove layout for
+        as a recording ``<run>.mcap`` (:mod:`coopctrl.sim.recording`), with a Foxglove layout for
         them (``foxglove_layout.json``)."""
         from ..viz.figures import close_figure, youbots_3d_figures
 

@@ -351,7 +351,7 @@ def run_closed_chain(
 
 class _Rows:
     """The rows of a log as they are recorded (the runner's and a
-    :class:`~coopctrl.recording.Recorder`'s): one :meth:`append` per row, then :meth:`log`."""
+    :class:`~coopctrl.sim.recording.Recorder`'s): one :meth:`append` per row, then :meth:`log`."""
 
     _KEYS = ("t", "q", "v", "p", "R", "xd", "Ft", "Fr", "err", "xi", "rho", "safe", "faults",
              "cerr")  # fmt: skip

@@ -43,10 +43,12 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from . import _io
-from ._cdr import CdrLayout
-from .errors import ConfigurationError, RecordingError
-from .trajectory import SE3Trajectory
+from .. import _io
+from .._cdr import CdrLayout
+from ..errors import ConfigurationError, RecordingError
+from ..trajectory import SE3Trajectory
+from .metrics import run_metrics
+from .runner import ClosedChainLog, _Rows
 
 __all__ = [
     "MESSAGE_DEFINITIONS",
@@ -84,7 +86,7 @@ def typestore():
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(getattr(Stores, f"ROS2_{ROS_DISTRO.upper()}"))
-    folder = Path(__file__).parent / "msg"
+    folder = Path(__file__).parent.parent / "msg"
     types = {}
     for name, filename in MESSAGE_DEFINITIONS.items():
         types.update(get_types_from_msg((folder / filename).read_text(), name))
@@ -387,7 +389,7 @@ def write_recording(
         ConfigurationError: a bad ``every``, ``compression``, ``leader`` or robot count.
         RecordingError: a robot with joints a JointState cannot hold.
     """
-    from ._mcap import COMPRESSIONS, RowWriter
+    from .._mcap import COMPRESSIONS, RowWriter
 
     if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
         raise ConfigurationError(f"every must be an integer >= 1 (rows), got {every!r}")
@@ -470,7 +472,7 @@ def write_recording(
     }
 
     def write(handle) -> None:
-        from . import __version__
+        from .. import __version__
 
         out = RowWriter(handle, f"coopctrl-{__version__}", compression)
         ids = {}
@@ -525,8 +527,6 @@ class Recorder:
 
     def __init__(self, path, plant, trajectory=None, leader: int = 0, every: int = 1,
                  compression: str = "zstd", attachments=None) -> None:  # fmt: skip
-        from .sim.runner import _Rows
-
         self.path = Path(path)
         self.plant = plant
         self._options = dict(trajectory=trajectory, leader=leader, every=every,
@@ -610,8 +610,6 @@ class RecordedRun:
 
     def metrics(self) -> dict:
         """:func:`~coopctrl.sim.metrics.run_metrics` of the recorded run."""
-        from .sim.metrics import run_metrics
-
         return run_metrics(self.log, self.trajectory, leader=self.leader)
 
 
@@ -630,8 +628,6 @@ def load_run(path) -> RecordedRun:
     """
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
-
-    from .sim.runner import ClosedChainLog
 
     path = Path(path)
     if not path.is_file():
