@@ -27,8 +27,10 @@ notebooks: $(STAMP)  # JupyterLab from .venv/ on the tutorials (installs the not
 figures: $(STAMP)
 	bash docs/make_figures.sh
 
-docs: $(STAMP)
+docs: $(STAMP)  # the site in build/site: API page, generated pages, MkDocs (warnings are errors)
 	$(PY) docs/make_api.py
+	$(PY) docs/make_pages.py
+	$(VENV)/bin/mkdocs build --strict
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_control.py --json results/bench_control.json

@@ -92,10 +92,10 @@ def main(argv=None) -> int:
         return 2
     control = json.loads(Path(argv[0]).read_text())
     scaling = json.loads(Path(argv[1]).read_text()) if len(argv) > 1 else None
-    readme = Path(__file__).resolve().parent.parent / "README.md"
+    readme = Path(__file__).resolve().parent.parent / "docs" / "speed.md"
     text = readme.read_text()
     if START not in text or END not in text:
-        print(f"README.md has no {START} ... {END} section", file=sys.stderr)
+        print(f"docs/speed.md has no {START} ... {END} section", file=sys.stderr)
         return 1
     head, rest = text.split(START, 1)
     _, tail = rest.split(END, 1)

@@ -11,6 +11,7 @@ import coopctrl
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 sys.path.insert(0, str(DOCS))
 from make_api import public_names, render  # noqa: E402
+from make_pages import pages  # noqa: E402
 
 
 def test_every_public_name_has_a_docstring():
@@ -26,6 +27,25 @@ def test_every_public_name_has_a_docstring():
 
 def test_api_page_is_up_to_date():
     assert (DOCS / "api.md").read_text() == render(), "run: .venv/bin/python docs/make_api.py"
+
+
+def test_generated_pages_are_up_to_date():
+    for path, text in pages().items():
+        assert path.read_text() == text, f"run: .venv/bin/python docs/make_pages.py ({path.name})"
+
+
+def test_the_site_builds_with_warnings_as_errors_and_every_link_resolves(tmp_path):
+    """``mkdocs build --strict`` (what ``make docs`` runs): a broken link, a missing anchor, a
+    page outside the navigation fail it; and the README stays short (the rest is the site's)."""
+    import subprocess
+
+    root = DOCS.parent
+    mkdocs = Path(sys.executable).parent / "mkdocs"
+    proc = subprocess.run([str(mkdocs), "build", "--strict", "--site-dir", str(tmp_path / "site")],
+                          cwd=root, capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "site" / "recordings" / "index.html").is_file()
+    assert len((root / "README.md").read_text().splitlines()) <= 250
 
 
 def test_no_citation_points_outside_the_repository_and_cited_sections_exist():

@@ -50,15 +50,16 @@ def test_readme_simulate_it_runs():
 
 
 def test_readme_recording_block_runs(tmp_path, monkeypatch):
-    """The README's recording block, after the dozen lines and "Simulate it": a run recorded,
-    read back to the bit, and a loop of one's own recorded."""
+    """The recordings page's block, after the README's dozen lines and "Simulate it": a run
+    recorded, read back to the bit, and a loop of one's own recorded."""
     import numpy as np
 
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    root = Path(__file__).resolve().parent.parent
+    readme = (root / "README.md").read_text()
     blocks = [
         readme.split("## A team in a dozen lines", 1)[1],
         readme.split("### Simulate it", 1)[1],
-        readme.split("## Recordings: Foxglove", 1)[1],
+        (root / "docs" / "recordings.md").read_text(),
     ]
     monkeypatch.chdir(tmp_path)
     namespace: dict = {}
@@ -70,12 +71,28 @@ def test_readme_recording_block_runs(tmp_path, monkeypatch):
 
 
 def test_readme_own_robots_block_runs():
-    """The README's "Your own robots" block: two fixed xArm 7 holding the box at rest."""
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
-    code = readme.split("## Your own robots", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    """The "Your own robots" page's block: two fixed xArm 7 holding the box at rest."""
+    page = (Path(__file__).resolve().parent.parent / "docs" / "own-robots.md").read_text()
+    code = page.split("```python\n", 1)[1].split("```", 1)[0]
     namespace: dict = {}
     exec(compile(code, "README.md", "exec"), namespace)
     plant = namespace["plant"]
     assert plant.grasp_error() < 1e-9
     assert not any(r.has_planar_base for r in plant.robots)
     plant.check_hold_efforts()
+
+
+def test_every_python_block_of_the_readme_and_the_site_is_run_above():
+    """The README's and the hand-written pages' ``python`` blocks are the four the tests above
+    run (the generated pages repeat the README, the examples and the notebooks, run
+    themselves)."""
+    root = Path(__file__).resolve().parent.parent
+    generated = {"index.md", "examples.md", "api.md"}
+    counts = {}
+    for path in [root / "README.md", *sorted((root / "docs").glob("*.md"))]:
+        if path.name in generated:
+            continue
+        n = path.read_text().count("```python")
+        if n:
+            counts[path.name] = n
+    assert counts == {"README.md": 2, "own-robots.md": 1, "recordings.md": 1}
