@@ -44,11 +44,11 @@ from coopctrl.robots import load_robot
 from coopctrl.scenarios.processes import (
     LOOPBACK_HOSTS,
     TeamKeys,
-    _peer_config,
     state_key,
     torque_key,
     zenoh_config,
 )
+from coopctrl.scenarios.processes.transport import _peer_config
 
 TEAM = "bench"
 

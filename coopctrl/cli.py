@@ -487,7 +487,8 @@ def _cmd_team_processes(args) -> int:
     import subprocess
 
     from . import _io
-    from .scenarios.processes import TeamKeys, _zenoh
+    from .scenarios.processes import TeamKeys
+    from .scenarios.processes.transport import _zenoh
 
     _zenoh()  # one line naming the extra, before anything starts
     checked = _process_config(args)  # bad input: before anything starts

@@ -752,7 +752,8 @@ def test_in_real_time_the_server_steps_after_the_answers_with_the_torques_of_the
     state (so that the server's plant step does not compete with theirs), or at half a period
     after the tick for a robot that does not answer; the torque it returns is still the one
     it had at the tick (the answer to the step before), never the answer it waited for."""
-    from coopctrl.scenarios.processes import RemoteController, _WallClock
+    from coopctrl.scenarios.processes import RemoteController
+    from coopctrl.scenarios.processes.server import _WallClock
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     keys = TeamKeys.generate("tick").write(tmp_path / "keys")
@@ -1065,8 +1066,8 @@ def test_the_watchdog_names_the_server_when_no_robot_is_heard():
         RemoteController,
         RobotLostError,
         ServerStallError,
-        _WallClock,
     )
+    from coopctrl.scenarios.processes.server import _WallClock
 
     def team(silences):
         clock = _WallClock(1e-3, 2)
