@@ -561,10 +561,12 @@ def test_the_compiled_estimates_normalized_error_is_the_estimators():
 
 def test_a_robot_processs_compiled_answer_is_its_step_packed_as_the_protocol_says():
     """A robot process answers the state message of a regular step in one compiled call; the
-    bytes are the controller's step packed as the process protocol says (step, torques, pose
-    error, e/rho or NaN for the leader, safe mode), for the leader and the follower along a
-    closed-loop run, and a twin stepped through ``step`` gives the same. A message it does not
-    take (not after the last step, or of another size) is left to Python and changes nothing."""
+    bytes are the controller's step packed by the protocol's table (``protocol.TORQUE``: step,
+    torques, pose error, e/rho or NaN for the leader, safe mode), for the leader and the
+    follower along a closed-loop run, and a twin stepped through ``step`` gives the same. A
+    message it does not take (not after the last step, or of another size) is left to Python
+    and changes nothing."""
+    from coopctrl.scenarios.processes.protocol import STATE, TORQUE, pack
     from coopctrl.scenarios.youbots3d import Youbots3DConfig, build
 
     cfg = Youbots3DConfig(duration=0.3, hold=0.05, segment=1.5, travel_x=0.3, travel_y=0.1)
@@ -575,25 +577,26 @@ def test_a_robot_processs_compiled_answer_is_its_step_packed_as_the_protocol_say
         t, taus = k * cfg.dt, []
         for i, (c1, c2) in enumerate(zip(one.controllers, two.controllers)):
             q, v = plant.robot_state(i)
-            message = np.concatenate([[k, t], q, v, F[i]]).tobytes()
+            nq, nv = q.size, v.size
+            message = pack(STATE, nq, nv, step=k, time=t, q=q, v=v, wrench=F[i])
             answer = c1._answer_message(message, k - 1.0)
             tau = c2.step(t, q, v, F[i])
             xi = c2.normalized_error() if i == 1 else None
-            expected = np.concatenate(
-                [[k], tau, c2.last_error, np.full(6, np.nan) if xi is None else xi, [0.0]]
-            )
+            xi = np.nan if xi is None else xi
+            error = c2.last_error
+            expected = pack(TORQUE, nq, nv, step=k, tau=tau, pose_error=error, xi=xi, safe_mode=0)
             if answer is None:  # the first step: through Python
                 assert np.array_equal(c1.step(t, q, v, F[i]), tau)
             else:
                 reply, step = answer
-                assert reply == expected.tobytes() and step == k, (k, i)
+                assert reply == expected and step == k, (k, i)
                 taken[i] += 1
             taus.append(tau)
         F = plant.step(taus)
     assert taken == [n - 1, n - 1]
     leader = one.controllers[0]
     q, v = plant.robot_state(0)
-    message = np.concatenate([[n, n * cfg.dt], q, v, F[0]]).tobytes()
+    message = pack(STATE, q.size, v.size, step=n, time=n * cfg.dt, q=q, v=v, wrench=F[0])
     before = leader._clock.copy()
     assert leader._answer_message(message, float(n)) is None  # not after the last step
     assert leader._answer_message(message[:-8], n - 1.0) is None  # another size

@@ -17,7 +17,17 @@ from ...errors import (
     SensorFaultError,
 )
 from .keys import TeamKeys
-from .protocol import _REFUSED, _SECRET_BYTES, _STOP_MESSAGE, ProtocolError, RobotLostError
+from .protocol import (
+    _REFUSED,
+    _SECRET_BYTES,
+    _STOP_MESSAGE,
+    STATE,
+    TORQUE,
+    ProtocolError,
+    RobotLostError,
+    fields,
+    pack,
+)
 from .teams import process_team
 from .transport import _connect, _zenoh, settings_key, state_key, torque_key, zenoh_config
 
@@ -53,7 +63,8 @@ def run_robot(
     last = [time.monotonic()]
     publisher = session.declare_publisher(torque_key(team, index))
     secret = secrets.token_bytes(_SECRET_BYTES)  # told the server only, attached to each torque
-    size = 2 + nq + nv + 6  # step, time, q, v, the wrist wrench
+    state = fields(STATE, nq, nv)
+    size = state["size"]
     has_xi = hasattr(controller, "normalized_error")
 
     def on_state(sample) -> None:
@@ -104,7 +115,7 @@ def run_robot(
             done.set()
             return
         last_step[0] = k
-        q, v, F = data[2 : 2 + nq], data[2 + nq : 2 + nq + nv], data[-6:]
+        q, v, F = data[state["q"]], data[state["v"]], data[state["wrench"]]
         try:
             tau = controller.step(data.item(1), q, v, F)
         except CoopCtrlError as exc:  # refused: the process stops and says why
@@ -112,14 +123,10 @@ def run_robot(
             failure.append(exc)
             done.set()
             return
-        reply = np.empty(14 + nv)  # step, torques, pose error, e/rho (NaN: none), safe mode
-        reply[0] = k
-        reply[1 : 1 + nv] = tau
-        reply[1 + nv : 7 + nv] = controller.last_error
         xi = controller.normalized_error() if has_xi else None
-        reply[7 + nv : 13 + nv] = np.nan if xi is None else xi
-        reply[-1] = float(controller.faults.safe_mode)
-        return reply.tobytes()
+        return pack(TORQUE, nq, nv, step=k, tau=tau, pose_error=controller.last_error,
+                    xi=np.nan if xi is None else xi,
+                    safe_mode=float(controller.faults.safe_mode))  # fmt: skip
 
     settings = {**served.settings(index), "delay": delay}
 

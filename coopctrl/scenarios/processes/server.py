@@ -25,9 +25,11 @@ from .protocol import (
     _RUN_STATE,
     _SECRET_BYTES,
     _STOP_MESSAGE,
+    TORQUE,
     ProtocolError,
     RobotLostError,
     ServerStallError,
+    fields,
 )
 from .teams import process_team
 from .transport import UNIX, _zenoh, settings_key, state_key, torque_key, zenoh_config
@@ -136,6 +138,7 @@ class RemoteController:
         self._fault: str | None = None  # the first protocol break heard
         self._left: str | None = None  # why the robot's process is gone (its token dropped)
         self._secret: bytes | None = None  # the handshake's, once bound (bind)
+        self._torque = fields(TORQUE, 0, nv)  # the layout of its answers
 
     def bind(self, secret: bytes) -> None:
         """From now on only torques carrying ``secret`` (what the session that answered for
@@ -150,7 +153,7 @@ class RemoteController:
         the last answer); anything else is a fault the next :meth:`step` raises."""
         now = time.perf_counter()
         raw = bytes(sample.payload.to_bytes())
-        size = 8 * (14 + self.nv)  # step, torques, pose error (6), e/rho (6), safe mode
+        size = 8 * self._torque["size"]
         attachment = sample.attachment
         with self._ready:
             if self._fault is not None or self._left is not None:
@@ -216,7 +219,7 @@ class RemoteController:
         if self._left is not None:
             raise RobotLostError(self._left)
         self._k += 1
-        message = np.concatenate([[self._k, t], q, v, wrench]).astype(np.float64)
+        message = np.concatenate([[self._k, t], q, v, wrench]).astype(np.float64)  # STATE
         if self.clock is not None and self._k > 0:
             return self._step_real_time(message)
         deadline = time.monotonic() + self.timeout
@@ -295,17 +298,17 @@ class RemoteController:
         # checked on a list of floats: np.all on 8 values costs 5-7 us here, math 0.5 us
         if self._fault is not None:
             raise ProtocolError(self._fault)
-        n = self.nv
+        at = self._torque
         values = reply.tolist()
-        if not all(map(math.isfinite, values[1 : 1 + n])):
+        if not all(map(math.isfinite, values[at["tau"]])):
             raise ProtocolError(f"robot {self.index} sent a non-finite torque for step {self._k}")
-        self._error = reply[1 + n : 7 + n].copy()
-        no_xi = all(map(math.isnan, values[7 + n : 13 + n]))
-        self._xi = None if no_xi else reply[7 + n : 13 + n].copy()
-        self.faults.safe_mode = bool(values[-1])
+        self._error = reply[at["pose_error"]].copy()
+        no_xi = all(map(math.isnan, values[at["xi"]]))
+        self._xi = None if no_xi else reply[at["xi"]].copy()
+        self.faults.safe_mode = bool(values[at["safe_mode"]][0])
         if self.faults.safe_mode:
             self.faults.reason = "the robot process reported its safe mode"
-        return reply[1 : 1 + n].copy()
+        return reply[at["tau"]].copy()
 
     @property
     def last_error(self) -> np.ndarray:
