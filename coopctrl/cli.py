@@ -33,6 +33,10 @@ from .errors import (
 __all__ = ["main", "console"]
 
 
+#: The epilog's head of a command whose settings are a flat TOML file.
+_CONFIG_KEYS = "Config keys (flat TOML, all optional; default, meaning):\n"
+
+
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line and exit status 2."""
 
@@ -122,6 +126,26 @@ def _cmd_paper_1d(args) -> int:
     return 0
 
 
+def _paper_1d_parser(sub) -> None:
+    """The ``paper-1d`` command's parser: its options and help."""
+    from .config import describe_config
+    from .scenarios.paper1d import Paper1DConfig
+
+    p = sub.add_parser(
+        "paper-1d",
+        help="the paper's 1-D comparison: proposed vs baseline vs explicit, exact vs deviated",
+        description="Run the six runs of the paper's 1-D study (Sec. V) and write "
+        "<estimator>-<model>.csv, metrics.json and fig6-fig9 PNGs into --out.",
+        epilog=_CONFIG_KEYS + describe_config(Paper1DConfig),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
+    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    _add_record_options(p)
+    p.set_defaults(func=_cmd_paper_1d)
+
+
 def _cmd_youbots_3d(args) -> int:
     from .config import load_config
     from .scenarios.youbots3d import RUNS, Youbots3DConfig, run_youbots_3d
@@ -159,6 +183,29 @@ def _cmd_youbots_3d(args) -> int:
     return 0
 
 
+def _youbots_3d_parser(sub) -> None:
+    """The ``youbots-3d`` command's parser: its options and help."""
+    from .config import describe_config
+    from .scenarios.youbots3d import Youbots3DConfig
+
+    p = sub.add_parser(
+        "youbots-3d",
+        help="two youBots carry a box along a 3-D trajectory (Pinocchio or MuJoCo plant)",
+        description="Run the two-youBot scenario (exact, deviated and ideal-sensing runs) and "
+        "write metrics.json, figures and animation.html (a standalone meshcat page) into --out.",
+        epilog=_CONFIG_KEYS + describe_config(Youbots3DConfig),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_run_options(p, duration_default=20.0)
+    p.add_argument(
+        "--viz",
+        action="store_true",
+        help="draw the runs live in the meshcat viewer (its URL is printed at the first frame)"
+        " as they are computed, then replay the exact run, instead of writing animation.html",
+    )
+    p.set_defaults(func=_cmd_youbots_3d)
+
+
 def _run_team_command(args, run_fn, label: str, defaults=None) -> int:
     from .config import load_config
     from .scenarios.teams import TeamConfig
@@ -185,12 +232,47 @@ def _cmd_heterogeneous(args) -> int:
     )
 
 
+def _heterogeneous_parser(sub) -> None:
+    """The ``heterogeneous`` command's parser: its options and help."""
+    from .config import describe_config
+    from .scenarios.teams import HETEROGENEOUS_DEFAULTS, TeamConfig
+
+    p = sub.add_parser(
+        "heterogeneous",
+        help="a panda on a base and a youBot share a box by their payloads (c_l != c_f)",
+        description="A panda (leader) and a youBot (follower) carry a box; the load shares follow "
+        "their payloads. Writes metrics.json, load_sharing.png, errors.png, animation.html.",
+        epilog=_CONFIG_KEYS + describe_config(TeamConfig, HETEROGENEOUS_DEFAULTS),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_run_options(p, duration_default=12.0)
+    p.set_defaults(func=_cmd_heterogeneous)
+
+
 def _cmd_team(args) -> int:
     from .scenarios.teams import run_team
 
     return _run_team_command(
         args, lambda cfg, bar, plant: run_team(args.robots, cfg, bar, plant), "team"
     )
+
+
+def _team_parser(sub) -> None:
+    """The ``team`` command's parser: its options and help."""
+    from .config import describe_config
+    from .scenarios.teams import TeamConfig
+
+    p = sub.add_parser(
+        "team",
+        help="N = 2..6 mixed arms on bases around a box: one leader, N - 1 followers",
+        description="N robots (panda, ur5, kinova in turn) carry a box; beyond the paper, which "
+        "proves N = 2 only. Writes metrics.json, figures and animation.html.",
+        epilog=_CONFIG_KEYS + describe_config(TeamConfig),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--robots", type=int, required=True, help="team size N, 2 to 6")
+    _add_run_options(p, duration_default=12.0)
+    p.set_defaults(func=_cmd_team)
 
 
 def _cmd_simulate(args) -> int:
@@ -206,6 +288,33 @@ def _cmd_simulate(args) -> int:
     _say(args, run.summary_table())
     _say(args, f"results in {args.out}")
     return 0
+
+
+def _simulate_parser(sub) -> None:
+    """The ``simulate`` command's parser: its options and help."""
+    from .scenarios.team_file import describe_team_file
+
+    p = sub.add_parser(
+        "simulate",
+        help="your own team from a team file: any URDF or example-robot-data arm, fixed or"
+        " holonomic bases, your object, grasps and path",
+        description="Read a team file (TOML: the robots, the object, the grasps, the leader's"
+        " path, gains and estimator; checked whole first, a bad key is one line and exit 2),"
+        " simulate the team and write metrics.json, load_sharing.png, errors.png and"
+        " animation.html into --out. Examples: examples/two_arms_on_a_table.toml,"
+        " examples/mixed_team.toml.",
+        epilog="Team file keys (poses are { position = [x, y, z] m, rpy = [roll, pitch, yaw]"
+        " rad }):\n" + describe_team_file(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--team", required=True, type=Path, help="the team file (TOML)")
+    _add_plant_option(p)
+    p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated seconds (default the file's run.duration)")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    _add_record_options(p)
+    p.set_defaults(func=_cmd_simulate)
 
 
 def _cmd_sweep(args) -> int:
@@ -243,6 +352,40 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
+def _sweep_parser(sub) -> None:
+    """The ``sweep`` command's parser: its options and help."""
+    from .scenarios.sweep import SCENARIOS as SWEEP_SCENARIOS
+
+    p = sub.add_parser(
+        "sweep",
+        help="Monte-Carlo sweep of seeded runs with random deviations, on Dask",
+        description="Run N seeded runs of a scenario, each with random relative deviations up "
+        "to D of every parameter the controllers believe and of the sensor scales, on Dask (an "
+        "in-process LocalCluster, or the cluster at --scheduler). Writes sweep.csv (one row per "
+        "run), summary.json and histogram.png; rerunning into the same --out skips done seeds. "
+        "team-file (with --team-file FILE) sweeps a team file's team: its plant's link masses "
+        "and inertias, its object's, and each robot's sensor scale.",
+    )
+    p.add_argument("scenario", choices=SWEEP_SCENARIOS, help="the scenario to sweep")
+    p.add_argument("--team-file", type=Path, default=None,
+                   help="the team-file scenario's file (coopctrl simulate --help)")  # fmt: skip
+    p.add_argument("--runs", type=int, required=True, help="number of seeded runs")
+    p.add_argument("--deviation", type=float, required=True,
+                   help="largest relative deviation D, e.g. 0.05")  # fmt: skip
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a Dask scheduler (tcp://host:port); default in-process",
+    )
+    p.add_argument("--workers", type=int, default=2, help="LocalCluster workers (default 2)")
+    _add_plant_option(p)
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated seconds per run (default: the scenario's)")  # fmt: skip
+    p.add_argument("--out", required=True, type=str, help="output folder")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_sweep)
+
+
 def _cmd_crosscheck(args) -> int:
     from .config import load_config
     from .scenarios.crosscheck import run_crosscheck
@@ -274,6 +417,23 @@ def _cmd_crosscheck(args) -> int:
     return 0
 
 
+def _crosscheck_parser(sub) -> None:
+    """The ``crosscheck`` command's parser: its options and help."""
+    p = sub.add_parser(
+        "crosscheck",
+        help="the two-youBot scenario on both engines (Pinocchio, MuJoCo), side by side",
+        description="Run the exact and deviated two-youBot runs on Pinocchio's closed chain and "
+        "on MuJoCo (same controllers, seeds, sensors) and write crosscheck.json, crosscheck.md "
+        "(the side-by-side table) and crosscheck.png (differences over time) into --out; with "
+        "--team-file, that team's run instead (coopctrl simulate --help lists a team file's "
+        "keys). Needs the mujoco extra. Config keys: those of youbots-3d.",
+    )
+    _add_run_options(p, duration_default=20.0, plant=False, record=False)
+    p.add_argument("--team-file", type=Path, default=None,
+                   help="a team file: its team on both engines instead of the youBots")  # fmt: skip
+    p.set_defaults(func=_cmd_crosscheck)
+
+
 def _cmd_compliance(args) -> int:
     from .config import load_config
     from .scenarios.youbots3d import Youbots3DConfig
@@ -291,6 +451,20 @@ def _cmd_compliance(args) -> int:
     _say(args, study.summary_table())
     _say(args, f"{len(study.rows)} welds in {study.wall_time_s:.1f} s; results in {args.out}")
     return 0
+
+
+def _compliance_parser(sub) -> None:
+    """The ``compliance`` command's parser: its options and help."""
+    p = sub.add_parser(
+        "compliance",
+        help="the two-youBot scenario on MuJoCo, grasps from MuJoCo's default weld to its stiffest",
+        description="Run the exact two-youBot run on MuJoCo once per weld (MuJoCo's default, then "
+        "time constants 20, 10, 5 and 2 ms at the highest impedance) and write compliance.json, "
+        "compliance.md and compliance.png into --out. Needs the mujoco extra. Config keys: those "
+        "of youbots-3d.",
+    )
+    _add_run_options(p, duration_default=20.0, plant=False, record=False)
+    p.set_defaults(func=_cmd_compliance)
 
 
 def _cmd_grasp_friction(args) -> int:
@@ -322,6 +496,37 @@ def _cmd_grasp_friction(args) -> int:
     _say(args, study.summary_table())
     _say(args, f"{len(study.rows) + 1} runs in {study.wall_time_s:.1f} s; results in {args.out}")
     return 0
+
+
+def _grasp_friction_parser(sub) -> None:
+    """The ``grasp-friction`` command's parser: its options and help."""
+    p = sub.add_parser(
+        "grasp-friction",
+        help="beyond the paper: the two youBots carry the box by friction, over mu and setpoints",
+        description="Run the exact two-youBot run on MuJoCo with frictional grasps for each"
+        " friction coefficient of --mu and three internal-force setpoints (none; a rule of"
+        " thumb, 2 c m g / mu of pressing force; the friction QP's setpoint, which keeps each"
+        " hand's wrench inside its pads' friction cones along the leader's path with --margin,"
+        " the followers' disagreement at rho_inf and the arms' effort limits), then the rigid"
+        " weld. --hands gripper (default): two-finger grippers, a pad on each face of a tab,"
+        " the fingers closed with the setpoint's grip; --hands pads: one pad per hand pressed"
+        " on by the arms' squeeze (pads of four contact points, elliptic cones). Write"
+        " metrics.json (per run: mu, setpoint, grip_N, squeeze_N, slip_max_m, held, tracking"
+        " and estimation errors, peak effort),"
+        " grasp_friction.md and grasp_friction.png into --out. Needs the mujoco extra. Config"
+        " keys: those of youbots-3d (box_mass defaults to 0.15 kg here; squeeze and"
+        " internal_wrench are the study's).",
+    )
+    _add_run_options(p, duration_default=20.0, plant=False, record=False)
+    p.add_argument("--mu", type=float, nargs="+", default=[0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0],
+                   help="friction coefficients (default 0.1 0.2 0.3 0.45 0.6 0.8 1.0)")  # fmt: skip
+    p.add_argument("--margin", type=float, default=0.2,
+                   help="the QP's margin: cones this much narrower (default 0.2)")  # fmt: skip
+    p.add_argument("--pad-half-size", type=float, default=0.02,
+                   help="the pads' half width [m] (default 0.02)")  # fmt: skip
+    p.add_argument("--hands", choices=("gripper", "pads"), default="gripper",
+                   help="two-finger grippers (default) or one pad per hand")  # fmt: skip
+    p.set_defaults(func=_cmd_grasp_friction)
 
 
 def _process_config(args):
@@ -398,6 +603,35 @@ def _team_endpoint(args, keys, host: str) -> str:
     return point
 
 
+def _add_process_options(p, with_out: bool) -> None:
+    """The options every command of a process team takes (and ``--out`` with ``with_out``)."""
+    p.add_argument("--team", default="team0",
+                   help="the team's name in the keys ([A-Za-z0-9_-]+)")  # fmt: skip
+    p.add_argument("--port", type=int, default=None,
+                   help="the server's TCP port (1 to 65535; the only port the team listens"
+                   " on: the robots connect to it; default 7447, and for team-processes on"
+                   " this machine without --tls no port: a Unix socket in its own 0700"
+                   " folder)")  # fmt: skip
+    p.add_argument("--socket", type=Path, default=None,
+                   help="the server's Unix socket instead of a TCP port (one machine; only"
+                   " users who can enter its folder can connect; team-processes' default"
+                   " is one in its own 0700 folder)")  # fmt: skip
+    p.add_argument("--tls", action="store_true",
+                   help="mutual TLS with the team's certificates on the loopback too (off"
+                   " the loopback it is always on)")  # fmt: skip
+    p.add_argument("--delay", type=int, default=1,
+                   help="the readings' age in steps (1 to 20, with --jitter)")  # fmt: skip
+    p.add_argument("--duration", type=float, default=None, help="simulated seconds")
+    p.add_argument("--config", type=Path, default=None,
+                   help="youbots-3d: flat TOML file of settings")  # fmt: skip
+    p.add_argument("--team-file", type=Path, default=None,
+                   help="the team-file scenario's team file (coopctrl simulate --help"
+                   " lists its keys); a follower's process gets it without [path]")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    if with_out:
+        p.add_argument("--out", required=True, type=str, help="output folder")
+
+
 def _cmd_serve_plant(args) -> int:
     from .scenarios.processes import TeamKeys, serve_plant
     from .scenarios.teams import TeamRun
@@ -462,6 +696,34 @@ def _cmd_run_robot(args) -> int:
     return 0
 
 
+def _run_robot_parser(sub) -> None:
+    """The ``run-robot`` command's parser: its options and help."""
+    p = sub.add_parser(
+        "run-robot",
+        help="one robot's process: its controller, its own keys only",
+        description="Build robot --index's controller from the offline constants of youbots-3d "
+        "(or of --team-file's team) and serve it to the plant server at 127.0.0.1:--port until "
+        "the server stops it.",
+    )
+    p.add_argument(
+        "--index",
+        type=int,
+        required=True,
+        help="the robot: 0 the leader, 1 (and on, in a team file) a follower",
+    )
+    p.add_argument("--idle-timeout", type=float, default=60.0,
+                   help="seconds without a sample from the server before giving up")  # fmt: skip
+    _add_process_options(p, with_out=False)
+    p.add_argument(
+        "--connect",
+        default="127.0.0.1",
+        help="the server's address (default 127.0.0.1; any other over mutual TLS)",
+    )
+    p.add_argument("--keys", type=Path, required=True,
+                   help="the team's keys (a folder from coopctrl keys)")  # fmt: skip
+    p.set_defaults(func=_cmd_run_robot)
+
+
 def _cmd_keys(args) -> int:
     from .scenarios.processes import MAX_ROBOTS, TEAM_NAME, TeamKeys
 
@@ -480,6 +742,33 @@ def _cmd_keys(args) -> int:
                f" whole team's; its certificate names {', '.join(keys.tls['hosts'])}), robot<i>/"
                " for robot i's process only (--keys)")  # fmt: skip
     return 0
+
+
+def _keys_parser(sub) -> None:
+    """The ``keys`` command's parser: its options and help."""
+    p = sub.add_parser(
+        "keys",
+        help="make a process team's credentials",
+        description="Write fresh credentials for a team of processes into --out (mode 0700):"
+        " a Zenoh user and password for the plant server and for each robot process, the"
+        " team's random Zenoh id prefix (keys.json; the server's Zenoh dictionary.txt), and TLS"
+        " certificates signed by an authority of the team's own whose key is then dropped"
+        " (ca.pem; server.pem naming the --host addresses; robot<i>.pem, client authentication"
+        " only; each with its -key.pem), every file mode 0600, one folder per process: server/"
+        " (the whole team's, what the plant server checks everyone with) and robot<i>/ (robot"
+        " i's password, certificate and key only). Give each process its own folder (--keys;"
+        " team-processes takes --out itself); a peer without them cannot connect. team-processes"
+        " makes fresh keys for each run unless given some.",
+    )
+    p.add_argument("--team", default="team0", help="the team's name ([A-Za-z0-9_-]+)")
+    p.add_argument("--robots", type=int, default=2,
+                   help="how many robot processes (default 2; a team file's robots)")  # fmt: skip
+    p.add_argument("--host", nargs="+", default=["localhost", "127.0.0.1"],
+                   help="the names or addresses the server listens on, for its certificate"
+                   " (default localhost 127.0.0.1)")  # fmt: skip
+    p.add_argument("--out", required=True, type=Path, help="the keys' folder (created)")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_keys)
 
 
 def _cmd_team_processes(args) -> int:
@@ -613,6 +902,49 @@ def _cmd_team_processes(args) -> int:
                     proc.kill()
 
 
+def _processes_parser(sub) -> None:
+    """The ``serve-plant`` and ``team-processes`` commands' parsers (the same options)."""
+    from .scenarios.processes import PROCESS_SCENARIOS
+
+    for name, func, what in (
+        ("serve-plant", _cmd_serve_plant, "the plant server of a team of robot processes"),
+        ("team-processes", _cmd_team_processes,
+         "the plant server and one process per robot over Zenoh, in lockstep or real time"),
+    ):  # fmt: skip
+        p = sub.add_parser(
+            name,
+            help=what,
+            description=f"{what.capitalize()}: every robot's controller in its own process, "
+            "talking only to its own robot's keys (coopctrl/<team>/robot/<i>/state and "
+            "/torque) over Eclipse Zenoh on 127.0.0.1; the results as youbots-3d writes them "
+            "(one run), or for team-file (--team-file FILE, any number of robots) as "
+            "coopctrl simulate --team writes them. Needs the processes extra.",
+        )
+        p.add_argument("scenario", choices=PROCESS_SCENARIOS, help="the scenario")
+        p.add_argument("--mode", choices=("lockstep", "real-time"), default="lockstep",
+                       help="lockstep (deterministic) or real-time (1 kHz wall clock)")  # fmt: skip
+        p.add_argument("--slowdown", type=float, default=1.0,
+                       help="real time only: a step every SLOWDOWN ms of wall time (1 to 100;"
+                       " default 1, the 1 kHz clock), for a machine whose round trips do not"
+                       " fit in a millisecond (the brake and the watchdog count simulated"
+                       " time)")  # fmt: skip
+        p.add_argument("--jitter", type=int, default=0,
+                       help="each reading up to this many steps older (random)")  # fmt: skip
+        _add_process_options(p, with_out=True)
+        _add_record_options(p)
+        p.add_argument("--listen", default="127.0.0.1",
+                       help="the server's address (default 127.0.0.1; any other is served"
+                       " over mutual TLS only, and the keys' server certificate must name"
+                       " it)")  # fmt: skip
+        keys_help = "the team's keys (a folder from coopctrl keys)"
+        if name == "serve-plant":
+            p.add_argument("--keys", type=Path, required=True, help=keys_help)
+        else:
+            p.add_argument("--keys", type=Path, default=None,
+                           help=keys_help + "; default fresh keys for this run")  # fmt: skip
+        p.set_defaults(func=func)
+
+
 #: How long the server may take to report a robot process killed by a signal, which said
 #: nothing itself (its step timeout is 5 s; a robot's loss stops it within milliseconds).
 _SERVER_GRACE_S = 10.0
@@ -709,6 +1041,27 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _demo_parser(sub) -> None:
+    """The ``demo`` command's parser: its options and help."""
+    p = sub.add_parser(
+        "demo",
+        help="run the default demo (every scenario with its defaults) into --out",
+        description="Run every scenario with its default settings, each into a subfolder; the"
+        " runs recorded as MCAP files too (<run>.mcap, see --record of youbots-3d).",
+    )
+    p.add_argument(
+        "--out",
+        type=str,
+        default="results/demo",
+        help="output folder (default: results/demo)",
+    )
+    p.add_argument("--no-record", action="store_true",
+                   help="write no recordings (by default each run is also <run>.mcap:"
+                   " coopctrl youbots-3d --help, --record)")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_cmd_demo)
+
+
 def _add_plant_option(p: argparse.ArgumentParser) -> None:
     from .sim.plant import ENGINES
 
@@ -775,188 +1128,9 @@ def _cmd_design(args) -> int:
     return 0
 
 
-def _build_parser() -> argparse.ArgumentParser:
+def _design_parser(sub) -> None:
+    """The ``design`` command's parser: its options and help."""
     from .config import describe_config
-    from .scenarios.paper1d import Paper1DConfig
-    from .scenarios.processes import PROCESS_SCENARIOS
-    from .scenarios.sweep import SCENARIOS as SWEEP_SCENARIOS
-
-    parser = _Parser(
-        prog="coopctrl",
-        description="Decentralized cooperative manipulation with implicit communication "
-        "(Tsiamis et al., IROS 2015): simulations, figures and metrics.",
-    )
-    parser.add_argument("--version", action="version", version=f"coopctrl {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-
-    p = sub.add_parser(
-        "paper-1d",
-        help="the paper's 1-D comparison: proposed vs baseline vs explicit, exact vs deviated",
-        description="Run the six runs of the paper's 1-D study (Sec. V) and write "
-        "<estimator>-<model>.csv, metrics.json and fig6-fig9 PNGs into --out.",
-        epilog="Config keys (flat TOML, all optional; default, meaning):\n"
-        + describe_config(Paper1DConfig),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
-    p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
-    _add_record_options(p)
-    p.set_defaults(func=_cmd_paper_1d)
-
-    from .scenarios.youbots3d import Youbots3DConfig
-
-    p = sub.add_parser(
-        "youbots-3d",
-        help="two youBots carry a box along a 3-D trajectory (Pinocchio or MuJoCo plant)",
-        description="Run the two-youBot scenario (exact, deviated and ideal-sensing runs) and "
-        "write metrics.json, figures and animation.html (a standalone meshcat page) into --out.",
-        epilog="Config keys (flat TOML, all optional; default, meaning):\n"
-        + describe_config(Youbots3DConfig),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    _add_run_options(p, duration_default=20.0)
-    p.add_argument(
-        "--viz",
-        action="store_true",
-        help="draw the runs live in the meshcat viewer (its URL is printed at the first frame)"
-        " as they are computed, then replay the exact run, instead of writing animation.html",
-    )
-    p.set_defaults(func=_cmd_youbots_3d)
-
-    from .scenarios.teams import HETEROGENEOUS_DEFAULTS, TeamConfig
-
-    keys = "Config keys (flat TOML, all optional; default, meaning):\n"
-    team_epilog = keys + describe_config(TeamConfig)
-    p = sub.add_parser(
-        "heterogeneous",
-        help="a panda on a base and a youBot share a box by their payloads (c_l != c_f)",
-        description="A panda (leader) and a youBot (follower) carry a box; the load shares follow "
-        "their payloads. Writes metrics.json, load_sharing.png, errors.png, animation.html.",
-        epilog=keys + describe_config(TeamConfig, HETEROGENEOUS_DEFAULTS),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    _add_run_options(p, duration_default=12.0)
-    p.set_defaults(func=_cmd_heterogeneous)
-
-    p = sub.add_parser(
-        "team",
-        help="N = 2..6 mixed arms on bases around a box: one leader, N - 1 followers",
-        description="N robots (panda, ur5, kinova in turn) carry a box; beyond the paper, which "
-        "proves N = 2 only. Writes metrics.json, figures and animation.html.",
-        epilog=team_epilog,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument("--robots", type=int, required=True, help="team size N, 2 to 6")
-    _add_run_options(p, duration_default=12.0)
-    p.set_defaults(func=_cmd_team)
-
-    from .scenarios.team_file import describe_team_file
-
-    p = sub.add_parser(
-        "simulate",
-        help="your own team from a team file: any URDF or example-robot-data arm, fixed or"
-        " holonomic bases, your object, grasps and path",
-        description="Read a team file (TOML: the robots, the object, the grasps, the leader's"
-        " path, gains and estimator; checked whole first, a bad key is one line and exit 2),"
-        " simulate the team and write metrics.json, load_sharing.png, errors.png and"
-        " animation.html into --out. Examples: examples/two_arms_on_a_table.toml,"
-        " examples/mixed_team.toml.",
-        epilog="Team file keys (poses are { position = [x, y, z] m, rpy = [roll, pitch, yaw]"
-        " rad }):\n" + describe_team_file(),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument("--team", required=True, type=Path, help="the team file (TOML)")
-    _add_plant_option(p)
-    p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
-    p.add_argument("--duration", type=float, default=None,
-                   help="simulated seconds (default the file's run.duration)")  # fmt: skip
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
-    _add_record_options(p)
-    p.set_defaults(func=_cmd_simulate)
-
-    p = sub.add_parser(
-        "sweep",
-        help="Monte-Carlo sweep of seeded runs with random deviations, on Dask",
-        description="Run N seeded runs of a scenario, each with random relative deviations up "
-        "to D of every parameter the controllers believe and of the sensor scales, on Dask (an "
-        "in-process LocalCluster, or the cluster at --scheduler). Writes sweep.csv (one row per "
-        "run), summary.json and histogram.png; rerunning into the same --out skips done seeds. "
-        "team-file (with --team-file FILE) sweeps a team file's team: its plant's link masses "
-        "and inertias, its object's, and each robot's sensor scale.",
-    )
-    p.add_argument("scenario", choices=SWEEP_SCENARIOS, help="the scenario to sweep")
-    p.add_argument("--team-file", type=Path, default=None,
-                   help="the team-file scenario's file (coopctrl simulate --help)")  # fmt: skip
-    p.add_argument("--runs", type=int, required=True, help="number of seeded runs")
-    p.add_argument("--deviation", type=float, required=True,
-                   help="largest relative deviation D, e.g. 0.05")  # fmt: skip
-    p.add_argument(
-        "--scheduler",
-        default=None,
-        help="address of a Dask scheduler (tcp://host:port); default in-process",
-    )
-    p.add_argument("--workers", type=int, default=2, help="LocalCluster workers (default 2)")
-    _add_plant_option(p)
-    p.add_argument("--duration", type=float, default=None,
-                   help="simulated seconds per run (default: the scenario's)")  # fmt: skip
-    p.add_argument("--out", required=True, type=str, help="output folder")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
-    p.set_defaults(func=_cmd_sweep)
-
-    p = sub.add_parser(
-        "crosscheck",
-        help="the two-youBot scenario on both engines (Pinocchio, MuJoCo), side by side",
-        description="Run the exact and deviated two-youBot runs on Pinocchio's closed chain and "
-        "on MuJoCo (same controllers, seeds, sensors) and write crosscheck.json, crosscheck.md "
-        "(the side-by-side table) and crosscheck.png (differences over time) into --out; with "
-        "--team-file, that team's run instead (coopctrl simulate --help lists a team file's "
-        "keys). Needs the mujoco extra. Config keys: those of youbots-3d.",
-    )
-    _add_run_options(p, duration_default=20.0, plant=False, record=False)
-    p.add_argument("--team-file", type=Path, default=None,
-                   help="a team file: its team on both engines instead of the youBots")  # fmt: skip
-    p.set_defaults(func=_cmd_crosscheck)
-
-    p = sub.add_parser(
-        "compliance",
-        help="the two-youBot scenario on MuJoCo, grasps from MuJoCo's default weld to its stiffest",
-        description="Run the exact two-youBot run on MuJoCo once per weld (MuJoCo's default, then "
-        "time constants 20, 10, 5 and 2 ms at the highest impedance) and write compliance.json, "
-        "compliance.md and compliance.png into --out. Needs the mujoco extra. Config keys: those "
-        "of youbots-3d.",
-    )
-    _add_run_options(p, duration_default=20.0, plant=False, record=False)
-    p.set_defaults(func=_cmd_compliance)
-
-    p = sub.add_parser(
-        "grasp-friction",
-        help="beyond the paper: the two youBots carry the box by friction, over mu and setpoints",
-        description="Run the exact two-youBot run on MuJoCo with frictional grasps for each"
-        " friction coefficient of --mu and three internal-force setpoints (none; a rule of"
-        " thumb, 2 c m g / mu of pressing force; the friction QP's setpoint, which keeps each"
-        " hand's wrench inside its pads' friction cones along the leader's path with --margin,"
-        " the followers' disagreement at rho_inf and the arms' effort limits), then the rigid"
-        " weld. --hands gripper (default): two-finger grippers, a pad on each face of a tab,"
-        " the fingers closed with the setpoint's grip; --hands pads: one pad per hand pressed"
-        " on by the arms' squeeze (pads of four contact points, elliptic cones). Write"
-        " metrics.json (per run: mu, setpoint, grip_N, squeeze_N, slip_max_m, held, tracking"
-        " and estimation errors, peak effort),"
-        " grasp_friction.md and grasp_friction.png into --out. Needs the mujoco extra. Config"
-        " keys: those of youbots-3d (box_mass defaults to 0.15 kg here; squeeze and"
-        " internal_wrench are the study's).",
-    )
-    _add_run_options(p, duration_default=20.0, plant=False, record=False)
-    p.add_argument("--mu", type=float, nargs="+", default=[0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0],
-                   help="friction coefficients (default 0.1 0.2 0.3 0.45 0.6 0.8 1.0)")  # fmt: skip
-    p.add_argument("--margin", type=float, default=0.2,
-                   help="the QP's margin: cones this much narrower (default 0.2)")  # fmt: skip
-    p.add_argument("--pad-half-size", type=float, default=0.02,
-                   help="the pads' half width [m] (default 0.02)")  # fmt: skip
-    p.add_argument("--hands", choices=("gripper", "pads"), default="gripper",
-                   help="two-finger grippers (default) or one pad per hand")  # fmt: skip
-    p.set_defaults(func=_cmd_grasp_friction)
-
     from .scenarios.design import DesignKeys
 
     p = sub.add_parser(
@@ -995,135 +1169,36 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_cmd_design)
 
-    def process_options(p, with_out: bool):
-        p.add_argument("--team", default="team0",
-                       help="the team's name in the keys ([A-Za-z0-9_-]+)")  # fmt: skip
-        p.add_argument("--port", type=int, default=None,
-                       help="the server's TCP port (1 to 65535; the only port the team listens"
-                       " on: the robots connect to it; default 7447, and for team-processes on"
-                       " this machine without --tls no port: a Unix socket in its own 0700"
-                       " folder)")  # fmt: skip
-        p.add_argument("--socket", type=Path, default=None,
-                       help="the server's Unix socket instead of a TCP port (one machine; only"
-                       " users who can enter its folder can connect; team-processes' default"
-                       " is one in its own 0700 folder)")  # fmt: skip
-        p.add_argument("--tls", action="store_true",
-                       help="mutual TLS with the team's certificates on the loopback too (off"
-                       " the loopback it is always on)")  # fmt: skip
-        p.add_argument("--delay", type=int, default=1,
-                       help="the readings' age in steps (1 to 20, with --jitter)")  # fmt: skip
-        p.add_argument("--duration", type=float, default=None, help="simulated seconds")
-        p.add_argument("--config", type=Path, default=None,
-                       help="youbots-3d: flat TOML file of settings")  # fmt: skip
-        p.add_argument("--team-file", type=Path, default=None,
-                       help="the team-file scenario's team file (coopctrl simulate --help"
-                       " lists its keys); a follower's process gets it without [path]")  # fmt: skip
-        p.add_argument("--quiet", action="store_true", help="print nothing on success")
-        if with_out:
-            p.add_argument("--out", required=True, type=str, help="output folder")
 
-    for name, func, what in (
-        ("serve-plant", _cmd_serve_plant, "the plant server of a team of robot processes"),
-        ("team-processes", _cmd_team_processes,
-         "the plant server and one process per robot over Zenoh, in lockstep or real time"),
-    ):  # fmt: skip
-        p = sub.add_parser(
-            name,
-            help=what,
-            description=f"{what.capitalize()}: every robot's controller in its own process, "
-            "talking only to its own robot's keys (coopctrl/<team>/robot/<i>/state and "
-            "/torque) over Eclipse Zenoh on 127.0.0.1; the results as youbots-3d writes them "
-            "(one run), or for team-file (--team-file FILE, any number of robots) as "
-            "coopctrl simulate --team writes them. Needs the processes extra.",
-        )
-        p.add_argument("scenario", choices=PROCESS_SCENARIOS, help="the scenario")
-        p.add_argument("--mode", choices=("lockstep", "real-time"), default="lockstep",
-                       help="lockstep (deterministic) or real-time (1 kHz wall clock)")  # fmt: skip
-        p.add_argument("--slowdown", type=float, default=1.0,
-                       help="real time only: a step every SLOWDOWN ms of wall time (1 to 100;"
-                       " default 1, the 1 kHz clock), for a machine whose round trips do not"
-                       " fit in a millisecond (the brake and the watchdog count simulated"
-                       " time)")  # fmt: skip
-        p.add_argument("--jitter", type=int, default=0,
-                       help="each reading up to this many steps older (random)")  # fmt: skip
-        process_options(p, with_out=True)
-        _add_record_options(p)
-        p.add_argument("--listen", default="127.0.0.1",
-                       help="the server's address (default 127.0.0.1; any other is served"
-                       " over mutual TLS only, and the keys' server certificate must name"
-                       " it)")  # fmt: skip
-        keys_help = "the team's keys (a folder from coopctrl keys)"
-        if name == "serve-plant":
-            p.add_argument("--keys", type=Path, required=True, help=keys_help)
-        else:
-            p.add_argument("--keys", type=Path, default=None,
-                           help=keys_help + "; default fresh keys for this run")  # fmt: skip
-        p.set_defaults(func=func)
-    p = sub.add_parser(
-        "run-robot",
-        help="one robot's process: its controller, its own keys only",
-        description="Build robot --index's controller from the offline constants of youbots-3d "
-        "(or of --team-file's team) and serve it to the plant server at 127.0.0.1:--port until "
-        "the server stops it.",
-    )
-    p.add_argument(
-        "--index",
-        type=int,
-        required=True,
-        help="the robot: 0 the leader, 1 (and on, in a team file) a follower",
-    )
-    p.add_argument("--idle-timeout", type=float, default=60.0,
-                   help="seconds without a sample from the server before giving up")  # fmt: skip
-    process_options(p, with_out=False)
-    p.add_argument(
-        "--connect",
-        default="127.0.0.1",
-        help="the server's address (default 127.0.0.1; any other over mutual TLS)",
-    )
-    p.add_argument("--keys", type=Path, required=True,
-                   help="the team's keys (a folder from coopctrl keys)")  # fmt: skip
-    p.set_defaults(func=_cmd_run_robot)
-    p = sub.add_parser(
-        "keys",
-        help="make a process team's credentials",
-        description="Write fresh credentials for a team of processes into --out (mode 0700):"
-        " a Zenoh user and password for the plant server and for each robot process, the"
-        " team's random Zenoh id prefix (keys.json; the server's Zenoh dictionary.txt), and TLS"
-        " certificates signed by an authority of the team's own whose key is then dropped"
-        " (ca.pem; server.pem naming the --host addresses; robot<i>.pem, client authentication"
-        " only; each with its -key.pem), every file mode 0600, one folder per process: server/"
-        " (the whole team's, what the plant server checks everyone with) and robot<i>/ (robot"
-        " i's password, certificate and key only). Give each process its own folder (--keys;"
-        " team-processes takes --out itself); a peer without them cannot connect. team-processes"
-        " makes fresh keys for each run unless given some.",
-    )
-    p.add_argument("--team", default="team0", help="the team's name ([A-Za-z0-9_-]+)")
-    p.add_argument("--robots", type=int, default=2,
-                   help="how many robot processes (default 2; a team file's robots)")  # fmt: skip
-    p.add_argument("--host", nargs="+", default=["localhost", "127.0.0.1"],
-                   help="the names or addresses the server listens on, for its certificate"
-                   " (default localhost 127.0.0.1)")  # fmt: skip
-    p.add_argument("--out", required=True, type=Path, help="the keys' folder (created)")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
-    p.set_defaults(func=_cmd_keys)
+#: Each command's parser, in the order ``--help`` lists them (each declared beside its command).
+_PARSERS = (
+    _paper_1d_parser,
+    _youbots_3d_parser,
+    _heterogeneous_parser,
+    _team_parser,
+    _simulate_parser,
+    _sweep_parser,
+    _crosscheck_parser,
+    _compliance_parser,
+    _grasp_friction_parser,
+    _design_parser,
+    _processes_parser,
+    _run_robot_parser,
+    _keys_parser,
+    _demo_parser,
+)
 
-    p = sub.add_parser(
-        "demo",
-        help="run the default demo (every scenario with its defaults) into --out",
-        description="Run every scenario with its default settings, each into a subfolder; the"
-        " runs recorded as MCAP files too (<run>.mcap, see --record of youbots-3d).",
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="coopctrl",
+        description="Decentralized cooperative manipulation with implicit communication "
+        "(Tsiamis et al., IROS 2015): simulations, figures and metrics.",
     )
-    p.add_argument(
-        "--out",
-        type=str,
-        default="results/demo",
-        help="output folder (default: results/demo)",
-    )
-    p.add_argument("--no-record", action="store_true",
-                   help="write no recordings (by default each run is also <run>.mcap:"
-                   " coopctrl youbots-3d --help, --record)")  # fmt: skip
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
-    p.set_defaults(func=_cmd_demo)
+    parser.add_argument("--version", action="version", version=f"coopctrl {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for add in _PARSERS:
+        add(sub)
     return parser
 
 
