@@ -1063,7 +1063,7 @@ def _demo_parser(sub) -> None:
 
 
 def _add_plant_option(p: argparse.ArgumentParser) -> None:
-    from .sim.plant import ENGINES
+    from .sim.engines import ENGINES
 
     p.add_argument(
         "--plant",

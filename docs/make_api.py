@@ -32,6 +32,7 @@ MODULES = (
     "coopctrl.sim.line",
     "coopctrl.sim.ideal",
     "coopctrl.sim.plant",
+    "coopctrl.sim.engines",
     "coopctrl.sim.closed_chain",
     "coopctrl.sim.mujoco_plant",
     "coopctrl.sim.runner",

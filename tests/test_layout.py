@@ -46,3 +46,14 @@ def test_the_library_core_imports_no_simulator():
     assert {m for m in top if m.startswith(("coopctrl.sim", "coopctrl.scenarios"))} == {
         "coopctrl.sim.recording"
     }
+
+
+def test_the_plant_protocol_knows_no_engine_and_an_engine_only_the_protocol():
+    """``sim/plant.py`` imports neither engine; each engine imports the protocol, not the other
+    one; only ``sim/engines.py`` names both (``make_plant``)."""
+    engines = {"coopctrl.sim.closed_chain", "coopctrl.sim.mujoco_plant"}
+    assert not _imports(PACKAGE / "sim" / "plant.py") & engines
+    for name, other in (("closed_chain", "mujoco_plant"), ("mujoco_plant", "closed_chain")):
+        imported = _imports(PACKAGE / "sim" / f"{name}.py")
+        assert "coopctrl.sim.plant" in imported and f"coopctrl.sim.{other}" not in imported
+    assert engines <= _imports(PACKAGE / "sim" / "engines.py")

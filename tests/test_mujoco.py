@@ -180,7 +180,7 @@ def test_heterogeneous_team_on_mujoco():
 
 def test_bad_input_and_a_missing_mujoco(monkeypatch, tmp_path, capsys):
     from coopctrl.cli import main
-    from coopctrl.sim.plant import make_plant
+    from coopctrl.sim.engines import make_plant
 
     with pytest.raises(ConfigurationError, match="plant must be one of pinocchio, mujoco"):
         make_plant("bullet", [], None, [])

@@ -13,7 +13,8 @@ import pytest
 from coopctrl import ConfigurationError, DimensionError, FrictionPads, SimulationDivergedError
 from coopctrl.robots import load_robot
 from coopctrl.scenarios.youbots3d import Youbots3DConfig, build, scenario_geometry
-from coopctrl.sim.plant import MAX_DT, Plant, make_plant
+from coopctrl.sim.engines import make_plant
+from coopctrl.sim.plant import MAX_DT, Plant
 
 
 class FreeArms(Plant):

@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _io
-from ..sim.plant import ENGINES
+from ..sim.engines import ENGINES
 from .team_file import TeamFile, run_team_file
 from .youbots3d import Youbots3DConfig, Youbots3DRun, run_one
 

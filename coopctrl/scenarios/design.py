@@ -25,10 +25,11 @@ from ..config import config_toml, load_config, option, positive, read_config_fil
 from ..design import ORACLE_TOLERANCE, Design, DesignSpec, design_team
 from ..errors import ConfigurationError
 from ..robots import load_robot
+from ..sim.engines import ENGINES
 from ..sim.metrics import estimation_errors
 from ..sim.modes import dominant_modes, fit_modes, object_motion
 from ..sim.oracle import closed_chain_oracle
-from ..sim.plant import ENGINES, MAX_DT, solve_grasp_ik
+from ..sim.plant import MAX_DT, solve_grasp_ik
 from . import teams
 from .team_file import TeamFile, read_team_file, run_team_file
 from .youbots3d import Youbots3DConfig, run_one, scenario_geometry, team_constants
@@ -247,8 +248,8 @@ def monte_carlo_run(keys: DesignKeys, cfg, seed: int, duration: float) -> dict:
     raises: a failure is in the row (``ok`` false, ``error``)."""
     from ..object import perturbed_object
     from ..robots import perturbed
+    from ..sim.engines import make_plant
     from ..sim.metrics import run_metrics
-    from ..sim.plant import make_plant
     from ..sim.runner import run_closed_chain
 
     rng = np.random.default_rng(seed)

@@ -184,7 +184,7 @@ def sweep_run(
         seed: the run's seed (deviations drawn from it).
         deviation: largest relative deviation ``D``.
         duration: simulated time [s]; default the scenario's.
-        plant: the engine of a 3-D scenario (:data:`~coopctrl.sim.plant.ENGINES`).
+        plant: the engine of a 3-D scenario (:data:`~coopctrl.sim.engines.ENGINES`).
         team_file: the ``team-file`` scenario's file (read here: a worker reads its own).
     """
     row = {"seed": int(seed)}
@@ -330,7 +330,7 @@ def check_sweep(
     Raises:
         ConfigurationError: naming the argument and what is allowed.
     """
-    from ..sim.plant import ENGINES
+    from ..sim.engines import ENGINES
 
     if scenario not in SCENARIOS:
         raise ConfigurationError(
@@ -519,7 +519,7 @@ def run_sweep(
         duration: simulated time of each run [s]; default the scenario's.
         workers: LocalCluster workers, >= 1.
         progress: show a progress bar.
-        plant: the engine of a 3-D scenario (:data:`~coopctrl.sim.plant.ENGINES`).
+        plant: the engine of a 3-D scenario (:data:`~coopctrl.sim.engines.ENGINES`).
         team_file: the ``team-file`` scenario's file (its SHA-256 in the manifest: a rerun
             with the file changed is refused).
 

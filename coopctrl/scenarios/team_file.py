@@ -48,7 +48,8 @@ from ..robots import (
     perturbed,
     robot_from_urdf,
 )
-from ..sim.plant import MAX_DT, make_plant
+from ..sim.engines import make_plant
+from ..sim.plant import MAX_DT
 from ..sim.runner import run_closed_chain
 from ..trajectory import MinimumJerkSE3
 
@@ -302,7 +303,7 @@ class TeamFile:
         models the controllers believe, and the offline constants (:meth:`offline_constants`).
 
         Args:
-            plant: the engine (:data:`~coopctrl.sim.plant.ENGINES`).
+            plant: the engine (:data:`~coopctrl.sim.engines.ENGINES`).
             model_error: the plant's every link mass and inertia, and the object's mass and
                 inertia, each scaled by its own factor ``1 + u``, ``u`` uniform in ``+-`` this
                 (:func:`~coopctrl.robots.perturbed`), drawn from ``rng``; the controllers

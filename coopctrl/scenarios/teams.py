@@ -44,8 +44,9 @@ from ..errors import ConfigurationError
 from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
 from ..object import RigidObject
 from ..robots import ROBOT_NAMES, load_robot
+from ..sim.engines import make_plant
 from ..sim.metrics import run_metrics
-from ..sim.plant import MAX_DT, Plant, make_plant
+from ..sim.plant import MAX_DT, Plant
 from ..sim.runner import ClosedChainLog, run_closed_chain
 from ..trajectory import MinimumJerkSE3
 from ._report import record_run, write_foxglove_layout
@@ -213,7 +214,7 @@ def build_team(kinds, cfg: TeamConfig, leader: int = 0, plant: str = "pinocchio"
         kinds: robot kinds, one per robot (see :data:`~coopctrl.robots.ROBOT_NAMES`).
         cfg: the settings.
         leader: index of the leader.
-        plant: the engine (:data:`~coopctrl.sim.plant.ENGINES`).
+        plant: the engine (:data:`~coopctrl.sim.engines.ENGINES`).
 
     Returns:
         ``(plant, controllers, trajectory, c)``.

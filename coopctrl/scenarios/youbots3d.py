@@ -43,8 +43,9 @@ from ..object import RigidObject
 from ..robots import load_robot
 from ..safety import SafetyLimits
 from ..sim.closed_chain import WristSensor, perturbed, perturbed_object
+from ..sim.engines import make_plant
 from ..sim.metrics import estimation_errors, run_metrics
-from ..sim.plant import MAX_DT, Plant, make_plant
+from ..sim.plant import MAX_DT, Plant
 from ..sim.runner import ClosedChainLog, run_closed_chain
 from ..trajectory import MinimumJerkSE3
 from ._report import metrics_table, record_run, write_foxglove_layout
@@ -405,7 +406,7 @@ def build(
     Args:
         cfg: the settings. name: the run.
         safety: the controllers' limits (default :class:`~coopctrl.safety.SafetyLimits()`).
-        plant: the engine (:data:`~coopctrl.sim.plant.ENGINES`).
+        plant: the engine (:data:`~coopctrl.sim.engines.ENGINES`).
         delay: the age in samples of the wrist readings the controllers are told (sampled runs).
         plant_options: the engine's own options (e.g. ``compliance`` for MuJoCo).
     """
@@ -561,7 +562,7 @@ def run_youbots_3d(
         config: the settings (defaults when ``None``).
         runs: which of :data:`RUNS` to run.
         progress: optional ``progress(run_name, fraction)``.
-        plant: the engine (:data:`~coopctrl.sim.plant.ENGINES`); plant_options its options.
+        plant: the engine (:data:`~coopctrl.sim.engines.ENGINES`); plant_options its options.
         observer: called at every logged row of every run (a live view).
     """
     cfg = config or Youbots3DConfig()

@@ -34,12 +34,9 @@ from ..sharing import load_shares
 _FLOAT = np.dtype(np.float64)
 
 __all__ = [
-    "ENGINES", "MAX_DT", "BRAKE_TIME", "Plant", "make_plant", "scene_model", "scene_configuration",
-    "solve_grasp_ik",
+    "MAX_DT", "BRAKE_TIME", "Plant", "scene_model", "scene_configuration", "solve_grasp_ik",
 ]  # fmt: skip
 
-#: The engines a scenario can run on (``--plant``).
-ENGINES = ("pinocchio", "mujoco")
 #: The longest plant step [s]: rigid grasps make the chain stiff, and the controllers are
 #: designed for periods of a few milliseconds (``SafetyLimits.max_period`` is 0.1 s).
 MAX_DT = 0.02
@@ -419,25 +416,3 @@ class Plant(ABC):
         lo = np.concatenate([r.model.lowerPositionLimit for r in self.robots])
         hi = np.concatenate([r.model.upperPositionLimit for r in self.robots])
         return lo, hi
-
-
-def make_plant(engine: str, robots, object: RigidObject, grasps, dt: float = 1e-3, **options):
-    """A plant of the named engine (:data:`ENGINES`) for these robots, object and grasps.
-
-    Args:
-        engine: ``"pinocchio"`` (:class:`~coopctrl.sim.closed_chain.ClosedChainPlant`) or
-            ``"mujoco"`` (:class:`~coopctrl.sim.mujoco_plant.MujocoPlant`).
-        options: the engine's own options (``baumgarte``; ``compliance``), checked by it.
-
-    Raises:
-        ConfigurationError: an unknown engine (naming the allowed ones), or mujoco missing.
-    """
-    if engine == "pinocchio":
-        from .closed_chain import ClosedChainPlant
-
-        return ClosedChainPlant(robots, object, grasps, dt=dt, **options)
-    if engine == "mujoco":
-        from .mujoco_plant import MujocoPlant
-
-        return MujocoPlant(robots, object, grasps, dt=dt, **options)
-    raise ConfigurationError(f"plant must be one of {', '.join(ENGINES)}, got {engine!r}")
