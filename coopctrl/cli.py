@@ -411,7 +411,7 @@ def _cmd_crosscheck(args) -> int:
     bar = _PercentBar(2 * len(runs), "crosscheck", args.quiet)
     with _running(bar):
         check = run_crosscheck(cfg, runs, progress=lambda name, fraction: bar(fraction, name))
-    _write(args.out, check.rows(), check.write)
+    _write(args.out, check.rows(), lambda out: check.write(out, record=_recording(args)))
     _say(args, check.summary_table())
     _say(args, f"both engines in {check.wall_time_s:.1f} s; results in {args.out}")
     return 0
@@ -428,7 +428,7 @@ def _crosscheck_parser(sub) -> None:
         "--team-file, that team's run instead (coopctrl simulate --help lists a team file's "
         "keys). Needs the mujoco extra. Config keys: those of youbots-3d.",
     )
-    _add_run_options(p, duration_default=20.0, plant=False, record=False)
+    _add_run_options(p, duration_default=20.0, plant=False)
     p.add_argument("--team-file", type=Path, default=None,
                    help="a team file: its team on both engines instead of the youBots")  # fmt: skip
     p.set_defaults(func=_cmd_crosscheck)
@@ -447,7 +447,7 @@ def _cmd_compliance(args) -> int:
     bar = _PercentBar(len(WELDS), "compliance", args.quiet)
     with _running(bar):
         study = run_compliance_study(cfg, progress=lambda name, fraction: bar(fraction, name))
-    _write(args.out, study.rows, study.write)
+    _write(args.out, study.rows, lambda out: study.write(out, record=_recording(args)))
     _say(args, study.summary_table())
     _say(args, f"{len(study.rows)} welds in {study.wall_time_s:.1f} s; results in {args.out}")
     return 0
@@ -463,7 +463,7 @@ def _compliance_parser(sub) -> None:
         "compliance.md and compliance.png into --out. Needs the mujoco extra. Config keys: those "
         "of youbots-3d.",
     )
-    _add_run_options(p, duration_default=20.0, plant=False, record=False)
+    _add_run_options(p, duration_default=20.0, plant=False)
     p.set_defaults(func=_cmd_compliance)
 
 
@@ -492,7 +492,7 @@ def _cmd_grasp_friction(args) -> int:
         study = run_grasp_friction(cfg, args.mu, args.pad_half_size, args.margin,
                                    progress=lambda name, fraction: bar(fraction, name),
                                    hands=args.hands)  # fmt: skip
-    _write(args.out, study.metrics(), study.write)
+    _write(args.out, study.metrics(), lambda out: study.write(out, record=_recording(args)))
     _say(args, study.summary_table())
     _say(args, f"{len(study.rows) + 1} runs in {study.wall_time_s:.1f} s; results in {args.out}")
     return 0
@@ -517,7 +517,7 @@ def _grasp_friction_parser(sub) -> None:
         " keys: those of youbots-3d (box_mass defaults to 0.15 kg here; squeeze and"
         " internal_wrench are the study's).",
     )
-    _add_run_options(p, duration_default=20.0, plant=False, record=False)
+    _add_run_options(p, duration_default=20.0, plant=False)
     p.add_argument("--mu", type=float, nargs="+", default=[0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0],
                    help="friction coefficients (default 0.1 0.2 0.3 0.45 0.6 0.8 1.0)")  # fmt: skip
     p.add_argument("--margin", type=float, default=0.2,
@@ -1074,9 +1074,7 @@ def _add_plant_option(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_run_options(
-    p: argparse.ArgumentParser, duration_default: float, plant=True, record=True
-) -> None:
+def _add_run_options(p: argparse.ArgumentParser, duration_default: float, plant=True) -> None:
     if plant:
         _add_plant_option(p)
     p.add_argument("--out", required=True, type=str, help="output folder (created if absent)")
@@ -1084,8 +1082,7 @@ def _add_run_options(
                    help=f"simulated seconds (default {duration_default:g})")  # fmt: skip
     p.add_argument("--config", type=Path, default=None, help="flat TOML file of settings")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
-    if record:
-        _add_record_options(p)
+    _add_record_options(p)
 
 
 def _add_record_options(p: argparse.ArgumentParser) -> None:

@@ -454,3 +454,31 @@ def test_the_1d_study_records_its_runs_on_the_x_axis(tmp_path):
         assert lost.sum() == run.result.sensor_faults.sum() > 0  # the dropouts are NaN
         if run.estimator == "proposed":
             assert np.nanmax(np.abs(full.xi)) == run.metrics["max_abs_xi"]
+
+
+def test_the_mujoco_studies_record_their_runs(tmp_path):
+    """crosscheck (both engines side by side), compliance (a run per weld) and grasp-friction
+    (each run that ended) --record: every run a recording that load_run reads back as the
+    engine's run, with the study's row or metrics attached."""
+    pytest.importorskip("mujoco")
+    from coopctrl.cli import main
+
+    studies = {
+        "crosscheck": ([], {"pinocchio-exact", "pinocchio-deviated", "mujoco-exact",
+                            "mujoco-deviated"}),
+        "compliance": ([], {"mujoco-default", "tc-20-ms", "tc-10-ms", "tc-5-ms",
+                            "tc-2-ms-most-rigid"}),
+        "grasp-friction": (["--mu", "0.3"], {"mu-0.3-none", "mu-0.3-rule-of-thumb",
+                                             "mu-0.3-friction-qp", "weld"}),
+    }  # fmt: skip
+    for command, (extra, names) in studies.items():
+        out = tmp_path / command
+        assert main([command, "--duration", "0.5", "--out", str(out), "--record", "--quiet",
+                     *extra]) == 0  # fmt: skip
+        assert {p.stem for p in out.glob("*.mcap")} == names, command
+        assert (out / "foxglove_layout.json").is_file()
+        for name in names:
+            run = cc.load_run(out / f"{name}.mcap")
+            engine = "pinocchio" if name.startswith("pinocchio") else "mujoco"
+            assert run.log.engine == engine and run.log.t[-1] == 0.5, (command, name)
+            assert json.loads(run.attachments["metrics.json"])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from pathlib import Path
 
 
@@ -25,13 +26,22 @@ def _cell(value, fmt: str) -> str:
     return f"{'-':>{len(fmt.format(0))}}" if value is None else fmt.format(value)
 
 
+def recording_name(label: str) -> str:
+    """A recording's file name from a run's label (``"tc 2 ms (most rigid)"`` ->
+    ``"tc-2-ms-most-rigid.mcap"``)."""
+    return "-".join(re.findall(r"[A-Za-z0-9.]+", label)).lower() + ".mcap"
+
+
 def record_run(path: Path, run, metrics: dict, config, every: int) -> Path:
     """Write ``run`` (its ``log``, ``plant``, ``trajectory``, ``leader``) as a recording
-    (:func:`~coopctrl.sim.recording.write_recording`) with its metrics and settings attached."""
+    (:func:`~coopctrl.sim.recording.write_recording`) with its metrics and settings attached
+    (``config.json``; a team file's as ``team.toml``)."""
     from ..sim.recording import write_recording
 
     attachments = {"metrics.json": json.dumps(metrics, indent=2).encode()}
-    if dataclasses.is_dataclass(config):
+    if hasattr(config, "toml"):
+        attachments["team.toml"] = config.toml().encode()
+    elif dataclasses.is_dataclass(config):
         attachments["config.json"] = json.dumps(dataclasses.asdict(config), indent=2).encode()
     plant = run.plant
     return write_recording(path, run.log, plant.robots, plant.grasps, trajectory=run.trajectory,

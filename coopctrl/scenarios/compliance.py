@@ -21,6 +21,7 @@ import pinocchio as pin
 
 from .. import _io
 from ..sim.mujoco_plant import GraspCompliance
+from ._report import record_run, recording_name, write_foxglove_layout
 from .youbots3d import Youbots3DConfig, Youbots3DRun, run_one
 
 __all__ = ["WELDS", "ComplianceStudy", "run_compliance_study"]
@@ -82,6 +83,7 @@ class ComplianceStudy:
     config: Youbots3DConfig
     rows: list[dict]
     wall_time_s: float
+    runs: dict = dataclasses.field(default_factory=dict)  # weld -> its run
 
     def summary_table(self) -> str:
         """The table of the study (Markdown)."""
@@ -104,8 +106,9 @@ class ComplianceStudy:
             )
         return "\n".join(lines)
 
-    def write(self, out_dir: str | Path) -> list[Path]:
-        """``compliance.json``, ``compliance.md`` and ``compliance.png`` into ``out_dir``."""
+    def write(self, out_dir: str | Path, record: int | None = None) -> list[Path]:
+        """``compliance.json``, ``compliance.md`` and ``compliance.png`` into ``out_dir``; with
+        ``record`` (every how many log rows) each weld's run as a recording."""
         from ..viz.figures import close_figure, compliance_figure
 
         out = Path(out_dir)
@@ -118,6 +121,11 @@ class ComplianceStudy:
             _io.write_json(out / "compliance.json", summary),
             _io.write_text(out / "compliance.md", self.summary_table() + "\n"),
         ]
+        if record is not None:
+            for (name, run), row in zip(self.runs.items(), self.rows):
+                path = out / recording_name(name)
+                written.append(record_run(path, run, row, self.config, record))
+            written.append(write_foxglove_layout(out, next(iter(self.runs.values())).plant))
         fig = compliance_figure(self.rows)
         written.append(_io.write_figure(out / "compliance.png", fig))
         close_figure(fig)
@@ -136,9 +144,9 @@ def run_compliance_study(
     """
     cfg = config or Youbots3DConfig()
     start = time.perf_counter()
-    rows = []
+    rows, runs = [], {}
     for name, weld in (welds or WELDS).items():
         cb = None if progress is None else (lambda f, n=name: progress(n, f))
-        run = run_one(cfg, "exact", cb, plant="mujoco", compliance=weld)
+        runs[name] = run = run_one(cfg, "exact", cb, plant="mujoco", compliance=weld)
         rows.append(_row(name, weld, run, cfg))
-    return ComplianceStudy(cfg, rows, time.perf_counter() - start)
+    return ComplianceStudy(cfg, rows, time.perf_counter() - start, runs)

@@ -18,6 +18,7 @@ import pinocchio as pin
 
 from .. import _io
 from ..sim.engines import ENGINES
+from ._report import record_run, recording_name, write_foxglove_layout
 from .team_file import TeamFile, run_team_file
 from .youbots3d import Youbots3DConfig, Youbots3DRun, run_one
 
@@ -122,8 +123,10 @@ class Crosscheck:
             )
         return "\n".join(lines)
 
-    def write(self, out_dir: str | Path) -> list[Path]:
-        """``crosscheck.json``, ``crosscheck.md`` and ``crosscheck.png`` into ``out_dir``."""
+    def write(self, out_dir: str | Path, record: int | None = None) -> list[Path]:
+        """``crosscheck.json``, ``crosscheck.md`` and ``crosscheck.png`` into ``out_dir``; with
+        ``record`` (every how many log rows) each run as ``<engine>-<run>.mcap``, the two
+        engines' recordings of one run side by side."""
         from ..viz.figures import close_figure, crosscheck_figure
 
         out = Path(out_dir)
@@ -141,6 +144,13 @@ class Crosscheck:
             _io.write_json(out / "crosscheck.json", summary),
             _io.write_text(out / "crosscheck.md", self.summary_table() + "\n"),
         ]
+        if record is not None:
+            for engine, runs in self.runs.items():
+                for name, run in runs.items():
+                    path = out / recording_name(f"{engine} {name}")
+                    written.append(record_run(path, run, run.metrics, self.config, record))
+            first = next(iter(self.runs["pinocchio"].values()))
+            written.append(write_foxglove_layout(out, first.plant, getattr(first, "leader", 0)))
         fig = crosscheck_figure({name: self.differences(name) for name in self.runs["pinocchio"]})
         written.append(_io.write_figure(out / "crosscheck.png", fig))
         close_figure(fig)

@@ -36,6 +36,7 @@ from .. import _io
 from ..design import path_joint_efforts
 from ..errors import ConfigurationError, FrictionConeError, SimulationDivergedError
 from ..friction import FrictionPads, disagreement_bound, friction_setpoint
+from ._report import record_run, recording_name, write_foxglove_layout
 from .youbots3d import Youbots3DConfig, build, run_one, scenario_geometry
 
 __all__ = [
@@ -121,8 +122,9 @@ class _SlipWatch:
         self.angle = max(self.angle, float(slips[:, 1].max()))
 
 
-def _run(cfg: Youbots3DConfig, progress, **plant_options) -> dict:
-    """One exact run on MuJoCo; a run whose grasps broke is a row that says when."""
+def _run(cfg: Youbots3DConfig, progress, **plant_options) -> tuple[dict, object]:
+    """One exact run on MuJoCo and its row; a run whose grasps broke is a row that says when
+    (and no run)."""
     watch = _SlipWatch()
     row = {"held": True, "broke_at_s": None}
     try:
@@ -133,7 +135,7 @@ def _run(cfg: Youbots3DConfig, progress, **plant_options) -> dict:
     row.update(slip_max_m=watch.position, slip_angle_max_rad=watch.angle)
     if run is None:
         row.update({key: None for key in _RUN_METRICS})
-        return row
+        return row, None
     for name, errors in (("tracking", run.tracking_errors()),
                          ("estimation", run.estimation_errors())):  # fmt: skip
         row[f"{name}_error_max_position_m"] = float(np.linalg.norm(errors[:, :3], axis=1).max())
@@ -144,7 +146,7 @@ def _run(cfg: Youbots3DConfig, progress, **plant_options) -> dict:
         peak_effort_ratio=float(run.plant.peak_effort_ratio),
         saturated_steps=int(run.plant.saturated),
     )
-    return row
+    return row, run
 
 
 #: What a run that ended reports beyond its slip (``None`` for a run that did not end).
@@ -175,6 +177,8 @@ class GraspFrictionStudy:
     weld: dict
     wall_time_s: float
     hands: str = "gripper"
+    #: the runs that ended (``"mu <mu>, <setpoint>"``, ``"weld"``) -> their run
+    runs: dict = dataclasses.field(default_factory=dict)
 
     def metrics(self) -> dict:
         """What ``metrics.json`` holds."""
@@ -222,8 +226,10 @@ class GraspFrictionStudy:
             )
         return "\n".join(lines)
 
-    def write(self, out_dir: str | Path) -> list[Path]:
-        """``metrics.json``, ``grasp_friction.md`` and ``grasp_friction.png`` into ``out_dir``."""
+    def write(self, out_dir: str | Path, record: int | None = None) -> list[Path]:
+        """``metrics.json``, ``grasp_friction.md`` and ``grasp_friction.png`` into ``out_dir``;
+        with ``record`` (every how many log rows) each run that ended as a recording (a run
+        whose grasps broke has none)."""
         from ..viz.figures import close_figure, grasp_friction_figure
 
         out = Path(out_dir)
@@ -231,6 +237,11 @@ class GraspFrictionStudy:
             _io.write_json(out / "metrics.json", self.metrics()),
             _io.write_text(out / "grasp_friction.md", self.summary_table() + "\n"),
         ]
+        if record is not None and self.runs:
+            for label, run in self.runs.items():
+                path = out / recording_name(label)
+                written.append(record_run(path, run, run.metrics, self.config, record))
+            written.append(write_foxglove_layout(out, next(iter(self.runs.values())).plant))
         fig = grasp_friction_figure(self.rows, self.weld, self.config.box_mass, self.hands)
         written.append(_io.write_figure(out / "grasp_friction.png", fig))
         close_figure(fig)
@@ -278,7 +289,7 @@ def run_grasp_friction(
         )
     gripper = hands == "gripper"
     start = time.perf_counter()
-    rows = []
+    rows, runs = [], {}
     for mu in grid:
         pads = FrictionPads(mu=mu, half_size=half_size, grip=STRONGEST_GRIP if gripper else None)
         for setpoint in SETPOINTS:
@@ -305,15 +316,18 @@ def run_grasp_friction(
                 row["grip_N"] = grip
                 run_pads = dataclasses.replace(pads, grip=grip)
             try:
-                row.update(_run(run_cfg, cb, grasp="contact", pads=run_pads))
+                measured, runs[label] = _run(run_cfg, cb, grasp="contact", pads=run_pads)
+                row.update(measured)
             except ConfigurationError as exc:  # a start the arms cannot hold (effort limits)
                 row.update(_refused(str(exc)))
             rows.append(row)
     cb = None if progress is None else (lambda f: progress("weld", f))
+    measured, runs["weld"] = _run(cfg, cb)
     weld = {"mu": None, "setpoint": "weld (rigid)", "squeeze_N": 0.0, "grip_N": None,
-            "refused": None, **_run(cfg, cb)}  # fmt: skip
+            "refused": None, **measured}  # fmt: skip
+    runs = {label: run for label, run in runs.items() if run is not None}
     return GraspFrictionStudy(cfg, grid, half_size, margin, rows, weld,
-                              time.perf_counter() - start, hands)  # fmt: skip
+                              time.perf_counter() - start, hands, runs)  # fmt: skip
 
 
 def _refused(reason: str) -> dict:
