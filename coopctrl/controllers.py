@@ -1140,6 +1140,7 @@ class FollowerController(CooperativeController):
         self._p_df, self._R_df, self._xd_df = e["p_df"], e["R_df"], e["xd_df"]
         self._new = (e["new_p_df"], e["new_R_df"], e["new_xd_df"])
         self._xi = e["xi"]  # e/rho of a step the compiled estimator took
+        self._rho = e["rho"]  # ... and its rho
         #: whether the compiled step evaluates the estimator (a prescribed-performance
         #: estimator with an exponential performance function, six axes); else it is called
         #: from Python through its interface
@@ -1283,6 +1284,8 @@ class FollowerController(CooperativeController):
         performance = getattr(self.estimator, "performance", None)
         if self._proposed is None or performance is None:
             return None
+        if self._proposed[6]:  # computed by the compiled estimate, as the estimator would
+            return self._rho.copy()
         t, t0 = self._proposed[:2]
         return np.broadcast_to(performance.value(t - t0), (6,)).astype(float)
 

@@ -400,8 +400,9 @@ class ControlStep {
 
   /// The answer of a robot process (coopctrl.scenarios.processes) to the plant server's state
   /// message [step, t, q, v, F] (float64 bytes) of a step after `after_step`, when this step
-  /// takes it: (the answer [step, tau, pose error, e/rho (NaN for the leader), safe mode 0] as
-  /// float64 bytes, step). None for a message of another size or step, or a step not taken:
+  /// takes it: (the answer [step, tau, pose error, e/rho, rho (both NaN for the leader), safe
+  /// mode 0] as float64 bytes, step: the layout of processes.protocol.TORQUE, which the tests
+  /// check these bytes against). None for a message of another size or step, or a step not taken:
   /// the process then takes the message through Python, which says what is wrong.
   nb::object answer(nb::handle message, double after_step) {
     const Index nq = robot_.q().n, nv = robot_.nv();
@@ -415,7 +416,7 @@ class ControlStep {
       return nb::none();
     }
     robot_.set_state(&message_[2], &message_[2 + nq]);
-    answer_.resize(static_cast<size_t>(14 + nv));
+    answer_.resize(static_cast<size_t>(20 + nv));
     const Vec F = k::vec(&message_[2 + nq + nv], 6), tau = k::vec(&answer_[1], nv);
     if (take(message_[1], F, tau) != TAKEN) return nb::none();
     answer_[0] = step;
@@ -423,8 +424,9 @@ class ControlStep {
     for (int i = 0; i < 6; ++i) {
       answer_[1 + nv + i] = error[i];
       answer_[7 + nv + i] = e.n > 0 ? e[k::E(k::E_XI) + i] : std::nan("");
+      answer_[13 + nv + i] = e.n > 0 ? e[k::E(k::E_RHO) + i] : std::nan("");
     }
-    answer_[13 + nv] = 0.0;  // not in the safe mode: this step does not run in it
+    answer_[19 + nv] = 0.0;  // not in the safe mode: this step does not run in it
     return nb::make_tuple(nb::bytes(answer_.data(), 8 * answer_.size()), step);
   }
 

@@ -911,6 +911,7 @@ constexpr Field ESTIMATE_FIELDS[] = {
     {"new_R_df", 3, 3},  {"new_xd_df", 6, 0}, {"rho_span", 6, 0}, {"rho_inf", 6, 0},
     {"rho_decay", 0, 0}, {"k", 6, 0},       {"inv_one_minus_w", 0, 0}, {"xi_max", 0, 0},
     {"xi", 6, 0},  // the step's e/rho, unclipped (FollowerController.normalized_error)
+    {"rho", 6, 0},  // the step's rho(t - t0) (FollowerController.performance_bound)
 };
 // a controller's clock (NaN where not yet known) and the last estimate's max |xi|
 constexpr Field CLOCK_FIELDS[] = {
@@ -940,7 +941,7 @@ enum StepField : size_t {
 };
 enum EstimateField : size_t {
   E_P, E_R, E_XD, E_NEW_P, E_NEW_R, E_NEW_XD, E_SPAN, E_RHO_INF, E_DECAY, E_K, E_INV_1MW,
-  E_XI_MAX, E_XI
+  E_XI_MAX, E_XI, E_RHO
 };
 
 constexpr Index K(ConstantsField f) { return offset_of(CONSTANTS_FIELDS, f); }
@@ -1005,6 +1006,7 @@ inline double prescribed_performance_reference(const Vec& s, const Vec& e, doubl
     xd_d[i] = xd.at(i);
     xdd_d[i] = xdd.at(i);
     e[E(E_XI) + i] = rates.xi.at(i);
+    e[E(E_RHO) + i] = rho.at(i);
   }
   for (int i = 0; i < 3; ++i) {
     p_d[i] = p_new[i];

@@ -562,7 +562,7 @@ def test_the_compiled_estimates_normalized_error_is_the_estimators():
 def test_a_robot_processs_compiled_answer_is_its_step_packed_as_the_protocol_says():
     """A robot process answers the state message of a regular step in one compiled call; the
     bytes are the controller's step packed by the protocol's table (``protocol.TORQUE``: step,
-    torques, pose error, e/rho or NaN for the leader, safe mode), for the leader and the
+    torques, pose error, e/rho and rho or NaN for the leader, safe mode), for the leader and the
     follower along a closed-loop run, and a twin stepped through ``step`` gives the same. A
     message it does not take (not after the last step, or of another size) is left to Python
     and changes nothing."""
@@ -582,9 +582,11 @@ def test_a_robot_processs_compiled_answer_is_its_step_packed_as_the_protocol_say
             answer = c1._answer_message(message, k - 1.0)
             tau = c2.step(t, q, v, F[i])
             xi = c2.normalized_error() if i == 1 else None
-            xi = np.nan if xi is None else xi
+            rho = c2.performance_bound() if i == 1 else None
+            xi, rho = (np.nan, np.nan) if xi is None else (xi, rho)
             error = c2.last_error
-            expected = pack(TORQUE, nq, nv, step=k, tau=tau, pose_error=error, xi=xi, safe_mode=0)
+            expected = pack(TORQUE, nq, nv, step=k, tau=tau, pose_error=error, xi=xi, rho=rho,
+                            safe_mode=0)  # fmt: skip
             if answer is None:  # the first step: through Python
                 assert np.array_equal(c1.step(t, q, v, F[i]), tau)
             else:

@@ -173,7 +173,7 @@ def test_a_team_file_runs_as_processes_bit_equal_to_the_in_process_run(name, tmp
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert main(["simulate", "--team", str(team), "--duration", "3", "--out",
-                 str(tmp_path / "local"), "--quiet"]) == 0  # fmt: skip
+                 str(tmp_path / "local"), "--quiet", "--record"]) == 0  # fmt: skip
     remote = json.loads((out / "metrics.json").read_text())
     local = json.loads((tmp_path / "local" / "metrics.json").read_text())
     timing = {"wall_time_s", "realtime_factor"}
@@ -187,12 +187,18 @@ def test_a_team_file_runs_as_processes_bit_equal_to_the_in_process_run(name, tmp
     )
     assert len(remote["sensing"]["filter_alpha"]) == n
     assert all(0 < a < 1 for a in remote["sensing"]["filter_alpha"])
-    # the server's recording (issue 40): its metrics recomputed are the run's
+    # the server's recording (issue 40): its metrics recomputed are the run's, and its rows
+    # (states, pose errors, e/rho and rho as each robot's process reported them) the
+    # in-process run's to the bit
     recorded = cc.load_run(out / "run.mcap")
     again = recorded.metrics()
     for key in TEAM_RUN_METRICS:
         assert again[key] == remote[key], key
-    assert recorded.log.t.size == len(recorded.log.q) and recorded.leader == 0
+    in_process = cc.load_run(tmp_path / "local" / "run.mcap").log
+    for field in ("t", "q", "v", "errors", "xi", "rho", "wrench_true"):
+        assert np.array_equal(getattr(recorded.log, field), getattr(in_process, field),
+                              equal_nan=True), field  # fmt: skip
+    assert np.isfinite(recorded.log.rho[:, 1:]).all() and recorded.leader == 0
 
 
 def test_keys_for_fewer_robots_than_the_team_file_has_are_refused_in_one_line(tmp_path):

@@ -17,8 +17,8 @@ from ...errors import CoopCtrlError
 #: A state message, server to robot, each step: (field, size); ``nq``/``nv`` the robot's.
 STATE = (("step", 1), ("time", 1), ("q", "nq"), ("v", "nv"), ("wrench", 6))
 #: A torque message, robot to server, answering a step: the step it answers, the torques, the
-#: pose error ``x_o (-) x_d``, ``e/rho`` (NaN for the leader), the safe mode (0 or 1).
-TORQUE = (("step", 1), ("tau", "nv"), ("pose_error", 6), ("xi", 6), ("safe_mode", 1))
+#: pose error ``x_o (-) x_d``, ``e/rho`` and ``rho`` (NaN for the leader), the safe mode (0, 1).
+TORQUE = (("step", 1), ("tau", "nv"), ("pose_error", 6), ("xi", 6), ("rho", 6), ("safe_mode", 1))
 
 
 def fields(message, nq: int, nv: int) -> dict[str, slice]:

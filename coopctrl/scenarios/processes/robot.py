@@ -66,6 +66,7 @@ def run_robot(
     state = fields(STATE, nq, nv)
     size = state["size"]
     has_xi = hasattr(controller, "normalized_error")
+    has_rho = hasattr(controller, "performance_bound")
 
     def on_state(sample) -> None:
         raw = sample.payload.to_bytes()
@@ -124,8 +125,9 @@ def run_robot(
             done.set()
             return
         xi = controller.normalized_error() if has_xi else None
+        rho = controller.performance_bound() if has_rho else None
         return pack(TORQUE, nq, nv, step=k, tau=tau, pose_error=controller.last_error,
-                    xi=np.nan if xi is None else xi,
+                    xi=np.nan if xi is None else xi, rho=np.nan if rho is None else rho,
                     safe_mode=float(controller.faults.safe_mode))  # fmt: skip
 
     settings = {**served.settings(index), "delay": delay}

@@ -132,7 +132,7 @@ class RemoteController:
         self._ready = threading.Condition()
         self._sub = session.declare_subscriber(torque_key(team, index), self._on_torque)
         self._error = np.full(6, np.nan)
-        self._xi = None
+        self._xi = self._rho = None
         self._k = -1  # the step last sent
         self._answered = -1  # the step last answered
         self._fault: str | None = None  # the first protocol break heard
@@ -305,6 +305,7 @@ class RemoteController:
         self._error = reply[at["pose_error"]].copy()
         no_xi = all(map(math.isnan, values[at["xi"]]))
         self._xi = None if no_xi else reply[at["xi"]].copy()
+        self._rho = None if no_xi else reply[at["rho"]].copy()
         self.faults.safe_mode = bool(values[at["safe_mode"]][0])
         if self.faults.safe_mode:
             self.faults.reason = "the robot process reported its safe mode"
@@ -318,6 +319,10 @@ class RemoteController:
     def normalized_error(self):
         """The follower's ``e/rho`` of the last step (``None`` for the leader)."""
         return self._xi
+
+    def performance_bound(self):
+        """The follower's ``rho(t)`` of the last step (``None`` for the leader)."""
+        return self._rho
 
     def stop(self, failure: CoopCtrlError | None = None) -> None:
         """End the robot process; with the run's ``failure``, tell it why (its process then
