@@ -203,6 +203,10 @@ def test_a_users_loop_records_with_the_public_api(tmp_path):
     back = cc.load_run(path)
     assert _log_fields_equal(rec.log, back.log) == []
     assert back.log.t.size == 300 and np.isfinite(back.log.rho[:, 1]).all()
+    with pytest.raises(cc.DimensionError, match=r"readings must be one wrench"):
+        cc.Recorder(tmp_path / "x.mcap", plant).record(0.3, controllers, readings[:1], torques)
+    with pytest.raises(cc.ConfigurationError, match="compression must be one of"):
+        cc.Recorder(tmp_path / "x.mcap", plant, compression="gzip")
     broken = tmp_path / "broken.mcap"
     with pytest.raises(RuntimeError), cc.Recorder(broken, plant) as rec:
         rec.record(0.3, controllers, readings, torques)

@@ -45,7 +45,7 @@ import pinocchio as pin
 
 from .. import _io
 from .._cdr import CdrLayout
-from ..errors import ConfigurationError, RecordingError
+from ..errors import ConfigurationError, DimensionError, RecordingError
 from ..trajectory import SE3Trajectory
 from .metrics import run_metrics
 from .runner import ClosedChainLog, _Rows
@@ -355,6 +355,16 @@ def _run_values(log) -> dict:
     }
 
 
+def _check_options(every, compression) -> None:
+    """Refuse a decimation or a compression a recording cannot be written with."""
+    from .._mcap import COMPRESSIONS
+
+    if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+        raise ConfigurationError(f"every must be an integer >= 1 (rows), got {every!r}")
+    if compression not in COMPRESSIONS:
+        raise ConfigurationError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
+
+
 def write_recording(
     path,
     log,
@@ -389,12 +399,9 @@ def write_recording(
         ConfigurationError: a bad ``every``, ``compression``, ``leader`` or robot count.
         RecordingError: a robot with joints a JointState cannot hold.
     """
-    from .._mcap import COMPRESSIONS, RowWriter
+    from .._mcap import RowWriter
 
-    if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
-        raise ConfigurationError(f"every must be an integer >= 1 (rows), got {every!r}")
-    if compression not in COMPRESSIONS:
-        raise ConfigurationError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
+    _check_options(every, compression)
     n = log.errors.shape[1]
     if len(robots) != n or len(grasps) != n:
         raise ConfigurationError(f"robots and grasps must have one entry per robot ({n})")
@@ -520,9 +527,13 @@ class Recorder:
             true wrenches, its robots and grasps).
         trajectory: the leader's path (its desired pose, exactly; see :func:`write_recording`).
         leader: the leader's index.
-        every: record every this many calls of :meth:`record`.
+        every: write every this many rows (calls of :meth:`record`).
         compression: ``zstd``, ``lz4`` or ``none``.
         attachments: files to attach (name -> bytes).
+
+    Raises:
+        ConfigurationError: a bad ``every`` or ``compression`` (here, before the loop runs).
+        RecordingError: a robot with joints a JointState cannot hold.
     """
 
     def __init__(self, path, plant, trajectory=None, leader: int = 0, every: int = 1,
@@ -531,8 +542,9 @@ class Recorder:
         self.plant = plant
         self._options = dict(trajectory=trajectory, leader=leader, every=every,
                              compression=compression, attachments=attachments)  # fmt: skip
-        for robot in plant.robots:  # a robot that cannot be recorded, before the loop runs
-            RobotTopics.of(robot, plant.robots.index(robot))
+        _check_options(every, compression)  # bad options, and robots that cannot be recorded,
+        for i, robot in enumerate(plant.robots):  # before the loop runs
+            RobotTopics.of(robot, i)
         self._rows = _Rows(plant.n_robots)
         self._controllers = None
 
@@ -549,7 +561,10 @@ class Recorder:
         n = self.plant.n_robots
         if len(controllers) != n or len(torques) != n:
             raise ConfigurationError(f"controllers and torques must have one entry per robot ({n})")
-        reads = np.array(readings, dtype=float).reshape(n, 6)
+        reads = np.array(readings, dtype=float)
+        if reads.shape != (n, 6):
+            raise DimensionError(f"readings must be one wrench (6,) per robot, ({n}, 6), got"
+                                 f" shape {reads.shape}")  # fmt: skip
         self._rows.append(float(t), self.plant, controllers, reads,
                           self.plant.last_wrenches.copy(), [np.array(x) for x in torques],
                           self.plant.grasp_error())  # fmt: skip
