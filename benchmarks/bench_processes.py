@@ -3,7 +3,7 @@ measured in one run on one machine.
 
 * **bare**: two plain Zenoh peers on loopback (no authentication, no access control, Zenoh's
   defaults); the pong process answers each state-sized message (2 + nq + nv + 6 floats) with a
-  torque-sized one (14 + nv floats) at once. Back to back, and paced at 1 kHz.
+  torque-sized one (``protocol.TORQUE``: 20 + nv floats) at once. Back to back, and paced at 1 kHz.
 * **bare, low latency**: the same with Zenoh's low-latency transport, which the team's
   sessions use (:func:`zenoh_config`).
 * **secured**: the same ping-pong with the team's sessions (:func:`zenoh_config`: user and
@@ -48,6 +48,7 @@ from coopctrl.scenarios.processes import (
     torque_key,
     zenoh_config,
 )
+from coopctrl.scenarios.processes.protocol import STATE, TORQUE, fields
 from coopctrl.scenarios.processes.transport import _peer_config
 
 TEAM = "bench"
@@ -209,7 +210,8 @@ def main() -> None:
         pong(endpoint, folder, int(floats), law == "1", low_latency == "1", law_times)
         return
     robot = load_robot("youbot")
-    state_floats, reply_floats = 2 + robot.nq + robot.nv + 6, 14 + robot.nv
+    state_floats = fields(STATE, robot.nq, robot.nv)["size"]
+    reply_floats = fields(TORQUE, robot.nq, robot.nv)["size"]
     n = 500 if args.quick else 5000
     with tempfile.TemporaryDirectory() as tmp:
         keys = TeamKeys.generate(TEAM, tls_hosts=LOOPBACK_HOSTS).write(Path(tmp) / "keys")

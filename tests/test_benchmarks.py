@@ -80,7 +80,7 @@ def test_bench_processes_quick_writes_the_round_trips_side_by_side(tmp_path):
     for pace in ("back_to_back", "at_1khz", "warm"):  # the robot's step, in the pong and alone
         _stats(r["law_us"][pace])
     assert r["law_us"]["at_1khz"]["n"] == r["secured_with_law_us"]["at_1khz"]["n"]
-    assert r["payload_floats"] == {"state": 24, "torque": 22}
+    assert r["payload_floats"] == {"state": 24, "torque": 28}  # the youBot's, protocol's tables
     for mode, pace in (("lockstep", "back_to_back"), ("real_time", "at_1khz")):
         if mode == "real_time" and "failed" in r["project_us"][mode]:
             # a machine that cannot answer within the millisecond: said, not hidden

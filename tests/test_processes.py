@@ -34,6 +34,7 @@ from coopctrl.scenarios.processes import (  # noqa: E402
     torque_key,
     zenoh_config,
 )
+from coopctrl.scenarios.processes.protocol import TORQUE, fields, pack  # noqa: E402
 from coopctrl.scenarios.teams import TEAM_RUN_METRICS  # noqa: E402
 from coopctrl.scenarios.youbots3d import (  # noqa: E402
     Youbots3DConfig,
@@ -368,7 +369,7 @@ def test_torques_from_a_session_that_did_not_shake_hands_stop_the_run_at_once(tm
 
     def answer(sample) -> None:  # a well-formed torque of zeros for the step just sent
         k = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)[0]
-        reply.put(np.concatenate([[k], np.zeros(8 + 6), np.full(6, np.nan), [0.0]]).tobytes())
+        reply.put(_reply(k, np.zeros(8)))
 
     impostor.declare_subscriber(state_key("stolen", 1), answer)
     try:
@@ -431,7 +432,7 @@ def test_a_session_listening_silently_at_the_handshake_learns_no_secret(tmp_path
 
         def answer(sample) -> None:
             k = np.frombuffer(bytes(sample.payload.to_bytes()), dtype=np.float64)[0]
-            reply.put(np.concatenate([[k], np.zeros(8 + 6), np.full(6, np.nan), [0.0]]).tobytes())
+            reply.put(_reply(k, np.zeros(8)))
 
         impostor.declare_subscriber(state_key("silent", 1), answer)
 
@@ -695,14 +696,20 @@ def test_real_time_mode_runs_and_reports_its_timing(tmp_path):
 
 
 def _reply(k: float, tau=(0.0, 0.0)) -> bytes:
-    """A well-formed torque message of a robot with nv = 2 for step ``k``."""
-    return np.concatenate([[k], tau, np.zeros(6), np.full(6, np.nan), [0.0]]).tobytes()
+    """A well-formed torque message (protocol.TORQUE) of a robot with nv = len(tau) for step
+    ``k``: zero pose error, no e/rho nor rho (a leader's)."""
+    return pack(TORQUE, 0, len(tau), step=k, tau=tau, pose_error=0.0, xi=np.nan, rho=np.nan,
+                safe_mode=0.0)  # fmt: skip
+
+
+#: The bytes of a torque message of a robot with nv = 2.
+TORQUE_BYTES_NV2 = 8 * fields(TORQUE, 0, 2)["size"]
 
 
 @pytest.mark.parametrize(
     ("replies", "match"),
     [
-        ([b""], "malformed torque message \\(0 bytes, 128 expected\\)"),
+        ([b""], f"malformed torque message \\(0 bytes, {TORQUE_BYTES_NV2} expected\\)"),
         ([b"\x00" * 5], "malformed torque message \\(5 bytes"),
         ([np.array([0.0, np.nan, 1.0]).tobytes()], "malformed torque message \\(24 bytes"),
         ([np.full(16, np.nan).tobytes()], "malformed torque message \\(128 bytes"),
@@ -1084,7 +1091,7 @@ def test_the_watchdog_names_the_server_when_no_robot_is_heard():
         clock._heard = {i: now - silent for i, silent in enumerate(silences)}
         for r in remotes:
             r._k = k - 1
-            r._reply = np.concatenate([[k - 1], np.zeros(8 + 6), np.full(6, np.nan), [0.0]])
+            r._reply = np.frombuffer(_reply(k - 1, np.zeros(8)))
         return clock, remotes, np.zeros(2 + 9 + 8 + 6)
 
     _, remotes, message = team([2.0 * WATCHDOG_S, 2.0 * WATCHDOG_S])
