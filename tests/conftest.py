@@ -68,19 +68,28 @@ def dask_cluster(tmp_path):
 
 def screenshot(page: Path, out: Path, size: str = "900,600"):
     """Render a page in headless Chromium (Debian's, installed by .ci/run) and return the
-    image (H, W, 3) in [0, 1]; skip the test where there is no Chromium."""
+    image (H, W, 3) in [0, 1]; skip the test where there is no Chromium. A Chromium that hangs
+    (seen once in a CI run: no screenshot in 120 s; the same test renders in 13 s alone) is
+    killed and started once more with a fresh profile; a second hang fails the test."""
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if browser is None:
         pytest.skip("no chromium on this machine (.ci/run installs Debian's chromium)")
-    with tempfile.TemporaryDirectory() as profile:
-        subprocess.run(
-            [browser, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-             "--enable-unsafe-swiftshader", "--disable-background-networking",
-             "--disable-component-update", "--disable-sync", "--no-first-run",
-             f"--user-data-dir={profile}", f"--window-size={size}",
-             "--virtual-time-budget=6000", f"--screenshot={out}", page.as_uri()],
-            check=True, capture_output=True, timeout=120,
-        )  # fmt: skip
+    for attempt in range(2):
+        with tempfile.TemporaryDirectory() as profile:
+            try:
+                subprocess.run(
+                    [browser, "--headless", "--no-sandbox", "--disable-gpu",
+                     "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+                     "--disable-background-networking", "--disable-component-update",
+                     "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
+                     f"--window-size={size}", "--virtual-time-budget=6000",
+                     f"--screenshot={out}", page.as_uri()],
+                    check=True, capture_output=True, timeout=120,
+                )  # fmt: skip
+                break
+            except subprocess.TimeoutExpired:
+                if attempt == 1:
+                    raise
     import matplotlib.image as mpimg
 
     return mpimg.imread(out)[..., :3]
