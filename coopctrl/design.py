@@ -23,8 +23,11 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    A path whose grasp inverse kinematics comes within ``joint_margin`` of a joint's limit is
    refused (:func:`check_joint_limits`). With ``model_error`` or ``payload_error`` the team's
    loop on each plant of the set (:func:`model_set`, :meth:`~coopctrl.loop.SampledLoop.
-   on_plant`) enters the edge, and each plant's disturbance along the path (what it leaves of
-   the compensated terms, :meth:`~coopctrl.loop.SampledLoop.disturbance_matrix`) the lag.
+   on_plant`) at each of those holds enters the edge, and each plant's disturbance along the
+   path (what it leaves of the compensated terms, :meth:`~coopctrl.loop.SampledLoop.
+   disturbance_matrix`) the lag, through the plant's loops at holds every 0.15 s, each from
+   the midpoints between holds on (frozen time: the disturbance at a configuration meets that
+   configuration's task-space inertias).
 2. **The paper's bounds for that choice.** Theorem 2 with (29)-(30): with ``U_j`` bounding
    ``|xd_dl_j| + 3 |dDelta_j/dt|/(c_l + 1) + |xi_j rhod_j|`` (the trajectory's speed, the
    sampled loop's lag rate over ``w_l`` as (26) has it, plus ``s (rho_0 - rho_inf)``; the
@@ -127,10 +130,12 @@ UNCERTIFIED = (
     "the predicted peak effort is an upper estimate, not a proof: each hand may carry the whole"
     " object's inertial wrench (a follower whose estimate lags entirely), times 1 +"
     " effort_allowance; internal-force transients beyond the squeeze are not bounded",
-    "the sampled loop's lag behind the weighted references (sampled_loop_lag) is that of the "
-    "loop linearised at the start, driven by the path: measured within 20 % in position on the "
-    "youBots; its orientation part is under-predicted (up to 4 x), which Theorem 2's margin "
-    "covered in every verified case",
+    "the sampled loop's lag behind the weighted references (sampled_loop_lag) is that of the"
+    " loop linearised at the start driven by the path (measured within 20 % in position on the"
+    " youBots; its orientation part is under-predicted, up to 4 x, which Theorem 2's margin"
+    " covered in every verified case), plus on the model set's plants their disturbance through"
+    " the plant's loops at holds every 0.15 s along the path, frozen in time (on two xArm 7 within"
+    " 5 % of the plant's)",
     "teams of more than two robots (the paper proves N = 2; the N-robot bounds here follow the"
     " same steps)",
 )
@@ -565,7 +570,7 @@ def _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models=(
         drive: the bound of (26)'s drive without its ``xi rhod`` term, per axis group: the
             path's speed plus the lag's rate over ``w_l``.
         models: the model set (:func:`model_set`): the team's loop on each of its plants at
-            the first and the last point too.
+            every point too.
         poses: the object's pose at each point.
     """
     if np.any(rho_inf_g >= spec.rho0):
@@ -603,10 +608,8 @@ def _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models=(
             filters[0] = leader.design_wrench_filter()
         alphas = np.array([filters[j].alpha for j in range(len(qs))])
         team_loop = replace(own[0], followers=followers, Lambdas=Lambdas, alpha=alphas)
-        on_plants = []
-        if m in (0, len(points) - 1):
-            on_plants = [(j, _plant_loop(team_loop, model, qs, poses[m].rotation))
-                         for j, model in enumerate(models)]  # fmt: skip
+        on_plants = [(j, _plant_loop(team_loop, model, qs, poses[m].rotation))
+                     for j, model in enumerate(models)]  # fmt: skip
         for d in spec.delays:
             for who, x in [("team", team_loop),
                            *((f"follower {i}", o) for i, o in zip(followers, own))]:  # fmt: skip
@@ -638,22 +641,90 @@ def _linearisation_points(times: np.ndarray, trajectory: SE3Trajectory) -> list[
     return sorted({int(np.argmin(np.abs(times - t))) for t in wanted})
 
 
-def _lag(est: _Estimator, reference: np.ndarray, w, followers, dt: float, disturbances=()):
+def _lag_holds(robots, team, spec, followers, models, configurations, times, trajectory):
+    """Per plant of the model set, ``(t, loop)`` every :data:`_LAG_HOLD_SPACING` along the
+    path: the team's loop at the path's configurations there (the controllers' model, on that
+    plant); its ``rho_inf``, filters and readings' age are the estimator pass's (:func:`_lag`
+    sets them)."""
+    if not models:
+        return []
+    step = max(1, round(_LAG_HOLD_SPACING / float(times[1] - times[0])))
+    picked = sorted({*range(0, len(times), step), len(times) - 1})
+    i, c = followers[0], np.asarray(team.c)
+    holds = [[] for _ in models]
+    for m in picked:
+        qs = [np.asarray(q[m], dtype=float) for q in configurations]
+        rho = np.full(6, spec.rho0)  # rho_inf and the filter are set by the estimator's pass
+        follower = _follower(robots[i], team, i, rho, 0.5 * rho, 1.0, np.full(6, 1e-9), c, spec)
+        follower.prepare(float(times[m]), qs[i], np.zeros(robots[i].nv))
+        Lambdas = tuple(r.update(q, np.zeros(r.nv)).Lambda.copy() for r, q in zip(robots, qs))
+        x = replace(follower.sampled_loop(spec.dt, 0.5), followers=followers, Lambdas=Lambdas)
+        R_o = trajectory.pose(float(times[m])).rotation
+        for j, model in enumerate(models):
+            holds[j].append((float(times[m]), _plant_loop(x, model, qs, R_o)))
+    return holds
+
+
+#: The spacing [s] of the holds through which a model-set plant's disturbance along the path
+#: drives the loop (:func:`_lag`).
+_LAG_HOLD_SPACING = 0.15
+
+
+def _lag(est: _Estimator, reference: np.ndarray, w, followers, dt: float, disturbances=(),
+         lag_holds=()):  # fmt: skip
     """The sampled loop's lag ``x_o - sum_i w_i x_di`` behind the weighted references along
     the path (the ``Delta x_bar`` of (20), (31)), the largest over the readings' ages and the
-    model set's plants (driven by their disturbances too, :func:`_model_disturbance`), and its
-    rate: per axis group the largest norm over three axes [m, rad; /s]."""
+    model set's plants, and its rate: per axis group the largest norm over three axes [m, rad;
+    /s].
+
+    The path drives the loop linearised at the start; on a plant of the set its disturbance
+    along the path (:func:`_model_disturbance`) is added through that plant's loops along the
+    path (``lag_holds``, :func:`_lag_holds`), each from the midpoints between holds on (frozen
+    time): the disturbance at a configuration meets the task-space inertias of that
+    configuration (a fixed arm's hand that turns with the box is nearly free about its
+    approach axis at one hold and held at another: driving the start's loop with the path's
+    disturbance over-predicted the box's turn 30 x on two xArm 7, the frozen-time loop came
+    within 5 % of the plant's)."""
     start, oldest = est.loops[0][0], max(d for _t, d, _who, _loop in est.loops)
-    runs = [(loop, None) for t, _d, loop in est.team_loops() if t == start]
-    runs += [(loop, disturbances[j]) for t, d, j, loop in est.plant_loops
-             if t == start and d == oldest]  # fmt: skip
+    rho_inf = est.loops[0][3].rho_inf
+    weights, n_f = w[list(followers)], len(followers)
+
+    def delta(x_o, x_df):
+        return x_o - np.einsum("i,tij->tj", weights, x_df) - w[0] * reference[:, :6]
+
+    deltas = [delta(*loop.reference_response(est.k, reference))
+              for t, _d, loop in est.team_loops() if t == start]  # fmt: skip
+    for j, (disturbance, holds) in enumerate(zip(disturbances, lag_holds)):
+        x_o, x_df = next(loop for t, d, plant, loop in est.plant_loops
+                         if t == start and d == oldest and plant == j).reference_response(
+                             est.k, reference)  # fmt: skip
+        holds = [(t, replace(x, rho_inf=rho_inf, alpha=est.alphas, delay=oldest))
+                 for t, x in holds]  # fmt: skip
+        z = _frozen_time_states(holds, est.k, disturbance, dt)
+        x_df = x_df + z[:, 12 : 12 + 6 * n_f].reshape(z.shape[0], n_f, 6)
+        deltas.append(delta(x_o + z[:, :6], x_df))
     lag, rate = np.zeros(2), np.zeros(2)
-    for loop, disturbance in runs:
-        x_o, x_df = loop.reference_response(est.k, reference, disturbance)
-        delta = x_o - np.einsum("i,tij->tj", w[list(followers)], x_df) - w[0] * reference[:, :6]
-        lag = np.maximum(lag, _group_norm_max(delta))
-        rate = np.maximum(rate, _group_norm_max(np.gradient(delta, dt, axis=0)))
+    for d in deltas:
+        lag = np.maximum(lag, _group_norm_max(d))
+        rate = np.maximum(rate, _group_norm_max(np.gradient(d, dt, axis=0)))
     return lag, rate
+
+
+def _frozen_time_states(holds, k, disturbance: np.ndarray, dt: float) -> np.ndarray:
+    """The states (T, size) of the loops ``holds`` (``(t, loop)`` in time order, one layout)
+    from rest, driven by ``disturbance`` (T, 6 (N + 1)) sampled every ``dt`` from 0: each
+    hold's transition from the midpoint before it to the midpoint after it."""
+    times = np.array([t for t, _loop in holds])
+    switch = np.concatenate([[-np.inf], 0.5 * (times[1:] + times[:-1]), [np.inf]])
+    samples = np.arange(disturbance.shape[0]) * dt
+    states = np.empty((disturbance.shape[0], holds[0][1].matrix(k).shape[0]))
+    z = np.zeros(states.shape[1])
+    for m, (_t, loop) in enumerate(holds):
+        A, E = loop.matrix(k), loop.disturbance_matrix(k)
+        for n in np.flatnonzero((samples >= switch[m]) & (samples < switch[m + 1])):
+            z = A @ z + E @ disturbance[n]
+            states[n] = z
+    return states
 
 
 def _reference_samples(trajectory: SE3Trajectory, dt: float) -> np.ndarray:
@@ -728,6 +799,8 @@ def design_team(
     samples = np.arange(reference.shape[0]) * spec.dt
     disturbances = [_model_disturbance(robots, object, m, configurations, times, trajectory,
                                        samples) for m in models]  # fmt: skip
+    lag_holds = _lag_holds(robots, team, spec, followers, models, configurations, times,
+                           trajectory)  # fmt: skip
 
     def attempt(tol):
         # rho_inf: Corollary 2's ultimate bound (c_f + 1)/3 rho_inf per axis, its norm over
@@ -746,7 +819,8 @@ def design_team(
             drive = speed + lag_rate / w[0]
             est = _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models,
                              poses)  # fmt: skip
-            lag, lag_rate = _lag(est, reference, w, followers, spec.dt, disturbances)
+            lag, lag_rate = _lag(est, reference, w, followers, spec.dt, disturbances,
+                                 lag_holds)  # fmt: skip
         return rho_inf_g, est, lag, lag_rate
 
     tol = spec.tolerances
@@ -815,7 +889,7 @@ def design_team(
                                est.alphas))  # fmt: skip
     # on a model set, the oracle also runs the worst plant's (the largest radius at k) at the
     # start and the end, readings at their oldest
-    for t in sorted({t for t, _d, _j, _x in est.plant_loops}):
+    for t in sorted({t for t, _d, _j, _x in est.plant_loops} & {points[0][0], points[-1][0]}):
         on = [(x.radius(k), j, x) for t_, d, j, x in est.plant_loops
               if t_ == t and d == spec.delays[-1]]  # fmt: skip
         r, j, worst = max(on, key=lambda row: row[0])

@@ -463,30 +463,43 @@ convergence_time = 3.0
 
 @pytest.mark.filterwarnings("ignore:follower .* estimation error at its barrier")
 @pytest.mark.parametrize(
-    "name, tolerance", [("two_arms_on_a_table.toml", 0.005), ("mixed_team.toml", 0.01)]
-)
-def test_a_team_file_is_designed_verified_and_its_designed_file_runs(tmp_path, name, tolerance):
+    "name, tolerance, robust",
+    [("two_arms_on_a_table.toml", 0.005, ""), ("mixed_team.toml", 0.01, ""),
+     ("two_arms_on_a_table.toml", 0.012, "model_error = 0.02\nrisk = 0.5\nconfidence = 0.75\n")],
+)  # fmt: skip
+def test_a_team_file_is_designed_verified_and_its_designed_file_runs(
+    tmp_path, name, tolerance, robust
+):
     """``scenario = "team-file"``: the example teams (two fixed xArm 7; an xArm 7 and a panda on
     its base) designed from their team files, the task loop's slowest mode the closed-loop
     step's (the posture modes of the null space reported beside it), verified on both plants
     with no clipped joint, and team.toml the team file with the designed estimator, which
-    ``simulate --team`` runs."""
+    ``simulate --team`` runs. With 2 % model error the two xArm 7 are certified at 12 mm (a lag
+    computed on the start's loop alone refused anything under 155 mm: their hands turn from
+    nearly free about their approach axes to held along the path) and a Monte-Carlo on
+    held-out plants stays within the bounds; their hold's fast modes are fitted before the
+    engines' rounding (MuJoCo's, fitted over 60 s, came out 0.6/s slow)."""
     from coopctrl.cli import main
     from coopctrl.scenarios.team_file import read_team_file
 
     spec = _spec(tmp_path, f'scenario = "team-file"\nteam_file = "{EXAMPLES / name}"\n'
                            f"dt = 0.001\ntracking_tolerance = {tolerance}\n"
-                           "convergence_time = 3.0\n")  # fmt: skip
+                           "convergence_time = 3.0\n" + robust)  # fmt: skip
     out = tmp_path / "design"
     assert main(["design", "--spec", str(spec), "--out", str(out), "--verify", "--quiet"]) == 0
     cert = json.loads((out / "certificate.json").read_text())
     verified = json.loads((out / "verify.json").read_text())
     assert {p.name for p in out.iterdir()} == {
-        "certificate.json", "team.toml", "certificate.png", "verify.json"
+        "certificate.json", "team.toml", "certificate.png", "verify.json",
+        *(["monte_carlo.json"] if robust else []),
     }  # fmt: skip
+    if robust:
+        mc = json.loads((out / "monte_carlo.json").read_text())
+        assert mc["runs"] == 2 and mc["violations"] == [] and all(r["ok"] for r in mc["rows"])
     assert all(row["agree"] for row in cert["modes"]["oracle"])
     for row in cert["modes"]["oracle"]:  # the posture's s^2 + kd s + kp: s1 s2/(s1 + s2) = kp/kd
-        assert row["self_motion"] is not None and -6.0 < row["self_motion"]["rate"] < -4.0
+        assert row["self_motion"] is not None  # (on the exact model: a plant's inertia moves it)
+        assert row["plant"] != "nominal" or -6.0 < row["self_motion"]["rate"] < -4.0
     for rows in verified.values():
         assert (
             all(r["within"] for r in rows.values()) and rows["saturated_samples"]["measured"] == 0
@@ -564,3 +577,48 @@ def test_a_path_through_a_singular_grasp_is_refused_at_design_time():
     robots[1].singular_rcond = 2.0 * measured[1]
     with pytest.raises(ConfigurationError, match=r"singular grasp: robot 1's J M\^-1 J\^T at t ="):
         design_team(robots, team, q_start, team_file.trajectory, spec)
+
+
+def test_the_frozen_time_response_continues_each_hold_from_the_state_it_inherits():
+    """The lag's response to a model-set plant's disturbance (``design._frozen_time_states``):
+    with one hold it is that loop's ``reference_states`` under the disturbance; with two holds
+    the first loop runs until the midpoint between them, then the second from the state it
+    inherits: ``A_2^m z_s`` plus the second loop's response from rest to the rest of the
+    disturbance (superposition, computed by the loop's own stepping)."""
+    from coopctrl import RigidObject, grasp_jacobian
+    from coopctrl.design import _frozen_time_states
+    from coopctrl.loop import SampledLoop, hold_wrenches
+    from coopctrl.sensing import loop_matrix, stable_filter_bound
+
+    rng = np.random.default_rng(11)
+    box = RigidObject.box(0.8, (0.3, 0.15, 0.1))
+    J_ois = (grasp_jacobian(np.array([-0.15, 0, 0])), grasp_jacobian(np.array([0.15, 0, 0])))
+
+    def loop(scale):
+        Lambdas = []
+        for _ in range(2):
+            A = rng.normal(size=(6, 6))
+            Lambdas.append(scale * (A @ A.T + 5.0 * np.eye(6)))
+        M_o = np.diag([box.mass] * 3 + list(np.diag(box.inertia_body)))
+        a = 0.5 * stable_filter_bound(loop_matrix(Lambdas, J_ois, np.linalg.inv(M_o)))
+        x = SampledLoop(tuple(Lambdas), J_ois, M_o, np.array([0.5, 0.5]), np.full(6, 20.0),
+                        np.full(6, 100.0), 1e-3, (1,), np.full(6, 0.01), np.full(2, a), 1,
+                        hold_wrenches(J_ois, np.array([0.5, 0.5]), 0.8))  # fmt: skip
+        assert x.radius(1.0) < 1.0
+        return x
+
+    first, second, dt, T = loop(1.0), loop(0.1), 1e-3, 600
+    d = rng.normal(size=(T, 18))
+    zero = np.zeros((T, 18))
+    alone = _frozen_time_states([(0.0, first)], 1.0, d, dt)
+    reference = first.reference_states(1.0, zero, d)
+    assert np.abs(alone - reference).max() <= 1e-10 * np.abs(reference).max()
+    both = _frozen_time_states([(0.0, first), (0.4, second)], 1.0, d, dt)
+    n_s = 200  # the samples before the midpoint 0.2 s
+    assert np.array_equal(both[:n_s], alone[:n_s])
+    m = np.arange(1, T - n_s + 1)
+    A_2 = second.matrix(1.0)
+    free = np.array([np.linalg.matrix_power(A_2, int(j)) @ alone[n_s - 1] for j in m])
+    forced = second.reference_states(1.0, zero[n_s:], d[n_s:])
+    assert np.abs(both[n_s:] - free - forced).max() <= 1e-9 * np.abs(forced).max()
+    assert not np.allclose(both[n_s:], alone[n_s:], rtol=1e-3)  # the second hold is another loop

@@ -59,3 +59,21 @@ def test_bad_signals_are_refused():
         fit_modes(t**2, np.random.default_rng(0).normal(size=(t.size, 6)))
     with pytest.raises(ConfigurationError, match="signal must be"):
         fit_modes(t, np.zeros(t.size))
+
+
+def test_the_window_ends_where_the_motion_has_decayed_and_a_growing_one_is_kept_whole():
+    """until_decayed: a -4.6/s mode of 1e-8 decays to 1e-4 of its largest excursion after
+    ln(1e4)/4.6 = 2.0 s, so the window is the least 5 s; a mode of -0.09/s (the youBots' slow
+    one) and a growing one keep the whole 60 s."""
+    from coopctrl.sim.modes import until_decayed
+
+    rng = np.random.default_rng(9)
+    t = np.arange(0.0, 60.0, 0.001)
+    fast = _signal([(-4.6, 3.3)], t, rng) * 1e-8
+    window, y = until_decayed(t, fast)
+    assert window[-1] == pytest.approx(5.0, abs=0.002) and y.shape == (window.size, 6)
+    assert until_decayed(t, fast, least=1.0)[0][-1] == pytest.approx(
+        np.log(1e4) / 4.6, abs=0.4
+    )  # the last excursion above the floor: a cosine's peak near 2.0 s
+    for rate in (-0.09, 0.05):
+        assert until_decayed(t, _signal([(rate, 0.9)], t, rng))[0][-1] > 59.0

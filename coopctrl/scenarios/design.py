@@ -27,7 +27,7 @@ from ..errors import ConfigurationError
 from ..robots import load_robot
 from ..sim.engines import ENGINES
 from ..sim.metrics import estimation_errors
-from ..sim.modes import dominant_modes, fit_modes, object_motion
+from ..sim.modes import dominant_modes, fit_modes, object_motion, until_decayed
 from ..sim.oracle import closed_chain_oracle
 from ..sim.plant import MAX_DT, solve_grasp_ik
 from . import teams
@@ -213,7 +213,8 @@ def _measured(keys: DesignKeys, cfg, engine: str, progress) -> dict:
 def _log_metrics(keys: DesignKeys, log, trajectory) -> dict:
     """The largest errors from the convergence time on and the still hold's slowest mode."""
     m = {}
-    modes = dominant_modes(fit_modes(*object_motion(log, trajectory.end_time + 2.0)))
+    hold = until_decayed(*object_motion(log, trajectory.end_time + 2.0))
+    modes = dominant_modes(fit_modes(*hold))
     m["decay_rate"] = modes[0].rate if modes else float("-inf")
     m["decay_frequency"] = modes[0].frequency if modes else 0.0
     after = log.t >= keys.convergence_time

@@ -19,7 +19,11 @@ import pinocchio as pin
 from ..errors import ConfigurationError
 from ..loop import Mode
 
-__all__ = ["fit_modes", "object_motion", "dominant_modes"]
+__all__ = ["fit_modes", "object_motion", "dominant_modes", "until_decayed", "DECAY_FLOOR"]
+
+#: The fraction of its largest excursion at which a hold's motion counts as decayed
+#: (:func:`until_decayed`): 1e-4 of a 1e-8 m motion is 1e-12 m, near the engines' rounding.
+DECAY_FLOOR = 1e-4
 
 
 def object_motion(log, start: float, end: float | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -32,6 +36,24 @@ def object_motion(log, start: float, end: float | None = None) -> tuple[np.ndarr
     R0 = log.R_o[rows][0]
     rot = np.array([pin.log3(R @ R0.T) for R in log.R_o[rows]])
     return log.t[rows], np.hstack([log.p_o[rows] - log.p_o[rows][0], rot])
+
+
+def until_decayed(
+    t: np.ndarray, signal: np.ndarray, floor: float = DECAY_FLOOR, least: float = 5.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """The window of ``(t, signal)`` (T,), (T, m) up to the last sample whose excursion from
+    the window's last sample (the largest over channels) exceeds ``floor`` of the largest, and
+    at least ``least`` [s]: a mode that has decayed to the engines' rounding leaves samples
+    that carry no dynamics (a -4.57/s mode of two xArm 7, fitted over 60 s of MuJoCo hold,
+    came out -4.04/s; over its first 3 to 27 s, -4.573/s as on the Pinocchio plant). The
+    least window keeps the hold's offset a constant (over 2 s a -5/s hold's offset was fitted
+    as a mode at -1e-5/s). A motion that grows or decays slowly keeps its whole window."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(signal, dtype=float)
+    excursion = np.abs(y - y[-1]).max(axis=1)
+    above = np.flatnonzero(excursion > floor * excursion.max())
+    end = max(int(above[-1]) if above.size else 0, int(np.searchsorted(t, t[0] + least)))
+    return t[: end + 1], y[: end + 1]
 
 
 def fit_modes(
