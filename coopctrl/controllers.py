@@ -20,7 +20,6 @@ One step of robot ``i`` (docs/design.md Sec. 3, in world axes):
 from __future__ import annotations
 
 import math
-import numbers
 import warnings
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -29,6 +28,8 @@ import numpy as np
 import pinocchio as pin
 
 from . import _kernels as kern
+from ._buffers import BufferViews
+from ._clock import ControlClock
 from ._validation import positive, positive_vector
 from .control import (
     DEFAULT_NULL_DAMPING,
@@ -259,26 +260,10 @@ def posture_reference(robot, q_first: np.ndarray, pose_first, pose) -> np.ndarra
     return q_ref
 
 
-@dataclass(frozen=True)
-class _View:
-    """Where a view of one of a controller's buffers lies in it (a copy's bookkeeping)."""
-
-    buffer: str
-    offset: int  # bytes from the buffer's start
-    shape: tuple
-    strides: tuple
-
-
 SENSING_MODES = ("sampled", "instantaneous")
-# the clock buffer's fields (kern.CLOCK_LAYOUT)
-_T_LAST, _OFFSET, _LONGEST, _T0, _PEAK = (
-    kern.CLOCK_LAYOUT[name][0] for name in ("t_last", "offset", "longest", "t0", "peak")
-)
+# the clock buffer's fields (kern.CLOCK_LAYOUT) a controller reads itself
+_T_LAST, _T0, _PEAK = (kern.CLOCK_LAYOUT[name][0] for name in ("t_last", "t0", "peak"))
 _NO_PATH = np.empty(0)  # no minimum-jerk path, no compiled estimate
-#: A period is learned from two consecutive accepted intervals that agree within this
-#: fraction, or from the median of this many intervals when none agree (a missed tick or a
-#: glitch at the start of the clock teaches nothing).
-PERIOD_AGREEMENT, PERIOD_INTERVALS = 0.25, 5
 
 
 def _fill_compiled_estimator(estimator, views: dict) -> bool:
@@ -303,7 +288,7 @@ def _fill_compiled_estimator(estimator, views: dict) -> bool:
     return True
 
 
-class CooperativeController(ABC):
+class CooperativeController(BufferViews, ABC):
     """The part of (13)-(17) that leader and follower share, with the guards that make a
     controller safe in any loop (:mod:`coopctrl.safety`).
 
@@ -336,8 +321,9 @@ class CooperativeController(ABC):
         null_space: the self-motion task; default :class:`DampedNullSpace`.
         sensing: ``"sampled"`` or ``"instantaneous"`` (above).
         period: the nominal control period [s]; ``None`` learns it from the first two
-            consecutive accepted intervals that agree within :data:`PERIOD_AGREEMENT` (or the
-            median of :data:`PERIOD_INTERVALS` that do not), checked as a given one.
+            consecutive accepted intervals that agree within
+            :data:`~coopctrl._clock.PERIOD_AGREEMENT` (or the median of
+            :data:`~coopctrl._clock.PERIOD_INTERVALS` that do not), checked as a given one.
         wrench_filter: sampled sensing: a :class:`~coopctrl.sensing.WrenchFilter` to use as it
             is, or a float ``alpha`` for a :class:`~coopctrl.sensing.WrenchLowPass` checked
             against the loop gain at the first step; ``None`` designs one.
@@ -446,65 +432,27 @@ class CooperativeController(ABC):
         self._filter_proposed: WrenchFilter | None = None
         #: Sampled sensing: the force-loop gain ``g`` the filter was designed for.
         self.loop_gain: float | None = None
-        # the clock in one buffer (kern.CLOCK_LAYOUT, which the compiled step reads and
-        # advances): the last accepted time (the controller's own, NaN before the first), the
-        # offset of resume(), the longest step allowed; the nominal period; a period given here
-        # is checked like a learned one
-        self._clock = np.full(kern.CLOCK_SIZE, np.nan)
-        self._clock[kern.CLOCK_LAYOUT["offset"][0]] = 0.0
-        self._period: float | None = None
-        self._intervals: list[float] = []  # accepted intervals while the period is learned
+        # the clock (coopctrl._clock), its buffer read and advanced by the compiled step; a
+        # period given here is checked like a learned one
+        self._timing = ControlClock(safety, self.faults, self._check_period,
+                                    self._check_first_time, self._monitor.period_known)  # fmt: skip
+        self._clock = self._timing.buffer
         #: the compiled regular step (:meth:`_refresh_compiled_step`), ``None`` when the state
         #: or the configuration is not one it takes; ``_compiled_key`` is what it was built on
         self._compiled_step = self._compiled_key = self._compiled_built = None
         #: Steps taken in one compiled call (:meth:`step` on a regular step of a built-in
         #: configuration); the others went through the Python path.
         self.compiled_steps = 0
-        self._period_given = period is not None
         if period is not None:
-            self._set_period(positive("period", period))
+            self._timing.give(positive("period", period))
 
-    #: The buffers the compiled kernels read and write; many attributes are views of them.
+    #: The buffers the compiled kernels read and write; many attributes are views of them
+    #: (:class:`~coopctrl._buffers.BufferViews`); the compiled step is not copied but built
+    #: again.
     _BUFFERS = ("_step", "_estimate", "_constants", "_clock")
+    _NOT_COPIED = ("_compiled_step", "_compiled_key", "_compiled_built")
 
-    def __getstate__(self) -> dict:
-        """Copied and pickled with its buffers and, for each view of one, where it lies in it
-        (a copy of a view would be an array of its own, which the kernels would not write);
-        the compiled step is not copied but built again (:meth:`__setstate__`)."""
-        state = dict(self.__dict__)
-        owners = {name: state[name] for name in self._BUFFERS if name in state}
-        state["_compiled_step"] = state["_compiled_key"] = state["_compiled_built"] = None
-
-        def where(x):
-            if not isinstance(x, np.ndarray) or x.base is None:
-                return None
-            for name, buffer in owners.items():
-                if x is not buffer and np.shares_memory(x, buffer):
-                    start = buffer.__array_interface__["data"][0]
-                    offset = x.__array_interface__["data"][0] - start
-                    return _View(name, offset, x.shape, x.strides)
-            return None
-
-        for key, value in state.items():
-            if isinstance(value, tuple):
-                marked = tuple(where(x) or x for x in value)
-                state[key] = marked if any(isinstance(x, _View) for x in marked) else value
-            else:
-                state[key] = where(value) or value
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        def view(x):
-            if not isinstance(x, _View):
-                return x
-            buffer = state[x.buffer]
-            return np.lib.stride_tricks.as_strided(
-                buffer.reshape(-1)[x.offset // buffer.itemsize :], x.shape, x.strides
-            )
-
-        for key, value in state.items():
-            state[key] = tuple(view(x) for x in value) if isinstance(value, tuple) else view(value)
-        self.__dict__.update(state)
+    def _restored(self) -> None:
         self._refresh_compiled_step()
 
     @property
@@ -526,118 +474,26 @@ class CooperativeController(ABC):
     def wrench_filter(self, flt: WrenchFilter | None) -> None:
         self._wrench_filter, self._compiled_step = flt, None
 
-    # -- the clock ------------------------------------------------------------------------------
+    # -- the clock (coopctrl._clock) ------------------------------------------------------------
     @property
     def period(self) -> float | None:
         """The nominal control period [s] (given, or learned from the first accepted intervals
         that agree), ``None`` while it is still to learn."""
-        return self._period
+        return self._timing.period
 
     @property
     def _t_last(self) -> float | None:
         """The last accepted step time (the controller's own clock), or ``None``."""
-        t = self._clock[_T_LAST]
-        return None if t != t else float(t)
+        return self._timing.t_last
 
-    @_t_last.setter
-    def _t_last(self, t: float) -> None:
-        self._clock[_T_LAST] = t
-
-    @property
-    def _clock_offset(self) -> float:
-        return float(self._clock[_OFFSET])
-
-    def _set_period(self, period: float | None) -> None:
-        if period is not None:
-            self._validate_period(period)
-            self._monitor.period_known(period)
-        self._period = period
-        self._intervals = []
-        self._clock[_LONGEST] = np.nan if period is None else self.safety.max_step_ratio * period
-
-    def _validate_period(self, period: float) -> None:
-        if period > self.safety.max_period:
-            raise ClockError(
-                f"t: the period {period:.6g} s is longer than max_period ="
-                f" {self.safety.max_period:g} s (SafetyLimits)"
-            )
-        if period < self.safety.min_period:
-            raise ClockError(
-                f"t: two steps {period:.3g} s apart are not a control period (min_period ="
-                f" {self.safety.min_period:g} s, SafetyLimits); the step is refused and the"
-                " period still to learn: step again one period after the last accepted time,"
-                " or give period= at construction"
-            )
-        self._check_period(period)
-
-    def _learned_period(self, dt: float) -> float | None:
-        """The period an accepted interval ``dt`` [s] teaches while the period is unknown: ``dt``
-        when it agrees with the previous accepted interval within :data:`PERIOD_AGREEMENT`, the
-        median of the last :data:`PERIOD_INTERVALS` when it is the last of them, else ``None``
-        (the period still to learn; a first interval that missed a tick teaches nothing)."""
-        intervals = self._intervals
-        if intervals and abs(dt - intervals[-1]) <= PERIOD_AGREEMENT * intervals[-1]:
-            return dt
-        if len(intervals) + 1 >= PERIOD_INTERVALS:
-            return float(np.median([*intervals[1 - PERIOD_INTERVALS :], dt]))
-        return None
-
-    def _check_period(self, period: float) -> None:  # noqa: B027 - optional hook
+    def _check_period(self, period: float) -> None:
         """Refuse a period at which this controller's own discretisation is unstable."""
 
-    def _check_first_time(self, t: float) -> None:  # noqa: B027 - optional hook
+    def _check_first_time(self, t: float) -> None:
         """Refuse a first step time this controller cannot start at (the leader's)."""
 
-    def _check_loop(self, flt: WrenchFilter, period: float) -> None:  # noqa: B027 - hook
+    def _check_loop(self, flt: WrenchFilter, period: float) -> None:
         """Refuse a design whose sampled loop (filter ``flt``, ``period``) is unstable."""
-
-    def _check_time(self, t) -> float:
-        """``t`` as the controller's own time, or :class:`ClockError`; changes nothing but the
-        count of refused times."""
-        if isinstance(t, bool) or not isinstance(t, numbers.Real):
-            self.faults.clock += 1
-            raise ClockError(f"t must be a real number [s], got {t!r}")
-        t = float(t)
-        last = self._t_last
-        if last is None:
-            if not math.isfinite(t):
-                self.faults.clock += 1
-                raise ClockError(f"t must be finite, got {t!r}")
-            if np.spacing(abs(t)) > 0.01 * self.safety.min_period:
-                self.faults.clock += 1
-                raise ClockError(
-                    f"t = {t!r} s is too large for its float to resolve a period of"
-                    f" min_period = {self.safety.min_period:g} s; count time from the task's start"
-                )
-            self._check_first_time(t - self._clock_offset)
-            return t - self._clock_offset
-        dt = t - self._clock_offset - last
-        longest = None if self._period is None else self.safety.max_step_ratio * self._period
-        if not (math.isfinite(t) and dt > 0.0 and (longest is None or dt <= longest)):
-            self.faults.clock += 1
-            now = last + self._clock_offset
-            upper = (
-                f"{now + longest:.9g} ({self.safety.max_step_ratio:g} periods of"
-                f" {self._period:.6g} s)"
-                if longest is not None
-                else f"{now + self.safety.max_period:.9g} (max_period)"
-            )
-            raise ClockError(
-                f"t = {t!r} s is refused: the last step was at {now:.9g} s, allowed is"
-                f" {now:.9g} < t <= {upper}; the controller is unchanged (retry with a good"
-                " time, or call resume(t) after a real jump of the clock)"
-            )
-        if self._period is None:  # an interval while the period is learned
-            try:
-                if dt > self.safety.max_period or dt < self.safety.min_period:
-                    self._validate_period(dt)  # refused by its bounds, naming them
-                learned = self._learned_period(dt)
-                if learned is not None:  # the step that teaches it: checked as a given one
-                    self._validate_period(learned)
-            except ClockError:
-                self.faults.clock += 1
-                raise
-        return t - self._clock_offset
 
     def resume(self, t: float) -> None:
         """Declare that the clock jumped to ``t`` [s]: the next step comes one period after ``t``
@@ -648,13 +504,7 @@ class CooperativeController(ABC):
         Raises:
             ClockError: ``t`` is not a finite real number, or no step has been accepted yet.
         """
-        if self._t_last is None:
-            raise ClockError("resume(t) needs an accepted step first")
-        if isinstance(t, bool) or not isinstance(t, numbers.Real) or not math.isfinite(t):
-            raise ClockError(f"t must be a finite real number [s], got {t!r}")
-        self._clock[_OFFSET] = float(t) - self._t_last
-        if not self._period_given:
-            self._set_period(None)
+        self._timing.resume(t)
         self._compiled_step = None
 
     # -- object state from this robot's own grasp ------------------------------------------
@@ -695,11 +545,11 @@ class CooperativeController(ABC):
             return path, estimate, t, 0.0
         return path, estimate, t - self._clock.item(_T0), t - self._clock.item(_T_LAST)
 
-    def _compiled_reference_done(self, t: float, peak: float) -> None:  # noqa: B027 - hook
+    def _compiled_reference_done(self, t: float, peak: float) -> None:
         """After the compiled step evaluated the reference (an estimator's ``max |xi|`` is
         ``peak``, 0 for a path)."""
 
-    def _commit_reference(self) -> None:  # noqa: B027 - optional hook
+    def _commit_reference(self) -> None:
         """Accept the reference computed by the last :meth:`prepare` (followers advance)."""
 
     # -- the step -----------------------------------------------------------------------------
@@ -715,7 +565,7 @@ class CooperativeController(ABC):
             ClockError, DimensionError, NonFiniteInputError: the call is refused and changes
                 nothing.
         """
-        t_own = self._check_time(t)
+        t_own = self._timing.check(t)
         native = v.__class__ is np.ndarray and v.dtype == np.float64 and v.dtype.isnative
         if native and v.shape == (self._nv,):  # before the terms, which v = 1e160 overflows
             self._check_speed(v)
@@ -856,8 +706,8 @@ class CooperativeController(ABC):
             flt = self.wrench_filter
             if flt is None:  # the first step: design from this robot's own loop
                 flt = self._design_filter(self.filter_margin, self._alpha_asked)
-                if self._period is not None:
-                    self._check_loop(flt, self._period)
+                if self.period is not None:
+                    self._check_loop(flt, self.period)
         F = monitor.validated(wrench)
         tau = np.empty(terms.J.shape[1])
         good = monitor.last_good
@@ -915,15 +765,7 @@ class CooperativeController(ABC):
         """
         if self._tau is None:
             raise ConfigurationError("call prepare(t, q, v) and torque(wrench) before commit()")
-        t_own = self._pending[0]
-        if self._period is None and self._t_last is not None:
-            dt = t_own - self._t_last
-            learned = self._learned_period(dt)
-            if learned is None:
-                self._intervals.append(dt)
-            else:
-                self._set_period(learned)
-        self._t_last = t_own
+        self._timing.accept(self._pending[0])
         self._monitor.commit(self.faults)
         if self._filter_proposed is not None:
             self._filter_proposed.commit()
@@ -943,7 +785,7 @@ class CooperativeController(ABC):
         monitor, flt, ns = self._monitor, self.wrench_filter, self.null_space
         good = monitor.last_good
         reference = self._compiled_reference_tables()
-        if self._period is None or self.faults.safe_mode or reference is None or not monitor.steady:
+        if self.period is None or self.faults.safe_mode or reference is None or not monitor.steady:
             return
         if self.sensing == "sampled":
             if type(flt) is not WrenchLowPass or flt.state is None:
@@ -1174,7 +1016,7 @@ class FollowerController(CooperativeController):
             ConfigurationError: no prepared step, no period, or an estimator without
                 ``rho_inf`` (``performance.final``).
         """
-        period = self._period if period is None else period
+        period = self.period if period is None else period
         if period is None:
             raise ConfigurationError("sampled_loop: the period is not known yet")
         performance = getattr(self.estimator, "performance", None)
