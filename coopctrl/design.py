@@ -888,8 +888,15 @@ def design_team(
         holds.append(HoldPoint(t, poses[m], points[m][1], d, mode, team_loop.radius(k),
                                est.alphas))  # fmt: skip
     # on a model set, the oracle also runs the worst plant's (the largest radius at k) at the
-    # start and the end, readings at their oldest
-    for t in sorted({t for t, _d, _j, _x in est.plant_loops} & {points[0][0], points[-1][0]}):
+    # start, the end and the hold whose loop on a plant has the lowest edge, readings at their
+    # oldest
+    on_plant_edges = [(e, t) for e, t, _d, who in est.edges if who.startswith("team on the plant")]
+    plant_times = {
+        points[0][0],
+        points[-1][0],
+        *(min(on_plant_edges)[1:] if on_plant_edges else ()),
+    }
+    for t in sorted({t for t, _d, _j, _x in est.plant_loops} & plant_times):
         on = [(x.radius(k), j, x) for t_, d, j, x in est.plant_loops
               if t_ == t and d == spec.delays[-1]]  # fmt: skip
         r, j, worst = max(on, key=lambda row: row[0])

@@ -383,12 +383,16 @@ confidence = 0.75
     robust = study.design.certificate["robust"]
     assert robust["model_error"] == 0.05 and len(robust["plants"]) == 2 + keys.model_samples
     assert robust["margin_model_error"] > 0.05
-    # the oracle ran the set's worst plant too, at the start and the end: its step decays,
-    # slower than the loop on that plant says (the posture torque a wrong inertia leaks into
-    # the task space is not in that loop: uncertified)
-    on_plants = [row for row in study.design.certificate["modes"]["oracle"]
-                 if row["plant"] != "nominal"]  # fmt: skip
-    assert [row["t"] for row in on_plants] == [0.0, study.design.certificate["spec"]["path_end"]]
+    # the oracle ran the set's worst plant too, at the start, at the hold whose loop on a plant
+    # binds the edge (7.65 s, the light vertex) and at the end: its step decays, slower than
+    # the loop on that plant says (the posture torque a wrong inertia leaks into the task space
+    # is not in that loop: uncertified)
+    cert = study.design.certificate
+    on_plants = [row for row in cert["modes"]["oracle"] if row["plant"] != "nominal"]
+    binding = min((row["k"][0], row["t"]) for row in cert["edge"]["loops"]
+                  if row["loop"].startswith("team on the plant"))[1]  # fmt: skip
+    assert [row["t"] for row in on_plants] == sorted({0.0, binding, cert["spec"]["path_end"]})
+    assert len(on_plants) == 3
     for row in on_plants:
         assert row["plant"] in robust["plants"]
         step, model = row["closed_loop_step"], row["model"]
