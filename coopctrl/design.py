@@ -122,7 +122,7 @@ UNCERTIFIED = (
     " at speed",
     "on the model set's plants, the posture torque a wrong joint-space inertia leaks into the"
     " task space (the linearised loop on a plant changes its task-space and object inertias and"
-    " weight, not that): the step as run on the 0.05 set's worst plant decayed up to 0.04/s"
+    " weight, not that): the step as run on the 0.05 set's worst plant decayed up to 0.05/s"
     " slower than that loop; the oracle checks the worst plant's step decays, the Monte-Carlo"
     " of --verify the set",
     "the null-space motion along the path (the effort prediction and the joint-limit check"
