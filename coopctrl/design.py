@@ -683,8 +683,8 @@ def _lag(est: _Estimator, reference: np.ndarray, w, followers, dt: float, distur
     time): the disturbance at a configuration meets the task-space inertias of that
     configuration (a fixed arm's hand that turns with the box is nearly free about its
     approach axis at one hold and held at another: driving the start's loop with the path's
-    disturbance over-predicted the box's turn 30 x on two xArm 7, the frozen-time loop came
-    within 5 % of the plant's)."""
+    disturbance predicted a turn of 0.15 rad on two xArm 7 at 2 % model error where the plant
+    turned 1.8 mrad; the frozen-time loop comes within 5 % of the plant's)."""
     start, oldest = est.loops[0][0], max(d for _t, d, _who, _loop in est.loops)
     rho_inf = est.loops[0][3].rho_inf
     weights, n_f = w[list(followers)], len(followers)
