@@ -641,6 +641,11 @@ def _linearisation_points(times: np.ndarray, trajectory: SE3Trajectory) -> list[
     return sorted({int(np.argmin(np.abs(times - t))) for t in wanted})
 
 
+#: The spacing [s] of the holds through which a model-set plant's disturbance along the path
+#: drives the loop (:func:`_lag`).
+_LAG_HOLD_SPACING = 0.15
+
+
 def _lag_holds(robots, team, spec, followers, models, configurations, times, trajectory):
     """Per plant of the model set, ``(t, loop)`` every :data:`_LAG_HOLD_SPACING` along the
     path: the team's loop at the path's configurations there (the controllers' model, on that
@@ -663,11 +668,6 @@ def _lag_holds(robots, team, spec, followers, models, configurations, times, tra
         for j, model in enumerate(models):
             holds[j].append((float(times[m]), _plant_loop(x, model, qs, R_o)))
     return holds
-
-
-#: The spacing [s] of the holds through which a model-set plant's disturbance along the path
-#: drives the loop (:func:`_lag`).
-_LAG_HOLD_SPACING = 0.15
 
 
 def _lag(est: _Estimator, reference: np.ndarray, w, followers, dt: float, disturbances=(),
