@@ -51,7 +51,8 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    weight and the internal-force setpoint, and **the whole object's inertial and bias wrench**
    (while the followers' estimates lag behind an accelerating path the leader pulls what they
    do not: (15)'s share ``c_i`` of it under-predicted fast paths by up to 4.5 %), times
-   ``1 + effort_allowance``.
+   ``1 + effort_allowance``; with a model set, the largest over the controllers' model and
+   each plant of the set (their own inverse dynamics).
 4. **What it does not certify**, said plainly (:data:`UNCERTIFIED`).
 
 Where a specification cannot be met it raises :class:`~coopctrl.errors.ConfigurationError`
@@ -858,12 +859,16 @@ def design_team(
     e_ult, e_after = math.sqrt(3.0) * xi_bar * rho_inf_g, math.sqrt(3.0) * xi_bar * rho_T
     track_ult, track_after = lag / w[0] + a_track * e_ult, lag / w[0] + a_track * e_after
     est_ult, est_after = lag / w[0] + a_est * e_ult, lag / w[0] + a_est * e_after
-    # effort along the path
+    # effort along the path, on the controllers' model and on every plant of the model set
+    # (the largest per joint and instant)
     F_int_obj = team.internal_wrench_object_frame().reshape(n, 6)
-    efforts = path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times,
-                                 configurations, np.ones(n))  # fmt: skip
-    ratios = [np.array([np.abs(e.offset + e.per_wrench @ F_int_obj[i]) / e.limit for e in mine])
+    ratios = None
+    for plant_robots, plant_object in [(robots, object), *((m.robots, m.object) for m in models)]:
+        efforts = path_joint_efforts(plant_robots, plant_object, grasps, q_start, trajectory, c,
+                                     times, configurations, np.ones(n))  # fmt: skip
+        on = [np.array([np.abs(e.offset + e.per_wrench @ F_int_obj[i]) / e.limit for e in mine])
               for i, mine in enumerate(efforts)]  # fmt: skip
+        ratios = on if ratios is None else [np.maximum(a, b) for a, b in zip(ratios, on)]
     peak_joint = [r.max(axis=0) * (1.0 + spec.effort_allowance) for r in ratios]
     peak = float(max(p.max() for p in peak_joint))
     if peak > 1.0:

@@ -401,6 +401,7 @@ confidence = 0.75
     mc = study.verify_monte_carlo(workers=1)
     assert mc["runs"] == 2 and [r["seed"] for r in mc["rows"]] == [10_000, 10_001]
     assert all(r["ok"] for r in mc["rows"]) and mc["violations"] == []
+    assert "peak_effort_ratio" in mc["limits"]  # the largest over the set's plants
     for row in mc["rows"]:
         for key, limit in mc["limits"].items():
             assert 0 < row[key] <= limit

@@ -298,6 +298,7 @@ _MONTE_CARLO_PAIRS = {
     "estimation_error_after_convergence_position": "estimation_error_after_convergence_m",
     "estimation_error_after_convergence_orientation": "estimation_error_after_convergence_rad",
     "max_abs_xi": "max_abs_xi",
+    "peak_effort_ratio": "peak_effort_ratio",
 }
 
 
@@ -369,8 +370,9 @@ class DesignStudy:
         each on a plant and a readings' age drawn from the set (seeds from
         :data:`MONTE_CARLO_SEED`, none of them the design's), for :meth:`verify_duration`.
         A run violates the certificate if it fails, clips a joint, grows in the hold, or
-        measures above the predicted tracking or estimation error after convergence or
-        ``|e/rho|``. Sets and returns :attr:`monte_carlo`."""
+        measures above the predicted tracking or estimation error after convergence,
+        ``|e/rho|`` or peak effort (the largest over the set's plants). Sets and returns
+        :attr:`monte_carlo`."""
         from .sweep import dask_map
 
         keys, duration = self.keys, self.verify_duration()
