@@ -469,12 +469,17 @@ def model_set(robots, object, spec: DesignSpec) -> list[PlantModel]:
     return out
 
 
+def _task_inertias(robots, qs) -> tuple:
+    """Each robot's task-space inertia ``Lambda`` (6, 6) at rest at its configuration in
+    ``qs``, world axes [kg, kg m^2]."""
+    return tuple(r.update(np.asarray(q, dtype=float), np.zeros(r.nv)).Lambda.copy()
+                 for r, q in zip(robots, qs))  # fmt: skip
+
+
 def _plant_loop(loop, model: PlantModel, qs, R_o):
     """``loop`` (the controllers' model at configurations ``qs``, object rotation ``R_o``) on
     the plant ``model``: its task-space inertias, object inertia and hold wrenches."""
-    Lambdas = tuple(r.update(np.asarray(q, dtype=float), np.zeros(r.nv)).Lambda.copy()
-                    for r, q in zip(model.robots, qs))  # fmt: skip
-    return loop.on_plant(Lambdas, model.object.inertia_world(R_o))
+    return loop.on_plant(_task_inertias(model.robots, qs), model.object.inertia_world(R_o))
 
 
 def _model_disturbance(robots, object, model: PlantModel, configurations, times, trajectory,
@@ -601,8 +606,7 @@ def _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models=(
             own.append(follower.sampled_loop(spec.dt, filters[i].alpha))
         # the team's loop with every robot's own task-space inertia there (the designer knows
         # them; a follower assumes the others are like itself unless they were shared)
-        Lambdas = tuple(robots[j].update(np.asarray(q, dtype=float), np.zeros(robots[j].nv))
-                        .Lambda.copy() for j, q in enumerate(qs))  # fmt: skip
+        Lambdas = _task_inertias(robots, qs)
         if 0 not in filters:  # the leader's own filter, designed at its first step too
             leader = _leader(robots[0], team, spec, None)
             leader.prepare(0.0, np.asarray(qs[0], dtype=float), np.zeros(robots[0].nv))
@@ -663,8 +667,8 @@ def _lag_holds(robots, team, spec, followers, models, configurations, times, tra
         rho = np.full(6, spec.rho0)  # rho_inf and the filter are set by the estimator's pass
         follower = _follower(robots[i], team, i, rho, 0.5 * rho, 1.0, np.full(6, 1e-9), c, spec)
         follower.prepare(float(times[m]), qs[i], np.zeros(robots[i].nv))
-        Lambdas = tuple(r.update(q, np.zeros(r.nv)).Lambda.copy() for r, q in zip(robots, qs))
-        x = replace(follower.sampled_loop(spec.dt, 0.5), followers=followers, Lambdas=Lambdas)
+        x = replace(follower.sampled_loop(spec.dt, 0.5), followers=followers,
+                    Lambdas=_task_inertias(robots, qs))  # fmt: skip
         R_o = trajectory.pose(float(times[m])).rotation
         for j, model in enumerate(models):
             holds[j].append((float(times[m]), _plant_loop(x, model, qs, R_o)))
@@ -718,10 +722,11 @@ def _frozen_time_states(holds, k, disturbance: np.ndarray, dt: float) -> np.ndar
     times = np.array([t for t, _loop in holds])
     switch = np.concatenate([[-np.inf], 0.5 * (times[1:] + times[:-1]), [np.inf]])
     samples = np.arange(disturbance.shape[0]) * dt
-    states = np.empty((disturbance.shape[0], holds[0][1].matrix(k).shape[0]))
-    z = np.zeros(states.shape[1])
+    states = z = None
     for m, (_t, loop) in enumerate(holds):
         A, E = loop.matrix(k), loop.disturbance_matrix(k)
+        if states is None:
+            states, z = np.empty((disturbance.shape[0], A.shape[0])), np.zeros(A.shape[0])
         for n in np.flatnonzero((samples >= switch[m]) & (samples < switch[m + 1])):
             z = A @ z + E @ disturbance[n]
             states[n] = z
@@ -895,12 +900,9 @@ def design_team(
     # on a model set, the oracle also runs the worst plant's (the largest radius at k) at the
     # start, the end and the hold whose loop on a plant has the lowest edge, readings at their
     # oldest
-    on_plant_edges = [(e, t) for e, t, _d, who in est.edges if who.startswith("team on the plant")]
-    plant_times = {
-        points[0][0],
-        points[-1][0],
-        *(min(on_plant_edges)[1:] if on_plant_edges else ()),
-    }
+    binding = min(((e, t) for e, t, _d, who in est.edges if who.startswith("team on the plant")),
+                  default=None)  # fmt: skip
+    plant_times = {points[0][0], points[-1][0]} | (set() if binding is None else {binding[1]})
     for t in sorted({t for t, _d, _j, _x in est.plant_loops} & plant_times):
         on = [(x.radius(k), j, x) for t_, d, j, x in est.plant_loops
               if t_ == t and d == spec.delays[-1]]  # fmt: skip

@@ -77,3 +77,7 @@ def test_the_window_ends_where_the_motion_has_decayed_and_a_growing_one_is_kept_
     )  # the last excursion above the floor: a cosine's peak near 2.0 s
     for rate in (-0.09, 0.05):
         assert until_decayed(t, _signal([(rate, 0.9)], t, rng))[0][-1] > 59.0
+    with pytest.raises(ConfigurationError, match="floor must be in"):
+        until_decayed(t, fast, floor=0.0)
+    with pytest.raises(ConfigurationError, match="signal must be"):
+        until_decayed(t, fast[:-1])

@@ -50,6 +50,14 @@ def until_decayed(
     as a mode at -1e-5/s). A motion that grows or decays slowly keeps its whole window."""
     t = np.asarray(t, dtype=float)
     y = np.asarray(signal, dtype=float)
+    if t.ndim != 1 or t.size == 0 or y.ndim != 2 or y.shape[0] != t.size:
+        raise ConfigurationError(
+            f"signal must be (T, m) with T = {t.size} >= 1 rows of t, got {y.shape}"
+        )
+    if not (0.0 < floor < 1.0 and least >= 0.0):
+        raise ConfigurationError(
+            f"floor must be in (0, 1) and least >= 0 [s], got floor={floor!r}, least={least!r}"
+        )
     excursion = np.abs(y - y[-1]).max(axis=1)
     above = np.flatnonzero(excursion > floor * excursion.max())
     end = max(int(above[-1]) if above.size else 0, int(np.searchsorted(t, t[0] + least)))
