@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -68,28 +71,45 @@ def dask_cluster(tmp_path):
 
 def screenshot(page: Path, out: Path, size: str = "900,600"):
     """Render a page in headless Chromium (Debian's, installed by .ci/run) and return the
-    image (H, W, 3) in [0, 1]; skip the test where there is no Chromium. A Chromium that hangs
-    (seen once in a CI run: no screenshot in 120 s; the same test renders in 13 s alone) is
-    killed and started once more with a fresh profile; a second hang fails the test."""
+    image (H, W, 3) in [0, 1]; skip the test where there is no Chromium.
+
+    A page renders in about 1 s here, but Chromium has hung twice in CI runs (no screenshot in
+    120 s, on both attempts of one test; the same test renders in 13 s alone). Each attempt runs
+    the browser in its own process group with its output in a file (not a pipe its helper
+    processes could hold open), and a hang kills the whole group, renderer and GPU helpers
+    too, before the next attempt starts with a fresh profile. Three attempts; the failure
+    quotes the browser's last lines."""
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if browser is None:
         pytest.skip("no chromium on this machine (.ci/run installs Debian's chromium)")
-    for attempt in range(2):
-        with tempfile.TemporaryDirectory() as profile:
+    log_tail = ""
+    for timeout in (60, 90, 120):
+        out.unlink(missing_ok=True)
+        with tempfile.TemporaryDirectory() as profile, open(Path(profile) / "log", "w+") as log:
+            proc = subprocess.Popen(
+                [browser, "--headless", "--no-sandbox", "--disable-gpu",
+                 "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-dev-shm-usage", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run",
+                 f"--user-data-dir={profile}/user", f"--window-size={size}",
+                 "--virtual-time-budget=6000", f"--screenshot={out}", page.as_uri()],
+                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                start_new_session=True,
+            )  # fmt: skip
             try:
-                subprocess.run(
-                    [browser, "--headless", "--no-sandbox", "--disable-gpu",
-                     "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
-                     "--disable-background-networking", "--disable-component-update",
-                     "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
-                     f"--window-size={size}", "--virtual-time-budget=6000",
-                     f"--screenshot={out}", page.as_uri()],
-                    check=True, capture_output=True, timeout=120,
-                )  # fmt: skip
-                break
+                code = proc.wait(timeout=timeout)
             except subprocess.TimeoutExpired:
-                if attempt == 1:
-                    raise
+                code = None
+            finally:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.pid, signal.SIGKILL)  # the helpers it left, if any
+                proc.wait()
+            log.seek(0)
+            log_tail = "".join(log.readlines()[-5:])
+        if code == 0 and out.exists() and out.stat().st_size > 0:
+            break
+    else:
+        pytest.fail(f"headless Chromium gave no screenshot in 3 attempts; it said:\n{log_tail}")
     import matplotlib.image as mpimg
 
     return mpimg.imread(out)[..., :3]
