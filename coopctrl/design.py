@@ -46,13 +46,18 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    reference_response` along the path gives it, ``lag``, and it enters both bounds:
    ``|x_dl - x_df| <= lag/w_l + ...``, ``|x_o - x_dl| <= lag/w_l + ...``; ``rho_inf`` leaves it
    room in the tolerance.
-3. **The predicted peak effort** of every joint along the trajectory: inverse dynamics of each
-   robot along its grasp inverse kinematics with the wrench its hand carries, its share of the
-   weight and the internal-force setpoint, and **the whole object's inertial and bias wrench**
+3. **The predicted peak effort** of every joint along the trajectory, times ``1 +
+   effort_allowance``, the larger at every instant of (a) the inverse dynamics of each robot
+   along its grasp inverse kinematics with the wrench its hand carries, its share of the
+   weight, the internal-force setpoint and **the whole object's inertial and bias wrench**
    (while the followers' estimates lag behind an accelerating path the leader pulls what they
-   do not: (15)'s share ``c_i`` of it under-predicted fast paths by up to 4.5 %), times
-   ``1 + effort_allowance``; with a model set, the largest over the controllers' model and
-   each plant of the set (their own inverse dynamics).
+   do not: (15)'s share ``c_i`` of it under-predicted fast paths by up to 4.5 %), the largest
+   over the controllers' model and each plant of a model set, and (b) given a ``path_run``,
+   **the torques the designed team asks for as it runs along the path** on the controllers'
+   model, plus the largest change a plant of the set makes to the inverse dynamics there. (b)
+   holds what (a) cannot see: the robots' self-motion under the posture task (a youBot's base
+   lags its hand under acceleration and the arm reaches; on a 2.76 s segment the shoulder
+   needed 0.919 of its limit where (a) gave 0.873) and the errors of the loop as run.
 4. **What it does not certify**, said plainly (:data:`UNCERTIFIED`).
 
 Where a specification cannot be met it raises :class:`~coopctrl.errors.ConfigurationError`
@@ -126,11 +131,13 @@ UNCERTIFIED = (
     " weight, not that): the step as run on the 0.05 set's worst plant decayed up to 0.05/s"
     " slower than that loop; the oracle checks the worst plant's step decays, the Monte-Carlo"
     " of --verify the set",
-    "the null-space motion along the path (the effort prediction and the joint-limit check"
-    " follow the grasp inverse kinematics, not the posture task)",
-    "the predicted peak effort is an upper estimate, not a proof: each hand may carry the whole"
-    " object's inertial wrench (a follower whose estimate lags entirely), times 1 +"
-    " effort_allowance; internal-force transients beyond the squeeze are not bounded",
+    "the null-space motion along the path in the joint-limit check (it follows the grasp inverse"
+    " kinematics, not the posture task; the effort prediction runs the team along the path)",
+    "the predicted peak effort is a bound on the controllers' model as run along the path (with"
+    " the same readings and filters), not over the errors a plant of the model set adds beyond"
+    " its inverse dynamics' change: there the Monte-Carlo of --verify counts a run above it as"
+    " a violation; a model of the wrench the certified error bounds ask for over-predicted 5 x"
+    " and was not taken; effort_allowance covers what else differs (friction, sensor noise)",
     "the sampled loop's lag behind the weighted references (sampled_loop_lag) is that of the"
     " loop linearised at the start driven by the path (measured within 20 % in position on the"
     " youBots; its orientation part is under-predicted, up to 4 x, which Theorem 2's margin"
@@ -157,8 +164,8 @@ class DesignSpec:
         delay: the readings' age in samples (>= 1).
         rho0: ``rho(0)`` on every axis [m, rad] (> ``rho_inf``; the start has ``e(0) = 0``).
         filter_margin: the wrench filter at this fraction of its stable edge.
-        effort_allowance: the predicted peak effort is the inverse dynamics' times ``1 +``
-            this, for the transients.
+        effort_allowance: the predicted peak effort (module docstring, item 3) is multiplied
+            by ``1 +`` this, for what the prediction leaves out.
         delay_max: the readings' largest age in samples (>= ``delay``; default ``delay``):
             the loop is certified for every age from ``delay`` to this one, and the
             controllers designed for the largest (their filter's edge).
@@ -417,6 +424,70 @@ def path_joint_efforts(robots, object, grasps, q_start, trajectory, c, times,
                                         robot.effort_limit))  # fmt: skip
         out.append(efforts)
     return out
+
+
+def _path_effort(robots, team, q_start, trajectory, spec, models, times, configurations,
+                 path_run, draft, alphas) -> tuple[list, list]:  # fmt: skip
+    """Each robot's predicted ``|tau_j|/limit_j`` along the path (per robot (T, nv_i) at
+    ``times``) and its peak per joint, times ``1 + effort_allowance`` (module docstring, item 3):
+    at every instant the larger of
+
+    - the inverse dynamics along the grasp IK with the whole object's inertial wrench on the
+      robot's hand (:func:`path_joint_efforts`), the largest over the controllers' model and
+      every plant of the model set, and
+    - with ``path_run``, the torques the designed team asks for as it runs along the path on
+      the controllers' model (the null-space motion and the errors of the loop as run), plus
+      the largest change a plant of the set makes to the inverse dynamics there.
+
+    Raises:
+        ConfigurationError: a joint needs more than its limit, naming it.
+    """
+    n = len(robots)
+    F_int = team.internal_wrench_object_frame().reshape(n, 6)
+    signed = []  # per model (the controllers' first), per robot: the torques (T, nv_i)
+    for plant_robots, plant_object in [(robots, team.object),
+                                       *((m.robots, m.object) for m in models)]:  # fmt: skip
+        efforts = path_joint_efforts(plant_robots, plant_object, team.grasps, q_start,
+                                     trajectory, team.c, times, configurations,
+                                     np.ones(n))  # fmt: skip
+        signed.append([np.array([e.offset + e.per_wrench @ F_int[i] for e in mine])
+                       for i, mine in enumerate(efforts)])  # fmt: skip
+    limits = [np.asarray(r.effort_limit, dtype=float) for r in robots]
+    scale = 1.0 + spec.effort_allowance
+    ratios = [scale * np.max([np.abs(m[i]) for m in signed], axis=0) / limits[i]
+              for i in range(n)]  # fmt: skip
+    peaks = [r.max(axis=0) for r in ratios]
+    _refuse_effort(
+        robots, peaks, scale, "the inverse dynamics with the object's inertial wrench on its hand"
+    )
+    if path_run is None:
+        return ratios, peaks
+    t_run, torques = path_run(robots, team, q_start, trajectory, draft, spec, alphas)
+    cell = np.clip(np.searchsorted(times, t_run, side="right") - 1, 0, len(times) - 1)
+    for i in range(n):
+        change = np.max([np.abs(m[i] - signed[0][i]) for m in signed], axis=0)
+        change_run = np.column_stack([np.interp(t_run, times, change[:, j])
+                                      for j in range(change.shape[1])])  # fmt: skip
+        on_run = scale * (np.abs(torques[i]) + change_run) / limits[i]
+        peaks[i] = np.maximum(peaks[i], on_run.max(axis=0))
+        pooled = np.zeros_like(ratios[i])  # the run's largest within each interval
+        np.maximum.at(pooled, cell, on_run)
+        ratios[i] = np.maximum(ratios[i], pooled)
+    ran = "the designed team's run along the path, plus the model set's change to the torques"
+    _refuse_effort(robots, peaks, scale, ran)
+    return ratios, peaks
+
+
+def _refuse_effort(robots, peaks, scale: float, what: str) -> None:
+    worst = int(np.argmax([p.max() for p in peaks]))
+    if peaks[worst].max() > 1.0:
+        j = int(np.argmax(peaks[worst]))
+        raise ConfigurationError(
+            f"effort: robot {worst}'s joint {robots[worst].joint_name(j)} needs"
+            f" {peaks[worst][j]:.3g} of its limit along the path ({what}, x {scale:g}, squeeze"
+            " included); lower the squeeze, the payload, the path's accelerations or the"
+            " effort_allowance"
+        )
 
 
 def _path_derivatives(model: pin.Model, qs: np.ndarray, times: np.ndarray) -> list[tuple]:
@@ -753,6 +824,7 @@ def design_team(
     trajectory: SE3Trajectory,
     spec: DesignSpec,
     oracle=None,
+    path_run=None,
 ) -> Design:
     """Design a team's estimators for ``spec`` and certify them (module docstring).
 
@@ -770,6 +842,11 @@ def design_team(
             readings' age: :func:`coopctrl.sim.oracle.closed_chain_oracle`, the closed-loop
             step's Jacobian (what ``coopctrl design`` passes); ``None`` leaves it out
             (``modes.oracle`` says "not run").
+        path_run: ``path_run(robots, team, q_start, trajectory, design, spec, alphas)``, the
+            torques the designed team asks for along the path as it runs on the controllers'
+            model, ``(t, per robot (K, nv_i))``: the peak effort covers them
+            (:func:`coopctrl.sim.oracle.closed_chain_path_torques`, what ``coopctrl design``
+            passes); ``None``: the inverse dynamics along the grasp IK alone.
 
     Raises:
         ConfigurationError: naming what cannot be met and the best achievable value.
@@ -864,28 +941,10 @@ def design_team(
     e_ult, e_after = math.sqrt(3.0) * xi_bar * rho_inf_g, math.sqrt(3.0) * xi_bar * rho_T
     track_ult, track_after = lag / w[0] + a_track * e_ult, lag / w[0] + a_track * e_after
     est_ult, est_after = lag / w[0] + a_est * e_ult, lag / w[0] + a_est * e_after
-    # effort along the path, on the controllers' model and on every plant of the model set
-    # (the largest per joint and instant)
-    F_int_obj = team.internal_wrench_object_frame().reshape(n, 6)
-    ratios = None
-    for plant_robots, plant_object in [(robots, object), *((m.robots, m.object) for m in models)]:
-        efforts = path_joint_efforts(plant_robots, plant_object, grasps, q_start, trajectory, c,
-                                     times, configurations, np.ones(n))  # fmt: skip
-        on = [np.array([np.abs(e.offset + e.per_wrench @ F_int_obj[i]) / e.limit for e in mine])
-              for i, mine in enumerate(efforts)]  # fmt: skip
-        ratios = on if ratios is None else [np.maximum(a, b) for a, b in zip(ratios, on)]
-    peak_joint = [r.max(axis=0) * (1.0 + spec.effort_allowance) for r in ratios]
+    draft = Design(team, k, rho0, rho_inf, s, float(flt.alpha), float(flt.gain), {}, (), ())
+    ratios, peak_joint = _path_effort(robots, team, q_start, trajectory, spec, models, times,
+                                      configurations, path_run, draft, est.alphas)  # fmt: skip
     peak = float(max(p.max() for p in peak_joint))
-    if peak > 1.0:
-        i = int(np.argmax([p.max() for p in peak_joint]))
-        j = int(np.argmax(peak_joint[i]))
-        name = robots[i].joint_name(j)
-        raise ConfigurationError(
-            f"effort: robot {i}'s joint {name} needs {peak:.3g} of its limit along the path"
-            f" (inverse dynamics with the whole object's inertial wrench on its hand, x"
-            f" {1 + spec.effort_allowance:g}, squeeze included); lower the squeeze, the payload"
-            " or the path's accelerations"
-        )
     scales = np.linspace(0.05, 1.2, 47) * sigma_edge
     radius = np.array([loop.radius(x * direction) for x in scales])
     radius_curve = (scales * direction[0], radius)

@@ -398,6 +398,32 @@ confidence = 0.75
         step, model = row["closed_loop_step"], row["model"]
         assert step["radius"] < 1.0 and model["rate"] < step["rate"] < model["rate"] + 0.06
     assert study.is_robust()
+    # the predicted peak covers every plant of the set's inverse dynamics along the grasp IK
+    # (not the controllers' model's alone: a plant 5 % heavier needs more)
+    from coopctrl.design import DesignSpec, model_set, path_joint_efforts
+    from coopctrl.scenarios.design import _problem
+
+    robots, team, q_start, trajectory = _problem(keys, cfg)
+    times = np.arange(0.0, trajectory.end_time + 1.0, 0.05)
+    F_int = team.internal_wrench_object_frame().reshape(2, 6)
+    spec = DesignSpec(keys.dt, keys.tracking_tolerance, keys.convergence_time,
+                      model_error=keys.model_error, payload_error=keys.payload_error,
+                      model_samples=keys.model_samples)  # fmt: skip
+    scale = 1.0 + keys.effort_allowance
+    peak = np.array(cert["predicted"]["peak_effort_ratio_per_joint"])
+    heaviest = 0.0
+    for model in model_set(robots, team.object, spec):
+        efforts = path_joint_efforts(model.robots, model.object, team.grasps, q_start, trajectory,
+                                     team.c, times, motion_shares=np.ones(2))  # fmt: skip
+        for i, mine in enumerate(efforts):
+            on = np.max([np.abs(e.offset + e.per_wrench @ F_int[i]) / e.limit for e in mine], 0)
+            assert np.all(scale * on <= peak[i] + 1e-9)
+            heaviest = max(heaviest, float(on.max()))
+    nominal = path_joint_efforts(robots, team.object, team.grasps, q_start, trajectory, team.c,
+                                 times, motion_shares=np.ones(2))  # fmt: skip
+    light = max(np.max(np.abs(e.offset + e.per_wrench @ F_int[i]) / e.limit)
+                for i, mine in enumerate(nominal) for e in mine)  # fmt: skip
+    assert heaviest > light  # the set's heavy plants need more than the controllers' model
     mc = study.verify_monte_carlo(workers=1)
     assert mc["runs"] == 2 and [r["seed"] for r in mc["rows"]] == [10_000, 10_001]
     assert all(r["ok"] for r in mc["rows"]) and mc["violations"] == []
@@ -441,6 +467,46 @@ segment = 1.8
         peak = max(np.max(np.abs(e.offset + e.per_wrench @ F_int[i]) / e.limit)
                    for i, mine in enumerate(efforts) for e in mine)  # fmt: skip
         assert (peak * 1.1 < 1.0) == under, peak
+
+
+def test_the_peak_effort_covers_the_team_as_it_runs_along_the_path(tmp_path):
+    """The youBots in 2.76 s segments with no effort allowance: the inverse dynamics along the
+    grasp IK predicts 0.873 of the shoulder's limit, and both plants ask for 0.919 (the bases lag
+    their hands under acceleration, the arms reach: the posture task's self-motion, which the
+    IK path does not follow). The design runs its team along the path on the controllers' model
+    and its prediction covers what both plants measure; with the default allowance (x 1.1) the
+    path is refused naming the joint and the run."""
+    from coopctrl.design import path_joint_efforts
+    from coopctrl.scenarios.design import _problem
+
+    text = """
+scenario = "youbots-3d"
+dt = 0.001
+tracking_tolerance = 0.02
+convergence_time = 3.0
+segment = 2.76
+verify_hold = 10.0
+"""
+    keys, cfg = read_spec(_spec(tmp_path, text))
+    refused = r"effort: robot 0's joint leader/arm_joint_4 needs 1\.01 of its limit along the path"
+    with pytest.raises(ConfigurationError, match=refused + r" \(the designed team's run"):
+        run_design(keys, cfg)
+    keys, cfg = read_spec(_spec(tmp_path, text + "effort_allowance = 0.0\n"))
+    study = run_design(keys, cfg)
+    predicted = study.design.certificate["predicted"]["peak_effort_ratio"]
+    robots, team, q_start, trajectory = _problem(keys, cfg)
+    times = np.arange(0.0, trajectory.end_time + 1.0, 0.05)
+    F_int = team.internal_wrench_object_frame().reshape(2, 6)
+    efforts = path_joint_efforts(robots, team.object, team.grasps, q_start, trajectory, team.c,
+                                 times, motion_shares=np.ones(2))  # fmt: skip
+    along_ik = max(np.max(np.abs(e.offset + e.per_wrench @ F_int[i]) / e.limit)
+                   for i, mine in enumerate(efforts) for e in mine)  # fmt: skip
+    verified = study.verify()
+    for engine, rows in verified.items():
+        measured = rows["peak_effort_ratio"]["measured"]
+        assert along_ik < measured <= predicted, (engine, along_ik, measured, predicted)
+        assert rows["peak_effort_ratio"]["within"]
+        assert rows["saturated_samples"]["measured"] == 0
 
 
 def test_an_orientation_tolerance_that_binds_is_named_with_its_best_value(tmp_path):

@@ -28,7 +28,7 @@ from ..robots import load_robot
 from ..sim.engines import ENGINES
 from ..sim.metrics import estimation_errors
 from ..sim.modes import dominant_modes, fit_modes, object_motion, until_decayed
-from ..sim.oracle import closed_chain_oracle
+from ..sim.oracle import closed_chain_oracle, closed_chain_path_torques
 from ..sim.plant import MAX_DT, solve_grasp_ik
 from . import teams
 from .team_file import TeamFile, read_team_file, run_team_file
@@ -82,7 +82,8 @@ class DesignKeys:
     rho0: float = option(0.5, "rho(0) on every axis [m, rad]", lambda x: 0 < x <= 10,
                          "in (0, 10]")  # fmt: skip
     effort_allowance: float = option(
-        0.1, "predicted peak effort = inverse dynamics x (1 + this)",
+        0.1, "predicted peak effort (the inverse dynamics along the path, the designed team's"
+        " run along it) x (1 + this)",
         lambda x: 0 <= x < 10, "in [0, 10)",
     )  # fmt: skip
     verify_hold: float = option(
@@ -546,5 +547,13 @@ def run_design(keys: DesignKeys, cfg) -> DesignStudy:
         payload_error=keys.payload_error,
         model_samples=keys.model_samples,
     )
-    design = design_team(robots, team, q_start, trajectory, spec, oracle=closed_chain_oracle)
+    design = design_team(
+        robots,
+        team,
+        q_start,
+        trajectory,
+        spec,
+        oracle=closed_chain_oracle,
+        path_run=closed_chain_path_torques,
+    )
     return DesignStudy(keys, _designed_config(keys, cfg, design), design, {})

@@ -28,7 +28,7 @@ import pinocchio as pin
 from .._validation import nonnegative, positive
 from ..controllers import FollowerController
 from ..design import Design, DesignSpec, HoldPoint, PlantModel, designed_controllers
-from ..errors import ConfigurationError
+from ..errors import ConfigurationError, CoopCtrlError
 from ..loop import Mode, eigenvalue_modes
 from ..sensing import WrenchLowPass
 from ..trajectory import MinimumJerkSE3
@@ -43,6 +43,7 @@ __all__ = [
     "closed_loop_jacobian",
     "closed_chain_modes",
     "closed_chain_oracle",
+    "closed_chain_path_torques",
 ]
 
 #: The closed chain's still hold of :func:`closed_chain_modes` [s].
@@ -384,3 +385,45 @@ def closed_chain_oracle(robots, team, hold: HoldPoint, design: Design,
     ``hold`` (:func:`closed_loop_jacobian`), on its plant."""
     return closed_loop_jacobian(robots, team, hold.q, hold.pose, design, spec, hold.delay,
                                 hold.alphas, hold.plant)  # fmt: skip
+
+
+def closed_chain_path_torques(robots, team, q_start, trajectory, design: Design,
+                              spec: DesignSpec, alphas=None) -> tuple:  # fmt: skip
+    """:func:`~coopctrl.design.design_team`'s ``path_run``: the joint torques the designed team
+    asks for along the path as the code runs it on the controllers' model (the Pinocchio
+    closed chain from ``q_start`` at rest, the readings at their largest age, the designed
+    filters and estimators, the posture task in each robot's null space), to a second past
+    the path's end.
+
+    What the inverse dynamics along the grasp IK cannot see is in it: the robots' self-motion
+    under the posture task (a youBot's base lags its hand under acceleration and the arm
+    reaches: on a 2.76 s segment the shoulder's torque rose to 0.78 of its limit where the IK
+    path's needs 0.60), the followers' estimates lagging and the tracking errors of the loop
+    as run.
+
+    Args:
+        robots: the controllers' models (copied for the plant and the controllers).
+        team: the offline constants. q_start: each robot's configuration at the start.
+        trajectory: the leader's path. design: the designed estimator. spec: its
+            specification. alphas: each robot's wrench filter (N,) as designed, or ``None``.
+
+    Returns:
+        ``(t, torques)``: the control instants (K,) [s] and per robot the torques asked for
+        (K, nv_i) [N, N m], before any clipping.
+
+    Raises:
+        ConfigurationError: the run failed (its grasps broke, or a controller stopped),
+            naming why.
+    """
+    plant, controllers = _designed_team(robots, team, q_start, trajectory.pose(0.0), design,
+                                        spec, alphas, trajectory, design.rho0)  # fmt: skip
+    duration = float(trajectory.end_time) + 1.0
+    try:
+        log = run_closed_chain(plant, controllers, duration,
+                               delays=[spec.delays[-1]] * len(robots))  # fmt: skip
+    except CoopCtrlError as exc:
+        raise ConfigurationError(
+            f"effort: the designed team's run along the path on the controllers' model failed"
+            f" ({type(exc).__name__}: {exc})"
+        ) from None
+    return log.t, [np.asarray(tau) for tau in log.tau]
