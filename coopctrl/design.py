@@ -175,6 +175,11 @@ class DesignSpec:
             each be off by up to this fraction of the controllers' (:func:`model_set`).
         payload_error: the object's mass and inertia likewise.
         model_samples: random plants of the set beside its two vertices.
+        posture_kp, posture_kd: the gains of the robots' posture task in the null space
+            (:class:`~coopctrl.controllers.ObjectFollowingPosture`) [1/s^2], [1/s], as the
+            scenario runs it: the oracle and the run behind the effort prediction use them (a
+            softer posture lets a base lag its hand further: on the youBots' 2.76 s segment
+            ``kp = 9, kd = 6`` asked for 1.06 of a joint's limit where the default asks 0.919).
     """
 
     dt: float
@@ -190,9 +195,18 @@ class DesignSpec:
     model_error: float = 0.0
     payload_error: float = 0.0
     model_samples: int = 8
+    posture_kp: float = 25.0
+    posture_kd: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("dt", "tracking_tolerance", "convergence_time", "rho0"):
+        for name in (
+            "dt",
+            "tracking_tolerance",
+            "convergence_time",
+            "rho0",
+            "posture_kp",
+            "posture_kd",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigurationError(f"{name} must be a finite number > 0, got {value!r}")
@@ -1047,6 +1061,7 @@ def design_team(
     ]
     certificate["spec"]["delay_max"] = spec.delays[-1]
     certificate["spec"]["joint_margin"] = spec.joint_margin
+    certificate["spec"]["posture"] = {"kp": spec.posture_kp, "kd": spec.posture_kd}
     certificate["spec"]["path_end"] = float(trajectory.end_time)
     design.certificate = certificate
     return design
@@ -1179,7 +1194,8 @@ def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:
 def _follower(robot, team, index, rho0, rho_inf, s, k, c, spec, alpha=None):
     perf = ExponentialPerformance(rho0, rho_inf, s)
     estimator = PrescribedPerformanceEstimator(perf, k, c=float(c[index]), n_robots=len(c))
-    return FollowerController(robot, team, index, estimator, ObjectFollowingPosture(),
+    posture = ObjectFollowingPosture(spec.posture_kp, spec.posture_kd)
+    return FollowerController(robot, team, index, estimator, posture,
                               period=spec.dt, delay=spec.delays[-1], wrench_filter=alpha,
                               filter_margin=spec.filter_margin)  # fmt: skip
 
@@ -1204,6 +1220,7 @@ def _leader(robot, team, spec, alpha, path=None) -> LeaderController:
     """The leader on ``path`` (default: held still at the identity; its filter design does not
     depend on it)."""
     path = MinimumJerkSE3([pin.SE3.Identity()] * 2, [1.0]) if path is None else path
-    return LeaderController(robot, team, 0, path, ObjectFollowingPosture(), period=spec.dt,
+    posture = ObjectFollowingPosture(spec.posture_kp, spec.posture_kd)
+    return LeaderController(robot, team, 0, path, posture, period=spec.dt,
                             delay=spec.delays[-1], wrench_filter=alpha,
                             filter_margin=spec.filter_margin)  # fmt: skip

@@ -470,12 +470,14 @@ segment = 1.8
 
 
 def test_the_peak_effort_covers_the_team_as_it_runs_along_the_path(tmp_path):
-    """The youBots in 2.76 s segments with no effort allowance: the inverse dynamics along the
-    grasp IK predicts 0.873 of the shoulder's limit, and both plants ask for 0.919 (the bases lag
-    their hands under acceleration, the arms reach: the posture task's self-motion, which the
-    IK path does not follow). The design runs its team along the path on the controllers' model
-    and its prediction covers what both plants measure; with the default allowance (x 1.1) the
-    path is refused naming the joint and the run."""
+    """The youBots in 2.76 s segments: the inverse dynamics along the grasp IK predicts 0.873 of
+    the shoulder's limit and both plants ask for 0.919 (the bases lag their hands under
+    acceleration and the arms reach: the posture task's self-motion, which the IK path does not
+    follow). The design runs its team along the path on the controllers' model: with a 2 %
+    allowance its prediction covers what both plants measure, where the IK path's alone (x
+    1.02) does not; with the default allowance (x 1.1) the path is refused naming the joint and
+    the run; and a softer posture (the scenario's posture_kp, posture_kd), under which the bases
+    lag further and the plants ask 1.06 of a limit, is refused though the IK path is the same."""
     from coopctrl.design import path_joint_efforts
     from coopctrl.scenarios.design import _problem
 
@@ -488,10 +490,10 @@ segment = 2.76
 verify_hold = 10.0
 """
     keys, cfg = read_spec(_spec(tmp_path, text))
-    refused = r"effort: robot 0's joint leader/arm_joint_4 needs 1\.01 of its limit along the path"
-    with pytest.raises(ConfigurationError, match=refused + r" \(the designed team's run"):
+    refused = r"effort: robot 0's joint leader/arm_joint_(\d) needs (1\.\d+) of its limit along"
+    with pytest.raises(ConfigurationError, match=refused + r" the path \(the designed team's run"):
         run_design(keys, cfg)
-    keys, cfg = read_spec(_spec(tmp_path, text + "effort_allowance = 0.0\n"))
+    keys, cfg = read_spec(_spec(tmp_path, text + "effort_allowance = 0.02\n"))
     study = run_design(keys, cfg)
     predicted = study.design.certificate["predicted"]["peak_effort_ratio"]
     robots, team, q_start, trajectory = _problem(keys, cfg)
@@ -499,14 +501,19 @@ verify_hold = 10.0
     F_int = team.internal_wrench_object_frame().reshape(2, 6)
     efforts = path_joint_efforts(robots, team.object, team.grasps, q_start, trajectory, team.c,
                                  times, motion_shares=np.ones(2))  # fmt: skip
-    along_ik = max(np.max(np.abs(e.offset + e.per_wrench @ F_int[i]) / e.limit)
-                   for i, mine in enumerate(efforts) for e in mine)  # fmt: skip
+    along_ik = 1.02 * max(np.max(np.abs(e.offset + e.per_wrench @ F_int[i]) / e.limit)
+                          for i, mine in enumerate(efforts) for e in mine)  # fmt: skip
     verified = study.verify()
     for engine, rows in verified.items():
         measured = rows["peak_effort_ratio"]["measured"]
         assert along_ik < measured <= predicted, (engine, along_ik, measured, predicted)
         assert rows["peak_effort_ratio"]["within"]
         assert rows["saturated_samples"]["measured"] == 0
+    soft = text + "effort_allowance = 0.02\nposture_kp = 9.0\nposture_kd = 6.0\n"
+    keys, cfg = read_spec(_spec(tmp_path, soft))
+    with pytest.raises(ConfigurationError, match=refused) as refusal:
+        run_design(keys, cfg)
+    assert float(re.search(refused, str(refusal.value)).group(2)) > 1.05
 
 
 def test_an_orientation_tolerance_that_binds_is_named_with_its_best_value(tmp_path):

@@ -546,6 +546,9 @@ def run_design(keys: DesignKeys, cfg) -> DesignStudy:
         model_error=keys.model_error,
         payload_error=keys.payload_error,
         model_samples=keys.model_samples,
+        # the youBots' scenario sets its posture gains; the others run the default
+        posture_kp=getattr(cfg, "posture_kp", DesignSpec.posture_kp),
+        posture_kd=getattr(cfg, "posture_kd", DesignSpec.posture_kd),
     )
     design = design_team(
         robots,
