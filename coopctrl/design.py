@@ -674,7 +674,7 @@ def _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models=(
     U = drive + s * (spec.rho0 - rho_inf_g)  # Theorem 2's bound of the drive of (26)
     # the smallest k (one for every axis) keeping |e/rho| <= XI_TARGET on every axis
     k_xi = np.full(2, U.max() / (2.0 * math.atanh(XI_TARGET)))
-    rho_inf, rho0, c = _per_axis(rho_inf_g), np.full(6, spec.rho0), np.asarray(team.c)
+    rho_inf = _per_axis(rho_inf_g)
     # the sampled loop as each follower builds it (itself estimating: the loop by which it
     # refuses a gain), and the team's, every follower estimating, at every point and age of
     # the readings; the filters are designed at the start, as at the first step (a tiny k at
@@ -684,20 +684,16 @@ def _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models=(
     for m, (t, qs) in enumerate(points):
         own = []
         for i in followers:
-            follower = _follower(robots[i], team, i, rho0, rho_inf, s, np.full(6, 1e-9), c, spec)
-            follower.prepare(0.0, np.asarray(qs[i], dtype=float), np.zeros(robots[i].nv))
+            follower = _prepared_follower(robots, team, spec, i, qs, rho_inf, s)
             if i not in filters:
                 filters[i] = follower.design_wrench_filter()
             own.append(follower.sampled_loop(spec.dt, filters[i].alpha))
-        # the team's loop with every robot's own task-space inertia there (the designer knows
-        # them; a follower assumes the others are like itself unless they were shared)
-        Lambdas = _task_inertias(robots, qs)
         if 0 not in filters:  # the leader's own filter, designed at its first step too
             leader = _leader(robots[0], team, spec, None)
             leader.prepare(0.0, np.asarray(qs[0], dtype=float), np.zeros(robots[0].nv))
             filters[0] = leader.design_wrench_filter()
         alphas = np.array([filters[j].alpha for j in range(len(qs))])
-        team_loop = replace(own[0], followers=followers, Lambdas=Lambdas, alpha=alphas)
+        team_loop = _team_loop(own[0], robots, qs, followers, alphas)
         on_plants = [(j, _plant_loop(team_loop, model, qs, poses[m].rotation))
                      for j, model in enumerate(models)]  # fmt: skip
         for d in spec.delays:
@@ -736,6 +732,23 @@ def _linearisation_points(times: np.ndarray, trajectory: SE3Trajectory) -> list[
 _LAG_HOLD_SPACING = 0.15
 
 
+def _prepared_follower(robots, team, spec, i, qs, rho_inf, s: float = 1.0):
+    """Follower ``i`` as designed (``rho_inf``, ``s``) but with a tiny ``k`` (the gain is what
+    is being designed), prepared at rest at the configurations ``qs``: its
+    :meth:`~coopctrl.controllers.FollowerController.sampled_loop` is the loop there."""
+    follower = _follower(robots[i], team, i, np.full(6, spec.rho0), rho_inf, s,
+                         np.full(6, 1e-9), np.asarray(team.c), spec)  # fmt: skip
+    follower.prepare(0.0, np.asarray(qs[i], dtype=float), np.zeros(robots[i].nv))
+    return follower
+
+
+def _team_loop(own, robots, qs, followers, alphas):
+    """The team's loop from a follower's ``own``: every follower estimating, every robot's own
+    task-space inertia at ``qs`` (the designer knows them; a follower assumes the others are
+    like itself unless they were shared) and each robot's filter ``alphas``."""
+    return replace(own, followers=followers, Lambdas=_task_inertias(robots, qs), alpha=alphas)
+
+
 def _lag_holds(robots, team, spec, followers, models, configurations, times, trajectory):
     """Per plant of the model set, ``(t, loop)`` every :data:`_LAG_HOLD_SPACING` along the
     path: the team's loop at the path's configurations there (the controllers' model, on that
@@ -745,15 +758,13 @@ def _lag_holds(robots, team, spec, followers, models, configurations, times, tra
         return []
     step = max(1, round(_LAG_HOLD_SPACING / float(times[1] - times[0])))
     picked = sorted({*range(0, len(times), step), len(times) - 1})
-    i, c = followers[0], np.asarray(team.c)
     holds = [[] for _ in models]
+    placeholder = np.full(6, 0.5 * spec.rho0)  # rho_inf and the filters: set by _lag
     for m in picked:
         qs = [np.asarray(q[m], dtype=float) for q in configurations]
-        rho = np.full(6, spec.rho0)  # rho_inf and the filter are set by the estimator's pass
-        follower = _follower(robots[i], team, i, rho, 0.5 * rho, 1.0, np.full(6, 1e-9), c, spec)
-        follower.prepare(float(times[m]), qs[i], np.zeros(robots[i].nv))
-        x = replace(follower.sampled_loop(spec.dt, 0.5), followers=followers,
-                    Lambdas=_task_inertias(robots, qs))  # fmt: skip
+        follower = _prepared_follower(robots, team, spec, followers[0], qs, placeholder)
+        x = _team_loop(follower.sampled_loop(spec.dt, 0.5), robots, qs, followers,
+                       np.full(len(robots), 0.5))  # fmt: skip
         R_o = trajectory.pose(float(times[m])).rotation
         for j, model in enumerate(models):
             holds[j].append((float(times[m]), _plant_loop(x, model, qs, R_o)))
