@@ -498,7 +498,7 @@ def _refuse_effort(robots, peaks, scale: float, what: str) -> None:
         j = int(np.argmax(peaks[worst]))
         raise ConfigurationError(
             f"effort: robot {worst}'s joint {robots[worst].joint_name(j)} needs"
-            f" {peaks[worst][j]:.3g} of its limit along the path ({what}, x {scale:g}, squeeze"
+            f" {peaks[worst][j]:.3f} of its limit along the path ({what}, x {scale:g}, squeeze"
             " included); lower the squeeze, the payload, the path's accelerations or the"
             " effort_allowance"
         )

@@ -456,7 +456,7 @@ segment = 1.8
 """
     keys, cfg = read_spec(_spec(tmp_path, text))
     with pytest.raises(ConfigurationError, match=r"effort: robot \d's joint \S+arm_joint_4 needs"
-                       r" 1\.0\d of its limit"):  # fmt: skip
+                       r" 1\.0\d+ of its limit"):  # fmt: skip
         run_design(keys, cfg)
     robots, team, q_start, trajectory = _problem(keys, cfg)
     times = np.arange(0.0, trajectory.end_time + 1.0, 0.05)
@@ -590,6 +590,25 @@ def test_a_team_file_is_designed_verified_and_its_designed_file_runs(
     assert designed.settings(1).keys() >= {k for k in original.settings(1) if "estimator" not in k}
     assert main(["simulate", "--team", str(out / "team.toml"), "--duration", "2", "--out",
                  str(tmp_path / "run"), "--quiet"]) == 0  # fmt: skip
+
+
+def test_a_hold_that_starts_at_rest_is_fitted_without_its_offset(tmp_path):
+    """Two fixed xArm 7 at 10 mm in 2 s end their path within 4e-10 m of rest: the 5 s of hold
+    the fit takes hold their -4.76/s modes at 1e-10 m over a constant, which the fit gave as a
+    mode at -4.4e-6/s (Pinocchio) and -1.7e-6/s (MuJoCo), and the verification failed against
+    the certified -4.74/s. A mode that changes by a thousandth of itself over the window is the
+    offset: both plants measure the certified mode."""
+    team = EXAMPLES / "two_arms_on_a_table.toml"
+    spec = _spec(tmp_path, f'scenario = "team-file"\nteam_file = "{team}"\ndt = 0.001\n'
+                           "tracking_tolerance = 0.01\nconvergence_time = 2.0\n")  # fmt: skip
+    keys, cfg = read_spec(spec)
+    study = run_design(keys, cfg)
+    certified = study.design.certificate["modes"]["slowest"]["rate"]
+    study.verify()
+    assert study.failures() == []
+    for rows in study.verified.values():
+        measured = rows["decay_rate"]["measured"]
+        assert rows["decay_rate"]["within"] and abs(measured - certified) < 0.05, measured
 
 
 def test_the_posture_modes_of_the_null_space_are_the_closed_forms_roots():

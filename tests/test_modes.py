@@ -51,6 +51,25 @@ def test_a_growing_modes_quadratic_harmonics_are_not_modes():
     assert all(abs(m.rate - 2 * r) > 0.01 for m in fitted)
 
 
+def test_a_mode_no_window_can_tell_from_the_offset_is_the_offset():
+    """Two fixed xArm 7 ended their path within 4e-10 m of rest: the 5 s hold's offset came out
+    a mode at -4.4e-6/s and failed the verification against a certified -4.74/s. An offset
+    that drifts at -4e-6/s beside a -4.76/s mode and a -0.05/s one: given the window, the
+    drift (|rate| T = 2e-5) is the offset and the slow mode (0.25) is kept; without it, the
+    drift is the slowest mode."""
+    t = np.arange(0.0, 5.0, 0.001)
+    rng = np.random.default_rng(11)
+    y = np.outer(3.0 * np.exp(-4e-6 * t), rng.normal(size=6))
+    y += np.outer(np.exp(-4.76 * t) * np.cos(2 * np.pi * 3.32 * t), rng.normal(size=6))
+    y += np.outer(0.5 * np.exp(-0.05 * t) * np.cos(2 * np.pi * 0.7 * t), rng.normal(size=6))
+    fitted = fit_modes(t, y)
+    assert dominant_modes(fitted)[0].rate == pytest.approx(-4e-6, rel=0.05)
+    kept = dominant_modes(fitted, window=5.0)
+    assert [round(m.rate, 3) for m in kept] == [-0.05, -4.76]
+    with pytest.raises(ConfigurationError, match="window must be"):
+        dominant_modes(fitted, window=0.0)
+
+
 def test_bad_signals_are_refused():
     t = np.arange(0.0, 1.0, 0.01)
     with pytest.raises(ConfigurationError, match="does not move"):

@@ -214,8 +214,8 @@ def _measured(keys: DesignKeys, cfg, engine: str, progress) -> dict:
 def _log_metrics(keys: DesignKeys, log, trajectory) -> dict:
     """The largest errors from the convergence time on and the still hold's slowest mode."""
     m = {}
-    hold = until_decayed(*object_motion(log, trajectory.end_time + 2.0))
-    modes = dominant_modes(fit_modes(*hold))
+    t, motion = until_decayed(*object_motion(log, trajectory.end_time + 2.0))
+    modes = dominant_modes(fit_modes(t, motion), window=float(t[-1] - t[0]))
     m["decay_rate"] = modes[0].rate if modes else float("-inf")
     m["decay_frequency"] = modes[0].frequency if modes else 0.0
     after = log.t >= keys.convergence_time

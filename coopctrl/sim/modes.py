@@ -19,11 +19,24 @@ import pinocchio as pin
 from ..errors import ConfigurationError
 from ..loop import Mode
 
-__all__ = ["fit_modes", "object_motion", "dominant_modes", "until_decayed", "DECAY_FLOOR"]
+__all__ = [
+    "fit_modes",
+    "object_motion",
+    "dominant_modes",
+    "until_decayed",
+    "DECAY_FLOOR",
+    "OFFSET_CHANGE",
+]
 
 #: The fraction of its largest excursion at which a hold's motion counts as decayed
 #: (:func:`until_decayed`): 1e-4 of a 1e-8 m motion is 1e-12 m, near the engines' rounding.
 DECAY_FLOOR = 1e-4
+#: A non-oscillating fitted mode that changes by less than this fraction of itself over the
+#: fitted window, ``|rate| T``, is the hold's offset (:func:`dominant_modes`): no window can tell
+#: it from a constant. Measured: two fixed xArm 7 ended their path within 4e-10 m of rest, and
+#: their 5 s hold's offset came out a mode at -4.4e-6/s on Pinocchio, -1.7e-6/s on MuJoCo
+#: (``|rate| T`` = 2e-5), which failed the verification against a certified -4.74/s.
+OFFSET_CHANGE = 1e-3
 
 
 def object_motion(log, start: float, end: float | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -116,17 +129,24 @@ def fit_modes(
     return sorted(found, key=lambda m: -m.amplitude)
 
 
-def dominant_modes(modes: list[Mode], share: float = 0.05) -> list[Mode]:
-    """The modes with at least ``share`` of the largest amplitude, slowest first, one of each
-    conjugate pair, without the offset (the constant of the hold: rate and frequency 0) and
-    without the quadratic harmonics of an oscillating mode (rate ``2 r`` at 0 or ``2 f`` Hz for
-    a mode of rate ``r`` and frequency ``f > 0``: the loop's nonlinear terms on a growing mode,
-    not a mode)."""
+def dominant_modes(
+    modes: list[Mode], share: float = 0.05, window: float | None = None
+) -> list[Mode]:
+    """The modes with at least ``share`` of the largest mode's amplitude, slowest first, one of
+    each conjugate pair, without the offset (the constant of the hold: frequency 0 and a rate below
+    1e-6/s, or, given the fitted ``window`` [s], one that changes by less than
+    :data:`OFFSET_CHANGE` of itself over it) and without the quadratic harmonics of an
+    oscillating mode (rate ``2 r`` at 0 or ``2 f`` Hz for a mode of rate ``r`` and frequency
+    ``f > 0``: the loop's nonlinear terms on a growing mode, not a mode)."""
+    if window is not None and not (math.isfinite(window) and window > 0.0):
+        raise ConfigurationError(f"window must be a finite length > 0 [s], got {window!r}")
+    still = 1e-6 if window is None else max(1e-6, OFFSET_CHANGE / window)
+    modes = [m for m in modes if not (abs(m.rate) < still and m.frequency < 1e-6)]
     top = max((m.amplitude for m in modes), default=0.0)
     kept, seen = [], set()
     for m in modes:
         key = (round(m.rate, 9), round(m.frequency, 9))
-        if m.amplitude < share * top or key in seen or (abs(m.rate) < 1e-6 and m.frequency < 1e-6):
+        if m.amplitude < share * top or key in seen:
             continue
         seen.add(key)
         kept.append(m)
