@@ -397,7 +397,7 @@ def closed_chain_path_torques(robots, team, q_start, trajectory, design: Design,
 
     What the inverse dynamics along the grasp IK cannot see is in it: the robots' self-motion
     under the posture task (a youBot's base lags its hand under acceleration and the arm
-    reaches: on a 2.76 s segment the shoulder's torque rose to 0.78 of its limit where the IK
+    reaches: on a 3 s segment the follower's shoulder asked 0.78 of its limit where the IK
     path's needs 0.60), the followers' estimates lagging and the tracking errors of the loop
     as run.
 
