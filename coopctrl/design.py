@@ -18,8 +18,9 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    (``oracle=``, :func:`coopctrl.sim.oracle.closed_chain_oracle`): the Jacobian of one step
    of the Pinocchio closed chain with the designed controllers, by central differences on the
    grasp constraints, at each of those holds and ages; the design is refused when the step
-   grows (spectral radius of one or more) or its slowest mode is more than
-   :data:`ORACLE_TOLERANCE` from the model's.
+   grows (spectral radius of one or more), when the model's slowest mode is not one of the
+   step's (within :data:`ORACLE_TOLERANCE`), or when the step has a task-loop mode slower
+   than it.
    A path whose grasp inverse kinematics comes within ``joint_margin`` of a joint's limit is
    refused (:func:`check_joint_limits`). With ``model_error`` or ``payload_error`` the team's
    loop on each plant of the set (:func:`model_set`, :meth:`~coopctrl.loop.SampledLoop.
@@ -1141,6 +1142,13 @@ class HoldPoint:
     plant: PlantModel | None = None
 
 
+def _same_mode(step: Mode, model: Mode) -> bool:
+    """Whether a mode of the closed-loop step is the model's: the rate within
+    :data:`ORACLE_TOLERANCE`, the frequency within 5 % and 0.02 Hz."""
+    close = abs(step.frequency - model.frequency) <= 0.05 * model.frequency + 0.02
+    return abs(step.rate - model.rate) <= ORACLE_TOLERANCE and close
+
+
 def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:
     """Each hold's closed-loop step as the oracle gives it (``oracle(robots, team, hold,
     design, spec)``: a :class:`~coopctrl.sim.oracle.StepJacobian`, its spectral ``radius`` and
@@ -1152,8 +1160,10 @@ def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:
     ``s^2 + kd s + kp = 0`` per self-motion direction for the posture's gains (a double root at
     ``-5``/s for :class:`~coopctrl.controllers.ObjectFollowingPosture`'s; the closed chain
     splits it, -4.67 and -5.38/s measured on two fixed xArm 7), are the step's own: compared
-    with nothing, certified by the step's radius, reported (``self_motion``). The task loop's
-    slowest mode is compared with the model's.
+    with nothing, certified by the step's radius, reported (``self_motion``). The model's
+    slowest mode must be one of the step's (a task-loop mode that drags the bases along can
+    lie in the self-motion: found there, it is the one compared) and no task-loop mode of the
+    step slower than it.
 
     On a model set's plant the linearised loop leaves out the posture torque a wrong inertia
     leaks into the task space (:data:`UNCERTIFIED`): there the step must decay, and the two
@@ -1161,9 +1171,10 @@ def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:
 
     Raises:
         ConfigurationError: the step as run grows (a radius of one or more), or, on the
-            controllers' own model, its slowest mode is more than :data:`ORACLE_TOLERANCE`
-            from the model's, naming both (the model does not describe the loop that runs:
-            nothing is certified).
+            controllers' own model, the model's slowest mode is not one of the step's or a
+            task-loop mode of the step is slower than it by more than
+            :data:`ORACLE_TOLERANCE`, naming both (the model does not describe the loop that
+            runs: nothing is certified).
     """
     checked = []
     for hold in holds:
@@ -1173,7 +1184,13 @@ def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:
             raise ConfigurationError(
                 f"the oracle saw no mode of the task loop at t = {hold.t:.2f} s"
             )
-        plant, model = task[0], hold.model
+        model = hold.model
+        # the model's slowest mode as the step has it: among the task loop's modes, or among
+        # the self-motion's when the mode drags the bases along (-4.263/s in both on the
+        # heterogeneous pair at 0.5 ms, its eigenvector 0.991 in the self-motion)
+        same = [m for m in (*task, *posture) if _same_mode(m, model)]
+        plant = min(same, key=lambda m: abs(m.rate - model.rate)) if same else task[0]
+        posture = [m for m in posture if m is not plant]
         label = "nominal" if hold.plant is None else hold.plant.label
         row = {"t": hold.t, "delay": hold.delay, "plant": label,
                "model": {"rate": model.rate, "frequency": model.frequency,
@@ -1182,7 +1199,8 @@ def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:
                                     "radius": measured.radius},
                "self_motion": None if not posture else {
                    "rate": posture[0].rate, "frequency": posture[0].frequency},
-               "agree": abs(plant.rate - model.rate) <= ORACLE_TOLERANCE}  # fmt: skip
+               # the model's slowest is the step's, and no task mode of the step is slower
+               "agree": bool(same) and task[0].rate <= model.rate + ORACLE_TOLERANCE}  # fmt: skip
         where = (f"at t = {hold.t:.2f} s (readings {hold.delay} sample"
                  f"{'s' * (hold.delay > 1)} old, the {label} plant)")  # fmt: skip
         if not measured.radius < 1.0:
@@ -1192,10 +1210,11 @@ def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:
                 f" {plant.rate:+.3f}/s at {plant.frequency:.2f} Hz; nothing is certified"
             )
         if not row["agree"] and hold.plant is None:
+            slowest = task[0] if task[0].rate > model.rate + ORACLE_TOLERANCE else plant
             raise ConfigurationError(
                 f"the linearised loop and the closed-loop step disagree {where}: the model's"
                 f" slowest mode {model.rate:+.3f}/s at {model.frequency:.2f} Hz, the step's"
-                f" {plant.rate:+.3f}/s at {plant.frequency:.2f} Hz (tolerance"
+                f" {slowest.rate:+.3f}/s at {slowest.frequency:.2f} Hz (tolerance"
                 f" {ORACLE_TOLERANCE:g}/s); nothing is certified"
             )
         checked.append(row)
