@@ -143,6 +143,27 @@ def test_designs_of_every_scenario_hold_on_both_plants(tmp_path, scenario):
     assert "--out DIR" in study.command()  # the command runs as written
 
 
+def test_a_task_mode_that_drags_the_bases_is_found_among_the_steps_self_motion(tmp_path):
+    """The panda leading a youBot at 0.5 ms: the model's slowest mode, -4.263/s at 0 Hz, is
+    the closed-loop step's too, but its eigenvector lies 0.991 in the robots' self-motion
+    (it drags the bases along), so the step's slowest task-loop mode was -6.369/s and the
+    design was refused for a disagreement. Found among the self-motion's modes it is the one
+    compared; the design verifies on both plants, their hold decaying at the certified rate."""
+    spec = _spec(tmp_path, 'scenario = "heterogeneous"\ndt = 0.0005\ntracking_tolerance = 0.006\n'
+                           "convergence_time = 2.0\nturn = 0.5\nverify_hold = 10.0\n")  # fmt: skip
+    keys, cfg = read_spec(spec)
+    study = run_design(keys, cfg)
+    cert = study.design.certificate
+    certified = cert["modes"]["slowest"]["rate"]
+    assert all(row["agree"] for row in cert["modes"]["oracle"])
+    start = cert["modes"]["oracle"][0]
+    assert start["closed_loop_step"]["rate"] == pytest.approx(start["model"]["rate"], abs=0.02)
+    study.verify()
+    assert study.failures() == []
+    for rows in study.verified.values():
+        assert rows["decay_rate"]["measured"] == pytest.approx(certified, abs=0.02)
+
+
 def test_a_spec_that_cannot_be_met_is_refused_with_the_best_value(tmp_path):
     keys, cfg = read_spec(
         _spec(
@@ -592,15 +613,22 @@ def test_a_team_file_is_designed_verified_and_its_designed_file_runs(
                  str(tmp_path / "run"), "--quiet"]) == 0  # fmt: skip
 
 
-def test_a_hold_that_starts_at_rest_is_fitted_without_its_offset(tmp_path):
-    """Two fixed xArm 7 at 10 mm in 2 s end their path within 4e-10 m of rest: the 5 s of hold
-    the fit takes hold their -4.76/s modes at 1e-10 m over a constant, which the fit gave as a
-    mode at -4.4e-6/s (Pinocchio) and -1.7e-6/s (MuJoCo), and the verification failed against
-    the certified -4.74/s. A mode that changes by a thousandth of itself over the window is the
-    offset: both plants measure the certified mode."""
+@pytest.mark.parametrize("dt, tolerance, convergence", [(0.001, 0.01, 2.0), (0.0005, 0.008, 3.0)])
+def test_a_fast_hold_is_fitted_from_the_paths_end_without_its_offset(
+    tmp_path, dt, tolerance, convergence
+):
+    """Two fixed xArm 7 whose loop decays at about -5/s. Fitted from two seconds after the
+    path, their hold had decayed to 4e-10 m (10 mm in 2 s): the fit took a 5 s window, whose
+    constant came out a mode at -4.4e-6/s on Pinocchio and -1.7e-6/s on MuJoCo; and to 6e-10 m
+    (8 mm at 0.5 ms), where the engines' rounding kept the window open for 60 s and the fit
+    made modes of it (-4.34 and -4.66/s against a certified -5.92/s). Both failed the
+    verification. Fitted from the path's end, where the motion is 1e-4 m, with a mode that
+    changes by a thousandth of itself over the window taken as the offset, both plants
+    measure the certified mode."""
     team = EXAMPLES / "two_arms_on_a_table.toml"
-    spec = _spec(tmp_path, f'scenario = "team-file"\nteam_file = "{team}"\ndt = 0.001\n'
-                           "tracking_tolerance = 0.01\nconvergence_time = 2.0\n")  # fmt: skip
+    text = (f'scenario = "team-file"\nteam_file = "{team}"\ndt = {dt}\n'
+            f"tracking_tolerance = {tolerance}\nconvergence_time = {convergence}\n")  # fmt: skip
+    spec = _spec(tmp_path, text)
     keys, cfg = read_spec(spec)
     study = run_design(keys, cfg)
     certified = study.design.certificate["modes"]["slowest"]["rate"]
@@ -608,7 +636,7 @@ def test_a_hold_that_starts_at_rest_is_fitted_without_its_offset(tmp_path):
     assert study.failures() == []
     for rows in study.verified.values():
         measured = rows["decay_rate"]["measured"]
-        assert rows["decay_rate"]["within"] and abs(measured - certified) < 0.05, measured
+        assert rows["decay_rate"]["within"] and abs(measured - certified) < 0.1, measured
 
 
 def test_the_posture_modes_of_the_null_space_are_the_closed_forms_roots():

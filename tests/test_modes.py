@@ -52,8 +52,8 @@ def test_a_growing_modes_quadratic_harmonics_are_not_modes():
 
 
 def test_a_mode_no_window_can_tell_from_the_offset_is_the_offset():
-    """Two fixed xArm 7 ended their path within 4e-10 m of rest: the 5 s hold's offset came out
-    a mode at -4.4e-6/s and failed the verification against a certified -4.74/s. An offset
+    """Two fixed xArm 7 fitted from 2 s after their path (4e-10 m left): the 5 s hold's offset
+    came out a mode at -4.4e-6/s and failed the verification against a certified -4.74/s. An offset
     that drifts at -4e-6/s beside a -4.76/s mode and a -0.05/s one: given the window, the
     drift (|rate| T = 2e-5) is the offset and the slow mode (0.25) is kept; without it, the
     drift is the slowest mode."""

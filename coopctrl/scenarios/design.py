@@ -212,9 +212,14 @@ def _measured(keys: DesignKeys, cfg, engine: str, progress) -> dict:
 
 
 def _log_metrics(keys: DesignKeys, log, trajectory) -> dict:
-    """The largest errors from the convergence time on and the still hold's slowest mode."""
+    """The largest errors from the convergence time on and the still hold's slowest mode,
+    fitted from the path's end (the reference still from then on: the loop's free response).
+    Two seconds later a fast loop (two fixed xArm 7 at 0.5 ms, -5.9/s) has decayed to 6e-10 m,
+    where the engines' rounding (1e-13 m) kept the window open for 60 s and the fit made modes
+    of it (-4.34/s and -4.66/s on the two plants, certified -5.92/s); from the path's end the
+    fit sees 1e-4 m and gives -5.98/s on both."""
     m = {}
-    t, motion = until_decayed(*object_motion(log, trajectory.end_time + 2.0))
+    t, motion = until_decayed(*object_motion(log, trajectory.end_time))
     modes = dominant_modes(fit_modes(t, motion), window=float(t[-1] - t[0]))
     m["decay_rate"] = modes[0].rate if modes else float("-inf")
     m["decay_frequency"] = modes[0].frequency if modes else 0.0

@@ -33,9 +33,9 @@ __all__ = [
 DECAY_FLOOR = 1e-4
 #: A non-oscillating fitted mode that changes by less than this fraction of itself over the
 #: fitted window, ``|rate| T``, is the hold's offset (:func:`dominant_modes`): no window can tell
-#: it from a constant. Measured: two fixed xArm 7 ended their path within 4e-10 m of rest, and
-#: their 5 s hold's offset came out a mode at -4.4e-6/s on Pinocchio, -1.7e-6/s on MuJoCo
-#: (``|rate| T`` = 2e-5), which failed the verification against a certified -4.74/s.
+#: it from a constant. Measured: two fixed xArm 7 fitted from 2 s after their path (4e-10 m of
+#: motion left): their 5 s hold's offset came out a mode at -4.4e-6/s on Pinocchio, -1.7e-6/s
+#: on MuJoCo (``|rate| T`` = 2e-5), which failed the verification against a certified -4.74/s.
 OFFSET_CHANGE = 1e-3
 
 
