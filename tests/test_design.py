@@ -29,6 +29,23 @@ def _spec(tmp_path, text: str):
     return path
 
 
+def _ik_effort(keys, cfg, robots=None, object=None, shares=None) -> list[np.ndarray]:
+    """Each robot's ``|tau_j|/limit_j`` per joint, the largest along the path's grasp IK
+    (:func:`~coopctrl.design.path_joint_efforts` every 0.05 s to a second past the path's
+    end, the squeeze included), on ``robots`` and ``object`` (default the scenario's believed
+    ones) with the motion ``shares`` (default (15)'s)."""
+    from coopctrl.design import path_joint_efforts
+    from coopctrl.scenarios.design import _problem
+
+    believed, team, q_start, trajectory = _problem(keys, cfg)
+    times = np.arange(0.0, trajectory.end_time + 1.0, 0.05)
+    F_int = team.internal_wrench_object_frame().reshape(len(believed), 6)
+    efforts = path_joint_efforts(robots or believed, object or team.object, team.grasps, q_start,
+                                 trajectory, team.c, times, motion_shares=shares)  # fmt: skip
+    return [np.max([np.abs(e.offset + e.per_wrench @ F_int[i]) / e.limit for e in mine], axis=0)
+            for i, mine in enumerate(efforts)]  # fmt: skip
+
+
 @pytest.mark.filterwarnings("ignore:follower 1. estimation error at its barrier")
 def test_a_design_the_tests_never_saw_holds_on_both_plants(tmp_path):
     """Another path, period-independent settings and tolerance than the scenario's defaults:
@@ -421,12 +438,10 @@ confidence = 0.75
     assert study.is_robust()
     # the predicted peak covers every plant of the set's inverse dynamics along the grasp IK
     # (not the controllers' model's alone: a plant 5 % heavier needs more)
-    from coopctrl.design import DesignSpec, model_set, path_joint_efforts
+    from coopctrl.design import DesignSpec, model_set
     from coopctrl.scenarios.design import _problem
 
-    robots, team, q_start, trajectory = _problem(keys, cfg)
-    times = np.arange(0.0, trajectory.end_time + 1.0, 0.05)
-    F_int = team.internal_wrench_object_frame().reshape(2, 6)
+    robots, team = _problem(keys, cfg)[:2]
     spec = DesignSpec(keys.dt, keys.tracking_tolerance, keys.convergence_time,
                       model_error=keys.model_error, payload_error=keys.payload_error,
                       model_samples=keys.model_samples)  # fmt: skip
@@ -434,16 +449,10 @@ confidence = 0.75
     peak = np.array(cert["predicted"]["peak_effort_ratio_per_joint"])
     heaviest = 0.0
     for model in model_set(robots, team.object, spec):
-        efforts = path_joint_efforts(model.robots, model.object, team.grasps, q_start, trajectory,
-                                     team.c, times, motion_shares=np.ones(2))  # fmt: skip
-        for i, mine in enumerate(efforts):
-            on = np.max([np.abs(e.offset + e.per_wrench @ F_int[i]) / e.limit for e in mine], 0)
+        for i, on in enumerate(_ik_effort(keys, cfg, model.robots, model.object, np.ones(2))):
             assert np.all(scale * on <= peak[i] + 1e-9)
             heaviest = max(heaviest, float(on.max()))
-    nominal = path_joint_efforts(robots, team.object, team.grasps, q_start, trajectory, team.c,
-                                 times, motion_shares=np.ones(2))  # fmt: skip
-    light = max(np.max(np.abs(e.offset + e.per_wrench @ F_int[i]) / e.limit)
-                for i, mine in enumerate(nominal) for e in mine)  # fmt: skip
+    light = max(r.max() for r in _ik_effort(keys, cfg, shares=np.ones(2)))
     assert heaviest > light  # the set's heavy plants need more than the controllers' model
     mc = study.verify_monte_carlo(workers=1)
     assert mc["runs"] == 2 and [r["seed"] for r in mc["rows"]] == [10_000, 10_001]
@@ -462,8 +471,6 @@ def test_a_path_too_fast_for_the_joints_is_refused(tmp_path):
     inertial wrench, predicts under the limit; a hand carrying the whole of it (the followers'
     estimates lag an accelerating path) predicts over it, and the design is refused naming the
     joint."""
-    from coopctrl.design import path_joint_efforts
-    from coopctrl.scenarios.design import _problem
 
     text = """
 scenario = "youbots-3d"
@@ -479,14 +486,8 @@ segment = 1.8
     with pytest.raises(ConfigurationError, match=r"effort: robot \d's joint \S+arm_joint_4 needs"
                        r" 1\.0\d+ of its limit"):  # fmt: skip
         run_design(keys, cfg)
-    robots, team, q_start, trajectory = _problem(keys, cfg)
-    times = np.arange(0.0, trajectory.end_time + 1.0, 0.05)
-    F_int = team.internal_wrench_object_frame().reshape(2, 6)
     for shares, under in ((None, True), (np.ones(2), False)):
-        efforts = path_joint_efforts(robots, team.object, team.grasps, q_start, trajectory,
-                                     team.c, times, motion_shares=shares)  # fmt: skip
-        peak = max(np.max(np.abs(e.offset + e.per_wrench @ F_int[i]) / e.limit)
-                   for i, mine in enumerate(efforts) for e in mine)  # fmt: skip
+        peak = max(r.max() for r in _ik_effort(keys, cfg, shares=shares))
         assert (peak * 1.1 < 1.0) == under, peak
 
 
@@ -499,8 +500,6 @@ def test_the_peak_effort_covers_the_team_as_it_runs_along_the_path(tmp_path):
     1.02) does not; with the default allowance (x 1.1) the path is refused naming the joint and
     the run; and a softer posture (the scenario's posture_kp, posture_kd), under which the bases
     lag further and the plants ask 1.06 of a limit, is refused though the IK path is the same."""
-    from coopctrl.design import path_joint_efforts
-    from coopctrl.scenarios.design import _problem
 
     text = """
 scenario = "youbots-3d"
@@ -517,13 +516,7 @@ verify_hold = 10.0
     keys, cfg = read_spec(_spec(tmp_path, text + "effort_allowance = 0.02\n"))
     study = run_design(keys, cfg)
     predicted = study.design.certificate["predicted"]["peak_effort_ratio"]
-    robots, team, q_start, trajectory = _problem(keys, cfg)
-    times = np.arange(0.0, trajectory.end_time + 1.0, 0.05)
-    F_int = team.internal_wrench_object_frame().reshape(2, 6)
-    efforts = path_joint_efforts(robots, team.object, team.grasps, q_start, trajectory, team.c,
-                                 times, motion_shares=np.ones(2))  # fmt: skip
-    along_ik = 1.02 * max(np.max(np.abs(e.offset + e.per_wrench @ F_int[i]) / e.limit)
-                          for i, mine in enumerate(efforts) for e in mine)  # fmt: skip
+    along_ik = 1.02 * max(r.max() for r in _ik_effort(keys, cfg, shares=np.ones(2)))
     verified = study.verify()
     for engine, rows in verified.items():
         measured = rows["peak_effort_ratio"]["measured"]
