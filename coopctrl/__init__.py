@@ -9,16 +9,7 @@ from __future__ import annotations
 
 from . import sim
 from .control import ImpedanceLaw, posture_torque, wrench_to_torque
-from .controllers import (
-    CooperativeController,
-    DampedNullSpace,
-    FollowerController,
-    LeaderController,
-    NullSpaceTask,
-    ObjectFollowingPosture,
-    TeamConstants,
-    grasp_frame_inertia,
-)
+from .controllers import CooperativeController, FollowerController, LeaderController
 from .errors import (
     ClockError,
     ClusterError,
@@ -59,6 +50,7 @@ from .friction import (
     pad_normals,
 )
 from .grasp import InternalForceQP, grasp_matrix, internal_force_projector, internal_forces
+from .null_space import DampedNullSpace, NullSpaceTask, ObjectFollowingPosture
 from .object import RigidObject, grasp_drift, grasp_jacobian
 from .robot import MobileManipulator, TaskSpaceTerms
 from .robots import (
@@ -74,6 +66,7 @@ from .safety import Faults, SafetyLimits
 from .sensing import WrenchFilter, WrenchLowPass
 from .sharing import impedance_weight, impedance_weights, load_shares
 from .sim.recording import RecordedPath, RecordedRun, Recorder, load_run, write_recording
+from .team import TeamConstants, grasp_frame_inertia
 from .trajectory import (
     ConstantVelocity,
     MinimumJerkSE3,
@@ -150,7 +143,7 @@ __all__ = [
     "JointEfforts",
     "FrictionSetpoint",
     "friction_setpoint",
-    # controllers
+    # team constants, controllers and null-space tasks
     "TeamConstants",
     "grasp_frame_inertia",
     "CooperativeController",

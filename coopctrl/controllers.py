@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 import warnings
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -30,9 +29,9 @@ import pinocchio as pin
 from . import _kernels as kern
 from ._buffers import BufferViews
 from ._clock import ControlClock
-from ._validation import positive, positive_vector
+from ._compiled_step import CompiledStep
+from ._validation import positive
 from .control import (
-    DEFAULT_NULL_DAMPING,
     ImpedanceLaw,
     _default_null_space_torque,
     wrench_to_torque,
@@ -44,220 +43,22 @@ from .estimation import (
     TrajectoryEstimator,
     check_follower_estimator,
 )
-from .grasp import internal_force_projector
 from .loop import SampledLoop, hold_wrenches
-from .object import RigidObject, check_grasp_transform, grasp_jacobian
-from .robot import MobileManipulator, joint_table
+from .null_space import DampedNullSpace, NullSpaceTask
+from .object import grasp_jacobian
+from .robot import MobileManipulator
 from .safety import Faults, SafetyLimits, WristMonitor
 from .sensing import WrenchFilter, WrenchLowPass, loop_gain, loop_matrix, stable_filter_bound
-from .sharing import impedance_weight, load_shares
+from .sharing import impedance_weight
+from .team import TeamConstants
 from .trajectory import MinimumJerkSE3, SE3Trajectory
 
 __all__ = [
-    "TeamConstants",
-    "grasp_frame_inertia",
-    "NullSpaceTask",
-    "DampedNullSpace",
-    "ObjectFollowingPosture",
-    "base_in_object",
-    "posture_reference",
     "SENSING_MODES",
     "CooperativeController",
     "LeaderController",
     "FollowerController",
 ]
-
-
-#: Two grasps closer than this [m] are one point held twice (refused by :class:`TeamConstants`).
-MIN_GRASP_DISTANCE = 1e-3
-
-
-@dataclass(frozen=True)
-class TeamConstants:
-    """The constants every robot of the team agrees on before the task (Remark 3).
-
-    Attributes:
-        object: the object model (mass, inertia).
-        grasps: per robot, the pose of its grasp frame in the object's (centre-of-mass) frame,
-            ``T_oi`` (``pin.SE3``); leader first.
-        D: damping gains, diagonal of ``D`` (6,) or a scalar [1/s].
-        K: stiffness gains, diagonal of ``K`` (6,) or a scalar [1/s^2].
-        c: load shares (N,), positive, summing to one (16).
-        internal_wrench: internal-force setpoint ``F_hat`` (6N,), each robot's block
-            ``[force; torque]`` in *object* axes [N, N m]; default zero (the paper). Its
-            projection ``(I - G^# G) F_hat`` is constant in the object frame, so each robot
-            computes it once.
-        task_inertias: optional, each robot's nominal task-space inertia ``Lambda_j`` (6, 6) at
-            the start, in its grasp frame's axes (:func:`grasp_frame_inertia`). With them every
-            robot computes the sampled force loop of the whole team exactly and so designs its
-            wrench filter for it; without them each robot assumes the others are like itself.
-    """
-
-    object: RigidObject
-    grasps: tuple
-    D: np.ndarray
-    K: np.ndarray
-    c: np.ndarray
-    internal_wrench: np.ndarray = field(default=None)
-    task_inertias: tuple | None = None
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.object, RigidObject):
-            raise ConfigurationError(f"object must be a RigidObject, got {type(self.object)}")
-        grasps = tuple(check_grasp_transform(f"grasps[{i}]", g) for i, g in enumerate(self.grasps))
-        for i, a in enumerate(grasps):
-            for j, b in enumerate(grasps[:i]):
-                if np.linalg.norm(a.translation - b.translation) < MIN_GRASP_DISTANCE:
-                    raise ConfigurationError(
-                        f"grasps[{i}]: at the point of grasps[{j}] (closer than"
-                        f" {MIN_GRASP_DISTANCE * 1e3:g} mm): two hands cannot hold one point"
-                    )
-        c = load_shares(self.c)
-        if c.size != len(grasps):
-            raise ConfigurationError(
-                f"c must have one entry per grasp ({len(grasps)}), got {c.size}"
-            )
-        n = len(grasps)
-        F_hat = (
-            np.zeros(6 * n)
-            if self.internal_wrench is None
-            else np.asarray(self.internal_wrench, dtype=float)
-        )
-        if F_hat.shape != (6 * n,):
-            raise DimensionError(f"internal_wrench must have shape ({6 * n},), got {F_hat.shape}")
-        if not np.all(np.isfinite(F_hat)):
-            raise NonFiniteInputError("internal_wrench must be finite")
-        object.__setattr__(self, "grasps", grasps)
-        object.__setattr__(self, "c", c)
-        object.__setattr__(self, "D", positive_vector("D", self.D, 6))
-        object.__setattr__(self, "K", positive_vector("K", self.K, 6))
-        object.__setattr__(self, "internal_wrench", F_hat)
-        if self.task_inertias is not None:
-            inertias = tuple(np.array(L, dtype=float) for L in self.task_inertias)
-            if len(inertias) != n or any(L.shape != (6, 6) for L in inertias):
-                raise DimensionError(f"task_inertias must hold {n} arrays of shape (6, 6)")
-            for j, L in enumerate(inertias):
-                if not np.all(np.isfinite(L)) or np.linalg.eigvalsh(0.5 * (L + L.T)).min() <= 0:
-                    raise ConfigurationError(
-                        f"task_inertias[{j}] must be finite, symmetric positive definite"
-                    )
-            object.__setattr__(self, "task_inertias", inertias)
-
-    @property
-    def n_robots(self) -> int:
-        """Team size N."""
-        return len(self.grasps)
-
-    def internal_wrench_object_frame(self) -> np.ndarray:
-        """``(I - G^# G) F_hat`` (6N,) with ``G`` of the offsets in object axes."""
-        from .grasp import grasp_matrix
-
-        G = grasp_matrix([g.translation for g in self.grasps])
-        return internal_force_projector(G) @ self.internal_wrench
-
-
-def grasp_frame_inertia(robot: MobileManipulator, q: np.ndarray) -> np.ndarray:
-    """A robot's task-space inertia ``Lambda`` (6, 6) at ``q`` in its grasp frame's axes: the
-    value to share as :attr:`TeamConstants.task_inertias` before the task."""
-    terms = robot.update(q, np.zeros(robot.nv))
-    X = np.zeros((6, 6))
-    X[:3, :3] = X[3:, 3:] = terms.pose.rotation
-    return X.T @ terms.Lambda @ X
-
-
-class NullSpaceTask(ABC):
-    """What a robot does with its redundancy: the torque ``tau_in`` of (9)."""
-
-    @abstractmethod
-    def torque(
-        self, robot: MobileManipulator, p_o: np.ndarray, R_o: np.ndarray, xd_o: np.ndarray
-    ) -> np.ndarray | None:
-        """``tau_in`` (nv,) at the robot's current terms, or ``None`` for the default of
-        :func:`~coopctrl.control.wrench_to_torque`.
-
-        Args:
-            robot: the robot, updated at the current state.
-            p_o, R_o: the object's CoM position (3,) and rotation (3, 3), as this robot
-                measures them.
-            xd_o: the object's twist ``[v; w]`` (6,), as this robot measures it.
-        """
-
-
-class DampedNullSpace(NullSpaceTask):
-    """Compensate the nonlinear effects in the null space and damp self-motion (the default)."""
-
-    def torque(self, robot, p_o, R_o, xd_o):
-        """``None``: :func:`~coopctrl.control.wrench_to_torque`'s ``h - d M v``."""
-        return None
-
-
-class ObjectFollowingPosture(NullSpaceTask):
-    """Hold a posture whose base follows the robot's own view of the object (docs/design.md 4.4).
-
-    At the first call the posture is the current configuration and the base pose (x, y, yaw)
-    is recorded relative to the object's planar pose (its position and heading). Afterwards
-    ``q_ref`` keeps the arm joints and moves the base with the object, ``v_ref`` is the base
-    velocity that motion implies (the object's planar twist carried to the base), and
-    ``tau_in = h + M (kp (q_ref (-) q) + kd (v_ref - v))`` with the same gains on every joint.
-    A robot without a planar base (:attr:`~coopctrl.robot.MobileManipulator.has_planar_base`:
-    an arm on a fixed base) holds the posture of its first call (``v_ref = 0``).
-    It records its posture at the first call: give each controller its own instance.
-
-    Args:
-        kp: stiffness [1/s^2] (per unit inertia).
-        kd: damping [1/s].
-    """
-
-    def __init__(self, kp: float = 25.0, kd: float = 10.0) -> None:
-        self.kp = positive("kp", kp)
-        self.kd = positive("kd", kd)
-        self._joints = self._error = None
-        self._q_ref: np.ndarray | None = None
-        self._v_ref: np.ndarray | None = None
-        self._base_in_object: np.ndarray | None = None
-
-    def torque(self, robot, p_o, R_o, xd_o):
-        """The posture torque; see the class docstring."""
-        t = robot.terms
-        if self._q_ref is None:  # the base pose (x, y, yaw) in the object's planar frame
-            self._q_ref = np.array(t.q, dtype=float)
-            self._v_ref = np.zeros(robot.nv)
-            # no base to move: the posture stays where it was
-            self._base_in_object = base_in_object(robot, t.q, p_o, R_o)
-            self._joints = joint_table(robot.model)
-            self._error = np.zeros(robot.nv)
-        tau_in = np.empty(robot.nv)
-        kern.object_following_posture(
-            p_o, R_o, xd_o, t.q, t.v, t.h, t.M, self._base_in_object, self._joints, self.kp,
-            self.kd, self._q_ref, self._v_ref, self._error, tau_in,
-        )  # fmt: skip
-        return tau_in
-
-
-def base_in_object(robot, q: np.ndarray, p_o: np.ndarray, R_o: np.ndarray) -> np.ndarray:
-    """A planar base's pose (x, y, yaw) at ``q`` in the object's planar frame (its position
-    ``p_o`` and heading from ``R_o``), what :class:`ObjectFollowingPosture` holds; empty
-    (0,) for a robot without a planar base."""
-    if not robot.has_planar_base:
-        return np.zeros(0)
-    heading = math.atan2(R_o[1, 0], R_o[0, 0])
-    c, s = math.cos(heading), math.sin(heading)
-    dx, dy = q[0] - p_o[0], q[1] - p_o[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, q[2] - heading], dtype=float)
-
-
-def posture_reference(robot, q_first: np.ndarray, pose_first, pose) -> np.ndarray:
-    """:class:`ObjectFollowingPosture`'s ``q_ref`` when the object is at ``pose`` (an SE(3)),
-    having recorded ``q_first`` with the object at ``pose_first``: the arm at ``q_first``, a
-    planar base carried with the object's planar pose (the compiled posture's arithmetic)."""
-    q_first = np.array(q_first, dtype=float)
-    q_ref = q_first.copy()
-    base = base_in_object(robot, q_first, pose_first.translation, pose_first.rotation)
-    if base.size:
-        kern.planar_base_reference(np.array(pose.translation), np.array(pose.rotation),
-                                   np.zeros(6), q_first, base, q_ref,
-                                   np.zeros(robot.nv))  # fmt: skip
-    return q_ref
 
 
 SENSING_MODES = ("sampled", "instantaneous")
@@ -374,7 +175,7 @@ class CooperativeController(BufferViews, ABC):
         self.object = team.object
         self.index = index
         self.law = ImpedanceLaw(team.D, team.K, float(team.c[index]))
-        self.null_space = null_space or DampedNullSpace()
+        self._null_space = null_space or DampedNullSpace()
         self.sensing = sensing
         self.safety = safety
         self.filter_margin = float(filter_margin)
@@ -427,7 +228,7 @@ class CooperativeController(BufferViews, ABC):
             self._v_plausible = np.where(
                 np.isfinite(limit) & (limit > 0.0), safety.max_speed_factor * limit, np.inf
             )
-        self.wrench_filter = wrench_filter if isinstance(wrench_filter, WrenchFilter) else None
+        self._wrench_filter = wrench_filter if isinstance(wrench_filter, WrenchFilter) else None
         self._alpha_asked = None if isinstance(wrench_filter, WrenchFilter) else wrench_filter
         self._filter_proposed: WrenchFilter | None = None
         #: Sampled sensing: the force-loop gain ``g`` the filter was designed for.
@@ -437,9 +238,8 @@ class CooperativeController(BufferViews, ABC):
         self._timing = ControlClock(safety, self.faults, self._check_period,
                                     self._check_first_time, self._monitor.period_known)  # fmt: skip
         self._clock = self._timing.buffer
-        #: the compiled regular step (:meth:`_refresh_compiled_step`), ``None`` when the state
-        #: or the configuration is not one it takes; ``_compiled_key`` is what it was built on
-        self._compiled_step = self._compiled_key = self._compiled_built = None
+        #: the compiled regular step (coopctrl._compiled_step), refreshed at every commit
+        self._compiled = self._compiled_driver()
         #: Steps taken in one compiled call (:meth:`step` on a regular step of a built-in
         #: configuration); the others went through the Python path.
         self.compiled_steps = 0
@@ -450,9 +250,15 @@ class CooperativeController(BufferViews, ABC):
     #: (:class:`~coopctrl._buffers.BufferViews`); the compiled step is not copied but built
     #: again.
     _BUFFERS = ("_step", "_estimate", "_constants", "_clock")
-    _NOT_COPIED = ("_compiled_step", "_compiled_key", "_compiled_built")
+    _NOT_COPIED = ("_compiled",)
+
+    def _compiled_driver(self) -> CompiledStep:
+        buffers = (self._step, self._constants, self._clock)
+        return CompiledStep(self.robot._core, buffers, self._v_plausible, self._tau_in,
+                            self._monitor)  # fmt: skip
 
     def _restored(self) -> None:
+        self._compiled = self._compiled_driver()
         self._refresh_compiled_step()
 
     @property
@@ -462,7 +268,8 @@ class CooperativeController(BufferViews, ABC):
 
     @null_space.setter
     def null_space(self, task: NullSpaceTask) -> None:
-        self._null_space, self._compiled_step = task, None
+        self._null_space = task
+        self._compiled.invalidate()
 
     @property
     def wrench_filter(self) -> WrenchFilter | None:
@@ -472,7 +279,8 @@ class CooperativeController(BufferViews, ABC):
 
     @wrench_filter.setter
     def wrench_filter(self, flt: WrenchFilter | None) -> None:
-        self._wrench_filter, self._compiled_step = flt, None
+        self._wrench_filter = flt
+        self._compiled.invalidate()
 
     # -- the clock (coopctrl._clock) ------------------------------------------------------------
     @property
@@ -505,7 +313,7 @@ class CooperativeController(BufferViews, ABC):
             ClockError: ``t`` is not a finite real number, or no step has been accepted yet.
         """
         self._timing.resume(t)
-        self._compiled_step = None
+        self._compiled.invalidate()
 
     # -- object state from this robot's own grasp ------------------------------------------
     def object_state(self, terms):
@@ -658,7 +466,6 @@ class CooperativeController(BufferViews, ABC):
         if self.wrench_filter is not None and self.wrench_filter.state is not None:
             flt.reset(self.wrench_filter.state)
         self.wrench_filter, self.filter_margin = flt, float(margin)
-        self._compiled_step = None  # rebuilt for the new filter at the next commit
         return flt
 
     def _design_filter(self, margin: float, alpha) -> WrenchLowPass:
@@ -775,42 +582,15 @@ class CooperativeController(BufferViews, ABC):
         self._refresh_compiled_step()
 
     def _refresh_compiled_step(self) -> None:
-        """Build (or keep) the compiled regular step when the controller's state and
-        configuration are ones it takes: the period known, a good reading and no run of bad or
-        unchanged ones, no safe mode, a built-in reference (:meth:`_compiled_reference_tables`), a
-        :class:`DampedNullSpace` or a started :class:`ObjectFollowingPosture`, no filter or a
-        started :class:`~coopctrl.sensing.WrenchLowPass`. Else ``None``: every step takes the
-        Python path."""
-        self._compiled_step = None
-        monitor, flt, ns = self._monitor, self.wrench_filter, self.null_space
-        good = monitor.last_good
-        reference = self._compiled_reference_tables()
-        if self.period is None or self.faults.safe_mode or reference is None or not monitor.steady:
-            return
-        if self.sensing == "sampled":
-            if type(flt) is not WrenchLowPass or flt.state is None:
-                return
-            filter_state, alpha = flt.state, flt.alpha
-        else:
-            filter_state, alpha = self._reading, 0.0
-        if type(ns) is DampedNullSpace:
-            posture = (None, None, None, None, None, 0.0, DEFAULT_NULL_DAMPING)
-        elif type(ns) is ObjectFollowingPosture and ns._q_ref is not None:
-            posture = (ns._joints, ns._base_in_object, ns._q_ref, ns._v_ref, ns._error, ns.kp,
-                       ns.kd)  # fmt: skip
-        else:
-            return
-        key = (filter_state, alpha, good, ns, *posture)
-        if self._compiled_key is not None and all(a is b for a, b in zip(key, self._compiled_key)):
-            self._compiled_step = self._compiled_built
-            return
-        path, estimate = reference
-        self._compiled_built = kern.ControlStep(
-            self.robot._core, self._step, self._constants, path, estimate, self._clock,
-            self._v_plausible, self._tau_in, monitor.previous, good, monitor.effort_limit,
-            filter_state, alpha, *posture,
-        )  # fmt: skip
-        self._compiled_step, self._compiled_key = self._compiled_built, key
+        """Build (or keep) the compiled regular step for the state after a committed step
+        (:class:`~coopctrl._compiled_step.CompiledStep`: when it applies)."""
+        self._compiled.refresh(
+            ready=self.period is not None and not self.faults.safe_mode,
+            reference=self._compiled_reference_tables(),
+            wrench_filter=self.wrench_filter,
+            reading=None if self.sensing == "sampled" else self._reading,
+            null_space=self.null_space,
+        )
 
     def _compiled_step_taken(self, t: float) -> None:
         """After the compiled step took a step at the controller's time ``t``."""
@@ -822,8 +602,7 @@ class CooperativeController(BufferViews, ABC):
         ``after_step`` in one compiled call (``ControlStep.answer``, which reads and writes the
         process protocol's layouts), or ``None``: the process then takes the message through
         :meth:`step` and its own checks."""
-        compiled = self._compiled_step
-        answer = None if compiled is None else compiled.answer(message, after_step)
+        answer = self._compiled.answer(message, after_step)
         if answer is not None:
             self._compiled_step_taken(self._clock.item(_T_LAST))
         return answer
@@ -843,14 +622,13 @@ class CooperativeController(BufferViews, ABC):
             ClockError, DimensionError, NonFiniteInputError: the step is refused and the
                 controller is left as it was before the call.
         """
-        compiled = self._compiled_step
-        if compiled is not None:  # a regular step in one compiled call (else the Python path)
+        if self._compiled.current is not None:  # a regular step in one call (else Python's)
             tau = np.empty(self._nv)
             try:
-                taken = compiled.step(t, q, v, wrench, tau)
+                taken = self._compiled.step(t, q, v, wrench, tau)
             except ValueError as exc:  # the core's check: the model or data changed under it
                 raise ConfigurationError(f"{self.robot.name}: {exc}") from None
-            if taken == 0:
+            if taken:
                 self._compiled_step_taken(self._clock.item(_T_LAST))
                 return tau
         self.prepare(t, q, v)

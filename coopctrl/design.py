@@ -1,7 +1,7 @@
 """Controller design from a specification, with a certificate for the loop that really runs.
 
 :func:`design_team` takes a team (the robots' models, the offline constants
-:class:`~coopctrl.controllers.TeamConstants`: object, grasps, impedance gains, load shares,
+:class:`~coopctrl.team.TeamConstants`: object, grasps, impedance gains, load shares,
 squeeze; where the robots start; the leader's trajectory) and a :class:`DesignSpec` (period,
 readings' age, wanted tracking bound and convergence time) and returns a :class:`Design`: the
 estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of four parts:
@@ -74,13 +74,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pinocchio as pin
 
-from .controllers import (
-    FollowerController,
-    LeaderController,
-    ObjectFollowingPosture,
-    TeamConstants,
-    posture_reference,
-)
+from .controllers import FollowerController, LeaderController
 from .errors import ConfigurationError
 from .estimation import (
     STABLE_GAIN_MARGIN,
@@ -91,10 +85,12 @@ from .estimation import (
 from .friction import JointEfforts
 from .ik import solve_grasp_ik
 from .loop import Mode
+from .null_space import ObjectFollowingPosture, posture_reference
 from .object import RigidObject, grasp_jacobian, perturbed_object
 from .robot import MobileManipulator
 from .robots import perturbed
 from .sharing import impedance_weight
+from .team import TeamConstants
 from .trajectory import MinimumJerkSE3, SE3Trajectory
 
 __all__ = [
@@ -180,7 +176,7 @@ class DesignSpec:
         payload_error: the object's mass and inertia likewise.
         model_samples: random plants of the set beside its two vertices.
         posture_kp, posture_kd: the gains of the robots' posture task in the null space
-            (:class:`~coopctrl.controllers.ObjectFollowingPosture`) [1/s^2], [1/s], as the
+            (:class:`~coopctrl.null_space.ObjectFollowingPosture`) [1/s^2], [1/s], as the
             scenario runs it: the oracle and the run behind the effort prediction use them (a
             softer posture lets a base lag its hand further: on the youBots' 2.76 s segment
             ``kp = 9, kd = 6`` asked for 1.06 of a joint's limit where the default asks 0.919).
@@ -313,7 +309,7 @@ def path_configurations(robots, grasps, q_start, trajectory, times) -> list[np.n
     """Each robot's configuration (T, nq) along its grasp inverse kinematics on the path at
     ``times`` [s], as the controllers' posture task steers it: each solve starts from (and
     stays near, in the grasp's null space) the posture's reference there
-    (:func:`~coopctrl.controllers.posture_reference`: a planar base carried with the box, the
+    (:func:`~coopctrl.null_space.posture_reference`: a planar base carried with the box, the
     arm at ``q_start``), or for a robot without a planar base from the solve before."""
     out = []
     start = trajectory.pose(0.0)
@@ -1161,7 +1157,7 @@ def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:
     The linearised loop is the task loop's (the object, the filters, the estimators, the
     readings in flight); the posture task in each robot's null space is not in it. Its modes,
     ``s^2 + kd s + kp = 0`` per self-motion direction for the posture's gains (a double root at
-    ``-5``/s for :class:`~coopctrl.controllers.ObjectFollowingPosture`'s; the closed chain
+    ``-5``/s for :class:`~coopctrl.null_space.ObjectFollowingPosture`'s; the closed chain
     splits it, -4.67 and -5.38/s measured on two fixed xArm 7), are the step's own: compared
     with nothing, certified by the step's radius, reported (``self_motion``). The model's
     slowest mode must be one of the step's (a task-loop mode that drags the bases along can

@@ -363,7 +363,7 @@ def _follower_at_its_compiled_step():
     F = setup.plant.last_wrenches[1]
     for n in range(3):
         follower.step(n * 1e-3, q1, v1, F)
-    assert follower._compiled_step is not None
+    assert follower._compiled.current is not None
     return follower, q1, v1, F
 
 

@@ -27,16 +27,11 @@ import numpy as np
 import pinocchio as pin
 
 from ..config import read_config_file, tables_toml
-from ..controllers import (
-    FollowerController,
-    LeaderController,
-    ObjectFollowingPosture,
-    TeamConstants,
-    grasp_frame_inertia,
-)
+from ..controllers import FollowerController, LeaderController
 from ..errors import ConfigurationError, CoopCtrlError
 from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
 from ..ik import solve_grasp_ik
+from ..null_space import ObjectFollowingPosture
 from ..object import RigidObject, perturbed_object
 from ..robot import MobileManipulator
 from ..robots import (
@@ -51,6 +46,7 @@ from ..robots import (
 from ..sim.engines import make_plant
 from ..sim.plant import MAX_DT
 from ..sim.runner import run_closed_chain
+from ..team import TeamConstants, grasp_frame_inertia
 from ..trajectory import MinimumJerkSE3
 
 __all__ = [
@@ -267,7 +263,7 @@ class TeamFile:
         no message): the models the robots believe, their start configurations (each holding
         the object at ``start``: :func:`~coopctrl.ik.solve_grasp_ik`, a holonomic base standing
         at its ``base_start``) and the offline constants, each robot's task inertia at its
-        start among them (:func:`~coopctrl.controllers.grasp_frame_inertia`).
+        start among them (:func:`~coopctrl.team.grasp_frame_inertia`).
 
         Returns:
             ``(believed, team, q_start)``.

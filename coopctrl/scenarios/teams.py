@@ -33,21 +33,17 @@ import pinocchio as pin
 
 from .. import _io
 from ..config import check_run_size, option, positive
-from ..controllers import (
-    FollowerController,
-    LeaderController,
-    ObjectFollowingPosture,
-    TeamConstants,
-    grasp_frame_inertia,
-)
+from ..controllers import FollowerController, LeaderController
 from ..errors import ConfigurationError
 from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
+from ..null_space import ObjectFollowingPosture
 from ..object import RigidObject
 from ..robots import ROBOT_NAMES, load_robot
 from ..sim.engines import make_plant
 from ..sim.metrics import run_metrics
 from ..sim.plant import MAX_DT, Plant
 from ..sim.runner import ClosedChainLog, run_closed_chain
+from ..team import TeamConstants, grasp_frame_inertia
 from ..trajectory import MinimumJerkSE3
 from ._report import record_run, write_foxglove_layout
 

@@ -25,12 +25,7 @@ import pinocchio as pin
 
 from .. import _io
 from ..config import check_run_size, option, positive
-from ..controllers import (
-    FollowerController,
-    LeaderController,
-    ObjectFollowingPosture,
-    TeamConstants,
-)
+from ..controllers import FollowerController, LeaderController
 from ..errors import ConfigurationError, CoopCtrlError
 from ..estimation import (
     ExplicitReference,
@@ -39,6 +34,7 @@ from ..estimation import (
     PrescribedPerformanceEstimator,
 )
 from ..friction import pad_normals
+from ..null_space import ObjectFollowingPosture
 from ..object import RigidObject
 from ..robots import load_robot
 from ..safety import SafetyLimits
@@ -47,6 +43,7 @@ from ..sim.engines import make_plant
 from ..sim.metrics import estimation_errors, run_metrics
 from ..sim.plant import MAX_DT, Plant
 from ..sim.runner import ClosedChainLog, run_closed_chain
+from ..team import TeamConstants
 from ..trajectory import MinimumJerkSE3
 from ._report import metrics_table, record_run, write_foxglove_layout
 
