@@ -123,3 +123,24 @@ def test_bench_recording_quick_writes_both_rates_beside_the_simulation(tmp_path)
         _stats(row["cpu_us_per_ms"])
         assert row["wall_over_simulation"] > 0 and row["bytes_per_s"] > 0
     assert "1000Hz" in out and "100Hz" in out
+
+
+@pytest.mark.slow
+def test_bench_core_algebra_quick_times_each_kernel_beside_the_libraries(tmp_path):
+    """The core's own algebra against Eigen's and Pinocchio's: every kernel timed with each
+    implementation, and their results the same to rounding (a comparison of like with like)."""
+    path = tmp_path / "algebra.json"
+    out = _run("bench_core_algebra.py", "--quick", "--json", str(path))
+    r = json.loads(path.read_text())
+    libraries = {
+        "task_space_terms_nv8": {"eigen_ns"},
+        "log3": {"pinocchio_ns", "eigen_angle_axis_ns"},
+        "exp3": {"pinocchio_ns", "eigen_angle_axis_ns"},
+    }
+    for kernel, others in libraries.items():
+        row = r[kernel]
+        assert set(row) == {"core_ns", "difference", *others}, kernel
+        assert all(row[k] > 0 for k in ("core_ns", *others)), kernel
+        assert row["difference"] < 1e-12, kernel
+        assert kernel in out
+    assert r["cpu"] and r["cores"] and r["quick"]

@@ -637,8 +637,8 @@ def test_the_posture_modes_of_the_null_space_are_the_closed_forms_roots():
     self-motion are the posture task's: each pair of roots of ``s^2 + a kd s + a kp = 0`` (the
     closed chain scales the gains by ``a``, near 1) has ``s1 s2 / (s1 + s2) = -kp/kd`` whatever
     ``a``, and the task loop's slowest mode is the linearised loop's."""
-    from coopctrl.null_space import ObjectFollowingPosture
     from coopctrl.design import DesignSpec, design_team
+    from coopctrl.null_space import ObjectFollowingPosture
     from coopctrl.scenarios.team_file import read_team_file
     from coopctrl.sim.oracle import closed_chain_oracle
 
