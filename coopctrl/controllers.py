@@ -20,7 +20,6 @@ One step of robot ``i`` (docs/design.md Sec. 3, in world axes):
 from __future__ import annotations
 
 import math
-import warnings
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -30,16 +29,15 @@ from . import _kernels as kern
 from ._buffers import BufferViews
 from ._clock import ControlClock
 from ._compiled_step import CompiledStep
+from ._reference import NO_TABLE, EstimatedReference, Reference, TrajectoryReference
 from ._validation import positive
 from .control import (
     ImpedanceLaw,
     _default_null_space_torque,
     wrench_to_torque,
 )
-from .errors import ClockError, ConfigurationError, DimensionError, NonFiniteInputError
+from .errors import ConfigurationError, DimensionError, NonFiniteInputError
 from .estimation import (
-    ExponentialPerformance,
-    PrescribedPerformanceEstimator,
     TrajectoryEstimator,
     check_follower_estimator,
 )
@@ -51,7 +49,7 @@ from .safety import Faults, SafetyLimits, WristMonitor
 from .sensing import WrenchFilter, WrenchLowPass, loop_gain, loop_matrix, stable_filter_bound
 from .sharing import impedance_weight
 from .team import TeamConstants
-from .trajectory import MinimumJerkSE3, SE3Trajectory
+from .trajectory import SE3Trajectory
 
 __all__ = [
     "SENSING_MODES",
@@ -63,30 +61,7 @@ __all__ = [
 
 SENSING_MODES = ("sampled", "instantaneous")
 # the clock buffer's fields (kern.CLOCK_LAYOUT) a controller reads itself
-_T_LAST, _T0, _PEAK = (kern.CLOCK_LAYOUT[name][0] for name in ("t_last", "t0", "peak"))
-_NO_PATH = np.empty(0)  # no minimum-jerk path, no compiled estimate
-
-
-def _fill_compiled_estimator(estimator, views: dict) -> bool:
-    """Write the parameters of a prescribed-performance estimator with an exponential
-    performance function into a follower's estimate buffer (its ``views``); whether it is one
-    (on six axes or scalar), which the compiled step then evaluates."""
-    if not (
-        type(estimator) is PrescribedPerformanceEstimator
-        and type(estimator.performance) is ExponentialPerformance
-    ):
-        return False
-    rho = estimator.performance
-    try:
-        views["rho_span"][:] = np.broadcast_to(rho.rho0 - rho.rho_inf, (6,))
-        views["rho_inf"][:] = np.broadcast_to(rho.rho_inf, (6,))
-        views["k"][:] = np.broadcast_to(estimator.k, (6,))
-    except ValueError:  # not six axes: the Python path raises what it must
-        return False
-    views["rho_decay"][:] = rho.s
-    views["inv_one_minus_w"][:] = 1.0 / (1.0 - estimator.weight)
-    views["xi_max"][:] = estimator.xi_max
-    return True
+_T_LAST, _T0 = (kern.CLOCK_LAYOUT[name][0] for name in ("t_last", "t0"))
 
 
 class CooperativeController(BufferViews, ABC):
@@ -243,13 +218,16 @@ class CooperativeController(BufferViews, ABC):
         #: Steps taken in one compiled call (:meth:`step` on a regular step of a built-in
         #: configuration); the others went through the Python path.
         self.compiled_steps = 0
+        #: what this controller tracks (coopctrl._reference): the leader's trajectory or a
+        #: follower's estimate
+        self._reference = self._start_reference()
         if period is not None:
             self._timing.give(positive("period", period))
 
     #: The buffers the compiled kernels read and write; many attributes are views of them
     #: (:class:`~coopctrl._buffers.BufferViews`); the compiled step is not copied but built
     #: again.
-    _BUFFERS = ("_step", "_estimate", "_constants", "_clock")
+    _BUFFERS = ("_step", "_constants", "_clock")
     _NOT_COPIED = ("_compiled",)
 
     def _compiled_driver(self) -> CompiledStep:
@@ -298,7 +276,8 @@ class CooperativeController(BufferViews, ABC):
         """Refuse a period at which this controller's own discretisation is unstable."""
 
     def _check_first_time(self, t: float) -> None:
-        """Refuse a first step time this controller cannot start at (the leader's)."""
+        """Refuse a first step time this controller's reference cannot start at."""
+        self._reference.check_first_time(t, self.faults)
 
     def _check_loop(self, flt: WrenchFilter, period: float) -> None:
         """Refuse a design whose sampled loop (filter ``flt``, ``period``) is unstable."""
@@ -332,33 +311,22 @@ class CooperativeController(BufferViews, ABC):
         return p_o, R_o, xd_o, l
 
     @abstractmethod
-    def _reference(self, t: float, p_o, R_o, xd_o):
-        """``(p_d, R_d, xd_d, xdd_d)`` this controller tracks at its time ``t``."""
-
-    def _compiled_reference_tables(self):
-        """``(path, estimate)``: the built-in reference the compiled kernels evaluate (a
-        minimum-jerk path's table, or a follower's estimate buffer; the other empty), or
-        ``None`` (a user's trajectory or estimator): :meth:`_reference` computes it in Python."""
-        return None
+    def _start_reference(self) -> Reference:
+        """What this controller tracks (:mod:`coopctrl._reference`), built at the end of its
+        construction."""
 
     def _compiled_reference(self, t: float):
         """``(path, estimate, t, dt)`` for :func:`~coopctrl._kernels.cooperative_prepare` at the
         controller's time ``t`` (a path at ``t``; an estimate ``t - t0`` after its start,
-        ``t - t_last`` after the last step), or ``None``."""
-        tables = self._compiled_reference_tables()
+        ``t - t_last`` after the last step), or ``None``: the reference is evaluated in
+        Python."""
+        tables = self._reference.tables()
         if tables is None:
             return None
         path, estimate = tables
         if estimate.size == 0:
             return path, estimate, t, 0.0
         return path, estimate, t - self._clock.item(_T0), t - self._clock.item(_T_LAST)
-
-    def _compiled_reference_done(self, t: float, peak: float) -> None:
-        """After the compiled step evaluated the reference (an estimator's ``max |xi|`` is
-        ``peak``, 0 for a path)."""
-
-    def _commit_reference(self) -> None:
-        """Accept the reference computed by the last :meth:`prepare` (followers advance)."""
 
     # -- the step -----------------------------------------------------------------------------
     def prepare(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
@@ -384,15 +352,16 @@ class CooperativeController(BufferViews, ABC):
         reference = compiled
         if compiled is None:  # the reference from Python: a trajectory's or an estimator's
             p_o, R_o, xd_o, _ = self.object_state(terms)
-            for view, value in zip(self._reference_views, self._reference(t_own, p_o, R_o, xd_o)):
+            desired = self._reference.evaluate(t_own, self._t_last, p_o, R_o, xd_o)
+            for view, value in zip(self._reference_views, desired):
                 view[:] = value
-            reference = (_NO_PATH, _NO_PATH, t_own, 0.0)  # the one now in the step buffer
+            reference = (NO_TABLE, NO_TABLE, t_own, 0.0)  # the one now in the step buffer
         peak = kern.cooperative_prepare(
             self._step, self._constants, *reference, terms.rotation, terms.translation,
             terms.twist, terms.Lambda, terms.mu, terms.p,
         )  # fmt: skip
         if compiled is not None:
-            self._compiled_reference_done(t_own, peak)
+            self._reference.computed(t_own, peak)
         tau_in = self.null_space.torque(self.robot, self._p_o, self._R_o, self._xd_o)
         if tau_in is None:
             tau_in = _default_null_space_torque(terms, self._tau_in)
@@ -577,7 +546,7 @@ class CooperativeController(BufferViews, ABC):
         if self._filter_proposed is not None:
             self._filter_proposed.commit()
             self.wrench_filter = self._filter_proposed
-        self._commit_reference()
+        self._reference.commit()
         self._tau = None
         self._refresh_compiled_step()
 
@@ -586,7 +555,7 @@ class CooperativeController(BufferViews, ABC):
         (:class:`~coopctrl._compiled_step.CompiledStep`: when it applies)."""
         self._compiled.refresh(
             ready=self.period is not None and not self.faults.safe_mode,
-            reference=self._compiled_reference_tables(),
+            reference=self._reference.tables(),
             wrench_filter=self.wrench_filter,
             reading=None if self.sensing == "sampled" else self._reading,
             null_space=self.null_space,
@@ -596,6 +565,7 @@ class CooperativeController(BufferViews, ABC):
         """After the compiled step took a step at the controller's time ``t``."""
         self._pending = (t, self.robot.terms, self._tau_in)
         self.compiled_steps += 1
+        self._reference.step_taken(t)
 
     def _answer_message(self, message: bytes, after_step: float):
         """A robot process's answer to the plant server's state message of a step after
@@ -664,32 +634,11 @@ class LeaderController(CooperativeController):
     def __init__(
         self, robot, team, index, trajectory: SE3Trajectory, null_space=None, **options
     ) -> None:
-        super().__init__(robot, team, index, null_space, **options)
-        if not isinstance(trajectory, SE3Trajectory):
-            raise ConfigurationError(
-                f"trajectory must be an SE3Trajectory, got {type(trajectory).__name__}"
-            )
         self.trajectory = trajectory
-        # a built-in minimum-jerk path is evaluated inside the compiled step
-        self._path = trajectory.path_table if type(trajectory) is MinimumJerkSE3 else None
+        super().__init__(robot, team, index, null_space, **options)
 
-    def _compiled_reference_tables(self):
-        return None if self._path is None else (self._path, _NO_PATH)
-
-    def _check_first_time(self, t: float) -> None:
-        """The leader's ``t`` is its trajectory's time: a first step past the trajectory's end
-        (an epoch or uptime clock) would jump the reference to the goal."""
-        end = getattr(self.trajectory, "end_time", math.inf)
-        if t > end:
-            self.faults.clock += 1
-            raise ClockError(
-                f"t = {t!r} s is past the end of the leader's trajectory ({end:g} s): the"
-                " leader's t is its trajectory's time, so step it with the time since the"
-                " task's start (t - t_start)"
-            )
-
-    def _reference(self, t, p_o, R_o, xd_o):
-        return self.trajectory.evaluate(t)
+    def _start_reference(self) -> TrajectoryReference:
+        return TrajectoryReference(self.trajectory)  # checks it
 
 
 class FollowerController(CooperativeController):
@@ -742,6 +691,7 @@ class FollowerController(CooperativeController):
                     f"estimator: its {name} has shape {shape}; a follower of a 6-D team needs"
                     " one value for every axis (a scalar) or six"
                 )
+        self._initial = None if initial_estimate is None else pin.SE3(initial_estimate)
         super().__init__(robot, team, index, null_space, **options)
         weight = getattr(estimator, "weight", None)  # an estimator normalised by 1/(1 - w_i)
         if weight is not None:
@@ -753,24 +703,21 @@ class FollowerController(CooperativeController):
                     f" {expected:.6g}; build it with c=team.c[{index}],"
                     f" n_robots=team.n_robots"
                 )
-        self._initial = None if initial_estimate is None else pin.SE3(initial_estimate)
-        # the estimate in one buffer (kern.ESTIMATE_LAYOUT): committed, proposed, parameters
-        self._estimate = np.zeros(kern.ESTIMATE_SIZE)
-        e = kern.buffer_views(self._estimate, kern.ESTIMATE_LAYOUT)
-        self._p_df, self._R_df, self._xd_df = e["p_df"], e["R_df"], e["xd_df"]
-        self._new = (e["new_p_df"], e["new_R_df"], e["new_xd_df"])
-        self._xi = e["xi"]  # e/rho of a step the compiled estimator took
-        self._rho = e["rho"]  # ... and its rho
-        #: whether the compiled step evaluates the estimator (a prescribed-performance
-        #: estimator with an exponential performance function, six axes); else it is called
-        #: from Python through its interface
-        self.compiled_estimator = _fill_compiled_estimator(estimator, e)
-        self._started = False
-        self._aux = self._aux_rate = None
-        self._proposed = None  # (t, t0, aux, aux_rate, barrier, peak, compiled) of the step
-        #: Steps at which the estimator met its barrier (``|e_j/rho_j| >= xi_max``, clipped).
-        self.barrier_events = 0
-        self._xi_max = getattr(estimator, "xi_max", None)  # prescribed-performance estimators
+
+    def _start_reference(self) -> EstimatedReference:
+        return EstimatedReference(self.estimator, self.index, self._clock, self._initial)
+
+    @property
+    def compiled_estimator(self) -> bool:
+        """Whether the compiled step evaluates the estimator (a prescribed-performance estimator
+        with an exponential performance function, six axes); else it is called from Python
+        through its interface."""
+        return self._reference.compiled
+
+    @property
+    def barrier_events(self) -> int:
+        """Steps at which the estimator met its barrier (``|e_j/rho_j| >= xi_max``, clipped)."""
+        return self._reference.barrier_events
 
     def _check_period(self, period: float) -> None:
         self.estimator.check_period(period, self.law.D, self.law.K)
@@ -828,92 +775,16 @@ class FollowerController(CooperativeController):
     @property
     def estimate(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The current estimate ``(p_df, R_df)`` of the leader's desired pose, or ``None``."""
-        return (self._p_df.copy(), self._R_df.copy()) if self._started else None
-
-    @property
-    def _t0(self) -> float | None:
-        """The estimate's start time (the controller's own clock), or ``None``."""
-        t = self._clock[_T0]
-        return None if t != t else float(t)
-
-    def _compiled_reference_tables(self):
-        ok = self.compiled_estimator and self._started
-        return (_NO_PATH, self._estimate) if ok else None
-
-    def _compiled_step_taken(self, t):
-        super()._compiled_step_taken(t)
-        peak = self._clock.item(_PEAK)
-        self.estimator.last_max_abs_xi = peak
-        self._proposed = (t, self._clock.item(_T0), None, None, False, peak, True)
-
-    def _compiled_reference_done(self, t, peak):
-        self.estimator.last_max_abs_xi = peak
-        self._proposed = (t, self._t0, None, None, peak >= self._xi_max, peak, True)
-
-    def _reference(self, t, p_o, R_o, xd_o):
-        est = self.estimator
-        p_df, R_df, xd_new = self._new
-        if not self._started:  # first step: the estimator's start (x_o(0) by default)
-            start = self._initial
-            if start is None:
-                start = est.initial_estimate(t, pin.SE3(R_o, p_o))
-                if not isinstance(start, pin.SE3):
-                    raise ConfigurationError(
-                        f"{type(est).__name__}.initial_estimate must give a pin.SE3 in 6-D,"
-                        f" got {type(start).__name__}"
-                    )
-            error0 = np.concatenate([p_o - start.translation, pin.log3(R_o @ start.rotation.T)])
-            est.check_initial(0.0, error0)
-            t0 = t
-            p_df[:], R_df[:] = start.translation, start.rotation
-            aux = est.initial_aux(xd_o.copy()) if est.has_aux else None
-        else:  # advance from the last committed step
-            t0 = self._t0
-            dt = t - self._t_last
-            kern.se3_euler_step(self._p_df, self._R_df, self._xd_df, dt, p_df, R_df)
-            aux = None if self._aux_rate is None else self._aux + dt * self._aux_rate
-        error = np.empty(6)
-        kern.pose_error(p_o, R_o, p_df, R_df, error)
-        xd_df, xdd_df, aux_rate = est.rates(t - t0, error, xd_o, aux)
-        xd_new[:] = xd_df
-        peak = est.last_max_abs_xi if self._xi_max is not None else 0.0
-        barrier = self._xi_max is not None and peak >= self._xi_max
-        self._proposed = (t, t0, aux, aux_rate, barrier, peak, False)
-        return p_df, R_df, xd_df, xdd_df
-
-    def _commit_reference(self) -> None:
-        t, t0, aux, aux_rate, barrier, peak, _ = self._proposed
-        if barrier:
-            if self.barrier_events == 0:
-                warnings.warn(
-                    f"follower {self.index}: estimation error at its barrier (|e/rho| = "
-                    f"{peak:.3g} at t = {t:.3f} s); the estimator saturates at |e/rho| ="
-                    f" {self._xi_max} until it recovers (counted in barrier_events)",
-                    stacklevel=4,
-                )
-            self.barrier_events += 1
-        n = kern.ESTIMATE_COMMITTED
-        self._estimate[:n] = self._estimate[n : 2 * n]  # the proposal becomes the estimate
-        self._clock[_T0] = t0
-        self._aux, self._aux_rate = aux, aux_rate
-        self._started = True
+        ref = self._reference
+        return (ref.p_df.copy(), ref.R_df.copy()) if ref.started else None
 
     def performance_bound(self) -> np.ndarray | None:
         """``rho(t - t0)`` (6,) [m, rad] at the last prepared step, the bound ``|e| < rho`` of
         (1) (prescribed-performance estimators; ``None`` otherwise or before a step)."""
-        performance = getattr(self.estimator, "performance", None)
-        if self._proposed is None or performance is None:
-            return None
-        if self._proposed[6]:  # computed by the compiled estimate, as the estimator would
-            return self._rho.copy()
-        t, t0 = self._proposed[:2]
-        return np.broadcast_to(performance.value(t - t0), (6,)).astype(float)
+        return self._reference.performance_bound()
 
     def normalized_error(self) -> np.ndarray | None:
         """``xi = e/rho`` (6,) of the last prepared step (prescribed-performance estimators)."""
-        if self._proposed is None or not hasattr(self.estimator, "normalized_error"):
+        if self._reference.proposed is None:
             return None
-        if self._proposed[6]:  # computed by the compiled estimate, as the estimator would
-            return self._xi.copy()
-        t, t0 = self._proposed[:2]
-        return self.estimator.normalized_error(t - t0, self.last_error)
+        return self._reference.normalized_error(self.last_error)

@@ -551,7 +551,7 @@ def test_the_compiled_estimates_normalized_error_is_the_estimators():
     for k in range(round(cfg.duration / cfg.dt)):
         states = [plant.robot_state(i) for i in range(2)]
         taus = [c.step(k * cfg.dt, *states[i], F[i]) for i, c in enumerate(setup.controllers)]
-        t, t0 = follower._proposed[:2]
+        t, t0 = follower._reference.proposed[:2]
         expected = follower.estimator.normalized_error(t - t0, follower.last_error)
         assert np.array_equal(follower.normalized_error(), expected), k
         peak = max(peak, np.max(np.abs(expected)))

@@ -186,7 +186,7 @@ class _Chart:
                 )
         self.followers = [i for i, c in enumerate(at.controllers)
                           if isinstance(c, FollowerController)]  # fmt: skip
-        self.R_df = {i: at.controllers[i]._R_df.copy() for i in self.followers}
+        self.R_df = {i: at.controllers[i]._reference.R_df.copy() for i in self.followers}
         n = plant.n_robots
         layout = [("object pose", 6), ("object twist", 6)]
         for i, N in enumerate(self.null):
@@ -226,10 +226,10 @@ class _Chart:
             c.wrench_filter.state[:] += z[at_ : at_ + 6]
             at_ += 6
         for i in self.followers:
-            c = out.controllers[i]
-            c._p_df[:] += z[at_ : at_ + 3]
-            c._R_df[:] = pin.exp3(z[at_ + 3 : at_ + 6]) @ c._R_df
-            c._xd_df[:] += z[at_ + 6 : at_ + 12]
+            ref = out.controllers[i]._reference  # the follower's estimate
+            ref.p_df[:] += z[at_ : at_ + 3]
+            ref.R_df[:] = pin.exp3(z[at_ + 3 : at_ + 6]) @ ref.R_df
+            ref.xd_df[:] += z[at_ + 6 : at_ + 12]
             at_ += 12
         n = plant.n_robots
         for d in range(at.delay):
@@ -257,8 +257,8 @@ class _Chart:
             out += [self.null[i].T @ dq, self.null[i].T @ v]
         out += [c.wrench_filter.state.copy() for c in at.controllers]
         for i in self.followers:
-            c = at.controllers[i]
-            out += [c._p_df.copy(), pin.log3(c._R_df @ self.R_df[i].T), c._xd_df.copy()]
+            ref = at.controllers[i]._reference  # the follower's estimate
+            out += [ref.p_df.copy(), pin.log3(ref.R_df @ self.R_df[i].T), ref.xd_df.copy()]
         out += [F.reshape(-1) for F in at.history]
         return np.concatenate(out)
 
