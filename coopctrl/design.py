@@ -55,8 +55,8 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    do not: (15)'s share ``c_i`` of it under-predicted fast paths by up to 4.5 %), the largest
    over the controllers' model and each plant of a model set, and (b) given a ``path_run``,
    **the torques the designed team asks for as it runs along the path** on the controllers'
-   model (readings at their oldest age), plus the largest change a plant of the set makes to
-   the inverse dynamics there. (b)
+   model (one run for each age of the readings the certificate covers, the largest torque of
+   any), plus the largest change a plant of the set makes to the inverse dynamics there. (b)
    holds what (a) cannot see: the robots' self-motion under the posture task (a youBot's base
    lags its hand under acceleration and the arm reaches; on a 2.76 s segment the shoulder
    needed 0.919 of its limit where (a) gave 0.873) and the errors of the loop as run.
@@ -132,12 +132,12 @@ UNCERTIFIED = (
     "the null-space motion along the path in the joint-limit check (it follows the grasp inverse"
     " kinematics, not the posture task; the effort prediction runs the team along the path)",
     "the predicted peak effort is the controllers' model as run along the path (the Pinocchio"
-    " closed chain, readings at their oldest age), not a bound over the errors the certificate"
-    " allows (a model of the wrench those ask for over-predicted 5 x and was not taken), nor over"
-    " other readings' ages or what a plant of the model set adds beyond its inverse dynamics'"
-    " change: there the Monte-Carlo of --verify counts a run above it as a violation;"
-    " effort_allowance covers what else differs (MuJoCo measured up to 0.1 % above Pinocchio,"
-    " friction, sensor noise)",
+    " closed chain, a run at each age of the readings), not a bound over the errors the"
+    " certificate allows (a model of the wrench those ask for over-predicted 5 x and was not"
+    " taken), nor over what a plant of the model set adds beyond its inverse dynamics' change,"
+    " nor over a delay that changes from step to step within the range: there the Monte-Carlo"
+    " of --verify counts a run above it as a violation; effort_allowance covers what else"
+    " differs (MuJoCo measured up to 0.1 % above Pinocchio, friction, sensor noise)",
     "the sampled loop's lag behind the weighted references (sampled_loop_lag) is that of the"
     " loop linearised at the start driven by the path (measured within 20 % in position on the"
     " youBots; its orientation part is under-predicted, up to 4 x, which Theorem 2's margin"

@@ -364,20 +364,37 @@ def test_a_path_that_nears_a_joint_limit_is_refused_naming_it(tmp_path):
     assert 0.04 < min(v for c in closest for v in c if v is not None) < 0.1
 
 
-def test_a_delay_range_is_certified_at_its_worst_age(tmp_path):
+def test_a_delay_range_is_certified_at_its_worst_age(tmp_path, monkeypatch):
     """delay 1 to 3: the loops of every age along the path are in the certificate, the edge is
     the lowest of them (the age-3 loop's), the filter designed for 3, and the delay-3 design
-    alone has the same edge."""
+    alone has the same edge. The effort prediction runs the team along the path at every age
+    and covers each run's peak."""
+    import coopctrl.sim.oracle as oracle
+
     base = """
 scenario = "youbots-3d"
 dt = 0.001
 tracking_tolerance = 0.02
 convergence_time = 2.5
 """
+    runs, run = [], oracle.run_closed_chain
+
+    def spy(plant, controllers, duration, delays=None, **options):
+        log = run(plant, controllers, duration, delays=delays, **options)
+        limits = [np.asarray(c.robot.effort_limit) for c in controllers]
+        peak = max(np.max(np.abs(tau) / lim) for tau, lim in zip(log.tau, limits))
+        runs.append((set(delays), peak))
+        return log
+
+    monkeypatch.setattr(oracle, "run_closed_chain", spy)
     keys, cfg = read_spec(_spec(tmp_path, base + "delay = 1\ndelay_max = 3\n"))
     cert = run_design(keys, cfg).design.certificate
     ages = {row["delay"] for row in cert["edge"]["loops"]}
     assert ages == {1, 2, 3} and cert["filter"]["delay"] == 3
+    assert [delays for delays, _ in runs] == [{1}, {2}, {3}]
+    predicted = cert["predicted"]["peak_effort_ratio"]
+    assert all(peak * (1 + keys.effort_allowance) <= predicted + 1e-12 for _, peak in runs)
+    monkeypatch.undo()
     worst = min(cert["edge"]["loops"], key=lambda row: row["k"][0])
     assert worst["delay"] == 3 and cert["edge"]["k"] == worst["k"]
     keys3, cfg3 = read_spec(_spec(tmp_path, base + "delay = 3\n"))

@@ -391,9 +391,10 @@ def closed_chain_path_torques(robots, team, q_start, trajectory, design: Design,
                               spec: DesignSpec, alphas=None) -> tuple:  # fmt: skip
     """:func:`~coopctrl.design.design_team`'s ``path_run``: the joint torques the designed team
     asks for along the path as the code runs it on the controllers' model (the Pinocchio
-    closed chain from ``q_start`` at rest, the readings at their largest age, the designed
-    filters and estimators, the posture task in each robot's null space), to a second past
-    the path's end.
+    closed chain from ``q_start`` at rest, the designed filters and estimators, the posture
+    task in each robot's null space), to a second past the path's end: one run for each age of
+    the readings the certificate covers (:attr:`~coopctrl.design.DesignSpec.delays`), and at
+    each instant the torque of largest magnitude among them.
 
     What the inverse dynamics along the grasp IK cannot see is in it: the robots' self-motion
     under the posture task (a youBot's base lags its hand under acceleration and the arm
@@ -409,21 +410,28 @@ def closed_chain_path_torques(robots, team, q_start, trajectory, design: Design,
 
     Returns:
         ``(t, torques)``: the control instants (K,) [s] and per robot the torques asked for
-        (K, nv_i) [N, N m], before any clipping.
+        (K, nv_i) [N, N m], before any clipping, each entry the largest in magnitude over the
+        runs.
 
     Raises:
         ConfigurationError: the run failed (its grasps broke, or a controller stopped),
             naming why.
     """
-    plant, controllers = _designed_team(robots, team, q_start, trajectory.pose(0.0), design,
-                                        spec, alphas, trajectory, design.rho0)  # fmt: skip
     duration = float(trajectory.end_time) + 1.0
-    try:
-        log = run_closed_chain(plant, controllers, duration,
-                               delays=[spec.delays[-1]] * len(robots))  # fmt: skip
-    except CoopCtrlError as exc:
-        raise ConfigurationError(
-            f"effort: the designed team's run along the path on the controllers' model failed"
-            f" ({type(exc).__name__}: {exc})"
-        ) from None
-    return log.t, [np.asarray(tau) for tau in log.tau]
+    t, largest = None, None
+    for age in spec.delays:  # every age the certificate covers: the largest torque of any
+        plant, controllers = _designed_team(robots, team, q_start, trajectory.pose(0.0), design,
+                                            spec, alphas, trajectory, design.rho0)  # fmt: skip
+        try:
+            log = run_closed_chain(plant, controllers, duration, delays=[age] * len(robots))
+        except CoopCtrlError as exc:
+            raise ConfigurationError(
+                f"effort: the designed team's run along the path on the controllers' model"
+                f" (readings {age} samples old) failed ({type(exc).__name__}: {exc})"
+            ) from None
+        torques = [np.asarray(tau) for tau in log.tau]
+        if largest is None:
+            t, largest = log.t, torques
+        else:
+            largest = [np.where(np.abs(a) >= np.abs(b), a, b) for a, b in zip(largest, torques)]
+    return t, largest
