@@ -1,7 +1,7 @@
 """The small dense algebra of a control step, compiled C++ (private).
 
 Every equation of the control step that is not a Pinocchio algorithm is written once, in
-``cpp/kernels.hpp``, and bound here from :mod:`coopctrl._core`: the impedance law (13)-(17), the
+``cpp/kernels.hpp`` (one header per concept), and bound here from :mod:`coopctrl._core`: the impedance law (13)-(17), the
 estimator (22)-(23), the task-space terms (8) from ``M`` and ``J``, the object's dynamics (11)
 and grasp kinematics (5)-(7), SO(3) logarithm and exponential, the joint-torque map (9), the
 reading checks and the plants' small maps. Pinocchio's algorithms run in C++ too, on the model

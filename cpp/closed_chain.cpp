@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "pinocchio_objects.hpp"
+#include "plants.hpp"
 #include "robot.hpp"
 
 namespace coopctrl {

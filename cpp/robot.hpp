@@ -8,7 +8,7 @@
 
 #include <memory>
 
-#include "kernels.hpp"
+#include "views.hpp"
 
 namespace coopctrl {
 
