@@ -1,10 +1,11 @@
 """The small dense algebra of a control step, compiled C++ (private).
 
-Every equation of the control step that is not a Pinocchio algorithm is written once, in
-``cpp/kernels.hpp`` (one header per concept), and bound here from :mod:`coopctrl._core`: the impedance law (13)-(17), the
-estimator (22)-(23), the task-space terms (8) from ``M`` and ``J``, the object's dynamics (11)
-and grasp kinematics (5)-(7), SO(3) logarithm and exponential, the joint-torque map (9), the
-reading checks and the plants' small maps. Pinocchio's algorithms run in C++ too, on the model
+Every equation of the control step that is not a Pinocchio algorithm is written once, in the
+headers ``cpp/kernels.hpp`` gathers (one per concept), and bound here from
+:mod:`coopctrl._core`: the impedance law (13)-(17), the estimator (22)-(23), the task-space
+terms (8) from ``M`` and ``J``, the object's dynamics (11) and grasp kinematics (5)-(7), SO(3)
+logarithm and exponential, the joint-torque map (9), the reading checks and the plants' small
+maps. Pinocchio's algorithms run in C++ too, on the model
 and data of the Python objects. Three classes bind a caller's arrays once and take a whole
 step in one crossing: :class:`RobotTerms` (a robot's terms (8), ``MobileManipulator.update``),
 :class:`ControlStep` (a controller's regular step, ``CooperativeController.step``, and a robot

@@ -28,7 +28,11 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    path (what it leaves of the compensated terms, :meth:`~coopctrl.loop.SampledLoop.
    disturbance_matrix`) the lag, through the plant's loops at holds every 0.15 s, each from
    the midpoints between holds on (frozen time: the disturbance at a configuration meets that
-   configuration's task-space inertias).
+   configuration's task-space inertias). The certificate's ``modes`` hold the nominal loop's
+   slowest mode (``slowest``, what ``--verify`` on the controllers' model compares with) and
+   the slowest over the set (``slowest_over_model_set``: each plant's loop and, where the
+   oracle ran the worst plant, its step, the slower), which the verifying runs' still hold
+   lets decay by ``e^-3`` and the Monte-Carlo's runs are compared with.
 2. **The paper's bounds for that choice.** Theorem 2 with (29)-(30): with ``U_j`` bounding
    ``|xd_dl_j| + 3 |dDelta_j/dt|/(c_l + 1) + |xi_j rhod_j|`` (the trajectory's speed, the
    sampled loop's lag rate over ``w_l`` as (26) has it, plus ``s (rho_0 - rho_inf)``; the
@@ -997,6 +1001,7 @@ def design_team(
     design = Design(team, k, rho0, rho_inf, s, float(flt.alpha), float(flt.gain), {},
                     radius_curve, (times, ratios))  # fmt: skip
     checked = None if oracle is None else _check_oracle(oracle, robots, team, holds, design, spec)
+    on_set = _slowest_over_model_set(est, k, models, checked)
     certificate = {
         "gains": {
             "D": D.tolist(),
@@ -1033,6 +1038,7 @@ def design_team(
         "modes": {
             "slowest": max(slowest, key=lambda m: m["rate"]),
             "along_path": slowest,
+            "slowest_over_model_set": on_set,
             "oracle": checked if checked is not None else "not run",
         },
         "margin": STABLE_GAIN_MARGIN,
@@ -1146,6 +1152,29 @@ def _same_mode(step: Mode, model: Mode) -> bool:
     :data:`ORACLE_TOLERANCE`, the frequency within 5 % and 0.02 Hz."""
     close = abs(step.frequency - model.frequency) <= 0.05 * model.frequency + 0.02
     return abs(step.rate - model.rate) <= ORACLE_TOLERANCE and close
+
+
+def _slowest_over_model_set(est, k: np.ndarray, models, checked) -> dict | None:
+    """The slowest mode of the loops the certificate covers on a model set's plants (``None``
+    without a model set): each plant's linearised loop at every point and age, at the gains
+    ``k``, and where the oracle ran a plant's closed-loop step (the worst plant), the step's;
+    the slowest of all (a wrong inertia's posture torque leaks into the task space and slows
+    the step beyond the plant's loop: -0.047/s where the loop says -0.070/s on a 3 % set of the
+    youBots, whose nominal slowest is -0.202/s)."""
+    if not models:
+        return None
+    rows = []
+    for t, d, j, loop in est.plant_loops:
+        mode = loop.modes(k)[0]
+        rows.append({"t": t, "delay": d, "plant": models[j].label, "rate": mode.rate,
+                     "frequency": mode.frequency, "from": "linearised loop"})  # fmt: skip
+    for row in checked or ():
+        if row["plant"] != "nominal":
+            step = row["closed_loop_step"]
+            rows.append({"t": row["t"], "delay": row["delay"], "plant": row["plant"],
+                         "rate": step["rate"], "frequency": step["frequency"],
+                         "from": "closed-loop step"})  # fmt: skip
+    return max(rows, key=lambda m: m["rate"])
 
 
 def _check_oracle(oracle, robots, team, holds, design, spec) -> list[dict]:

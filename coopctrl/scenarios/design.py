@@ -298,6 +298,15 @@ def monte_carlo_run(keys: DesignKeys, cfg, seed: int, duration: float) -> dict:
 
 
 #: The Monte-Carlo's measured values and the predictions they must stay under.
+def _slowest_certified(certificate: dict) -> dict:
+    """The slowest mode a certificate covers: its nominal loop's, or on a model set the set's
+    when that is slower."""
+    modes = certificate["modes"]
+    on_set = modes.get("slowest_over_model_set")
+    nominal = modes["slowest"]
+    return nominal if on_set is None or on_set["rate"] < nominal["rate"] else on_set
+
+
 _MONTE_CARLO_PAIRS = {
     "tracking_error_after_convergence_position": "tracking_error_after_convergence_m",
     "tracking_error_after_convergence_orientation": "tracking_error_after_convergence_rad",
@@ -329,9 +338,10 @@ class DesignStudy:
 
     def verify_duration(self) -> float:
         """The simulated time of each verifying run [s]: the path, then a still hold of
-        ``verify_hold`` and at least long enough for the slowest certified mode to decay by
-        ``e^-3`` (``3/|rate|``), and ``verify_hold`` past the convergence time."""
-        rate = self.design.certificate["modes"]["slowest"]["rate"]
+        ``verify_hold`` and at least long enough for the slowest certified mode (on a model
+        set, the set's) to decay by ``e^-3`` (``3/|rate|``), and ``verify_hold`` past the
+        convergence time."""
+        rate = _slowest_certified(self.design.certificate)["rate"]
         end = self.design.certificate["spec"]["path_end"]
         hold = end + max(self.keys.verify_hold, 3.0 / abs(rate)) + 2.0
         return max(hold, self.keys.convergence_time + self.keys.verify_hold)
@@ -375,7 +385,8 @@ class DesignStudy:
         design certificate): :func:`monte_carlo_runs` runs of :func:`monte_carlo_run` on Dask,
         each on a plant and a readings' age drawn from the set (seeds from
         :data:`MONTE_CARLO_SEED`, none of them the design's), for :meth:`verify_duration`.
-        A run violates the certificate if it fails, clips a joint, grows in the hold, or
+        A run violates the certificate if it fails, clips a joint, grows in the hold or decays
+        slower than the set's slowest certified mode (by more than the oracle's tolerance), or
         measures above the predicted tracking or estimation error after convergence,
         ``|e/rho|`` or peak effort (the largest over the set's plants). Sets and returns
         :attr:`monte_carlo`."""
@@ -391,6 +402,8 @@ class DesignStudy:
         rows.sort(key=lambda r: r["seed"])
         predicted = self.design.certificate["predicted"]
         limits = {key: predicted[p] for key, p in _MONTE_CARLO_PAIRS.items()}
+        slowest = _slowest_certified(self.design.certificate)["rate"]
+        limits["decay_rate"] = min(slowest + ORACLE_TOLERANCE, 0.0)
         violations = []
         for row in rows:
             why = [row["error"]] if not row["ok"] else [
@@ -487,6 +500,13 @@ class DesignStudy:
             f" margins: model error +-{r['margin_model_error']:.3g}, readings"
             f" {r['margin_extra_delay_samples']} sample(s) older than delay_max"
         )
+        on_set = c["modes"].get("slowest_over_model_set")
+        if on_set is not None:
+            lines.append(
+                f"slowest mode over the model set {on_set['rate']:+.3g}/s at"
+                f" {on_set['frequency']:.3g} Hz ({on_set['from']} on the plant {on_set['plant']},"
+                f" t = {on_set['t']:.2f} s, readings {on_set['delay']} samples old)"
+            )
         for engine, rows in self.verified.items():
             lines.append(f"{engine}: " + ", ".join(
                 f"{k} {r['measured']:.3g}" + ("" if r["within"] else " (ABOVE)")
