@@ -60,7 +60,8 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    over the controllers' model and each plant of a model set, and (b) given a ``path_run``,
    **the torques the designed team asks for as it runs along the path** on the controllers'
    model (one run for each age of the readings the certificate covers, the largest torque of
-   any), plus the largest change a plant of the set makes to the inverse dynamics there. (b)
+   any), plus the largest change a plant of the set makes to the inverse dynamics there, and
+   on a model set the same runs on each of its two vertices as the plant. (b)
    holds what (a) cannot see: the robots' self-motion under the posture task (a youBot's base
    lags its hand under acceleration and the arm reaches; on a 2.76 s segment the shoulder
    needed 0.919 of its limit where (a) gave 0.873) and the errors of the loop as run.
@@ -135,13 +136,14 @@ UNCERTIFIED = (
     " of --verify the set",
     "the null-space motion along the path in the joint-limit check (it follows the grasp inverse"
     " kinematics, not the posture task; the effort prediction runs the team along the path)",
-    "the predicted peak effort is the controllers' model as run along the path (the Pinocchio"
-    " closed chain, a run at each age of the readings), not a bound over the errors the"
-    " certificate allows (a model of the wrench those ask for over-predicted 5 x and was not"
-    " taken), nor over what a plant of the model set adds beyond its inverse dynamics' change,"
-    " nor over a delay that changes from step to step within the range: there the Monte-Carlo"
-    " of --verify counts a run above it as a violation; effort_allowance covers what else"
-    " differs (MuJoCo measured up to 0.1 % above Pinocchio, friction, sensor noise)",
+    "the predicted peak effort is the team as run along the path (the Pinocchio closed chain,"
+    " a run at each age of the readings, on the controllers' model and on the model set's two"
+    " vertices), not a bound over the errors the certificate allows (a model of the wrench"
+    " those ask for over-predicted 5 x and was not taken), nor over what a sampled plant of the"
+    " model set adds beyond its inverse dynamics' change, nor over a delay that changes from"
+    " step to step within the range: there the Monte-Carlo of --verify counts a run above it as"
+    " a violation; effort_allowance covers what else differs (MuJoCo measured up to 0.1 %"
+    " above Pinocchio, friction, sensor noise)",
     "the sampled loop's lag behind the weighted references (sampled_loop_lag) is that of the"
     " loop linearised at the start driven by the path (measured within 20 % in position on the"
     " youBots; its orientation part is under-predicted, up to 4 x, which Theorem 2's margin"
@@ -455,7 +457,8 @@ def _path_effort(robots, team, q_start, trajectory, spec, models, times, configu
       every plant of the model set, and
     - with ``path_run``, the torques the designed team asks for as it runs along the path on
       the controllers' model (the null-space motion and the errors of the loop as run), plus
-      the largest change a plant of the set makes to the inverse dynamics there.
+      the largest change a plant of the set makes to the inverse dynamics there, and as it
+      runs on each vertex of the model set (every mass and inertia at its bound).
 
     Raises:
         ConfigurationError: a joint needs more than its limit, naming it.
@@ -481,12 +484,17 @@ def _path_effort(robots, team, q_start, trajectory, spec, models, times, configu
     if path_run is None:
         return ratios, peaks
     t_run, torques = path_run(robots, team, q_start, trajectory, draft, spec, alphas)
+    # the model set's vertices (every mass and inertia at its bound) run as the plant too
+    vertices = [path_run(robots, team, q_start, trajectory, draft, spec, alphas, plant_model=m)[1]
+                for m in models if m.label.startswith("vertex")]  # fmt: skip
     cell = np.clip(np.searchsorted(times, t_run, side="right") - 1, 0, len(times) - 1)
     for i in range(n):
         change = np.max([np.abs(m[i] - signed[0][i]) for m in signed], axis=0)
         change_run = np.column_stack([np.interp(t_run, times, change[:, j])
                                       for j in range(change.shape[1])])  # fmt: skip
-        on_run = scale * (np.abs(torques[i]) + change_run) / limits[i]
+        on_run = np.max([np.abs(torques[i]) + change_run,
+                         *(np.abs(v[i]) for v in vertices)], axis=0)  # fmt: skip
+        on_run = scale * on_run / limits[i]
         peaks[i] = np.maximum(peaks[i], on_run.max(axis=0))
         pooled = np.zeros_like(ratios[i])  # the run's largest within each interval
         np.maximum.at(pooled, cell, on_run)
@@ -871,9 +879,10 @@ def design_team(
             readings' age: :func:`coopctrl.sim.oracle.closed_chain_oracle`, the closed-loop
             step's Jacobian (what ``coopctrl design`` passes); ``None`` leaves it out
             (``modes.oracle`` says "not run").
-        path_run: ``path_run(robots, team, q_start, trajectory, design, spec, alphas)``, the
-            torques the designed team asks for along the path as it runs on the controllers'
-            model, ``(t, per robot (K, nv_i))``: the peak effort covers them
+        path_run: ``path_run(robots, team, q_start, trajectory, design, spec, alphas,
+            plant_model=None)``, the torques the designed team asks for along the path as it
+            runs on the controllers' model (or on ``plant_model``, a plant of the model set),
+            ``(t, per robot (K, nv_i))``: the peak effort covers them
             (:func:`coopctrl.sim.oracle.closed_chain_path_torques`, what ``coopctrl design``
             passes); ``None``: the inverse dynamics along the grasp IK alone.
 

@@ -416,7 +416,7 @@ def test_the_scenario_approach_run_count():
 
 
 @pytest.mark.filterwarnings("ignore:follower .* estimation error at its barrier")
-def test_a_robust_design_holds_its_bounds_on_held_out_plants(tmp_path):
+def test_a_robust_design_holds_its_bounds_on_held_out_plants(tmp_path, monkeypatch):
     """model_error = payload_error = 0.05 (links' masses, inertias and centres of mass, the
     box's mass and inertia): the exact model's 5 mm is refused (the model set's offsets alone
     take 8 mm), 20 mm is certified over the set, names it and its margins, and its Monte-Carlo
@@ -433,9 +433,28 @@ confidence = 0.75
     keys, cfg = read_spec(_spec(tmp_path, base + "tracking_tolerance = 0.005\n"))
     with pytest.raises(ConfigurationError, match=r"lags 0\.00[5-9]"):
         run_design(keys, cfg)
+    import coopctrl.scenarios.design as design_scenario
+
+    runs, run = [], design_scenario.closed_chain_path_torques
+
+    def spy(*args, plant_model=None, **options):  # the runs of the effort prediction
+        t, torques = run(*args, plant_model=plant_model, **options)
+        limits = [np.asarray(r.effort_limit) for r in args[0]]
+        peak = max(np.max(np.abs(tau) / lim) for tau, lim in zip(torques, limits))
+        runs.append((None if plant_model is None else plant_model.label, peak))
+        return t, torques
+
     keys, cfg = read_spec(_spec(tmp_path, base + "tracking_tolerance = 0.02\n"))
-    study = run_design(keys, cfg)
+    with monkeypatch.context() as patched:
+        patched.setattr(design_scenario, "closed_chain_path_torques", spy)
+        study = run_design(keys, cfg)
     robust = study.design.certificate["robust"]
+    # the effort prediction ran the team along the path on the controllers' model and on the
+    # set's two vertices as the plant, and covers each run's peak
+    assert [label for label, _ in runs] == [None, "vertex +1", "vertex -1"]
+    scale = 1.0 + keys.effort_allowance
+    predicted = study.design.certificate["predicted"]["peak_effort_ratio"]
+    assert all(scale * peak <= predicted + 1e-12 for _, peak in runs)
     assert robust["model_error"] == 0.05 and len(robust["plants"]) == 2 + keys.model_samples
     assert robust["margin_model_error"] > 0.05
     # the oracle ran the set's worst plant too, at the start, at the hold whose loop on a plant

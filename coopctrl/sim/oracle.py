@@ -388,11 +388,13 @@ def closed_chain_oracle(robots, team, hold: HoldPoint, design: Design,
 
 
 def closed_chain_path_torques(robots, team, q_start, trajectory, design: Design,
-                              spec: DesignSpec, alphas=None) -> tuple:  # fmt: skip
+                              spec: DesignSpec, alphas=None,
+                              plant_model: PlantModel | None = None) -> tuple:  # fmt: skip
     """:func:`~coopctrl.design.design_team`'s ``path_run``: the joint torques the designed team
-    asks for along the path as the code runs it on the controllers' model (the Pinocchio
-    closed chain from ``q_start`` at rest, the designed filters and estimators, the posture
-    task in each robot's null space), to a second past the path's end: one run for each age of
+    asks for along the path as the code runs it on the controllers' model, or on
+    ``plant_model`` (a plant of a model set) when given (the Pinocchio closed chain from
+    ``q_start`` at rest, the designed filters and estimators, the posture task in each robot's
+    null space), to a second past the path's end: one run for each age of
     the readings the certificate covers (:attr:`~coopctrl.design.DesignSpec.delays`), and at
     each instant the torque of largest magnitude among them.
 
@@ -407,6 +409,8 @@ def closed_chain_path_torques(robots, team, q_start, trajectory, design: Design,
         team: the offline constants. q_start: each robot's configuration at the start.
         trajectory: the leader's path. design: the designed estimator. spec: its
             specification. alphas: each robot's wrench filter (N,) as designed, or ``None``.
+        plant_model: the plant's robots and object (:func:`~coopctrl.design.model_set`), or
+            ``None``: the controllers' models are the plant's.
 
     Returns:
         ``(t, torques)``: the control instants (K,) [s] and per robot the torques asked for
@@ -421,13 +425,15 @@ def closed_chain_path_torques(robots, team, q_start, trajectory, design: Design,
     t, largest = None, None
     for age in spec.delays:  # every age the certificate covers: the largest torque of any
         plant, controllers = _designed_team(robots, team, q_start, trajectory.pose(0.0), design,
-                                            spec, alphas, trajectory, design.rho0)  # fmt: skip
+                                            spec, alphas, trajectory, design.rho0,
+                                            plant_model)  # fmt: skip
         try:
             log = run_closed_chain(plant, controllers, duration, delays=[age] * len(robots))
         except CoopCtrlError as exc:
+            on = "the controllers' model" if plant_model is None else plant_model.label
             raise ConfigurationError(
-                f"effort: the designed team's run along the path on the controllers' model"
-                f" (readings {age} samples old) failed ({type(exc).__name__}: {exc})"
+                f"effort: the designed team's run along the path on {on} (readings {age}"
+                f" samples old) failed ({type(exc).__name__}: {exc})"
             ) from None
         torques = [np.asarray(tau) for tau in log.tau]
         if largest is None:
