@@ -634,11 +634,17 @@ class LeaderController(CooperativeController):
     def __init__(
         self, robot, team, index, trajectory: SE3Trajectory, null_space=None, **options
     ) -> None:
-        self.trajectory = trajectory
+        self._trajectory = trajectory
         super().__init__(robot, team, index, null_space, **options)
 
     def _start_reference(self) -> TrajectoryReference:
-        return TrajectoryReference(self.trajectory)  # checks it
+        return TrajectoryReference(self._trajectory)  # checks it
+
+    @property
+    def trajectory(self) -> SE3Trajectory:
+        """The desired object pose ``x_dl(t)`` the leader tracks (fixed at construction: the
+        compiled step evaluates a minimum-jerk path's table made then)."""
+        return self._reference.trajectory
 
 
 class FollowerController(CooperativeController):
