@@ -32,7 +32,7 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    slowest mode (``slowest``, what ``--verify`` on the controllers' model compares with) and
    the slowest over the set (``slowest_over_model_set``: each plant's loop and, where the
    oracle ran the worst plant, its step, the slower), which the verifying runs' still hold
-   lets decay by ``e^-3`` and the Monte-Carlo's runs are compared with.
+   lets decay by ``e^-3``.
 2. **The paper's bounds for that choice.** Theorem 2 with (29)-(30): with ``U_j`` bounding
    ``|xd_dl_j| + 3 |dDelta_j/dt|/(c_l + 1) + |xi_j rhod_j|`` (the trajectory's speed, the
    sampled loop's lag rate over ``w_l`` as (26) has it, plus ``s (rho_0 - rho_inf)``; the

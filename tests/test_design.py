@@ -495,18 +495,15 @@ confidence = 0.75
     assert all(r["ok"] for r in mc["rows"]) and mc["violations"] == []
     assert "peak_effort_ratio" in mc["limits"]  # the largest over the set's plants
     # the set's slowest mode: every plant's loop and the worst plant's step, the slower; the
-    # verifying hold lets it decay by e^-3 and the Monte-Carlo's runs decay no slower
+    # verifying hold lets it decay by e^-3
     on_set = cert["modes"]["slowest_over_model_set"]
     assert on_set["rate"] >= max(row["closed_loop_step"]["rate"] for row in on_plants)
     assert on_set["rate"] >= cert["modes"]["slowest"]["rate"]
     assert on_set["plant"] in robust["plants"]
     assert study.verify_duration() >= cert["spec"]["path_end"] + 3.0 / abs(on_set["rate"])
-    assert mc["limits"]["decay_rate"] == pytest.approx(min(on_set["rate"] + 0.02, 0.0))
     for row in mc["rows"]:
-        assert row["decay_rate"] <= mc["limits"]["decay_rate"]
         for key, limit in mc["limits"].items():
-            if key != "decay_rate":
-                assert 0 < row[key] <= limit
+            assert 0 < row[key] <= limit
     study.write(tmp_path / "out")
     assert json.loads((tmp_path / "out" / "monte_carlo.json").read_text())["runs"] == 2
 

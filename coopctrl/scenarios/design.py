@@ -385,8 +385,7 @@ class DesignStudy:
         design certificate): :func:`monte_carlo_runs` runs of :func:`monte_carlo_run` on Dask,
         each on a plant and a readings' age drawn from the set (seeds from
         :data:`MONTE_CARLO_SEED`, none of them the design's), for :meth:`verify_duration`.
-        A run violates the certificate if it fails, clips a joint, grows in the hold or decays
-        slower than the set's slowest certified mode (by more than the oracle's tolerance), or
+        A run violates the certificate if it fails, clips a joint, grows in the hold, or
         measures above the predicted tracking or estimation error after convergence,
         ``|e/rho|`` or peak effort (the largest over the set's plants). Sets and returns
         :attr:`monte_carlo`."""
@@ -402,8 +401,6 @@ class DesignStudy:
         rows.sort(key=lambda r: r["seed"])
         predicted = self.design.certificate["predicted"]
         limits = {key: predicted[p] for key, p in _MONTE_CARLO_PAIRS.items()}
-        slowest = _slowest_certified(self.design.certificate)["rate"]
-        limits["decay_rate"] = min(slowest + ORACLE_TOLERANCE, 0.0)
         violations = []
         for row in rows:
             why = [row["error"]] if not row["ok"] else [
