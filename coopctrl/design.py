@@ -65,6 +65,16 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    holds what (a) cannot see: the robots' self-motion under the posture task (a youBot's base
    lags its hand under acceleration and the arm reaches; on a 2.76 s segment the shoulder
    needed 0.919 of its limit where (a) gave 0.873) and the errors of the loop as run.
+   **The effort bound** adds to that prediction, at every instant, the largest torque each
+   robot's stiffness asks for a reference error within what the certificate allows there
+   (:func:`effort_at_certified_errors`: the leader's tracking error within ``lag/w_l + a
+   sqrt(3) xi_bar rho(t)`` per axis group, each follower's ``x_o (-) x_df`` within ``(1 -
+   w_f) xi_bar rho(t)`` per axis, Theorem 2), ``peak_effort_bound``; with ``effort_bound``
+   the design is refused when it exceeds a limit. It is a bound over the position and
+   orientation errors Theorem 2 allows; the velocity errors (the damping's wrench) are the
+   run's, which no bound of the certificate covers. It is far above the prediction while
+   ``rho(t)`` is wide: 12 x the limits at the start of the youBots' 5 mm design with ``rho0 =
+   0.5``, 0.35 added after its convergence time.
 4. **What it does not certify**, said plainly (:data:`UNCERTIFIED`).
 
 Where a specification cannot be met it raises :class:`~coopctrl.errors.ConfigurationError`
@@ -101,7 +111,7 @@ from .trajectory import MinimumJerkSE3, SE3Trajectory
 __all__ = [
     "DesignSpec", "Design", "design_team", "path_configurations", "path_joint_efforts",
     "check_task_conditioning", "check_joint_limits", "model_set", "PlantModel", "HoldPoint",
-    "designed_controllers", "ORACLE_TOLERANCE",
+    "designed_controllers", "effort_at_certified_errors", "ORACLE_TOLERANCE",
     "MODEL_SET_SEED", "UNCERTIFIED", "XI_TARGET",
 ]  # fmt: skip
 
@@ -138,12 +148,13 @@ UNCERTIFIED = (
     " kinematics, not the posture task; the effort prediction runs the team along the path)",
     "the predicted peak effort is the team as run along the path (the Pinocchio closed chain,"
     " a run at each age of the readings, on the controllers' model and on the model set's two"
-    " vertices), not a bound over the errors the certificate allows (a model of the wrench"
-    " those ask for over-predicted 5 x and was not taken), nor over what a sampled plant of the"
-    " model set adds beyond its inverse dynamics' change, nor over a delay that changes from"
-    " step to step within the range: there the Monte-Carlo of --verify counts a run above it as"
-    " a violation; effort_allowance covers what else differs (MuJoCo measured up to 0.1 %"
-    " above Pinocchio, friction, sensor noise)",
+    " vertices), not over what a sampled plant of the model set adds beyond its inverse"
+    " dynamics' change, nor over a delay that changes from step to step within the range:"
+    " there the Monte-Carlo of --verify counts a run above it as a violation; effort_allowance"
+    " covers what else differs (MuJoCo measured up to 0.1 % above Pinocchio, friction, sensor"
+    " noise). The effort bound (peak_effort_bound; refused on with effort_bound) adds the"
+    " stiffness's torque at the position and orientation errors Theorem 2 allows, not the"
+    " damping's at velocity errors, which the certificate does not bound",
     "the sampled loop's lag behind the weighted references (sampled_loop_lag) is that of the"
     " loop linearised at the start driven by the path (measured within 20 % in position on the"
     " youBots; its orientation part is under-predicted, up to 4 x, which Theorem 2's margin"
@@ -172,6 +183,9 @@ class DesignSpec:
         filter_margin: the wrench filter at this fraction of its stable edge.
         effort_allowance: the predicted peak effort (module docstring, item 3) is multiplied
             by ``1 +`` this, for what the prediction leaves out.
+        effort_bound: refuse the design when the effort bound (the prediction plus the torque
+            the stiffness asks at the errors Theorem 2 allows, module docstring, item 3)
+            exceeds a joint's limit, not only the prediction.
         delay_max: the readings' largest age in samples (>= ``delay``; default ``delay``):
             the loop is certified for every age from ``delay`` to this one, and the
             controllers designed for the largest (their filter's edge).
@@ -196,6 +210,7 @@ class DesignSpec:
     rho0: float = 0.5
     filter_margin: float = 0.8
     effort_allowance: float = 0.1
+    effort_bound: bool = False
     delay_max: int | None = None
     joint_margin: float = 0.1
     model_error: float = 0.0
@@ -240,6 +255,10 @@ class DesignSpec:
             )
         if not (math.isfinite(self.joint_margin) and self.joint_margin >= 0.0):
             raise ConfigurationError(f"joint_margin must be >= 0, got {self.joint_margin!r}")
+        if not isinstance(self.effort_bound, bool):
+            raise ConfigurationError(
+                f"effort_bound must be true or false, got {self.effort_bound!r}"
+            )
         if not 0.0 <= self.effort_allowance < 10.0:
             raise ConfigurationError(
                 f"effort_allowance must be in [0, 10), got {self.effort_allowance!r}"
@@ -272,6 +291,8 @@ class Design:
             against the gain (one for every axis; the figure of the certificate).
         effort_path: ``(t, ratios)``: each robot's predicted ``|tau_j|/limit_j`` along the
             path, a list of (T, nv_i) arrays.
+        effort_bound_path: ``(t, ratios)``: the same for the effort bound (the prediction
+            plus the stiffness's torque at the certified errors); empty in a draft.
     """
 
     team: TeamConstants
@@ -284,6 +305,7 @@ class Design:
     certificate: dict
     radius_curve: tuple
     effort_path: tuple
+    effort_bound_path: tuple = ()
 
 
 def _group_max(values: np.ndarray) -> np.ndarray:
@@ -502,6 +524,86 @@ def _path_effort(robots, team, q_start, trajectory, spec, models, times, configu
     ran = "the designed team's run along the path, plus the model set's change to the torques"
     _refuse_effort(robots, peaks, scale, ran)
     return ratios, peaks
+
+
+def effort_at_certified_errors(robots, team, configurations, times, trajectory,
+                               allowed) -> list[np.ndarray]:  # fmt: skip
+    """The largest torque each robot's stiffness asks for a reference error within ``allowed``
+    at each of ``times``, everything else held (module docstring, item 3): with ``e = x_o (-)
+    x_d`` (17) asks ``-K e`` of the acceleration, (14)-(15) make it ``V = (1 + c_i) xdd_cmd +
+    ...`` and (13) and (9) ``tau = J_i^T Lambda_i J_oi V + ...``, so ``Delta tau = G e`` with
+    ``G = -(1 + c_i) J_i^T Lambda_i J_oi K``; its largest ``|Delta tau_j|`` is ``r_p |G_j,p| +
+    r_o |G_j,o|`` for an error within norms ``(r_p, r_o)`` over the position and orientation
+    axes, ``sum_k |G_jk| E_k`` within ``E`` per axis.
+
+    Args:
+        robots: the controllers' models (their task-space inertias ``Lambda_i``).
+        team: the offline constants (grasps, stiffness ``K``, load shares ``c``).
+        configurations: each robot's configurations at ``times`` (:func:`path_configurations`).
+        times: the instants [s]. trajectory: the object's path (its rotation gives ``J_oi``).
+        allowed: per robot, a (T, 2) array of norms over the three position [m] and the three
+            orientation axes [rad] its error stays within at ``times``, or a (T, 6) array of
+            bounds per axis.
+
+    Returns:
+        Per robot, ``(T, nv_i)``: the largest ``|Delta tau_j|`` [N, N m] at each instant.
+    """
+    K = np.broadcast_to(np.asarray(team.K, dtype=float), (6,))
+    out = []
+    for i, robot in enumerate(robots):
+        bound = np.asarray(allowed[i], dtype=float)
+        rows = []
+        for m, t in enumerate(times):
+            terms = robot.update(configurations[i][m], np.zeros(robot.model.nv))
+            R_o = trajectory.evaluate(float(t))[1]
+            J_oi = grasp_jacobian(R_o @ team.grasps[i].translation)
+            G = -(1.0 + team.c[i]) * (terms.J.T @ terms.Lambda @ J_oi) * K
+            if bound.shape[1] == 2:
+                rows.append(bound[m, 0] * np.linalg.norm(G[:, :3], axis=1)
+                            + bound[m, 1] * np.linalg.norm(G[:, 3:], axis=1))  # fmt: skip
+            else:
+                rows.append(np.abs(G) @ bound[m])
+        out.append(np.array(rows))
+    return out
+
+
+def _effort_bound(robots, team, configurations, times, trajectory, ratios, spec, allowed):
+    """The effort bound (module docstring, item 3): per robot ``(T, nv_i)`` the predicted
+    ``|tau_j|/limit_j`` plus the stiffness's torque at the certified errors, times ``1 +
+    effort_allowance``; the certificate's entries for it.
+
+    Raises:
+        ConfigurationError: with ``spec.effort_bound``, a joint whose bound exceeds its limit,
+            naming it and the time.
+    """
+    scale = 1.0 + spec.effort_allowance
+    extra = effort_at_certified_errors(robots, team, configurations, times, trajectory, allowed)
+    bounds = [r + scale * x / np.asarray(robot.effort_limit, dtype=float)
+              for r, x, robot in zip(ratios, extra, robots)]  # fmt: skip
+    i = int(np.argmax([b.max() for b in bounds]))
+    m, j = np.unravel_index(int(np.argmax(bounds[i])), bounds[i].shape)
+    after = times >= spec.convergence_time
+    entries = {
+        "peak_effort_bound": float(bounds[i][m, j]),
+        "peak_effort_bound_per_joint": [b.max(axis=0).tolist() for b in bounds],
+        "peak_effort_bound_after_convergence": (
+            float(max(b[after].max() for b in bounds)) if after.any() else None
+        ),
+        "peak_effort_bound_at": {
+            "robot": i,
+            "joint": robots[i].joint_name(int(j)),
+            "t": float(times[m]),
+        },
+    }
+    if spec.effort_bound and bounds[i][m, j] > 1.0:
+        raise ConfigurationError(
+            f"effort_bound: robot {i}'s joint {robots[i].joint_name(int(j))} needs"
+            f" {bounds[i][m, j]:.3g} of its limit at t = {times[m]:.2f} s with the errors the"
+            f" certificate allows there (the prediction {ratios[i][m, j]:.3g} plus the"
+            f" stiffness's torque at them, x {scale:g}); narrow rho0 (what is allowed before"
+            " convergence), the tolerance or the stiffness K, or leave effort_bound out"
+        )
+    return bounds, entries
 
 
 def _refuse_effort(robots, peaks, scale: float, what: str) -> None:
@@ -983,6 +1085,13 @@ def design_team(
     ratios, peak_joint = _path_effort(robots, team, q_start, trajectory, spec, models, times,
                                       configurations, path_run, draft, est.alphas)  # fmt: skip
     peak = float(max(p.max() for p in peak_joint))
+    # the errors Theorem 2 allows along the path: the leader's tracking error per axis group,
+    # each follower's x_o (-) x_df = (1 - w_f) e_f per axis
+    rho_t = rho_inf_g + (spec.rho0 - rho_inf_g) * np.exp(-s * times)[:, None]
+    allowed = [lag / w[0] + a_track * math.sqrt(3.0) * xi_bar * rho_t]
+    allowed += [np.repeat((1.0 - w[f]) * xi_bar * rho_t, 3, axis=1) for f in followers]
+    bounds, bound_entries = _effort_bound(robots, team, configurations, times, trajectory,
+                                          ratios, spec, allowed)  # fmt: skip
     scales = np.linspace(0.05, 1.2, 47) * sigma_edge
     radius = np.array([loop.radius(x * direction) for x in scales])
     radius_curve = (scales * direction[0], radius)
@@ -1008,7 +1117,7 @@ def design_team(
         holds.append(HoldPoint(t, poses[m], points[m][1], spec.delays[-1], worst.modes(k)[0], r,
                                est.alphas, models[j]))  # fmt: skip
     design = Design(team, k, rho0, rho_inf, s, float(flt.alpha), float(flt.gain), {},
-                    radius_curve, (times, ratios))  # fmt: skip
+                    radius_curve, (times, ratios), (times, bounds))  # fmt: skip
     checked = None if oracle is None else _check_oracle(oracle, robots, team, holds, design, spec)
     on_set = _slowest_over_model_set(est, k, models, checked)
     certificate = {
@@ -1068,6 +1177,7 @@ def design_team(
             "corollary2_tracking_bound_m": float(tol[0]),
             "peak_effort_ratio": peak,
             "peak_effort_ratio_per_joint": [p.tolist() for p in peak_joint],
+            **bound_entries,
         },
         "spec": {
             "dt": spec.dt,
@@ -1076,6 +1186,7 @@ def design_team(
             "tracking_tolerance_orientation": float(tol[1]),
             "convergence_time": spec.convergence_time,
             "effort_allowance": spec.effort_allowance,
+            "effort_bound": spec.effort_bound,
         },
         "uncertified": list(UNCERTIFIED),
     }

@@ -80,6 +80,8 @@ squeeze = 0.5
     assert study.failures() == []
     for rows in verified.values():
         assert rows["saturated_samples"]["measured"] == 0
+        # the effort bound (the prediction plus the stiffness at the certified errors) too
+        assert rows["peak_effort_ratio"]["measured"] <= cert["predicted"]["peak_effort_bound"]
     # the designed settings are a config the scenario accepts as it is
     path = tmp_path / "config.toml"
     path.write_text(study.config_toml())
@@ -571,6 +573,97 @@ verify_hold = 10.0
     with pytest.raises(ConfigurationError, match=refused) as refusal:
         run_design(keys, cfg)
     assert float(re.search(refused, str(refusal.value)).group(2)) > 1.05
+
+
+def test_the_effort_bound_is_the_laws_largest_torque_over_the_certified_errors(tmp_path):
+    """:func:`~coopctrl.design.effort_at_certified_errors` against the law as the controllers
+    run it: the torque per unit of each error axis by differences of (17), (13)-(15) and (9)
+    (``ImpedanceLaw.task_wrench_offset`` and ``wrench_to_torque``, everything else held at a
+    random state), then the largest ``|Delta tau_j|`` over a ball per axis group (the leader)
+    and a box per axis (a follower) is reached by the error that aligns with that row, and no
+    random error within the set asks more."""
+    from coopctrl.control import ImpedanceLaw, wrench_to_torque
+    from coopctrl.design import effort_at_certified_errors, path_configurations
+    from coopctrl.object import grasp_jacobian
+    from coopctrl.scenarios.design import _problem
+
+    text = 'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\nconvergence_time = 3.0'
+    robots, team, q_start, trajectory = _problem(*read_spec(_spec(tmp_path, text)))
+    times = np.array([0.0, 6.0, 11.5])
+    configurations = path_configurations(robots, team.grasps, q_start, trajectory, times)
+    allowed = [
+        np.array([[0.004, 0.007], [0.002, 0.005], [0.001, 0.003]]),
+        np.array([[0.003] * 3 + [0.006] * 3, [0.002] * 6, [0.001] * 3 + [0.02] * 3]),
+    ]
+    bounds = effort_at_certified_errors(robots, team, configurations, times, trajectory, allowed)
+    rng = np.random.default_rng(3)
+    for i, robot in enumerate(robots):
+        law = ImpedanceLaw(team.D, team.K, team.c[i])
+        for m, t in enumerate(times):
+            terms = robot.update(configurations[i][m], rng.normal(size=robot.model.nv))
+            J_oi = grasp_jacobian(trajectory.evaluate(float(t))[1] @ team.grasps[i].translation)
+            held = [rng.normal(size=6) for _ in range(5)]
+            tau_in = rng.normal(size=robot.model.nv)
+
+            inv_M_o = team.object.inverse_inertia_world(trajectory.evaluate(float(t))[1])
+
+            def torque(e, held=held, terms=terms, J_oi=J_oi, tau_in=tau_in, law=law, M=inv_M_o):
+                xd_o, xd_d, xdd_d, f_int, bias_o = held
+                U = law.task_wrench_offset(e, xd_o, xd_d, xdd_d, f_int, M,
+                                           bias_o, terms.Lambda, J_oi, np.zeros(6),
+                                           terms.mu + terms.p)  # fmt: skip
+                return wrench_to_torque(terms, U, tau_in)
+
+            base = torque(np.zeros(6))
+            G = np.column_stack([torque(np.eye(6)[k]) - base for k in range(6)])
+            box = allowed[i].shape[1] == 6
+            for j in range(robot.model.nv):
+                if box:
+                    e = allowed[i][m] * np.sign(G[j])
+                else:
+                    e = np.zeros(6)
+                    for g, sl in enumerate((slice(0, 3), slice(3, 6))):
+                        norm = np.linalg.norm(G[j, sl])
+                        e[sl] = allowed[i][m, g] * G[j, sl] / norm if norm > 0 else 0.0
+                reached = abs(torque(e)[j] - base[j])
+                assert reached == pytest.approx(bounds[i][m, j], rel=1e-9, abs=1e-12)
+            for _ in range(50):
+                if box:
+                    e = allowed[i][m] * rng.uniform(-1, 1, 6)
+                else:
+                    e = rng.normal(size=6)
+                    for g, sl in enumerate((slice(0, 3), slice(3, 6))):
+                        e[sl] *= allowed[i][m, g] * rng.uniform() / np.linalg.norm(e[sl])
+                assert np.all(np.abs(torque(e) - base) <= bounds[i][m] * (1 + 1e-9) + 1e-12)
+
+
+def test_the_effort_bound_refuses_a_wide_funnel_and_certifies_a_narrow_one(tmp_path):
+    """With ``effort_bound`` the youBots' 5 mm design is refused: ``rho0 = 0.5`` lets the
+    leader's tracking error reach centimetres at the start, whose stiffness torque is many
+    times the base's limit; ``rho0 = 0.02`` bounds the effort under the limits, above the
+    prediction at every joint and every instant, and the certificate names where it peaks."""
+    text = ('scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0\neffort_bound = true\n")  # fmt: skip
+    keys, cfg = read_spec(_spec(tmp_path, text))
+    with pytest.raises(ConfigurationError, match=r"effort_bound: robot 0's joint leader/\S+ needs"
+                       r" \d+(\.\d+)? of its limit at t = 0\.00 s with the errors the"
+                       " certificate allows"):  # fmt: skip
+        run_design(keys, cfg)
+    keys, cfg = read_spec(_spec(tmp_path, text + "rho0 = 0.02\n"))
+    design = run_design(keys, cfg).design
+    p = design.certificate["predicted"]
+    assert p["peak_effort_ratio"] < p["peak_effort_bound"] <= 1.0
+    times, bounds = design.effort_bound_path
+    _, ratios = design.effort_path
+    assert all(np.all(b > r) for b, r in zip(bounds, ratios))
+    at = p["peak_effort_bound_at"]
+    assert at["joint"].startswith(("leader/", "follower/")[at["robot"]])
+    assert p["peak_effort_bound"] == pytest.approx(
+        max(p["peak_effort_bound_per_joint"][at["robot"]])
+    )
+    m = int(np.argmin(np.abs(times - at["t"])))
+    assert bounds[at["robot"]][m].max() == pytest.approx(p["peak_effort_bound"])
+    assert p["peak_effort_bound_after_convergence"] <= p["peak_effort_bound"]
 
 
 def test_an_orientation_tolerance_that_binds_is_named_with_its_best_value(tmp_path):

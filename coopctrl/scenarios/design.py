@@ -86,6 +86,10 @@ class DesignKeys:
         " run along it) x (1 + this)",
         lambda x: 0 <= x < 10, "in [0, 10)",
     )  # fmt: skip
+    effort_bound: bool = option(
+        False, "refuse the design when the effort bound (the prediction plus the torque the"
+        " stiffness asks at the errors Theorem 2 allows) exceeds a joint's limit",
+    )  # fmt: skip
     verify_hold: float = option(
         60.0, "--verify: the still hold after the path [s]; longer when the slowest certified"
         " mode needs it to decay by e^-3", positive, "> 0",
@@ -487,6 +491,7 @@ class DesignStudy:
             f" {p['tracking_error_ultimate_rad']:.3g} rad, estimation <="
             f" {p['estimation_error_ultimate_m']:.3g} m, |e/rho| <= {p['max_abs_xi']:.3g},"
             f" peak effort {p['peak_effort_ratio']:.3g} of the limits",
+            _bound_line(p),
         ]
         m = c["modes"]["slowest"]
         r = c["robust"]
@@ -513,6 +518,16 @@ class DesignStudy:
             lines.append(f"monte-carlo: {mc['runs']} runs (risk {mc['risk']:g}, confidence"
                          f" {mc['confidence']:g}), {len(mc['violations'])} violations")  # fmt: skip
         return "\n".join(lines)
+
+
+def _bound_line(predicted: dict) -> str:
+    at = predicted["peak_effort_bound_at"]
+    after = predicted["peak_effort_bound_after_convergence"]
+    return (
+        f"effort bound at the errors Theorem 2 allows: {predicted['peak_effort_bound']:.3g} of"
+        f" the limits (robot {at['robot']}'s {at['joint']} at t = {at['t']:.2f} s)"
+        + ("" if after is None else f", {after:.3g} after the convergence time")
+    )
 
 
 def _problem(keys: DesignKeys, cfg):
@@ -563,6 +578,7 @@ def run_design(keys: DesignKeys, cfg) -> DesignStudy:
         if isinstance(cfg, TeamFile)
         else cfg.filter_margin,
         effort_allowance=keys.effort_allowance,
+        effort_bound=keys.effort_bound,
         delay_max=keys.delay_max or None,
         joint_margin=keys.joint_margin,
         model_error=keys.model_error,

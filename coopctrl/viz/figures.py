@@ -491,9 +491,20 @@ def certificate_figure(design, config) -> Figure:
     )
     ax.legend(fontsize=7)
     ax.grid(True, alpha=0.3)
-    for i, (ax, r) in enumerate(zip(axes[1:], ratios)):
+    bounds = design.effort_bound_path[1] if design.effort_bound_path else [None] * len(ratios)
+    for i, (ax, r, b) in enumerate(zip(axes[1:], ratios, bounds)):
         for j in range(r.shape[1]):
             ax.plot(times, r[:, j], lw=1.0, label=f"joint {j}")
+        top = 1.1 * max(1.0, cert["predicted"]["peak_effort_ratio"])
+        if b is not None:  # far above the prediction while rho(t) is wide: clipped to the axes
+            ax.plot(
+                times,
+                b.max(axis=1),
+                color="k",
+                ls=":",
+                lw=1.2,
+                label=f"bound at the certified errors (largest joint; peak {b.max():.3g})",
+            )
         ax.axhline(1.0, color="k", lw=0.8, label="limit")
         ax.axhline(cert["predicted"]["peak_effort_ratio"], color="tab:red", ls="--",
                    label="predicted peak (with allowance)")  # fmt: skip
@@ -501,6 +512,7 @@ def certificate_figure(design, config) -> Figure:
             xlabel="time [s]",
             ylabel="|tau| / effort limit",
             title=f"robot {i} ({'leader' if i == 0 else 'follower'}): effort along the path",
+            ylim=(0.0, top),
         )
         ax.legend(fontsize=6, ncol=3, loc="lower right")
         ax.grid(True, alpha=0.3)
