@@ -45,7 +45,7 @@ from .loop import SampledLoop, hold_wrenches
 from .null_space import DampedNullSpace, NullSpaceTask
 from .object import grasp_jacobian
 from .robot import MobileManipulator
-from .safety import Faults, SafetyLimits, WristMonitor
+from .safety import Faults, SafeHold, SafetyLimits, SpeedGuard, WristMonitor
 from .sensing import WrenchFilter, WrenchLowPass, loop_gain, loop_matrix, stable_filter_bound
 from .sharing import impedance_weight
 from .team import TeamConstants
@@ -198,11 +198,8 @@ class CooperativeController(BufferViews, ABC):
         #: What the guards have seen (:class:`~coopctrl.safety.Faults`).
         self.faults = Faults()
         self._monitor = WristMonitor(safety, robot.effort_limit, self._weight, jump)
-        limit = np.asarray(robot.model.velocityLimit, dtype=float)
-        with np.errstate(over="ignore"):  # a huge limit (a model's "none") bounds nothing
-            self._v_plausible = np.where(
-                np.isfinite(limit) & (limit > 0.0), safety.max_speed_factor * limit, np.inf
-            )
+        self._speed_guard = SpeedGuard(safety, robot)
+        self._safe_hold = SafeHold(safety, team.object, self.law.c, self._f_int_obj_body)
         self._wrench_filter = wrench_filter if isinstance(wrench_filter, WrenchFilter) else None
         self._alpha_asked = None if isinstance(wrench_filter, WrenchFilter) else wrench_filter
         self._filter_proposed: WrenchFilter | None = None
@@ -232,7 +229,7 @@ class CooperativeController(BufferViews, ABC):
 
     def _compiled_driver(self) -> CompiledStep:
         buffers = (self._step, self._constants, self._clock)
-        return CompiledStep(self.robot._core, buffers, self._v_plausible, self._tau_in,
+        return CompiledStep(self.robot._core, buffers, self._speed_guard.plausible, self._tau_in,
                             self._monitor)  # fmt: skip
 
     def _restored(self) -> None:
@@ -344,10 +341,10 @@ class CooperativeController(BufferViews, ABC):
         t_own = self._timing.check(t)
         native = v.__class__ is np.ndarray and v.dtype == np.float64 and v.dtype.isnative
         if native and v.shape == (self._nv,):  # before the terms, which v = 1e160 overflows
-            self._check_speed(v)
+            self._speed_guard.check(v, self.faults)
         terms = self.robot.update(q, v)
         if not native:
-            self._check_speed(terms.v)  # the robot's own, converted copy
+            self._speed_guard.check(terms.v, self.faults)  # the robot's own, converted copy
         compiled = self._compiled_reference(t_own)
         reference = compiled
         if compiled is None:  # the reference from Python: a trajectory's or an estimator's
@@ -367,18 +364,6 @@ class CooperativeController(BufferViews, ABC):
             tau_in = _default_null_space_torque(terms, self._tau_in)
         self._pending = (t_own, terms, tau_in)  # the prepared step; its arrays are in _step
         self._tau = None
-
-    def _check_speed(self, v: np.ndarray) -> None:
-        """Refuse (and count) a joint velocity no robot has: beyond ``max_speed_factor`` of its
-        limit."""
-        j = kern.first_beyond(v, self._v_plausible)
-        if j >= 0:
-            self.faults.nonfinite += 1
-            raise NonFiniteInputError(
-                f"v: joint {self.robot.joint_name(j)} at {v[j]:.3g} is beyond"
-                f" {self.safety.max_speed_factor:g} x its velocity limit (SafetyLimits."
-                "max_speed_factor): not a measurement; the step is refused"
-            )
 
     def wrench_feedthrough(self) -> np.ndarray:
         """``dU/dF = Lambda J_oi M_o^-1 J_oi^T - I`` (6, 6) at the prepared state: the
@@ -508,7 +493,7 @@ class CooperativeController(BufferViews, ABC):
                                     tau_in, tau)  # fmt: skip
             finite = math.isfinite(tau.dot(tau))
         if reading is None or self.faults.safe_mode or reason:
-            self._hold_torque(terms, tau)
+            self._safe_hold.torque(terms, self._R_o, self._l, tau)
             finite = math.isfinite(tau.dot(tau))
         if not finite:
             self.faults.nonfinite += 1
@@ -518,19 +503,6 @@ class CooperativeController(BufferViews, ABC):
             )
         self._filter_proposed, self._tau = flt if reading is not None else None, tau
         return tau
-
-    def _hold_torque(self, terms, out: np.ndarray) -> None:
-        """The safe mode's torque (:mod:`coopctrl.safety`): hold this robot's share of the
-        still object, from (15) at rest, ``J_oi^T F_hold = F_int - c G_o``, and brake."""
-        f_o = np.empty(6)
-        kern.object_bias(self._R_o, np.zeros(3), self.object.inertia_body, self._weight, f_o)
-        f_o *= -self.law.c
-        if self._has_f_int:
-            f_o[:3] += self._R_o @ self._f_int_obj_body[:3]
-            f_o[3:] += self._R_o @ self._f_int_obj_body[3:]
-        kern.hold_torque(
-            terms.J, terms.M, terms.g, terms.v, self._l, f_o, self.safety.brake_rate, out
-        )
 
     def commit(self) -> None:
         """Accept the prepared step: the clock, the sensor checks, the filter and (followers)

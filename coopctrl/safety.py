@@ -37,9 +37,9 @@ import numpy as np
 
 from . import _kernels as kern
 from ._validation import measurement, nonnegative, positive
-from .errors import ConfigurationError
+from .errors import ConfigurationError, NonFiniteInputError
 
-__all__ = ["SafetyLimits", "Faults", "WristMonitor"]
+__all__ = ["SafetyLimits", "Faults", "WristMonitor", "SpeedGuard", "SafeHold"]
 
 
 @dataclass(frozen=True)
@@ -275,3 +275,79 @@ class WristMonitor:
     def clear(self) -> None:
         """Forget the runs of bad and unchanged readings (after the safe mode is cleared)."""
         self._state.bad_run = self._state.unchanged_run = 0
+
+
+class SpeedGuard:
+    """The joint-velocity check of one controller: a velocity beyond
+    :attr:`SafetyLimits.max_speed_factor` times a joint's limit (the model's, where it has one)
+    is not a measurement, and the step is refused.
+
+    Args:
+        limits: the thresholds.
+        robot: the robot's model (its velocity limits and joint names).
+    """
+
+    def __init__(self, limits: SafetyLimits, robot) -> None:
+        self.limits = limits
+        self._robot = robot
+        limit = np.asarray(robot.model.velocityLimit, dtype=float)
+        with np.errstate(over="ignore"):  # a huge limit (a model's "none") bounds nothing
+            #: The largest plausible speed of each joint (nv,) [m/s, rad/s], ``inf`` where
+            #: none is bounded (the compiled step reads it).
+            self.plausible = np.where(
+                np.isfinite(limit) & (limit > 0.0), limits.max_speed_factor * limit, np.inf
+            )
+
+    def check(self, v: np.ndarray, faults: Faults) -> None:
+        """Refuse (and count in ``faults``) a joint velocity ``v`` (nv,) no robot has.
+
+        Raises:
+            NonFiniteInputError: naming the joint, its speed and the factor.
+        """
+        j = kern.first_beyond(v, self.plausible)
+        if j >= 0:
+            faults.nonfinite += 1
+            raise NonFiniteInputError(
+                f"v: joint {self._robot.joint_name(j)} at {v[j]:.3g} is beyond"
+                f" {self.limits.max_speed_factor:g} x its velocity limit (SafetyLimits."
+                "max_speed_factor): not a measurement; the step is refused"
+            )
+
+
+class SafeHold:
+    """The safe mode's torque of one controller (module docstring): hold its share ``c`` of the
+    still object, from (15) at rest ``J_oi^T F_hold = F_int - c G_o``, and brake its own
+    motion: ``tau = g - J^T F_hold - b M v``, ``b`` = :attr:`SafetyLimits.brake_rate`.
+
+    Args:
+        limits: the thresholds (``brake_rate``).
+        object: the object's model (its inertia and weight).
+        c: this robot's load share ``c_i``.
+        f_int_obj_body: ``J_oi^T F_int`` in object axes (6,) [N, N m]: the internal
+            setpoint's wrench at the object's centre (zero without a squeeze).
+    """
+
+    def __init__(self, limits: SafetyLimits, object, c: float, f_int_obj_body) -> None:
+        self.limits = limits
+        self._inertia_body = np.array(object.inertia_body, dtype=float)
+        self._weight = np.array(object.weight(), dtype=float)
+        self._c = float(c)
+        self._f_int = np.array(f_int_obj_body, dtype=float)
+        self._has_f_int = bool(np.any(self._f_int))
+
+    def torque(self, terms, R_o: np.ndarray, l: np.ndarray, out: np.ndarray) -> None:
+        """Write the hold torque (nv,) [N, N m] into ``out``.
+
+        Args:
+            terms: the robot's task-space terms at this step (``J``, ``M``, ``g``, ``v``).
+            R_o: the object's rotation as this robot measures it.
+            l: the grasp offset ``p_i - p_o`` (3,) [m], world axes.
+            out: the torque's array (nv,).
+        """
+        f_o = np.empty(6)
+        kern.object_bias(R_o, np.zeros(3), self._inertia_body, self._weight, f_o)
+        f_o *= -self._c
+        if self._has_f_int:
+            f_o[:3] += R_o @ self._f_int[:3]
+            f_o[3:] += R_o @ self._f_int[3:]
+        kern.hold_torque(terms.J, terms.M, terms.g, terms.v, l, f_o, self.limits.brake_rate, out)

@@ -395,13 +395,13 @@ def test_safe_mode_torque_holds_the_still_share_and_brakes():
     for i, c in enumerate(ctrls):
         law = c.torque(F[i]).copy()
         hold = np.empty_like(law)
-        c._hold_torque(c.robot.terms, hold)
+        c._safe_hold.torque(c.robot.terms, c._R_o, c._l, hold)
         assert np.allclose(hold, law, rtol=1e-9, atol=1e-8)
         q, v = plant.robot_state(i)
         v = v + 0.1
         c.prepare(0.0, q, v)
         moving = np.empty_like(law)
-        c._hold_torque(c.robot.terms, moving)
+        c._safe_hold.torque(c.robot.terms, c._R_o, c._l, moving)
         terms = c.robot.terms
         assert np.allclose(moving - hold, -c.safety.brake_rate * terms.M @ v, atol=1e-8)
     ctrl = ctrls[0]
