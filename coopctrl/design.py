@@ -73,8 +73,9 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    the design is refused when it exceeds a limit. It is a bound over the position and
    orientation errors Theorem 2 allows; the velocity errors (the damping's wrench) are the
    run's, which no bound of the certificate covers. It is far above the prediction while
-   ``rho(t)`` is wide: 12 x the limits at the start of the youBots' 5 mm design with ``rho0 =
-   0.5``, 0.35 added after its convergence time.
+   ``rho(t)`` is wide: 13.3 x the limits at the start of the youBots' 5 mm design with ``rho0 =
+   0.5`` (0.22 m of tracking error allowed there), 0.944 after its convergence time against a
+   prediction of 0.838; with ``rho0 = 0.02`` the same specification's bound is 0.895.
 4. **What it does not certify**, said plainly (:data:`UNCERTIFIED`).
 
 Where a specification cannot be met it raises :class:`~coopctrl.errors.ConfigurationError`
