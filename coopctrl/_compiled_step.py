@@ -25,7 +25,40 @@ from .null_space import DampedNullSpace, NullSpaceTask, ObjectFollowingPosture
 from .safety import WristMonitor
 from .sensing import WrenchFilter, WrenchLowPass
 
-__all__ = ["CompiledStep"]
+__all__ = ["CompiledStep", "step_constants"]
+
+
+def step_constants(law, object, grasp, f_int_obj_body: np.ndarray, safety) -> tuple:
+    """The constants of one controller's compiled step (``kern.CONSTANTS_LAYOUT``): the law's
+    gains and share, the object's mass, weight and inertia, the grasp, the internal setpoint and
+    the reading checks' thresholds; and the reading's jump bound.
+
+    Args:
+        law: the robot's :class:`~coopctrl.control.ImpedanceLaw`.
+        object: the object's model.
+        grasp: this robot's grasp ``T_oi`` (``pin.SE3``).
+        f_int_obj_body: ``J_oi^T F_int`` in object axes (6,) [N, N m].
+        safety: the controller's :class:`~coopctrl.safety.SafetyLimits`.
+
+    Returns:
+        ``(constants, jump)``: the buffer (``kern.CONSTANTS_SIZE``,) and the jump bound (6,)
+        [N, N m] (:attr:`~coopctrl.safety.SafetyLimits.jump_factor`: the object's weight on the
+        force axes, its weight at the grasp's lever on the torque axes).
+    """
+    constants = np.zeros(kern.CONSTANTS_SIZE)
+    k = kern.buffer_views(constants, kern.CONSTANTS_LAYOUT)
+    weight = object.weight()
+    k["D"][:], k["K"][:], k["c"][:] = law.D, law.K, law.c
+    k["inv_mass"][:], k["weight"][:] = 1.0 / object.mass, weight
+    k["inertia"][:], k["inertia_inv"][:] = object.inertia_body, object.inertia_body_inv
+    k["f_int"][:], k["has_f_int"][:] = f_int_obj_body, float(np.any(f_int_obj_body))
+    k["R_oi_T"][:], k["l_body"][:] = grasp.rotation.T, grasp.translation
+    k["wrench_bound"][:], k["spike_factor"][:] = safety.wrench_bound, safety.spike_factor
+    k["stuck_tolerance"][:], k["moving_speed"][:] = safety.stuck_tolerance, safety.moving_speed
+    force, lever = float(np.linalg.norm(weight)), float(np.linalg.norm(grasp.translation))
+    jump = safety.jump_factor * np.repeat([max(force, 1.0), max(force * lever, 0.1)], 3)
+    k["jump"][:] = jump
+    return constants, jump
 
 
 class CompiledStep:

@@ -28,7 +28,7 @@ import pinocchio as pin
 from . import _kernels as kern
 from ._buffers import BufferViews
 from ._clock import ControlClock
-from ._compiled_step import CompiledStep
+from ._compiled_step import CompiledStep, step_constants
 from ._reference import NO_TABLE, EstimatedReference, Reference, TrajectoryReference
 from ._validation import positive
 from .control import (
@@ -165,26 +165,10 @@ class CooperativeController(BufferViews, ABC):
         self._team_f_int = team.internal_wrench_object_frame().reshape(-1, 6)  # object axes
         f_int = self._team_f_int[index]
         self._f_int_obj_body = grasp_jacobian(self._l_body).T @ f_int
-        self._has_f_int = bool(np.any(self._f_int_obj_body))
-        self._inv_mass = 1.0 / team.object.mass
-        self._weight = team.object.weight()
         # the constants of the compiled step in one buffer, and the step's arrays in another
         # (views of both below; overwritten at every prepare)
-        self._constants = np.zeros(kern.CONSTANTS_SIZE)
-        k = kern.buffer_views(self._constants, kern.CONSTANTS_LAYOUT)
-        k["D"][:], k["K"][:], k["c"][:] = self.law.D, self.law.K, self.law.c
-        k["inv_mass"][:], k["weight"][:] = self._inv_mass, self._weight
-        k["inertia"][:] = team.object.inertia_body
-        k["inertia_inv"][:] = team.object.inertia_body_inv
-        k["f_int"][:], k["has_f_int"][:] = self._f_int_obj_body, float(self._has_f_int)
-        k["R_oi_T"][:], k["l_body"][:] = self._R_oi_T, self._l_body
-        k["wrench_bound"][:], k["spike_factor"][:] = safety.wrench_bound, safety.spike_factor
-        k["stuck_tolerance"][:], k["moving_speed"][:] = safety.stuck_tolerance, safety.moving_speed
-        # the jump bound (SafetyLimits.jump_factor): the weight, and the weight at the grasp
-        weight = float(np.linalg.norm(self._weight))
-        lever = float(np.linalg.norm(self._l_body))
-        jump = safety.jump_factor * np.repeat([max(weight, 1.0), max(weight * lever, 0.1)], 3)
-        k["jump"][:] = jump
+        self._constants, jump = step_constants(self.law, team.object, grasp,
+                                               self._f_int_obj_body, safety)  # fmt: skip
         self._step = np.zeros(kern.STEP_SIZE)
         v = kern.buffer_views(self._step, kern.STEP_LAYOUT)
         self._R_o, self._p_o, self._xd_o, self._l = v["R_o"], v["p_o"], v["xd_o"], v["l"]
@@ -197,7 +181,7 @@ class CooperativeController(BufferViews, ABC):
         self._tau = None
         #: What the guards have seen (:class:`~coopctrl.safety.Faults`).
         self.faults = Faults()
-        self._monitor = WristMonitor(safety, robot.effort_limit, self._weight, jump)
+        self._monitor = WristMonitor(safety, robot.effort_limit, team.object.weight(), jump)
         self._speed_guard = SpeedGuard(safety, robot)
         self._safe_hold = SafeHold(safety, team.object, self.law.c, self._f_int_obj_body)
         self._wrench_filter = wrench_filter if isinstance(wrench_filter, WrenchFilter) else None
