@@ -527,6 +527,12 @@ def _bound_line(predicted: dict) -> str:
         f"effort bound at the errors Theorem 2 allows: {predicted['peak_effort_bound']:.3g} of"
         f" the limits (robot {at['robot']}'s {at['joint']} at t = {at['t']:.2f} s)"
         + ("" if after is None else f", {after:.3g} after the convergence time")
+        + (
+            "; above a limit, not enforced (effort_bound = true refuses it; a narrower rho0,"
+            " tolerance or stiffness lowers it)"
+            if predicted["peak_effort_bound"] > 1.0
+            else ""
+        )
     )
 
 
