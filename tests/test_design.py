@@ -601,11 +601,11 @@ def test_the_effort_bound_is_the_laws_largest_torque_over_the_certified_errors(t
         law = ImpedanceLaw(team.D, team.K, team.c[i])
         for m, t in enumerate(times):
             terms = robot.update(configurations[i][m], rng.normal(size=robot.model.nv))
-            J_oi = grasp_jacobian(trajectory.evaluate(float(t))[1] @ team.grasps[i].translation)
-            held = [rng.normal(size=6) for _ in range(5)]
+            R_o = trajectory.evaluate(float(t))[1]
+            J_oi = grasp_jacobian(R_o @ team.grasps[i].translation)
+            inv_M_o = team.object.inverse_inertia_world(R_o)
+            held = [rng.normal(size=6) for _ in range(5)]  # xd_o, xd_d, xdd_d, f_int, bias_o
             tau_in = rng.normal(size=robot.model.nv)
-
-            inv_M_o = team.object.inverse_inertia_world(trajectory.evaluate(float(t))[1])
 
             def torque(e, held=held, terms=terms, J_oi=J_oi, tau_in=tau_in, law=law, M=inv_M_o):
                 xd_o, xd_d, xdd_d, f_int, bias_o = held
