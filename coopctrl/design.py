@@ -91,7 +91,7 @@ import numpy as np
 import pinocchio as pin
 
 from .controllers import FollowerController, LeaderController
-from .errors import ConfigurationError
+from .errors import ConfigurationError, DimensionError
 from .estimation import (
     STABLE_GAIN_MARGIN,
     ExponentialPerformance,
@@ -548,11 +548,24 @@ def effort_at_certified_errors(robots, team, configurations, times, trajectory,
 
     Returns:
         Per robot, ``(T, nv_i)``: the largest ``|Delta tau_j|`` [N, N m] at each instant.
+
+    Raises:
+        DimensionError: ``allowed`` is not one (T, 2) or (T, 6) array per robot.
+        ConfigurationError: a bound in it is negative or not finite.
     """
+    T = len(times)
+    if len(allowed) != len(robots):
+        raise DimensionError(f"allowed: one array per robot ({len(robots)}), got {len(allowed)}")
+    bounds = [np.asarray(a, dtype=float) for a in allowed]
+    for i, bound in enumerate(bounds):
+        if bound.ndim != 2 or bound.shape[0] != T or bound.shape[1] not in (2, 6):
+            raise DimensionError(f"allowed[{i}] must have shape ({T}, 2) or ({T}, 6), got"
+                                 f" {bound.shape}")  # fmt: skip
+        if not np.all(np.isfinite(bound) & (bound >= 0.0)):
+            raise ConfigurationError(f"allowed[{i}]: error bounds must be finite and >= 0")
     K = np.broadcast_to(np.asarray(team.K, dtype=float), (6,))
     out = []
-    for i, robot in enumerate(robots):
-        bound = np.asarray(allowed[i], dtype=float)
+    for i, (robot, bound) in enumerate(zip(robots, bounds)):
         rows = []
         for m, t in enumerate(times):
             terms = robot.update(configurations[i][m], np.zeros(robot.model.nv))

@@ -277,6 +277,11 @@ squeeze = 40.0
             "convergence_time = 3.0\nmodel_error = 0.6",
             "model_error: must be in [0, 0.5)",
         ),
+        (
+            'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0\neffort_bound = 1",
+            "effort_bound: expected bool",
+        ),
         (  # advised "use k <= 0"
             'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
             "convergence_time = 3.0\nK_position = 1e12",
@@ -596,6 +601,14 @@ def test_the_effort_bound_is_the_laws_largest_torque_over_the_certified_errors(t
         np.array([[0.003] * 3 + [0.006] * 3, [0.002] * 6, [0.001] * 3 + [0.02] * 3]),
     ]
     bounds = effort_at_certified_errors(robots, team, configurations, times, trajectory, allowed)
+    for bad, message in [
+        (allowed[:1], r"allowed: one array per robot \(2\), got 1"),
+        ([allowed[0], allowed[1][:, :3]], r"allowed\[1\] must have shape \(3, 2\) or \(3, 6\)"),
+        ([allowed[0] * np.nan, allowed[1]], r"allowed\[0\]: error bounds must be finite and >= 0"),
+        ([-allowed[0], allowed[1]], r"allowed\[0\]: error bounds must be finite and >= 0"),
+    ]:
+        with pytest.raises(ConfigurationError, match=message):
+            effort_at_certified_errors(robots, team, configurations, times, trajectory, bad)
     rng = np.random.default_rng(3)
     for i, robot in enumerate(robots):
         law = ImpedanceLaw(team.D, team.K, team.c[i])
