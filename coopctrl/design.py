@@ -69,13 +69,14 @@ estimator ``k, rho_0, rho_inf, s`` and the wrench filter, with a certificate of 
    robot's stiffness asks for a reference error within what the certificate allows there
    (:func:`effort_at_certified_errors`: the leader's tracking error within ``lag/w_l + a
    sqrt(3) xi_bar rho(t)`` per axis group, each follower's ``x_o (-) x_df`` within ``(1 -
-   w_f) xi_bar rho(t)`` per axis, Theorem 2), ``peak_effort_bound``; with ``effort_bound``
-   the design is refused when it exceeds a limit. It is a bound over the position and
-   orientation errors Theorem 2 allows; the velocity errors (the damping's wrench) are the
-   run's, which no bound of the certificate covers. It is far above the prediction while
-   ``rho(t)`` is wide: 13.3 x the limits at the start of the youBots' 5 mm design with ``rho0 =
-   0.5`` (0.22 m of tracking error allowed there), 0.944 after its convergence time against a
-   prediction of 0.838; with ``rho0 = 0.02`` the same specification's bound is 0.895.
+   w_f) xi_bar rho(t)`` per axis, Theorem 2), ``peak_effort_bound``; the design is refused
+   when it exceeds a limit (``effort_bound``, the default; ``False`` refuses on the prediction
+   alone). It is a bound over the position and orientation errors Theorem 2 allows; the
+   velocity errors (the damping's wrench) are the run's, which no bound of the certificate
+   covers. It is far above the prediction while ``rho(t)`` is wide, so the funnel starts at
+   :data:`RHO0_FACTOR` times ``rho_inf`` (per axis group) unless ``rho0`` is given: the
+   youBots' 5 mm design bounds 0.886 of the limits against a prediction of 0.830, where the
+   paper's ``rho0 = 0.5`` bounds 13.3 x at the start (0.22 m of tracking error allowed there).
 4. **What it does not certify**, said plainly (:data:`UNCERTIFIED`).
 
 Where a specification cannot be met it raises :class:`~coopctrl.errors.ConfigurationError`
@@ -113,12 +114,19 @@ __all__ = [
     "DesignSpec", "Design", "design_team", "path_configurations", "path_joint_efforts",
     "check_task_conditioning", "check_joint_limits", "model_set", "PlantModel", "HoldPoint",
     "designed_controllers", "effort_at_certified_errors", "ORACLE_TOLERANCE",
-    "MODEL_SET_SEED", "UNCERTIFIED", "XI_TARGET",
+    "MODEL_SET_SEED", "RHO0_FACTOR", "UNCERTIFIED", "XI_TARGET",
 ]  # fmt: skip
 
 #: The normalized error ``|e/rho|`` Theorem 2 must keep the estimator under along the
 #: trajectory: the smallest gain that does so is the design's lower end for ``k``.
 XI_TARGET = 0.5
+
+#: Without a given ``rho0`` the funnel starts at this multiple of ``rho_inf`` (per axis group:
+#: position, orientation): the start has ``e(0) = 0``, so its width buys nothing Theorem 2
+#: uses, and the errors it allows are what the effort bound must carry (the youBots' 5 mm
+#: design with the paper's ``rho0 = 0.5`` allows 0.22 m of tracking error at the start, 13 x
+#: a joint's limit).
+RHO0_FACTOR = 2.0
 
 #: The seed of a specification's model set (:func:`model_set`).
 MODEL_SET_SEED = 0
@@ -153,9 +161,9 @@ UNCERTIFIED = (
     " dynamics' change, nor over a delay that changes from step to step within the range:"
     " there the Monte-Carlo of --verify counts a run above it as a violation; effort_allowance"
     " covers what else differs (MuJoCo measured up to 0.1 % above Pinocchio, friction, sensor"
-    " noise). The effort bound (peak_effort_bound; refused on with effort_bound) adds the"
-    " stiffness's torque at the position and orientation errors Theorem 2 allows, not the"
-    " damping's at velocity errors, which the certificate does not bound",
+    " noise). The effort bound (peak_effort_bound, refused on unless effort_bound is false)"
+    " adds the stiffness's torque at the position and orientation errors Theorem 2 allows, not"
+    " the damping's at velocity errors, which the certificate does not bound",
     "the sampled loop's lag behind the weighted references (sampled_loop_lag) is that of the"
     " loop linearised at the start driven by the path (measured within 20 % in position on the"
     " youBots; its orientation part is under-predicted, up to 4 x, which Theorem 2's margin"
@@ -180,13 +188,16 @@ class DesignSpec:
         tracking_tolerance_orientation: the same for the rotation vector [rad]; default twice
             ``tracking_tolerance`` in rad per m.
         delay: the readings' age in samples (>= 1).
-        rho0: ``rho(0)`` on every axis [m, rad] (> ``rho_inf``; the start has ``e(0) = 0``).
+        rho0: ``rho(0)`` on every axis [m, rad] (> 1.1 ``rho_inf`` on an axis group, so that
+            the funnel closes by ``convergence_time``); default :data:`RHO0_FACTOR` times the
+            designed ``rho_inf`` of each axis group (the start has ``e(0) = 0``: a wider start
+            buys nothing Theorem 2 uses and widens the errors, and the effort, it allows).
         filter_margin: the wrench filter at this fraction of its stable edge.
         effort_allowance: the predicted peak effort (module docstring, item 3) is multiplied
             by ``1 +`` this, for what the prediction leaves out.
         effort_bound: refuse the design when the effort bound (the prediction plus the torque
             the stiffness asks at the errors Theorem 2 allows, module docstring, item 3)
-            exceeds a joint's limit, not only the prediction.
+            exceeds a joint's limit (the default); ``False`` refuses on the prediction alone.
         delay_max: the readings' largest age in samples (>= ``delay``; default ``delay``):
             the loop is certified for every age from ``delay`` to this one, and the
             controllers designed for the largest (their filter's edge).
@@ -208,10 +219,10 @@ class DesignSpec:
     convergence_time: float
     tracking_tolerance_orientation: float | None = None
     delay: int = 1
-    rho0: float = 0.5
+    rho0: float | None = None
     filter_margin: float = 0.8
     effort_allowance: float = 0.1
-    effort_bound: bool = False
+    effort_bound: bool = True
     delay_max: int | None = None
     joint_margin: float = 0.1
     model_error: float = 0.0
@@ -225,13 +236,16 @@ class DesignSpec:
             "dt",
             "tracking_tolerance",
             "convergence_time",
-            "rho0",
             "posture_kp",
             "posture_kd",
         ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigurationError(f"{name} must be a finite number > 0, got {value!r}")
+        if self.rho0 is not None and not (
+            isinstance(self.rho0, (int, float)) and math.isfinite(self.rho0) and self.rho0 > 0
+        ):
+            raise ConfigurationError(f"rho0 must be a finite number > 0, got {self.rho0!r}")
         tol_r = self.tracking_tolerance_orientation
         if tol_r is not None and not (math.isfinite(tol_r) and tol_r > 0):
             raise ConfigurationError(f"tracking_tolerance_orientation must be > 0, got {tol_r!r}")
@@ -615,7 +629,8 @@ def _effort_bound(robots, team, configurations, times, trajectory, ratios, spec,
             f" {bounds[i][m, j]:.3g} of its limit at t = {times[m]:.2f} s with the errors the"
             f" certificate allows there (the prediction {ratios[i][m, j]:.3g} plus the"
             f" stiffness's torque at them, x {scale:g}); narrow rho0 (what is allowed before"
-            " convergence), the tolerance or the stiffness K, or leave effort_bound out"
+            " convergence), the tolerance or the stiffness K, or set effort_bound = false to"
+            " refuse on the prediction alone"
         )
     return bounds, entries
 
@@ -723,6 +738,7 @@ class _Estimator:
     """One pass of the estimator's design for a given ``rho_inf`` (:func:`design_team`)."""
 
     k: np.ndarray
+    rho0: np.ndarray  # per axis group
     s: float
     U: np.ndarray
     k_xi: np.ndarray
@@ -780,7 +796,8 @@ def _best_tolerance(attempt, tol: np.ndarray, largest: float, group) -> np.ndarr
 
 def _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models=(),
                poses=()) -> _Estimator:  # fmt: skip
-    """``s`` from the convergence time, the smallest ``k`` of Theorem 2 for ``XI_TARGET``, the
+    """``rho0`` per axis group (the specification's, or :data:`RHO0_FACTOR` times ``rho_inf``),
+    ``s`` from the convergence time, the smallest ``k`` of Theorem 2 for ``XI_TARGET``, the
     sampled loops' edge along it, and the chosen ``k`` (module docstring, item 1).
 
     Args:
@@ -792,14 +809,16 @@ def _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models=(
             every point too.
         poses: the object's pose at each point.
     """
-    if np.any(rho_inf_g >= spec.rho0):
+    rho0 = RHO0_FACTOR * rho_inf_g if spec.rho0 is None else np.full(2, float(spec.rho0))
+    if np.any(rho_inf_g >= rho0) or np.all(rho0 <= 1.1 * rho_inf_g):
         raise ConfigurationError(
-            f"rho0 = {spec.rho0:g} must exceed rho_inf = {rho_inf_g.max():.4g} (from the "
-            "tolerance); raise rho0 or tighten tracking_tolerance"
+            f"rho0 = {rho0[0]:g} must exceed rho_inf = {rho_inf_g.max():.4g} (from the"
+            " tolerance) and 1.1 rho_inf on one axis group (the funnel must close to within 10 %"
+            " by convergence_time); raise rho0, tighten tracking_tolerance or leave rho0 out"
         )
     # s: rho(T) - rho_inf = 0.1 rho_inf at the convergence time
-    s = float(np.max(np.log(10.0 * (spec.rho0 - rho_inf_g) / rho_inf_g))) / spec.convergence_time
-    U = drive + s * (spec.rho0 - rho_inf_g)  # Theorem 2's bound of the drive of (26)
+    s = float(np.max(np.log(10.0 * (rho0 - rho_inf_g) / rho_inf_g))) / spec.convergence_time
+    U = drive + s * (rho0 - rho_inf_g)  # Theorem 2's bound of the drive of (26)
     # the smallest k (one for every axis) keeping |e/rho| <= XI_TARGET on every axis
     k_xi = np.full(2, U.max() / (2.0 * math.atanh(XI_TARGET)))
     rho_inf = _per_axis(rho_inf_g)
@@ -839,10 +858,12 @@ def _estimator(robots, team, points, spec, rho_inf_g, drive, followers, models=(
             f"the trajectory needs k >= {k_xi[0]:.4g} to keep |e/rho| <= {XI_TARGET} (Theorem"
             f" 2), the sampled loop accepts at most {k_max[0]:.4g} (its edge: the {who_edge}"
             f" loop at t = {t_edge:.2f} s, readings {d_edge} samples old)",
-            int(np.argmax(U)),  # the group whose drive asks the gain
+            # the group whose drive asks the most gain per unit of its funnel's width (the
+            # sampled loop's gain on an axis is about k / rho_inf)
+            int(np.argmax(U / rho_inf_g)),
         )
     sigma = min(max(1.0, 0.5 * sigma_edge), STABLE_GAIN_MARGIN * sigma_edge)
-    return _Estimator(sigma * direction, s, U, k_xi, direction, sigma, sigma_edge, edges,
+    return _Estimator(sigma * direction, rho0, s, U, k_xi, direction, sigma, sigma_edge, edges,
                       filters[followers[0]], loops, alphas, plant_loops)  # fmt: skip
 
 
@@ -863,8 +884,10 @@ _LAG_HOLD_SPACING = 0.15
 def _prepared_follower(robots, team, spec, i, qs, rho_inf, s: float = 1.0):
     """Follower ``i`` as designed (``rho_inf``, ``s``) but with a tiny ``k`` (the gain is what
     is being designed), prepared at rest at the configurations ``qs``: its
-    :meth:`~coopctrl.controllers.FollowerController.sampled_loop` is the loop there."""
-    follower = _follower(robots[i], team, i, np.full(6, spec.rho0), rho_inf, s,
+    :meth:`~coopctrl.controllers.FollowerController.sampled_loop` is the loop there (which
+    ``rho_inf`` enters, not ``rho0``)."""
+    rho0 = RHO0_FACTOR * np.asarray(rho_inf, dtype=float)
+    follower = _follower(robots[i], team, i, rho0, rho_inf, s,
                          np.full(6, 1e-9), np.asarray(team.c), spec)  # fmt: skip
     follower.prepare(0.0, np.asarray(qs[i], dtype=float), np.zeros(robots[i].nv))
     return follower
@@ -887,7 +910,7 @@ def _lag_holds(robots, team, spec, followers, models, configurations, times, tra
     step = max(1, round(_LAG_HOLD_SPACING / float(times[1] - times[0])))
     picked = sorted({*range(0, len(times), step), len(times) - 1})
     holds = [[] for _ in models]
-    placeholder = np.full(6, 0.5 * spec.rho0)  # rho_inf and the filters: set by _lag
+    placeholder = np.full(6, 0.25)  # rho_inf and the filters: set by _lag
     for m in picked:
         qs = [np.asarray(q[m], dtype=float) for q in configurations]
         follower = _prepared_follower(robots, team, spec, followers[0], qs, placeholder)
@@ -1064,20 +1087,25 @@ def design_team(
     try:
         rho_inf_g, est, lag, lag_rate = attempt(tol)
     except _UnreachableError as exc:
-        # the search ends where rho_inf would reach 0.9 rho0
         # the binding tolerance alone, or (the orientation's following the position's, or
         # that alone reaching nothing) both by one factor; the search ends where rho_inf
-        # would reach 0.9 rho0
-        group, limit = exc.group, 0.9 * spec.rho0 * a_track * math.sqrt(3.0)
+        # would reach 0.9 of a given rho0, or at 100 x the tolerance
+        group = exc.group
+        largest = (np.full(2, 100.0) if spec.rho0 is None
+                   else 0.9 * spec.rho0 * a_track * math.sqrt(3.0) / tol)  # fmt: skip
         best = None
         if spec.tracking_tolerance_orientation is not None:
-            best = _best_tolerance(attempt, tol, float(limit / tol[group]), group)
+            best = _best_tolerance(attempt, tol, float(largest[group]), group)
         if best is None:
-            best = _best_tolerance(attempt, tol, float(np.min(limit / tol)), slice(None))
+            best = _best_tolerance(attempt, tol, float(np.min(largest)), slice(None))
             what = None if best is None else f"about {best[0]:.3g} m / {best[1]:.3g} rad"
         else:
             what = f"about {best[group]:.3g} {('m', 'rad')[group]}"
-        reachable = what or f"none with rho0 = {spec.rho0:g} (raise it)"
+        reachable = what or (
+            "none up to 100 x the tolerance"
+            if spec.rho0 is None
+            else f"none with rho0 = {spec.rho0:g} (raise it)"
+        )
         raise ConfigurationError(
             f"{_TOLERANCE_KEYS[exc.group]}: {exc} (dt = {spec.dt:g} s, delay = {spec.delay}); the"
             f" best achievable tolerance is {reachable} (or a shorter dt, a slower or"
@@ -1085,13 +1113,13 @@ def design_team(
         ) from None
     k, s, flt, sigma, sigma_edge = est.k, est.s, est.flt, est.sigma, est.edge
     loop = est.team_loops()[0][2]  # the team's at the start, the readings' first age
-    rho_inf, rho0 = _per_axis(rho_inf_g), np.full(6, spec.rho0)
+    rho_inf, rho0 = _per_axis(rho_inf_g), _per_axis(est.rho0)
     direction = est.direction
     edge = sigma_edge * direction
     eps_bar = est.U / (sigma * est.k_xi)  # (29) with eps(0) = 0
     xi_bar = np.tanh(0.5 * eps_bar)  # (30) with eps(0) = 0
     # |e| <= xi_bar rho(t) for all t: from the convergence time on, rho(T) bounds rho(t)
-    rho_T = rho_inf_g + (spec.rho0 - rho_inf_g) * math.exp(-s * spec.convergence_time)
+    rho_T = rho_inf_g + (est.rho0 - rho_inf_g) * math.exp(-s * spec.convergence_time)
     e_ult, e_after = math.sqrt(3.0) * xi_bar * rho_inf_g, math.sqrt(3.0) * xi_bar * rho_T
     track_ult, track_after = lag / w[0] + a_track * e_ult, lag / w[0] + a_track * e_after
     est_ult, est_after = lag / w[0] + a_est * e_ult, lag / w[0] + a_est * e_after
@@ -1101,7 +1129,7 @@ def design_team(
     peak = float(max(p.max() for p in peak_joint))
     # the errors Theorem 2 allows along the path: the leader's tracking error per axis group,
     # each follower's x_o (-) x_df = (1 - w_f) e_f per axis
-    rho_t = rho_inf_g + (spec.rho0 - rho_inf_g) * np.exp(-s * times)[:, None]
+    rho_t = rho_inf_g + (est.rho0 - rho_inf_g) * np.exp(-s * times)[:, None]
     allowed = [lag / w[0] + a_track * math.sqrt(3.0) * xi_bar * rho_t]
     allowed += [np.repeat((1.0 - w[f]) * xi_bar * rho_t, 3, axis=1) for f in followers]
     bounds, bound_entries = _effort_bound(robots, team, configurations, times, trajectory,

@@ -15,6 +15,7 @@ import pytest
 
 from coopctrl import ConfigurationError
 from coopctrl.config import load_config
+from coopctrl.design import RHO0_FACTOR
 from coopctrl.scenarios.design import read_spec, run_design
 from coopctrl.scenarios.youbots3d import Youbots3DConfig
 
@@ -109,13 +110,17 @@ tracking_tolerance = 0.015
 convergence_time = 2.0
 lift = 0.0
 """,
-    # the youBots at 500 Hz on readings two samples old, backwards (25 mm was certified before
-    # the static load entered the loop, and its grasps broke after 43.5 s of still hold)
+    # the youBots at 500 Hz, backwards, on a softer impedance (at K = 100 the effort bound
+    # refuses every tolerance the 500 Hz loop reaches; on readings two samples old 25 mm was
+    # certified before the static load entered the loop, and its grasps broke after 43.5 s)
     "youbots-3d": """
 scenario = "youbots-3d"
 dt = 0.002
-delay = 2
-tracking_tolerance = 0.04
+tracking_tolerance = 0.02
+K_position = 25.0
+D_position = 10.0
+K_orientation = 100.0
+D_orientation = 20.0
 convergence_time = 2.5
 hold = 2.5
 segment = 5.0
@@ -265,7 +270,12 @@ squeeze = 40.0
         (  # overflowed to a LinAlgError, exit 1, three lines
             'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
             "convergence_time = 3.0\nrho0 = 1e300",
-            "rho0: must be in (0, 10]",
+            "rho0: must be in [0, 10]",
+        ),
+        (  # a funnel that cannot close by the convergence time had s <= 0
+            'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
+            "convergence_time = 3.0\nrho0 = 0.005",
+            "rho0 = 0.005 must exceed rho_inf = 0.01",
         ),
         (  # blamed the wrench filter or D, K
             'scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 1e-9\n'
@@ -375,7 +385,8 @@ def test_a_delay_range_is_certified_at_its_worst_age(tmp_path, monkeypatch):
     """delay 1 to 3: the loops of every age along the path are in the certificate, the edge is
     the lowest of them (the age-3 loop's), the filter designed for 3, and the delay-3 design
     alone has the same edge. The effort prediction runs the team along the path at every age
-    and covers each run's peak."""
+    and covers each run's peak (the prediction's: ``effort_bound = false``; the bound of this
+    spec asks a wrist joint for 1.07 of its limit at the start)."""
     import coopctrl.sim.oracle as oracle
 
     base = """
@@ -383,6 +394,7 @@ scenario = "youbots-3d"
 dt = 0.001
 tracking_tolerance = 0.02
 convergence_time = 2.5
+effort_bound = false
 """
     runs, run = [], oracle.run_closed_chain
 
@@ -427,7 +439,10 @@ def test_a_robust_design_holds_its_bounds_on_held_out_plants(tmp_path, monkeypat
     """model_error = payload_error = 0.05 (links' masses, inertias and centres of mass, the
     box's mass and inertia): the exact model's 5 mm is refused (the model set's offsets alone
     take 8 mm), 20 mm is certified over the set, names it and its margins, and its Monte-Carlo
-    on held-out plants and Dask (risk 0.5, confidence 0.75: two runs) stays under every bound."""
+    on held-out plants and Dask (risk 0.5, confidence 0.75: two runs) stays under every bound.
+    The prediction is the peak effort's refusal here: the set's heavy vertex holds the box at
+    0.96 of a wrist joint's limit, where the effort bound's stiffness torque does not fit (its
+    own tests are below)."""
     base = """
 scenario = "youbots-3d"
 dt = 0.001
@@ -436,6 +451,7 @@ model_error = 0.05
 payload_error = 0.05
 risk = 0.5
 confidence = 0.75
+effort_bound = false
 """
     keys, cfg = read_spec(_spec(tmp_path, base + "tracking_tolerance = 0.005\n"))
     with pytest.raises(ConfigurationError, match=r"lags 0\.00[5-9]"):
@@ -549,7 +565,8 @@ def test_the_peak_effort_covers_the_team_as_it_runs_along_the_path(tmp_path):
     allowance its prediction covers what both plants measure, where the IK path's alone (x
     1.02) does not; with the default allowance (x 1.1) the path is refused naming the joint and
     the run; and a softer posture (the scenario's posture_kp, posture_kd), under which the bases
-    lag further and the plants ask 1.06 of a limit, is refused though the IK path is the same."""
+    lag further and the plants ask 1.06 of a limit, is refused though the IK path is the same.
+    (The prediction alone: the effort bound, above it, is tested on its own below.)"""
 
     text = """
 scenario = "youbots-3d"
@@ -558,6 +575,7 @@ tracking_tolerance = 0.02
 convergence_time = 3.0
 segment = 2.76
 verify_hold = 10.0
+effort_bound = false
 """
     keys, cfg = read_spec(_spec(tmp_path, text))
     refused = r"effort: robot 0's joint leader/arm_joint_(\d) needs (1\.\d+) of its limit along"
@@ -650,20 +668,27 @@ def test_the_effort_bound_is_the_laws_largest_torque_over_the_certified_errors(t
                 assert np.all(np.abs(torque(e) - base) <= bounds[i][m] * (1 + 1e-9) + 1e-12)
 
 
-def test_the_effort_bound_refuses_a_wide_funnel_and_certifies_a_narrow_one(tmp_path):
-    """With ``effort_bound`` the youBots' 5 mm design is refused: ``rho0 = 0.5`` lets the
-    leader's tracking error reach centimetres at the start, whose stiffness torque is many
-    times the base's limit; ``rho0 = 0.02`` bounds the effort under the limits, above the
-    prediction at every joint and every instant, and the certificate names where it peaks."""
+def test_the_effort_bound_refuses_a_wide_funnel_and_certifies_the_default_one(tmp_path):
+    """The effort bound is enforced by default. The youBots' 5 mm design with the paper's
+    ``rho0 = 0.5`` is refused: the funnel lets the leader's tracking error reach centimetres at
+    the start, whose stiffness torque is many times the base's limit; with ``effort_bound =
+    false`` it designs and reports the bound above the limits. Without ``rho0`` the funnel
+    starts at ``RHO0_FACTOR`` times the larger ``rho_inf``: the bound is under the limits,
+    above the prediction at every joint and every instant, and the certificate names where
+    it peaks."""
     text = ('scenario = "youbots-3d"\ndt = 0.001\ntracking_tolerance = 0.005\n'
-            "convergence_time = 3.0\neffort_bound = true\n")  # fmt: skip
-    keys, cfg = read_spec(_spec(tmp_path, text))
+            "convergence_time = 3.0\n")  # fmt: skip
+    keys, cfg = read_spec(_spec(tmp_path, text + "rho0 = 0.5\n"))
     with pytest.raises(ConfigurationError, match=r"effort_bound: robot 0's joint leader/\S+ needs"
                        r" \d+(\.\d+)? of its limit at t = 0\.00 s with the errors the"
                        " certificate allows"):  # fmt: skip
         run_design(keys, cfg)
-    keys, cfg = read_spec(_spec(tmp_path, text + "rho0 = 0.02\n"))
+    keys, cfg = read_spec(_spec(tmp_path, text + "rho0 = 0.5\neffort_bound = false\n"))
+    wide = run_design(keys, cfg).design.certificate["predicted"]
+    assert wide["peak_effort_ratio"] <= 1.0 < wide["peak_effort_bound"]
+    keys, cfg = read_spec(_spec(tmp_path, text))
     design = run_design(keys, cfg).design
+    assert design.rho0 == pytest.approx(RHO0_FACTOR * design.rho_inf)
     p = design.certificate["predicted"]
     assert p["peak_effort_ratio"] < p["peak_effort_bound"] <= 1.0
     times, bounds = design.effort_bound_path
@@ -680,15 +705,16 @@ def test_the_effort_bound_refuses_a_wide_funnel_and_certifies_a_narrow_one(tmp_p
 
 
 def test_an_orientation_tolerance_that_binds_is_named_with_its_best_value(tmp_path):
-    """A loose position and a tight orientation tolerance: the refusal names the orientation's
-    key (it named tracking_tolerance) and its best achievable value in rad, which designs."""
+    """A looser position and a tight orientation tolerance: the refusal names the orientation's
+    key (it named tracking_tolerance) and its best achievable value in rad, which designs (at
+    50 mm the run's torques exceed a limit there: the effort is refused, not the tolerance)."""
     keys, cfg = read_spec(
         _spec(
             tmp_path,
             """
 scenario = "youbots-3d"
 dt = 0.001
-tracking_tolerance = 0.05
+tracking_tolerance = 0.01
 tracking_tolerance_orientation = 0.0005
 convergence_time = 3.0
 """,

@@ -99,6 +99,20 @@ def test_a_good_team_file_is_read_the_leader_first(tmp_path):
     assert set(TEAM_FILE_KEYS) == {"run", "object", "path", "gains", "estimator", "robot"}
 
 
+def test_the_estimators_rho0_is_one_number_or_one_per_axis_group(tmp_path):
+    """``[estimator] rho0``: a number on every axis (as before) or ``[position, orientation]``
+    (what a design writes); the follower's performance bound starts there on each group."""
+    path = tmp_path / "team.toml"
+    for given, expected in (("0.3", (0.3, 0.3)), ("[0.3, 0.4]", (0.3, 0.4))):
+        path.write_text(_team(right=f"\n[estimator]\nrho0 = {given}\n"))
+        team = read_team_file(path)
+        assert team.estimator["rho0"] == expected
+        believed, constants, _ = team.offline_constants()
+        follower = team.controller(1, believed[1], constants)
+        rho0 = follower.estimator.performance.rho0
+        assert np.allclose(rho0, [expected[0]] * 3 + [expected[1]] * 3)
+
+
 BAD = {
     "an unknown key": (dict(left='tool = "x"\n'), "robot 'left': unknown key 'tool'"),
     "a missing frame": (dict(replace=[("link_eef", "link_hand")]),
@@ -119,6 +133,11 @@ BAD = {
                          "robot 'left'.robot: 'xarm9' is not an example-robot-data robot"),
     "an inertia that is a number": (dict(replace=[("size = [0.3, 0.15, 0.1]", "inertia = 3.0")]),
                                     "object.inertia: 3 numbers expected, got 3.0"),
+    "a rho0 under an orientation's rho_inf": (
+        dict(right="\n[estimator]\nrho0 = [0.3, 0.01]\n"),
+        "estimator.rho_inf: below rho0 = [0.3, 0.01] (each group's) expected"),
+    "a rho0 of three numbers": (dict(right="\n[estimator]\nrho0 = [0.3, 0.3, 0.3]\n"),
+                                "estimator.rho0: 2 numbers expected"),
     "an inertia not positive definite": (
         dict(replace=[("size = [0.3, 0.15, 0.1]", "inertia = [[1, 2, 0], [2, 1, 0], [0, 0, 1]]")]),
         "team.toml: object: inertia must be symmetric positive definite"),

@@ -38,13 +38,13 @@ __all__ = ["SCENARIOS", "DESIGNED_KEYS", "DesignKeys", "DesignStudy", "read_spec
 
 #: The scenarios a specification can name.
 SCENARIOS = ("youbots-3d", "heterogeneous", "team", "team-file")
-_ESTIMATOR_TEAMS = ("k", "rho0", "rho_inf_position", "rho_inf_orientation", "s")
+_ESTIMATOR_KEYS = ("k", "rho0_position", "rho0_orientation", "rho_inf_position",
+                   "rho_inf_orientation", "s")  # fmt: skip
 #: Per scenario, the keys the design chooses (a specification may not set them).
 DESIGNED_KEYS = {
-    "youbots-3d": ("k", "rho0_position", "rho0_orientation", "rho_inf_position",
-                   "rho_inf_orientation", "s"),
-    "heterogeneous": _ESTIMATOR_TEAMS,
-    "team": _ESTIMATOR_TEAMS,
+    "youbots-3d": _ESTIMATOR_KEYS,
+    "heterogeneous": _ESTIMATOR_KEYS,
+    "team": _ESTIMATOR_KEYS,
     "team-file": (),  # its settings are in its team file, whose [estimator] the design sets
 }  # fmt: skip
 REQUIRED = ("scenario", "dt", "tracking_tolerance", "convergence_time")
@@ -79,16 +79,18 @@ class DesignKeys:
                             " rho_inf and s)")  # fmt: skip
     robots: int = option(3, "team: the number of robots (2 to 6; run it with coopctrl team"
                          " --robots N)", lambda x: 2 <= x <= 6, "in [2, 6]")  # fmt: skip
-    rho0: float = option(0.5, "rho(0) on every axis [m, rad]", lambda x: 0 < x <= 10,
-                         "in (0, 10]")  # fmt: skip
+    rho0: float = option(0.0, "rho(0) on every axis [m, rad] (above 1.1 rho_inf); 0: twice"
+                         " the designed rho_inf of each axis group (the start has e(0) = 0)",
+                         lambda x: 0 <= x <= 10, "in [0, 10]")  # fmt: skip
     effort_allowance: float = option(
         0.1, "predicted peak effort (the inverse dynamics along the path, the designed team's"
         " run along it) x (1 + this)",
         lambda x: 0 <= x < 10, "in [0, 10)",
     )  # fmt: skip
     effort_bound: bool = option(
-        False, "refuse the design when the effort bound (the prediction plus the torque the"
-        " stiffness asks at the errors Theorem 2 allows) exceeds a joint's limit",
+        True, "refuse the design when the effort bound (the prediction plus the torque the"
+        " stiffness asks at the errors Theorem 2 allows) exceeds a joint's limit; false: on the"
+        " prediction alone",
     )  # fmt: skip
     verify_hold: float = option(
         60.0, "--verify: the still hold after the path [s]; longer when the slowest certified"
@@ -528,8 +530,8 @@ def _bound_line(predicted: dict) -> str:
         f" the limits (robot {at['robot']}'s {at['joint']} at t = {at['t']:.2f} s)"
         + ("" if after is None else f", {after:.3g} after the convergence time")
         + (
-            "; above a limit, not enforced (effort_bound = true refuses it; a narrower rho0,"
-            " tolerance or stiffness lowers it)"
+            "; above a limit, not enforced (effort_bound = false; a narrower rho0, tolerance or"
+            " stiffness lowers it)"
             if predicted["peak_effort_bound"] > 1.0
             else ""
         )
@@ -556,17 +558,13 @@ def _designed_config(keys: DesignKeys, cfg, design: Design):
     k, rho0, rho_inf, s = design.k, design.rho0, design.rho_inf, design.s
     if keys.scenario == "team-file":
         rho_inf_file = (float(rho_inf[0]), float(rho_inf[3]))  # position [m], orientation [rad]
-        chosen = {"k": float(k[0]), "rho0": float(rho0[0]), "rho_inf": rho_inf_file, "s": float(s)}
+        rho0_file = (float(rho0[0]), float(rho0[3]))
+        chosen = {"k": float(k[0]), "rho0": rho0_file, "rho_inf": rho_inf_file, "s": float(s)}
         return cfg.replaced(estimator=chosen)
-    if keys.scenario == "youbots-3d":
-        return dataclasses.replace(
-            cfg, k=float(k[0]), rho0_position=float(rho0[0]), rho0_orientation=float(rho0[3]),
-            rho_inf_position=float(rho_inf[0]), rho_inf_orientation=float(rho_inf[3]),
-            s=float(s),
-        )  # fmt: skip
-    return dataclasses.replace(cfg, k=float(k[0]), rho0=float(rho0[0]), s=float(s),
-                               rho_inf_position=float(rho_inf[0]),
-                               rho_inf_orientation=float(rho_inf[3]))  # fmt: skip
+    return dataclasses.replace(
+        cfg, k=float(k[0]), rho0_position=float(rho0[0]), rho0_orientation=float(rho0[3]),
+        rho_inf_position=float(rho_inf[0]), rho_inf_orientation=float(rho_inf[3]), s=float(s),
+    )  # fmt: skip
 
 
 def run_design(keys: DesignKeys, cfg) -> DesignStudy:
@@ -579,7 +577,7 @@ def run_design(keys: DesignKeys, cfg) -> DesignStudy:
         convergence_time=keys.convergence_time,
         tracking_tolerance_orientation=keys.tracking_tolerance_orientation or None,
         delay=keys.delay,
-        rho0=keys.rho0,
+        rho0=keys.rho0 or None,
         filter_margin=cfg.estimator["filter_margin"]
         if isinstance(cfg, TeamFile)
         else cfg.filter_margin,

@@ -94,7 +94,7 @@ TEAM_FILE_KEYS = {
     },
     "estimator": {
         "k": (2.0, "the followers' gain k of (22)"),
-        "rho0": (0.5, "rho(0) on every axis [m, rad]"),
+        "rho0": (0.5, "rho(0) on every axis [m, rad], or of position [m] and orientation [rad]"),
         "rho_inf": ([0.01, 0.02], "rho_inf of position [m] and orientation [rad]"),
         "s": (1.0, "convergence rate of rho(t) [1/s]"),
         "filter_margin": (0.85, "each wrench filter at this fraction of its stable edge"),
@@ -356,8 +356,9 @@ class TeamFile:
             return LeaderController(
                 believed, team, 0, self.trajectory, ObjectFollowingPosture(), **options
             )
+        rho0 = [est["rho0"][0]] * 3 + [est["rho0"][1]] * 3
         rho_inf = [est["rho_inf"][0]] * 3 + [est["rho_inf"][1]] * 3
-        perf = ExponentialPerformance(est["rho0"], rho_inf, est["s"])
+        perf = ExponentialPerformance(rho0, rho_inf, est["s"])
         estimator = PrescribedPerformanceEstimator(
             perf, est["k"], c=float(self.c[index]), n_robots=n
         )
@@ -708,11 +709,18 @@ def read_team_file(path, *, follower: bool = False) -> TeamFile:
     K = where.vector(gains["K"], "gains.K", 6, positive=True)
     est = {k: v[0] for k, v in TEAM_FILE_KEYS["estimator"].items()}
     est.update(where.table(values.get("estimator", {}), "estimator", TEAM_FILE_KEYS["estimator"]))
-    for key in ("k", "rho0", "s", "filter_margin"):
+    for key in ("k", "s", "filter_margin"):
         est[key] = where.number(est[key], f"estimator.{key}", positive=True)
+    if isinstance(est["rho0"], list):
+        est["rho0"] = tuple(float(x) for x in where.vector(est["rho0"], "estimator.rho0", 2, True))
+    else:
+        est["rho0"] = (where.number(est["rho0"], "estimator.rho0", positive=True),) * 2
     est["rho_inf"] = tuple(where.vector(est["rho_inf"], "estimator.rho_inf", 2, True))
-    if max(est["rho_inf"]) >= est["rho0"]:
-        raise where.error("estimator.rho_inf", f"below rho0 = {est['rho0']:g} expected")
+    if any(r >= r0 for r, r0 in zip(est["rho_inf"], est["rho0"])):
+        raise where.error(
+            "estimator.rho_inf",
+            "below rho0 = [{:g}, {:g}] (each group's) expected".format(*est["rho0"]),
+        )
     if est["filter_margin"] >= 1.0:
         raise where.error("estimator.filter_margin", "in (0, 1) expected")
     listed = values["robot"]
@@ -777,7 +785,8 @@ def team_run(team_file: TeamFile, plant, log, duration: float, wall_time_s: floa
         dt=run["dt"],
         hold=team_file.trajectory.start_time,
         k=est["k"],
-        rho0=est["rho0"],
+        rho0_position=est["rho0"][0],
+        rho0_orientation=est["rho0"][1],
         rho_inf_position=est["rho_inf"][0],
         rho_inf_orientation=est["rho_inf"][1],
         s=est["s"],

@@ -94,8 +94,9 @@ class TeamConfig:
     lift: float = option(0.05, "lift [m]")
     turn: float = option(0.4, "yaw of the box at the goal [rad]")
     k: float = option(2.0, "estimator gain k", positive, "> 0")
-    rho0: float = option(0.5, "rho(0) on every axis", positive, "> 0")
+    rho0_position: float = option(0.5, "rho(0) of position [m]", positive, "> 0")
     rho_inf_position: float = option(0.01, "rho_inf of position [m]", positive, "> 0")
+    rho0_orientation: float = option(0.5, "rho(0) of orientation [rad]", positive, "> 0")
     rho_inf_orientation: float = option(0.02, "rho_inf of orientation [rad]", positive, "> 0")
     s: float = option(1.0, "convergence rate of rho(t) [1/s]", positive, "> 0")
     filter_margin: float = option(0.85, "sampled sensing: filter at this fraction of 2/(1+g)",
@@ -112,9 +113,11 @@ class TeamConfig:
                             lambda x: x >= 1, ">= 1")  # fmt: skip
 
     def __post_init__(self) -> None:
-        for name in ("rho_inf_position", "rho_inf_orientation"):
-            if getattr(self, name) >= self.rho0:
-                raise ConfigurationError(f"{name}: must be < rho0 = {self.rho0}")
+        for axis in ("position", "orientation"):
+            if getattr(self, f"rho_inf_{axis}") >= getattr(self, f"rho0_{axis}"):
+                raise ConfigurationError(
+                    f"rho_inf_{axis}: must be < rho0_{axis} = {getattr(self, f'rho0_{axis}')}"
+                )
         check_run_size(self.duration, self.dt, self.max_steps)
 
 
@@ -218,7 +221,9 @@ def build_team(kinds, cfg: TeamConfig, leader: int = 0, plant: str = "pinocchio"
     plant, believed, team, trajectory = team_setup(kinds, cfg, plant)
     n, c = len(believed), team.c
     perf = ExponentialPerformance(
-        cfg.rho0, [cfg.rho_inf_position] * 3 + [cfg.rho_inf_orientation] * 3, cfg.s
+        [cfg.rho0_position] * 3 + [cfg.rho0_orientation] * 3,
+        [cfg.rho_inf_position] * 3 + [cfg.rho_inf_orientation] * 3,
+        cfg.s,
     )
     options = {"period": cfg.dt}
     if cfg.sensing == "ideal":

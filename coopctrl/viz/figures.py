@@ -311,7 +311,7 @@ def team_figures(run) -> dict[str, Figure]:
     figs["load_sharing.png"] = fig
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), constrained_layout=True)
-    rho = (cfg.rho0 - cfg.rho_inf_position) * np.exp(-cfg.s * log.t) + cfg.rho_inf_position
+    rho = (cfg.rho0_position - cfg.rho_inf_position) * np.exp(-cfg.s * log.t) + cfg.rho_inf_position
     for i in range(len(run.kinds)):
         if i == run.leader:
             continue
