@@ -97,6 +97,31 @@ class BaseSpec:
 #: 0.7 x 0.5 x 0.3 m, its centre 0.25 m above the ground, the arm on top 0.2 m ahead of centre.
 ARM_BASE = BaseSpec(mass=60.0, size=(0.7, 0.5, 0.3), height=0.25, mount=(0.2, 0.0, 0.15))
 
+#: A shipped robot's base footprint (length, width) [m]: the youBot's platform (its datasheet),
+#: else :data:`ARM_BASE`'s.
+_SHIPPED_FOOTPRINTS = {"youbot": (0.58, 0.38)}
+
+
+def _base_footprint(size, q: np.ndarray) -> np.ndarray:
+    """The corners (4, 2) of a base's box of ``size`` (length, width) at ``q[:3]`` [m]."""
+    a, b = 0.5 * size[0], 0.5 * size[1]
+    c, s = math.cos(q[2]), math.sin(q[2])
+    local = np.array([[a, b], [-a, b], [-a, -b], [a, -b]])
+    return q[:2] + local @ np.array([[c, s], [-s, c]])
+
+
+def _footprints_overlap(p: np.ndarray, q: np.ndarray) -> bool:
+    """Whether two convex polygons overlap (separating axes: the edges' normals)."""
+    for poly in (p, q):
+        for k in range(len(poly)):
+            edge = poly[(k + 1) % len(poly)] - poly[k]
+            n = np.array([-edge[1], edge[0]])
+            a, b = p @ n, q @ n
+            if a.max() <= b.min() or b.max() <= a.min():
+                return False
+    return True
+
+
 # arm: (loader class in example_robot_data, tool frame, joints to lock, home posture of the arm)
 _ARMS = {
     "panda": (

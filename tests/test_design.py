@@ -100,8 +100,8 @@ travel_x = 0.6
 travel_y = -0.3
 turn = -0.3
 """,
-    # three robots (beyond the paper), a looser tolerance, a level path (the scenario's lift
-    # takes a Kinova elbow within 0.07 rad of its limit: refused, test below)
+    # three robots (beyond the paper), a looser tolerance, a level path (the documented row
+    # has the scenario's 5 cm lift)
     "team": """
 scenario = "team"
 robots = 3

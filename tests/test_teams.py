@@ -122,3 +122,31 @@ def test_shared_inertias_give_each_robot_the_plants_force_loop():
     _, K = force_loop_matrix(plant, ctrls)
     for c in ctrls:
         assert np.allclose(c.estimated_loop_matrix(), K, atol=1e-6 * np.abs(K).max())
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 6])
+def test_ring_bases_stand_on_the_ring_apart_facing_the_box(n):
+    """Each arm's base stands at its ring angle facing the box's centre, its joints 0.2 rad or
+    more from their limits, and no two bases closer than the sum of their footprints'
+    circumradii (0.7 x 0.5 m boxes: 0.86 m), so no two overlap (the inverse kinematics left
+    free had a team of four 0.42 m apart)."""
+    from coopctrl.robots import ARM_BASE
+    from coopctrl.scenarios.teams import team_setup
+
+    plant, believed, _team, _trajectory = team_setup(team_kinds(n), TeamConfig())
+    centres = []
+    for i, robot in enumerate(believed):
+        q = plant.robot_state(i)[0]
+        theta = np.pi + 2 * np.pi * i / n
+        assert np.arctan2(q[1], q[0]) == pytest.approx(np.arctan2(np.sin(theta), np.cos(theta)))
+        facing = np.array([np.cos(q[2]), np.sin(q[2])])
+        assert facing @ -q[:2] / np.linalg.norm(q[:2]) == pytest.approx(1.0)
+        lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+        for joint in robot.model.joints[1:]:
+            j = joint.idx_q
+            if joint.nq == 1 and j >= 3 and np.isfinite(hi[j]):
+                assert lo[j] + 0.2 <= q[j] <= hi[j] - 0.2
+        centres.append(q[:2])
+    circumradius = 0.5 * np.hypot(*ARM_BASE.size[:2])
+    gaps = [np.linalg.norm(a - b) for i, a in enumerate(centres) for b in centres[:i]]
+    assert min(gaps) > 2 * circumradius

@@ -35,9 +35,12 @@ from ..null_space import ObjectFollowingPosture
 from ..object import RigidObject, perturbed_object
 from ..robot import MobileManipulator
 from ..robots import (
+    _SHIPPED_FOOTPRINTS,
     ARM_BASE,
     ROBOT_NAMES,
     FixedBase,
+    _base_footprint,
+    _footprints_overlap,
     example_robot_urdf,
     load_robot,
     perturbed,
@@ -453,31 +456,6 @@ def _flat(value, key: str = ""):
         yield key, value
 
 
-#: A shipped robot's base footprint (length, width) [m]: the youBot's platform (its datasheet),
-#: else :data:`~coopctrl.robots.ARM_BASE`'s.
-_SHIPPED_FOOTPRINTS = {"youbot": (0.58, 0.38)}
-
-
-def _footprint(size, q: np.ndarray) -> np.ndarray:
-    """The corners (4, 2) of a base's box of ``size`` (length, width) at ``q[:3]`` [m]."""
-    a, b = 0.5 * size[0], 0.5 * size[1]
-    c, s = math.cos(q[2]), math.sin(q[2])
-    local = np.array([[a, b], [-a, b], [-a, -b], [a, -b]])
-    return q[:2] + local @ np.array([[c, s], [-s, c]])
-
-
-def _overlap(p: np.ndarray, q: np.ndarray) -> bool:
-    """Whether two convex polygons overlap (separating axes: the edges' normals)."""
-    for poly in (p, q):
-        for k in range(len(poly)):
-            edge = poly[(k + 1) % len(poly)] - poly[k]
-            n = np.array([-edge[1], edge[0]])
-            a, b = p @ n, q @ n
-            if a.max() <= b.min() or b.max() <= a.min():
-                return False
-    return True
-
-
 def _check_footprints(where: _Where, entries, robots, plant) -> None:
     """Refuse two bases whose boxes overlap at the start: a holonomic base's at the IK's
     configuration (its ``footprint``, else its platform's), a fixed base's at its
@@ -498,10 +476,10 @@ def _check_footprints(where: _Where, entries, robots, plant) -> None:
             size, at, key = entry.footprint, np.array([*pose.translation[:2], yaw]), "base_pose"
         else:
             continue
-        boxes.append((entry.name, key, _footprint(size, at)))
+        boxes.append((entry.name, key, _base_footprint(size, at)))
     for i, (name_a, key, a) in enumerate(boxes):
         for name_b, _, b in boxes[:i]:
-            if _overlap(a, b):
+            if _footprints_overlap(a, b):
                 raise where.error(
                     f"robot '{name_a}'.{key}",
                     f"its base overlaps robot '{name_b}''s at the start; stand them apart",

@@ -36,9 +36,18 @@ from ..config import check_run_size, option, positive
 from ..controllers import FollowerController, LeaderController
 from ..errors import ConfigurationError
 from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
+from ..ik import solve_grasp_ik
 from ..null_space import ObjectFollowingPosture
 from ..object import RigidObject
-from ..robots import ROBOT_NAMES, load_robot
+from ..robot import MobileManipulator
+from ..robots import (
+    _SHIPPED_FOOTPRINTS,
+    ARM_BASE,
+    ROBOT_NAMES,
+    _base_footprint,
+    _footprints_overlap,
+    load_robot,
+)
 from ..sim.engines import make_plant
 from ..sim.metrics import run_metrics
 from ..sim.plant import MAX_DT, Plant
@@ -140,6 +149,85 @@ def _youbot_guess(theta: float, grasp_world: pin.SE3) -> np.ndarray:
     return np.array([p[0] - reach * math.cos(yaw), p[1] - reach * math.sin(yaw), yaw, *ARM_POSTURE])
 
 
+#: An arm on a base stands on the ring this far at most beyond the nearest distance at which
+#: the bases clear each other and the box [m], searched every :data:`_RING_STEP`; its joints
+#: stay this far from their limits at the start [rad or m].
+_RING_DEPTH, _RING_STEP, _RING_JOINT_MARGIN = 0.6, 0.05, 0.2
+
+
+def _footprint_of(robot: MobileManipulator, q: np.ndarray) -> np.ndarray:
+    size = _SHIPPED_FOOTPRINTS.get(robot.name, ARM_BASE.size[:2])
+    return _base_footprint(size, q[:3])
+
+
+def _ring_clearance(n: int, box_half: float) -> float:
+    """The nearest distance [m] of a ring's arm bases (:data:`~coopctrl.robots.ARM_BASE`,
+    each facing the centre) at which their footprints clear each other's and the box's."""
+    box = _base_footprint((2 * box_half, 2 * box_half), np.zeros(3))
+    thetas = [math.pi + 2 * math.pi * i / n for i in range(n)]
+    for dist in np.arange(box_half, box_half + 3.0, 0.01):
+        feet = [box] + [
+            _base_footprint(ARM_BASE.size[:2], np.array([dist * math.cos(t), dist * math.sin(t),
+                                                         math.atan2(-math.sin(t), -math.cos(t))]))
+            for t in thetas
+        ]  # fmt: skip
+        if not any(_footprints_overlap(a, b) for i, a in enumerate(feet) for b in feet[:i]):
+            return float(dist)
+    raise ConfigurationError(f"no ring of {n} bases clears a box of side {2 * box_half:g} m")
+
+
+def _limit_margin(robot: MobileManipulator, q: np.ndarray) -> float:
+    """The smallest distance of an arm joint (one-coordinate, with limits) to a limit."""
+    model, lo, hi = robot.model, robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    out = math.inf
+    for joint in model.joints[1:]:
+        i = joint.idx_q
+        if joint.nq == 1 and i >= 3 and np.isfinite(lo[i]) and np.isfinite(hi[i]):
+            out = min(out, q[i] - lo[i], hi[i] - q[i])
+    return out
+
+
+def _ring_start(robot: MobileManipulator, theta: float, target: pin.SE3, nearest: float):
+    """An arm on a holonomic base on the ring at angle ``theta``: the base faces the box's
+    centre, at the distance from ``nearest`` to ``nearest +`` :data:`_RING_DEPTH` where the
+    grasp IK with the base held there leaves the arm best conditioned (the largest inverse
+    condition number ``sigma_min / sigma_max`` of the arm's columns of the grasp Jacobian,
+    world axes; the panda stands at 1.15 m, the UR5 at 1.0, the Kinova at 0.65 for the default
+    box) with every joint at least
+    :data:`_RING_JOINT_MARGIN` from its limits. The IK left free moved the bases off the ring:
+    a team of four stood 0.42 m apart, their 0.7 x 0.5 m footprints overlapping.
+
+    Raises:
+        ConfigurationError: no distance reaches the grasp so.
+    """
+    model, data = robot.model, robot.model.createData()
+    best, best_score = None, -1.0
+    for dist in np.arange(nearest, nearest + _RING_DEPTH + 1e-9, _RING_STEP):
+        guess = robot.q_home.copy()
+        guess[:3] = (dist * math.cos(theta), dist * math.sin(theta),
+                     math.atan2(-math.sin(theta), -math.cos(theta)))  # fmt: skip
+        try:
+            q = solve_grasp_ik(robot, target, guess, held=(0, 1, 2))
+        except ConfigurationError:
+            continue
+        if _limit_margin(robot, q) < _RING_JOINT_MARGIN:
+            continue
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J = pin.getFrameJacobian(model, data, robot.grasp_frame, pin.LOCAL_WORLD_ALIGNED)[:, 3:]
+        sigma = np.linalg.svd(J, compute_uv=False)
+        score = float(sigma[-1] / sigma[0])
+        if score > best_score:
+            best, best_score = q, score
+    if best is None:
+        raise ConfigurationError(
+            f"{robot.name}: no base distance on the ring from {nearest:.2f} to"
+            f" {nearest + _RING_DEPTH:.2f} m reaches its grasp with its joints"
+            f" {_RING_JOINT_MARGIN} from their limits; change height, tilt or box_size"
+        )
+    return best
+
+
 def team_setup(kinds, cfg: TeamConfig, plant: str = "pinocchio"):
     """The plant of a ring team at its start, the models its controllers believe, its offline
     constants and the leader's trajectory (what :func:`build_team` and the design step use).
@@ -164,6 +252,7 @@ def team_setup(kinds, cfg: TeamConfig, plant: str = "pinocchio"):
     # the youBot reaches low: the box then goes where its arm posture holds it
     height = _arm_reach()[1] - top if has_youbot else cfg.height
     start = pin.SE3(np.eye(3), np.array([0.0, 0.0, height]))
+    nearest = _ring_clearance(n, 0.5 * side)
     grasps, guesses, plant_robots, believed = [], [], [], []
     for i, kind in enumerate(kinds):
         theta = math.pi + 2 * math.pi * i / n
@@ -175,15 +264,19 @@ def team_setup(kinds, cfg: TeamConfig, plant: str = "pinocchio"):
         if kind == "youbot":
             guesses.append(_youbot_guess(theta, start * grasp))
         else:
-            guess = believed[-1].q_home.copy()
-            dist = radius + 0.75
-            guess[:3] = (dist * math.cos(theta), dist * math.sin(theta),
-                         math.atan2(-math.sin(theta), -math.cos(theta)))  # fmt: skip
-            guesses.append(guess)
+            guesses.append(_ring_start(believed[-1], theta, start * grasp, nearest))
     payload = np.array([PAYLOAD[k] for k in kinds])
     c = payload / payload.sum()
     plant = make_plant(plant, plant_robots, box, grasps, cfg.dt)
     plant.initial_state(start, guesses, shares=c)
+    feet = [_footprint_of(r, plant.robot_state(i)[0]) for i, r in enumerate(believed)]
+    for i, a in enumerate(feet):
+        for j, b in enumerate(feet[:i]):
+            if _footprints_overlap(a, b):
+                raise ConfigurationError(
+                    f"robots {j} ({kinds[j]}) and {i} ({kinds[i]}) would stand on each other's"
+                    " bases at the start; a larger box_size spreads the ring"
+                )
     plant.check_hold_efforts()  # a start no robot can hold is bad input, on every engine
     goal = pin.SE3(
         pin.exp3(np.array([0.0, 0.0, cfg.turn])),
