@@ -1,9 +1,12 @@
 """The C++ core reproduces the signals of the numba kernels it replaced: torques, states,
 wrenches, pose errors and ``e/rho`` of the two youBots (exact, ideal and deviated runs, on
-Pinocchio and MuJoCo), a mixed pair (panda and youBot) and a team of three, and the 1-D study's
-six runs, recorded by ``tests/data/record.py`` at commit 97af055 (numba 0.68) in
-``tests/data/recorded_numba.npz`` (every 10th row). Regenerate it only when an equation
-changes on purpose, and say so."""
+Pinocchio and MuJoCo) and the 1-D study's six runs, recorded by ``tests/data/record.py`` at
+commit 97af055 (numba 0.68) in ``tests/data/recorded_numba.npz`` (every 10th row). The mixed
+pair's (panda and youBot) and the team of three's entries (``heterogeneous_*``, ``team3_*``)
+were recorded the same way, and agreed with the core to 1e-10, until the ring's bases moved to
+where their arms are best conditioned (a new start, not a new equation); they were re-recorded
+then from the core, so for them this is a regression check, not the numba cross-check.
+Regenerate an entry only when an equation or its scenario changes on purpose, and say so."""
 
 from __future__ import annotations
 
