@@ -440,9 +440,9 @@ def test_a_robust_design_holds_its_bounds_on_held_out_plants(tmp_path, monkeypat
     box's mass and inertia): the exact model's 5 mm is refused (the model set's offsets alone
     take 8 mm), 20 mm is certified over the set, names it and its margins, and its Monte-Carlo
     on held-out plants and Dask (risk 0.5, confidence 0.75: two runs) stays under every bound.
-    The prediction is the peak effort's refusal here: the set's heavy vertex holds the box at
-    0.96 of a wrist joint's limit, where the effort bound's stiffness torque does not fit (its
-    own tests are below)."""
+    The prediction is the peak effort's refusal here: it asks 0.96 of a wrist joint's limit
+    0.2 s after the start, where the effort bound's stiffness torque does not fit (its own
+    tests are below)."""
     base = """
 scenario = "youbots-3d"
 dt = 0.001
