@@ -104,7 +104,7 @@ from .ik import solve_grasp_ik
 from .loop import Mode
 from .null_space import ObjectFollowingPosture, posture_reference
 from .object import RigidObject, grasp_jacobian, perturbed_object
-from .robot import MobileManipulator
+from .robot import MobileManipulator, joint_limit_distance
 from .robots import perturbed
 from .sharing import impedance_weight
 from .team import TeamConstants
@@ -378,14 +378,7 @@ def check_joint_limits(robots, configurations, times, margin: float) -> np.ndarr
     """
     closest = []
     for i, (robot, qs) in enumerate(zip(robots, configurations)):
-        model = robot.model
-        lo, hi = model.lowerPositionLimit, model.upperPositionLimit
-        one_coordinate = np.zeros(model.nq, dtype=bool)  # not the (cos, sin) of a free turn
-        for joint in model.joints[1:]:
-            if joint.nq == joint.nv == 1:
-                one_coordinate[joint.idx_q] = True
-        bounded = one_coordinate & np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 1e3)
-        distance = np.where(bounded, np.minimum(qs - lo, hi - qs), np.inf)
+        distance = joint_limit_distance(robot.model, qs)
         closest.append(distance.min(axis=0))
         n, j = np.unravel_index(int(np.argmin(distance)), distance.shape)
         if distance[n, j] < margin:

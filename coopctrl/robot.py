@@ -291,6 +291,20 @@ class MobileManipulator:
         return f"MobileManipulator({self.name!r}, nq={self.nq}, nv={self.nv}, grasp={frame!r})"
 
 
+def joint_limit_distance(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """Each coordinate's distance to its nearer position limit, ``(..., nq)`` like ``q`` [rad
+    or m]: ``inf`` for the ``(cos, sin)`` of an unbounded revolute joint and for a coordinate
+    without finite limits (or with a range of 1000 or more)."""
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    one_coordinate = np.zeros(model.nq, dtype=bool)
+    for joint in model.joints[1:]:
+        if joint.nq == joint.nv == 1:
+            one_coordinate[joint.idx_q] = True
+    bounded = one_coordinate & np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 1e3)
+    q = np.asarray(q, dtype=float)
+    return np.where(bounded, np.minimum(q - lo, hi - q), np.inf)
+
+
 def joint_table(model: pin.Model) -> np.ndarray:
     """The joints of ``model`` for the compiled configuration difference
     (:func:`coopctrl._kernels.configuration_difference`, Pinocchio's ``difference``): one row

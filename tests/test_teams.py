@@ -138,9 +138,9 @@ def test_ring_bases_stand_on_the_ring_apart_facing_the_box(n):
     for i, robot in enumerate(believed):
         q = plant.robot_state(i)[0]
         theta = np.pi + 2 * np.pi * i / n
-        assert np.arctan2(q[1], q[0]) == pytest.approx(np.arctan2(np.sin(theta), np.cos(theta)))
-        facing = np.array([np.cos(q[2]), np.sin(q[2])])
-        assert facing @ -q[:2] / np.linalg.norm(q[:2]) == pytest.approx(1.0)
+        outward = np.array([np.cos(theta), np.sin(theta)])
+        assert q[:2] / np.linalg.norm(q[:2]) == pytest.approx(outward, abs=1e-9)  # its angle
+        assert np.array([np.cos(q[2]), np.sin(q[2])]) == pytest.approx(-outward, abs=1e-9)
         lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
         for joint in robot.model.joints[1:]:
             j = joint.idx_q

@@ -39,7 +39,7 @@ from ..estimation import ExponentialPerformance, PrescribedPerformanceEstimator
 from ..ik import solve_grasp_ik
 from ..null_space import ObjectFollowingPosture
 from ..object import RigidObject
-from ..robot import MobileManipulator
+from ..robot import MobileManipulator, joint_limit_distance
 from ..robots import (
     _SHIPPED_FOOTPRINTS,
     ARM_BASE,
@@ -176,17 +176,6 @@ def _ring_clearance(n: int, box_half: float) -> float:
     raise ConfigurationError(f"no ring of {n} bases clears a box of side {2 * box_half:g} m")
 
 
-def _limit_margin(robot: MobileManipulator, q: np.ndarray) -> float:
-    """The smallest distance of an arm joint (one-coordinate, with limits) to a limit."""
-    model, lo, hi = robot.model, robot.model.lowerPositionLimit, robot.model.upperPositionLimit
-    out = math.inf
-    for joint in model.joints[1:]:
-        i = joint.idx_q
-        if joint.nq == 1 and i >= 3 and np.isfinite(lo[i]) and np.isfinite(hi[i]):
-            out = min(out, q[i] - lo[i], hi[i] - q[i])
-    return out
-
-
 def _ring_start(robot: MobileManipulator, theta: float, target: pin.SE3, nearest: float):
     """An arm on a holonomic base on the ring at angle ``theta``: the base faces the box's
     centre, at the distance from ``nearest`` to ``nearest +`` :data:`_RING_DEPTH` where the
@@ -210,7 +199,7 @@ def _ring_start(robot: MobileManipulator, theta: float, target: pin.SE3, nearest
             q = solve_grasp_ik(robot, target, guess, held=(0, 1, 2))
         except ConfigurationError:
             continue
-        if _limit_margin(robot, q) < _RING_JOINT_MARGIN:
+        if joint_limit_distance(robot.model, q).min() < _RING_JOINT_MARGIN:
             continue
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
